@@ -1,0 +1,62 @@
+cmake_minimum_required(VERSION 3.22)
+project(hasel_rig VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+# Every dependency is a Debian bookworm package (see test.sh for the list).
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(SUNDIALS 6 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Ceres REQUIRED)
+find_package(CycloneDDS REQUIRED)
+find_package(GTest REQUIRED)
+find_package(benchmark QUIET)
+find_package(SQLite3 REQUIRED)
+find_package(Threads REQUIRED)
+
+enable_testing()
+include(GoogleTest)
+
+# The source folder, so tests and tools can find deploy/ files without copying them.
+set(HASEL_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
+# Where the read-only shared data lives beside the checkout (absent in some clones).
+get_filename_component(HASEL_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" ABSOLUTE)
+
+# Sub-folders that carry a CMakeLists.txt are picked up here, so a new library or
+# service needs no edit of this file.
+function(hasel_add_subdirs parent)
+  file(GLOB children RELATIVE ${CMAKE_CURRENT_SOURCE_DIR}/${parent} ${CMAKE_CURRENT_SOURCE_DIR}/${parent}/*)
+  list(SORT children)
+  foreach(child ${children})
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${parent}/${child}/CMakeLists.txt)
+      add_subdirectory(${parent}/${child})
+    endif()
+  endforeach()
+endfunction()
+
+# hasel_add_gtest(<name> SOURCES ... LIBS ...): one GoogleTest executable whose cases
+# each become a ctest test. Tests see HASEL_SOURCE_DIR and HASEL_SHARED_DIR.
+function(hasel_add_gtest name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    HASEL_SOURCE_DIR="${HASEL_SOURCE_DIR}" HASEL_SHARED_DIR="${HASEL_SHARED_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+endfunction()
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/idl/CMakeLists.txt)
+  add_subdirectory(idl)
+endif()
+hasel_add_subdirs(common)
+hasel_add_subdirs(services)
+hasel_add_subdirs(tools)
+hasel_add_subdirs(tests)

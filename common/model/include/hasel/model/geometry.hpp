@@ -1,0 +1,180 @@
+// Diamond-pouch geometry of one HASEL pouch, paper eqs. (1)-(5).
+//
+// Constraints (eq. 2), with s = L_p - l_e the unzipped film length:
+//   A = l_v l_h / 2,    s^2 = l_v^2 + l_h^2.
+// Eqs. (3)-(4) solve them for l_h and l_v. We evaluate the same roots in an equivalent form that
+// has no cancellation and no singular derivative. With the internal coordinate
+//   w = l_v - l_h = sqrt(s^2 - 4A),   u = l_v + l_h = sqrt(s^2 + 4A) = sqrt(w^2 + 8A),
+// we get  l_v = (u + w)/2,  l_h = (u - w)/2,  s = sqrt(w^2 + 4A),  l_e = L_p - s,
+// which squares back to exactly eqs. (3)-(4). The stroke (eq. 1, q = 0 at rest) is
+//   q(w) = L_v - (l_e + l_v),   L_v = l_v(l_e = 0).
+// q is strictly decreasing in w on the whole real line (dq/dw = w/s - (1 + w/u)/2 < 0), so the
+// inverse l_e(q) = Omega^{-1}(q) of eq. (5) is a 1-D monotone root solve in w. At the square
+// diamond (w = 0, l_e = L_p - 2 sqrt(A)) dq/dl_e is infinite but dq/dw = -1/2, so all
+// derivatives with respect to q stay finite there: dl_v/dq -> -1, dl_h/dq -> +1, dl_e/dq -> 0.
+//
+// The map w -> q is smooth beyond both ends of the physical range (q < 0 means a pouch longer
+// than at rest, w < 0 a diamond taller than wide). The simulator keeps trajectories inside
+// [0, q_full_zip] by contact constraints; the smooth extension only means that an integrator's
+// trial step slightly outside never produces NaN.
+//
+// The physical range is 0 <= l_e <= l_e,max = min(L_e, L_p - 2 sqrt(A)): zipping stops when the
+// electrodes are fully zipped or when the diamond becomes a square, whichever comes first.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "hasel/model/params.hpp"
+
+namespace hasel::model {
+
+/// Scalar value of a double or of a Ceres Jet (its `.a`).
+inline double scalar_value(double x) { return x; }
+template <typename J>
+auto scalar_value(const J& x) -> decltype(x.a) {
+  return x.a;
+}
+
+/// Geometry of one pouch at one stroke, with first derivatives with respect to that stroke.
+template <typename T>
+struct PouchGeometry {
+  T w;       ///< l_v - l_h, the internal coordinate                       [m]
+  T s;       ///< unzipped film length L_p - l_e                           [m]
+  T l_e;     ///< zipped electrode length                                  [m]
+  T l_v;     ///< vertical diagonal of the diamond                         [m]
+  T l_h;     ///< horizontal diagonal of the diamond                       [m]
+  T dle_dq;  ///< dl_e/dq                                                  [-]
+  T dlv_dq;  ///< dl_v/dq                                                  [-]
+  T dlh_dq;  ///< dl_h/dq                                                  [-]
+  T dq_dw;   ///< dq/dw (always negative)                                  [-]
+};
+
+namespace detail {
+
+template <typename T>
+struct FromW {
+  T s, u, l_e, l_v, l_h, q, dq_dw;
+};
+
+template <typename T>
+FromW<T> from_w(const ModelParamsT<T>& p, const T& w, const T& L_v) {
+  using std::sqrt;
+  FromW<T> o;
+  o.s = sqrt(w * w + T(4) * p.A_m2);
+  o.u = sqrt(w * w + T(8) * p.A_m2);
+  o.l_v = (o.u + w) / T(2);
+  o.l_h = (o.u - w) / T(2);
+  o.l_e = p.L_p_m - o.s;
+  o.q = L_v - (o.l_e + o.l_v);
+  o.dq_dw = w / o.s - (T(1) + w / o.u) / T(2);
+  return o;
+}
+
+}  // namespace detail
+
+/// w at a given zipped length l_e (any l_e with (L_p - l_e)^2 >= 4A).
+template <typename T>
+T w_of_le(const ModelParamsT<T>& p, const T& l_e) {
+  using std::sqrt;
+  const T s = p.L_p_m - l_e;
+  T d = s * s - T(4) * p.A_m2;
+  if (scalar_value(d) < 0.0) d = T(0);
+  return sqrt(d);
+}
+
+/// l_v at rest (l_e = 0), eq. (4) with l_e = 0: the reference L_v of eq. (1).
+template <typename T>
+T rest_length_lv(const ModelParamsT<T>& p) {
+  using std::sqrt;
+  const T w0 = w_of_le(p, T(0));
+  return (sqrt(w0 * w0 + T(8) * p.A_m2) + w0) / T(2);
+}
+
+/// Largest zipped length: electrodes fully zipped or the diamond a square.
+template <typename T>
+T max_zipped_length(const ModelParamsT<T>& p) {
+  using std::sqrt;
+  const T square = p.L_p_m - T(2) * sqrt(p.A_m2);
+  return scalar_value(p.L_e_m) < scalar_value(square) ? p.L_e_m : square;
+}
+
+/// Stroke of one pouch at zipped length l_e, eq. (1).
+template <typename T>
+T stroke_of_le(const ModelParamsT<T>& p, const T& l_e) {
+  return detail::from_w(p, w_of_le(p, l_e), rest_length_lv(p)).q;
+}
+
+/// Stroke of one pouch at full zip (upper end of the physical range).
+template <typename T>
+T full_zip_stroke(const ModelParamsT<T>& p) {
+  return stroke_of_le(p, max_zipped_length(p));
+}
+
+/// Geometry of one pouch at stroke q (eq. 5 inverse, then eqs. 3-4), with dX/dq.
+///
+/// The root is found in double precision (safeguarded Newton in w, then bisection fallback);
+/// for a Jet scalar one more Newton step in T carries the derivatives of w with respect to q
+/// and to the parameters exactly (implicit function theorem).
+/// Parameter values of a Jet-typed parameter set (identity for double).
+template <typename T>
+ModelParamsT<double> param_values(const ModelParamsT<T>& p) {
+  return p.template map<double>([](const T& x) { return scalar_value(x); });
+}
+
+/// Solves q(w) = q for w in double precision. q(w) is smooth and strictly decreasing on the
+/// real line, so a safeguarded Newton iteration with a growing bracket always converges.
+inline double solve_w_for_stroke(const ModelParamsT<double>& p, double q, double L_v) {
+  const double scale = p.L_p_m;
+  double w = w_of_le(p, 0.0);  // start at rest
+  // Bracket [lo, hi] with q(lo) >= q >= q(hi).
+  double lo = w, hi = w;
+  auto qf = [&](double x) { return detail::from_w(p, x, L_v).q; };
+  for (int k = 0; k < 200 && qf(lo) < q; ++k) lo -= scale * (1 << std::min(k, 20)) * 1e-3;
+  for (int k = 0; k < 200 && qf(hi) > q; ++k) hi += scale * (1 << std::min(k, 20)) * 1e-3;
+  for (int it = 0; it < 100; ++it) {
+    const auto g = detail::from_w(p, w, L_v);
+    const double r = g.q - q;
+    if (r > 0) lo = w; else hi = w;  // q decreasing: q(w) > q means root is above w
+    if (std::abs(r) <= 1e-15 * scale) break;
+    double next = w - r / g.dq_dw;
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (std::abs(next - w) <= 1e-16 * scale) { w = next; break; }
+    w = next;
+  }
+  return w;
+}
+
+/// Geometry of one pouch at stroke q (eq. 5 inverse, then eqs. 3-4), with dX/dq.
+///
+/// The root is found in double precision; for a Jet scalar one more Newton step in T carries
+/// the derivatives of w with respect to q and to the parameters exactly (implicit function
+/// theorem), so Jacobians and identification gradients are exact.
+template <typename T>
+PouchGeometry<T> pouch_geometry(const ModelParamsT<T>& p, const T& q) {
+  const T L_v = rest_length_lv(p);
+  const ModelParamsT<double> pd = param_values(p);
+  const double w0 = solve_w_for_stroke(pd, scalar_value(q), scalar_value(L_v));
+  T w = T(w0);
+  {
+    const auto g = detail::from_w(p, w, L_v);
+    w = w - (g.q - q) / g.dq_dw;  // value unchanged to rounding; carries derivatives
+  }
+  const auto g = detail::from_w(p, w, L_v);
+  PouchGeometry<T> o;
+  o.w = w;
+  o.s = g.s;
+  o.l_e = g.l_e;
+  o.l_v = g.l_v;
+  o.l_h = g.l_h;
+  o.dq_dw = g.dq_dw;
+  // dX/dq = (dX/dw) / (dq/dw), with dl_v/dw = (1 + w/u)/2, dl_h/dw = (w/u - 1)/2,
+  // dl_e/dw = -w/s. All finite, including at the square diamond (w = 0).
+  o.dlv_dq = ((T(1) + w / g.u) / T(2)) / g.dq_dw;
+  o.dlh_dq = ((w / g.u - T(1)) / T(2)) / g.dq_dw;
+  o.dle_dq = (-w / g.s) / g.dq_dw;
+  return o;
+}
+
+}  // namespace hasel::model

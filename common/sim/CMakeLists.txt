@@ -1,0 +1,7 @@
+add_library(hasel_sim src/simulator.cpp src/input_signal.cpp src/open_loop.cpp)
+target_include_directories(hasel_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(hasel_sim PUBLIC hasel_model hasel_io Eigen3::Eigen
+  PRIVATE SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared SUNDIALS::sunlinsoldense_shared
+          SUNDIALS::sunmatrixdense_shared)
+# ceres/jet.h is header-only; it needs Eigen and glog-free headers only.
+target_include_directories(hasel_sim PRIVATE ${CERES_INCLUDE_DIRS})

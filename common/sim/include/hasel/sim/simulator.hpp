@@ -1,0 +1,121 @@
+// Time integration of the HASEL port-Hamiltonian model (hasel_model.hpp, eq. (14)) with
+// SUNDIALS CVODE: BDF, Newton iteration, SUNDIALS dense linear solver, Jacobian by automatic
+// differentiation (Ceres Jets through the templated model).
+//
+// Why CVODE: the electrical time constant r C is a few microseconds while the mechanics take
+// tens of milliseconds, so the system is stiff and explicit methods need microsecond steps.
+//
+// Contact constraints. The pouch cannot extend past q = 0 (the film is inextensible) nor zip
+// past full zip (q = q_max). Both are unilateral contacts, found by CVODE's root finding:
+//  - free flight hits a stop -> inelastic impact (the kinetic energy p^2/2m is recorded as
+//    impact loss), q pinned to the stop, p = 0;
+//  - while pinned, qdot = pdot = 0 and the charge dynamics go on; the contact releases when
+//    the net force -dH/dq turns away from the stop.
+// Energy accounting integrates the port power V i, the mechanical dissipation b qdot^2 and the
+// resistive loss r i^2 with the state, so that eq. (15) can be checked:
+//   H(T) - H(0) = E_in - E_damping - E_resistive - E_impact + E_load_changes.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hasel/model/hasel_model.hpp"
+#include "hasel/sim/input_signal.hpp"
+
+namespace hasel::sim {
+
+struct SimOptions {
+  double rtol = 1e-8;
+  double atol_q_m = 1e-11;
+  double atol_p_kgmps = 1e-11;
+  double atol_Q_C = 1e-16;
+  double atol_energy_J = 1e-13;
+  double max_step_s = 0.0;  ///< 0: no limit
+  long max_steps_per_call = 200000;
+};
+
+enum class Contact { kNone = 0, kRest = 1, kFullZip = 2 };
+const char* to_string(Contact c);
+
+struct ContactEvent {
+  double t_s;
+  Contact contact;      ///< the stop involved
+  bool entering;        ///< true: impact / pinned; false: released
+  double impact_loss_J; ///< kinetic energy lost at an impact
+};
+
+struct EnergyAccount {
+  double input_J = 0;        ///< int V i dt
+  double damping_J = 0;      ///< int b qdot^2 dt
+  double resistive_J = 0;    ///< int r i^2 dt
+  double impact_J = 0;       ///< kinetic energy removed at impacts with the stops
+  double load_change_J = 0;  ///< jump of H when the load mass changes
+  double abs_input_J = 0;    ///< int |V i| dt: the scale for energy-balance errors
+
+  /// H(T) - H(0) predicted by the balance (eq. 15 plus the recorded jumps).
+  double predicted_change_J() const {
+    return input_J - damping_J - resistive_J - impact_J + load_change_J;
+  }
+};
+
+struct SimPoint {
+  double t_s, v_V, q_m, p_kgmps, Q_C, i_A, H_J;
+  Contact contact;
+};
+
+class SimulatorError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Resumable simulator: set an input, advance to a time, read the state; repeat.
+class Simulator {
+ public:
+  Simulator(model::ModelParams params, double load_mass_kg, SimOptions options = {});
+  ~Simulator();
+  Simulator(Simulator&&) noexcept;
+  Simulator& operator=(Simulator&&) noexcept;
+  Simulator(const Simulator&) = delete;
+  Simulator& operator=(const Simulator&) = delete;
+
+  /// Restarts at time t0 from state x0 (default: rest, uncharged).
+  void reset(const model::State& x0 = {}, double t0_s = 0.0);
+  /// Holds V constant from now on (zero-order hold; a jump if it differs).
+  void set_voltage(double v_V);
+  /// Follows a piecewise-linear signal from now on (stops exactly at its knots).
+  void set_input(PiecewiseLinear signal);
+  /// Changes the load mass now (the paper's disturbance experiment). Momentum is kept.
+  void set_load_mass(double m_kg);
+  /// Integrates to t_s >= time().
+  void advance_to(double t_s);
+
+  double time() const;
+  model::State state() const;
+  double voltage() const;  ///< input at the current time
+  double load_mass() const;
+  Contact contact() const;
+  SimPoint sample() const;
+  const EnergyAccount& energy() const;
+  const std::vector<ContactEvent>& contact_events() const;
+  const model::HaselModel& model() const;
+  long steps_taken() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+struct LoadChange {
+  double t_s;
+  double mass_kg;
+};
+
+/// Simulates `input` from rest over [0, duration] and samples every 1/rate.
+std::vector<SimPoint> simulate(const model::ModelParams& params, double load_mass_kg,
+                               const PiecewiseLinear& input, double duration_s,
+                               double output_rate_Hz, const std::vector<LoadChange>& loads = {},
+                               const SimOptions& options = {},
+                               EnergyAccount* energy_out = nullptr);
+
+}  // namespace hasel::sim

@@ -1,0 +1,388 @@
+#include "hasel/sim/simulator.hpp"
+
+#include <ceres/jet.h>
+#include <cvode/cvode.h>
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+
+#include <array>
+#include <cmath>
+#include <limits>
+
+namespace hasel::sim {
+
+const char* to_string(Contact c) {
+  switch (c) {
+    case Contact::kNone: return "none";
+    case Contact::kRest: return "rest";
+    case Contact::kFullZip: return "full_zip";
+  }
+  return "?";
+}
+
+namespace {
+
+constexpr int kN = 7;  // q, p, Q, E_in, E_damp, E_res, int |V i|
+using Jet = ceres::Jet<double, kN>;
+
+// RAII owners of SUNDIALS objects.
+struct ContextDeleter { void operator()(SUNContext c) const { SUNContext_Free(&c); } };
+struct VectorDeleter { void operator()(N_Vector v) const { N_VDestroy(v); } };
+struct MatrixDeleter { void operator()(SUNMatrix m) const { SUNMatDestroy(m); } };
+struct SolverDeleter { void operator()(SUNLinearSolver s) const { SUNLinSolFree(s); } };
+struct CvodeDeleter { void operator()(void* mem) const { CVodeFree(&mem); } };
+
+using ContextPtr = std::unique_ptr<std::remove_pointer_t<SUNContext>, ContextDeleter>;
+using VectorPtr = std::unique_ptr<std::remove_pointer_t<N_Vector>, VectorDeleter>;
+using MatrixPtr = std::unique_ptr<std::remove_pointer_t<SUNMatrix>, MatrixDeleter>;
+using SolverPtr = std::unique_ptr<std::remove_pointer_t<SUNLinearSolver>, SolverDeleter>;
+using CvodePtr = std::unique_ptr<void, CvodeDeleter>;
+
+}  // namespace
+
+struct Simulator::Impl {
+  model::ModelParams params;
+  model::HaselModel model;
+  model::HaselModelT<Jet> jet_model;
+  SimOptions options;
+  double q_max;
+  PiecewiseLinear input;
+  bool held = true;
+  double held_v = 0.0;
+  Contact mode = Contact::kNone;
+  double t = 0.0;
+  std::array<double, kN> y{};
+  EnergyAccount energy;
+  std::vector<ContactEvent> events;
+  std::string last_error;
+  long steps = 0;
+  bool needs_init = true;
+
+  ContextPtr ctx;
+  VectorPtr yv;
+  VectorPtr abstol;
+  MatrixPtr jac;
+  SolverPtr solver;
+  CvodePtr cvode;
+
+  Impl(model::ModelParams p, double m, SimOptions o)
+      : params(p),
+        model(p, m),
+        jet_model(p.cast<Jet>(), Jet(m)),
+        options(o),
+        q_max(model.full_zip_stroke()) {
+    SUNContext c = nullptr;
+    if (SUNContext_Create(nullptr, &c) != 0) throw SimulatorError("SUNContext_Create failed");
+    ctx.reset(c);
+    yv.reset(N_VNew_Serial(kN, ctx.get()));
+    abstol.reset(N_VNew_Serial(kN, ctx.get()));
+    jac.reset(SUNDenseMatrix(kN, kN, ctx.get()));
+    if (!yv || !abstol || !jac) throw SimulatorError("SUNDIALS allocation failed");
+    solver.reset(SUNLinSol_Dense(yv.get(), jac.get(), ctx.get()));
+    if (!solver) throw SimulatorError("SUNLinSol_Dense failed");
+    double* a = N_VGetArrayPointer(abstol.get());
+    a[0] = o.atol_q_m;
+    a[1] = o.atol_p_kgmps;
+    a[2] = o.atol_Q_C;
+    a[3] = a[4] = a[5] = a[6] = o.atol_energy_J;
+  }
+
+  double voltage_at(double tt) const { return held ? held_v : input(tt); }
+
+  void check(int flag, const char* call) {
+    if (flag < 0) {
+      std::string msg = std::string(call) + " failed: " + CVodeGetReturnFlagName(flag);
+      if (!last_error.empty()) msg += ": " + last_error;
+      last_error.clear();
+      throw SimulatorError(msg);
+    }
+  }
+
+  // Right-hand side, templated so that the Jacobian comes from Jets.
+  template <typename T>
+  void rhs(const model::HaselModelT<T>& m, const T* x, const T& V, T* dx) const {
+    const model::StateT<T> s{x[0], x[1], x[2]};
+    const auto terms = m.stroke_terms(s.q);
+    const auto e = m.gradient(s, terms);
+    const T i = (V - e.Q) / m.params().r_ohm;
+    T qdot = e.p;
+    T pdot = -e.q - terms.b * e.p;
+    if (mode != Contact::kNone) {  // pinned at a stop
+      qdot = T(0);
+      pdot = T(0);
+    }
+    dx[0] = qdot;
+    dx[1] = pdot;
+    dx[2] = i;
+    dx[3] = V * i;
+    dx[4] = terms.b * qdot * qdot;
+    dx[5] = m.params().r_ohm * i * i;
+    using std::abs;
+    dx[6] = abs(V * i);
+  }
+
+  double net_force(const double* x) const {
+    const model::State s{x[0], x[1], x[2]};
+    return -model.gradient(s).q;
+  }
+
+  static int f_rhs(realtype tt, N_Vector yy, N_Vector yd, void* ud) {
+    auto* self = static_cast<Impl*>(ud);
+    const double* x = N_VGetArrayPointer(yy);
+    double* d = N_VGetArrayPointer(yd);
+    self->rhs<double>(self->model, x, self->voltage_at(tt), d);
+    for (int k = 0; k < kN; ++k)
+      if (!std::isfinite(d[k])) return 1;  // recoverable: CVODE retries a smaller step
+    return 0;
+  }
+
+  static int f_jac(realtype tt, N_Vector yy, N_Vector, SUNMatrix J, void* ud, N_Vector,
+                   N_Vector, N_Vector) {
+    auto* self = static_cast<Impl*>(ud);
+    const double* x = N_VGetArrayPointer(yy);
+    std::array<Jet, kN> xj, dj;
+    for (int k = 0; k < kN; ++k) xj[k] = Jet(x[k], k);
+    self->rhs<Jet>(self->jet_model, xj.data(), Jet(self->voltage_at(tt)), dj.data());
+    for (int r = 0; r < kN; ++r)
+      for (int c = 0; c < kN; ++c) {
+        const double v = dj[r].v[c];
+        if (!std::isfinite(v)) return 1;
+        SM_ELEMENT_D(J, r, c) = v;
+      }
+    return 0;
+  }
+
+  static int f_root(realtype, N_Vector yy, realtype* g, void* ud) {
+    auto* self = static_cast<Impl*>(ud);
+    const double* x = N_VGetArrayPointer(yy);
+    switch (self->mode) {
+      case Contact::kNone:
+        g[0] = x[0];                  // reaches the rest stop from above
+        g[1] = x[0] - self->q_max;    // reaches full zip from below
+        break;
+      case Contact::kRest:
+        g[0] = self->net_force(x);    // turns upward: release
+        g[1] = 1.0;
+        break;
+      case Contact::kFullZip:
+        g[0] = self->net_force(x);    // turns downward: release
+        g[1] = -1.0;
+        break;
+    }
+    return 0;
+  }
+
+  static void f_err(int, const char* module, const char* function, char* msg, void* ud) {
+    auto* self = static_cast<Impl*>(ud);
+    self->last_error = std::string(module) + "/" + function + ": " + msg;
+  }
+
+  void init_cvode() {
+    double* yd = N_VGetArrayPointer(yv.get());
+    for (int k = 0; k < kN; ++k) yd[k] = y[k];
+    if (!cvode) {
+      cvode.reset(CVodeCreate(CV_BDF, ctx.get()));
+      if (!cvode) throw SimulatorError("CVodeCreate failed");
+      void* mem = cvode.get();
+      check(CVodeSetErrHandlerFn(mem, &Impl::f_err, this), "CVodeSetErrHandlerFn");
+      check(CVodeInit(mem, &Impl::f_rhs, t, yv.get()), "CVodeInit");
+      check(CVodeSetUserData(mem, this), "CVodeSetUserData");
+      check(CVodeSVtolerances(mem, options.rtol, abstol.get()), "CVodeSVtolerances");
+      check(CVodeSetLinearSolver(mem, solver.get(), jac.get()), "CVodeSetLinearSolver");
+      check(CVodeSetJacFn(mem, &Impl::f_jac), "CVodeSetJacFn");
+      check(CVodeSetMaxNumSteps(mem, options.max_steps_per_call), "CVodeSetMaxNumSteps");
+      if (options.max_step_s > 0) check(CVodeSetMaxStep(mem, options.max_step_s), "CVodeSetMaxStep");
+      check(CVodeRootInit(mem, 2, &Impl::f_root), "CVodeRootInit");
+    } else {
+      check(CVodeReInit(cvode.get(), t, yv.get()), "CVodeReInit");
+    }
+    set_root_direction();
+    needs_init = false;
+  }
+
+  void set_root_direction() {
+    int dir[2] = {0, 0};
+    switch (mode) {
+      case Contact::kNone: dir[0] = -1; dir[1] = +1; break;
+      case Contact::kRest: dir[0] = +1; break;
+      case Contact::kFullZip: dir[0] = -1; break;
+    }
+    check(CVodeSetRootDirection(cvode.get(), dir), "CVodeSetRootDirection");
+  }
+
+  // Decide the contact mode from the state (at start, after jumps and at roots).
+  void settle_contact() {
+    const double q = y[0];
+    const double F = net_force(y.data());
+    if (mode == Contact::kNone) {
+      if (q <= 0.0 && y[1] <= 0.0) {
+        pin(Contact::kRest, 0.0);
+        if (F > 0.0) release();
+      } else if (q >= q_max && y[1] >= 0.0) {
+        pin(Contact::kFullZip, q_max);
+        if (F < 0.0) release();
+      }
+    } else if (mode == Contact::kRest && F > 0.0) {
+      release();
+    } else if (mode == Contact::kFullZip && F < 0.0) {
+      release();
+    }
+  }
+
+  void pin(Contact c, double q_stop) {
+    const double loss = y[1] * y[1] / (2.0 * model.mass());
+    energy.impact_J += loss;
+    y[0] = q_stop;
+    y[1] = 0.0;
+    mode = c;
+    events.push_back({t, c, true, loss});
+  }
+
+  void release() {
+    events.push_back({t, mode, false, 0.0});
+    mode = Contact::kNone;
+  }
+
+  void sync_energy() {
+    energy.input_J = y[3];
+    energy.damping_J = y[4];
+    energy.resistive_J = y[5];
+    energy.abs_input_J = y[6];
+  }
+
+  void advance_to(double t_end) {
+    if (!(t_end >= t)) throw SimulatorError("advance_to: time must not go back");
+    int guard = 0;
+    while (t < t_end) {
+      if (needs_init) {
+        settle_contact();
+        init_cvode();
+      }
+      double stop = t_end;
+      if (!held) stop = std::min(stop, input.next_knot_after(t));
+      check(CVodeSetStopTime(cvode.get(), stop), "CVodeSetStopTime");
+      double tret = t;
+      const int flag = CVode(cvode.get(), stop, yv.get(), &tret, CV_NORMAL);
+      check(flag, "CVode");
+      long nst = 0;
+      CVodeGetNumSteps(cvode.get(), &nst);
+      steps = nst;
+      const double* yd = N_VGetArrayPointer(yv.get());
+      for (int k = 0; k < kN; ++k) y[k] = yd[k];
+      t = tret;
+      if (flag == CV_ROOT_RETURN) {
+        int found[2] = {0, 0};
+        check(CVodeGetRootInfo(cvode.get(), found), "CVodeGetRootInfo");
+        if (mode == Contact::kNone) {
+          if (found[0]) pin(Contact::kRest, 0.0);
+          else if (found[1]) pin(Contact::kFullZip, q_max);
+          const double F = net_force(y.data());
+          if ((mode == Contact::kRest && F > 0.0) || (mode == Contact::kFullZip && F < 0.0))
+            release();
+        } else {
+          release();
+        }
+        needs_init = true;
+        if (++guard > 100000) throw SimulatorError("contact chattering: too many switches");
+      } else if (!held && t < t_end && input.jumps_at(t)) {
+        needs_init = true;  // restart after a jump of the input (a kink needs only the stop)
+      }
+    }
+    sync_energy();
+  }
+};
+
+Simulator::Simulator(model::ModelParams params, double load_mass_kg, SimOptions options)
+    : impl_(std::make_unique<Impl>(params, load_mass_kg, options)) {
+  if (!(load_mass_kg > 0) || !std::isfinite(load_mass_kg))
+    throw SimulatorError("load mass must be positive and finite");
+  reset();
+}
+Simulator::~Simulator() = default;
+Simulator::Simulator(Simulator&&) noexcept = default;
+Simulator& Simulator::operator=(Simulator&&) noexcept = default;
+
+void Simulator::reset(const model::State& x0, double t0_s) {
+  auto& m = *impl_;
+  m.t = t0_s;
+  m.y = {x0.q, x0.p, x0.Q, 0, 0, 0, 0};
+  m.energy = {};
+  m.events.clear();
+  m.mode = Contact::kNone;
+  m.needs_init = true;
+}
+
+void Simulator::set_voltage(double v_V) {
+  if (!std::isfinite(v_V)) throw SimulatorError("set_voltage: voltage is not finite");
+  auto& m = *impl_;
+  if (!m.held || m.held_v != v_V) m.needs_init = true;
+  m.held = true;
+  m.held_v = v_V;
+}
+
+void Simulator::set_input(PiecewiseLinear signal) {
+  impl_->input = std::move(signal);
+  impl_->held = false;
+  impl_->needs_init = true;
+}
+
+void Simulator::set_load_mass(double m_kg) {
+  if (!(m_kg > 0) || !std::isfinite(m_kg))
+    throw SimulatorError("set_load_mass: mass must be positive and finite");
+  auto& m = *impl_;
+  const model::State x{m.y[0], m.y[1], m.y[2]};
+  const double h_before = m.model.hamiltonian(x);
+  m.model.set_mass(m_kg);
+  m.jet_model.set_mass(Jet(m_kg));
+  m.energy.load_change_J += m.model.hamiltonian(x) - h_before;
+  m.needs_init = true;
+}
+
+void Simulator::advance_to(double t_s) { impl_->advance_to(t_s); }
+double Simulator::time() const { return impl_->t; }
+model::State Simulator::state() const { return {impl_->y[0], impl_->y[1], impl_->y[2]}; }
+double Simulator::voltage() const { return impl_->voltage_at(impl_->t); }
+double Simulator::load_mass() const { return impl_->model.mass(); }
+Contact Simulator::contact() const { return impl_->mode; }
+const EnergyAccount& Simulator::energy() const { return impl_->energy; }
+const std::vector<ContactEvent>& Simulator::contact_events() const { return impl_->events; }
+const model::HaselModel& Simulator::model() const { return impl_->model; }
+long Simulator::steps_taken() const { return impl_->steps; }
+
+SimPoint Simulator::sample() const {
+  const auto x = state();
+  const double V = voltage();
+  const auto& mdl = impl_->model;
+  return {impl_->t, V, x.q, x.p, x.Q, mdl.terminal_current(x, V), mdl.hamiltonian(x),
+          impl_->mode};
+}
+
+std::vector<SimPoint> simulate(const model::ModelParams& params, double load_mass_kg,
+                               const PiecewiseLinear& input, double duration_s,
+                               double output_rate_Hz, const std::vector<LoadChange>& loads,
+                               const SimOptions& options, EnergyAccount* energy_out) {
+  if (!(output_rate_Hz > 0)) throw SimulatorError("output rate must be positive");
+  Simulator sim(params, load_mass_kg, options);
+  sim.set_input(input);
+  const auto n = static_cast<std::size_t>(std::floor(duration_s * output_rate_Hz + 1e-9));
+  std::vector<SimPoint> out;
+  out.reserve(n + 1);
+  out.push_back(sim.sample());
+  std::size_t next_load = 0;
+  for (std::size_t k = 1; k <= n; ++k) {
+    const double tk = static_cast<double>(k) / output_rate_Hz;
+    while (next_load < loads.size() && loads[next_load].t_s <= tk) {
+      sim.advance_to(std::max(sim.time(), loads[next_load].t_s));
+      sim.set_load_mass(loads[next_load].mass_kg);
+      ++next_load;
+    }
+    sim.advance_to(tk);
+    out.push_back(sim.sample());
+  }
+  if (energy_out) *energy_out = sim.energy();
+  return out;
+}
+
+}  // namespace hasel::sim

@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Installs what is missing, builds into build/, runs the whole ctest suite.
+# Exits non-zero on any failure.
+set -euo pipefail
+cd "$(dirname "$0")"
+source tools/setup_common.sh
+hasel_install_packages
+hasel_build
+jobs=$(nproc 2>/dev/null || echo 2)
+cd build
+ctest --output-on-failure -j "$jobs" --timeout 600 "$@"

@@ -1,0 +1,12 @@
+// Sub-commands of the `hasel` command-line tool. Each registers itself on the CLI11 app and
+// runs when selected; errors are thrown and reported by main().
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace hasel::cli {
+
+void register_simulate(CLI::App& app);
+void register_open_loop_demo(CLI::App& app);
+
+}  // namespace hasel::cli

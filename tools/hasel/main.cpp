@@ -1,0 +1,21 @@
+// hasel: offline command-line tool (simulate, ...). See README "Command-line tool".
+#include <exception>
+#include <iostream>
+
+#include "commands.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"hasel: HASEL actuator model, control and identification tools"};
+  app.require_subcommand(1);
+  hasel::cli::register_simulate(app);
+  hasel::cli::register_open_loop_demo(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "hasel: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Shared set-up for run.sh and test.sh: install the Debian packages the project uses (only the
+# missing ones), then configure and build into build/. Idempotent and quick when nothing changed.
+set -euo pipefail
+
+HASEL_PACKAGES=(
+  build-essential cmake pkg-config git
+  cyclonedds-dev cyclonedds-tools      # DDS C API, idlc, ddsperf
+  libsundials-dev                      # CVODE / CVODES
+  libeigen3-dev nlohmann-json3-dev libcli11-dev
+  libceres-dev                         # least squares (identification)
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libsqlite3-dev sqlite3               # recordings
+  gnuplot-nox                          # report plots
+  iproute2                             # network-namespace test
+)
+
+hasel_install_packages() {
+  local missing=()
+  for p in "${HASEL_PACKAGES[@]}"; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+      missing+=("$p")
+    fi
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    echo "[setup] installing: ${missing[*]}"
+    if [ "$(id -u)" -ne 0 ]; then
+      echo "[setup] error: missing packages and not root; run as root or install: ${missing[*]}" >&2
+      exit 1
+    fi
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq
+    apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  fi
+}
+
+hasel_build() {
+  local jobs
+  jobs=$(nproc 2>/dev/null || echo 2)
+  if [ ! -f build/CMakeCache.txt ]; then
+    cmake -S . -B build -DCMAKE_BUILD_TYPE=RelWithDebInfo
+  fi
+  cmake --build build -j "$jobs"
+}
