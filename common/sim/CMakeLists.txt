@@ -5,3 +5,6 @@ target_link_libraries(hasel_sim PUBLIC hasel_model hasel_io Eigen3::Eigen
           SUNDIALS::sunmatrixdense_shared)
 # ceres/jet.h is header-only; it needs Eigen and glog-free headers only.
 target_include_directories(hasel_sim PRIVATE ${CERES_INCLUDE_DIRS})
+
+add_executable(bench_sim bench/bench_sim.cpp)
+target_link_libraries(bench_sim PRIVATE hasel_sim hasel_model)

@@ -135,6 +135,8 @@ ModelFile load_model_file(const std::string& path) {
     std::size_t line = 1;
     for (std::size_t k = 0; k < text.size() && k < ex.byte; ++k) line += text[k] == '\n';
     throw ModelFileError(path + ":" + std::to_string(line) + ": invalid JSON: " + ex.what());
+  } catch (const json::exception& ex) {  // e.g. a number literal that overflows a double
+    throw ModelFileError(path + ": invalid JSON: " + ex.what());
   }
   return parse_model(j, path);
 }

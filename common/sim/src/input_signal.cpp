@@ -23,6 +23,16 @@ PiecewiseLinear::PiecewiseLinear(std::vector<double> t_s, std::vector<double> v_
 
 double PiecewiseLinear::operator()(double t) const {
   if (t_.empty()) return 0.0;
+  if (!sines_.empty()) {
+    // Last sine piece starting at or before t.
+    auto it = std::upper_bound(sines_.begin(), sines_.end(), t,
+                               [](double x, const SinePiece& s) { return x < s.t0; });
+    if (it != sines_.begin()) {
+      const SinePiece& s = *(it - 1);
+      if (t >= s.t0 && t < s.t1)
+        return s.offset + s.amplitude * std::sin(2.0 * M_PI * s.frequency * (t - s.t0) + s.phase);
+    }
+  }
   if (t < t_.front()) return v_.front();
   if (t >= t_.back()) return v_.back();
   // Last knot with t_k <= t: with duplicates this picks the right-hand value of a jump.
@@ -58,6 +68,23 @@ void PiecewiseLinear::append(double t, double v) {
 void PiecewiseLinear::append_shifted(const PiecewiseLinear& other) {
   const double shift = end_time() - other.start_time();
   for (std::size_t k = 0; k < other.t_.size(); ++k) append(other.t_[k] + shift, other.v_[k]);
+  for (SinePiece s : other.sines_) {
+    s.t0 += shift;
+    s.t1 += shift;
+    sines_.push_back(s);
+  }
+}
+
+void PiecewiseLinear::append_sine(double offset_V, double amplitude_V, double frequency_Hz,
+                                  double duration_s, double phase_rad) {
+  if (!(frequency_Hz > 0) || !std::isfinite(frequency_Hz))
+    throw std::invalid_argument("sine input: frequency must be positive");
+  if (!(duration_s > 0)) throw std::invalid_argument("sine input: duration must be positive");
+  const double t0 = end_time();
+  const double t1 = t0 + duration_s;
+  append(t0, offset_V + amplitude_V * std::sin(phase_rad));
+  append(t1, offset_V + amplitude_V * std::sin(2.0 * M_PI * frequency_Hz * duration_s + phase_rad));
+  sines_.push_back({t0, t1, offset_V, amplitude_V, frequency_Hz, phase_rad});
 }
 
 PiecewiseLinear constant_input(double v_V, double duration_s) {
@@ -76,16 +103,10 @@ PiecewiseLinear ramp_input(double v0_V, double v1_V, double t0_s, double ramp_s,
 }
 
 PiecewiseLinear sine_input(double offset_V, double amplitude_V, double frequency_Hz,
-                           double duration_s, int points_per_period) {
-  if (!(frequency_Hz > 0)) throw std::invalid_argument("sine input: frequency must be positive");
-  const double dt = 1.0 / (frequency_Hz * std::max(points_per_period, 8));
-  const auto n = static_cast<std::size_t>(std::ceil(duration_s / dt));
-  std::vector<double> t(n + 1), v(n + 1);
-  for (std::size_t k = 0; k <= n; ++k) {
-    t[k] = std::min(duration_s, static_cast<double>(k) * dt);
-    v[k] = offset_V + amplitude_V * std::sin(2.0 * M_PI * frequency_Hz * t[k]);
-  }
-  return PiecewiseLinear(std::move(t), std::move(v));
+                           double duration_s) {
+  PiecewiseLinear s;
+  s.append_sine(offset_V, amplitude_V, frequency_Hz, duration_s);
+  return s;
 }
 
 }  // namespace hasel::sim

@@ -8,6 +8,8 @@
 #include <sunmatrix/sunmatrix_dense.h>
 
 #include <array>
+#include <cstdio>
+#include <cstdlib>
 #include <cmath>
 #include <limits>
 
@@ -59,6 +61,8 @@ struct Simulator::Impl {
   std::string last_error;
   long steps = 0;
   bool needs_init = true;
+  bool mode_decided = false;
+  double last_tstop = std::numeric_limits<double>::quiet_NaN();
 
   ContextPtr ctx;
   VectorPtr yv;
@@ -199,6 +203,7 @@ struct Simulator::Impl {
       check(CVodeReInit(cvode.get(), t, yv.get()), "CVodeReInit");
     }
     set_root_direction();
+    last_tstop = std::numeric_limits<double>::quiet_NaN();
     needs_init = false;
   }
 
@@ -257,18 +262,35 @@ struct Simulator::Impl {
     int guard = 0;
     while (t < t_end) {
       if (needs_init) {
-        settle_contact();
+        // After a root the mode was just decided from the exact switching state; deciding it
+        // again from a force that is zero to rounding would undo the switch.
+        if (!mode_decided) settle_contact();
+        mode_decided = false;
         init_cvode();
       }
-      double stop = t_end;
-      if (!held) stop = std::min(stop, input.next_knot_after(t));
-      check(CVodeSetStopTime(cvode.get(), stop), "CVodeSetStopTime");
+      // CVODE may step past t_end and interpolate back (that is what keeps steps long); it
+      // must not step past a knot of the input, where the right-hand side kinks or jumps.
+      const double knot = held ? std::numeric_limits<double>::infinity() : input.next_knot_after(t);
+      const double tout = std::min(t_end, knot);
+      if (knot != last_tstop) {
+        check(CVodeSetStopTime(cvode.get(), std::isfinite(knot) ? knot : 1e300), "CVodeSetStopTime");
+        last_tstop = knot;
+      }
       double tret = t;
-      const int flag = CVode(cvode.get(), stop, yv.get(), &tret, CV_NORMAL);
+      const int flag = CVode(cvode.get(), tout, yv.get(), &tret, CV_NORMAL);
       check(flag, "CVode");
       long nst = 0;
       CVodeGetNumSteps(cvode.get(), &nst);
       steps = nst;
+      if (std::getenv("HASEL_CVODE_STATS")) {
+        long nfe = 0, nls = 0, netf = 0, nni = 0, nncf = 0;
+        CVodeGetNumRhsEvals(cvode.get(), &nfe);
+        CVodeGetNumLinSolvSetups(cvode.get(), &nls);
+        CVodeGetNumErrTestFails(cvode.get(), &netf);
+        CVodeGetNumNonlinSolvIters(cvode.get(), &nni);
+        CVodeGetNumNonlinSolvConvFails(cvode.get(), &nncf);
+        std::fprintf(stderr, "t=%g nst=%ld nfe=%ld nls=%ld netf=%ld nni=%ld nncf=%ld\n", t, nst, nfe, nls, netf, nni, nncf);
+      }
       const double* yd = N_VGetArrayPointer(yv.get());
       for (int k = 0; k < kN; ++k) y[k] = yd[k];
       t = tret;
@@ -285,8 +307,9 @@ struct Simulator::Impl {
           release();
         }
         needs_init = true;
+        mode_decided = true;
         if (++guard > 100000) throw SimulatorError("contact chattering: too many switches");
-      } else if (!held && t < t_end && input.jumps_at(t)) {
+      } else if (!held && t == knot && input.jumps_at(t)) {
         needs_init = true;  // restart after a jump of the input (a kink needs only the stop)
       }
     }

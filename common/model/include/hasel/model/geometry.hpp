@@ -123,10 +123,18 @@ ModelParamsT<double> param_values(const ModelParamsT<T>& p) {
   return p.template map<double>([](const T& x) { return scalar_value(x); });
 }
 
+/// As w -> infinity the pouch goes flat and q(w) tends to L_v - L_p from above: strokes below
+/// that cannot exist in any geometry. Requests below it are clamped just above it (the
+/// geometry saturates) so that no solve fails; the simulator never gets there (rest stop).
+inline double min_stroke_bound(const ModelParamsT<double>& p, double L_v) {
+  return (L_v - p.L_p_m) * (1.0 - 1e-3);
+}
+
 /// Solves q(w) = q for w in double precision. q(w) is smooth and strictly decreasing on the
 /// real line, so a safeguarded Newton iteration with a growing bracket always converges.
 inline double solve_w_for_stroke(const ModelParamsT<double>& p, double q, double L_v) {
   const double scale = p.L_p_m;
+  q = std::max(q, min_stroke_bound(p, L_v));
   double w = w_of_le(p, 0.0);  // start at rest
   // Bracket [lo, hi] with q(lo) >= q >= q(hi).
   double lo = w, hi = w;
@@ -155,11 +163,13 @@ template <typename T>
 PouchGeometry<T> pouch_geometry(const ModelParamsT<T>& p, const T& q) {
   const T L_v = rest_length_lv(p);
   const ModelParamsT<double> pd = param_values(p);
-  const double w0 = solve_w_for_stroke(pd, scalar_value(q), scalar_value(L_v));
+  const double q_floor = min_stroke_bound(pd, scalar_value(L_v));
+  const T q_in = scalar_value(q) < q_floor ? T(q_floor) : q;
+  const double w0 = solve_w_for_stroke(pd, scalar_value(q_in), scalar_value(L_v));
   T w = T(w0);
   {
     const auto g = detail::from_w(p, w, L_v);
-    w = w - (g.q - q) / g.dq_dw;  // value unchanged to rounding; carries derivatives
+    w = w - (g.q - q_in) / g.dq_dw;  // value unchanged to rounding; carries derivatives
   }
   const auto g = detail::from_w(p, w, L_v);
   PouchGeometry<T> o;

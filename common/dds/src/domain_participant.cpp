@@ -1,0 +1,163 @@
+#include "hasel/dds/domain_participant.hpp"
+
+#include <chrono>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include "hasel/dds/error.hpp"
+
+namespace hasel::dds {
+namespace {
+
+bool is_plain_token(const std::string& s) {
+  for (char c : s) {
+    bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+              c == '_' || c == '.' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+bool is_path_safe(const std::string& s) {
+  for (char c : s) {
+    if (c == '<' || c == '>' || c == '&' || c == '$' || c == '"' || c == '\'') return false;
+  }
+  return true;
+}
+
+std::mutex& registry_mutex() {
+  static std::mutex m;
+  return m;
+}
+
+std::map<dds_domainid_t, std::weak_ptr<Domain>>& registry() {
+  static std::map<dds_domainid_t, std::weak_ptr<Domain>> r;
+  return r;
+}
+
+}  // namespace
+
+std::string loopback_config_xml(const LoopbackOptions& o) {
+  if (!is_plain_token(o.tag)) {
+    throw Error(DDS_RETCODE_BAD_PARAMETER, "loopback_config_xml",
+                "tag may only contain [A-Za-z0-9_.-]: '" + o.tag + "'");
+  }
+  // Index i uses ports base + 250*domain + 10/11 + 2*i; beyond ~119 it would run into the
+  // ports of the next domain id.
+  if (o.max_participant_index < 0 || o.max_participant_index > 119) {
+    throw Error(DDS_RETCODE_BAD_PARAMETER, "loopback_config_xml",
+                "max_participant_index must be in 0..119");
+  }
+  if (!is_path_safe(o.trace_file) || !is_plain_token(o.trace_verbosity)) {
+    throw Error(DDS_RETCODE_BAD_PARAMETER, "loopback_config_xml", "bad trace file / verbosity");
+  }
+  std::ostringstream x;
+  x << "<CycloneDDS><Domain Id=\"any\">"
+    << "<General>"
+    << "<Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
+    << "<AllowMulticast>false</AllowMulticast>"
+    << "<DontRoute>true</DontRoute>"
+    << "</General>"
+    << "<Discovery>"
+    << "<ParticipantIndex>auto</ParticipantIndex>"
+    << "<MaxAutoParticipantIndex>" << o.max_participant_index << "</MaxAutoParticipantIndex>"
+    << "<Peers><Peer Address=\"127.0.0.1\"/></Peers>";
+  if (!o.tag.empty()) x << "<Tag>" << o.tag << "</Tag>";
+  if (o.external_domain_id)
+    x << "<ExternalDomainId>" << *o.external_domain_id << "</ExternalDomainId>";
+  x << "</Discovery>";
+  if (!o.trace_file.empty()) {
+    x << "<Tracing><Verbosity>" << o.trace_verbosity << "</Verbosity><OutputFile>" << o.trace_file
+      << "</OutputFile></Tracing>";
+  }
+  x << "</Domain></CycloneDDS>";
+  return x.str();
+}
+
+Domain::Domain(dds_domainid_t id, std::string config_xml)
+    : Entity(check(dds_create_domain(id, config_xml.c_str()), "dds_create_domain",
+                   "domain " + std::to_string(id)),
+             nullptr),
+      id_(id),
+      config_xml_(std::move(config_xml)) {}
+
+std::shared_ptr<Domain> Domain::acquire(dds_domainid_t id, const std::string& config_xml) {
+  // A Domain released by another thread may still be inside dds_delete() when its weak_ptr
+  // has already expired; Cyclone then reports PRECONDITION_NOT_MET for a short while.
+  for (int attempt = 0;; ++attempt) {
+    std::unique_lock<std::mutex> lock(registry_mutex());
+    auto& slot = registry()[id];
+    if (auto existing = slot.lock()) {
+      if (existing->config_xml() != config_xml) {
+        throw Error(DDS_RETCODE_PRECONDITION_NOT_MET, "Domain::acquire",
+                    "domain " + std::to_string(id) +
+                        " already exists in this process with a different configuration");
+      }
+      return existing;
+    }
+    try {
+      auto created = std::make_shared<Domain>(id, config_xml);
+      slot = created;
+      return created;
+    } catch (const Error& e) {
+      if (e.code() != DDS_RETCODE_PRECONDITION_NOT_MET || attempt >= 50) throw;
+    }
+    lock.unlock();
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+}
+
+DomainParticipant::DomainParticipant(dds_domainid_t id)
+    : Entity(check(dds_create_participant(id, nullptr, nullptr), "dds_create_participant",
+                   "domain " + std::to_string(id)),
+             nullptr) {}
+
+namespace {
+
+const Domain& require(const std::shared_ptr<Domain>& d) {
+  if (!d) throw Error(DDS_RETCODE_BAD_PARAMETER, "DomainParticipant", "null Domain");
+  return *d;
+}
+
+}  // namespace
+
+DomainParticipant::DomainParticipant(std::shared_ptr<Domain> domain)
+    : Entity(check(dds_create_participant(require(domain).id(), nullptr, nullptr),
+                   "dds_create_participant", "domain " + std::to_string(domain->id())),
+             domain.get()),
+      domain_(std::move(domain)) {}
+
+DomainParticipant& DomainParticipant::operator=(DomainParticipant&& o) noexcept {
+  if (this != &o) {
+    reset();  // before domain_ may go away, see destructor
+    Entity::operator=(std::move(o));
+    domain_ = std::move(o.domain_);
+  }
+  return *this;
+}
+
+DomainParticipant::~DomainParticipant() {
+  // Delete the participant while the domain it lives in is still held: members are destroyed
+  // before the Entity base, and releasing domain_ first would delete the domain (and the
+  // participant with it) and leave the base a stale handle.
+  reset();
+}
+
+DomainParticipant make_loopback_participant(dds_domainid_t domain_id,
+                                            const LoopbackOptions& options) {
+  return DomainParticipant(Domain::acquire(domain_id, loopback_config_xml(options)));
+}
+
+Publisher::Publisher(const DomainParticipant& participant, const Qos& qos)
+    : Entity(check(dds_create_publisher(participant.handle(), qos.to_c().get(), nullptr),
+                   "dds_create_publisher"),
+             &participant) {}
+
+Subscriber::Subscriber(const DomainParticipant& participant, const Qos& qos)
+    : Entity(check(dds_create_subscriber(participant.handle(), qos.to_c().get(), nullptr),
+                   "dds_create_subscriber"),
+             &participant) {}
+
+}  // namespace hasel::dds

@@ -1,0 +1,96 @@
+// WaitSet wake-ups: data, guard condition, timeout.
+#include <gtest/gtest.h>
+
+#include <thread>
+
+#include "samples.hpp"
+#include "test_support.hpp"
+
+namespace hasel::dds::test {
+namespace {
+
+TEST(WaitSet, WakesOnData) {
+  auto pub = participant(kWaitSetData);
+  auto sub = participant(kWaitSetData);
+  Topic<msg::VoltageCommand> pt(pub), st(sub);
+  DataWriter<msg::VoltageCommand> w(pub, pt);
+  DataReader<msg::VoltageCommand> r(sub, st);
+  ASSERT_TRUE(w.wait_for_readers(1, 5s));
+
+  WaitSet ws(sub);
+  ReadCondition data(r);
+  GuardCondition shutdown(sub);
+  ws.attach(data);
+  ws.attach(shutdown);
+
+  std::thread writer([&] {
+    std::this_thread::sleep_for(50ms);
+    w.write(make_sample<msg::VoltageCommand>(1));
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  WaitResult fired = ws.wait(5s);
+  const auto waited = std::chrono::steady_clock::now() - t0;
+  writer.join();
+  ASSERT_EQ(fired.size(), 1u);
+  EXPECT_TRUE(fired.contains(data));
+  EXPECT_FALSE(fired.contains(shutdown));
+  EXPECT_LT(waited, 4s);
+  EXPECT_EQ(r.take().size(), 1u);
+
+  // Taken: the read condition is no longer triggered.
+  EXPECT_TRUE(ws.wait(20ms).empty());
+}
+
+TEST(WaitSet, WakesOnGuardConditionFromAnotherThread) {
+  auto p = participant(kWaitSetGuard);
+  Topic<msg::Reference> t(p);
+  DataReader<msg::Reference> r(p, t);
+  WaitSet ws(p);
+  ReadCondition data(r);
+  GuardCondition shutdown(p);
+  ws.attach(data);
+  ws.attach(shutdown);
+  EXPECT_FALSE(shutdown.triggered());
+
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(50ms);
+    shutdown.trigger();
+  });
+  WaitResult fired = ws.wait(5s);
+  stopper.join();
+  ASSERT_EQ(fired.size(), 1u);
+  EXPECT_TRUE(fired.contains(shutdown));
+  EXPECT_TRUE(shutdown.triggered());
+
+  // A guard stays triggered until reset (so no service misses a shutdown request).
+  EXPECT_TRUE(ws.wait(10ms).contains(shutdown));
+  shutdown.reset_trigger();
+  EXPECT_TRUE(ws.wait(10ms).empty());
+
+  ws.detach(shutdown);
+  shutdown.trigger();
+  EXPECT_TRUE(ws.wait(10ms).empty()) << "a detached condition must not wake the waitset";
+}
+
+TEST(WaitSet, TimeoutReturnsNothing) {
+  auto p = participant(kWaitSetTimeout);
+  Topic<msg::Reference> t(p);
+  DataReader<msg::Reference> r(p, t);
+  WaitSet ws(p);
+  ReadCondition data(r);
+  GuardCondition guard(p);
+  ws.attach(data);
+  ws.attach(guard);
+  const auto t0 = std::chrono::steady_clock::now();
+  WaitResult fired = ws.wait(100ms);
+  const auto waited = std::chrono::steady_clock::now() - t0;
+  EXPECT_TRUE(fired.empty());
+  EXPECT_GE(waited, 90ms);
+  EXPECT_LT(waited, 2s);
+
+  WaitSet empty_ws(p);  // nothing attached: still just times out
+  EXPECT_TRUE(empty_ws.wait(10ms).empty());
+}
+
+}  // namespace
+}  // namespace hasel::dds::test

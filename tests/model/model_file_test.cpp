@@ -1,0 +1,132 @@
+// Model files: the shipped default matches the built-in one, round trips, and every bad case
+// gives a message naming the file and the key.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <limits>
+
+#include "hasel/model/model_file.hpp"
+
+namespace hasel::model {
+namespace {
+
+const std::string kDefault = std::string(HASEL_SOURCE_DIR) + "/deploy/models/default_rig.json";
+
+std::string write_temp(const std::string& text) {
+  static int n = 0;
+  const std::string path = ::testing::TempDir() + "model_" + std::to_string(n++) + ".json";
+  std::ofstream(path) << text;
+  return path;
+}
+
+std::string mutate(const std::function<void(nlohmann::json&)>& f) {
+  std::ifstream in(kDefault);
+  nlohmann::json j = nlohmann::json::parse(in);
+  f(j);
+  return write_temp(j.dump(2));
+}
+
+std::string load_error(const std::string& path) {
+  try {
+    load_model_file(path);
+  } catch (const ModelFileError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(ModelFile, ShippedDefaultEqualsBuiltIn) {
+  const auto m = load_model_file(kDefault);
+  const auto d = default_rig_params();
+  EXPECT_DOUBLE_EQ(m.params.A_m2, d.A_m2);
+  EXPECT_DOUBLE_EQ(m.params.v.phi1_m_per_kg, d.v.phi1_m_per_kg);
+  EXPECT_DOUBLE_EQ(m.params.h.lambda1_Ns_per_m2, d.h.lambda1_Ns_per_m2);
+  EXPECT_DOUBLE_EQ(m.params.n_pouches, d.n_pouches);
+}
+
+TEST(ModelFile, RoundTrips) {
+  ModelFile m = load_model_file(kDefault);
+  const std::string path = ::testing::TempDir() + "roundtrip.json";
+  save_model_file(m, path);
+  const auto back = load_model_file(path);
+  EXPECT_EQ(to_json(back), to_json(m));
+}
+
+struct BadCase {
+  const char* name;
+  std::function<void(nlohmann::json&)> mutate;
+  const char* key;
+  const char* what;
+};
+
+class BadModelFile : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(BadModelFile, NamesFileAndKey) {
+  const auto& c = GetParam();
+  const std::string path = mutate(c.mutate);
+  const std::string msg = load_error(path);
+  ASSERT_FALSE(msg.empty()) << c.name << " was accepted";
+  EXPECT_NE(msg.find(path), std::string::npos) << msg;
+  EXPECT_NE(msg.find(c.key), std::string::npos) << msg;
+  EXPECT_NE(msg.find(c.what), std::string::npos) << msg;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, BadModelFile,
+    ::testing::Values(
+        BadCase{"missing", [](auto& j) { j["springs"]["v"].erase("theta0_N_per_m"); },
+                "springs.v.theta0_N_per_m", "missing"},
+        BadCase{"missing_section", [](auto& j) { j.erase("geometry"); }, "geometry", "missing"},
+        BadCase{"wrong_type", [](auto& j) { j["geometry"]["w_m"] = "wide"; }, "geometry.w_m",
+                "expected a number"},
+        BadCase{"negative_length", [](auto& j) { j["geometry"]["L_p_m"] = -0.01; },
+                "geometry.L_p_m", "positive"},
+        BadCase{"zero_resistance", [](auto& j) { j["electrical"]["r_ohm"] = 0; },
+                "electrical.r_ohm", "positive"},
+        BadCase{"impossible_diamond", [](auto& j) { j["geometry"]["A_m2"] = 1e-4; },
+                "geometry.A_m2", "4A <= L_p^2"},
+        BadCase{"electrode_too_long", [](auto& j) { j["geometry"]["L_e_m"] = 0.06; },
+                "geometry.L_e_m", "L_e <= L_p"}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+TEST(ModelFile, NonFiniteNumberIsRejected) {
+  std::ifstream in(kDefault);
+  nlohmann::json j = nlohmann::json::parse(in);
+  j["electrical"]["r_ohm"] = std::numeric_limits<double>::infinity();
+  try {
+    parse_model(j, "in-memory.json");
+    FAIL() << "an infinite resistance was accepted";
+  } catch (const ModelFileError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("in-memory.json"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("electrical.r_ohm"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("finite"), std::string::npos) << msg;
+  }
+}
+
+TEST(ModelFile, OverflowingLiteralNamesTheFile) {
+  std::ifstream in(kDefault);
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto pos = text.find("\"r_ohm\": 8000.0");
+  ASSERT_NE(pos, std::string::npos);
+  text.replace(pos, 15, "\"r_ohm\": 1e999");
+  const std::string path = write_temp(text);
+  const std::string msg = load_error(path);
+  EXPECT_NE(msg.find(path), std::string::npos) << msg;
+  EXPECT_NE(msg.find("overflow"), std::string::npos) << msg;
+}
+
+TEST(ModelFile, SyntaxErrorNamesTheLine) {
+  const std::string path = write_temp("{\n  \"geometry\": {\n    \"L_p_m\": 0.012,,\n  }\n}\n");
+  const std::string msg = load_error(path);
+  EXPECT_NE(msg.find(path + ":3:"), std::string::npos) << msg;
+}
+
+TEST(ModelFile, MissingFileIsNamed) {
+  EXPECT_NE(load_error("/nonexistent/model.json").find("/nonexistent/model.json"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace hasel::model
