@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <unistd.h>
 
 #include "hasel/io/experiment_csv.hpp"
 
@@ -9,7 +10,8 @@ namespace hasel::io {
 namespace {
 
 std::string write_temp(const std::string& name, const std::string& text) {
-  const std::string path = ::testing::TempDir() + name;
+  // Unique per process: ctest runs cases in parallel processes.
+  const std::string path = ::testing::TempDir() + std::to_string(getpid()) + "_" + name;
   std::ofstream(path) << text;
   return path;
 }
@@ -31,7 +33,7 @@ TEST(ExperimentCsv, RoundTripPutsRequiredColumnsFirstAndKeepsMeta) {
   e.set_column("q_m", {0.001, 0.002});
   e.set_column("v_V", {100, 200});
   e.meta = {{"load_mass_kg", 0.2}, {"description", "test"}};
-  const std::string path = ::testing::TempDir() + "roundtrip.csv";
+  const std::string path = ::testing::TempDir() + std::to_string(getpid()) + "_roundtrip.csv";
   write_experiment(e, path);
   std::ifstream in(path);
   std::string header;

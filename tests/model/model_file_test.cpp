@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <unistd.h>
 #include <limits>
 
 #include "hasel/model/model_file.hpp"
@@ -14,8 +15,13 @@ namespace {
 const std::string kDefault = std::string(HASEL_SOURCE_DIR) + "/deploy/models/default_rig.json";
 
 std::string write_temp(const std::string& text) {
+  // ctest runs each case as its own process, in parallel: names must differ across processes.
   static int n = 0;
-  const std::string path = ::testing::TempDir() + "model_" + std::to_string(n++) + ".json";
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  std::string name = std::string(info->test_suite_name()) + "_" + info->name();
+  for (char& c : name) if (c == '/') c = '_';
+  const std::string path = ::testing::TempDir() + "hasel_model_" + name + "_" +
+                           std::to_string(getpid()) + "_" + std::to_string(n++) + ".json";
   std::ofstream(path) << text;
   return path;
 }
@@ -47,7 +53,7 @@ TEST(ModelFile, ShippedDefaultEqualsBuiltIn) {
 
 TEST(ModelFile, RoundTrips) {
   ModelFile m = load_model_file(kDefault);
-  const std::string path = ::testing::TempDir() + "roundtrip.json";
+  const std::string path = ::testing::TempDir() + "hasel_roundtrip_" + std::to_string(getpid()) + ".json";
   save_model_file(m, path);
   const auto back = load_model_file(path);
   EXPECT_EQ(to_json(back), to_json(m));

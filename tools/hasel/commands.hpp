@@ -8,5 +8,7 @@ namespace hasel::cli {
 
 void register_simulate(CLI::App& app);
 void register_open_loop_demo(CLI::App& app);
+void register_experiment(CLI::App& app);
+void register_tune(CLI::App& app);
 
 }  // namespace hasel::cli

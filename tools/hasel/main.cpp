@@ -9,6 +9,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   hasel::cli::register_simulate(app);
   hasel::cli::register_open_loop_demo(app);
+  hasel::cli::register_experiment(app);
+  hasel::cli::register_tune(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,119 @@
+// hasel experiment <scenario.json>: runs a closed-loop scenario in process (simulator + sensor
+// model + estimator + IDA-PBC controller + amplifier model), prints a metrics table per
+// controller and writes one experiment CSV per controller.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "hasel/control/config_files.hpp"
+#include "hasel/io/experiment_csv.hpp"
+
+namespace hasel::cli {
+namespace {
+
+struct ExperimentArgs {
+  std::string scenario;
+  std::vector<std::string> controllers;
+  std::string out_dir = "results";
+  double mass_scale = 0, stiffness_scale = 0;
+  double q_noise_m = -1;
+  bool no_csv = false;
+};
+
+std::string controller_path(const std::string& name, const std::string& scenario_path) {
+  namespace fs = std::filesystem;
+  if (fs::exists(name)) return name;
+  for (const fs::path& base : {fs::path(scenario_path).parent_path() / ".." / "controllers",
+                               fs::path(HASEL_SOURCE_DIR) / "deploy" / "controllers"}) {
+    if (fs::exists(base / name)) return (base / name).string();
+  }
+  throw std::runtime_error(name +
+                           ": controller file not found (looked beside the scenario and "
+                           "in deploy/controllers)");
+}
+
+void print_metrics(const std::string& ctl, const control::ClosedLoopResult& r) {
+  const auto& m = r.metrics;
+  std::printf("\n== %s%s\n", ctl.c_str(), r.failed ? "  (SIMULATION FAILED)" : "");
+  if (r.failed) std::printf("   error: %s\n", r.error.c_str());
+  std::printf("   max |e| %.4f mm   RMS e %.4f mm   max e_r on plateaus %.3f %%\n",
+              m.max_abs_error_m * 1e3, m.rms_error_m * 1e3, m.max_er_plateau * 100);
+  std::printf("   voltage %.0f .. %.0f V   saturated %.1f %% of periods\n", m.v_min_V, m.v_max_V,
+              m.saturated_fraction * 100);
+  if (!m.plateaus.empty()) {
+    std::printf("   %-10s %8s %8s %10s %10s %11s %10s\n", "plateau", "t0 [s]", "q* [mm]",
+                "max e_r %", "mean e_r %", "settle [s]", "overshoot");
+    for (const auto& p : m.plateaus)
+      std::printf("   %-10s %8.2f %8.3f %10.3f %10.3f %11.3f %9.1f%%\n",
+                  p.label.empty() ? "-" : p.label.c_str(), p.t0_s, p.q_ref_m * 1e3, p.max_er * 100,
+                  p.mean_er * 100, p.settling_s, p.overshoot * 100);
+  }
+  if (!m.sines.empty()) {
+    std::printf("   %-10s %8s %10s %12s %12s\n", "sine", "f [Hz]", "amp ratio", "lag [deg]",
+                "max e [mm]");
+    for (const auto& s : m.sines)
+      std::printf("   %-10s %8.2f %10.3f %12.1f %12.4f\n", s.label.empty() ? "-" : s.label.c_str(),
+                  s.frequency_Hz, s.amplitude_ratio, s.phase_lag_deg, s.max_error_m * 1e3);
+  }
+  if (!m.loads.empty()) {
+    std::printf("   %-10s %8s %8s %12s %13s %14s\n", "load", "t [s]", "q* [mm]", "peak |e| mm",
+                "recovery [s]", "ss error [mm]");
+    for (const auto& l : m.loads)
+      std::printf("   %-10.3f %8.2f %8.3f %12.4f %13.3f %14.4f\n", l.mass_kg, l.t_s,
+                  l.q_ref_m * 1e3, l.peak_deviation_m * 1e3, l.recovery_s, l.ss_error_m * 1e3);
+  }
+}
+
+void run_experiment(const ExperimentArgs& a) {
+  auto sc = control::load_scenario_file(a.scenario);
+  auto cfg = sc.config;
+  if (a.mass_scale > 0) cfg.plant.mass_scale = a.mass_scale;
+  if (a.stiffness_scale > 0) cfg.plant.stiffness_scale = a.stiffness_scale;
+  if (a.q_noise_m >= 0) cfg.sensors.q_noise_m = a.q_noise_m;
+  std::vector<std::string> ctls = a.controllers.empty() ? sc.controllers : a.controllers;
+  if (ctls.empty()) ctls = {"ida_pbc_ia.json"};
+  std::printf(
+      "scenario %s (%s): %.2f s, plant mass %.3f kg x %.2f, stiffness x %.2f, "
+      "laser noise %.2g m, period %.4g s\n",
+      cfg.name.c_str(), a.scenario.c_str(),
+      cfg.duration_s > 0 ? cfg.duration_s : cfg.reference.duration_s(), cfg.plant.load_mass_kg,
+      cfg.plant.mass_scale, cfg.plant.stiffness_scale, cfg.sensors.q_noise_m, cfg.period_s);
+  for (const auto& name : ctls) {
+    const auto cf = control::load_controller_file(controller_path(name, a.scenario));
+    const auto run_cfg = control::with_controller(cfg, cf);
+    const auto r = control::run_closed_loop(run_cfg);
+    print_metrics(cf.controller.name, r);
+    if (!a.no_csv) {
+      std::filesystem::create_directories(a.out_dir);
+      const auto path =
+          (std::filesystem::path(a.out_dir) / (cfg.name + "__" + cf.controller.name + ".csv"))
+              .string();
+      io::write_experiment(control::to_experiment(r, run_cfg), path);
+      std::printf("   wrote %s\n", path.c_str());
+    }
+  }
+}
+
+}  // namespace
+
+void register_experiment(CLI::App& app) {
+  auto a = std::make_shared<ExperimentArgs>();
+  auto* sub = app.add_subcommand("experiment",
+                                 "run a closed-loop scenario in process; metrics table + CSV");
+  sub->add_option("scenario", a->scenario, "scenario file (deploy/scenarios/*.json)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  sub->add_option("--controller,-c", a->controllers,
+                  "controller file(s) (default: the scenario's list)");
+  sub->add_option("--out-dir,-o", a->out_dir, "folder for the CSVs");
+  sub->add_option("--mass-scale", a->mass_scale, "plant load mass x this (robustness)");
+  sub->add_option("--stiffness-scale", a->stiffness_scale, "plant spring stiffness x this");
+  sub->add_option("--q-noise", a->q_noise_m, "laser noise sigma [m]");
+  sub->add_flag("--no-csv", a->no_csv, "do not write CSVs");
+  sub->callback([a] { run_experiment(*a); });
+}
+
+}  // namespace hasel::cli
