@@ -169,3 +169,15 @@ TEST(Simulator, RejectsBadArguments) {
 
 }  // namespace
 }  // namespace hasel::sim
+
+namespace hasel::sim {
+namespace {
+TEST(Simulator, InputKinkAfterRestingPinnedDoesNotFail) {
+  // Regression: resting pinned on the stop let steps grow until the ramp's kink failed CVODE's
+  // error test at hmin (found by the identification work).
+  const auto pts = simulate(model::default_rig_params(), 0.2, ramp_input(0, 5000, 0.1, 1.0, 2.0),
+                            2.0, 1000);
+  EXPECT_GT(pts.back().q_m, 1e-3);
+}
+}  // namespace
+}  // namespace hasel::sim

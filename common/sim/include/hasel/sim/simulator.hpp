@@ -31,7 +31,9 @@ struct SimOptions {
   double atol_p_kgmps = 1e-11;
   double atol_Q_C = 1e-16;
   double atol_energy_J = 1e-13;
-  double max_step_s = 0.0;  ///< 0: no limit
+  /// Largest step. Without a limit, steps grow to tens of ms while the stack rests pinned on
+  /// its stop, and the first kink of the input after that fails the error test at hmin.
+  double max_step_s = 1e-3;  ///< 0: no limit
   long max_steps_per_call = 200000;
 };
 
