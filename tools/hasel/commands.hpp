@@ -10,5 +10,6 @@ void register_simulate(CLI::App& app);
 void register_open_loop_demo(CLI::App& app);
 void register_experiment(CLI::App& app);
 void register_tune(CLI::App& app);
+void register_identify(CLI::App& app);
 
 }  // namespace hasel::cli

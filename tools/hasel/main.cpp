@@ -11,6 +11,7 @@ int main(int argc, char** argv) {
   hasel::cli::register_open_loop_demo(app);
   hasel::cli::register_experiment(app);
   hasel::cli::register_tune(app);
+  hasel::cli::register_identify(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

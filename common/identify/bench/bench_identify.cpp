@@ -1,0 +1,135 @@
+// bench_identify: wall time of the 9-experiment synthetic identification (paper design) and
+// exact (Jet) gradients against central finite differences: time per gradient and agreement.
+// Usage: bench_identify [--substeps N] [--starts N] [--seed S]
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <string>
+
+#include "hasel/identify/identify.hpp"
+#include "hasel/identify/synthetic.hpp"
+
+using namespace hasel;
+using Clock = std::chrono::steady_clock;
+
+static double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+int main(int argc, char** argv) {
+  int substeps = 2, starts = 4;
+  unsigned seed = 7;
+  for (int a = 1; a + 1 < argc; a += 2) {
+    if (!std::strcmp(argv[a], "--substeps")) substeps = std::atoi(argv[a + 1]);
+    if (!std::strcmp(argv[a], "--starts")) starts = std::atoi(argv[a + 1]);
+    if (!std::strcmp(argv[a], "--seed")) seed = static_cast<unsigned>(std::atoi(argv[a + 1]));
+  }
+  const model::ModelParams truth = identify::synthetic_truth();
+  identify::SyntheticOptions so;
+  auto t0 = Clock::now();
+  const auto raw = identify::paper_design(truth, so);
+  std::vector<identify::PreparedExperiment> exps;
+  for (const auto& r : raw) exps.push_back(identify::prepare_experiment(r));
+  std::printf("synthetic data: 9 experiments x %zu samples at %.0f Hz, generated in %.2f s\n",
+              exps[0].size(), 1.0 / exps[0].dt_s, since(t0));
+
+  identify::QuasiStaticOptions qs;
+  qs.substeps = substeps;
+  // Discretisation error of the reduced model against the CVODE truth (noise-free run).
+  {
+    identify::SyntheticOptions clean = so;
+    clean.q_noise_m = clean.i_noise_A = clean.v_noise_V = 0;
+    std::mt19937 rng(1);
+    const auto e = identify::prepare_experiment(
+        identify::synthetic_experiment(truth, 0.2, 5000, clean, rng));
+    for (int s : {1, 2, 4, 8}) {
+      identify::QuasiStaticOptions o;
+      o.substeps = s;
+      const auto tr = identify::simulate_quasi_static(truth, e.mass_kg, e.t, e.v, o);
+      double mx = 0, rms = 0;
+      for (std::size_t k = 0; k < e.size(); ++k) {
+        mx = std::max(mx, std::abs(tr.q[k] - e.q[k]));
+        rms += std::pow(tr.q[k] - e.q[k], 2);
+      }
+      std::printf("quasi-static SDIRK3, %d substeps/sample: |q - q_cvode| max %.3g um, rms %.3g um\n",
+                  s, mx * 1e6, std::sqrt(rms / e.size()) * 1e6);
+    }
+  }
+
+  // Gradients at a perturbed point.
+  model::ModelParams start = truth;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.5, 1.5);
+  std::vector<identify::Param> ids;
+  for (int k = 0; k < identify::kNumCoefficients; ++k) {
+    const auto id = static_cast<identify::Param>(k);
+    identify::param_ref(start, id) *= u(rng);
+    ids.push_back(id);
+  }
+  model::ModelParams near = truth;
+  for (auto id : ids) identify::param_ref(near, id) *= 1.02;
+  {
+    auto tg = Clock::now();
+    const auto ge = identify::output_error_gradient(exps, near, ids, true, 0, qs);
+    const double te = since(tg);
+    tg = Clock::now();
+    const auto gf = identify::output_error_gradient(exps, near, ids, false, 1e-6, qs);
+    const double tf = since(tg);
+    double worst = 0;
+    for (std::size_t k = 0; k < ge.size(); ++k) {
+      const double rel = std::abs(ge[k] - gf[k]) / std::max(std::abs(ge[k]), 1e-300);
+      worst = std::max(worst, rel);
+      std::printf("  d cost / d %-20s exact % .6e   central FD % .6e   rel diff %.2e\n",
+                  identify::param_name(ids[k]).c_str(), ge[k], gf[k], rel);
+    }
+    std::printf("gradient of the 9-experiment output-error cost (12 parameters): exact %.3f s, "
+                "central FD %.3f s (%.1fx), worst relative difference %.2e\n",
+                te, tf, tf / te, worst);
+  }
+
+  identify::IdentifyOptions io;
+  io.integrator = qs;
+  io.starts = starts;
+  io.fit_current = true;
+  io.num_threads = 2;
+  int last_iter = -1;
+  std::string last_stage;
+  io.progress = [&](const identify::Progress& p) {
+    if (p.stage != last_stage || p.iteration % 10 == 0) {
+      std::printf("  [%6.2f s] %-20s start %d/%d iter %3d cost %.6g\n", p.elapsed_s,
+                  p.stage.c_str(), p.start + 1, p.starts, p.iteration, p.cost);
+      last_stage = p.stage;
+    }
+    last_iter = p.iteration;
+  };
+  t0 = Clock::now();
+  const auto res = identify::identify(exps, start, io);
+  const double tid = since(t0);
+  std::printf("identification (9 experiments, 12 free, %d starts, start +-50 %%): %.2f s\n", starts, tid);
+  for (const auto& st : res.stages)
+    std::printf("  stage %-20s starts %d iterations %3d cost %.4g -> %.4g  %.2f s (%zu residuals)\n",
+                st.name.c_str(), st.starts, st.iterations, st.initial_cost, st.final_cost,
+                st.time_s, st.residuals);
+  for (const auto& st : res.stages)
+    std::printf("    %-20s %d Jacobian evaluations %.2f s, %d residual evaluations %.2f s, linear solver %.2f s\n",
+                st.name.c_str(), st.jacobian_evaluations, st.jacobian_time_s,
+                st.residual_evaluations, st.residual_time_s, st.linear_solver_time_s);
+  std::printf("  chi2_red %.3f, autocorrelation time %.2f\n", res.chi2_reduced, res.autocorrelation_time);
+  double worst = 0;
+  for (const auto& pe : res.estimates) {
+    if (!pe.free) continue;
+    const double tv = identify::param_ref(truth, pe.id);
+    const double zs = (pe.value - tv) / pe.sigma;
+    worst = std::max(worst, std::abs(zs));
+    std::printf("  %-20s truth % .5e  est % .5e +- %.2e  (%+.2f sigma) %s\n", pe.name.c_str(), tv,
+                pe.value, pe.sigma, zs, pe.note.c_str());
+  }
+  std::printf("  worst |error| %.2f sigma\n", worst);
+  for (const auto& f : res.fits)
+    std::printf("  %-32s fit force %.2f %%  q %.2f %%  i %.2f %%\n", f.source.c_str(), f.fit_force,
+                f.fit_q, f.fit_i);
+  return 0;
+}
