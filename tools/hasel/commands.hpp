@@ -11,5 +11,6 @@ void register_open_loop_demo(CLI::App& app);
 void register_experiment(CLI::App& app);
 void register_tune(CLI::App& app);
 void register_identify(CLI::App& app);
+void register_export(CLI::App& app);
 
 }  // namespace hasel::cli

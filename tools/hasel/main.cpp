@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   hasel::cli::register_experiment(app);
   hasel::cli::register_tune(app);
   hasel::cli::register_identify(app);
+  hasel::cli::register_export(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -197,12 +197,13 @@ struct Simulator::Impl {
       check(CVodeSetLinearSolver(mem, solver.get(), jac.get()), "CVodeSetLinearSolver");
       check(CVodeSetJacFn(mem, &Impl::f_jac), "CVodeSetJacFn");
       check(CVodeSetMaxNumSteps(mem, options.max_steps_per_call), "CVodeSetMaxNumSteps");
-      if (options.max_step_s > 0) check(CVodeSetMaxStep(mem, options.max_step_s), "CVodeSetMaxStep");
       check(CVodeRootInit(mem, 2, &Impl::f_root), "CVodeRootInit");
     } else {
       check(CVodeReInit(cvode.get(), t, yv.get()), "CVodeReInit");
     }
     set_root_direction();
+    const double hmax = mode == Contact::kNone ? options.max_step_s : options.max_step_pinned_s;
+    check(CVodeSetMaxStep(cvode.get(), hmax > 0 ? hmax : 0.0), "CVodeSetMaxStep");
     last_tstop = std::numeric_limits<double>::quiet_NaN();
     needs_init = false;
   }
@@ -378,8 +379,9 @@ SimPoint Simulator::sample() const {
   const auto x = state();
   const double V = voltage();
   const auto& mdl = impl_->model;
-  return {impl_->t, V, x.q, x.p, x.Q, mdl.terminal_current(x, V), mdl.hamiltonian(x),
-          impl_->mode};
+  const auto terms = mdl.stroke_terms(x.q);
+  const double i = (V - x.Q / terms.C) / mdl.params().r_ohm;
+  return {impl_->t, V, x.q, x.p, x.Q, i, mdl.hamiltonian(x, terms), impl_->mode};
 }
 
 std::vector<SimPoint> simulate(const model::ModelParams& params, double load_mass_kg,

@@ -24,6 +24,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "hasel/model/params.hpp"
@@ -132,22 +133,25 @@ inline double min_stroke_bound(const ModelParamsT<double>& p, double L_v) {
 
 /// Solves q(w) = q for w in double precision. q(w) is smooth and strictly decreasing on the
 /// real line, so a safeguarded Newton iteration with a growing bracket always converges.
-inline double solve_w_for_stroke(const ModelParamsT<double>& p, double q, double L_v) {
+inline double solve_w_for_stroke(const ModelParamsT<double>& p, double q, double L_v,
+                                 double w_start = std::numeric_limits<double>::quiet_NaN()) {
   const double scale = p.L_p_m;
   q = std::max(q, min_stroke_bound(p, L_v));
-  double w = w_of_le(p, 0.0);  // start at rest
-  // Bracket [lo, hi] with q(lo) >= q >= q(hi).
-  double lo = w, hi = w;
-  auto qf = [&](double x) { return detail::from_w(p, x, L_v).q; };
-  for (int k = 0; k < 200 && qf(lo) < q; ++k) lo -= scale * (1 << std::min(k, 20)) * 1e-3;
-  for (int k = 0; k < 200 && qf(hi) > q; ++k) hi += scale * (1 << std::min(k, 20)) * 1e-3;
-  for (int it = 0; it < 100; ++it) {
+  double w = std::isfinite(w_start) ? w_start : w_of_le(p, 0.0);
+  // Newton with a bracket learnt on the way: q(w) > q puts the root above w (q decreasing).
+  double lo = -std::numeric_limits<double>::infinity();
+  double hi = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < 200; ++it) {
     const auto g = detail::from_w(p, w, L_v);
     const double r = g.q - q;
-    if (r > 0) lo = w; else hi = w;  // q decreasing: q(w) > q means root is above w
+    if (r > 0) lo = w; else hi = w;
     if (std::abs(r) <= 1e-15 * scale) break;
     double next = w - r / g.dq_dw;
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (!(next > lo && next < hi)) {
+      if (std::isfinite(lo) && std::isfinite(hi)) next = 0.5 * (lo + hi);
+      else if (std::isfinite(lo)) next = w + std::max(w - lo, 1e-3 * scale);  // expand upward
+      else next = w - std::max(hi - w, 1e-3 * scale);                          // expand downward
+    }
     if (std::abs(next - w) <= 1e-16 * scale) { w = next; break; }
     w = next;
   }
@@ -159,13 +163,18 @@ inline double solve_w_for_stroke(const ModelParamsT<double>& p, double q, double
 /// The root is found in double precision; for a Jet scalar one more Newton step in T carries
 /// the derivatives of w with respect to q and to the parameters exactly (implicit function
 /// theorem), so Jacobians and identification gradients are exact.
+///
+/// `w_hint` (optional, in and out): a starting point for the solve, updated with the solution.
+/// Successive calls at nearby strokes then converge in one or two Newton steps.
 template <typename T>
-PouchGeometry<T> pouch_geometry(const ModelParamsT<T>& p, const T& q) {
+PouchGeometry<T> pouch_geometry(const ModelParamsT<T>& p, const T& q, double* w_hint = nullptr) {
   const T L_v = rest_length_lv(p);
   const ModelParamsT<double> pd = param_values(p);
   const double q_floor = min_stroke_bound(pd, scalar_value(L_v));
   const T q_in = scalar_value(q) < q_floor ? T(q_floor) : q;
-  const double w0 = solve_w_for_stroke(pd, scalar_value(q_in), scalar_value(L_v));
+  const double w0 = solve_w_for_stroke(pd, scalar_value(q_in), scalar_value(L_v),
+                                       w_hint ? *w_hint : std::numeric_limits<double>::quiet_NaN());
+  if (w_hint) *w_hint = w0;
   T w = T(w0);
   {
     const auto g = detail::from_w(p, w, L_v);

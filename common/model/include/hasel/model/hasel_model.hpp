@@ -24,6 +24,7 @@
 #pragma once
 
 #include <cmath>
+#include <limits>
 
 #include "hasel/model/capacitance.hpp"
 #include "hasel/model/geometry.hpp"
@@ -67,7 +68,7 @@ class HaselModelT {
     const T N = p_.n_pouches;
     const T qu = q / N;
     StrokeTerms<T> o;
-    o.pouch = pouch_geometry(p_, qu);
+    o.pouch = pouch_geometry(p_, qu, &w_hint_);
     const auto c = pouch_capacitance(p_, o.pouch);
     o.C = N * c.C;
     o.dC_dq = c.dC_dq;
@@ -135,6 +136,10 @@ class HaselModelT {
  private:
   ModelParamsT<T> p_;
   T m_;
+  // Warm start of the geometry solve (eq. 5 inverse): the last solution. It changes only the
+  // starting point of a solve that converges to 1e-15 of L_p, so results do not depend on the
+  // call history beyond rounding; it makes a model object unsafe to share between threads.
+  mutable double w_hint_ = std::numeric_limits<double>::quiet_NaN();
 };
 
 using HaselModel = HaselModelT<double>;

@@ -31,9 +31,10 @@ struct SimOptions {
   double atol_p_kgmps = 1e-11;
   double atol_Q_C = 1e-16;
   double atol_energy_J = 1e-13;
-  /// Largest step. Without a limit, steps grow to tens of ms while the stack rests pinned on
-  /// its stop, and the first kink of the input after that fails the error test at hmin.
-  double max_step_s = 1e-3;  ///< 0: no limit
+  double max_step_s = 0.0;  ///< largest step in free flight; 0: no limit
+  /// Largest step while pinned on a stop. Without it steps grow to tens of ms while only the
+  /// charge moves, and the first kink of the input after that fails the error test at hmin.
+  double max_step_pinned_s = 1e-3;
   long max_steps_per_call = 200000;
 };
 

@@ -1,0 +1,45 @@
+// Loss accounting by sequence gaps. Every rig sample carries `seq`, counted per writer and
+// instance from 0, so a gap between consecutive seq values of one stream (topic, writer,
+// instance key) is a lost sample. The first sample seen of a stream only sets the baseline
+// (a recorder that joins late has not lost the samples before it started).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <tuple>
+#include <vector>
+
+namespace hasel::recording {
+
+struct StreamStats {
+  std::string topic;
+  int64_t writer = 0;    // publication handle (or any writer identity)
+  std::string key;       // instance key, e.g. "actuator_id=3" or "service=controller-1"
+  uint64_t first_seq = 0;
+  uint64_t last_seq = 0;   // highest seq seen
+  uint64_t received = 0;
+  uint64_t lost = 0;       // sum of gaps
+  uint64_t gaps = 0;       // number of gap events
+  uint64_t duplicates = 0; // seq <= last_seq, not a restart
+  uint64_t restarts = 0;   // seq went back to 0: the writer started over
+};
+
+class LossCounter {
+ public:
+  // Records one sample; returns how many samples this one reveals as lost (0 if none).
+  uint64_t observe(const std::string& topic, int64_t writer, const std::string& key,
+                   uint64_t seq);
+
+  uint64_t total_received() const { return received_; }
+  uint64_t total_lost() const { return lost_; }
+  std::vector<StreamStats> streams() const;  // sorted by topic, key, writer
+  // Multi-line table (one line per stream with loss, or all when all = true).
+  std::string report(bool all = false) const;
+
+ private:
+  std::map<std::tuple<std::string, std::string, int64_t>, StreamStats> streams_;
+  uint64_t received_ = 0, lost_ = 0;
+};
+
+}  // namespace hasel::recording

@@ -1,0 +1,204 @@
+#include "hasel/recording/export.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "hasel/dds/topics.hpp"
+#include "hasel/recording/reader.hpp"
+
+namespace hasel::recording {
+namespace {
+
+namespace tn = hasel::dds::topic_names;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// For each t in `at` (ascending), the value of the latest source sample with time <= t; NaN
+// before the first one.
+std::vector<double> nearest_previous(const std::vector<double>& at, const std::vector<double>& src_t,
+                                     const std::vector<double>& src_v) {
+  std::vector<double> out(at.size(), kNaN);
+  size_t j = 0;
+  double last = kNaN;
+  for (size_t i = 0; i < at.size(); ++i) {
+    while (j < src_t.size() && src_t[j] <= at[i]) last = src_v[j++];
+    out[i] = last;
+  }
+  return out;
+}
+
+// First value of `key` anywhere in the JSON documents (depth first).
+const nlohmann::json* find_key(const nlohmann::json& j, const std::string& key) {
+  if (j.is_object()) {
+    auto it = j.find(key);
+    if (it != j.end()) return &*it;
+    for (const auto& [k, v] : j.items()) {
+      if (const auto* r = find_key(v, key)) return r;
+    }
+  } else if (j.is_array()) {
+    for (const auto& v : j) {
+      if (const auto* r = find_key(v, key)) return r;
+    }
+  }
+  return nullptr;
+}
+
+std::vector<nlohmann::json> parsed_configs(const RecordingReader& r) {
+  std::vector<nlohmann::json> out;
+  for (const RunConfigRow& c : r.run_configs()) {
+    try {
+      out.push_back(nlohmann::json::parse(c.config_json));
+    } catch (const std::exception&) {
+      // not JSON: nothing to look up in it
+    }
+  }
+  return out;
+}
+
+std::optional<double> config_number(const std::vector<nlohmann::json>& cfgs,
+                                    std::initializer_list<const char*> keys) {
+  for (const char* k : keys) {
+    for (const auto& c : cfgs) {
+      if (const auto* v = find_key(c, k); v && v->is_number()) return v->get<double>();
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+ExportResult export_experiment(const std::string& path, const ExportOptions& opt) {
+  RecordingReader r(path);
+  const std::string meas(tn::kMeasurement);
+  if (r.count(meas) == 0) {
+    throw RecordingError(path + ": no Measurement samples (topic " + meas + ") to export");
+  }
+  const auto acts = r.actuators(meas);
+  ExportResult res;
+  auto list = [&] {
+    std::string s;
+    for (uint32_t a : acts) s += (s.empty() ? "" : ", ") + std::to_string(a);
+    return s;
+  };
+  if (opt.actuator) {
+    if (std::find(acts.begin(), acts.end(), *opt.actuator) == acts.end()) {
+      throw RecordingError(path + ": no Measurement of actuator " + std::to_string(*opt.actuator) +
+                           " (recorded: " + list() + ")");
+    }
+    res.actuator = *opt.actuator;
+  } else if (acts.size() > 1) {
+    throw RecordingError(path + ": Measurement of several actuators (" + list() +
+                         "): choose one with --actuator");
+  } else {
+    res.actuator = acts.front();
+  }
+  const uint32_t a = res.actuator;
+  const auto m = r.columns(meas, {"sample_time_ns", "q_m", "i_A", "q_est_m"}, a);
+  const std::vector<double>& t = m[0];
+
+  auto stream = [&](std::string_view topic, const std::string& field) -> std::optional<std::vector<double>> {
+    const std::string name(topic);
+    if (r.count(name, a) == 0) return std::nullopt;
+    const auto c = r.columns(name, {"sample_time_ns", field}, a);
+    return nearest_previous(t, c[0], c[1]);
+  };
+
+  const auto cfgs = parsed_configs(r);
+  std::vector<double> v;
+  std::vector<std::pair<std::string, std::vector<double>>> extra;
+  const bool truth = r.count(std::string(tn::kSimTruth), a) > 0;
+  std::optional<double> load_mass;
+  if (truth) {
+    v = *stream(tn::kSimTruth, "v_applied_V");
+    res.v_source = "SimTruth.v_applied_V";
+    extra.emplace_back("q_true_m", *stream(tn::kSimTruth, "q_m"));
+    extra.emplace_back("p_kgmps", *stream(tn::kSimTruth, "p_kgmps"));
+    extra.emplace_back("Q_C", *stream(tn::kSimTruth, "Q_C"));
+    extra.emplace_back("H_J", *stream(tn::kSimTruth, "H_J"));
+    extra.emplace_back("i_true_A", *stream(tn::kSimTruth, "i_A"));
+    const auto lm = *stream(tn::kSimTruth, "load_mass_kg");
+    extra.emplace_back("load_mass_kg", lm);
+    for (double x : lm) {
+      if (!std::isnan(x)) {
+        load_mass = x;
+        break;
+      }
+    }
+  } else {
+    const bool dac = r.count(std::string(tn::kDacCommand), a) > 0;
+    std::optional<double> gain = opt.dac_gain;
+    if (!gain) gain = config_number(cfgs, {"dac_gain", "amplifier_gain", "gain_V_per_V", "hv_gain"});
+    if (dac && gain) {
+      v = *stream(tn::kDacCommand, "dac_V");
+      for (double& x : v) x *= *gain;
+      res.v_source = "DacCommand.dac_V x " + std::to_string(*gain);
+    } else if (r.count(std::string(tn::kAmplifierStatus), a) > 0) {
+      v = *stream(tn::kAmplifierStatus, "output_V");
+      res.v_source = "AmplifierStatus.output_V";
+    } else if (dac) {
+      throw RecordingError(path + ": actuator " + std::to_string(a) +
+                           ": voltage only as DacCommand and no amplifier gain in the run "
+                           "configs: give it (hasel export --dac-gain)");
+    } else {
+      v = r.columns(meas, {"v_monitor_V"}, a)[0];
+      res.v_source = "Measurement.v_monitor_V";
+    }
+  }
+  if (auto q_ref = stream(tn::kReference, "q_ref_m")) extra.emplace_back("q_ref_m", *q_ref);
+  if (auto v_cmd = stream(tn::kVoltageCommand, "v_cmd_V")) extra.emplace_back("v_cmd_V", *v_cmd);
+  extra.emplace_back("q_est_m", m[3]);
+
+  size_t first = 0;
+  while (first < v.size() && std::isnan(v[first])) ++first;
+  if (first == v.size()) {
+    throw RecordingError(path + ": actuator " + std::to_string(a) + ": no " + res.v_source +
+                         " sample at or before any Measurement");
+  }
+  res.dropped_leading = first;
+  auto tail = [first](const std::vector<double>& x) {
+    return std::vector<double>(x.begin() + static_cast<std::ptrdiff_t>(first), x.end());
+  };
+  std::vector<double> ts = tail(t);
+  const double t0 = ts.front();
+  for (double& x : ts) x = (x - t0) * 1e-9;
+
+  io::Experiment& e = res.experiment;
+  e.source = path;
+  e.columns = {"t_s", "v_V", "q_m", "i_A"};
+  e.values = {ts, tail(v), tail(m[1]), tail(m[2])};
+  for (auto& [name, col] : extra) {
+    e.columns.push_back(name);
+    e.values.push_back(tail(col));
+  }
+  if (!load_mass) load_mass = config_number(cfgs, {"load_mass_kg"});
+  if (load_mass) e.meta["load_mass_kg"] = *load_mass;
+  for (const auto& c : cfgs) {
+    if (const auto* mf = find_key(c, "model_file"); mf && mf->is_string()) {
+      e.meta["model_file"] = *mf;
+      break;
+    }
+  }
+  e.meta["description"] = "exported from recording " + path + ", actuator " + std::to_string(a) +
+                          ", v_V from " + res.v_source;
+  e.meta["recording"] = path;
+  e.meta["actuator_id"] = a;
+  e.meta["v_source"] = res.v_source;
+  e.meta["t0_sample_time_ns"] = static_cast<int64_t>(t0);
+  std::set<std::string> runs;
+  for (const RunConfigRow& c : r.run_configs()) {
+    if (!c.run_id.empty()) runs.insert(c.run_id);
+  }
+  if (!runs.empty()) e.meta["run_ids"] = runs;
+  uint64_t lost = 0;
+  for (const StreamStats& s : r.losses()) {
+    if (s.key == "actuator_id=" + std::to_string(a)) lost += s.lost;  // this actuator's streams
+  }
+  e.meta["recorded_lost_samples"] = lost;
+  return res;
+}
+
+}  // namespace hasel::recording

@@ -1,0 +1,163 @@
+#include "hasel/recording/reader.hpp"
+
+#include <sqlite3.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "sqlite_util.hpp"
+
+namespace hasel::recording {
+
+using detail::quote_ident;
+using detail::Stmt;
+
+RecordingReader::RecordingReader(const std::string& path) : path_(path) {
+  if (!std::filesystem::exists(path_)) throw RecordingError(path_ + ": no such recording");
+  if (sqlite3_open_v2(path_.c_str(), &db_, SQLITE_OPEN_READONLY | SQLITE_OPEN_NOMUTEX, nullptr) !=
+      SQLITE_OK) {
+    const std::string msg = db_ ? sqlite3_errmsg(db_) : "out of memory";
+    sqlite3_close(db_);
+    db_ = nullptr;
+    throw RecordingError(path_ + ": cannot open: " + msg);
+  }
+  sqlite3_busy_timeout(db_, 2000);
+  try {
+    std::string format;
+    {
+      Stmt s(db_, "SELECT value FROM meta WHERE key='format'", path_);
+      if (s.step(db_, path_)) format = s.text(0);
+    }
+    if (format != kFormatName) throw RecordingError(path_ + ": not a hasel recording");
+    Stmt t(db_, "SELECT topic,type_name,sample_table,profile,layer,per_actuator FROM topics "
+                "ORDER BY rowid", path_);
+    while (t.step(db_, path_)) {
+      TopicSchema ts;
+      ts.topic = t.text(0);
+      ts.type_name = t.text(1);
+      ts.table = t.text(2);
+      ts.profile = t.text(3);
+      ts.layer = t.text(4);
+      ts.per_actuator = t.i64(5) != 0;
+      topics_.push_back(std::move(ts));
+    }
+    Stmt f(db_, "SELECT topic,name,type,c_type,unit,is_key,enum_labels FROM fields ORDER BY topic, idx",
+           path_);
+    while (f.step(db_, path_)) {
+      const std::string topic = f.text(0);
+      for (TopicSchema& ts : topics_) {
+        if (ts.topic != topic) continue;
+        FieldDef d;
+        d.name = f.text(1);
+        d.type = field_type_from_name(f.text(2));
+        d.c_type = f.text(3);
+        d.unit = f.text(4);
+        d.key = f.i64(5) != 0;
+        if (!f.null(6)) {
+          for (const auto& l : nlohmann::json::parse(f.text(6))) d.enum_labels.push_back(l);
+        }
+        ts.fields.push_back(std::move(d));
+      }
+    }
+  } catch (const RecordingError& e) {
+    sqlite3_close(db_);
+    db_ = nullptr;
+    const std::string what = e.what();
+    if (what.rfind(path_, 0) == 0) throw;
+    throw RecordingError(path_ + ": " + what);
+  } catch (const std::exception& e) {
+    sqlite3_close(db_);
+    db_ = nullptr;
+    throw RecordingError(path_ + ": not a hasel recording (" + e.what() + ")");
+  }
+}
+
+RecordingReader::~RecordingReader() { sqlite3_close(db_); }
+
+std::map<std::string, std::string> RecordingReader::meta() const {
+  std::map<std::string, std::string> out;
+  Stmt s(db_, "SELECT key, value FROM meta", path_);
+  while (s.step(db_, path_)) out[s.text(0)] = s.text(1);
+  return out;
+}
+
+const TopicSchema* RecordingReader::topic(const std::string& name) const {
+  for (const TopicSchema& t : topics_) {
+    if (t.topic == name) return &t;
+  }
+  return nullptr;
+}
+
+int64_t RecordingReader::count(const std::string& topic, std::optional<uint32_t> actuator) const {
+  const TopicSchema* t = this->topic(topic);
+  if (!t) return 0;
+  std::string sql = "SELECT COUNT(*) FROM " + quote_ident(t->table);
+  if (actuator) sql += " WHERE actuator_id = " + std::to_string(*actuator);
+  Stmt s(db_, sql, path_);
+  return s.step(db_, path_) ? s.i64(0) : 0;
+}
+
+std::vector<uint32_t> RecordingReader::actuators(const std::string& topic) const {
+  const TopicSchema* t = this->topic(topic);
+  std::vector<uint32_t> out;
+  if (!t || t->field_index("actuator_id") < 0) return out;
+  Stmt s(db_, "SELECT DISTINCT actuator_id FROM " + quote_ident(t->table) + " ORDER BY 1", path_);
+  while (s.step(db_, path_)) out.push_back(static_cast<uint32_t>(s.i64(0)));
+  return out;
+}
+
+std::vector<std::vector<double>> RecordingReader::columns(const std::string& topic,
+                                                          const std::vector<std::string>& names,
+                                                          std::optional<uint32_t> actuator) const {
+  const TopicSchema* t = this->topic(topic);
+  if (!t) throw RecordingError(path_ + ": topic " + topic + " not recorded");
+  std::string sql = "SELECT ";
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (t->field_index(names[i]) < 0 && names[i] != kWriterColumn && names[i] != kRxTimeColumn) {
+      throw RecordingError(path_ + ": topic " + topic + " has no field " + names[i]);
+    }
+    sql += (i ? "," : "") + quote_ident(names[i]);
+  }
+  sql += " FROM " + quote_ident(t->table);
+  if (actuator) sql += " WHERE actuator_id = " + std::to_string(*actuator);
+  sql += " ORDER BY sample_time_ns, seq, id";
+  Stmt s(db_, sql, path_);
+  std::vector<std::vector<double>> out(names.size());
+  while (s.step(db_, path_)) {
+    for (size_t i = 0; i < names.size(); ++i) out[i].push_back(s.real(static_cast<int>(i)));
+  }
+  return out;
+}
+
+std::vector<RunConfigRow> RecordingReader::run_configs() const {
+  std::vector<RunConfigRow> out;
+  Stmt s(db_, "SELECT origin,run_id,service,seq,sample_time_ns,rx_time_ns,config_json "
+              "FROM run_configs ORDER BY id", path_);
+  while (s.step(db_, path_)) {
+    out.push_back({s.text(0), s.text(1), s.text(2), s.i64(3), s.i64(4), s.i64(5), s.text(6)});
+  }
+  return out;
+}
+
+std::vector<StreamStats> RecordingReader::losses() const {
+  std::vector<StreamStats> out;
+  Stmt s(db_, "SELECT topic,writer,instance,first_seq,last_seq,received,lost,gaps,duplicates,"
+              "restarts FROM losses ORDER BY topic, instance, writer", path_);
+  while (s.step(db_, path_)) {
+    StreamStats st;
+    st.topic = s.text(0);
+    st.writer = s.i64(1);
+    st.key = s.text(2);
+    st.first_seq = static_cast<uint64_t>(s.i64(3));
+    st.last_seq = static_cast<uint64_t>(s.i64(4));
+    st.received = static_cast<uint64_t>(s.i64(5));
+    st.lost = static_cast<uint64_t>(s.i64(6));
+    st.gaps = static_cast<uint64_t>(s.i64(7));
+    st.duplicates = static_cast<uint64_t>(s.i64(8));
+    st.restarts = static_cast<uint64_t>(s.i64(9));
+    out.push_back(std::move(st));
+  }
+  return out;
+}
+
+}  // namespace hasel::recording

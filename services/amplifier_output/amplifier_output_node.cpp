@@ -1,0 +1,95 @@
+#include "amplifier_output_node.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "hasel/dds/strings.hpp"
+
+namespace hasel::services {
+
+void AmplifierOutputNode::activate(int64_t now_ns) {
+  if (estop_) return;
+  active_ = true;
+  last_cmd_rx_ns_ = now_ns;  // the watchdog counts from activation
+}
+
+void AmplifierOutputNode::deactivate() { active_ = false; }
+
+bool AmplifierOutputNode::on_command(const msg::VoltageCommand& c, int64_t now_ns) {
+  if (c.actuator_id != cfg_.actuator_id) return false;
+  if (!std::isfinite(c.v_cmd_V)) {
+    ++rejected_;
+    reason_ = "rejected non-finite command";
+    return false;
+  }
+  if (now_ns - c.source_time_ns > int64_t{cfg_.stale_periods} * cfg_.period_ns) {
+    ++rejected_;
+    reason_ = "rejected stale command";
+    return false;
+  }
+  target_V_ = std::clamp(c.v_cmd_V, 0.0, cfg_.v_max_V);
+  last_cmd_rx_ns_ = now_ns;
+  last_cmd_src_ns_ = c.source_time_ns;
+  have_cmd_ = true;
+  return true;
+}
+
+void AmplifierOutputNode::on_estop(const msg::EStop& e) {
+  if (!e.latched) return;  // latched until restart: a release does not re-arm the output
+  if (e.actuator_id != cfg_.actuator_id && e.actuator_id != hasel_ALL_ACTUATORS) return;
+  estop(std::string("e-stop from ") + std::string(dds::get_string(e.source)) + ": " +
+        std::string(dds::get_string(e.reason)));
+}
+
+void AmplifierOutputNode::estop(const std::string& reason) {
+  if (estop_) return;
+  estop_ = true;
+  active_ = false;
+  reason_ = reason;
+}
+
+AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
+  const double dt =
+      stepped_ ? std::max<double>(0.0, static_cast<double>(now_ns - last_step_ns_) * 1e-9)
+               : static_cast<double>(cfg_.period_ns) * 1e-9;
+  stepped_ = true;
+  last_step_ns_ = now_ns;
+  const auto toward = [&](double target, double rate) {
+    const double d = target - out_V_;
+    const double lim = rate * dt;
+    out_V_ = std::fabs(d) <= lim ? target : out_V_ + (d > 0 ? lim : -lim);
+  };
+  if (estop_) {
+    state_ = hasel_AMPLIFIER_ESTOP;
+    toward(0.0, cfg_.ramp_down_V_per_s);
+  } else if (!active_) {
+    state_ = hasel_AMPLIFIER_INACTIVE;
+    reason_ = "inactive";
+    out_V_ = 0.0;
+  } else if (now_ns - last_cmd_rx_ns_ > int64_t{cfg_.watchdog_periods} * cfg_.period_ns) {
+    if (state_ != hasel_AMPLIFIER_WATCHDOG) {
+      ++trips_;
+      reason_ = have_cmd_ ? "watchdog: no fresh command" : "watchdog: no command yet";
+    }
+    state_ = hasel_AMPLIFIER_WATCHDOG;
+    toward(0.0, cfg_.ramp_down_V_per_s);
+  } else {
+    if (state_ != hasel_AMPLIFIER_ACTIVE) reason_ = "active";
+    state_ = hasel_AMPLIFIER_ACTIVE;
+    toward(have_cmd_ ? target_V_ : 0.0, cfg_.slew_V_per_s);
+  }
+  if (state_ != hasel_AMPLIFIER_ACTIVE && out_V_ < 1e-9) out_V_ = 0.0;
+  Output o{};
+  o.dac.seq = o.status.seq = seq_++;
+  o.dac.sample_time_ns = o.status.sample_time_ns = now_ns;
+  o.dac.source_time_ns = o.status.source_time_ns = have_cmd_ ? last_cmd_src_ns_ : now_ns;
+  o.dac.actuator_id = o.status.actuator_id = cfg_.actuator_id;
+  o.dac.dac_V = std::clamp(out_V_ / cfg_.gain_V_per_V, 0.0, cfg_.dac_max_V);
+  o.status.state = state_;
+  o.status.output_V = o.dac.dac_V * cfg_.gain_V_per_V;
+  dds::set_string_truncated(o.status.reason, reason_);
+  o.status.watchdog_trips = trips_;
+  return o;
+}
+
+}  // namespace hasel::services

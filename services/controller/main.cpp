@@ -1,0 +1,119 @@
+// controller service: hasel/eng/reference (latched) + hasel/eng/measurement (trigger) ->
+// hasel/eng/voltage_command + hasel/eng/controller_status (IDA-PBC, paper eq. 23 + IA).
+// lockstep: measurement k is processed with the reference of the same sample time.
+// realtime: latest reference; latency = now - AdcFrame time of the measurement (end to end).
+#include <deque>
+#include <iostream>
+#include <map>
+
+#include "calibration_config.hpp"
+#include "controller_node.hpp"
+#include "hasel/control/config_files.hpp"
+#include "hasel/service/runtime.hpp"
+
+using namespace hasel;
+using namespace hasel::service;
+
+int main(int argc, char** argv) {
+  Signals& sig = Signals::install();
+  const auto opt = parse_args(argc, argv, "controller",
+                              "Reference + Measurement -> VoltageCommand, ControllerStatus (IDA-PBC).");
+  if (!opt) return 0;
+  return run_main("controller", [&] {
+    const Common c = load_common(*opt, "controller");
+    c.section.allow_only({"controller_file", "status_every"});
+    const std::string ctl_path =
+        c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
+    const auto cf = control::load_controller_file(ctl_path);
+    services::ControllerServiceConfig cfg;
+    cfg.actuator_id = c.actuator;
+    cfg.model = services::controller_model(c.root);
+    cfg.controller = cf.controller;
+    cfg.controller.period_s = c.period_s;
+    const auto status_every = c.section.integer("status_every", 1, 1, 1000000);
+    services::ControllerServiceNode node(cfg);
+
+    Shell sh(c, sig);
+    auto& pp = sh.participant();
+    dds::Topic<msg::Reference> ref_t(pp);
+    dds::DataReader<msg::Reference> ref_r(pp, ref_t, stream_qos<msg::Reference>(c.mode, c.partition));
+    dds::Topic<msg::Measurement> meas_t(pp);
+    dds::DataReader<msg::Measurement> meas_r(pp, meas_t, stream_qos<msg::Measurement>(c.mode, c.partition));
+    dds::Topic<msg::VoltageCommand> cmd_t(pp);
+    dds::DataWriter<msg::VoltageCommand> cmd_w(pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition));
+    dds::Topic<msg::ControllerStatus> st_t(pp);
+    dds::DataWriter<msg::ControllerStatus> st_w(pp, st_t);
+    dds::Topic<msg::CycleDone> done_t(pp);
+    std::unique_ptr<dds::DataWriter<msg::CycleDone>> done_w;
+    sh.attach(ref_r);
+    sh.attach(meas_r);
+    require_matched(meas_r, "Measurement input", c.startup_timeout_s, sig);
+    require_matched(ref_r, "Reference input", c.startup_timeout_s, sig);
+    require_matched(cmd_w, "VoltageCommand output", c.startup_timeout_s, sig);
+    if (c.mode == Mode::kLockstep) {
+      done_w = std::make_unique<dds::DataWriter<msg::CycleDone>>(
+          pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
+      require_matched(*done_w, "CycleDone output", c.startup_timeout_s, sig);
+    }
+    sh.set_running();
+    LatencyStats stats;
+    std::deque<msg::Measurement> pending;
+    std::map<int64_t, msg::Reference> refs;  // lockstep: by sample time
+    uint64_t done_seq = 0, steps = 0;
+    while (sh.wait(std::chrono::milliseconds(50))) {
+      for (const auto& r : ref_r.take()) {
+        if (r.actuator_id != c.actuator) continue;
+        if (c.mode == Mode::kLockstep) refs[r.sample_time_ns] = r;
+        else node.on_reference(r);
+      }
+      auto ms = meas_r.take();
+      if (c.mode == Mode::kRealtime && ms.size() > 1) ms.erase(ms.begin(), ms.end() - 1);
+      for (const auto& m : ms) {
+        if (m.actuator_id == c.actuator) pending.push_back(m);
+      }
+      if (!ms.empty()) sh.input_seen();
+      while (!pending.empty()) {
+        const msg::Measurement& m = pending.front();
+        if (c.mode == Mode::kLockstep) {
+          auto it = refs.find(m.sample_time_ns);
+          if (it == refs.end()) break;  // its reference is not in yet
+          node.on_reference(it->second);
+          refs.erase(refs.begin(), std::next(it));
+        }
+        const int64_t t0 = monotonic_ns();
+        auto out = node.step(m);
+        cmd_w.write(out.command);
+        if (c.mode == Mode::kLockstep) {
+          stats.add(monotonic_ns() - t0);
+        } else {
+          stats.add(realtime_ns() - m.source_time_ns, c.period_ns);
+        }
+        out.status.deadline_misses = stats.deadline_misses();
+        if (steps % static_cast<uint64_t>(status_every) == 0 || c.mode == Mode::kRealtime) {
+          if (steps % 50 == 0 || c.mode == Mode::kLockstep) {
+            out.status.latency_p50_ns = stats.p50();
+            out.status.latency_p99_ns = stats.p99();
+            out.status.latency_max_ns = stats.max();
+            st_w.write(out.status);
+          }
+        }
+        ++steps;
+        if (done_w) {
+          msg::CycleDone d{};
+          d.seq = done_seq++;
+          d.sample_time_ns = d.source_time_ns = m.sample_time_ns;
+          dds::set_string(d.service, c.instance);
+          d.actuator_id = c.actuator;
+          d.tick = tick_of(m.sample_time_ns, c.period_ns);
+          done_w->write(d);
+        }
+        pending.pop_front();
+      }
+      if (c.mode == Mode::kLockstep) sh.check_inactivity(pending.empty() ? "Measurement" : "Reference");
+    }
+    std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
+    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"steps", steps},
+                               {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
+    return 0;
+  });
+}

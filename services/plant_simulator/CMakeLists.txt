@@ -1,0 +1,8 @@
+# plant_simulator: the node (no DDS; unit-tested in tests/services) and the service executable.
+add_library(hasel_plant_simulator_node STATIC plant_simulator_node.cpp)
+target_include_directories(hasel_plant_simulator_node PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(hasel_plant_simulator_node PUBLIC hasel_control_sim hasel_idl hasel_dds)
+# The sensors' Calibration type comes from the sensor_acquisition node.
+target_link_libraries(hasel_plant_simulator_node PUBLIC hasel_sensor_acquisition_node)
+add_executable(plant_simulator main.cpp)
+target_link_libraries(plant_simulator PRIVATE hasel_plant_simulator_node hasel_service)

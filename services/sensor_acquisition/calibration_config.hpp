@@ -1,0 +1,29 @@
+// Reads a "calibration" object (shared by sensor_acquisition, which applies it, and the plant
+// simulator, which uses it as the sensors' true scale factors unless it has its own).
+#pragma once
+
+#include "hasel/service/runtime.hpp"
+#include "sensor_acquisition_node.hpp"
+
+namespace hasel::services {
+
+inline Calibration parse_calibration(const service::Config& s) {
+  s.allow_only({"laser_m_per_V", "laser_offset_V", "current_A_per_V", "current_offset_V",
+                "voltage_V_per_V", "voltage_offset_V"});
+  Calibration c;
+  c.laser_m_per_V = s.number("laser_m_per_V", c.laser_m_per_V, 1e-9, 1.0);
+  c.laser_offset_V = s.number("laser_offset_V", c.laser_offset_V, -10, 10);
+  c.current_A_per_V = s.number("current_A_per_V", c.current_A_per_V, 1e-12, 1.0);
+  c.current_offset_V = s.number("current_offset_V", c.current_offset_V, -10, 10);
+  c.voltage_V_per_V = s.number("voltage_V_per_V", c.voltage_V_per_V, 1e-3, 1e6);
+  c.voltage_offset_V = s.number("voltage_offset_V", c.voltage_offset_V, -10, 10);
+  return c;
+}
+
+/// The model the controller and estimator believe: root "model" file, or the default rig.
+inline model::ModelParams controller_model(const service::Config& root) {
+  if (root.has("model")) return model::load_model_file(root.path("model")).params;
+  return model::default_rig_params();
+}
+
+}  // namespace hasel::services

@@ -1,0 +1,486 @@
+// The distributed rig: the five service executables spawned as child processes, observed by
+// this test process through DDS (it subscribes to the topics itself and joins the lockstep
+// start as the peer "test_driver"). Loopback only (make_loopback_participant), one domain id
+// and discovery tag per test:
+//   150 lockstep Fig. 8 vs run_closed_loop     151-152 determinism (two runs, same seed)
+//   153 realtime 1 kHz                          154 kill -9 controller -> amplifier to 0 V
+//   155 disturbance Fig. 11 (IA)                156 dead peer -> plant exits with an error
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "hasel/control/config_files.hpp"
+#include "hasel/dds/dds.hpp"
+#include "hasel/service/runtime.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace hasel;
+
+namespace {
+
+const std::string kSrc = HASEL_SOURCE_DIR;
+
+struct Exe {
+  const char* kind;
+  const char* path;
+};
+const Exe kPeers[] = {{"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
+                      {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
+                      {"controller", HASEL_CONTROLLER_EXE},
+                      {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE}};
+const char* kPlantExe = HASEL_PLANT_SIMULATOR_EXE;
+
+// A child process; SIGTERM then SIGKILL on destruction. PR_SET_PDEATHSIG kills it if the test
+// process dies first.
+class Child {
+ public:
+  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
+    pid_ = fork();
+    if (pid_ == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      sigset_t none;
+      sigemptyset(&none);
+      sigprocmask(SIG_SETMASK, &none, nullptr);
+      FILE* f = fopen(log.c_str(), "w");
+      if (f) {
+        dup2(fileno(f), 1);
+        dup2(fileno(f), 2);
+      }
+      std::vector<char*> argv;
+      argv.push_back(const_cast<char*>(exe.c_str()));
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(exe.c_str(), argv.data());
+      _exit(127);
+    }
+  }
+  ~Child() { stop(); }
+  pid_t pid() const { return pid_; }
+  /// Exit status if it has exited (waits up to timeout_s), else nullopt.
+  std::optional<int> wait(double timeout_s) {
+    if (status_) return status_;
+    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
+    for (;;) {
+      int st = 0;
+      if (waitpid(pid_, &st, WNOHANG) == pid_) {
+        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+        return status_;
+      }
+      if (service::monotonic_ns() >= end) return std::nullopt;
+      usleep(2000);
+    }
+  }
+  void kill9() {
+    ::kill(pid_, SIGKILL);
+    wait(5);
+  }
+  void stop() {
+    if (pid_ <= 0 || status_) return;
+    ::kill(pid_, SIGTERM);
+    if (!wait(3)) {
+      ::kill(pid_, SIGKILL);
+      wait(3);
+    }
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::optional<int> status_;
+};
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+/// The JSON of "<instance> summary {...}" in a log, or null.
+json summary_of(const std::string& log) {
+  const std::string s = slurp(log);
+  const auto p = s.rfind(" summary {");
+  if (p == std::string::npos) return nullptr;
+  const auto e = s.find('\n', p);
+  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
+}
+
+// What the test records from the bus.
+struct Recording {
+  std::vector<msg::SimTruth> truth;
+  std::vector<msg::Reference> ref;
+  std::vector<msg::VoltageCommand> cmd;
+  std::vector<msg::DacCommand> dac;
+  std::vector<msg::Measurement> meas;
+  std::vector<msg::ControllerStatus> cstatus;
+  std::vector<msg::AmplifierStatus> astatus;
+  std::vector<msg::LoadEvent> loads;
+};
+
+class Rig {
+ public:
+  // cfg: a deploy/services file, already modified by the test.
+  Rig(const std::string& name, int domain, json cfg) : name_(name), domain_(domain) {
+    tag_ = name + "-" + std::to_string(getpid());
+    dir_ = (fs::temp_directory_path() / ("hasel_it_" + tag_)).string();
+    fs::create_directories(dir_);
+    cfg["plant_simulator"]["wait_for"] = json::array({"test_driver"});
+    cfg_path_ = dir_ + "/rig.json";
+    std::ofstream(cfg_path_) << cfg.dump(2);
+    mode_ = service::Mode::kLockstep;
+    if (cfg.value("mode", "lockstep") == "realtime") mode_ = service::Mode::kRealtime;
+    dds::LoopbackOptions net;
+    net.tag = tag_;
+    pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(domain, net));
+    hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "test_driver");
+    make_reader(truth_r_, "sim");
+    make_reader(ref_r_, "sim");
+    make_reader(cmd_r_, "sim");
+    make_reader(dac_r_, "sim");
+    make_reader(meas_r_, "sim");
+    cst_t_ = std::make_unique<dds::Topic<msg::ControllerStatus>>(*pp_);
+    cst_r_ = std::make_unique<dds::DataReader<msg::ControllerStatus>>(*pp_, *cst_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
+    ast_t_ = std::make_unique<dds::Topic<msg::AmplifierStatus>>(*pp_);
+    ast_r_ = std::make_unique<dds::DataReader<msg::AmplifierStatus>>(*pp_, *ast_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
+    load_t_ = std::make_unique<dds::Topic<msg::LoadEvent>>(*pp_);
+    load_r_ = std::make_unique<dds::DataReader<msg::LoadEvent>>(*pp_, *load_t_);
+    for (const auto& p : kPeers) children_[p.kind] = spawn(p.kind, p.path);
+    children_["plant_simulator"] = spawn("plant_simulator", kPlantExe);
+  }
+
+  ~Rig() {
+    children_.clear();  // SIGTERM / SIGKILL
+    std::error_code ec;
+    if (!::testing::Test::HasFailure()) fs::remove_all(dir_, ec);
+  }
+
+  std::string log(const std::string& kind) const { return dir_ + "/" + kind + ".log"; }
+  Child& child(const std::string& kind) { return *children_.at(kind); }
+
+  /// Waits for the data writers, then says RUNNING (the plant starts its clock).
+  void join(double timeout_s = 30) {
+    const auto t = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
+    ASSERT_TRUE(truth_r_.reader->wait_for_writers(1, t)) << "no SimTruth writer";
+    ASSERT_TRUE(ref_r_.reader->wait_for_writers(1, t)) << "no Reference writer";
+    ASSERT_TRUE(cmd_r_.reader->wait_for_writers(1, t)) << "no VoltageCommand writer";
+    ASSERT_TRUE(dac_r_.reader->wait_for_writers(1, t)) << "no DacCommand writer";
+    ASSERT_TRUE(meas_r_.reader->wait_for_writers(1, t)) << "no Measurement writer";
+    hb_->set_state(hasel_SERVICE_RUNNING);
+  }
+
+  void drain() {
+    take(truth_r_, rec.truth);
+    take(ref_r_, rec.ref);
+    take(cmd_r_, rec.cmd);
+    take(dac_r_, rec.dac);
+    take(meas_r_, rec.meas);
+    for (auto& s : cst_r_->take()) rec.cstatus.push_back(s);
+    for (auto& s : ast_r_->take()) rec.astatus.push_back(s);
+    for (auto& s : load_r_->take()) rec.loads.push_back(s);
+  }
+
+  /// Records until the plant exits (its status) or the timeout (nullopt).
+  std::optional<int> run_until_plant_exits(double timeout_s,
+                                           const std::function<void()>& each = nullptr) {
+    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
+    std::optional<int> st;
+    while (service::monotonic_ns() < end) {
+      drain();
+      if (each) each();
+      st = child("plant_simulator").wait(0.005);
+      if (st) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    drain();
+    return st;
+  }
+
+  Recording rec;
+  service::Mode mode_;
+
+ private:
+  template <typename T>
+  struct R {
+    std::unique_ptr<dds::Topic<T>> topic;
+    std::unique_ptr<dds::DataReader<T>> reader;
+  };
+  template <typename T>
+  void make_reader(R<T>& r, const std::string& part) {
+    r.topic = std::make_unique<dds::Topic<T>>(*pp_);
+    r.reader = std::make_unique<dds::DataReader<T>>(*pp_, *r.topic,
+                                                    service::stream_qos<T>(mode_, part).keep_all());
+  }
+  template <typename T>
+  void take(R<T>& r, std::vector<T>& out) {
+    for (auto& s : r.reader->take()) out.push_back(s);
+  }
+  std::unique_ptr<Child> spawn(const std::string& kind, const char* exe) {
+    return std::make_unique<Child>(exe, std::vector<std::string>{"--config", cfg_path_, "--domain",
+                                                                 std::to_string(domain_), "--tag", tag_},
+                                   log(kind));
+  }
+
+  std::string name_, tag_, dir_, cfg_path_;
+  int domain_;
+  std::unique_ptr<dds::DomainParticipant> pp_;
+  std::unique_ptr<service::HeartbeatPublisher> hb_;
+  R<msg::SimTruth> truth_r_;
+  R<msg::Reference> ref_r_;
+  R<msg::VoltageCommand> cmd_r_;
+  R<msg::DacCommand> dac_r_;
+  R<msg::Measurement> meas_r_;
+  std::unique_ptr<dds::Topic<msg::ControllerStatus>> cst_t_;
+  std::unique_ptr<dds::DataReader<msg::ControllerStatus>> cst_r_;
+  std::unique_ptr<dds::Topic<msg::AmplifierStatus>> ast_t_;
+  std::unique_ptr<dds::DataReader<msg::AmplifierStatus>> ast_r_;
+  std::unique_ptr<dds::Topic<msg::LoadEvent>> load_t_;
+  std::unique_ptr<dds::DataReader<msg::LoadEvent>> load_r_;
+  std::map<std::string, std::unique_ptr<Child>> children_;
+};
+
+json rig_config(const std::string& file) {
+  const std::string dir = kSrc + "/deploy/services/";
+  json j = json::parse(slurp(dir + file));
+  j["scenario"] = fs::absolute(dir + j["scenario"].get<std::string>()).lexically_normal().string();
+  j["controller_file"] = fs::absolute(dir + j["controller_file"].get<std::string>()).lexically_normal().string();
+  return j;
+}
+
+// Lockstep trace: truth q, reference and command at the same sample times.
+struct Trace {
+  std::vector<double> t, q, qr, v;
+};
+
+Trace lockstep_trace(const Recording& r) {
+  std::map<int64_t, double> ref, cmd;
+  for (const auto& x : r.ref) ref[x.sample_time_ns] = x.q_ref_m;
+  for (const auto& x : r.cmd) cmd[x.sample_time_ns] = x.v_cmd_V;
+  Trace tr;
+  for (const auto& x : r.truth) {
+    if (!ref.count(x.sample_time_ns) || !cmd.count(x.sample_time_ns)) continue;
+    tr.t.push_back(static_cast<double>(x.sample_time_ns) * 1e-9);
+    tr.q.push_back(x.q_m);
+    tr.qr.push_back(ref[x.sample_time_ns]);
+    tr.v.push_back(cmd[x.sample_time_ns]);
+  }
+  return tr;
+}
+
+control::ClosedLoopConfig in_process(const json& cfg, double duration_s) {
+  auto sf = control::load_scenario_file(cfg["scenario"].get<std::string>());
+  auto cf = control::load_controller_file(cfg["controller_file"].get<std::string>());
+  auto c = control::with_controller(sf.config, cf);
+  c.duration_s = duration_s;
+  return c;
+}
+
+void print_figures(Rig& rig) {
+  for (const char* k : {"plant_simulator", "controller", "sensor_acquisition", "amplifier_output",
+                        "reference_generator"}) {
+    std::cout << "  " << k << ": " << summary_of(rig.log(k)).dump() << "\n";
+  }
+}
+
+}  // namespace
+
+// (a) Five processes in lockstep on the (shortened) Fig. 8 ramps == the in-process runner.
+TEST(Rig, LockstepFig8MatchesInProcessRunner) {
+  const double D = 2.0;  // approach, 0.5 mm plateau, half of the ramp to 3 mm
+  json cfg = rig_config("rig_lockstep.json");
+  cfg["plant_simulator"]["duration_s"] = D;
+  Rig rig("fig8", 150, cfg);
+  rig.join();
+  const auto st = rig.run_until_plant_exits(120);
+  ASSERT_TRUE(st.has_value()) << "plant did not finish";
+  ASSERT_EQ(*st, 0) << slurp(rig.log("plant_simulator"));
+  print_figures(rig);
+  const Trace tr = lockstep_trace(rig.rec);
+  const auto ref_cfg = in_process(cfg, D);
+  ASSERT_EQ(tr.t.size(), static_cast<size_t>(std::llround(D / 1e-3)) + 1);
+  const auto ip = control::run_closed_loop(ref_cfg);
+  ASSERT_FALSE(ip.failed) << ip.error;
+  ASSERT_EQ(ip.rows.size(), tr.t.size());
+  const auto m = control::compute_metrics({tr.t, tr.q, tr.qr, tr.v, tr.v}, ref_cfg.reference, {},
+                                          ref_cfg.metrics);
+  double max_dq = 0;
+  for (size_t i = 0; i < tr.t.size(); ++i) {
+    EXPECT_NEAR(tr.qr[i], ip.rows[i].q_ref_m, 1e-12);
+    max_dq = std::max(max_dq, std::fabs(tr.q[i] - ip.rows[i].q_m));
+  }
+  std::cout << "  DDS: rms " << m.rms_error_m * 1e6 << " um, max " << m.max_abs_error_m * 1e6
+            << " um, max e_r plateau " << m.max_er_plateau << "; in-process: rms "
+            << ip.metrics.rms_error_m * 1e6 << " um, max " << ip.metrics.max_abs_error_m * 1e6
+            << " um, e_r " << ip.metrics.max_er_plateau << "; max |q_dds - q_ip| " << max_dq * 1e6
+            << " um\n";
+  EXPECT_LT(max_dq, 10e-6);  // ADC quantisation (0.3 um) is the only modelled difference
+  EXPECT_NEAR(m.rms_error_m, ip.metrics.rms_error_m, 0.1 * ip.metrics.rms_error_m + 1e-6);
+  EXPECT_NEAR(m.max_er_plateau, ip.metrics.max_er_plateau, 0.01);
+  ASSERT_FALSE(m.plateaus.empty());
+  EXPECT_LT(m.plateaus[0].max_er, 0.05);
+}
+
+// (b) Same seed -> bit-identical outputs.
+TEST(Rig, LockstepSameSeedIsDeterministic) {
+  json cfg = rig_config("rig_lockstep.json");
+  cfg["plant_simulator"]["duration_s"] = 0.4;
+  std::vector<Recording> runs;
+  for (int i = 0; i < 2; ++i) {
+    Rig rig("det" + std::to_string(i), 151 + i, cfg);
+    rig.join();
+    const auto st = rig.run_until_plant_exits(90);
+    ASSERT_TRUE(st && *st == 0) << slurp(rig.log("plant_simulator"));
+    runs.push_back(rig.rec);
+  }
+  ASSERT_EQ(runs[0].truth.size(), 401u);
+  ASSERT_EQ(runs[0].truth.size(), runs[1].truth.size());
+  ASSERT_EQ(runs[0].cmd.size(), runs[1].cmd.size());
+  ASSERT_EQ(runs[0].meas.size(), runs[1].meas.size());
+  for (size_t i = 0; i < runs[0].truth.size(); ++i) {
+    ASSERT_EQ(runs[0].truth[i].q_m, runs[1].truth[i].q_m) << i;
+    ASSERT_EQ(runs[0].truth[i].Q_C, runs[1].truth[i].Q_C) << i;
+    ASSERT_EQ(runs[0].cmd[i].v_cmd_V, runs[1].cmd[i].v_cmd_V) << i;
+    ASSERT_EQ(runs[0].meas[i].q_m, runs[1].meas[i].q_m) << i;
+    ASSERT_EQ(runs[0].dac[i].dac_V, runs[1].dac[i].dac_V) << i;
+  }
+}
+
+// (c) Real time at 1 kHz: tracks the 0.5 mm plateau; latency and deadline misses reported.
+TEST(Rig, RealtimeTracksAndReportsDeadlines) {
+  json cfg = rig_config("rig_realtime.json");
+  cfg["plant_simulator"]["duration_s"] = 3.0;
+  Rig rig("rt", 153, cfg);
+  rig.join();
+  const auto st = rig.run_until_plant_exits(60);
+  ASSERT_TRUE(st && *st == 0) << slurp(rig.log("plant_simulator"));
+  print_figures(rig);
+  const auto& R = rig.rec;
+  ASSERT_GT(R.truth.size(), 2900u);
+  ASSERT_FALSE(R.ref.empty());
+  // Reference time: its own clock starts at its first sample.
+  const int64_t r0 = R.ref.front().sample_time_ns;
+  double err = 0;
+  int n = 0;
+  size_t j = 0;
+  for (const auto& x : R.truth) {
+    while (j + 1 < R.ref.size() && R.ref[j + 1].sample_time_ns <= x.sample_time_ns) ++j;
+    const double tr = static_cast<double>(x.sample_time_ns - r0) * 1e-9;
+    if (tr >= 1.0 && tr < 1.5) {  // the 0.5 mm plateau after 0.5 s of settling
+      err += std::fabs(x.q_m - R.ref[j].q_ref_m);
+      ++n;
+    }
+  }
+  ASSERT_GT(n, 300);
+  const double mean_er = err / n / 0.5e-3;
+  std::cout << "  realtime: mean e_r on the 0.5 mm plateau " << mean_er << "\n";
+  EXPECT_LT(mean_er, 0.1);
+  ASSERT_FALSE(R.cstatus.empty());
+  const auto& s = R.cstatus.back();
+  std::cout << "  controller status: deadline misses " << s.deadline_misses << ", latency p50 "
+            << s.latency_p50_ns / 1e3 << " us, p99 " << s.latency_p99_ns / 1e3 << " us, max "
+            << s.latency_max_ns / 1e3 << " us\n";
+  EXPECT_GT(s.latency_p50_ns, 0);
+  EXPECT_GE(s.latency_max_ns, s.latency_p99_ns);
+  const json ps = summary_of(rig.log("plant_simulator"));
+  ASSERT_TRUE(ps.contains("deadline_misses")) << ps.dump();
+  ASSERT_TRUE(ps["adc_to_dac"].contains("p99_us"));
+}
+
+// (d) kill -9 the controller: the amplifier's output reaches 0 V within 10 control periods.
+TEST(Rig, KilledControllerDrivesAmplifierToZero) {
+  json cfg = rig_config("rig_realtime.json");
+  cfg["plant_simulator"]["duration_s"] = 3.0;
+  Rig rig("kill", 154, cfg);
+  rig.join();
+  int64_t killed_at = 0;
+  const auto st = rig.run_until_plant_exits(60, [&] {
+    if (killed_at == 0 && rig.rec.truth.size() > 1500) {
+      killed_at = service::realtime_ns();
+      rig.child("controller").kill9();
+    }
+  });
+  ASSERT_TRUE(st && *st == 0) << slurp(rig.log("plant_simulator"));
+  ASSERT_GT(killed_at, 0);
+  double before = 0;
+  int64_t zero_at = 0;
+  for (const auto& d : rig.rec.dac) {
+    if (d.sample_time_ns <= killed_at) {
+      before = d.dac_V;
+    } else if (d.dac_V == 0.0) {
+      zero_at = d.sample_time_ns;
+      break;
+    }
+  }
+  ASSERT_GT(before, 0.05) << "amplifier not driving before the kill";
+  ASSERT_GT(zero_at, 0) << "never reached 0 V";
+  const double ms = static_cast<double>(zero_at - killed_at) * 1e-6;
+  std::cout << "  kill -9 -> DAC 0 V after " << ms << " ms (from " << before * 1000 << " V)\n";
+  EXPECT_LT(ms, 10.0);
+  bool watchdog = false;
+  for (const auto& a : rig.rec.astatus) watchdog |= a.state == hasel_AMPLIFIER_WATCHDOG && a.watchdog_trips > 0;
+  EXPECT_TRUE(watchdog) << "AmplifierStatus never reported WATCHDOG";
+}
+
+// (e) Fig. 11 through DDS: the integral action rejects the +100 g load change.
+TEST(Rig, DisturbanceRejectedByIntegralAction) {
+  const double D = 3.3;  // the step at 2 s and 1.3 s of recovery
+  json cfg = rig_config("rig_disturbance.json");
+  cfg["plant_simulator"]["duration_s"] = D;
+  Rig rig("dist", 155, cfg);
+  rig.join();
+  const auto st = rig.run_until_plant_exits(150);
+  ASSERT_TRUE(st && *st == 0) << slurp(rig.log("plant_simulator"));
+  print_figures(rig);
+  ASSERT_EQ(rig.rec.loads.size(), 1u);
+  EXPECT_NEAR(rig.rec.loads[0].new_mass_kg, 0.3, 1e-12);
+  const Trace tr = lockstep_trace(rig.rec);
+  const auto ref_cfg = in_process(cfg, D);
+  std::vector<std::pair<double, double>> loads{{2.0, 0.3}};
+  const auto m = control::compute_metrics({tr.t, tr.q, tr.qr, tr.v, tr.v}, ref_cfg.reference, loads,
+                                          ref_cfg.metrics);
+  const auto ip = control::run_closed_loop(ref_cfg);
+  ASSERT_EQ(m.loads.size(), 1u);
+  ASSERT_FALSE(ip.metrics.loads.empty());
+  std::cout << "  DDS: peak " << m.loads[0].peak_deviation_m * 1e6 << " um, recovery "
+            << m.loads[0].recovery_s << " s, ss error " << m.loads[0].ss_error_m * 1e6
+            << " um; in-process: peak " << ip.metrics.loads[0].peak_deviation_m * 1e6
+            << " um, recovery " << ip.metrics.loads[0].recovery_s << " s\n";
+  EXPECT_GE(m.loads[0].recovery_s, 0.0);
+  EXPECT_LT(m.loads[0].recovery_s, 1.0);
+  EXPECT_LT(std::fabs(m.loads[0].ss_error_m), 0.02 * 2e-3);
+  EXPECT_NEAR(m.loads[0].peak_deviation_m, ip.metrics.loads[0].peak_deviation_m,
+              0.1 * ip.metrics.loads[0].peak_deviation_m + 2e-6);
+}
+
+// A dead peer ends a lockstep run with a clear error (no hang).
+TEST(Rig, DeadPeerEndsLockstepRunWithError) {
+  json cfg = rig_config("rig_lockstep.json");
+  cfg["plant_simulator"]["duration_s"] = 5.0;
+  cfg["peer_timeout_s"] = 1.0;
+  Rig rig("dead", 156, cfg);
+  rig.join();
+  const auto st = rig.run_until_plant_exits(60, [&] {
+    static bool done = false;
+    if (!done && rig.rec.truth.size() > 50) {
+      done = true;
+      rig.child("controller").kill9();
+    }
+  });
+  ASSERT_TRUE(st.has_value()) << "plant hung";
+  EXPECT_EQ(*st, 3);
+  const std::string log = slurp(rig.log("plant_simulator"));
+  EXPECT_NE(log.find("controller-0"), std::string::npos) << log;
+  EXPECT_NE(log.find("peer timeout"), std::string::npos) << log;
+}

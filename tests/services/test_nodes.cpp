@@ -1,0 +1,211 @@
+// The service nodes without DDS: ports in, ports out, time passed in.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "amplifier_output_node.hpp"
+#include "controller_node.hpp"
+#include "plant_simulator_node.hpp"
+#include "reference_generator_node.hpp"
+#include "sensor_acquisition_node.hpp"
+
+using namespace hasel;
+using namespace hasel::services;
+
+namespace {
+constexpr int64_t kT = 1000000;  // 1 ms
+
+msg::VoltageCommand cmd(double v, int64_t t) {
+  msg::VoltageCommand c{};
+  c.v_cmd_V = v;
+  c.sample_time_ns = c.source_time_ns = t;
+  return c;
+}
+
+msg::AdcFrame frame(double laser_V, int64_t t, double i_V = 0, double v_V = 0) {
+  msg::AdcFrame f{};
+  f.laser_V = laser_V;
+  f.current_monitor_V = i_V;
+  f.voltage_monitor_V = v_V;
+  f.sample_time_ns = f.source_time_ns = t;
+  f.tick = static_cast<uint64_t>(t / kT);
+  return f;
+}
+}  // namespace
+
+TEST(ReferenceGeneratorNode, SamplesTrajectoryAndHoldsAfterEnd) {
+  control::Trajectory tr(0.0);
+  tr.ramp(1e-3, 1.0);
+  ReferenceGeneratorNode n(tr, 4);
+  auto r = n.step(0.5, 500, 400);
+  EXPECT_NEAR(r.q_ref_m, 0.5e-3, 1e-12);
+  EXPECT_NEAR(r.dq_ref_mps, 1e-3, 1e-12);
+  EXPECT_EQ(r.actuator_id, 4u);
+  EXPECT_EQ(r.sample_time_ns, 500);
+  EXPECT_EQ(r.source_time_ns, 400);
+  r = n.step(2.0, 0, 0);
+  EXPECT_NEAR(r.q_ref_m, 1e-3, 1e-12);
+  EXPECT_EQ(r.dq_ref_mps, 0.0);
+  EXPECT_EQ(r.seq, 1u);
+}
+
+TEST(SensorAcquisitionNode, CalibratesAndFlagsDropoutsAndOutliers) {
+  SensorAcquisitionConfig cfg;
+  cfg.calibration.laser_m_per_V = 1e-3;
+  cfg.calibration.laser_offset_V = 0.1;
+  SensorAcquisitionNode n(cfg);
+  auto m = n.step(frame(1.1, 0, 1.0, 2.0));
+  EXPECT_NEAR(m.q_m, 1e-3, 1e-12);
+  EXPECT_NEAR(m.i_A, 2e-4, 1e-15);
+  EXPECT_NEAR(m.v_monitor_V, 2000, 1e-9);
+  EXPECT_EQ(m.flags & hasel_MEAS_FLAG_OUTLIER, hasel_MEAS_FLAG_OUTLIER);  // 1 mm jump from 0
+  for (int k = 1; k < 10; ++k) m = n.step(frame(1.1, k * kT));
+  EXPECT_EQ(m.flags, 0u);  // accepted after outlier_accept_after samples
+  // Dropout: laser at its rail -> flagged, estimator holds the last good q.
+  m = n.step(frame(10.0, 10 * kT));
+  EXPECT_TRUE(m.flags & hasel_MEAS_FLAG_DROPOUT);
+  EXPECT_NEAR(m.q_est_m, 1e-3, 5e-5);
+  m = n.step(frame(std::numeric_limits<double>::quiet_NaN(), 11 * kT));
+  EXPECT_TRUE(m.flags & hasel_MEAS_FLAG_DROPOUT);
+  EXPECT_TRUE(std::isfinite(m.q_est_m));
+  // A single spike is an outlier.
+  m = n.step(frame(5.0, 12 * kT));
+  EXPECT_TRUE(m.flags & hasel_MEAS_FLAG_OUTLIER);
+  m = n.step(frame(1.1, 13 * kT, 9.9995));
+  EXPECT_EQ(m.flags, static_cast<uint32_t>(hasel_MEAS_FLAG_SATURATED));
+  EXPECT_EQ(n.dropouts(), 2u);
+  EXPECT_GE(n.outliers(), 2u);
+}
+
+TEST(ControllerServiceNode, HoldsWithoutReferenceThenControls) {
+  ControllerServiceConfig cfg;
+  ControllerServiceNode n(cfg);
+  msg::Measurement m{};
+  auto o = n.step(m);
+  EXPECT_EQ(o.command.v_cmd_V, 0.0);
+  EXPECT_EQ(o.status.mode, hasel_CONTROLLER_HOLD);
+  msg::Reference r{};
+  r.q_ref_m = 1e-3;
+  n.on_reference(r);
+  m.sample_time_ns = m.source_time_ns = kT;
+  o = n.step(m);
+  EXPECT_EQ(o.status.mode, hasel_CONTROLLER_CLOSED_LOOP);
+  EXPECT_GT(o.command.v_cmd_V, 0.0);  // below the reference: raise the voltage
+  EXPECT_NEAR(o.status.error_m, -1e-3, 1e-12);
+  EXPECT_EQ(o.command.source_time_ns, kT);
+}
+
+TEST(AmplifierOutputNode, ZeroUnlessActiveAndLimits) {
+  AmplifierOutputConfig cfg;
+  AmplifierOutputNode a(cfg);
+  a.on_command(cmd(3000, 0), 0);
+  EXPECT_EQ(a.step(0).dac.dac_V, 0.0);  // inactive
+  a.activate(0);
+  a.on_command(cmd(3000, kT), kT);
+  auto o = a.step(kT);
+  EXPECT_NEAR(o.dac.dac_V, 3.0, 1e-12);
+  EXPECT_EQ(o.status.state, hasel_AMPLIFIER_ACTIVE);
+  a.on_command(cmd(50000, 2 * kT), 2 * kT);
+  EXPECT_NEAR(a.step(2 * kT).dac.dac_V, 10.0, 1e-12);  // v_max
+  EXPECT_FALSE(a.on_command(cmd(std::nan(""), 3 * kT), 3 * kT));
+  EXPECT_FALSE(a.on_command(cmd(1000, 0), 100 * kT));  // stale
+  EXPECT_EQ(a.rejected(), 2u);
+}
+
+TEST(AmplifierOutputNode, SlewLimit) {
+  AmplifierOutputConfig cfg;
+  cfg.slew_V_per_s = 1e6;  // 1 kV per ms
+  AmplifierOutputNode a(cfg);
+  a.activate(0);
+  a.on_command(cmd(5000, 0), 0);
+  EXPECT_NEAR(a.step(0).status.output_V, 1000, 1e-6);
+  a.on_command(cmd(5000, kT), kT);
+  EXPECT_NEAR(a.step(kT).status.output_V, 2000, 1e-6);
+}
+
+TEST(AmplifierOutputNode, WatchdogRampsToZeroAndRecovers) {
+  AmplifierOutputConfig cfg;
+  AmplifierOutputNode a(cfg);
+  a.activate(0);
+  a.on_command(cmd(8000, 0), 0);
+  a.step(0);
+  int64_t t = 0;
+  int periods_to_zero = 0;
+  for (int k = 1; k <= 20; ++k) {
+    t = k * kT;
+    const auto o = a.step(t);
+    if (o.dac.dac_V == 0.0) {
+      periods_to_zero = k;
+      EXPECT_EQ(o.status.state, hasel_AMPLIFIER_WATCHDOG);
+      break;
+    }
+  }
+  EXPECT_GT(periods_to_zero, 0);
+  EXPECT_LE(periods_to_zero, 10);
+  EXPECT_EQ(a.watchdog_trips(), 1u);
+  a.on_command(cmd(1000, t + kT), t + kT);
+  EXPECT_EQ(a.step(t + kT).status.state, hasel_AMPLIFIER_ACTIVE);
+}
+
+TEST(AmplifierOutputNode, EStopIsLatched) {
+  AmplifierOutputConfig cfg;
+  cfg.actuator_id = 2;
+  AmplifierOutputNode a(cfg);
+  a.activate(0);
+  a.on_command([] { auto c = cmd(4000, 0); c.actuator_id = 2; return c; }(), 0);
+  a.step(0);
+  msg::EStop e{};
+  e.actuator_id = 7;  // another actuator: ignored
+  e.latched = true;
+  a.on_estop(e);
+  EXPECT_FALSE(a.estopped());
+  e.actuator_id = hasel_ALL_ACTUATORS;
+  a.on_estop(e);
+  EXPECT_TRUE(a.estopped());
+  int64_t t = 0;
+  for (int k = 1; k < 10; ++k) a.step(t = k * kT);
+  auto c = cmd(4000, t);
+  c.actuator_id = 2;
+  a.on_command(c, t);
+  a.activate(t);
+  const auto o = a.step(t + kT);
+  EXPECT_EQ(o.dac.dac_V, 0.0);
+  EXPECT_EQ(o.status.state, hasel_AMPLIFIER_ESTOP);
+}
+
+TEST(PlantSimulatorNode, DrivesModelAndQuantises) {
+  PlantSimulatorConfig cfg;
+  cfg.sensors.q_noise_m = 0;
+  cfg.sensors.i_noise_A = 0;
+  cfg.sensors.v_noise_V = 0;
+  cfg.plant.load_changes = {{0.01, 0.3}};
+  PlantSimulatorNode p(cfg);
+  auto o = p.step(0, 0);
+  EXPECT_EQ(o.adc.laser_V, 0.0);
+  msg::DacCommand d{};
+  d.dac_V = 5.0;
+  for (uint64_t k = 1; k <= 30; ++k) {
+    p.on_dac(d);
+    o = p.step(k, static_cast<int64_t>(k) * kT);
+    if (k == 10) {
+      ASSERT_EQ(o.load_events.size(), 1u);
+      EXPECT_NEAR(o.load_events[0].new_mass_kg, 0.3, 1e-12);
+    }
+  }
+  EXPECT_NEAR(o.truth.v_applied_V, 5000, 1e-6);
+  EXPECT_GT(o.truth.q_m, 0.0);
+  const double lsb = 20.0 / 65536;
+  EXPECT_NEAR(std::remainder(o.adc.laser_V, lsb), 0.0, 1e-12);
+  EXPECT_NEAR(o.adc.laser_V, o.truth.q_m / 1e-3, lsb);
+  EXPECT_NEAR(o.adc.voltage_monitor_V, 5.0, lsb);
+  EXPECT_EQ(p.adc(50.0), 10.0 - lsb);  // clipped at the rail
+}
+
+TEST(PlantSimulatorNode, SameSeedSameFrames) {
+  PlantSimulatorConfig cfg;
+  PlantSimulatorNode a(cfg), b(cfg);
+  for (uint64_t k = 0; k < 20; ++k) {
+    EXPECT_EQ(a.step(k, 0).adc.laser_V, b.step(k, 0).adc.laser_V);
+  }
+}

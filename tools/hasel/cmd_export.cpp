@@ -1,0 +1,42 @@
+// hasel export <recording.db> -o out.csv [--actuator N] [--dac-gain G]: converts a recorder
+// recording (services/recorder) to the experiment CSV, aligned on the Measurement stream.
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "commands.hpp"
+#include "hasel/io/experiment_csv.hpp"
+#include "hasel/recording/export.hpp"
+
+namespace hasel::cli {
+
+void register_export(CLI::App& app) {
+  struct Args {
+    std::string recording, out;
+    int64_t actuator = -1;
+    double dac_gain = 0;
+  };
+  auto args = std::make_shared<Args>();
+  CLI::App* sub = app.add_subcommand(
+      "export", "convert a recording (recorder service) to an experiment CSV + .meta.json");
+  sub->add_option("recording", args->recording, "recording file (.db)")->required();
+  sub->add_option("-o,--output", args->out, "experiment CSV to write")->required();
+  sub->add_option("--actuator", args->actuator,
+                  "actuator id (required if the recording holds several)");
+  sub->add_option("--dac-gain", args->dac_gain,
+                  "amplifier gain [V/V] for v_V = DacCommand x gain when there is no SimTruth "
+                  "(default: from the run configs)");
+  sub->callback([args] {
+    recording::ExportOptions o;
+    if (args->actuator >= 0) o.actuator = static_cast<uint32_t>(args->actuator);
+    if (args->dac_gain > 0) o.dac_gain = args->dac_gain;
+    const recording::ExportResult r = recording::export_experiment(args->recording, o);
+    io::write_experiment(r.experiment, args->out);
+    std::printf("%s: %zu rows of actuator %u (v_V from %s", args->out.c_str(),
+                r.experiment.rows(), r.actuator, r.v_source.c_str());
+    if (r.dropped_leading) std::printf("; %zu leading rows before the first voltage skipped", r.dropped_leading);
+    std::printf(")\n");
+  });
+}
+
+}  // namespace hasel::cli
