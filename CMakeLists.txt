@@ -42,15 +42,22 @@ function(hasel_add_subdirs parent)
   endforeach()
 endfunction()
 
-# hasel_add_gtest(<name> SOURCES ... LIBS ...): one GoogleTest executable whose cases
+# hasel_add_gtest(<name> [SERIAL] SOURCES ... LIBS ...): one GoogleTest executable whose cases
 # each become a ctest test. Tests see HASEL_SOURCE_DIR and HASEL_SHARED_DIR.
 function(hasel_add_gtest name)
-  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;LABELS" ${ARGN})
+  cmake_parse_arguments(ARG "SERIAL" "" "SOURCES;LIBS;LABELS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     HASEL_SOURCE_DIR="${HASEL_SOURCE_DIR}" HASEL_SHARED_DIR="${HASEL_SHARED_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${ARG_LABELS}")
+  # SERIAL: multi-process timing tests run alone, so CPU-heavy suites beside them cannot
+  # starve their processes past the lockstep peer timeouts.
+  set(serial FALSE)
+  if(ARG_SERIAL)
+    set(serial TRUE)
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+    PROPERTIES LABELS "${ARG_LABELS}" RUN_SERIAL ${serial})
 endfunction()
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/idl/CMakeLists.txt)

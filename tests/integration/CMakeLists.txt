@@ -1,6 +1,6 @@
 # Multi-process tests: the five services over Cyclone DDS on loopback (label integration).
 # Domain ids 150-199 belong to this suite (see test_rig.cpp).
-hasel_add_gtest(integration_tests
+hasel_add_gtest(integration_tests SERIAL
   SOURCES test_rig.cpp
   LIBS hasel_service hasel_control_sim
   LABELS integration)

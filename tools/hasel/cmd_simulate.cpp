@@ -32,60 +32,20 @@ struct SimulateArgs {
 };
 
 sim::PiecewiseLinear input_from_csv(const std::string& path) {
-  // Accept either an experiment CSV (t_s, v_V, ...) or a plain two-column t,V file.
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open input file");
-  std::string header;
-  std::getline(in, header);
-  std::vector<std::string> names;
-  {
-    std::stringstream ss(header);
-    std::string c;
-    while (std::getline(ss, c, ',')) {
-      while (!c.empty() && (c.back() == '\r' || c.back() == ' ')) c.pop_back();
-      names.push_back(c);
-    }
-  }
-  auto index_of = [&](std::initializer_list<const char*> options) -> int {
-    for (const char* o : options)
-      for (std::size_t k = 0; k < names.size(); ++k)
-        if (names[k] == o) return static_cast<int>(k);
-    return -1;
-  };
-  const int it = index_of({"t_s", "t"});
-  const int iv = index_of({"v_V", "V", "v"});
-  if (it < 0 || iv < 0)
-    throw std::runtime_error(path + ":1: input needs columns t_s (or t) and v_V (or V)");
-  std::vector<double> t, v;
-  std::string line;
-  std::size_t line_no = 1;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty()) continue;
-    std::vector<std::string> cells;
-    std::stringstream ss(line);
-    std::string c;
-    while (std::getline(ss, c, ',')) cells.push_back(c);
-    if (cells.size() != names.size())
-      throw std::runtime_error(path + ":" + std::to_string(line_no) + ": expected " +
-                               std::to_string(names.size()) + " cells, found " +
-                               std::to_string(cells.size()));
-    try {
-      std::size_t used = 0;
-      const double tv = std::stod(cells[static_cast<std::size_t>(it)], &used);
-      const double vv = std::stod(cells[static_cast<std::size_t>(iv)], &used);
-      if (!std::isfinite(tv) || !std::isfinite(vv)) throw std::invalid_argument("non-finite");
-      if (!t.empty() && tv < t.back())
-        throw std::runtime_error(path + ":" + std::to_string(line_no) + ": time goes backwards");
-      t.push_back(tv);
-      v.push_back(vv);
-    } catch (const std::invalid_argument&) {
-      throw std::runtime_error(path + ":" + std::to_string(line_no) +
-                               ": t or V is not a finite number");
-    }
-  }
+  // Any CSV with columns t_s and v_V (an experiment CSV qualifies); errors name file and line.
+  const io::Experiment e = io::read_csv(path, {"t_s", "v_V"});
+  const auto& t = e.column("t_s");
+  const auto& v = e.column("v_V");
+  for (std::size_t k = 0; k < t.size(); ++k)
+    if (!std::isfinite(t[k]) || !std::isfinite(v[k]))
+      throw std::runtime_error(path + ": row " + std::to_string(k + 2) +
+                               ": t_s or v_V is not a finite number");
   if (t.size() < 2) throw std::runtime_error(path + ": input needs at least two samples");
-  return sim::PiecewiseLinear(std::move(t), std::move(v));
+  try {
+    return sim::PiecewiseLinear(t, v);
+  } catch (const std::invalid_argument& ex) {
+    throw std::runtime_error(path + ": " + ex.what());
+  }
 }
 
 void run_simulate(const SimulateArgs& a) {
@@ -136,7 +96,7 @@ void register_simulate(CLI::App& app) {
   sub->add_option("--model,-m", args->model_path, "model file (default: built-in default rig)")
       ->check(CLI::ExistingFile);
   sub->add_option("--mass", args->mass_kg, "load mass [kg]")->check(CLI::PositiveNumber);
-  sub->add_option("--input-csv", args->input_csv, "voltage input CSV (columns t_s,v_V)")
+  sub->add_option("--input-csv", args->input_csv, "voltage input CSV (columns t_s,v_V; others ignored)")
       ->check(CLI::ExistingFile);
   sub->add_option("--input", args->kind, "built-in input: step | sine | ramp");
   sub->add_option("--volts", args->volts, "step/ramp level [V]");

@@ -12,5 +12,9 @@ void register_experiment(CLI::App& app);
 void register_tune(CLI::App& app);
 void register_identify(CLI::App& app);
 void register_export(CLI::App& app);
+void register_metrics(CLI::App& app);
+void register_rig(CLI::App& app);
+// cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV.
+void print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
 
 }  // namespace hasel::cli

@@ -13,6 +13,8 @@ int main(int argc, char** argv) {
   hasel::cli::register_tune(app);
   hasel::cli::register_identify(app);
   hasel::cli::register_export(app);
+  hasel::cli::register_metrics(app);
+  hasel::cli::register_rig(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

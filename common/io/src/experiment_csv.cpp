@@ -47,7 +47,9 @@ std::string trim(std::string s) {
 }
 }  // namespace
 
-Experiment read_experiment(const std::string& path) {
+Experiment read_experiment(const std::string& path) { return read_csv(path, required_columns()); }
+
+Experiment read_csv(const std::string& path, const std::vector<std::string>& required) {
   std::ifstream in(path);
   if (!in) throw CsvError(path + ": cannot open");
   Experiment e;
@@ -73,10 +75,13 @@ Experiment read_experiment(const std::string& path) {
       e.columns.push_back(cell);
     }
   }
-  for (const auto& r : required_columns())
-    if (!e.has(r))
+  for (const auto& r : required)
+    if (!e.has(r)) {
+      std::string all;
+      for (const auto& c : required) all += (all.empty() ? "" : ",") + c;
       throw CsvError(path + ":" + std::to_string(line_no) + ": missing required column '" + r +
-                     "' (need t_s,v_V,q_m,i_A)");
+                     "' (need " + all + ")");
+    }
   const std::size_t nc = e.columns.size();
   e.values.assign(nc, {});
   while (std::getline(in, line)) {

@@ -44,6 +44,8 @@ inline const std::vector<std::string>& required_columns() {
 /// as such: whether they are acceptable is the consumer's decision (identification masks or
 /// rejects them with its own message).
 Experiment read_experiment(const std::string& path);
+/// The same reader with another set of required columns (e.g. {"t_s", "v_V"} for an input).
+Experiment read_csv(const std::string& path, const std::vector<std::string>& required);
 /// Writes the CSV with the required columns first and the sidecar beside it.
 void write_experiment(const Experiment& e, const std::string& path);
 

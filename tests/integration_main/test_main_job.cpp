@@ -1,0 +1,168 @@
+// The main job (`hasel rig`, what ./run.sh runs) end to end: recorder + five services in
+// lockstep over loopback DDS on a shortened Fig. 8 scenario, exported to CSV; the metrics
+// computed from the CSV match the in-process run_closed_loop. Domain ids (190-199):
+//   190 shortened Fig. 8 vs run_closed_loop     191 a failing service -> non-zero exit
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "hasel/control/config_files.hpp"
+#include "hasel/io/experiment_csv.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace hasel;
+
+namespace {
+
+const std::string kSrc = HASEL_SOURCE_DIR;
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+struct CliRun {
+  int status = -1;  // -1: timeout
+  std::string output;
+};
+
+// Runs `hasel <args>` with stdout+stderr to a file; kills it after timeout_s.
+CliRun run_hasel(const std::vector<std::string>& args, const std::string& log, double timeout_s) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    FILE* f = fopen(log.c_str(), "w");
+    if (f) {
+      dup2(fileno(f), 1);
+      dup2(fileno(f), 2);
+    }
+    std::vector<char*> argv{const_cast<char*>(HASEL_CLI_EXE)};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(HASEL_CLI_EXE, argv.data());
+    _exit(127);
+  }
+  CliRun r;
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  for (;;) {
+    int st = 0;
+    if (waitpid(pid, &st, WNOHANG) == pid) {
+      r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+      break;
+    }
+    if (std::chrono::steady_clock::now() > end) {
+      kill(pid, SIGTERM);
+      std::this_thread::sleep_for(std::chrono::seconds(3));
+      kill(pid, SIGKILL);
+      waitpid(pid, &st, 0);
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  r.output = slurp(log);
+  return r;
+}
+
+class TempDir {
+ public:
+  explicit TempDir(const std::string& name) {
+    path = (fs::temp_directory_path() / ("hasel_main_" + name + "-" + std::to_string(getpid()))).string();
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    if (!::testing::Test::HasFailure()) fs::remove_all(path, ec);
+  }
+  std::string path;
+};
+
+}  // namespace
+
+TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
+  const double D = 2.0;  // approach, 0.5 mm plateau, half of the ramp to 3 mm
+  TempDir dir("fig8");
+  const std::string tag = "mainjob-" + std::to_string(getpid());
+  const CliRun r = run_hasel({"rig", "--duration", "2", "--domain", "190", "--tag", tag, "--out-dir",
+                           dir.path, "--name", "t", "--progress", "1"},
+                          dir.path + "/hasel.log", 240);
+  std::cout << r.output;
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("max e_r on plateaus"), std::string::npos);
+  ASSERT_TRUE(fs::exists(dir.path + "/t.db"));
+  const io::Experiment e = io::read_experiment(dir.path + "/t.csv");
+  ASSERT_TRUE(e.meta.contains("scenario")) << e.meta.dump();
+  EXPECT_EQ(e.meta.value("t0_sample_time_ns", int64_t{-1}), 0);
+  ASSERT_TRUE(e.has("q_true_m") && e.has("q_ref_m") && e.has("v_cmd_V"));
+
+  auto sf = control::load_scenario_file(kSrc + "/deploy/scenarios/fig8_ramps.json");
+  auto cf = control::load_controller_file(kSrc + "/deploy/controllers/ida_pbc_ia.json");
+  auto cfg = control::with_controller(sf.config, cf);
+  cfg.duration_s = D;
+  const auto ip = control::run_closed_loop(cfg);
+  ASSERT_FALSE(ip.failed) << ip.error;
+  ASSERT_EQ(e.rows(), ip.rows.size());
+
+  const auto& t = e.column("t_s");
+  const auto& q = e.column("q_true_m");
+  const auto& qr = e.column("q_ref_m");
+  const auto& v = e.column("v_cmd_V");
+  double max_dq = 0;
+  for (std::size_t i = 0; i < e.rows(); ++i) {
+    ASSERT_NEAR(t[i], ip.rows[i].t_s, 1e-9) << i;
+    ASSERT_NEAR(qr[i], ip.rows[i].q_ref_m, 1e-12) << i;
+    max_dq = std::max(max_dq, std::fabs(q[i] - ip.rows[i].q_m));
+  }
+  const auto m = control::compute_metrics({t, q, qr, v, v}, cfg.reference, {}, cfg.metrics);
+  std::cout << "  CSV: rms " << m.rms_error_m * 1e6 << " um, max " << m.max_abs_error_m * 1e6
+            << " um, max e_r plateau " << m.max_er_plateau << "; in-process: rms "
+            << ip.metrics.rms_error_m * 1e6 << " um, max " << ip.metrics.max_abs_error_m * 1e6
+            << " um, e_r " << ip.metrics.max_er_plateau << "; max |q_rig - q_ip| " << max_dq * 1e6
+            << " um\n";
+  EXPECT_LT(max_dq, 10e-6);  // ADC quantisation is the only modelled difference
+  EXPECT_NEAR(m.rms_error_m, ip.metrics.rms_error_m, 0.1 * ip.metrics.rms_error_m + 1e-6);
+  EXPECT_NEAR(m.max_abs_error_m, ip.metrics.max_abs_error_m, 0.1 * ip.metrics.max_abs_error_m + 2e-6);
+  EXPECT_NEAR(m.max_er_plateau, ip.metrics.max_er_plateau, 0.01);
+  ASSERT_EQ(m.plateaus.size(), ip.metrics.plateaus.size());
+  ASSERT_FALSE(m.plateaus.empty());
+  EXPECT_LT(m.plateaus[0].max_er, 0.05);
+
+  // `hasel metrics` on the CSV prints the same table (scenario from the sidecar).
+  const CliRun mr = run_hasel({"metrics", dir.path + "/t.csv"}, dir.path + "/metrics.log", 60);
+  ASSERT_EQ(mr.status, 0) << mr.output;
+  EXPECT_NE(mr.output.find("q from q_true_m"), std::string::npos) << mr.output;
+  EXPECT_NE(mr.output.find("fig8_ramps.json"), std::string::npos) << mr.output;
+}
+
+TEST(MainJob, FailingServiceGivesNonZeroExitNamingIt) {
+  TempDir dir("fail");
+  json cfg = json::parse(slurp(kSrc + "/deploy/services/rig_lockstep.json"));
+  cfg["scenario"] = kSrc + "/deploy/scenarios/fig8_ramps.json";
+  cfg["controller_file"] = kSrc + "/deploy/controllers/ida_pbc_ia.json";
+  cfg["amplifier_output"]["watchdog_periods"] = 0;  // configuration error: exit status 2
+  const std::string path = dir.path + "/bad.json";
+  std::ofstream(path) << cfg.dump(2);
+  const CliRun r = run_hasel({"rig", "--config", path, "--duration", "0.2", "--domain", "191",
+                           "--tag", "mainfail-" + std::to_string(getpid()), "--out-dir", dir.path,
+                           "--progress", "0"},
+                          dir.path + "/hasel.log", 120);
+  std::cout << r.output;
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.status, -1) << "timed out";
+  EXPECT_NE(r.output.find("amplifier_output exited with status 2"), std::string::npos) << r.output;
+}

@@ -1,0 +1,424 @@
+// bench_rig: how close the rig's lockstep loop is to what Cyclone DDS can do on this host.
+//
+//   1. ddsperf ping/pong (two processes, private domain, the project's loopback configuration
+//      from loopback_config_xml() written to a file and passed as CYCLONEDDS_URI): one-way
+//      latency (ddsperf reports half the round trip), median and p99.
+//   2. The lockstep rig (five services, rig_lockstep.json on the Fig. 8 ramps): cycles per
+//      second and the per-hop latency from the DDS source timestamps (wall clock at each
+//      write; the sample times are simulated) along AdcFrame -> Measurement -> VoltageCommand
+//      -> DacCommand -> next AdcFrame, matched by sample_time_ns. This process subscribes
+//      best-effort (never slows a writer) and joins the start as "bench_driver".
+//   3. The real-time rig at 1 kHz: sensor -> DAC latency (DacCommand write time - AdcFrame
+//      sample time, both CLOCK_REALTIME) p50/p99/max, and the plant's own figures.
+//
+// Targets reported against (not asserted): a lockstep cycle <= 1.5 x (hops per cycle x ddsperf
+// median one-way latency); lockstep >= 5x faster than real time at 1 kHz (5000 cycles/s).
+//
+//   bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "hasel/dds/dds.hpp"
+#include "hasel/service/runtime.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace hasel;
+
+namespace {
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+class Child {
+ public:
+  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
+    pid_ = fork();
+    if (pid_ == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      FILE* f = fopen(log.c_str(), "w");
+      if (f) {
+        dup2(fileno(f), 1);
+        dup2(fileno(f), 2);
+      }
+      std::vector<char*> argv{const_cast<char*>(exe.c_str())};
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execvp(exe.c_str(), argv.data());
+      std::fprintf(stderr, "exec %s failed\n", exe.c_str());
+      _exit(127);
+    }
+  }
+  ~Child() { stop(); }
+  std::optional<int> wait(double timeout_s) {
+    if (status_) return status_;
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    for (;;) {
+      int st = 0;
+      if (waitpid(pid_, &st, WNOHANG) == pid_) {
+        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+        return status_;
+      }
+      if (std::chrono::steady_clock::now() >= end) return std::nullopt;
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  }
+  void stop() {
+    if (pid_ <= 0 || status_) return;
+    ::kill(pid_, SIGTERM);
+    if (!wait(3)) {
+      ::kill(pid_, SIGKILL);
+      wait(3);
+    }
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::optional<int> status_;
+};
+
+struct Stats {
+  double p50 = NAN, p99 = NAN, max = NAN;
+  size_t n = 0;
+};
+Stats stats_of(std::vector<double> v) {
+  Stats s;
+  s.n = v.size();
+  if (v.empty()) return s;
+  std::sort(v.begin(), v.end());
+  auto q = [&](double p) { return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5))]; };
+  s.p50 = q(0.5);
+  s.p99 = q(0.99);
+  s.max = v.back();
+  return s;
+}
+
+json summary_of(const std::string& log) {
+  const std::string s = slurp(log);
+  const auto p = s.rfind(" summary {");
+  if (p == std::string::npos) return nullptr;
+  const auto e = s.find('\n', p);
+  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
+}
+
+// ---------------------------------------------------------------------------------------------
+struct DdsperfResult {
+  double p50_us = NAN, p99_us = NAN, max_us = NAN;
+  long count = 0;
+  int intervals = 0;
+  bool ok = false;
+};
+
+DdsperfResult run_ddsperf(int domain, const std::string& xml_path, double secs, const std::string& dir) {
+  setenv("CYCLONEDDS_URI", ("file://" + xml_path).c_str(), 1);
+  const std::string d = std::to_string(domain);
+  const std::string dur = std::to_string(static_cast<int>(std::ceil(secs)));
+  DdsperfResult r;
+  {
+    Child pong("ddsperf", {"-i", d, "-D", std::to_string(static_cast<int>(secs) + 15), "pong"}, dir + "/pong.log");
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    Child ping("ddsperf", {"-i", d, "-D", dur, "ping"}, dir + "/ping.log");
+    const auto st = ping.wait(secs + 30);
+    pong.stop();
+    if (!st) {
+      std::printf("  ddsperf ping did not finish\n");
+      return r;
+    }
+    if (*st != 0) std::printf("  ddsperf ping exit status %d (log %s/ping.log)\n", *st, dir.c_str());
+  }
+  unsetenv("CYCLONEDDS_URI");
+  // "[pid] 2.000  host:pid size 12 mean 16.6us min 10.3us 50% 11.4us 90% 16.2us 99% 27.0us max 12126.6us cnt 29501"
+  const std::regex re(R"(size \d+ mean ([0-9.]+)us min ([0-9.]+)us 50% ([0-9.]+)us 90% ([0-9.]+)us 99% ([0-9.]+)us max ([0-9.]+)us cnt (\d+))");
+  std::vector<double> p50, p99;
+  std::istringstream in(slurp(dir + "/ping.log"));
+  std::string line;
+  int k = 0;
+  while (std::getline(in, line)) {
+    std::smatch m;
+    if (!std::regex_search(line, m, re)) continue;
+    if (k++ == 0) continue;  // first interval: warm-up
+    p50.push_back(std::stod(m[3]));
+    p99.push_back(std::stod(m[5]));
+    r.max_us = std::isnan(r.max_us) ? std::stod(m[6]) : std::max(r.max_us, std::stod(m[6]));
+    r.count += std::stol(m[7]);
+  }
+  if (p50.empty()) {
+    std::printf("  no ddsperf latency lines in %s/ping.log\n", dir.c_str());
+    return r;
+  }
+  r.intervals = static_cast<int>(p50.size());
+  r.p50_us = stats_of(p50).p50;
+  r.p99_us = stats_of(p99).p50;
+  r.ok = true;
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------------
+struct Stamped {
+  int64_t sample_time_ns, source_time_ns, write_ns;
+};
+
+class RigRun {
+ public:
+  RigRun(const std::string& cfg_file, int domain, const std::string& tag, double duration_s,
+         const std::string& dir)
+      : dir_(dir) {
+    const std::string base = std::string(HASEL_SOURCE_DIR) + "/deploy/services/";
+    json cfg = json::parse(slurp(base + cfg_file));
+    for (const char* k : {"scenario", "controller_file"})
+      cfg[k] = fs::absolute(base + cfg[k].get<std::string>()).lexically_normal().string();
+    cfg["plant_simulator"]["duration_s"] = duration_s;
+    cfg["plant_simulator"]["wait_for"] = json::array({"bench_driver"});
+    mode_ = cfg.value("mode", "lockstep") == "realtime" ? service::Mode::kRealtime : service::Mode::kLockstep;
+    const std::string cfg_path = dir + "/rig.json";
+    std::ofstream(cfg_path) << cfg.dump(2);
+    dds::LoopbackOptions net;
+    net.tag = tag;
+    pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(domain, net));
+    hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "bench_driver");
+    adc_ = std::make_unique<R<msg::AdcFrame>>(*pp_);
+    meas_ = std::make_unique<R<msg::Measurement>>(*pp_);
+    cmd_ = std::make_unique<R<msg::VoltageCommand>>(*pp_);
+    dac_ = std::make_unique<R<msg::DacCommand>>(*pp_);
+    const std::vector<std::string> args{"--config", cfg_path, "--domain", std::to_string(domain), "--tag", tag};
+    const std::pair<const char*, const char*> exes[] = {
+        {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
+        {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
+        {"controller", HASEL_CONTROLLER_EXE},
+        {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
+        {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE}};
+    for (const auto& [k, exe] : exes) children_[k] = std::make_unique<Child>(exe, args, log(k));
+  }
+  std::string log(const std::string& k) const { return dir_ + "/" + k + ".log"; }
+
+  // Joins, records until the plant exits; returns its exit status (-1 on timeout).
+  int run(double timeout_s) {
+    const auto t = std::chrono::seconds(30);
+    if (!adc_->reader.wait_for_writers(1, t) || !meas_->reader.wait_for_writers(1, t) ||
+        !cmd_->reader.wait_for_writers(1, t) || !dac_->reader.wait_for_writers(1, t)) {
+      std::printf("  services did not come up (logs in %s)\n", dir_.c_str());
+      return -1;
+    }
+    hb_->set_state(hasel_SERVICE_RUNNING);
+    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
+    int st = -1;
+    while (service::monotonic_ns() < end) {
+      drain();
+      if (auto s = children_["plant_simulator"]->wait(0.002)) {
+        st = *s;
+        break;
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    drain();
+    return st;
+  }
+
+  std::vector<Stamped> adc, meas, cmd, dac;
+
+ private:
+  template <typename T>
+  struct R {
+    explicit R(dds::DomainParticipant& pp)
+        : topic(pp), reader(pp, topic, dds::topic_qos<T>("sim").best_effort().keep_all().volatile_durability()) {}
+    dds::Topic<T> topic;
+    dds::DataReader<T> reader;
+  };
+  template <typename T>
+  void take(R<T>& r, std::vector<Stamped>& out) {
+    for (const auto& s : r.reader.take_with_info())
+      if (s.info.valid_data)
+        out.push_back({s.data.sample_time_ns, s.data.source_time_ns, s.info.source_timestamp_ns});
+  }
+  void drain() {
+    take(*adc_, adc);
+    take(*meas_, meas);
+    take(*cmd_, cmd);
+    take(*dac_, dac);
+  }
+
+  std::string dir_;
+  service::Mode mode_;
+  std::unique_ptr<dds::DomainParticipant> pp_;
+  std::unique_ptr<service::HeartbeatPublisher> hb_;
+  std::unique_ptr<R<msg::AdcFrame>> adc_;
+  std::unique_ptr<R<msg::Measurement>> meas_;
+  std::unique_ptr<R<msg::VoltageCommand>> cmd_;
+  std::unique_ptr<R<msg::DacCommand>> dac_;
+  std::map<std::string, std::unique_ptr<Child>> children_;
+};
+
+std::map<int64_t, int64_t> by_sample(const std::vector<Stamped>& v) {
+  std::map<int64_t, int64_t> m;
+  for (const auto& s : v) m.emplace(s.sample_time_ns, s.write_ns);
+  return m;
+}
+
+void print_stats(const char* name, const Stats& s, double scale, const char* unit) {
+  std::printf("  %-34s p50 %8.1f  p99 %8.1f  max %9.1f %s  (n %zu)\n", name, s.p50 * scale,
+              s.p99 * scale, s.max * scale, unit, s.n);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
+  int domain = 60;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--ddsperf-s") ddsperf_s = std::atof(argv[i + 1]);
+    else if (a == "--lockstep-s") lockstep_s = std::atof(argv[i + 1]);
+    else if (a == "--realtime-s") realtime_s = std::atof(argv[i + 1]);
+    else if (a == "--domain") domain = std::atoi(argv[i + 1]);
+    else {
+      std::fprintf(stderr, "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
+      return 2;
+    }
+  }
+  if (argc % 2 == 0) {
+    std::fprintf(stderr, "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
+    return 2;
+  }
+  const std::string tag = "benchrig-" + std::to_string(getpid());
+  const std::string dir = (fs::temp_directory_path() / ("hasel_" + tag)).string();
+  fs::create_directories(dir);
+  dds::LoopbackOptions net;
+  net.tag = tag;
+  const std::string xml_path = dir + "/cyclonedds.xml";
+  std::ofstream(xml_path) << dds::loopback_config_xml(net);
+  std::printf("bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d (realtime); logs in %s\n",
+              xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, dir.c_str());
+
+  // 1. ddsperf
+  std::printf("\n[1] ddsperf ping/pong, %.0f s, one-way latency (half round trip), reliable, KS 12 B\n", ddsperf_s);
+  fs::create_directories(dir + "/ddsperf");
+  const DdsperfResult dp = run_ddsperf(domain, xml_path, ddsperf_s, dir + "/ddsperf");
+  if (dp.ok)
+    std::printf("  one-way latency: median %.1f us, p99 %.1f us (medians over %d 1-s intervals), max %.1f us, %ld round trips\n",
+                dp.p50_us, dp.p99_us, dp.intervals, dp.max_us, dp.count);
+
+  // 2. lockstep
+  std::printf("\n[2] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles)\n", lockstep_s,
+              std::lround(lockstep_s / 1e-3) + 1);
+  double cps = NAN, cycle_p50_us = NAN, hop_p50_us = NAN;
+  const int kHops = 4;  // ADC, Measurement, VoltageCommand, DacCommand: sequential DDS hops per cycle
+  {
+    fs::create_directories(dir + "/lockstep");
+    RigRun rig("rig_lockstep.json", domain + 1, tag, lockstep_s, dir + "/lockstep");
+    const int st = rig.run(lockstep_s * 20 + 120);
+    if (st != 0) {
+      std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
+    } else {
+      const json ps = summary_of(rig.log("plant_simulator"));
+      if (ps.is_object()) {
+        cps = ps.value("cycles_per_s", NAN);
+        std::printf("  plant: %s ticks in %.2f s wall: %.0f cycles/s (%.2fx real time at 1 kHz); cycle wall %s\n",
+                    ps.value("ticks", json()).dump().c_str(), ps.value("wall_s", NAN), cps, cps / 1000,
+                    ps.value("cycle_wall", json()).dump().c_str());
+      }
+      const auto adc = by_sample(rig.adc), meas = by_sample(rig.meas), cmd = by_sample(rig.cmd), dac = by_sample(rig.dac);
+      std::vector<double> h1, h2, h3, h4, cyc, all3;
+      for (auto it = adc.begin(); it != adc.end(); ++it) {
+        const int64_t k = it->first;
+        auto m = meas.find(k), c = cmd.find(k), d = dac.find(k);
+        if (m != meas.end()) h1.push_back((m->second - it->second) * 1e-3);
+        if (m != meas.end() && c != cmd.end()) h2.push_back((c->second - m->second) * 1e-3);
+        if (c != cmd.end() && d != dac.end()) h3.push_back((d->second - c->second) * 1e-3);
+        auto nx = std::next(it);
+        if (nx != adc.end()) {
+          cyc.push_back((nx->second - it->second) * 1e-3);
+          if (d != dac.end()) h4.push_back((nx->second - d->second) * 1e-3);
+        }
+      }
+      for (auto* v : {&h1, &h2, &h3, &h4})
+        for (double x : *v) all3.push_back(x);
+      std::printf("  received: AdcFrame %zu, Measurement %zu, VoltageCommand %zu, DacCommand %zu (best-effort reader)\n",
+                  rig.adc.size(), rig.meas.size(), rig.cmd.size(), rig.dac.size());
+      std::printf("  per hop, DDS source timestamp of the output - of the input (DDS + the service's work) [us]:\n");
+      print_stats("AdcFrame -> Measurement (sensor)", stats_of(h1), 1, "us");
+      print_stats("Measurement -> VoltageCommand (ctl)", stats_of(h2), 1, "us");
+      print_stats("VoltageCommand -> DacCommand (amp)", stats_of(h3), 1, "us");
+      print_stats("DacCommand -> next AdcFrame (plant)", stats_of(h4), 1, "us");
+      print_stats("all hops", stats_of(all3), 1, "us");
+      print_stats("cycle (AdcFrame k -> k+1)", stats_of(cyc), 1, "us");
+      hop_p50_us = stats_of(all3).p50;
+      cycle_p50_us = stats_of(cyc).p50;
+    }
+  }
+
+  // 3. realtime
+  std::printf("\n[3] real-time rig at 1 kHz, %.1f s\n", realtime_s);
+  Stats rt;
+  {
+    fs::create_directories(dir + "/realtime");
+    RigRun rig("rig_realtime.json", domain + 2, tag, realtime_s, dir + "/realtime");
+    const int st = rig.run(realtime_s * 5 + 60);
+    if (st != 0) {
+      std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
+    } else {
+      // The first DacCommand computed from each AdcFrame (the amplifier's period timer also
+      // re-sends the last command, with that frame's older source time).
+      std::map<int64_t, int64_t> first_dac;
+      for (const auto& d : rig.dac) first_dac.emplace(d.source_time_ns, d.write_ns);
+      std::vector<double> lat;
+      for (const auto& a : rig.adc) {
+        auto it = first_dac.find(a.sample_time_ns);
+        if (it != first_dac.end()) lat.push_back((it->second - a.sample_time_ns) * 1e-6);
+      }
+      rt = stats_of(lat);
+      print_stats("sensor -> DAC (AdcFrame -> DacCommand write)", rt, 1, "ms");
+      const json ps = summary_of(rig.log("plant_simulator"));
+      if (ps.is_object())
+        std::printf("  plant: %.1f ticks/s; adc_to_dac (at the plant) %s; deadline misses %s; schedule lateness %s\n",
+                    ps.value("cycles_per_s", NAN), ps.value("adc_to_dac", json()).dump().c_str(),
+                    ps.value("deadline_misses", json()).dump().c_str(), ps.value("schedule_lateness", json()).dump().c_str());
+      const json cs = summary_of(rig.log("controller"));
+      if (cs.is_object()) std::printf("  controller: %s\n", cs.dump().c_str());
+    }
+  }
+
+  // Summary against the targets.
+  std::printf("\n== summary (figures only, nothing asserted)\n");
+  if (dp.ok) std::printf("  ddsperf one-way median %.1f us, p99 %.1f us\n", dp.p50_us, dp.p99_us);
+  if (!std::isnan(hop_p50_us)) {
+    std::printf("  lockstep per-hop median %.1f us", hop_p50_us);
+    if (dp.ok) std::printf(" = %.2fx the ddsperf median", hop_p50_us / dp.p50_us);
+    std::printf("\n");
+  }
+  if (!std::isnan(cycle_p50_us)) {
+    std::printf("  lockstep cycle median %.1f us (%.0f cycles/s overall)\n", cycle_p50_us, cps);
+    if (dp.ok) {
+      const double target = 1.5 * kHops * dp.p50_us;
+      std::printf("  target 1: cycle <= 1.5 x %d hops x %.1f us = %.1f us: %s (%.2fx the target)\n", kHops, dp.p50_us,
+                  target, cycle_p50_us <= target ? "MET" : "NOT MET", cycle_p50_us / target);
+    }
+  }
+  if (!std::isnan(cps))
+    std::printf("  target 2: >= 5x real time at 1 kHz (5000 cycles/s): %.0f cycles/s = %.2fx: %s\n", cps, cps / 1000,
+                cps >= 5000 ? "MET" : "NOT MET");
+  if (rt.n) std::printf("  real time 1 kHz sensor -> DAC: p50 %.3f ms, p99 %.3f ms, max %.3f ms\n", rt.p50, rt.p99, rt.max);
+  return 0;
+}

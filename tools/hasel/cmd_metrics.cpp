@@ -1,0 +1,151 @@
+// hasel metrics <experiment.csv> [--scenario S]: the tracking metrics table (control::
+// compute_metrics, the same as `hasel experiment` prints) of an experiment CSV that has a
+// q_ref_m column, e.g. one exported from a rig recording (`hasel export`, `hasel rig`).
+//
+// Columns used: t_s (+ the sidecar's t0_sample_time_ns when it is a simulation time), the
+// stroke q_true_m (SimTruth) if present and finite, else the measured q_m; q_ref_m; the
+// voltage v_cmd_V if present, else v_V. The reference segments (plateaus, sines), the metrics
+// settings and the load changes come from the scenario file: --scenario, else the sidecar's
+// "scenario" key (written by `hasel rig`), else the segments are rebuilt from q_ref_m as
+// holds and ramps (plateaus only; sines are not recognised then).
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "hasel/control/config_files.hpp"
+#include "hasel/control/metrics.hpp"
+#include "hasel/io/experiment_csv.hpp"
+
+namespace hasel::cli {
+namespace {
+
+// Holds and ramps from a sampled piecewise-linear q_ref (fallback without a scenario).
+control::Trajectory trajectory_from_samples(const std::vector<double>& t,
+                                            const std::vector<double>& qr) {
+  control::Trajectory tr(qr.empty() ? 0.0 : qr.front());
+  if (t.size() < 2) return tr;
+  const double tol = 1e-10;  // [m] per sample: a change of slope smaller than this is the same segment
+  std::size_t i0 = 0;
+  auto close = [&](std::size_t a, std::size_t b) {  // segment over samples a..b
+    const double d = t[b] - t[a];
+    if (d <= 0) return;
+    if (std::fabs(qr[b] - qr[a]) < tol)
+      tr.hold(d);
+    else
+      tr.ramp(qr[b], d);
+  };
+  for (std::size_t i = 1; i + 1 < t.size(); ++i) {
+    const double d0 = qr[i] - qr[i - 1], d1 = qr[i + 1] - qr[i];
+    const double h0 = t[i] - t[i - 1], h1 = t[i + 1] - t[i];
+    if (!(h0 > 0 && h1 > 0)) continue;
+    if (std::fabs(d1 - d0 * h1 / h0) > tol) {  // slope changes at sample i
+      close(i0, i);
+      i0 = i;
+    }
+  }
+  close(i0, t.size() - 1);
+  return tr;
+}
+
+void print_table(const control::Metrics& m) {
+  std::printf("   max |e| %.4f mm   RMS e %.4f mm   max e_r on plateaus %.3f %%\n",
+              m.max_abs_error_m * 1e3, m.rms_error_m * 1e3, m.max_er_plateau * 100);
+  std::printf("   voltage %.0f .. %.0f V\n", m.v_min_V, m.v_max_V);
+  if (!m.plateaus.empty()) {
+    std::printf("   %-10s %8s %8s %10s %10s %11s %10s\n", "plateau", "t0 [s]", "q* [mm]",
+                "max e_r %", "mean e_r %", "settle [s]", "overshoot");
+    for (const auto& p : m.plateaus)
+      std::printf("   %-10s %8.2f %8.3f %10.3f %10.3f %11.3f %9.1f%%\n",
+                  p.label.empty() ? "-" : p.label.c_str(), p.t0_s, p.q_ref_m * 1e3, p.max_er * 100,
+                  p.mean_er * 100, p.settling_s, p.overshoot * 100);
+  }
+  if (!m.sines.empty()) {
+    std::printf("   %-10s %8s %10s %12s %12s\n", "sine", "f [Hz]", "amp ratio", "lag [deg]",
+                "max e [mm]");
+    for (const auto& s : m.sines)
+      std::printf("   %-10s %8.2f %10.3f %12.1f %12.4f\n", s.label.empty() ? "-" : s.label.c_str(),
+                  s.frequency_Hz, s.amplitude_ratio, s.phase_lag_deg, s.max_error_m * 1e3);
+  }
+  if (!m.loads.empty()) {
+    std::printf("   %-10s %8s %8s %12s %13s %14s\n", "load", "t [s]", "q* [mm]", "peak |e| mm",
+                "recovery [s]", "ss error [mm]");
+    for (const auto& l : m.loads)
+      std::printf("   %-10.3f %8.2f %8.3f %12.4f %13.3f %14.4f\n", l.mass_kg, l.t_s,
+                  l.q_ref_m * 1e3, l.peak_deviation_m * 1e3, l.recovery_s, l.ss_error_m * 1e3);
+  }
+  if (!m.finite) std::printf("   (non-finite values in the trace)\n");
+}
+
+}  // namespace
+
+void print_csv_metrics(const std::string& csv_path, const std::string& scenario_arg) {
+  const io::Experiment e = io::read_experiment(csv_path);
+  if (!e.has("q_ref_m"))
+    throw std::runtime_error(csv_path + ": no q_ref_m column (a closed-loop run is needed)");
+  std::vector<double> t = e.column("t_s");
+  // Lockstep recordings: sample times are simulation times; shift to the reference's clock.
+  if (e.meta.contains("t0_sample_time_ns") && e.meta["t0_sample_time_ns"].is_number()) {
+    const double t0 = e.meta["t0_sample_time_ns"].get<double>() * 1e-9;
+    if (t0 != 0 && std::fabs(t0) < 1e6) {
+      for (double& x : t) x += t0;
+    }
+  }
+  std::string q_name = "q_m";
+  if (e.has("q_true_m")) {
+    bool finite = true;
+    for (double x : e.column("q_true_m")) finite = finite && std::isfinite(x);
+    if (finite) q_name = "q_true_m";
+  }
+  const std::string v_name = e.has("v_cmd_V") ? "v_cmd_V" : "v_V";
+  const auto& q = e.column(q_name);
+  const auto& qr = e.column("q_ref_m");
+  const auto& v = e.column(v_name);
+
+  std::string scenario = scenario_arg;
+  if (scenario.empty() && e.meta.contains("scenario") && e.meta["scenario"].is_string()) {
+    scenario = e.meta["scenario"].get<std::string>();
+    if (!std::filesystem::exists(scenario)) {
+      std::printf("   (scenario %s of the sidecar not found: segments from q_ref_m)\n",
+                  scenario.c_str());
+      scenario.clear();
+    }
+  }
+  control::Trajectory ref;
+  control::MetricsConfig mc;
+  std::vector<std::pair<double, double>> loads;
+  if (!scenario.empty()) {
+    const auto sf = control::load_scenario_file(scenario);
+    ref = sf.config.reference;
+    mc = sf.config.metrics;
+    for (const auto& l : sf.config.plant.load_changes) loads.emplace_back(l.t_s, l.mass_kg);
+  } else {
+    ref = trajectory_from_samples(t, qr);
+  }
+  const auto m = control::compute_metrics({t, q, qr, v, v}, ref, loads, mc);
+  std::printf("\n== metrics of %s (%zu rows, %.3f s; q from %s, v from %s; segments from %s)\n",
+              csv_path.c_str(), e.rows(), t.empty() ? 0.0 : t.back() - t.front(), q_name.c_str(),
+              v_name.c_str(), scenario.empty() ? "q_ref_m" : scenario.c_str());
+  print_table(m);
+}
+
+void register_metrics(CLI::App& app) {
+  struct Args {
+    std::string csv, scenario;
+  };
+  auto a = std::make_shared<Args>();
+  auto* sub = app.add_subcommand(
+      "metrics", "tracking metrics table of an experiment CSV with q_ref_m (e.g. a rig export)");
+  sub->add_option("csv", a->csv, "experiment CSV")->required()->check(CLI::ExistingFile);
+  sub->add_option("--scenario,-s", a->scenario,
+                  "scenario file for the reference segments and metrics settings (default: the "
+                  "sidecar's \"scenario\", else segments rebuilt from q_ref_m)")
+      ->check(CLI::ExistingFile);
+  sub->callback([a] { print_csv_metrics(a->csv, a->scenario); });
+}
+
+}  // namespace hasel::cli
