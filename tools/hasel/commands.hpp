@@ -11,6 +11,7 @@ void register_open_loop_demo(CLI::App& app);
 void register_experiment(CLI::App& app);
 void register_tune(CLI::App& app);
 void register_identify(CLI::App& app);
+void register_diagnose(CLI::App& app);
 void register_export(CLI::App& app);
 void register_metrics(CLI::App& app);
 void register_rig(CLI::App& app);

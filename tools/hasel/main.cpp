@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   hasel::cli::register_experiment(app);
   hasel::cli::register_tune(app);
   hasel::cli::register_identify(app);
+  hasel::cli::register_diagnose(app);
   hasel::cli::register_export(app);
   hasel::cli::register_metrics(app);
   hasel::cli::register_rig(app);

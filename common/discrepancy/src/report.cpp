@@ -1,0 +1,247 @@
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "hasel/discrepancy/diagnose.hpp"
+
+namespace hasel::discrepancy {
+namespace {
+
+std::string fmt(const char* f, double x) {
+  char b[64];
+  std::snprintf(b, sizeof b, f, x);
+  return b;
+}
+
+struct Series {
+  std::string name, color;
+  const std::vector<double>* y;
+};
+
+/// One panel of a stacked SVG plot: polylines over t, decimated to <= 1500 points (min/max kept).
+void panel(std::ostream& os, double x0, double y0, double w, double h, const std::string& title,
+           const std::vector<double>& t, const std::vector<Series>& ss, double yscale,
+           const std::string& unit) {
+  double lo = INFINITY, hi = -INFINITY;
+  for (const auto& s : ss)
+    for (double v : *s.y)
+      if (std::isfinite(v)) { lo = std::min(lo, v * yscale); hi = std::max(hi, v * yscale); }
+  if (!(hi > lo)) { lo -= 1; hi += 1; }
+  const double pad = 0.05 * (hi - lo);
+  lo -= pad; hi += pad;
+  const double t0 = t.front(), t1 = t.back();
+  auto X = [&](double tt) { return x0 + 60 + (w - 70) * (tt - t0) / std::max(t1 - t0, 1e-12); };
+  auto Y = [&](double v) { return y0 + 20 + (h - 40) * (1 - (v - lo) / (hi - lo)); };
+  os << "<rect x='" << x0 + 60 << "' y='" << y0 + 20 << "' width='" << w - 70 << "' height='" << h - 40
+     << "' fill='none' stroke='#888'/>\n";
+  os << "<text x='" << x0 + 62 << "' y='" << y0 + 14 << "' font-size='12'>" << title << " [" << unit << "]</text>\n";
+  for (int k = 0; k <= 4; ++k) {
+    const double v = lo + (hi - lo) * k / 4;
+    os << "<text x='" << x0 + 2 << "' y='" << Y(v) + 4 << "' font-size='10'>" << fmt("%.4g", v) << "</text>\n";
+  }
+  os << "<text x='" << x0 + w - 60 << "' y='" << y0 + h - 4 << "' font-size='10'>t [s] " << fmt("%.3g", t0)
+     << " .. " << fmt("%.3g", t1) << "</text>\n";
+  double lx = x0 + 200;
+  for (const auto& s : ss) {
+    const std::size_t n = s.y->size();
+    const std::size_t stride = std::max<std::size_t>(1, n / 1500);
+    os << "<polyline fill='none' stroke-width='1' stroke='" << s.color << "' points='";
+    for (std::size_t a = 0; a < n; a += stride) {
+      const std::size_t b = std::min(n, a + stride);
+      std::size_t imin = a, imax = a;
+      for (std::size_t j = a; j < b; ++j) {
+        if ((*s.y)[j] < (*s.y)[imin]) imin = j;
+        if ((*s.y)[j] > (*s.y)[imax]) imax = j;
+      }
+      for (std::size_t j : {std::min(imin, imax), std::max(imin, imax)})
+        if (std::isfinite((*s.y)[j]))
+          os << fmt("%.1f", X(t[j])) << "," << fmt("%.1f", Y((*s.y)[j] * yscale)) << " ";
+    }
+    os << "'/>\n<text x='" << lx << "' y='" << y0 + 14 << "' font-size='11' fill='" << s.color << "'>" << s.name << "</text>\n";
+    lx += 110;
+  }
+}
+
+void write_svg(const ExperimentReport& R, const std::string& path, bool has_aug) {
+  std::ofstream os(path);
+  const double W = 1000, H = 220;
+  const int panels = 4;
+  os << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H * panels + 30
+     << "' font-family='sans-serif'>\n<rect width='100%' height='100%' fill='white'/>\n";
+  os << "<text x='10' y='18' font-size='14'>" << R.source << (R.holdout ? " (held out)" : " (fitted)") << "</text>\n";
+  std::vector<double> rn(R.q.size()), ra(R.q.size()), rin(R.q.size()), ria(R.q.size());
+  for (std::size_t j = 0; j < R.q.size(); ++j) {
+    rn[j] = R.q_valid[j] ? R.q[j] - R.q_nom[j] : NAN;
+    ra[j] = R.q_valid[j] && has_aug ? R.q[j] - R.q_aug[j] : NAN;
+    rin[j] = R.i[j] - R.i_nom[j];
+    ria[j] = has_aug ? R.i[j] - R.i_aug[j] : NAN;
+  }
+  std::vector<double> qm(R.q);
+  for (std::size_t j = 0; j < qm.size(); ++j) if (!R.q_valid[j]) qm[j] = NAN;
+  std::vector<Series> s1{{"measured", "#000000", &qm}, {"nominal", "#d62728", &R.q_nom}};
+  if (has_aug) s1.push_back({"augmented", "#1f77b4", &R.q_aug});
+  panel(os, 0, 30, W, H, "stroke q", R.t, s1, 1e3, "mm");
+  std::vector<Series> s2{{"nominal", "#d62728", &rn}};
+  if (has_aug) s2.push_back({"augmented", "#1f77b4", &ra});
+  panel(os, 0, 30 + H, W, H, "q residual (measured - model)", R.t, s2, 1e6, "um");
+  std::vector<Series> s3{{"measured", "#000000", &R.i}, {"nominal", "#d62728", &R.i_nom}};
+  if (has_aug) s3.push_back({"augmented", "#1f77b4", &R.i_aug});
+  panel(os, 0, 30 + 2 * H, W, H, "current i", R.t, s3, 1e6, "uA");
+  std::vector<Series> s4{{"nominal", "#d62728", &rin}};
+  if (has_aug) s4.push_back({"augmented", "#1f77b4", &ria});
+  panel(os, 0, 30 + 3 * H, W, H, "i residual", R.t, s4, 1e6, "uA");
+  os << "</svg>\n";
+}
+
+std::string safe_name(std::string s) {
+  const auto slash = s.find_last_of('/');
+  if (slash != std::string::npos) s = s.substr(slash + 1);
+  for (char& c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-' && c != '_') c = '_';
+  return s;
+}
+
+}  // namespace
+
+model::ModelFile augmented_model(const model::ModelFile& nominal, const Diagnosis& d) {
+  model::ModelFile m = nominal;
+  m.params = d.nominal_params;
+  m.effects = nlohmann::json::array();
+  for (const auto& c : catalogue())
+    if (d.effect_params.on(c.effect)) m.effects.push_back(effect_to_json(c.effect, d.effect_params, &d.effect_sigma));
+  std::string names;
+  for (const auto& e : d.effects) names += (names.empty() ? "" : " + ") + e;
+  m.description = nominal.description + " | augmented by hasel diagnose: " + (names.empty() ? "no effect" : names);
+  return m;
+}
+
+nlohmann::json report_json(const Diagnosis& d) {
+  using nlohmann::json;
+  json j;
+  j["verdict"] = d.verdict;
+  j["effects"] = d.effects;
+  j["top_candidates"] = d.top;
+  j["suggestion"] = d.suggestion;
+  j["notes"] = d.notes;
+  j["seconds"] = d.seconds;
+  json par = json::array();
+  for (const auto& c : catalogue())
+    if (d.effect_params.on(c.effect))
+      par.push_back(effect_to_json(c.effect, d.effect_params, &d.effect_sigma));
+  j["effect_parameters"] = par;
+  j["baseline"] = {{"chi2_fit", d.baseline_chi2_fit}, {"chi2_holdout", d.baseline_chi2_holdout},
+                   {"score", d.baseline_score}, {"n_fit", d.n_fit}, {"n_holdout", d.n_holdout}};
+  json ev = json::array();
+  for (const auto& c : d.candidates) {
+    json p = json::array();
+    for (const auto& v : c.params) p.push_back({{"name", v.name}, {"value", v.value}, {"sigma", v.sigma}});
+    ev.push_back({{"effect", c.effect}, {"round", c.round}, {"k", c.k}, {"chi2_fit", c.chi2_fit},
+                  {"chi2_holdout", c.chi2_holdout}, {"aic", c.aic}, {"bic", c.bic}, {"score", c.score},
+                  {"delta_score", c.delta_score}, {"explained", c.explained}, {"seconds", c.seconds},
+                  {"parameters", p}});
+  }
+  j["evidence"] = ev;
+  json ex = json::array();
+  for (const auto& R : d.experiments) {
+    json regs = json::array();
+    for (const auto& s : R.regimes)
+      regs.push_back({{"regime", s.regime}, {"n", s.n}, {"rms_q_m", s.rms_q}, {"mean_q_m", s.mean_q},
+                      {"rms_q_sigma", s.rms_q_sigma}, {"rms_i_A", s.rms_i}, {"mean_i_A", s.mean_i},
+                      {"rms_i_sigma", s.rms_i_sigma}});
+    const auto& T = R.tests;
+    ex.push_back({{"source", R.source}, {"holdout", R.holdout}, {"sigma_q_m", R.sigma_q}, {"sigma_i_A", R.sigma_i},
+                  {"fit_q_nominal", R.nominal.fit_q}, {"fit_q_augmented", R.augmented.fit_q},
+                  {"fit_i_nominal", R.nominal.fit_i}, {"fit_i_augmented", R.augmented.fit_i},
+                  {"ceiling_q", R.nominal.ceiling_q}, {"ceiling_i", R.nominal.ceiling_i},
+                  {"chi2_red_nominal", (R.nominal.chi2_q + R.nominal.chi2_i) / std::max<double>(1, R.nominal.n_q + R.nominal.n_i)},
+                  {"chi2_red_augmented", (R.augmented.chi2_q + R.augmented.chi2_i) / std::max<double>(1, R.augmented.n_q + R.augmented.n_i)},
+                  {"consistent_with_noise", R.consistent_with_noise}, {"regimes", regs},
+                  {"tests", {{"ljung_box_Q", T.ljung_box_Q}, {"ljung_box_lags", T.ljung_box_lags},
+                             {"ljung_box_z", T.ljung_box_z}, {"corr_V", T.corr_V}, {"corr_dVdt", T.corr_dVdt},
+                             {"corr_V_max", T.corr_V_max}, {"lag_V_s", T.lag_V_s},
+                             {"corr_dVdt_max", T.corr_dVdt_max}, {"lag_dVdt_s", T.lag_dVdt_s},
+                             {"hold_drift_m_per_s", T.hold_drift_m_per_s}, {"hold_drift_sigma", T.hold_drift_sigma},
+                             {"loop_area", T.loop_area}, {"corr_i_V", T.corr_i_V}}}});
+  }
+  j["experiments"] = ex;
+  return j;
+}
+
+std::string report_markdown(const Diagnosis& d) {
+  std::ostringstream o;
+  o << "# hasel diagnose report\n\n**Verdict: " << d.verdict << "**";
+  for (std::size_t k = 0; k < d.effects.size(); ++k) o << (k ? " + " : " — ") << "`" << d.effects[k] << "`";
+  o << "\n\n";
+  if (!d.suggestion.empty()) o << d.suggestion << "\n\n";
+  for (const auto& n : d.notes) o << "- " << n << "\n";
+  if (!d.effects.empty()) {
+    o << "## Identified parameters\n\n| effect | parameter | value | std err |\n|---|---|---|---|\n";
+    for (const auto& c : catalogue())
+      if (d.effect_params.on(c.effect))
+        for (const auto& p : c.params)
+          o << "| " << c.name << " | " << p.name << " | " << fmt("%.5g", d.effect_params[p.id]) << " | "
+            << fmt("%.3g", d.effect_sigma[p.id]) << " |\n";
+    o << "\n";
+  }
+  o << "## Fit % (100 (1 - ||y - yhat|| / ||y - mean y||))\n\n"
+       "| experiment | role | q nominal | q augmented | q ceiling | i nominal | i augmented | i ceiling |\n"
+       "|---|---|---|---|---|---|---|---|\n";
+  for (const auto& R : d.experiments)
+    o << "| " << R.source << " | " << (R.holdout ? "held out" : "fit") << " | " << fmt("%.2f", R.nominal.fit_q)
+      << " | " << fmt("%.2f", R.augmented.fit_q) << " | " << fmt("%.2f", R.nominal.ceiling_q) << " | "
+      << fmt("%.2f", R.nominal.fit_i) << " | " << fmt("%.2f", R.augmented.fit_i) << " | "
+      << fmt("%.2f", R.nominal.ceiling_i) << " |\n";
+  o << "\n## Evidence (score = BIC on the fit data + chi2 on held-out data; gain = baseline - score)\n\n"
+       "baseline score " << fmt("%.6g", d.baseline_score) << " (chi2 fit " << fmt("%.6g", d.baseline_chi2_fit)
+    << ", held out " << fmt("%.6g", d.baseline_chi2_holdout) << ", n " << d.n_fit << " + " << d.n_holdout << ")\n\n"
+       "| round | effect | k | chi2 fit | chi2 held out | AIC | BIC | score gain | explained | parameters |\n"
+       "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& c : d.candidates) {
+    o << "| " << c.round << " | " << c.effect << " | " << c.k << " | " << fmt("%.6g", c.chi2_fit) << " | "
+      << fmt("%.6g", c.chi2_holdout) << " | " << fmt("%.6g", c.aic) << " | " << fmt("%.6g", c.bic) << " | "
+      << fmt("%.4g", c.delta_score) << " | " << fmt("%.1f %%", 100 * c.explained) << " | ";
+    for (const auto& p : c.params) o << p.name << " = " << fmt("%.4g", p.value) << " ± " << fmt("%.2g", p.sigma) << "; ";
+    o << "|\n";
+  }
+  o << "\n## Where the nominal residual sits\n\n"
+       "| experiment | regime | n | rms q [um] | mean q [um] | rms q / sigma | rms i [uA] | mean i [uA] |\n"
+       "|---|---|---|---|---|---|---|---|\n";
+  for (const auto& R : d.experiments)
+    for (const auto& s : R.regimes)
+      o << "| " << R.source << " | " << s.regime << " | " << s.n << " | " << fmt("%.3g", s.rms_q * 1e6) << " | "
+        << fmt("%.3g", s.mean_q * 1e6) << " | " << fmt("%.3g", s.rms_q_sigma) << " | " << fmt("%.3g", s.rms_i * 1e6)
+        << " | " << fmt("%.3g", s.mean_i * 1e6) << " |\n";
+  o << "\n## Residual tests (nominal, q channel)\n\n"
+       "| experiment | Ljung-Box Q (20 lags) | z | corr V | corr dV/dt | max corr V (lag s) | hold drift [um/s] | drift/sigma | loop area | corr(i res, V) |\n"
+       "|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& R : d.experiments) {
+    const auto& T = R.tests;
+    o << "| " << R.source << " | " << fmt("%.4g", T.ljung_box_Q) << " | " << fmt("%.1f", T.ljung_box_z) << " | "
+      << fmt("%.2f", T.corr_V) << " | " << fmt("%.2f", T.corr_dVdt) << " | " << fmt("%.2f", T.corr_V_max) << " ("
+      << fmt("%.3f", T.lag_V_s) << ") | " << fmt("%.3g", T.hold_drift_m_per_s * 1e6) << " | "
+      << fmt("%.3g", T.hold_drift_sigma) << " | " << fmt("%.3f", T.loop_area) << " | " << fmt("%.2f", T.corr_i_V) << " |\n";
+  }
+  o << "\nPlots: one SVG per experiment (measured / nominal / augmented, residuals).\n";
+  return o.str();
+}
+
+void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std::string& dir) {
+  std::filesystem::create_directories(dir);
+  {
+    std::ofstream f(dir + "/report.json");
+    f << report_json(d).dump(2) << "\n";
+  }
+  {
+    std::ofstream f(dir + "/report.md");
+    f << report_markdown(d);
+  }
+  if (!d.effects.empty()) model::save_model_file(augmented_model(nominal, d), dir + "/augmented_model.json");
+  int k = 0;
+  for (const auto& R : d.experiments)
+    write_svg(R, dir + "/plot_" + std::to_string(k++) + "_" + safe_name(R.source) + ".svg", !R.q_aug.empty());
+}
+
+}  // namespace hasel::discrepancy

@@ -1,0 +1,105 @@
+// hasel diagnose: simulate the model with each experiment's measured voltage, locate where the
+// residuals sit, name the catalogue effect that explains them, write the augmented model file and
+// a report (report.json, report.md, SVG plots). Method: common/discrepancy/README.md.
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <stdexcept>
+
+#include "commands.hpp"
+#include "hasel/discrepancy/diagnose.hpp"
+#include "hasel/identify/experiment_data.hpp"
+#include "hasel/model/model_file.hpp"
+
+namespace hasel::cli {
+namespace {
+
+struct DiagnoseArgs {
+  std::string model_path, out;
+  std::vector<std::string> data, holdout, refit, candidates;
+  double mass_kg = 0, rate_Hz = 200, t_begin_s = 0, t_end_s = 0;
+  bool no_current = false, quiet = false;
+  int rounds = 2, max_iterations = 40, threads = 2, substeps = 2;
+};
+
+std::vector<std::string> split_items(const std::vector<std::string>& items) {
+  std::vector<std::string> out;
+  for (const auto& s : items) {
+    std::stringstream ss(s);
+    std::string part;
+    while (std::getline(ss, part, ','))
+      if (!part.empty()) out.push_back(part);
+  }
+  return out;
+}
+
+void run_diagnose(const DiagnoseArgs& a) {
+  const model::ModelFile mf = model::load_model_file(a.model_path);
+  identify::PrepareOptions po;
+  po.target_rate_Hz = a.rate_Hz;
+  po.load_mass_kg = a.mass_kg;
+  po.t_begin_s = a.t_begin_s;
+  po.t_end_s = a.t_end_s;
+  std::vector<identify::PreparedExperiment> fit, hold;
+  auto load = [&](const std::string& path, std::vector<identify::PreparedExperiment>& into, const char* role) {
+    into.push_back(identify::load_experiment(path, po));
+    const auto& e = into.back();
+    std::printf("%s (%s): %zu samples at %.0f Hz, m = %.3f kg, %zu native laser samples masked, "
+                "noise q %.2g m, i %.2g A\n",
+                path.c_str(), role, e.size(), 1.0 / e.dt_s, e.mass_kg, e.native_masked, e.sigma_q_m, e.sigma_i_A);
+    std::fflush(stdout);
+  };
+  for (const auto& p : a.data) load(p, fit, "fit");
+  for (const auto& p : a.holdout) load(p, hold, "held out");
+  discrepancy::DiagnoseOptions o;
+  o.use_current = !a.no_current;
+  for (const auto& n : split_items(a.refit)) o.refit_nominal.push_back(identify::parse_param(n));
+  for (const auto& n : split_items(a.candidates)) o.candidates.push_back(discrepancy::parse_effect(n));
+  o.max_rounds = a.rounds;
+  o.max_iterations = a.max_iterations;
+  o.num_threads = a.threads;
+  o.integrator.substeps = a.substeps;
+  if (!a.quiet)
+    o.progress = [](const std::string& s) {
+      std::printf("%s\n", s.c_str());
+      std::fflush(stdout);
+    };
+  const auto d = discrepancy::diagnose(mf, fit, hold, o);
+  discrepancy::write_report(mf, d, a.out);
+  std::printf("\nverdict: %s", d.verdict.c_str());
+  for (const auto& e : d.effects) std::printf(" %s", e.c_str());
+  std::printf("\n%s\n", d.suggestion.c_str());
+  for (const auto& R : d.experiments)
+    std::printf("  %-50s %-9s fit q %7.2f -> %7.2f %%  i %7.2f -> %7.2f %%\n", R.source.c_str(),
+                R.holdout ? "held out" : "fit", R.nominal.fit_q, R.augmented.fit_q, R.nominal.fit_i,
+                R.augmented.fit_i);
+  std::printf("wrote %s/report.json, report.md, plots%s (%.1f s)\n", a.out.c_str(),
+              d.effects.empty() ? "" : ", augmented_model.json", d.seconds);
+}
+
+}  // namespace
+
+void register_diagnose(CLI::App& app) {
+  auto a = std::make_shared<DiagnoseArgs>();
+  auto* sub = app.add_subcommand("diagnose", "locate, name and add a model discrepancy");
+  sub->add_option("--model,-m", a->model_path, "model file (its effects are the baseline)")->required()->check(CLI::ExistingFile);
+  sub->add_option("--data,-d", a->data, "experiment CSV to fit (repeat)")->required();
+  sub->add_option("--holdout", a->holdout, "held-out experiment CSV for validation (repeat)");
+  sub->add_option("--out,-o", a->out, "output directory")->required();
+  sub->add_option("--mass", a->mass_kg, "load mass [kg] (default: .meta.json)");
+  sub->add_option("--rate", a->rate_Hz, "decimate to at most this rate [Hz] (0: native)");
+  sub->add_option("--t-begin", a->t_begin_s, "use samples from this time [s]");
+  sub->add_option("--t-end", a->t_end_s, "use samples before this time [s]");
+  sub->add_option("--refit", a->refit, "nominal parameters refitted with each effect (comma list)");
+  sub->add_option("--candidates", a->candidates, "effects to try (comma list; default: all)");
+  sub->add_option("--rounds", a->rounds, "rounds (a second round looks for a second effect)");
+  sub->add_option("--max-iterations", a->max_iterations, "per candidate fit and start");
+  sub->add_option("--substeps", a->substeps, "integrator steps per sample");
+  sub->add_option("--threads", a->threads, "threads for Ceres");
+  sub->add_flag("--no-current", a->no_current, "fit and test the stroke only (untrusted current monitor)");
+  sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
+  sub->callback([a] { run_diagnose(*a); });
+}
+
+}  // namespace hasel::cli
