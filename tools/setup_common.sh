@@ -14,6 +14,11 @@ HASEL_PACKAGES=(
   gnuplot-nox                          # report plots
   iproute2                             # network-namespace test
 )
+# Test-only: validates the generated compose files without a Docker engine (tests/deploy).
+# Left out of the service image (deploy/docker/Dockerfile sets HASEL_IMAGE=1).
+if [ -z "${HASEL_IMAGE:-}" ]; then
+  HASEL_PACKAGES+=(docker-compose)
+fi
 
 hasel_install_packages() {
   local missing=()

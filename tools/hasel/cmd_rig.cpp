@@ -9,14 +9,13 @@
 //   <out-dir>/<name>.csv         its export (+ .meta.json with "scenario", "controller_file")
 //   <out-dir>/<name>.rig.json    the rig configuration the services ran with
 //   <out-dir>/<name>.logs/*.log  one log per process
+// Processes are started and stopped with the helpers of `hasel launch` (hasel/deploy/process.hpp).
 //
 // The plant waits for the recorder's RUNNING heartbeat (it is added to plant_simulator.wait_for)
 // so the recording starts at tick 0. Any process exiting with a non-zero status (or the
 // recorder exiting early, or the overall timeout) stops the others and fails the command with
 // the process, its status and the tail of its log. No DDS in this process: only processes.
 #include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -35,6 +34,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/reader.hpp"
@@ -45,9 +45,6 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
-
-volatile sig_atomic_t g_interrupted = 0;
-extern "C" void on_rig_signal(int) { g_interrupted = 1; }
 
 struct RigArgs {
   std::string config = std::string(HASEL_SOURCE_DIR) + "/deploy/services/rig_lockstep.json";
@@ -90,79 +87,26 @@ json summary_of(const std::string& log) {
                      nullptr, false);
 }
 
-class Child {
- public:
-  Child(std::string name, const std::string& exe, const std::vector<std::string>& args,
-        std::string log)
-      : name_(std::move(name)), log_(std::move(log)) {
-    pid_ = fork();
-    if (pid_ < 0) throw std::runtime_error("fork failed for " + name_);
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      FILE* f = fopen(log_.c_str(), "w");
-      if (f) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      std::vector<char*> argv;
-      argv.push_back(const_cast<char*>(exe.c_str()));
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(exe.c_str(), argv.data());
-      std::fprintf(stderr, "exec %s failed\n", exe.c_str());
-      _exit(127);
-    }
-  }
-  ~Child() { stop(); }
-  const std::string& name() const { return name_; }
-  const std::string& log() const { return log_; }
-  /// Exit status (128 + signal if killed) once it has exited; polls for up to timeout_s.
-  std::optional<int> wait(double timeout_s = 0) {
-    if (status_) return status_;
-    const auto end = Clock::now() + std::chrono::duration<double>(timeout_s);
-    for (;;) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        return status_;
-      }
-      if (Clock::now() >= end) return std::nullopt;
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-  }
-  void signal(int sig) {
-    if (!status_) ::kill(pid_, sig);
-  }
-  void stop() {
-    if (pid_ <= 0 || status_) return;
-    ::kill(pid_, SIGTERM);
-    if (!wait(3)) {
-      ::kill(pid_, SIGKILL);
-      wait(3);
-    }
-  }
+using Child = deploy::ChildProcess;
 
- private:
-  std::string name_, log_;
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-};
+std::unique_ptr<Child> spawn(const std::string& name, const std::string& exe,
+                             const std::vector<std::string>& args, const std::string& log) {
+  deploy::ProcessSpec spec;
+  spec.name = name;
+  spec.exe = exe;
+  spec.args = args;
+  spec.log_file = log;
+  return std::make_unique<Child>(spec);
+}
 
 std::string abs_from(const fs::path& base, const std::string& p) {
   return fs::absolute(fs::path(p).is_absolute() ? fs::path(p) : base / p).lexically_normal().string();
 }
 
-std::string default_bin_dir() {
-  std::error_code ec;
-  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  if (ec) return "";
-  return (self.parent_path() / ".." / ".." / "services").lexically_normal().string();
-}
-
 [[noreturn]] void fail(const std::string& what, const Child* c) {
   if (c) {
-    std::fprintf(stderr, "---- last lines of %s ----\n%s----\n", c->log().c_str(),
-                 tail_of(c->log(), 15).c_str());
+    std::fprintf(stderr, "---- last lines of %s ----\n%s----\n", c->log_file().c_str(),
+                 tail_of(c->log_file(), 15).c_str());
   }
   throw std::runtime_error(what);
 }
@@ -210,17 +154,15 @@ void run_rig(const RigArgs& a) {
   const double peer_timeout = cfg.value("peer_timeout_s", 5.0);
 
   // Executables.
-  const std::string bin = a.bin_dir.empty() ? default_bin_dir() : a.bin_dir;
+  const std::string bin = a.bin_dir.empty() ? deploy::services_dir_beside_self() : a.bin_dir;
   const std::vector<std::string> kinds = {"recorder", "reference_generator", "sensor_acquisition",
                                           "controller", "amplifier_output", "plant_simulator"};
   std::map<std::string, std::string> exe;
   for (const auto& k : kinds) {
-    std::string p = (fs::path(bin) / k / k).string();
-    if (!fs::exists(p)) p = (fs::path(bin) / k).string();
-    if (access(p.c_str(), X_OK) != 0)
+    exe[k] = deploy::find_executable(k, bin, /*search_path=*/false);
+    if (exe[k].empty())
       throw std::runtime_error(k + ": executable not found under " + bin +
                                " (build the services, or pass --bin-dir)");
-    exe[k] = p;
   }
 
   // Output files.
@@ -244,19 +186,7 @@ void run_rig(const RigArgs& a) {
   std::printf("rig: config %s, logs in %s\n", cfg_path.c_str(), logs.string().c_str());
   std::fflush(stdout);
 
-  struct sigaction sa {}, old_int {}, old_term {};
-  sa.sa_handler = on_rig_signal;
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, &old_int);
-  sigaction(SIGTERM, &sa, &old_term);
-  struct Restore {
-    struct sigaction i, t;
-    ~Restore() {
-      sigaction(SIGINT, &i, nullptr);
-      sigaction(SIGTERM, &t, nullptr);
-    }
-  } restore{old_int, old_term};
-  g_interrupted = 0;
+  const deploy::StopSignals signals;  // SIGINT/SIGTERM -> stop everything and fail
 
   const std::vector<std::string> common = {"--config", cfg_path, "--domain",
                                            std::to_string(a.domain), "--tag", tag};
@@ -266,7 +196,7 @@ void run_rig(const RigArgs& a) {
   const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t_start).count(); };
 
   // Recorder first (it records from tick 0: the plant waits for its heartbeat).
-  ch["recorder"] = std::make_unique<Child>(
+  ch["recorder"] = spawn(
       "recorder", exe["recorder"],
       std::vector<std::string>{"-o", db, "--domain", std::to_string(a.domain), "--tag", tag,
                                "--run-config", cfg_path, "--status-ms", "0", "--overwrite"},
@@ -279,7 +209,7 @@ void run_rig(const RigArgs& a) {
   }
   for (const auto& k : kinds) {
     if (k == "recorder") continue;
-    ch[k] = std::make_unique<Child>(k, exe[k], common, log_of(k));
+    ch[k] = spawn(k, exe[k], common, log_of(k));
   }
 
   // Wait for the plant; any failure stops everything.
@@ -289,9 +219,9 @@ void run_rig(const RigArgs& a) {
       const auto st = c->wait(0);
       if (!st) continue;
       if (*st != 0)
-        fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log() + ")", c.get());
+        fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log_file() + ")", c.get());
       if (!plant_done && k == "recorder")
-        fail("recorder exited before the end of the run (log " + c->log() + ")", c.get());
+        fail("recorder exited before the end of the run (log " + c->log_file() + ")", c.get());
     }
   };
   std::unique_ptr<recording::RecordingReader> reader;
@@ -305,7 +235,7 @@ void run_rig(const RigArgs& a) {
       plant_status = *st;
       break;
     }
-    if (g_interrupted) fail("interrupted; processes stopped", nullptr);
+    if (signals.received()) fail("interrupted; processes stopped", nullptr);
     check_others(false);
     if (elapsed() > a.timeout_s)
       fail("timeout: the run took longer than --timeout " + std::to_string(a.timeout_s) + " s",
@@ -335,15 +265,15 @@ void run_rig(const RigArgs& a) {
   reader.reset();
   if (plant_status != 0)
     fail("plant_simulator exited with status " + std::to_string(plant_status) + " (log " +
-             plant_c.log() + ")",
+             plant_c.log_file() + ")",
          &plant_c);
   // The peers exit 0 when they see the plant STOPPING.
   for (auto& [k, c] : ch) {
     if (k == "recorder" || k == "plant_simulator") continue;
     const auto st = c->wait(peer_timeout + 5);
-    if (!st) fail(k + " did not exit after the plant stopped (log " + c->log() + ")", c.get());
+    if (!st) fail(k + " did not exit after the plant stopped (log " + c->log_file() + ")", c.get());
     if (*st != 0)
-      fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log() + ")", c.get());
+      fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log_file() + ")", c.get());
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // last samples into the recorder
   Child& rec = *ch["recorder"];
@@ -359,7 +289,7 @@ void run_rig(const RigArgs& a) {
   r.experiment.meta["controller_file"] = controller;
   r.experiment.meta["rig_config"] = cfg_path;
   io::write_experiment(r.experiment, csv);
-  const json ps = summary_of(plant_c.log());
+  const json ps = summary_of(plant_c.log_file());
   std::printf("rig: done in %.1f s wall", wall);
   if (ps.is_object() && ps.contains("cycles_per_s"))
     std::printf("; plant: %s ticks, %.0f cycles/s", ps.value("ticks", json()).dump().c_str(),

@@ -15,6 +15,8 @@ void register_diagnose(CLI::App& app);
 void register_export(CLI::App& app);
 void register_metrics(CLI::App& app);
 void register_rig(CLI::App& app);
+void register_launch(CLI::App& app);   // cmd_launch.cpp: deployments on this machine
+void register_compose(CLI::App& app);  // cmd_compose.cpp: their docker-compose files
 // cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV.
 void print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
 

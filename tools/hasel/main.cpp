@@ -16,6 +16,8 @@ int main(int argc, char** argv) {
   hasel::cli::register_export(app);
   hasel::cli::register_metrics(app);
   hasel::cli::register_rig(app);
+  hasel::cli::register_launch(app);
+  hasel::cli::register_compose(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

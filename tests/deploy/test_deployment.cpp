@@ -1,0 +1,236 @@
+// Deployment files: the shipped ones load and plan; every kind of mistake is reported with the
+// file and the key; the plan's standard arguments, overrides and start order; the Cyclone XML
+// of the default network is exactly what the services build in code.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+
+#include "cli.hpp"
+#include "hasel/dds/domain_participant.hpp"
+#include "hasel/deploy/deployment.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace hasel;
+
+namespace {
+
+const std::string kSrc = HASEL_SOURCE_DIR;
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    path = fs::temp_directory_path() /
+           ("deploy_test_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(path);
+    fs::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+
+json sim_json() { return json::parse(deploy_test::slurp(kSrc + "/deploy/deployments/sim.json")); }
+
+/// sim.json with its config paths made absolute, so a copy works from any folder.
+json portable_sim() {
+  json j = sim_json();
+  for (auto& s : j["services"]) {
+    if (s.contains("config"))
+      s["config"] = (fs::path(kSrc) / "deploy/deployments" / s["config"].get<std::string>())
+                        .lexically_normal()
+                        .string();
+  }
+  return j;
+}
+
+std::string write(const fs::path& p, const std::string& text) {
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+/// The message of the DeploymentError thrown by loading `text` from `file`, or "".
+std::string load_error(const std::string& file, const std::string& text) {
+  write(file, text);
+  try {
+    deploy::load_deployment(file);
+  } catch (const deploy::DeploymentError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(DeploymentFile, ShippedDeploymentsLoadAndPlan) {
+  const auto names = deploy::list_deployments(kSrc);
+  for (const char* n : {"sim", "sim-realtime", "rig-emulated", "rig", "shadow"}) {
+    EXPECT_NE(std::find(names.begin(), names.end(), n), names.end()) << "missing deployment " << n;
+  }
+  for (const auto& n : names) {
+    SCOPED_TRACE(n);
+    const auto d = deploy::load_deployment(deploy::find_deployment(n, kSrc));
+    const auto p = deploy::make_plan(d, kSrc);
+    EXPECT_EQ(p.processes.size(), d.services.size());
+    EXPECT_EQ(p.network.interface, "lo");
+    for (const auto& s : p.processes) {
+      EXPECT_FALSE(fs::path(s.config).is_absolute())
+          << s.name << ": config outside the source tree";
+      if (!s.config.empty()) {
+        EXPECT_TRUE(fs::exists(fs::path(kSrc) / s.config)) << s.config;
+      }
+    }
+  }
+}
+
+TEST(DeploymentFile, ErrorsNameFileAndKey) {
+  TempDir t;
+  const std::string f = (t.path / "bad.json").string();
+  struct Case {
+    std::string what, key, problem;
+    std::function<void(json&)> edit;
+  };
+  const std::vector<Case> cases = {
+      {"unknown top-level key", "domian_id", "unknown key", [](json& j) { j["domian_id"] = 3; }},
+      {"missing domain", "domain_id", "missing", [](json& j) { j.erase("domain_id"); }},
+      {"domain out of range", "domain_id", "outside [0, 232]",
+       [](json& j) { j["domain_id"] = 300; }},
+      {"domain of the wrong type", "domain_id", "expected an integer",
+       [](json& j) { j["domain_id"] = "42"; }},
+      {"schema", "schema", "expected \"hasel-deployment/1\"", [](json& j) { j["schema"] = "x/2"; }},
+      {"partition", "partition", "may only use", [](json& j) { j["partition"] = "si m"; }},
+      {"interface", "network.interface", "not an interface name",
+       [](json& j) { j["network"]["interface"] = "<lo>"; }},
+      {"no peers without multicast", "network.peers", "unicast peer",
+       [](json& j) { j["network"]["peers"] = json::array(); }},
+      {"missing config file", "services[1].config", "not found",
+       [](json& j) { j["services"][1]["config"] = "/nonexistent/rig.json"; }},
+      {"unknown service key", "services[2].confg", "unknown key",
+       [](json& j) { j["services"][2]["confg"] = "x"; }},
+      {"bad exit role", "services[5].exit", "ends_run",
+       [](json& j) { j["services"][5]["exit"] = "finishes"; }},
+      {"after an unknown service", "services[3].after", "no service named \"recordr\"",
+       [](json& j) { j["services"][3]["after"] = {"recordr"}; }},
+      {"cycle", "after", "cycle", [](json& j) { j["services"][0]["after"] = {"plant_simulator"}; }},
+      {"duplicate name", "services[3].name", "duplicate service \"controller\"",
+       [](json& j) { j["services"][2]["name"] = "controller"; }},
+      {"unknown variable", "services[0].args[1]", "unknown variable ${rundir}",
+       [](json& j) { j["services"][0]["args"][1] = "${rundir}/x.db"; }},
+      {"CYCLONEDDS_URI in env", "services[4].env.CYCLONEDDS_URI", "network",
+       [](json& j) {
+         j["services"][4]["env"] = {{"CYCLONEDDS_URI", "file:///x.xml"}};
+       }},
+      {"env value type", "env.X", "expected a string",
+       [](json& j) {
+         j["env"] = {{"X", 1}};
+       }},
+      {"services empty", "services", "non-empty", [](json& j) { j["services"] = json::array(); }},
+      {"service name", "services[1].name", "not a service name",
+       [](json& j) { j["services"][1]["name"] = "Ref Gen"; }},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.what);
+    json j = portable_sim();
+    c.edit(j);
+    const std::string msg = load_error(f, j.dump(2));
+    ASSERT_FALSE(msg.empty()) << "no error";
+    EXPECT_EQ(msg.rfind(f + ": ", 0), 0u) << msg;
+    if (c.key != "after") {
+      EXPECT_NE(msg.find("key '" + c.key + "'"), std::string::npos) << msg;
+    }
+    EXPECT_NE(msg.find(c.problem), std::string::npos) << msg;
+  }
+  // JSON syntax: file and line.
+  const std::string msg =
+      load_error(f, "{\n  \"schema\": \"hasel-deployment/1\",\n  \"domain_id\": 4 2\n}\n");
+  EXPECT_NE(msg.find(f + ":3: invalid JSON"), std::string::npos) << msg;
+  // Unknown deployment name: lists the known ones.
+  try {
+    deploy::find_deployment("no-such-deployment", kSrc);
+    FAIL() << "no error";
+  } catch (const deploy::DeploymentError& e) {
+    EXPECT_NE(std::string(e.what()).find("known: "), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("sim"), std::string::npos) << e.what();
+  }
+}
+
+TEST(DeploymentPlan, StandardArgsVariablesAndOverrides) {
+  const auto d = deploy::load_deployment(kSrc + "/deploy/deployments/sim.json");
+  const auto p = deploy::make_plan(d, kSrc);
+  ASSERT_EQ(p.processes.size(), 6u);
+  EXPECT_EQ(p.processes.front().name, "recorder");  // the others wait for it
+  EXPECT_EQ(p.run_dir, "results/sim");
+  for (const auto& s : p.processes) {
+    if (s.name == "controller") {
+      EXPECT_EQ(s.args,
+                (std::vector<std::string>{"--config", "deploy/services/rig_lockstep.json",
+                                          "--domain", "42", "--tag", "sim", "--partition", "sim"}));
+      EXPECT_EQ(s.after, std::vector<std::string>{"recorder"});
+    }
+    if (s.name == "recorder") {
+      EXPECT_EQ(s.ready_file, "results/sim/sim.db");
+      EXPECT_EQ(s.args[0], "--domain");
+      EXPECT_NE(std::find(s.args.begin(), s.args.end(), "results/sim/sim.db"), s.args.end());
+      EXPECT_EQ(s.exit, deploy::ExitRole::kUntilStopped);
+    }
+    if (s.name == "plant_simulator") {
+      EXPECT_EQ(s.exit, deploy::ExitRole::kEndsRun);
+    }
+  }
+  deploy::Overrides o;
+  o.domain_id = 161;
+  o.tag = "t1";
+  o.run_dir = "/tmp/x";
+  o.only = "plant_simulator";
+  const auto q = deploy::make_plan(d, kSrc, o);
+  ASSERT_EQ(q.processes.size(), 1u);
+  EXPECT_TRUE(q.processes[0].after.empty());
+  EXPECT_EQ(q.processes[0].args,
+            (std::vector<std::string>{"--config", "deploy/services/rig_lockstep.json", "--domain",
+                                      "161", "--tag", "t1", "--partition", "sim"}));
+  EXPECT_NE(q.cyclone_xml.find("<Tag>t1</Tag>"), std::string::npos);
+  o.only = "recorder";
+  EXPECT_EQ(deploy::make_plan(d, kSrc, o).processes[0].ready_file, "/tmp/x/sim.db");
+  o.only = "nobody";
+  EXPECT_THROW(deploy::make_plan(d, kSrc, o), deploy::DeploymentError);
+}
+
+TEST(CycloneXml, DefaultNetworkIsWhatTheServicesBuild) {
+  dds::LoopbackOptions net;
+  net.tag = "sim";
+  EXPECT_EQ(deploy::cyclone_xml(deploy::NetworkSpec{}, "sim"), dds::loopback_config_xml(net));
+  EXPECT_EQ(deploy::cyclone_xml(deploy::NetworkSpec{}, ""), dds::loopback_config_xml({}));
+  deploy::NetworkSpec eth;
+  eth.interface = "eth1";
+  eth.peers = {"10.0.0.2", "10.0.0.3"};
+  eth.dont_route = false;
+  const std::string x = deploy::cyclone_xml(eth, "");
+  EXPECT_NE(x.find("<NetworkInterface name=\"eth1\"/>"), std::string::npos) << x;
+  EXPECT_NE(x.find("<Peer Address=\"10.0.0.3\"/>"), std::string::npos) << x;
+}
+
+TEST(LaunchCli, BadDeploymentFileFailsNamingFileAndKey) {
+  TempDir t;
+  json j = portable_sim();
+  j["services"][3]["partitions"] = {"rig", "bad partition"};
+  const std::string f = write(t.path / "broken.json", j.dump(2));
+  const auto r =
+      deploy_test::run_hasel({"launch", f, "--domain", "169"}, (t.path / "out.log").string(), 30);
+  EXPECT_NE(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find(f + ": key 'services[3].partitions[1]'"), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("started"), std::string::npos) << "nothing may start: " << r.output;
+  const auto c = deploy_test::run_hasel({"compose", f, "-o", (t.path / "c.yml").string()},
+                                        (t.path / "out2.log").string(), 30);
+  EXPECT_NE(c.status, 0);
+  EXPECT_NE(c.output.find(f + ": key 'services[3].partitions[1]'"), std::string::npos) << c.output;
+  const auto n =
+      deploy_test::run_hasel({"launch", "no-such-deployment"}, (t.path / "out3.log").string(), 30);
+  EXPECT_NE(n.status, 0);
+  EXPECT_NE(n.output.find("no deployment \"no-such-deployment\""), std::string::npos) << n.output;
+}
