@@ -16,8 +16,8 @@ sim::SimOptions options(const control::PlantConfig& p) {
 
 PlantSimulatorNode::PlantSimulatorNode(const PlantSimulatorConfig& cfg)
     : cfg_(cfg),
-      sim_(control::scaled_plant_params(cfg.plant), cfg.plant.load_mass_kg * cfg.plant.mass_scale,
-           options(cfg.plant)),
+      sim_(control::scaled_plant_params(cfg.plant), cfg.plant.effects,
+           cfg.plant.load_mass_kg * cfg.plant.mass_scale, options(cfg.plant)),
       sensors_(cfg.sensors),
       amp_(cfg.amplifier),
       loads_(cfg.plant.load_changes) {
@@ -79,9 +79,14 @@ PlantSimulatorNode::Output PlantSimulatorNode::step(uint64_t tick, int64_t stamp
   truth.t_s = tk;
   truth.q_m = x.q;
   truth.v_out_V = amp_.output();
-  truth.i_avg_A = started_ ? (x.Q - Q_prev_) / T : 0.0;
+  // Mean terminal current over the period (the charge delivered: with leakage or retention not
+  // all of it stays on the electrodes); the laser sees the stroke through its delay, if any.
+  const sim::SimPoint now = sim_.sample();
+  const double Qd = sim_.delivered_charge();
+  truth.i_avg_A = started_ ? (Qd - Q_prev_) / T : 0.0;
+  truth.q_m = now.q_meas_m;
   const control::SensorSample s = sensors_.acquire(truth);
-  Q_prev_ = x.Q;
+  Q_prev_ = Qd;
   q_prev_ = x.q;
   t_prev_ = tk;
   started_ = true;
@@ -108,8 +113,8 @@ PlantSimulatorNode::Output PlantSimulatorNode::step(uint64_t tick, int64_t stamp
   t.p_kgmps = x.p;
   t.Q_C = x.Q;
   t.v_applied_V = amp_.output();
-  t.i_A = sim_.model().terminal_current(x, amp_.output());
-  t.H_J = sim_.sample().H_J;
+  t.i_A = now.i_A;
+  t.H_J = now.H_J;
   t.load_mass_kg = sim_.load_mass();
   return o;
 }

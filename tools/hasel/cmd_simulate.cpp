@@ -7,6 +7,7 @@
 
 #include "commands.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "hasel/model/effects.hpp"
 #include "hasel/model/model_file.hpp"
 #include "hasel/sim/open_loop.hpp"
 #include "hasel/sim/simulator.hpp"
@@ -78,14 +79,22 @@ void run_simulate(const SimulateArgs& a) {
   sim::SimOptions opt;
   opt.rtol = a.rtol;
   sim::EnergyAccount energy;
-  const auto pts = sim::simulate(mf.params, a.mass_kg, input, duration, a.rate_Hz, {}, opt, &energy);
+  // The model file's effects (an augmented model from hasel diagnose) run in the simulator.
+  const model::EffectParams effects = model::parse_effects(mf.effects, mf.source);
+  const auto pts =
+      sim::simulate(mf.params, effects, a.mass_kg, input, duration, a.rate_Hz, {}, opt, &energy);
   io::Experiment e = sim::to_experiment(pts);
+  nlohmann::json names = nlohmann::json::array();
+  for (const auto& j : mf.effects) names.push_back(j.at("type"));
   e.meta = {{"load_mass_kg", a.mass_kg},
             {"model_file", mf.source},
             {"description", description},
+            {"effects", names},
             {"generator", "hasel simulate"}};
   io::write_experiment(e, a.out);
-  std::cout << "wrote " << a.out << " (" << pts.size() << " samples, " << duration << " s)\n";
+  std::cout << "wrote " << a.out << " (" << pts.size() << " samples, " << duration << " s";
+  if (!names.empty()) std::cout << ", effects " << names.dump();
+  std::cout << ")\n";
 }
 
 }  // namespace

@@ -42,7 +42,7 @@ ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg) {
   sim::SimOptions opt;
   opt.rtol = cfg.plant.rtol;
   opt.max_steps_per_call = 50000;
-  sim::Simulator sim(plant_params, cfg.plant.load_mass_kg * cfg.plant.mass_scale, opt);
+  sim::Simulator sim(plant_params, cfg.plant.effects, cfg.plant.load_mass_kg * cfg.plant.mass_scale, opt);
   sim.reset({std::max(cfg.start_m, 0.0), 0.0, 0.0}, 0.0);
   SensorAcquisition sensors(cfg.sensors);
   AmplifierModel amp(cfg.amplifier);
@@ -68,10 +68,12 @@ ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg) {
       const auto x = sim.state();
       SensorTruth truth;
       truth.t_s = tk;
-      truth.q_m = x.q;
+      const sim::SimPoint now = sim.sample();  // q_meas_m: through a sensor delay, if any
+      truth.q_m = now.q_meas_m;
       truth.v_out_V = amp.output();
-      truth.i_avg_A = k == 0 ? 0.0 : (x.Q - Q_prev) / T;  // an averaging current monitor
-      Q_prev = x.Q;
+      // An averaging current monitor: the charge delivered (leakage / retention included).
+      truth.i_avg_A = k == 0 ? 0.0 : (sim.delivered_charge() - Q_prev) / T;
+      Q_prev = sim.delivered_charge();
       const SensorSample s = sensors.acquire(truth);
       const Command c = node.step(s);
       ClosedLoopRow row{};
@@ -80,7 +82,7 @@ ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg) {
       row.q_m = x.q;
       row.p_kgmps = x.p;
       row.Q_C = x.Q;
-      row.i_A = sim.model().terminal_current(x, amp.output());
+      row.i_A = now.i_A;
       row.q_ref_m = c.ref.q_m;
       row.dq_ref_mps = c.ref.dq_mps;
       row.q_meas_m = s.q_m;

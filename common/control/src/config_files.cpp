@@ -236,7 +236,9 @@ ScenarioFile parse_scenario(const json& j, const std::string& source, const std:
     if (!mf.empty()) {
       const auto path = std::filesystem::path(base_dir) / mf;
       try {
-        c.plant.params = model::load_model_file(path.string()).params;
+        const auto file = model::load_model_file(path.string());
+        c.plant.params = file.params;
+        c.plant.effects = model::parse_effects(file.effects, path.string());
       } catch (const std::exception& e) {
         fail(source, "plant.model_file", e.what());
       }

@@ -7,11 +7,14 @@ namespace hasel::sim {
 
 io::Experiment to_experiment(const std::vector<SimPoint>& pts) {
   io::Experiment e;
-  std::vector<double> t, v, q, i, p, Q, H, c;
+  std::vector<double> t, v, q, i, p, Q, H, c, qt;
+  bool delayed = false;  // sensor_delay: q_m is what the sensor reports, q_true_m the stroke
   for (const auto& s : pts) {
     t.push_back(s.t_s);
     v.push_back(s.v_V);
-    q.push_back(s.q_m);
+    q.push_back(s.q_meas_m);
+    qt.push_back(s.q_m);
+    delayed = delayed || s.q_meas_m != s.q_m;
     i.push_back(s.i_A);
     p.push_back(s.p_kgmps);
     Q.push_back(s.Q_C);
@@ -26,6 +29,7 @@ io::Experiment to_experiment(const std::vector<SimPoint>& pts) {
   e.set_column("Q_C", std::move(Q));
   e.set_column("H_J", std::move(H));
   e.set_column("contact", std::move(c));
+  if (delayed) e.set_column("q_true_m", std::move(qt));
   return e;
 }
 

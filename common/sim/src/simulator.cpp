@@ -7,6 +7,7 @@
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
@@ -28,6 +29,10 @@ namespace {
 
 constexpr int kN = 7;  // q, p, Q, E_in, E_damp, E_res, int |V i|
 using Jet = ceres::Jet<double, kN>;
+// With effects: + y (retention), x_c (creep), w (hysteresis), E_effects, E_threshold, int i dt.
+constexpr int kNE = 13;
+constexpr int kY = 7, kXc = 8, kW = 9, kEEff = 10, kEThr = 11, kQDel = 12;
+using JetE = ceres::Jet<double, kNE>;
 
 // RAII owners of SUNDIALS objects.
 struct ContextDeleter { void operator()(SUNContext c) const { SUNContext_Free(&c); } };
@@ -46,8 +51,14 @@ using CvodePtr = std::unique_ptr<void, CvodeDeleter>;
 
 struct Simulator::Impl {
   model::ModelParams params;
+  model::EffectParams effects;
+  bool with_effects;
+  int n;  // state size: kN, or kNE with effects
+  double C0;  // C(q = 0): normalisation of the retention state
   model::HaselModel model;
   model::HaselModelT<Jet> jet_model;
+  model::HaselModelT<JetE> jet_model_e;
+  model::EffectParamsT<JetE> jet_effects;
   SimOptions options;
   double q_max;
   PiecewiseLinear input;
@@ -55,7 +66,8 @@ struct Simulator::Impl {
   double held_v = 0.0;
   Contact mode = Contact::kNone;
   double t = 0.0;
-  std::array<double, kN> y{};
+  std::array<double, kNE> y{};
+  std::vector<std::pair<double, double>> q_history;  // (t, q) where advance_to returned (sensor_delay)
   EnergyAccount energy;
   std::vector<ContactEvent> events;
   std::string last_error;
@@ -63,6 +75,10 @@ struct Simulator::Impl {
   bool needs_init = true;
   bool mode_decided = false;
   double last_tstop = std::numeric_limits<double>::quiet_NaN();
+  bool pending_root = false;  // a root CVODE found in a step that ended past the last output
+  double pending_root_t = 0.0;
+  int pending_found[2] = {0, 0};
+  std::array<double, kNE> pending_y{};
 
   ContextPtr ctx;
   VectorPtr yv;
@@ -71,19 +87,28 @@ struct Simulator::Impl {
   SolverPtr solver;
   CvodePtr cvode;
 
-  Impl(model::ModelParams p, double m, SimOptions o)
+  Impl(model::ModelParams p, model::EffectParams e, double m, SimOptions o)
       : params(p),
-        model(p, m),
-        jet_model(p.cast<Jet>(), Jet(m)),
+        effects(e),
+        with_effects(e.any()),
+        n(e.any() ? kNE : kN),
+        C0(model::HaselModel(p, 0.1).capacitance(0.0)),
+        model(p, model_mass(e, m)),
+        jet_model(p.cast<Jet>(), Jet(model_mass(e, m))),
+        jet_model_e(p.cast<JetE>(), JetE(model_mass(e, m))),
+        jet_effects(e.map<JetE>([](double x) { return JetE(x); })),
         options(o),
         q_max(model.full_zip_stroke()) {
     SUNContext c = nullptr;
     if (SUNContext_Create(nullptr, &c) != 0) throw SimulatorError("SUNContext_Create failed");
     ctx.reset(c);
-    yv.reset(N_VNew_Serial(kN, ctx.get()));
-    abstol.reset(N_VNew_Serial(kN, ctx.get()));
-    jac.reset(SUNDenseMatrix(kN, kN, ctx.get()));
+    yv.reset(N_VNew_Serial(n, ctx.get()));
+    abstol.reset(N_VNew_Serial(n, ctx.get()));
+    jac.reset(SUNDenseMatrix(n, n, ctx.get()));
     if (!yv || !abstol || !jac) throw SimulatorError("SUNDIALS allocation failed");
+    // Fused vector operations: N_VLinearCombination & co. in one loop instead of a chain of
+    // N_VLinearSum calls (CVODE's vector calls dominate for a system this small).
+    N_VEnableFusedOps_Serial(yv.get(), SUNTRUE);
     solver.reset(SUNLinSol_Dense(yv.get(), jac.get(), ctx.get()));
     if (!solver) throw SimulatorError("SUNLinSol_Dense failed");
     double* a = N_VGetArrayPointer(abstol.get());
@@ -91,6 +116,17 @@ struct Simulator::Impl {
     a[1] = o.atol_p_kgmps;
     a[2] = o.atol_Q_C;
     a[3] = a[4] = a[5] = a[6] = o.atol_energy_J;
+    if (with_effects) {
+      a[kY] = o.atol_Q_C / C0;  // y is a voltage: the charge tolerance over C(0)
+      a[kXc] = o.atol_q_m;
+      a[kW] = 1e-9;
+      a[kEEff] = a[kEThr] = o.atol_energy_J;
+      a[kQDel] = o.atol_Q_C;
+    }
+  }
+
+  static double model_mass(const model::EffectParams& e, double m) {
+    return e.on(model::Effect::kLoadMassError) ? m * e[model::EffectParamId::kMassScale] : m;
   }
 
   double voltage_at(double tt) const { return held ? held_v : input(tt); }
@@ -127,15 +163,74 @@ struct Simulator::Impl {
     dx[6] = abs(V * i);
   }
 
+  // Right-hand side of the model with effects (state layout kNE).
+  template <typename T>
+  void rhs_effects(const model::HaselModelT<T>& m, const model::EffectParamsT<T>& e, const T* x,
+                   const T& V, T* dx) const {
+    const auto terms = m.stroke_terms(x[0]);
+    const T r_ohm = m.params().r_ohm;
+    const T Vc = x[2] / terms.C;
+    const T qdot = x[1] / m.mass();
+    const auto r = model::effect_rates(e, C0, x[0], qdot, terms.C, terms.dC_dq, Vc, x[kY],
+                                       x[kXc], x[kW]);
+    const T i = model::amplifier_current(e, (V - Vc) / r_ohm);
+    const T S = model::electrostatic_square(e, Vc * Vc);
+    const T dH_dq = terms.dHs_dq - S * terms.dC_dq / T(2) + m.mass() * m.params().g_m_per_s2 + r.dH_dq;
+    T qd = qdot;
+    T pdot = -dH_dq - terms.b * qdot - r.friction;
+    if (mode != Contact::kNone) {  // pinned at a stop
+      qd = T(0);
+      pdot = T(0);
+    }
+    dx[0] = qd;
+    dx[1] = pdot;
+    dx[2] = i - r.i_node;
+    dx[3] = V * i;
+    dx[4] = terms.b * qd * qd;
+    dx[5] = (V - Vc) * i;
+    using std::abs;
+    dx[6] = abs(V * i);
+    dx[kY] = r.y_dot;
+    dx[kXc] = r.xc_dot;
+    dx[kW] = r.w_dot;
+    dx[kEEff] = r.dissipated;
+    dx[kEThr] = (Vc * Vc - S) * terms.dC_dq / T(2) * qd;
+    dx[kQDel] = i;
+  }
+
+  /// Net force -dH/dq (without damping and friction), the contact release criterion.
   double net_force(const double* x) const {
+    if (with_effects) {
+      const auto terms = model.stroke_terms(x[0]);
+      const double Vc = x[2] / terms.C;
+      const auto r = model::effect_rates(effects, C0, x[0], x[1] / model.mass(), terms.C,
+                                         terms.dC_dq, Vc, x[kY], x[kXc], x[kW]);
+      return -(terms.dHs_dq - model::electrostatic_square(effects, Vc * Vc) * terms.dC_dq / 2 +
+               model.mass() * params.g_m_per_s2 + r.dH_dq);
+    }
     const model::State s{x[0], x[1], x[2]};
     return -model.gradient(s).q;
+  }
+
+  /// Energy stored in the effect branches at state x.
+  double effect_storage(const double* x) const {
+    if (!with_effects) return 0.0;
+    const auto terms = model.stroke_terms(x[0]);
+    return model::effect_rates(effects, C0, x[0], x[1] / model.mass(), terms.C, terms.dC_dq,
+                               x[2] / terms.C, x[kY], x[kXc], x[kW])
+        .stored;
   }
 
   static int f_rhs(realtype tt, N_Vector yy, N_Vector yd, void* ud) {
     auto* self = static_cast<Impl*>(ud);
     const double* x = N_VGetArrayPointer(yy);
     double* d = N_VGetArrayPointer(yd);
+    if (self->with_effects) {
+      self->rhs_effects<double>(self->model, self->effects, x, self->voltage_at(tt), d);
+      for (int k = 0; k < kNE; ++k)
+        if (!std::isfinite(d[k])) return 1;
+      return 0;
+    }
     self->rhs<double>(self->model, x, self->voltage_at(tt), d);
     for (int k = 0; k < kN; ++k)
       if (!std::isfinite(d[k])) return 1;  // recoverable: CVODE retries a smaller step
@@ -146,6 +241,19 @@ struct Simulator::Impl {
                    N_Vector, N_Vector) {
     auto* self = static_cast<Impl*>(ud);
     const double* x = N_VGetArrayPointer(yy);
+    if (self->with_effects) {
+      std::array<JetE, kNE> xj, dj;
+      for (int k = 0; k < kNE; ++k) xj[k] = JetE(x[k], k);
+      self->rhs_effects<JetE>(self->jet_model_e, self->jet_effects, xj.data(),
+                              JetE(self->voltage_at(tt)), dj.data());
+      for (int r = 0; r < kNE; ++r)
+        for (int c = 0; c < kNE; ++c) {
+          const double v = dj[r].v[c];
+          if (!std::isfinite(v)) return 1;
+          SM_ELEMENT_D(J, r, c) = v;
+        }
+      return 0;
+    }
     std::array<Jet, kN> xj, dj;
     for (int k = 0; k < kN; ++k) xj[k] = Jet(x[k], k);
     self->rhs<Jet>(self->jet_model, xj.data(), Jet(self->voltage_at(tt)), dj.data());
@@ -185,7 +293,7 @@ struct Simulator::Impl {
 
   void init_cvode() {
     double* yd = N_VGetArrayPointer(yv.get());
-    for (int k = 0; k < kN; ++k) yd[k] = y[k];
+    for (int k = 0; k < n; ++k) yd[k] = y[k];
     if (!cvode) {
       cvode.reset(CVodeCreate(CV_BDF, ctx.get()));
       if (!cvode) throw SimulatorError("CVodeCreate failed");
@@ -205,6 +313,7 @@ struct Simulator::Impl {
     const double hmax = mode == Contact::kNone ? options.max_step_s : options.max_step_pinned_s;
     check(CVodeSetMaxStep(cvode.get(), hmax > 0 ? hmax : 0.0), "CVodeSetMaxStep");
     last_tstop = std::numeric_limits<double>::quiet_NaN();
+    pending_root = false;
     needs_init = false;
   }
 
@@ -256,11 +365,41 @@ struct Simulator::Impl {
     energy.damping_J = y[4];
     energy.resistive_J = y[5];
     energy.abs_input_J = y[6];
+    if (with_effects) {
+      energy.effect_dissipation_J = y[kEEff];
+      energy.threshold_work_J = y[kEThr];
+    }
+  }
+
+  void record_history() {
+    if (!effects.on(model::Effect::kSensorDelay)) return;
+    if (!q_history.empty() && q_history.back().first >= t) q_history.back() = {t, y[0]};
+    else q_history.emplace_back(t, y[0]);
+    // Keep what q(t - tau) can still need (one entry before t - tau).
+    const double keep = t - effects[model::EffectParamId::kDelay];
+    std::size_t drop = 0;
+    while (drop + 1 < q_history.size() && q_history[drop + 1].first <= keep) ++drop;
+    if (drop > 256) q_history.erase(q_history.begin(), q_history.begin() + static_cast<long>(drop));
+  }
+
+  /// q(t - tau_d), linear interpolation in the history (sensor_delay); q otherwise.
+  double measured_stroke() const {
+    if (!effects.on(model::Effect::kSensorDelay) || q_history.empty()) return y[0];
+    const double tq = t - effects[model::EffectParamId::kDelay];
+    if (tq <= q_history.front().first) return q_history.front().second;
+    if (tq >= q_history.back().first) return q_history.back().second;
+    const auto it = std::lower_bound(q_history.begin(), q_history.end(), tq,
+                                     [](const auto& a, double v) { return a.first < v; });
+    const auto& b = *it;
+    const auto& a = *(it - 1);
+    const double f = (tq - a.first) / (b.first - a.first);
+    return (1 - f) * a.second + f * b.second;
   }
 
   void advance_to(double t_end) {
     if (!(t_end >= t)) throw SimulatorError("advance_to: time must not go back");
     int guard = 0;
+    long steps_this_call = 0;
     while (t < t_end) {
       if (needs_init) {
         // After a root the mode was just decided from the exact switching state; deciding it
@@ -277,13 +416,61 @@ struct Simulator::Impl {
         check(CVodeSetStopTime(cvode.get(), std::isfinite(knot) ? knot : 1e300), "CVodeSetStopTime");
         last_tstop = knot;
       }
+      // Between knots, one internal step per CVode call (CV_ONE_STEP); outputs inside the last
+      // step are interpolated with CVodeGetDky. A run sampled at 1 kHz with ~0.3 steps per
+      // sample then costs no CVode call (and no root check at tout) per sample: -20 %
+      // instructions against CV_NORMAL, same steps, same results. A step may end past tout; a
+      // root found there is kept pending until the caller advances to it (the step's root
+      // search covered it).
       double tret = t;
-      const int flag = CVode(cvode.get(), tout, yv.get(), &tret, CV_NORMAL);
-      check(flag, "CVode");
+      int flag = CV_SUCCESS;
+      int found[2] = {0, 0};
+      double tn = t;
+      check(CVodeGetCurrentTime(cvode.get(), &tn), "CVodeGetCurrentTime");
+      if (pending_root && pending_root_t <= tout) {
+        flag = CV_ROOT_RETURN;
+        tret = pending_root_t;
+        found[0] = pending_found[0];
+        found[1] = pending_found[1];
+        pending_root = false;
+        double* yd = N_VGetArrayPointer(yv.get());
+        for (int k = 0; k < n; ++k) yd[k] = pending_y[k];
+      } else if (tn >= tout && tn > t) {
+        check(CVodeGetDky(cvode.get(), tout, 0, yv.get()), "CVodeGetDky");
+        tret = tout;
+      } else {
+        if (++steps_this_call > options.max_steps_per_call) {
+          throw SimulatorError("CVode failed: CV_TOO_MUCH_WORK: more than " +
+                               std::to_string(options.max_steps_per_call) + " steps before t = " +
+                               std::to_string(t_end) + " s (SimOptions::max_steps_per_call)");
+        }
+        // To a knot (the stop time): CV_NORMAL, which stops there exactly in one call; a
+        // sample inside a smooth stretch: one step, then interpolation.
+        flag = CVode(cvode.get(), tout, yv.get(), &tret, tout == knot ? CV_NORMAL : CV_ONE_STEP);
+        check(flag, "CVode");
+        if (flag == CV_ROOT_RETURN) check(CVodeGetRootInfo(cvode.get(), found), "CVodeGetRootInfo");
+        if (tret > tout) {
+          if (flag == CV_ROOT_RETURN) {
+            pending_root = true;
+            pending_root_t = tret;
+            pending_found[0] = found[0];
+            pending_found[1] = found[1];
+            const double* yd = N_VGetArrayPointer(yv.get());
+            for (int k = 0; k < n; ++k) pending_y[k] = yd[k];
+          }
+          // Stopped on a knot past tout: set the stop again next time (SUNDIALS >= 6.5
+          // forgets a stop time once it has been reached).
+          if (flag == CV_TSTOP_RETURN) last_tstop = std::numeric_limits<double>::quiet_NaN();
+          check(CVodeGetDky(cvode.get(), tout, 0, yv.get()), "CVodeGetDky");
+          tret = tout;
+          flag = CV_SUCCESS;
+        }
+      }
       long nst = 0;
       CVodeGetNumSteps(cvode.get(), &nst);
       steps = nst;
-      if (std::getenv("HASEL_CVODE_STATS")) {
+      static const bool print_stats = std::getenv("HASEL_CVODE_STATS") != nullptr;
+      if (print_stats) {
         long nfe = 0, nls = 0, netf = 0, nni = 0, nncf = 0;
         CVodeGetNumRhsEvals(cvode.get(), &nfe);
         CVodeGetNumLinSolvSetups(cvode.get(), &nls);
@@ -293,11 +480,9 @@ struct Simulator::Impl {
         std::fprintf(stderr, "t=%g nst=%ld nfe=%ld nls=%ld netf=%ld nni=%ld nncf=%ld\n", t, nst, nfe, nls, netf, nni, nncf);
       }
       const double* yd = N_VGetArrayPointer(yv.get());
-      for (int k = 0; k < kN; ++k) y[k] = yd[k];
+      for (int k = 0; k < n; ++k) y[k] = yd[k];
       t = tret;
       if (flag == CV_ROOT_RETURN) {
-        int found[2] = {0, 0};
-        check(CVodeGetRootInfo(cvode.get(), found), "CVodeGetRootInfo");
         if (mode == Contact::kNone) {
           if (found[0]) pin(Contact::kRest, 0.0);
           else if (found[1]) pin(Contact::kFullZip, q_max);
@@ -315,13 +500,18 @@ struct Simulator::Impl {
       }
     }
     sync_energy();
+    record_history();
   }
 };
 
 Simulator::Simulator(model::ModelParams params, double load_mass_kg, SimOptions options)
-    : impl_(std::make_unique<Impl>(params, load_mass_kg, options)) {
+    : Simulator(params, model::EffectParams{}, load_mass_kg, options) {}
+
+Simulator::Simulator(model::ModelParams params, model::EffectParams effects, double load_mass_kg,
+                     SimOptions options) {
   if (!(load_mass_kg > 0) || !std::isfinite(load_mass_kg))
     throw SimulatorError("load mass must be positive and finite");
+  impl_ = std::make_unique<Impl>(params, effects, load_mass_kg, options);
   reset();
 }
 Simulator::~Simulator() = default;
@@ -332,6 +522,14 @@ void Simulator::reset(const model::State& x0, double t0_s) {
   auto& m = *impl_;
   m.t = t0_s;
   m.y = {x0.q, x0.p, x0.Q, 0, 0, 0, 0};
+  if (m.with_effects) {
+    // Branches at rest with the electrodes: V2 = Q/C, x_c = q, w = 0 (virgin hysteresis).
+    m.y[kY] = x0.Q / m.C0;
+    m.y[kXc] = x0.q;
+    m.y[kQDel] = x0.Q;
+  }
+  m.q_history.clear();
+  m.record_history();
   m.energy = {};
   m.events.clear();
   m.mode = Contact::kNone;
@@ -347,6 +545,10 @@ void Simulator::set_voltage(double v_V) {
 }
 
 void Simulator::set_input(PiecewiseLinear signal) {
+  // Always a restart, even when the new signal continues the old one: keeping CVODE's history
+  // across the control periods of the plant simulator (one piece per period, a kink at its
+  // start) was tried and took more steps (about 137 per 1 ms period against 120 with the
+  // restart, closed-loop Fig. 8): high-order steps fail their error test at every kink.
   impl_->input = std::move(signal);
   impl_->held = false;
   impl_->needs_init = true;
@@ -357,10 +559,12 @@ void Simulator::set_load_mass(double m_kg) {
     throw SimulatorError("set_load_mass: mass must be positive and finite");
   auto& m = *impl_;
   const model::State x{m.y[0], m.y[1], m.y[2]};
-  const double h_before = m.model.hamiltonian(x);
-  m.model.set_mass(m_kg);
-  m.jet_model.set_mass(Jet(m_kg));
-  m.energy.load_change_J += m.model.hamiltonian(x) - h_before;
+  const double h_before = m.model.hamiltonian(x) + m.effect_storage(m.y.data());
+  const double mm = Impl::model_mass(m.effects, m_kg);
+  m.model.set_mass(mm);
+  m.jet_model.set_mass(Jet(mm));
+  m.jet_model_e.set_mass(JetE(mm));
+  m.energy.load_change_J += m.model.hamiltonian(x) + m.effect_storage(m.y.data()) - h_before;
   m.needs_init = true;
 }
 
@@ -374,22 +578,39 @@ const EnergyAccount& Simulator::energy() const { return impl_->energy; }
 const std::vector<ContactEvent>& Simulator::contact_events() const { return impl_->events; }
 const model::HaselModel& Simulator::model() const { return impl_->model; }
 long Simulator::steps_taken() const { return impl_->steps; }
+double Simulator::delivered_charge() const {
+  return impl_->with_effects ? impl_->y[kQDel] : impl_->y[2];
+}
+const model::EffectParams& Simulator::effects() const { return impl_->effects; }
 
 SimPoint Simulator::sample() const {
   const auto x = state();
   const double V = voltage();
   const auto& mdl = impl_->model;
   const auto terms = mdl.stroke_terms(x.q);
-  const double i = (V - x.Q / terms.C) / mdl.params().r_ohm;
-  return {impl_->t, V, x.q, x.p, x.Q, i, mdl.hamiltonian(x, terms), impl_->mode};
+  const double u = (V - x.Q / terms.C) / mdl.params().r_ohm;
+  if (!impl_->with_effects)
+    return {impl_->t, V, x.q, x.p, x.Q, u, mdl.hamiltonian(x, terms), impl_->mode, x.q};
+  const double i = model::amplifier_current(impl_->effects, u);
+  const double H = mdl.hamiltonian(x, terms) + impl_->effect_storage(impl_->y.data());
+  return {impl_->t, V, x.q, x.p, x.Q, i, H, impl_->mode, impl_->measured_stroke()};
 }
 
 std::vector<SimPoint> simulate(const model::ModelParams& params, double load_mass_kg,
                                const PiecewiseLinear& input, double duration_s,
                                double output_rate_Hz, const std::vector<LoadChange>& loads,
                                const SimOptions& options, EnergyAccount* energy_out) {
+  return simulate(params, model::EffectParams{}, load_mass_kg, input, duration_s, output_rate_Hz,
+                  loads, options, energy_out);
+}
+
+std::vector<SimPoint> simulate(const model::ModelParams& params, const model::EffectParams& effects,
+                               double load_mass_kg, const PiecewiseLinear& input,
+                               double duration_s, double output_rate_Hz,
+                               const std::vector<LoadChange>& loads, const SimOptions& options,
+                               EnergyAccount* energy_out) {
   if (!(output_rate_Hz > 0)) throw SimulatorError("output rate must be positive");
-  Simulator sim(params, load_mass_kg, options);
+  Simulator sim(params, effects, load_mass_kg, options);
   sim.set_input(input);
   const auto n = static_cast<std::size_t>(std::floor(duration_s * output_rate_Hz + 1e-9));
   std::vector<SimPoint> out;

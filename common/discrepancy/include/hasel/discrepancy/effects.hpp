@@ -1,65 +1,32 @@
 // Catalogue of port-Hamiltonian-consistent discrepancy effects (see common/discrepancy/README.md).
 //
 // Every effect is a set of extra parameters (all zero / neutral = the nominal model) and, for
-// some, one extra energy state. They compose: EffectParamsT holds every effect's parameters at
-// once, so a model with two named effects is simulated by the same code (augmented.hpp).
+// some, one extra energy state (retention, creep, hysteresis; the current limit adds the
+// electrode voltage as a state of the quasi-static integrator). They compose: EffectParamsT
+// holds every effect's parameters at once, so a model with two named effects is simulated by
+// the same code (augmented.hpp).
 #pragma once
 
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "hasel/model/effects.hpp"
+
 namespace hasel::discrepancy {
 
-/// The effects of the catalogue that are implemented.
-enum class Effect : int {
-  kLoadMassError = 0,  ///< m -> s_m m
-  kSensorDelay,        ///< q measured = q(t - tau)
-  kLeakage,            ///< conductance G across the electrodes
-  kChargeRetention,    ///< second RC branch (kappa C(q), r2) coupled to the zipping force
-  kZippingThreshold,   ///< no electrostatic force below V_on
-  kViscoelasticCreep,  ///< standard-linear-solid branch (k_c, tau_c), one internal state
-  kCoulombFriction,    ///< smoothed Coulomb friction F_c tanh(qdot / v_eps)
-};
-constexpr int kNumEffects = 7;
-
-/// Effect parameters (one slot each; EffectParamId indexes them).
-enum class EffectParamId : int {
-  kMassScale = 0,   ///< s_m [-]
-  kDelay,           ///< tau_d [s]
-  kLeakG,           ///< G [S]
-  kRetKappa,        ///< kappa = C2 / C(q) [-]
-  kRetTau,          ///< tau_2 = r2 kappa C(0) [s]
-  kVOn,             ///< V_on [V]
-  kCreepK,          ///< k_c [N/m]
-  kCreepTau,        ///< tau_c = b_c / k_c [s]
-  kCoulombF,        ///< F_c [N]
-};
-constexpr int kNumEffectParams = 9;
-
-/// All effect parameters; the neutral values give the nominal model exactly.
+// The effect and parameter identifiers, the parameter struct and the equations live in
+// common/model (hasel/model/effects.hpp), shared with the CVODE simulator; this catalogue adds
+// what the fitting needs (scales, multi-start values, signatures, probe experiments).
+using model::Effect;
+using model::EffectParamId;
+using model::EffectParams;
 template <typename T>
-struct EffectParamsT {
-  T v[kNumEffectParams] = {T(1), T(0), T(0), T(0), T(1), T(0), T(0), T(1), T(0)};
-  T& operator[](EffectParamId id) { return v[static_cast<int>(id)]; }
-  const T& operator[](EffectParamId id) const { return v[static_cast<int>(id)]; }
-  /// Which effects are switched on (decides whether their parameters enter the dynamics).
-  unsigned active = 0;
-  bool on(Effect e) const { return (active >> static_cast<int>(e)) & 1u; }
-  void enable(Effect e) { active |= 1u << static_cast<int>(e); }
-
-  template <typename U, typename F>
-  EffectParamsT<U> map(F f) const {
-    EffectParamsT<U> o;
-    for (int k = 0; k < kNumEffectParams; ++k) o.v[k] = f(v[k]);
-    o.active = active;
-    return o;
-  }
-};
-using EffectParams = EffectParamsT<double>;
-
-/// Smoothing velocity of the Coulomb friction [m/s] (fixed, not identified).
-constexpr double kCoulombVelocity = 1e-3;
+using EffectParamsT = model::EffectParamsT<T>;
+using model::kCoulombVelocity;
+using model::kHysteresisVelocity;
+using model::kNumEffectParams;
+using model::kNumEffects;
 
 struct EffectParamInfo {
   EffectParamId id;
@@ -89,7 +56,8 @@ std::string discriminating_experiment(Effect a, Effect b);
 
 /// Model-file representation: {"type": name, "parameters": {key: value}, "std_errors": {...}}.
 nlohmann::json effect_to_json(Effect e, const EffectParams& p, const EffectParams* sigma = nullptr);
-/// Reads every recognised entry of a model file's `effects` array into p (unknown types throw).
+/// Reads every entry of a model file's `effects` array (model::parse_effects: unknown types,
+/// missing parameters and values outside the bounds throw std::invalid_argument).
 EffectParams effects_from_json(const nlohmann::json& effects);
 
 }  // namespace hasel::discrepancy

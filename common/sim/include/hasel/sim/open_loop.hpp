@@ -11,7 +11,9 @@
 
 namespace hasel::sim {
 
-/// Samples -> experiment CSV columns t_s,v_V,q_m,i_A,p_kgmps,Q_C,H_J,contact.
+/// Samples -> experiment CSV columns t_s,v_V,q_m,i_A,p_kgmps,Q_C,H_J,contact; q_m is the
+/// stroke the sensor reports (SimPoint::q_meas_m), plus q_true_m when a sensor delay makes
+/// them differ.
 io::Experiment to_experiment(const std::vector<SimPoint>& pts);
 
 struct StepResponseMetrics {

@@ -14,12 +14,26 @@
 // Energy accounting integrates the port power V i, the mechanical dissipation b qdot^2 and the
 // resistive loss r i^2 with the state, so that eq. (15) can be checked:
 //   H(T) - H(0) = E_in - E_damping - E_resistive - E_impact + E_load_changes.
+//
+// Effects (hasel/model/effects.hpp, the model file's `effects` array). Constructed with a
+// non-empty model::EffectParams, the simulator integrates the extended model
+//   x = (q, p, Q, y, x_c, w): retention branch, creep dashpot, hysteresis state;
+//   V_c = Q/C,  i = sat((V - V_c)/r)          (amplifier_current_limit; else (V - V_c)/r)
+//   Qdot = i - G V_c - kappa C(0) ydot        (leakage, charge_retention)
+//   pdot = -(dH_s/dq - S(V_c^2) C'/2 + m' g + effect forces) - b qdot - F_c tanh(qdot/v_eps)
+// with the rates of model::effect_rates, the mass m' = s_m m (load_mass_error), and the sensor
+// delay on the measured stroke only (SimPoint::q_meas_m: q(t - tau_d), linear interpolation
+// between the times advance_to returned at). H then includes the branches' storage, the
+// series element's loss is (V - V_c) i, and the account books the branches' dissipation
+// (effect_dissipation_J) and the work of the zipping threshold (threshold_work_J). Without
+// effects the nominal three-state path runs unchanged.
 #pragma once
 
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "hasel/model/effects.hpp"
 #include "hasel/model/hasel_model.hpp"
 #include "hasel/sim/input_signal.hpp"
 
@@ -55,16 +69,20 @@ struct EnergyAccount {
   double impact_J = 0;       ///< kinetic energy removed at impacts with the stops
   double load_change_J = 0;  ///< jump of H when the load mass changes
   double abs_input_J = 0;    ///< int |V i| dt: the scale for energy-balance errors
+  double effect_dissipation_J = 0;  ///< dissipated in effect branches (leakage, r2, dashpot, friction, slip)
+  double threshold_work_J = 0;      ///< int (V_c^2 - S(V_c^2)) C'/2 qdot dt (zipping_threshold)
 
   /// H(T) - H(0) predicted by the balance (eq. 15 plus the recorded jumps).
   double predicted_change_J() const {
-    return input_J - damping_J - resistive_J - impact_J + load_change_J;
+    return input_J - damping_J - resistive_J - impact_J + load_change_J - effect_dissipation_J -
+           threshold_work_J;
   }
 };
 
 struct SimPoint {
-  double t_s, v_V, q_m, p_kgmps, Q_C, i_A, H_J;
+  double t_s, v_V, q_m, p_kgmps, Q_C, i_A, H_J;  ///< H includes the effects' storage
   Contact contact;
+  double q_meas_m = 0;  ///< stroke the sensor reports (q delayed by sensor_delay; else q)
 };
 
 class SimulatorError : public std::runtime_error {
@@ -76,6 +94,9 @@ class SimulatorError : public std::runtime_error {
 class Simulator {
  public:
   Simulator(model::ModelParams params, double load_mass_kg, SimOptions options = {});
+  /// With effects (see the header comment); an empty set is the nominal simulator.
+  Simulator(model::ModelParams params, model::EffectParams effects, double load_mass_kg,
+            SimOptions options = {});
   ~Simulator();
   Simulator(Simulator&&) noexcept;
   Simulator& operator=(Simulator&&) noexcept;
@@ -88,7 +109,8 @@ class Simulator {
   void set_voltage(double v_V);
   /// Follows a piecewise-linear signal from now on (stops exactly at its knots).
   void set_input(PiecewiseLinear signal);
-  /// Changes the load mass now (the paper's disturbance experiment). Momentum is kept.
+  /// Changes the load mass now (the paper's disturbance experiment). Momentum is kept. With
+  /// load_mass_error the model's mass is s_m m_kg.
   void set_load_mass(double m_kg);
   /// Integrates to t_s >= time().
   void advance_to(double t_s);
@@ -96,8 +118,12 @@ class Simulator {
   double time() const;
   model::State state() const;
   double voltage() const;  ///< input at the current time
-  double load_mass() const;
+  double load_mass() const;  ///< the model's mass (s_m times the set load with load_mass_error)
   Contact contact() const;
+  /// Charge delivered through the terminals since reset plus the initial Q (= Q without
+  /// leakage / retention): (delivered(t2) - delivered(t1)) / (t2 - t1) is the mean current.
+  double delivered_charge() const;
+  const model::EffectParams& effects() const;
   SimPoint sample() const;
   const EnergyAccount& energy() const;
   const std::vector<ContactEvent>& contact_events() const;
@@ -118,6 +144,13 @@ struct LoadChange {
 std::vector<SimPoint> simulate(const model::ModelParams& params, double load_mass_kg,
                                const PiecewiseLinear& input, double duration_s,
                                double output_rate_Hz, const std::vector<LoadChange>& loads = {},
+                               const SimOptions& options = {},
+                               EnergyAccount* energy_out = nullptr);
+/// The same with effects (a model file's `effects`, see model::parse_effects).
+std::vector<SimPoint> simulate(const model::ModelParams& params, const model::EffectParams& effects,
+                               double load_mass_kg, const PiecewiseLinear& input,
+                               double duration_s, double output_rate_Hz,
+                               const std::vector<LoadChange>& loads = {},
                                const SimOptions& options = {},
                                EnergyAccount* energy_out = nullptr);
 
