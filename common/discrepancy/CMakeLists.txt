@@ -1,9 +1,10 @@
 # hasel_discrepancy: locate, name and add model discrepancies (catalogue of PH effects).
-add_library(hasel_discrepancy src/effects.cpp src/diagnose.cpp src/report.cpp src/synthetic.cpp)
+add_library(hasel_discrepancy src/effects.cpp src/diagnose.cpp src/report.cpp src/synthetic.cpp
+  src/fit_rate.cpp)
 target_include_directories(hasel_discrepancy PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hasel_discrepancy PUBLIC hasel_identify hasel_model hasel_io Ceres::ceres
   Eigen3::Eigen)
 
 # Benchmark (prints figures; not a ctest).
-add_executable(bench_discrepancy bench/bench_discrepancy.cpp)
+add_executable(bench_discrepancy bench/bench_discrepancy.cpp bench/suite.cpp)
 target_link_libraries(bench_discrepancy PRIVATE hasel_discrepancy)

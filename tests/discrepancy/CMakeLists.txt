@@ -2,3 +2,22 @@ hasel_add_gtest(test_discrepancy
   SOURCES test_discrepancy.cpp
   LIBS hasel_discrepancy hasel_identify hasel_model hasel_io
   LABELS discrepancy)
+hasel_add_gtest(test_effects_catalogue
+  SOURCES test_effects_catalogue.cpp
+  LIBS hasel_discrepancy hasel_identify hasel_model hasel_io
+  LABELS discrepancy)
+# Header-only use of the augmented integrator (and the CVODE simulator it is compared with).
+hasel_add_gtest(test_effects_model
+  SOURCES test_effects_model.cpp
+  LIBS hasel_identify hasel_sim hasel_model
+  LABELS discrepancy)
+target_include_directories(test_effects_model PRIVATE ${CMAKE_SOURCE_DIR}/common/discrepancy/include)
+# Workflow: fit rate, residual tests, load events, ambiguous verdict, and the CLI (runs the
+# hasel binary on temporary CSVs; built by the full build, skipped when absent).
+hasel_add_gtest(test_diagnose_workflow
+  SOURCES test_diagnose_workflow.cpp
+  LIBS hasel_discrepancy hasel_identify hasel_model hasel_io
+  LABELS discrepancy)
+if(TARGET hasel)
+  target_compile_definitions(test_diagnose_workflow PRIVATE HASEL_CLI="$<TARGET_FILE:hasel>")
+endif()

@@ -3,6 +3,7 @@
 // a report (report.json, report.md, SVG plots). Method: common/discrepancy/README.md.
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <sstream>
 #include <stdexcept>
@@ -18,7 +19,7 @@ namespace {
 struct DiagnoseArgs {
   std::string model_path, out;
   std::vector<std::string> data, holdout, refit, candidates;
-  double mass_kg = 0, rate_Hz = 200, t_begin_s = 0, t_end_s = 0;
+  double mass_kg = 0, rate_Hz = 0, fit_rate_Hz = 0, t_begin_s = 0, t_end_s = 0;
   bool no_current = false, quiet = false;
   int rounds = 2, max_iterations = 40, threads = 2, substeps = 2;
 };
@@ -42,12 +43,22 @@ void run_diagnose(const DiagnoseArgs& a) {
   po.t_begin_s = a.t_begin_s;
   po.t_end_s = a.t_end_s;
   std::vector<identify::PreparedExperiment> fit, hold;
+  std::map<std::string, std::vector<discrepancy::LoadEvent>> loads;
   auto load = [&](const std::string& path, std::vector<identify::PreparedExperiment>& into, const char* role) {
-    into.push_back(identify::load_experiment(path, po));
+    io::Experiment raw;
+    try {
+      raw = io::read_experiment(path);
+    } catch (const io::CsvError& ex) {
+      throw identify::DataError(ex.what());
+    }
+    into.push_back(identify::prepare_experiment(raw, po));
     const auto& e = into.back();
+    const auto ev = discrepancy::load_events(raw);
+    if (!ev.empty()) loads[e.source] = ev;
     std::printf("%s (%s): %zu samples at %.0f Hz, m = %.3f kg, %zu native laser samples masked, "
-                "noise q %.2g m, i %.2g A\n",
-                path.c_str(), role, e.size(), 1.0 / e.dt_s, e.mass_kg, e.native_masked, e.sigma_q_m, e.sigma_i_A);
+                "noise q %.2g m, i %.2g A, %zu load changes\n",
+                path.c_str(), role, e.size(), 1.0 / e.dt_s, e.mass_kg, e.native_masked, e.sigma_q_m,
+                e.sigma_i_A, ev.size());
     std::fflush(stdout);
   };
   for (const auto& p : a.data) load(p, fit, "fit");
@@ -56,6 +67,8 @@ void run_diagnose(const DiagnoseArgs& a) {
   o.use_current = !a.no_current;
   for (const auto& n : split_items(a.refit)) o.refit_nominal.push_back(identify::parse_param(n));
   for (const auto& n : split_items(a.candidates)) o.candidates.push_back(discrepancy::parse_effect(n));
+  o.load_events = loads;
+  o.fit_rate.rate_Hz = a.fit_rate_Hz;
   o.max_rounds = a.rounds;
   o.max_iterations = a.max_iterations;
   o.num_threads = a.threads;
@@ -88,7 +101,10 @@ void register_diagnose(CLI::App& app) {
   sub->add_option("--holdout", a->holdout, "held-out experiment CSV for validation (repeat)");
   sub->add_option("--out,-o", a->out, "output directory")->required();
   sub->add_option("--mass", a->mass_kg, "load mass [kg] (default: .meta.json)");
-  sub->add_option("--rate", a->rate_Hz, "decimate to at most this rate [Hz] (0: native)");
+  sub->add_option("--rate", a->rate_Hz, "load: block-average to at most this rate [Hz] (0: native, default)");
+  sub->add_option("--fit-rate", a->fit_rate_Hz,
+                  "fit at most this rate [Hz] (0: chosen per record and validated on the nominal model; "
+                  "-1: the loaded rate)");
   sub->add_option("--t-begin", a->t_begin_s, "use samples from this time [s]");
   sub->add_option("--t-end", a->t_end_s, "use samples before this time [s]");
   sub->add_option("--refit", a->refit, "nominal parameters refitted with each effect (comma list)");

@@ -1,4 +1,5 @@
 #include "hasel/discrepancy/diagnose.hpp"
+#include "hasel/discrepancy/fit_rate.hpp"
 
 #include <ceres/ceres.h>
 
@@ -9,7 +10,9 @@
 #include <cstdio>
 #include <numeric>
 #include <random>
+#include <mutex>
 #include <sstream>
+#include <thread>
 
 namespace hasel::discrepancy {
 namespace {
@@ -54,10 +57,9 @@ struct FreeP {
   std::string name;
 };
 
+/// One experiment at its fit rate (fit_rate.hpp).
 struct Data {
-  const PreparedExperiment* e;
-  std::vector<double> i;  // corrected current
-  double sq, si;
+  FitRecord r;
 };
 
 struct Problem {
@@ -85,16 +87,18 @@ AugTrajectory<T> simulate(const Problem& P, const Data& d, const T* z) {
   model::ModelParamsT<T> p;
   EffectParamsT<T> e;
   apply(P, z, p, e);
-  return simulate_augmented<T>(p, e, d.e->mass_kg, d.e->t, d.e->v, P.integ);
+  return simulate_record<T>(p, e, d.r.mass_kg, d.r.t, d.r.v, d.r.dt_s, d.r.curvature_weight, P.integ,
+                            d.r.factor > 1);
 }
 
 template <typename T>
 bool residuals(const Problem& P, const Data& d, const T* z, T* r) {
   const auto tr = simulate(P, d, z);
-  const std::size_t n = d.e->size();
+  const auto& R = d.r;
+  const std::size_t n = R.size();
   for (std::size_t j = 0; j < n; ++j) {
-    r[j] = d.e->q_valid[j] ? (tr.q[j] - T(d.e->q[j])) / T(d.sq) : T(0);
-    if (P.use_current) r[n + j] = (tr.i[j] - T(d.i[j])) / T(d.si);
+    r[j] = R.q_valid[j] ? (tr.q[j] - T(R.q[j])) / T(R.sigma_q) : T(0);
+    if (P.use_current) r[n + j] = R.i_valid[j] ? (tr.i[j] - T(R.i[j])) / T(R.sigma_i) : T(0);
   }
   for (std::size_t j = 0; j < (P.use_current ? 2 : 1) * n; ++j)
     if (!std::isfinite(identify::detail::value_of(r[j]))) return false;
@@ -104,7 +108,7 @@ bool residuals(const Problem& P, const Data& d, const T* z, T* r) {
 class ExpCost : public ceres::CostFunction {
  public:
   ExpCost(const Problem& P, const Data& d) : P_(P), d_(d) {
-    set_num_residuals(static_cast<int>((P.use_current ? 2 : 1) * d.e->size()));
+    set_num_residuals(static_cast<int>((P.use_current ? 2 : 1) * d.r.size()));
     mutable_parameter_block_sizes()->push_back(static_cast<int>(P.fp.size()));
   }
   bool Evaluate(double const* const* par, double* res, double** jac) const override {
@@ -146,14 +150,15 @@ Chi2 chi2_of(const Problem& P, const std::vector<Data>& set, const double* z) {
   Chi2 c;
   for (const auto& d : set) {
     const auto tr = simulate<double>(P, d, z);
-    for (std::size_t j = 0; j < d.e->size(); ++j) {
-      if (d.e->q_valid[j]) {
-        const double r = (tr.q[j] - d.e->q[j]) / d.sq;
+    const auto& R = d.r;
+    for (std::size_t j = 0; j < R.size(); ++j) {
+      if (R.q_valid[j]) {
+        const double r = (tr.q[j] - R.q[j]) / R.sigma_q;
         c.q += r * r;
         ++c.nq;
       }
-      if (P.use_current) {
-        const double r = (tr.i[j] - d.i[j]) / d.si;
+      if (P.use_current && R.i_valid[j]) {
+        const double r = (tr.i[j] - R.i[j]) / R.sigma_i;
         c.i += r * r;
         ++c.ni;
       }
@@ -166,55 +171,54 @@ Chi2 chi2_of(const Problem& P, const std::vector<Data>& set, const double* z) {
 struct FitOut {
   std::vector<double> z, sigma;  // SI sigma
   Chi2 fit, hold;
+  double cost = INFINITY;        // 2 x Ceres cost on the fit data (chi2)
+  int iterations = 0;
 };
 
-FitOut run_fit(const Problem& P, const std::vector<std::vector<double>>& starts,
-               const DiagnoseOptions& opt, const std::string& label) {
-  const int nf = static_cast<int>(P.fp.size());
-  // Screen the starts with one cheap simulation each, optimise the best few.
+/// Chi-square of every start (one double simulation each), best first.
+std::vector<std::pair<double, std::size_t>> screen_starts(const Problem& P,
+                                                          const std::vector<std::vector<double>>& starts) {
   std::vector<std::pair<double, std::size_t>> screened;
   for (std::size_t s = 0; s < starts.size(); ++s)
     screened.push_back({chi2_of(P, P.fit, starts[s].data()).total(), s});
   std::sort(screened.begin(), screened.end());
-  FitOut best;
-  double best_cost = INFINITY;
-  const int nopt = std::min<int>(opt.optimise_starts, static_cast<int>(screened.size()));
-  for (int s = 0; s < nopt; ++s) {
-    std::vector<double> z = starts[screened[static_cast<std::size_t>(s)].second];
-    if (nf > 0) {
-      ceres::Problem prob;
-      for (const auto& d : P.fit) prob.AddResidualBlock(new ExpCost(P, d), nullptr, z.data());
-      for (int k = 0; k < nf; ++k) {
-        if (std::isfinite(P.fp[k].lo)) prob.SetParameterLowerBound(z.data(), k, P.fp[k].lo / P.fp[k].scale);
-        if (std::isfinite(P.fp[k].hi)) prob.SetParameterUpperBound(z.data(), k, P.fp[k].hi / P.fp[k].scale);
-      }
-      ceres::Solver::Options so;
-      so.max_num_iterations = opt.max_iterations;
-      so.num_threads = opt.num_threads;
-      so.linear_solver_type = ceres::DENSE_QR;
-      so.function_tolerance = 1e-8;
-      so.parameter_tolerance = 1e-9;
-      ceres::Solver::Summary sum;
-      ceres::Solve(so, &prob, &sum);
-      if (opt.progress) {
-        char buf[256];
-        std::snprintf(buf, sizeof buf, "    %-20s start %d/%d: %d iterations, chi2 %.6g -> %.6g",
-                      label.c_str(), s + 1, nopt, static_cast<int>(sum.iterations.size()),
-                      2 * sum.initial_cost, 2 * sum.final_cost);
-        opt.progress(buf);
-      }
-      if (sum.final_cost < best_cost) {
-        best_cost = sum.final_cost;
-        best.z = z;
-      }
-    } else {
-      best.z = z;
-      break;
-    }
+  return screened;
+}
+
+/// Bounded Levenberg-Marquardt from z (in place); returns chi2 at the end.
+double optimise(const Problem& P, std::vector<double>& z, int max_iterations, int threads, int* iterations) {
+  const int nf = static_cast<int>(P.fp.size());
+  if (nf == 0 || max_iterations <= 0) return chi2_of(P, P.fit, z.data()).total();
+  ceres::Problem prob;
+  for (const auto& d : P.fit) prob.AddResidualBlock(new ExpCost(P, d), nullptr, z.data());
+  for (int k = 0; k < nf; ++k) {
+    if (std::isfinite(P.fp[k].lo)) prob.SetParameterLowerBound(z.data(), k, P.fp[k].lo / P.fp[k].scale);
+    if (std::isfinite(P.fp[k].hi)) prob.SetParameterUpperBound(z.data(), k, P.fp[k].hi / P.fp[k].scale);
   }
+  ceres::Solver::Options so;
+  so.max_num_iterations = max_iterations;
+  so.num_threads = std::max(1, threads);
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.function_tolerance = 1e-8;
+  so.parameter_tolerance = 1e-9;
+  // No projected line search after each bounded step: it evaluates Jacobians (a full Jet
+  // simulation per trial) for little gain; the bounds are enforced by projection anyway.
+  so.max_num_line_search_step_size_iterations = 0;
+  ceres::Solver::Summary sum;
+  ceres::Solve(so, &prob, &sum);
+  if (iterations) *iterations += static_cast<int>(sum.iterations.size());
+  return 2 * sum.final_cost;
+}
+
+/// Chi-square on fit and held-out data and the standard errors at z:
+/// (J^T J)^-1 scaled by max(1, chi2_red), from the exact Jacobian.
+FitOut finish(const Problem& P, const std::vector<double>& z) {
+  const int nf = static_cast<int>(P.fp.size());
+  FitOut best;
+  best.z = z;
   best.fit = chi2_of(P, P.fit, best.z.data());
   best.hold = chi2_of(P, P.hold, best.z.data());
-  // Covariance: (J^T J)^-1 scaled by max(1, chi2_red), from the exact Jacobian at the optimum.
+  best.cost = best.fit.total();
   best.sigma.assign(static_cast<std::size_t>(nf), 0.0);
   if (nf > 0) {
     Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(nf, nf);
@@ -242,11 +246,60 @@ FitOut run_fit(const Problem& P, const std::vector<std::vector<double>>& starts,
   return best;
 }
 
+/// Screen the starts, optimise the best `opt.optimise_starts`, finish.
+FitOut run_fit(const Problem& P, const std::vector<std::vector<double>>& starts, const DiagnoseOptions& opt) {
+  const auto screened = screen_starts(P, starts);
+  std::vector<double> best_z = starts[screened.front().second];
+  double best = INFINITY;
+  int its = 0;
+  const int nopt = std::min<int>(std::max(1, opt.optimise_starts), static_cast<int>(screened.size()));
+  for (int s = 0; s < nopt && !P.fp.empty(); ++s) {
+    std::vector<double> z = starts[screened[static_cast<std::size_t>(s)].second];
+    const double c = optimise(P, z, opt.max_iterations, opt.num_threads, &its);
+    if (c < best) { best = c; best_z = z; }
+  }
+  FitOut o = finish(P, best_z);
+  o.iterations = its;
+  return o;
+}
+
+/// Runs fn(k) for k in [0, n) on `threads` threads (in order of k on each).
+void parallel_for(std::size_t n, int threads, const std::function<void(std::size_t)>& fn) {
+  const int nt = std::max(1, std::min<int>(threads, static_cast<int>(n)));
+  if (nt <= 1) {
+    for (std::size_t k = 0; k < n; ++k) fn(k);
+    return;
+  }
+  std::mutex m;
+  std::size_t next = 0;
+  std::exception_ptr err;
+  auto worker = [&] {
+    for (;;) {
+      std::size_t k;
+      {
+        std::lock_guard<std::mutex> l(m);
+        if (next >= n || err) return;
+        k = next++;
+      }
+      try {
+        fn(k);
+      } catch (...) {
+        std::lock_guard<std::mutex> l(m);
+        if (!err) err = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < nt; ++t) pool.emplace_back(worker);
+  for (auto& t : pool) t.join();
+  if (err) std::rethrow_exception(err);
+}
+
 ChannelFit channel_fit(const Data& d, const AugTrajectory<double>& tr, bool use_current) {
   ChannelFit f;
-  const auto& e = *d.e;
+  const auto& e = d.r;
   f.fit_q = identify::fit_percent(e.q, tr.q, &e.q_valid);
-  f.fit_i = identify::fit_percent(d.i, tr.i);
+  f.fit_i = identify::fit_percent(e.i, tr.i, &e.i_valid);
   auto ceiling = [](const std::vector<double>& y, double s, const std::vector<std::uint8_t>* m) {
     double mean = 0, n = 0;
     for (std::size_t j = 0; j < y.size(); ++j)
@@ -257,16 +310,16 @@ ChannelFit channel_fit(const Data& d, const AugTrajectory<double>& tr, bool use_
       if (!m || (*m)[j]) ss += (y[j] - mean) * (y[j] - mean);
     return 100.0 * (1.0 - s * std::sqrt(n) / std::sqrt(std::max(ss, 1e-300)));
   };
-  f.ceiling_q = ceiling(e.q, d.sq, &e.q_valid);
-  f.ceiling_i = ceiling(d.i, d.si, nullptr);
+  f.ceiling_q = ceiling(e.q, e.sigma_q, &e.q_valid);
+  f.ceiling_i = ceiling(e.i, e.sigma_i, &e.i_valid);
   for (std::size_t j = 0; j < e.size(); ++j) {
     if (e.q_valid[j]) {
-      const double r = (tr.q[j] - e.q[j]) / d.sq;
+      const double r = (tr.q[j] - e.q[j]) / e.sigma_q;
       f.chi2_q += r * r;
       ++f.n_q;
     }
-    if (use_current) {
-      const double r = (tr.i[j] - d.i[j]) / d.si;
+    if (use_current && e.i_valid[j]) {
+      const double r = (tr.i[j] - e.i[j]) / e.sigma_i;
       f.chi2_i += r * r;
       ++f.n_i;
     }
@@ -280,14 +333,16 @@ bool noise_consistent(double chi2, std::size_t n, const DiagnoseOptions& opt) {
   return red <= 1.0 + std::max(opt.noise_tolerance, 5.0 * std::sqrt(2.0 / static_cast<double>(n)));
 }
 
+constexpr int kNumRegimes = 6;
 const char* regime_name(int r) {
-  static const char* k[] = {"rest", "rising", "falling", "holding", "zero_after"};
+  static const char* k[kNumRegimes] = {"rest", "rising", "falling", "holding", "zero_after", "load_change"};
   return k[r];
 }
 
 }  // namespace
 
-std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector<double>& v) {
+std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector<double>& v,
+                                 const std::vector<LoadEvent>& loads, double load_window_s) {
   const std::size_t n = v.size();
   std::vector<int> reg(n, 0);
   if (n < 3) return reg;
@@ -316,7 +371,27 @@ std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector
     else if (std::abs(vs[j]) < 0.05 * vmax) reg[j] = actuated ? 4 : 0;
     else reg[j] = 3;
   }
+  for (const auto& l : loads)
+    for (std::size_t j = 0; j < n; ++j)
+      if (t[j] >= l.t_s && t[j] < l.t_s + load_window_s) reg[j] = 5;
   return reg;
+}
+
+std::vector<LoadEvent> load_events(const io::Experiment& e) {
+  std::vector<LoadEvent> out;
+  if (e.has("load_mass_kg") && e.has("t_s")) {
+    const auto& m = e.column("load_mass_kg");
+    const auto& t = e.column("t_s");
+    for (std::size_t j = 1; j < m.size(); ++j)
+      if (std::isfinite(m[j]) && std::isfinite(m[j - 1]) &&
+          std::abs(m[j] - m[j - 1]) > 1e-9 * std::max(1.0, std::abs(m[j - 1])))
+        out.push_back({t[j], m[j]});
+    return out;
+  }
+  if (e.meta.contains("load_changes") && e.meta["load_changes"].is_array())
+    for (const auto& l : e.meta["load_changes"])
+      out.push_back({l.at("t_s").get<double>(), l.at("load_mass_kg").get<double>()});
+  return out;
 }
 
 ResidualTests residual_tests(const std::vector<double>& t, const std::vector<double>& v,
@@ -336,13 +411,15 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
   double c0 = 0;
   for (double x : r) c0 += x * x;
   const int L = o.ljung_box_lags;
-  double Q = 0;
+  double Q = 0, rho2 = 0;
   for (int k = 1; k <= L && static_cast<std::size_t>(k) < n; ++k) {
     double ck = 0;
     for (std::size_t j = static_cast<std::size_t>(k); j < n; ++j) ck += r[j] * r[j - static_cast<std::size_t>(k)];
     const double rho = c0 > 0 ? ck / c0 : 0;
     Q += rho * rho / static_cast<double>(n - static_cast<std::size_t>(k));
+    rho2 += rho * rho;
   }
+  o.ljung_box_rho_rms = std::sqrt(rho2 / L);
   Q *= static_cast<double>(n) * static_cast<double>(n + 2);
   o.ljung_box_Q = Q;
   o.ljung_box_z = (Q - L) / std::sqrt(2.0 * L);
@@ -388,7 +465,7 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
   }
   // Drift during holds: least-squares slope of the residual over each hold (> 0.5 s; the first
   // 0.2 s after the edge left out).
-  double sum_abs = 0, sum_sig = 0;
+  double sum_abs = 0, sum_sig = 0, sum_z2 = 0;
   int holds = 0;
   for (std::size_t a = 0; a < n;) {
     std::size_t b = a;
@@ -404,6 +481,9 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
       const double den = c * stt - st * st;
       if (c > 10 && den > 0) {
         const double slope = (c * str - st * sr) / den;
+        // Standard deviation of the slope for white noise: sigma / sqrt(sum (t - mean t)^2).
+        const double z = slope * std::sqrt(den / c) / std::max(sigma_q, 1e-300);
+        sum_z2 += z * z;
         sum_abs += std::abs(slope);
         sum_sig += std::abs(slope) * (b - a - skip) * dt / std::max(sigma_q, 1e-300);
         ++holds;
@@ -414,26 +494,37 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
   if (holds > 0) {
     o.hold_drift_m_per_s = sum_abs / holds;
     o.hold_drift_sigma = sum_sig / holds;
+    o.hold_drift_z = (sum_z2 - holds) / std::sqrt(2.0 * holds);
   }
-  // Loop area of residual vs V.
-  double area = 0, rmin = INFINITY, rmax = -INFINITY, vmin = INFINITY, vmax = -INFINITY;
+  // Loop area of residual vs V: closed integral of r dV (trapezoid), normalised by the bounding
+  // box, and in units of its standard deviation for white noise, sigma sqrt(sum dV_j^2).
+  double area = 0, dv2 = 0, rmin = INFINITY, rmax = -INFINITY, vmin = INFINITY, vmax = -INFINITY;
   for (std::size_t j = 1; j + 1 < n; ++j) {
-    area += rq[j] * (v[j + 1] - v[j - 1]) / 2;
+    if (!valid[j]) continue;
+    const double dv = (v[j + 1] - v[j - 1]) / 2;
+    area += r[j] * dv;
+    dv2 += dv * dv;
     rmin = std::min(rmin, rq[j]); rmax = std::max(rmax, rq[j]);
     vmin = std::min(vmin, v[j]); vmax = std::max(vmax, v[j]);
   }
   const double box = (rmax - rmin) * (vmax - vmin);
   o.loop_area = box > 0 ? area / box : 0.0;
+  o.loop_area_z = dv2 > 0 ? std::abs(area) / (std::max(sigma_q, 1e-300) * std::sqrt(dv2)) : 0.0;
+  // Correlations in sigmas of their null distribution (white residual: sd 1/sqrt(n)).
+  o.corr_V_z = std::abs(o.corr_V_max) * std::sqrt(std::max(1.0, cnt));
+  o.corr_dVdt_z = std::abs(o.corr_dVdt_max) * std::sqrt(std::max(1.0, cnt));
   return o;
 }
 
 Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedExperiment>& fit,
                    const std::vector<PreparedExperiment>& holdout, const DiagnoseOptions& opt) {
   const auto t0 = Clock::now();
+  std::mutex say_mutex;
   auto say = [&](const std::string& s) {
     if (opt.progress) {
       char buf[32];
       std::snprintf(buf, sizeof buf, "[%7.2f s] ", seconds_since(t0));
+      std::lock_guard<std::mutex> l(say_mutex);
       opt.progress(buf + s);
     }
   };
@@ -443,13 +534,24 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
   P.base_e = effects_from_json(nominal.effects);
   P.use_current = opt.use_current;
   P.integ = opt.integrator;
-  auto make = [&](const PreparedExperiment& e) {
-    Data d{&e, corrected_current(e), std::max(e.sigma_q_m, 1e-12), 0};
-    d.si = std::max(identify::noise_sigma(d.i), 1e-15);
-    return d;
-  };
-  for (const auto& e : fit) P.fit.push_back(make(e));
-  for (const auto& e : holdout) P.hold.push_back(make(e));
+  // The fit records: each experiment at the rate chosen (and validated) for it.
+  {
+    std::vector<const PreparedExperiment*> all;
+    for (const auto& e : fit) all.push_back(&e);
+    for (const auto& e : holdout) all.push_back(&e);
+    std::vector<Data> recs(all.size());
+    std::vector<std::string> logs(all.size());
+    parallel_for(all.size(), opt.num_threads, [&](std::size_t k) {
+      const auto& e = *all[k];
+      const auto i = corrected_current(e);
+      recs[k].r = make_fit_record(e, i, identify::noise_sigma(i), P.base_p, P.base_e, P.integ,
+                                  P.use_current, opt.fit_rate, &logs[k]);
+    });
+    for (std::size_t k = 0; k < all.size(); ++k) {
+      say(logs[k]);
+      (k < fit.size() ? P.fit : P.hold).push_back(std::move(recs[k]));
+    }
+  }
   Diagnosis D;
   std::vector<Effect> cands = opt.candidates;
   if (cands.empty())
@@ -483,7 +585,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
   say("baseline: simulating the nominal model on " + std::to_string(fit.size()) + " fit + " +
       std::to_string(holdout.size()) + " held-out experiments");
   P.fp = nominal_fp;
-  FitOut base = run_fit(P, {z_of(P.fp, P.base_p, P.base_e)}, opt, "nominal refit");
+  FitOut base = run_fit(P, {z_of(P.fp, P.base_p, P.base_e)}, opt);
   {
     model::ModelParamsT<double> p;
     EffectParams e;
@@ -511,20 +613,28 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
     Problem Q = P;
     Q.fp = fp;
     const auto tr = simulate<double>(Q, d, z.data());
-    const auto& e = *d.e;
+    const auto& e = d.r;
     if (nominal_pass) {
       R.source = e.source;
       R.holdout = is_hold;
-      R.sigma_q = d.sq;
-      R.sigma_i = d.si;
-      R.t = e.t; R.v = e.v; R.q = e.q; R.i = d.i; R.q_valid = e.q_valid;
+      R.sigma_q = e.sigma_q;
+      R.sigma_i = e.sigma_i;
+      R.native_rate_Hz = e.native_rate_Hz;
+      R.fit_rate_Hz = 1.0 / e.dt_s;
+      R.masked_fraction = e.masked_fraction;
+      R.t = e.t; R.v = e.v; R.q = e.q; R.i = e.i; R.q_valid = e.q_valid;
       R.q_nom = tr.q; R.i_nom = tr.i;
       R.nominal = channel_fit(d, tr, P.use_current);
-      const auto reg = segment_regimes(e.t, e.v);
+      const auto le = opt.load_events.find(e.source);
+      const std::vector<LoadEvent> loads = le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second;
+      const auto reg = segment_regimes(e.t, e.v, loads);
       std::vector<double> rq(e.size()), ri(e.size());
-      for (std::size_t j = 0; j < e.size(); ++j) { rq[j] = e.q[j] - tr.q[j]; ri[j] = d.i[j] - tr.i[j]; }
-      R.tests = residual_tests(e.t, e.v, rq, P.use_current ? ri : std::vector<double>{}, e.q_valid, d.sq, reg);
-      for (int g = 0; g < 5; ++g) {
+      for (std::size_t j = 0; j < e.size(); ++j) {
+        rq[j] = e.q[j] - tr.q[j];
+        ri[j] = e.i_valid[j] ? e.i[j] - tr.i[j] : 0.0;
+      }
+      R.tests = residual_tests(e.t, e.v, rq, P.use_current ? ri : std::vector<double>{}, e.q_valid, e.sigma_q, reg);
+      for (int g = 0; g < kNumRegimes; ++g) {
         RegimeStats s;
         s.regime = regime_name(g);
         double sq2 = 0, si2 = 0, mq = 0, mi = 0;
@@ -535,26 +645,61 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
         if (s.n == 0) continue;
         const double nn = static_cast<double>(s.n);
         s.rms_q = std::sqrt(sq2 / nn); s.mean_q = mq / nn; s.rms_i = std::sqrt(si2 / nn); s.mean_i = mi / nn;
-        s.rms_q_sigma = s.rms_q / d.sq; s.rms_i_sigma = s.rms_i / d.si;
+        s.rms_q_sigma = s.rms_q / e.sigma_q; s.rms_i_sigma = s.rms_i / e.sigma_i;
         R.regimes.push_back(s);
       }
+      // Constant-load intervals.
+      if (!loads.empty()) {
+        std::vector<double> edges{e.t.front()};
+        std::vector<double> masses{e.mass_kg};
+        for (const auto& l : loads) { edges.push_back(l.t_s); masses.push_back(l.mass_kg); }
+        edges.push_back(e.t.back() + e.dt_s);
+        for (std::size_t s = 0; s + 1 < edges.size(); ++s) {
+          LoadSegment seg;
+          seg.t_begin_s = edges[s]; seg.t_end_s = edges[s + 1]; seg.mass_kg = masses[s];
+          double s2 = 0, m1 = 0;
+          for (std::size_t j = 0; j < e.size(); ++j)
+            if (e.q_valid[j] && e.t[j] >= seg.t_begin_s && e.t[j] < seg.t_end_s) { ++seg.n; s2 += rq[j] * rq[j]; m1 += rq[j]; }
+          if (seg.n > 0) {
+            seg.rms_q = std::sqrt(s2 / seg.n); seg.mean_q = m1 / seg.n; seg.rms_q_sigma = seg.rms_q / e.sigma_q;
+          }
+          R.load_segments.push_back(seg);
+        }
+      }
       const double chi2 = R.nominal.chi2_q + R.nominal.chi2_i;
-      R.consistent_with_noise = noise_consistent(chi2, R.nominal.n_q + R.nominal.n_i, opt) &&
-                                R.tests.ljung_box_z < opt.ljung_box_z;
+      const auto& T = R.tests;
+      if (!noise_consistent(chi2, R.nominal.n_q + R.nominal.n_i, opt)) R.noise_failures.push_back("chi2");
+      if (!(T.ljung_box_z < opt.ljung_box_z) && !(T.ljung_box_rho_rms < opt.ljung_box_min_rho))
+        R.noise_failures.push_back("ljung_box");
+      if (T.corr_V_z > opt.corr_z && std::abs(T.corr_V_max) > opt.corr_min) R.noise_failures.push_back("corr_V");
+      if (T.corr_dVdt_z > opt.corr_z && std::abs(T.corr_dVdt_max) > opt.corr_min) R.noise_failures.push_back("corr_dVdt");
+      if (T.hold_drift_z > opt.drift_z && T.hold_drift_sigma > opt.drift_min_sigma) R.noise_failures.push_back("hold_drift");
+      if (T.loop_area_z > opt.loop_z && std::abs(T.loop_area) > opt.loop_min) R.noise_failures.push_back("loop_area");
+      R.consistent_with_noise = R.noise_failures.empty();
     } else {
       R.q_aug = tr.q; R.i_aug = tr.i;
       R.augmented = channel_fit(d, tr, P.use_current);
     }
   };
-  for (const auto& d : P.fit) { D.experiments.emplace_back(); analyse(d, false, nominal_fp, base.z, true, D.experiments.back()); }
-  for (const auto& d : P.hold) { D.experiments.emplace_back(); analyse(d, true, nominal_fp, base.z, true, D.experiments.back()); }
+  {
+    std::vector<std::pair<const Data*, bool>> all;
+    for (const auto& d : P.fit) all.push_back({&d, false});
+    for (const auto& d : P.hold) all.push_back({&d, true});
+    D.experiments.resize(all.size());
+    parallel_for(all.size(), opt.num_threads, [&](std::size_t k) {
+      analyse(*all[k].first, all[k].second, nominal_fp, base.z, true, D.experiments[k]);
+    });
+  }
   for (const auto& R : D.experiments) {
-    char b[400];
+    char b[600];
+    std::string fails;
+    for (const auto& f : R.noise_failures) fails += (fails.empty() ? "" : ",") + f;
     std::snprintf(b, sizeof b, "  %s%s: fit q %.2f %% (ceiling %.2f), i %.2f %% (ceiling %.2f); Ljung-Box z %.1f, "
-                  "corr(r,V) %.2f, corr(r,dV/dt) %.2f, hold drift %.2g m/s, loop %.3f%s",
+                  "corr(r,V) %.2f, corr(r,dV/dt) %.2f, hold drift %.2g m/s (z %.1f), loop %.3f (z %.1f)  %s%s",
                   R.source.c_str(), R.holdout ? " [held out]" : "", R.nominal.fit_q, R.nominal.ceiling_q,
-                  R.nominal.fit_i, R.nominal.ceiling_i, R.tests.ljung_box_z, R.tests.corr_V, R.tests.corr_dVdt,
-                  R.tests.hold_drift_m_per_s, R.tests.loop_area, R.consistent_with_noise ? "  (noise)" : "");
+                  R.nominal.fit_i, R.nominal.ceiling_i, R.tests.ljung_box_z, R.tests.corr_V_max, R.tests.corr_dVdt_max,
+                  R.tests.hold_drift_m_per_s, R.tests.hold_drift_z, R.tests.loop_area, R.tests.loop_area_z,
+                  R.consistent_with_noise ? "(consistent with noise)" : "not noise: ", fails.c_str());
     say(b);
   }
 
@@ -562,7 +707,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
   const double chi2_tot0 = base.fit.total() + base.hold.total();
   const double n_tot = static_cast<double>(base.fit.n() + base.hold.n());
   bool consistent = noise_consistent(chi2_tot0, base.fit.n() + base.hold.n(), opt);
-  for (const auto& R : D.experiments) consistent = consistent && R.tests.ljung_box_z < opt.ljung_box_z;
+  for (const auto& R : D.experiments) consistent = consistent && R.consistent_with_noise;
   std::vector<FreeP> cur_fp = nominal_fp;
   std::vector<double> cur_z = base.z;
   EffectParams cur_e = P.base_e;
@@ -574,56 +719,123 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
     say("residuals are consistent with the noise: no discrepancy");
   }
   for (int round = 1; round <= opt.max_rounds && !consistent; ++round) {
-    say("round " + std::to_string(round) + ": fitting " + std::to_string(cands.size() - named.size()) + " candidates");
-    std::vector<CandidateResult> results;
+    // One job per candidate: its problem, the grid of starts and the result so far.
+    struct Job {
+      Effect effect;
+      Problem Q;
+      std::vector<std::vector<double>> starts;
+      std::vector<std::pair<double, std::size_t>> screened;
+      std::vector<double> z;
+      double chi2 = INFINITY;
+      FitOut fo;
+      int iterations = 0;
+      double seconds = 0;
+      bool finalist = false;
+    };
+    std::vector<Job> jobs;
     for (Effect c : cands) {
       if (cur_e.on(c)) continue;
-      const auto tc = Clock::now();
       const auto& info = effect_info(c);
-      Problem Q = P;
-      Q.base_e = cur_e;
-      Q.base_e.enable(c);
-      Q.fp = cur_fp;
+      Job j;
+      j.effect = c;
+      j.Q = P;
+      j.Q.base_e = cur_e;
+      j.Q.base_e.enable(c);
+      j.Q.fp = cur_fp;
       for (const auto& pi : info.params) {
         FreeP f;
         f.eid = pi.id; f.lo = pi.lower; f.hi = pi.upper; f.scale = pi.scale; f.name = info.name + "." + pi.name;
-        Q.fp.push_back(f);
+        j.Q.fp.push_back(f);
       }
       // Starts: the current estimate for everything already free, the grid for the new effect.
-      std::vector<std::vector<double>> starts{cur_z};
+      j.starts = {cur_z};
       for (const auto& pi : info.params) {
         std::vector<std::vector<double>> next;
-        for (const auto& s : starts)
+        for (const auto& s : j.starts)
           for (double v0 : pi.starts) { auto z = s; z.push_back(v0 / pi.scale); next.push_back(z); }
-        starts = next;
+        j.starts = next;
       }
-      const FitOut fo = run_fit(Q, starts, opt, info.name);
+      jobs.push_back(std::move(j));
+    }
+    if (jobs.empty()) break;
+    say("round " + std::to_string(round) + ": " + std::to_string(jobs.size()) +
+        " candidates, first pass (best start, " + std::to_string(opt.screen_iterations) + " iterations)");
+    auto to_result = [&](const Job& j) {
+      const auto& info = effect_info(j.effect);
       CandidateResult cr;
       cr.effect = info.name;
       cr.round = round;
-      cr.k = static_cast<int>(Q.fp.size());
-      cr.chi2_fit = fo.fit.total();
-      cr.chi2_holdout = fo.hold.total();
+      cr.k = static_cast<int>(j.Q.fp.size());
+      cr.chi2_fit = j.fo.fit.total();
+      cr.chi2_holdout = j.fo.hold.total();
       cr.aic = cr.chi2_fit + 2.0 * cr.k;
       cr.bic = cr.chi2_fit + cr.k * lnn;
       cr.score = cr.bic + cr.chi2_holdout;
       cr.delta_score = cur_score - cr.score;
       cr.explained = (cur_chi2 - (cr.chi2_fit + cr.chi2_holdout)) / std::max(cur_chi2 - n_tot, 1e-9);
       model::ModelParamsT<double> p;
-      apply(Q, fo.z.data(), p, cr.fitted);
+      apply(j.Q, j.fo.z.data(), p, cr.fitted);
       cr.nominal_params = p;
-      for (std::size_t k = 0; k < Q.fp.size(); ++k)
-        cr.params.push_back({Q.fp[k].name, fo.z[k] * Q.fp[k].scale, fo.sigma[k], 0});
-      cr.seconds = seconds_since(tc);
-      char b[300];
-      std::snprintf(b, sizeof b, "  %-20s chi2 fit %.6g, held-out %.6g, BIC %.6g, score gain %.4g, explains %.1f %% (%.1f s)",
-                    info.name.c_str(), cr.chi2_fit, cr.chi2_holdout, cr.bic, cr.delta_score,
-                    100 * cr.explained, cr.seconds);
+      for (std::size_t k = 0; k < j.Q.fp.size(); ++k)
+        cr.params.push_back({j.Q.fp[k].name, j.fo.z[k] * j.Q.fp[k].scale, j.fo.sigma[k], 0});
+      cr.seconds = j.seconds;
+      cr.finalist = j.finalist;
+      cr.iterations = j.iterations;
+      return cr;
+    };
+    auto report = [&](const Job& j, const char* pass) {
+      const auto cr = to_result(j);
+      char b[400];
+      std::snprintf(b, sizeof b, "  %-24s %s: chi2 fit %.6g, held-out %.6g, score gain %.4g, explains %.1f %% (%d iterations, %.1f s)",
+                    cr.effect.c_str(), pass, cr.chi2_fit, cr.chi2_holdout, cr.delta_score, 100 * cr.explained,
+                    j.iterations, j.seconds);
       say(b);
-      results.push_back(cr);
+    };
+    // First pass: every candidate, its best screened start, a few iterations.
+    parallel_for(jobs.size(), opt.num_threads, [&](std::size_t k) {
+      Job& j = jobs[k];
+      const auto tc = Clock::now();
+      j.screened = screen_starts(j.Q, j.starts);
+      j.z = j.starts[j.screened.front().second];
+      j.chi2 = optimise(j.Q, j.z, opt.screen_iterations, 1, &j.iterations);
+      j.fo = finish(j.Q, j.z);
+      j.seconds = seconds_since(tc);
+      report(j, "pass 1");
+    });
+    // Finalists: the best first-pass scores, optimised to convergence from there and from the
+    // next-best screened starts.
+    std::vector<std::size_t> order(jobs.size());
+    std::iota(order.begin(), order.end(), 0);
+    auto score_of = [&](const Job& j) { return j.fo.fit.total() + j.Q.fp.size() * lnn + j.fo.hold.total(); };
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score_of(jobs[a]) < score_of(jobs[b]); });
+    const std::size_t nfin = std::min<std::size_t>(order.size(), static_cast<std::size_t>(std::max(2, opt.finalists)));
+    for (std::size_t r = 0; r < nfin; ++r) jobs[order[r]].finalist = true;
+    {
+      std::string names;
+      for (std::size_t r = 0; r < nfin; ++r) names += (r ? ", " : "") + effect_name(jobs[order[r]].effect);
+      say("round " + std::to_string(round) + ": finalists " + names);
     }
-    if (results.empty()) break;
-    std::sort(results.begin(), results.end(), [](const auto& a, const auto& b) { return a.score < b.score; });
+    parallel_for(nfin, opt.num_threads, [&](std::size_t r) {
+      Job& j = jobs[order[r]];
+      const auto tc = Clock::now();
+      std::vector<double> best_z = j.z;
+      double best = optimise(j.Q, best_z, opt.max_iterations, 1, &j.iterations);
+      const int more = std::min<int>(std::max(1, opt.optimise_starts), static_cast<int>(j.screened.size()));
+      for (int s = 1; s < more; ++s) {
+        std::vector<double> z = j.starts[j.screened[static_cast<std::size_t>(s)].second];
+        const double c = optimise(j.Q, z, opt.max_iterations, 1, &j.iterations);
+        if (c < best) { best = c; best_z = z; }
+      }
+      j.fo = finish(j.Q, best_z);
+      j.seconds += seconds_since(tc);
+      report(j, "final ");
+    });
+    std::vector<CandidateResult> results;
+    for (const auto& j : jobs) results.push_back(to_result(j));
+    std::sort(results.begin(), results.end(), [](const auto& a, const auto& b) {
+      if (a.finalist != b.finalist) return a.finalist;
+      return a.score < b.score;
+    });
     const auto& c1 = results[0];
     const bool decisive = c1.delta_score > opt.decisive;
     // Clear margin: the runner-up is worse by the absolute margin and by 10 % of what the best
@@ -697,9 +909,10 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
   // Show: augmented predictions.
   {
     P.base_e = cur_e;
-    std::size_t k = 0;
-    for (const auto& d : P.fit) analyse(d, false, {}, {}, false, D.experiments[k++]);
-    for (const auto& d : P.hold) analyse(d, true, {}, {}, false, D.experiments[k++]);
+    const std::size_t nf = P.fit.size();
+    parallel_for(nf + P.hold.size(), opt.num_threads, [&](std::size_t k) {
+      analyse(k < nf ? P.fit[k] : P.hold[k - nf], k >= nf, {}, {}, false, D.experiments[k]);
+    });
   }
   D.seconds = seconds_since(t0);
   say("verdict: " + D.verdict + (D.effects.empty() ? "" : " (" + D.effects.front() + (D.effects.size() > 1 ? " + " + D.effects[1] : "") + ")"));

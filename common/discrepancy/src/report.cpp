@@ -138,7 +138,8 @@ nlohmann::json report_json(const Diagnosis& d) {
   for (const auto& c : d.candidates) {
     json p = json::array();
     for (const auto& v : c.params) p.push_back({{"name", v.name}, {"value", v.value}, {"sigma", v.sigma}});
-    ev.push_back({{"effect", c.effect}, {"round", c.round}, {"k", c.k}, {"chi2_fit", c.chi2_fit},
+    ev.push_back({{"effect", c.effect}, {"round", c.round}, {"finalist", c.finalist}, {"iterations", c.iterations},
+                  {"k", c.k}, {"chi2_fit", c.chi2_fit},
                   {"chi2_holdout", c.chi2_holdout}, {"aic", c.aic}, {"bic", c.bic}, {"score", c.score},
                   {"delta_score", c.delta_score}, {"explained", c.explained}, {"seconds", c.seconds},
                   {"parameters", p}});
@@ -151,6 +152,10 @@ nlohmann::json report_json(const Diagnosis& d) {
       regs.push_back({{"regime", s.regime}, {"n", s.n}, {"rms_q_m", s.rms_q}, {"mean_q_m", s.mean_q},
                       {"rms_q_sigma", s.rms_q_sigma}, {"rms_i_A", s.rms_i}, {"mean_i_A", s.mean_i},
                       {"rms_i_sigma", s.rms_i_sigma}});
+    json loads = json::array();
+    for (const auto& l : R.load_segments)
+      loads.push_back({{"t_begin_s", l.t_begin_s}, {"t_end_s", l.t_end_s}, {"load_mass_kg", l.mass_kg}, {"n", l.n},
+                       {"rms_q_m", l.rms_q}, {"mean_q_m", l.mean_q}, {"rms_q_sigma", l.rms_q_sigma}});
     const auto& T = R.tests;
     ex.push_back({{"source", R.source}, {"holdout", R.holdout}, {"sigma_q_m", R.sigma_q}, {"sigma_i_A", R.sigma_i},
                   {"fit_q_nominal", R.nominal.fit_q}, {"fit_q_augmented", R.augmented.fit_q},
@@ -158,13 +163,17 @@ nlohmann::json report_json(const Diagnosis& d) {
                   {"ceiling_q", R.nominal.ceiling_q}, {"ceiling_i", R.nominal.ceiling_i},
                   {"chi2_red_nominal", (R.nominal.chi2_q + R.nominal.chi2_i) / std::max<double>(1, R.nominal.n_q + R.nominal.n_i)},
                   {"chi2_red_augmented", (R.augmented.chi2_q + R.augmented.chi2_i) / std::max<double>(1, R.augmented.n_q + R.augmented.n_i)},
-                  {"consistent_with_noise", R.consistent_with_noise}, {"regimes", regs},
+                  {"consistent_with_noise", R.consistent_with_noise}, {"noise_failures", R.noise_failures},
+                  {"native_rate_Hz", R.native_rate_Hz}, {"fit_rate_Hz", R.fit_rate_Hz},
+                  {"masked_fraction", R.masked_fraction}, {"load_segments", loads}, {"regimes", regs},
                   {"tests", {{"ljung_box_Q", T.ljung_box_Q}, {"ljung_box_lags", T.ljung_box_lags},
                              {"ljung_box_z", T.ljung_box_z}, {"corr_V", T.corr_V}, {"corr_dVdt", T.corr_dVdt},
                              {"corr_V_max", T.corr_V_max}, {"lag_V_s", T.lag_V_s},
                              {"corr_dVdt_max", T.corr_dVdt_max}, {"lag_dVdt_s", T.lag_dVdt_s},
                              {"hold_drift_m_per_s", T.hold_drift_m_per_s}, {"hold_drift_sigma", T.hold_drift_sigma},
-                             {"loop_area", T.loop_area}, {"corr_i_V", T.corr_i_V}}}});
+                             {"hold_drift_z", T.hold_drift_z}, {"loop_area", T.loop_area},
+                             {"loop_area_z", T.loop_area_z}, {"corr_V_z", T.corr_V_z},
+                             {"corr_dVdt_z", T.corr_dVdt_z}, {"corr_i_V", T.corr_i_V}}}});
   }
   j["experiments"] = ex;
   return j;
@@ -194,13 +203,34 @@ std::string report_markdown(const Diagnosis& d) {
       << " | " << fmt("%.2f", R.augmented.fit_q) << " | " << fmt("%.2f", R.nominal.ceiling_q) << " | "
       << fmt("%.2f", R.nominal.fit_i) << " | " << fmt("%.2f", R.augmented.fit_i) << " | "
       << fmt("%.2f", R.nominal.ceiling_i) << " |\n";
+  o << "\n## Records as fitted\n\n| experiment | native rate [Hz] | fit rate [Hz] | masked by the rate check | consistent with noise | tests failed |\n"
+       "|---|---|---|---|---|---|\n";
+  for (const auto& R : d.experiments) {
+    std::string f;
+    for (const auto& x : R.noise_failures) f += (f.empty() ? "" : ", ") + x;
+    o << "| " << R.source << " | " << fmt("%.0f", R.native_rate_Hz) << " | " << fmt("%.1f", R.fit_rate_Hz) << " | "
+      << fmt("%.2f %%", 100 * R.masked_fraction) << " | " << (R.consistent_with_noise ? "yes" : "no") << " | " << f << " |\n";
+  }
+  bool any_loads = false;
+  for (const auto& R : d.experiments) any_loads = any_loads || !R.load_segments.empty();
+  if (any_loads) {
+    o << "\n## Load segments (nominal q residual per constant-load interval)\n\n"
+         "| experiment | from [s] | to [s] | load [kg] | n | rms q [um] | mean q [um] | rms / sigma |\n|---|---|---|---|---|---|---|---|\n";
+    for (const auto& R : d.experiments)
+      for (const auto& l : R.load_segments)
+        o << "| " << R.source << " | " << fmt("%.3f", l.t_begin_s) << " | " << fmt("%.3f", l.t_end_s) << " | "
+          << fmt("%.4g", l.mass_kg) << " | " << l.n << " | " << fmt("%.3g", l.rms_q * 1e6) << " | "
+          << fmt("%.3g", l.mean_q * 1e6) << " | " << fmt("%.3g", l.rms_q_sigma) << " |\n";
+  }
   o << "\n## Evidence (score = BIC on the fit data + chi2 on held-out data; gain = baseline - score)\n\n"
        "baseline score " << fmt("%.6g", d.baseline_score) << " (chi2 fit " << fmt("%.6g", d.baseline_chi2_fit)
     << ", held out " << fmt("%.6g", d.baseline_chi2_holdout) << ", n " << d.n_fit << " + " << d.n_holdout << ")\n\n"
+       "Candidates marked * were fitted in the first pass only (best screened start, a few iterations); the\n"
+       "finalists were optimised to convergence from several starts.\n\n"
        "| round | effect | k | chi2 fit | chi2 held out | AIC | BIC | score gain | explained | parameters |\n"
        "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& c : d.candidates) {
-    o << "| " << c.round << " | " << c.effect << " | " << c.k << " | " << fmt("%.6g", c.chi2_fit) << " | "
+    o << "| " << c.round << " | " << c.effect << (c.finalist ? "" : " *") << " | " << c.k << " | " << fmt("%.6g", c.chi2_fit) << " | "
       << fmt("%.6g", c.chi2_holdout) << " | " << fmt("%.6g", c.aic) << " | " << fmt("%.6g", c.bic) << " | "
       << fmt("%.4g", c.delta_score) << " | " << fmt("%.1f %%", 100 * c.explained) << " | ";
     for (const auto& p : c.params) o << p.name << " = " << fmt("%.4g", p.value) << " ± " << fmt("%.2g", p.sigma) << "; ";
@@ -215,14 +245,16 @@ std::string report_markdown(const Diagnosis& d) {
         << fmt("%.3g", s.mean_q * 1e6) << " | " << fmt("%.3g", s.rms_q_sigma) << " | " << fmt("%.3g", s.rms_i * 1e6)
         << " | " << fmt("%.3g", s.mean_i * 1e6) << " |\n";
   o << "\n## Residual tests (nominal, q channel)\n\n"
-       "| experiment | Ljung-Box Q (20 lags) | z | corr V | corr dV/dt | max corr V (lag s) | hold drift [um/s] | drift/sigma | loop area | corr(i res, V) |\n"
-       "|---|---|---|---|---|---|---|---|---|---|\n";
+       "| experiment | Ljung-Box Q (20 lags) | z | corr V | corr dV/dt | max corr V (lag s) | max corr dV/dt (z) | hold drift [um/s] | drift/sigma (z) | loop area (z) | corr(i res, V) |\n"
+       "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& R : d.experiments) {
     const auto& T = R.tests;
     o << "| " << R.source << " | " << fmt("%.4g", T.ljung_box_Q) << " | " << fmt("%.1f", T.ljung_box_z) << " | "
       << fmt("%.2f", T.corr_V) << " | " << fmt("%.2f", T.corr_dVdt) << " | " << fmt("%.2f", T.corr_V_max) << " ("
-      << fmt("%.3f", T.lag_V_s) << ") | " << fmt("%.3g", T.hold_drift_m_per_s * 1e6) << " | "
-      << fmt("%.3g", T.hold_drift_sigma) << " | " << fmt("%.3f", T.loop_area) << " | " << fmt("%.2f", T.corr_i_V) << " |\n";
+      << fmt("%.3f", T.lag_V_s) << ") | " << fmt("%.2f", T.corr_dVdt_max) << " (" << fmt("%.1f", T.corr_dVdt_z) << ") | "
+      << fmt("%.3g", T.hold_drift_m_per_s * 1e6) << " | " << fmt("%.3g", T.hold_drift_sigma) << " ("
+      << fmt("%.1f", T.hold_drift_z) << ") | " << fmt("%.3f", T.loop_area) << " (" << fmt("%.1f", T.loop_area_z) << ") | "
+      << fmt("%.2f", T.corr_i_V) << " |\n";
   }
   o << "\nPlots: one SVG per experiment (measured / nominal / augmented, residuals).\n";
   return o.str();

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -11,11 +12,18 @@
 
 #include "hasel/discrepancy/augmented.hpp"
 #include "hasel/discrepancy/effects.hpp"
+#include "hasel/discrepancy/fit_rate.hpp"
 #include "hasel/identify/experiment_data.hpp"
 #include "hasel/identify/parameters.hpp"
 #include "hasel/model/model_file.hpp"
 
 namespace hasel::discrepancy {
+
+/// A change of the load mass during a record (from the CSV's `load_mass_kg` column or the
+/// sidecar's `load_changes` list, see load_events()).
+struct LoadEvent {
+  double t_s = 0, mass_kg = 0;
+};
 
 struct DiagnoseOptions {
   bool use_current = true;                     ///< fit and test the current channel too
@@ -23,15 +31,36 @@ struct DiagnoseOptions {
   std::vector<Effect> candidates;              ///< empty: the whole catalogue
   int max_rounds = 2;                          ///< a second round looks for a second effect
   AugOptions integrator;
+  FitRateOptions fit_rate;      ///< the rate the records are fitted at (auto by default)
   int max_iterations = 40;
-  int optimise_starts = 2;      ///< best screened starts that are optimised
-  int num_threads = 2;
+  int optimise_starts = 2;      ///< best screened starts that are optimised (finalists)
+  int screen_iterations = 6;    ///< first pass: iterations from the best start, every candidate
+  int finalists = 3;            ///< candidates optimised fully (best first-pass scores)
+  int num_threads = 2;          ///< candidates fitted in parallel
   double decisive = 10.0;       ///< score improvement over the baseline to call evidence decisive
   double margin = 10.0;         ///< and over the runner-up (also >= 10 % of the best's excess chi2)
   double explained = 0.8;       ///< fraction of the excess chi-square the effect must remove
   double noise_tolerance = 0.1; ///< chi2_red <= 1 + max(this, 5 sqrt(2/n)): consistent with noise
   double ljung_box_z = 4.0;     ///< and the Ljung-Box statistic below this many sigmas
+  double ljung_box_min_rho = 0.03;  ///< (or the rms autocorrelation of lags 1..20 below this)
+  /// and no structure the residual tests find: correlation with V or dV/dt (z = |corr| sqrt n
+  /// above `corr_z` and |corr| above `corr_min`), drift in holds (hold_drift_z above `drift_z`
+  /// and the mean drift over a hold above `drift_min_sigma` sigmas), a loop against V
+  /// (loop_area_z above `loop_z` and |loop_area| above `loop_min`).
+  double corr_z = 4.5, corr_min = 0.1;
+  double drift_z = 4.0, drift_min_sigma = 0.5;
+  double loop_z = 4.0, loop_min = 0.02;
+  /// Load changes per experiment, keyed by PreparedExperiment::source (segmentation only: the
+  /// quasi-static simulator runs each record with its one mass).
+  std::map<std::string, std::vector<LoadEvent>> load_events;
   std::function<void(const std::string&)> progress;
+};
+
+/// Statistics of the nominal q residual over one interval of constant load.
+struct LoadSegment {
+  double t_begin_s = 0, t_end_s = 0, mass_kg = 0;
+  std::size_t n = 0;
+  double rms_q = 0, mean_q = 0, rms_q_sigma = 0;
 };
 
 /// Residual statistics of one channel over one regime.
@@ -44,12 +73,16 @@ struct RegimeStats {
 
 struct ResidualTests {
   double ljung_box_Q = 0;  int ljung_box_lags = 20;  double ljung_box_z = 0;
+  double ljung_box_rho_rms = 0;                 ///< rms autocorrelation over the lags
   double corr_V = 0, corr_dVdt = 0;             ///< lag-0 correlation of the q residual
   double corr_V_max = 0, corr_dVdt_max = 0;     ///< max |corr| over +-0.2 s
   double lag_V_s = 0, lag_dVdt_s = 0;
   double hold_drift_m_per_s = 0;                ///< mean |slope| of the residual in holds
   double hold_drift_sigma = 0;                  ///< drift over a hold in noise sigmas (mean)
+  double hold_drift_z = 0;                      ///< (sum of squared slope z-scores - H)/sqrt(2H)
   double loop_area = 0;                         ///< closed integral of r_q dV / (range r range V)
+  double loop_area_z = 0;                       ///< |closed integral| / its white-noise sd
+  double corr_V_z = 0, corr_dVdt_z = 0;         ///< |max corr| sqrt(n): sigmas of the null
   double corr_i_V = 0;                          ///< current residual vs V
 };
 
@@ -63,9 +96,13 @@ struct ChannelFit {
 struct ExperimentReport {
   std::string source;
   bool holdout = false;
+  double native_rate_Hz = 0, fit_rate_Hz = 0;  ///< the diagnosis works at the fit rate
+  double masked_fraction = 0;                  ///< samples masked by the rate validation
+  std::vector<std::string> noise_failures;     ///< which noise-consistency tests failed
   double sigma_q = 0, sigma_i = 0;
   ChannelFit nominal, augmented;
   std::vector<RegimeStats> regimes;  ///< of the nominal residual
+  std::vector<LoadSegment> load_segments;  ///< one per constant-load interval (with load events)
   ResidualTests tests;               ///< of the nominal residual
   bool consistent_with_noise = false;
   // Series for plots.
@@ -88,6 +125,8 @@ struct CandidateResult {
   double delta_score = 0;              ///< baseline score - score (positive: better)
   double explained = 0;                ///< fraction of the baseline's excess chi2 removed
   double seconds = 0;
+  bool finalist = true;                ///< fully optimised (false: first pass only)
+  int iterations = 0;
   EffectParams fitted;
   model::ModelParams nominal_params;
 };
@@ -125,12 +164,25 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
                              const std::vector<double>& rq, const std::vector<double>& ri,
                              const std::vector<std::uint8_t>& valid, double sigma_q,
                              const std::vector<int>& regime);
-/// Regime of each sample: 0 rest, 1 rising, 2 falling, 3 holding, 4 zero after actuation.
-std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector<double>& v);
+/// Regime of each sample: 0 rest, 1 rising, 2 falling, 3 holding, 4 zero after actuation,
+/// 5 load_change (the `load_window_s` after each load event, whatever the voltage does).
+std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector<double>& v,
+                                 const std::vector<LoadEvent>& loads = {}, double load_window_s = 1.0);
 
-/// Synthetic record for tests and the benchmark: nominal + effects, `profile` 0 = steps (two
-/// levels with long holds), 1 = biased sines at two frequencies; truth integrated with 8
-/// substeps; white noise on q and i.
+/// Load changes of a record: where its `load_mass_kg` column changes value, else the sidecar's
+/// `load_changes` array ([{"t_s": .., "load_mass_kg": ..}], the form of the scenario files).
+std::vector<LoadEvent> load_events(const io::Experiment& e);
+
+/// Voltage profiles of the synthetic records (index = `profile`): 0 steps (two trapezoid levels,
+/// long holds), 1 sines (biased, 1 then 2 Hz), 2 single-step, 3 staircase (5 levels up and
+/// down), 4 triangle (two slow periods), 5 chirp (0.5 -> 5 Hz), 6 random-steps (levels and
+/// ramps drawn from `seed`, off the sample grid), 7 slow-step (one level, 1 s ramps).
+const std::vector<std::string>& synthetic_profile_names();
+double synthetic_voltage(int profile, double t_s, double duration_s, double volts, unsigned seed);
+
+/// Synthetic record for tests and the benchmark: nominal + effects driven by a profile above;
+/// the truth integrated on a 4x finer grid (q sampled as points, i averaged over each sample
+/// interval); white noise on q and i.
 io::Experiment synthetic_record(const model::ModelParams& truth, const EffectParams& effects,
                                 double mass_kg, int profile, double duration_s, double rate_Hz,
                                 double volts, double q_noise_m, double i_noise_A, unsigned seed);

@@ -1,0 +1,15 @@
+// Synthetic evaluation suite of the discrepancy workflow (bench_discrepancy --suite).
+//
+// Cases in forms and sizes that differ from the unit tests (tests/discrepancy): every
+// catalogue effect at a small and a large size, fitted on staircase / random-step records and
+// held out on chirps / triangles, with other masses, noise levels, voltages, rates and seeds;
+// records without any effect; effects outside the catalogue. Prints one line per case, the
+// naming accuracy, the false-discovery rate and the confusion table.
+#pragma once
+
+namespace hasel::discrepancy::bench {
+
+/// quick: one size per effect. Returns 0 (figures are printed; no pass/fail).
+int run_suite(bool quick, int threads);
+
+}  // namespace hasel::discrepancy::bench
