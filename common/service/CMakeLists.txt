@@ -2,5 +2,5 @@
 add_library(hasel_service STATIC src/runtime.cpp)
 add_library(hasel::service ALIAS hasel_service)
 target_include_directories(hasel_service PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(hasel_service PUBLIC hasel_dds hasel_control_sim nlohmann_json::nlohmann_json
+target_link_libraries(hasel_service PUBLIC hasel_dds hasel_control_sim hasel_iio nlohmann_json::nlohmann_json
   CLI11::CLI11 Threads::Threads)

@@ -3,9 +3,23 @@
 // SIGUSR1) and lifecycle; status on hasel/eng/amplifier_status.
 // lockstep: one DacCommand per VoltageCommand (+ CycleDone). realtime: one per command, and one
 // per period when no command came (so the watchdog ramp reaches the DAC).
+//
+// Device backend (`amplifier_output.device`):
+//   dds  the DacCommand on hasel/dev/dac_command (deployment partition) is the output;
+//   iio  the DAC code goes to Linux IIO sysfs (`iio.dac`, out_voltageN_raw, common/iio) first,
+//        then the DacCommand (with the quantised volts actually written) is published as a
+//        mirror for the recorder and a shadow twin; 0 V is written at exit in either mode.
+// Many actuators (`actuators` / `actuator_count`, `dds` backend only): one node per actuator
+// (own limits state, watchdog, lifecycle), commands routed by actuator_id; an EStop for one
+// actuator stops that node, ALL_ACTUATORS or SIGUSR1 stops every node; lockstep: one
+// CycleDone k per process once every actuator's DacCommand k is out.
+#include <deque>
 #include <iostream>
+#include <map>
+#include <vector>
 
 #include "amplifier_output_node.hpp"
+#include "hasel/service/iio_config.hpp"
 #include "hasel/service/runtime.hpp"
 
 using namespace hasel;
@@ -20,9 +34,16 @@ int main(int argc, char** argv) {
     const Common c = load_common(*opt, "amplifier_output");
     const Config& s = c.section;
     s.allow_only({"gain_V_per_V", "v_max_V", "dac_max_V", "slew_V_per_s", "ramp_down_V_per_s",
-                  "watchdog_periods", "stale_periods", "auto_activate", "status_rate_Hz"});
+                  "watchdog_periods", "stale_periods", "auto_activate", "status_rate_Hz", "device",
+                  "actuators", "actuator_count"});
+    const DeviceBackend device = device_backend(s);
+    const size_t na = c.actuators.size();
+    if (device == DeviceBackend::kIio && na > 1) {
+      s.fail("device", "iio serves one actuator (this process has " + std::to_string(na) + ")");
+    }
+    std::optional<IioSettings> iio_cfg;
+    if (device == DeviceBackend::kIio) iio_cfg = parse_iio(c.root);
     services::AmplifierOutputConfig cfg;
-    cfg.actuator_id = c.actuator;
     cfg.period_ns = c.period_ns;
     cfg.gain_V_per_V = s.number("gain_V_per_V", cfg.gain_V_per_V, 1, 1e5);
     cfg.v_max_V = s.number("v_max_V", cfg.v_max_V, 0, 1e5);
@@ -33,7 +54,11 @@ int main(int argc, char** argv) {
     cfg.stale_periods = static_cast<int>(s.integer("stale_periods", cfg.stale_periods, 1, 100000));
     const bool auto_activate = s.boolean("auto_activate", true);
     const double status_rate = s.number("status_rate_Hz", 50, 0.1, 10000);
-    services::AmplifierOutputNode node(cfg);
+    std::deque<services::AmplifierOutputNode> nodes;
+    for (uint32_t a : c.actuators) {
+      cfg.actuator_id = a;
+      nodes.emplace_back(cfg);
+    }
 
     Shell sh(c, sig);
     sh.end_with_plant = c.mode == Mode::kLockstep;  // realtime: keep guarding the output
@@ -50,7 +75,17 @@ int main(int argc, char** argv) {
     std::unique_ptr<dds::DataWriter<msg::CycleDone>> done_w;
     sh.attach(cmd_r);
     sh.attach(es_r);
-    require_matched(dac_w, "DacCommand output", c.startup_timeout_s, sig);
+    std::unique_ptr<iio::SysfsDac> dac_port;
+    if (device == DeviceBackend::kIio) {
+      if (!wait_for_device(iio_cfg->dac, c.instance, c.startup_timeout_s, sig)) return 0;
+      dac_port = std::make_unique<iio::SysfsDac>(iio_cfg->dac);
+      dac_port->write(0.0);
+      std::cerr << c.instance << ": iio DAC " << dac_port->channel().raw_path().string() << " scale "
+                << dac_port->channel().calibration().scale_mV << " mV ("
+                << dac_port->channel().calibration().scale_source << ")\n";
+    } else {
+      require_matched(dac_w, "DacCommand output", c.startup_timeout_s, sig);
+    }
     if (c.mode == Mode::kLockstep) {
       done_w = std::make_unique<dds::DataWriter<msg::CycleDone>>(
           pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
@@ -58,32 +93,46 @@ int main(int argc, char** argv) {
       require_matched(*done_w, "CycleDone output", c.startup_timeout_s, sig);
     }
     // The first status (INACTIVE, 0 V), then RUNNING.
-    st_w.write(node.step(c.mode == Mode::kLockstep ? 0 : realtime_ns()).status);
+    // AmplifierStatus is decimated (status_rate_Hz) in real time: its seq counts the status
+    // samples published per actuator, so the recorder's gap count is a real loss.
+    std::vector<uint64_t> status_seq(na, 0);
+    for (size_t i = 0; i < na; ++i) {
+      auto st = nodes[i].step(c.mode == Mode::kLockstep ? 0 : realtime_ns()).status;
+      st.seq = status_seq[i]++;
+      st_w.write(st);
+    }
     sh.set_running();
-    if (auto_activate && c.mode == Mode::kRealtime) node.activate(realtime_ns());
+    if (auto_activate && c.mode == Mode::kRealtime) {
+      for (auto& node : nodes) node.activate(realtime_ns());
+    }
     PeriodicSchedule sched(c.period_ns);
     sched.start(monotonic_ns());
     LatencyStats sched_stats;
     const int64_t status_period = static_cast<int64_t>(1e9 / status_rate);
-    int64_t last_status = 0, last_out = 0;
-    hasel_AmplifierState last_state = node.state();
+    // Per actuator (index into c.actuators).
+    std::vector<int64_t> last_status(na, 0), last_out(na, 0);
+    std::vector<hasel_AmplifierState> last_state;
+    for (const auto& node : nodes) last_state.push_back(node.state());
+    std::map<uint64_t, size_t> done_count;  // lockstep: tick -> actuators done
     uint64_t done_seq = 0, outputs = 0;
-    const auto publish = [&](const services::AmplifierOutputNode::Output& o, int64_t now_m) {
+    const auto publish = [&](size_t i, services::AmplifierOutputNode::Output o, int64_t now_m) {
+      if (dac_port) o.dac.dac_V = dac_port->write(o.dac.dac_V);  // the hardware first
       dac_w.write(o.dac);
       ++outputs;
-      last_out = now_m;
-      if (o.status.state != last_state || now_m - last_status >= status_period ||
+      last_out[i] = now_m;
+      if (o.status.state != last_state[i] || now_m - last_status[i] >= status_period ||
           c.mode == Mode::kLockstep) {
+        o.status.seq = status_seq[i]++;
         st_w.write(o.status);
-        last_status = now_m;
-        if (o.status.state != last_state) {
-          std::cerr << c.instance << ": " << (o.status.state == hasel_AMPLIFIER_ACTIVE ? "ACTIVE"
+        last_status[i] = now_m;
+        if (o.status.state != last_state[i]) {
+          std::cerr << instance_name(c.kind, c.actuators[i]) << ": " << (o.status.state == hasel_AMPLIFIER_ACTIVE ? "ACTIVE"
                                               : o.status.state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG"
                                               : o.status.state == hasel_AMPLIFIER_ESTOP ? "ESTOP"
                                                                                         : "INACTIVE")
                     << ": " << dds::get_string(o.status.reason) << "\n";
         }
-        last_state = o.status.state;
+        last_state[i] = o.status.state;
       }
     };
     for (;;) {
@@ -91,26 +140,35 @@ int main(int argc, char** argv) {
                                ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
                                : std::chrono::nanoseconds(std::max<int64_t>(0, sched.next_deadline() - monotonic_ns()));
       if (!sh.wait(timeout)) break;
-      if (sig.take_usr1()) node.estop("SIGUSR1");
-      for (const auto& e : es_r.take()) node.on_estop(e);
+      if (sig.take_usr1()) {
+        for (auto& node : nodes) node.estop("SIGUSR1");
+      }
+      for (const auto& e : es_r.take()) {
+        for (auto& node : nodes) node.on_estop(e);  // the node checks the actuator id
+      }
       const auto cmds = cmd_r.take();
       if (!cmds.empty()) sh.input_seen();
       for (const auto& cmd : cmds) {
-        if (cmd.actuator_id != c.actuator) continue;
+        const auto idx = index_of(c.actuators, cmd.actuator_id);
+        if (!idx) continue;
+        const size_t i = *idx;
+        auto& node = nodes[i];
         const int64_t now = c.mode == Mode::kLockstep ? cmd.sample_time_ns : realtime_ns();
         if (c.mode == Mode::kLockstep && auto_activate && node.state() == hasel_AMPLIFIER_INACTIVE &&
             !node.estopped()) {
           node.activate(now);
         }
         node.on_command(cmd, now);
-        publish(node.step(now), monotonic_ns());
-        if (done_w) {
+        publish(i, node.step(now), monotonic_ns());
+        const uint64_t tick = tick_of(cmd.sample_time_ns, c.period_ns);
+        if (done_w && ++done_count[tick] == na) {  // every actuator's DacCommand of this tick is out
+          done_count.erase(tick);
           msg::CycleDone d{};
           d.seq = done_seq++;
           d.sample_time_ns = d.source_time_ns = cmd.sample_time_ns;
           dds::set_string(d.service, c.instance);
-          d.actuator_id = c.actuator;
-          d.tick = tick_of(cmd.sample_time_ns, c.period_ns);
+          d.actuator_id = na == 1 ? c.actuator : hasel_ALL_ACTUATORS;
+          d.tick = tick;
           done_w->write(d);
         }
       }
@@ -118,7 +176,9 @@ int main(int argc, char** argv) {
         const int64_t now_m = monotonic_ns();
         if (now_m >= sched.next_deadline()) {
           sched.tick(now_m, &sched_stats);
-          if (now_m - last_out >= c.period_ns) publish(node.step(realtime_ns()), now_m);
+          for (size_t i = 0; i < na; ++i) {
+            if (now_m - last_out[i] >= c.period_ns) publish(i, nodes[i].step(realtime_ns()), now_m);
+          }
         }
       } else {
         sh.check_inactivity("VoltageCommand");
@@ -126,19 +186,36 @@ int main(int argc, char** argv) {
     }
     // Leave the hardware at 0 V.
     // (Realtime only: in lockstep the clock has stopped and the plant is gone.)
-    node.deactivate();
-    if (c.mode == Mode::kRealtime) {
-      const auto o = node.step(realtime_ns());
+    for (auto& node : nodes) node.deactivate();
+    if (dac_port) {
       try {
-        dac_w.write(o.dac);
-        st_w.write(o.status);
-      } catch (...) {
+        dac_port->write(0.0);
+      } catch (const std::exception& e) {
+        std::cerr << c.instance << ": could not write 0 V at exit: " << e.what() << "\n";
       }
     }
+    if (c.mode == Mode::kRealtime) {
+      for (size_t i = 0; i < na; ++i) {
+        auto o = nodes[i].step(realtime_ns());
+        o.status.seq = status_seq[i]++;
+        try {
+          dac_w.write(o.dac);
+          st_w.write(o.status);
+        } catch (...) {
+        }
+      }
+    }
+    uint64_t rejected = 0, trips = 0;
+    bool estopped = false;
+    for (const auto& node : nodes) {
+      rejected += node.rejected();
+      trips += node.watchdog_trips();
+      estopped = estopped || node.estopped();
+    }
     std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"outputs", outputs},
-                               {"rejected", node.rejected()}, {"watchdog_trips", node.watchdog_trips()},
-                               {"estop", node.estopped()}, {"schedule_lateness", sched_stats.summary()}});
+    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
+                               {"outputs", outputs}, {"rejected", rejected}, {"watchdog_trips", trips},
+                               {"estop", estopped}, {"schedule_lateness", sched_stats.summary()}});
     return 0;
   });
 }

@@ -2,9 +2,13 @@
 // hasel/eng/voltage_command + hasel/eng/controller_status (IDA-PBC, paper eq. 23 + IA).
 // lockstep: measurement k is processed with the reference of the same sample time.
 // realtime: latest reference; latency = now - AdcFrame time of the measurement (end to end).
+// Many actuators (`actuators` / `actuator_count`): one ControllerServiceNode per actuator,
+// samples routed by actuator_id; lockstep: one CycleDone k per process once every actuator's
+// command k is out.
 #include <deque>
 #include <iostream>
 #include <map>
+#include <vector>
 
 #include "calibration_config.hpp"
 #include "controller_node.hpp"
@@ -21,17 +25,21 @@ int main(int argc, char** argv) {
   if (!opt) return 0;
   return run_main("controller", [&] {
     const Common c = load_common(*opt, "controller");
-    c.section.allow_only({"controller_file", "status_every"});
+    c.section.allow_only({"controller_file", "status_every", "actuators", "actuator_count"});
     const std::string ctl_path =
         c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
     const auto cf = control::load_controller_file(ctl_path);
     services::ControllerServiceConfig cfg;
-    cfg.actuator_id = c.actuator;
     cfg.model = services::controller_model(c.root);
     cfg.controller = cf.controller;
     cfg.controller.period_s = c.period_s;
     const auto status_every = c.section.integer("status_every", 1, 1, 1000000);
-    services::ControllerServiceNode node(cfg);
+    const size_t na = c.actuators.size();
+    std::deque<services::ControllerServiceNode> nodes;  // deque: nodes are not moved
+    for (uint32_t a : c.actuators) {
+      cfg.actuator_id = a;
+      nodes.emplace_back(cfg);
+    }
 
     Shell sh(c, sig);
     auto& pp = sh.participant();
@@ -57,62 +65,79 @@ int main(int argc, char** argv) {
     }
     sh.set_running();
     LatencyStats stats;
-    std::deque<msg::Measurement> pending;
-    std::map<int64_t, msg::Reference> refs;  // lockstep: by sample time
+    // Per actuator (index into c.actuators).
+    std::vector<std::deque<msg::Measurement>> pending(na);
+    std::vector<std::map<int64_t, msg::Reference>> refs(na);  // lockstep: by sample time
+    std::map<uint64_t, size_t> done_count;                     // lockstep: tick -> actuators done
+    std::vector<uint64_t> steps_of(na, 0), status_seq(na, 0);
     uint64_t done_seq = 0, steps = 0;
     while (sh.wait(std::chrono::milliseconds(50))) {
       for (const auto& r : ref_r.take()) {
-        if (r.actuator_id != c.actuator) continue;
-        if (c.mode == Mode::kLockstep) refs[r.sample_time_ns] = r;
-        else node.on_reference(r);
+        const auto i = index_of(c.actuators, r.actuator_id);
+        if (!i) continue;
+        if (c.mode == Mode::kLockstep) refs[*i][r.sample_time_ns] = r;
+        else nodes[*i].on_reference(r);
       }
-      auto ms = meas_r.take();
-      if (c.mode == Mode::kRealtime && ms.size() > 1) ms.erase(ms.begin(), ms.end() - 1);
+      const auto ms = meas_r.take();
       for (const auto& m : ms) {
-        if (m.actuator_id == c.actuator) pending.push_back(m);
+        const auto i = index_of(c.actuators, m.actuator_id);
+        if (!i) continue;
+        if (c.mode == Mode::kRealtime) pending[*i].clear();  // latest sample only
+        pending[*i].push_back(m);
       }
       if (!ms.empty()) sh.input_seen();
-      while (!pending.empty()) {
-        const msg::Measurement& m = pending.front();
-        if (c.mode == Mode::kLockstep) {
-          auto it = refs.find(m.sample_time_ns);
-          if (it == refs.end()) break;  // its reference is not in yet
-          node.on_reference(it->second);
-          refs.erase(refs.begin(), std::next(it));
-        }
-        const int64_t t0 = monotonic_ns();
-        auto out = node.step(m);
-        cmd_w.write(out.command);
-        if (c.mode == Mode::kLockstep) {
-          stats.add(monotonic_ns() - t0);
-        } else {
-          stats.add(realtime_ns() - m.source_time_ns, c.period_ns);
-        }
-        out.status.deadline_misses = stats.deadline_misses();
-        if (steps % static_cast<uint64_t>(status_every) == 0 || c.mode == Mode::kRealtime) {
-          if (steps % 50 == 0 || c.mode == Mode::kLockstep) {
-            out.status.latency_p50_ns = stats.p50();
-            out.status.latency_p99_ns = stats.p99();
-            out.status.latency_max_ns = stats.max();
-            st_w.write(out.status);
+      bool waiting_for_reference = false;
+      for (size_t i = 0; i < na; ++i) {
+        auto& node = nodes[i];
+        while (!pending[i].empty()) {
+          const msg::Measurement& m = pending[i].front();
+          if (c.mode == Mode::kLockstep) {
+            auto it = refs[i].find(m.sample_time_ns);
+            if (it == refs[i].end()) {  // its reference is not in yet
+              waiting_for_reference = true;
+              break;
+            }
+            node.on_reference(it->second);
+            refs[i].erase(refs[i].begin(), std::next(it));
           }
+          const int64_t t0 = monotonic_ns();
+          auto out = node.step(m);
+          cmd_w.write(out.command);
+          if (c.mode == Mode::kLockstep) {
+            stats.add(monotonic_ns() - t0);
+          } else {
+            stats.add(realtime_ns() - m.source_time_ns, c.period_ns);
+          }
+          out.status.deadline_misses = stats.deadline_misses();
+          const uint64_t k = steps_of[i]++;  // per actuator: every actuator gets its status
+          if (k % static_cast<uint64_t>(status_every) == 0 || c.mode == Mode::kRealtime) {
+            if (k % 50 == 0 || c.mode == Mode::kLockstep) {
+              out.status.latency_p50_ns = stats.p50();
+              out.status.latency_p99_ns = stats.p99();
+              out.status.latency_max_ns = stats.max();
+              out.status.seq = status_seq[i]++;  // published samples: the recorder counts gaps as loss
+              st_w.write(out.status);
+            }
+          }
+          ++steps;
+          const uint64_t tick = tick_of(m.sample_time_ns, c.period_ns);
+          if (done_w && ++done_count[tick] == na) {  // every actuator's command of this tick is out
+            done_count.erase(tick);
+            msg::CycleDone d{};
+            d.seq = done_seq++;
+            d.sample_time_ns = d.source_time_ns = m.sample_time_ns;
+            dds::set_string(d.service, c.instance);
+            d.actuator_id = na == 1 ? c.actuator : hasel_ALL_ACTUATORS;
+            d.tick = tick;
+            done_w->write(d);
+          }
+          pending[i].pop_front();
         }
-        ++steps;
-        if (done_w) {
-          msg::CycleDone d{};
-          d.seq = done_seq++;
-          d.sample_time_ns = d.source_time_ns = m.sample_time_ns;
-          dds::set_string(d.service, c.instance);
-          d.actuator_id = c.actuator;
-          d.tick = tick_of(m.sample_time_ns, c.period_ns);
-          done_w->write(d);
-        }
-        pending.pop_front();
       }
-      if (c.mode == Mode::kLockstep) sh.check_inactivity(pending.empty() ? "Measurement" : "Reference");
+      if (c.mode == Mode::kLockstep) sh.check_inactivity(waiting_for_reference ? "Reference" : "Measurement");
     }
     std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"steps", steps},
+    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps},
                                {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
     return 0;
   });

@@ -3,8 +3,10 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <memory>
 #include <ostream>
+#include <type_traits>
 #include <vector>
 
 #include "hasel/dds/dds.hpp"
@@ -25,11 +27,12 @@ int64_t realtime_ns() {
 // Reader QoS: best-effort/volatile/keep-all for the control streams (matches any writer;
 // never slows a writer down), the writer's own reliability and durability with keep-all
 // for the others (so latched status, e-stops and configs reach a late-joining recorder).
-// Device and simulation topics in the deployment partition(s).
-Qos reader_qos(const TopicInfo& info, const RecorderConfig& cfg) {
+// Device and simulation topics: one reader per deployment partition, so every row knows the
+// partition it came from (a rig and its shadow twin write the same topics).
+Qos reader_qos(const TopicInfo& info, const std::string& partition) {
   Qos q = info.profile == Profile::kControlStream ? recorder_reader_qos()
                                                   : recorder_reader_qos(info.profile);
-  if (partitioned_by_deployment(info.layer) && !cfg.partitions.empty()) q.partitions(cfg.partitions);
+  if (!partition.empty()) q.partition(partition);
   return q;
 }
 
@@ -41,10 +44,11 @@ struct AnyReader {
 
 template <typename T>
 struct TypedReader final : AnyReader {
-  TypedReader(const DomainParticipant& p, const RecorderConfig& cfg)
+  TypedReader(const DomainParticipant& p, std::string part)
       : index(*recording::rig_topic_index(TopicTraits<T>::name)),
+        partition(std::move(part)),
         topic(p),
-        reader(p, topic, reader_qos(TopicTraits<T>::info(), cfg)),
+        reader(p, topic, reader_qos(TopicTraits<T>::info(), partition)),
         ready(reader) {}
   size_t drain(RecorderNode& node) override {
     size_t n = 0;
@@ -52,7 +56,7 @@ struct TypedReader final : AnyReader {
     const int64_t rx = realtime_ns();
     for (const Sample<T>& s : samples) {
       if (!s.info.valid_data) continue;
-      node.on_sample(index, &s.data, static_cast<int64_t>(s.info.publication_handle), rx);
+      node.on_sample(index, &s.data, static_cast<int64_t>(s.info.publication_handle), rx, partition);
       ++n;
     }
     return n;
@@ -60,6 +64,7 @@ struct TypedReader final : AnyReader {
   const Entity& condition() const override { return ready; }
 
   size_t index;
+  std::string partition;
   Topic<T> topic;
   DataReader<T> reader;
   ReadCondition ready;
@@ -69,8 +74,34 @@ template <typename... Ts>
 std::vector<std::unique_ptr<AnyReader>> make_readers(const DomainParticipant& p,
                                                      const RecorderConfig& cfg) {
   std::vector<std::unique_ptr<AnyReader>> out;
-  (out.push_back(std::make_unique<TypedReader<Ts>>(p, cfg)), ...);
+  const auto add = [&](auto tag) {
+    using T = typename decltype(tag)::type;
+    if (partitioned_by_deployment(TopicTraits<T>::layer) && !cfg.partitions.empty()) {
+      for (const std::string& part : cfg.partitions) out.push_back(std::make_unique<TypedReader<T>>(p, part));
+    } else {
+      out.push_back(std::make_unique<TypedReader<T>>(p, std::string()));
+    }
+  };
+  (add(std::common_type<Ts>{}), ...);
   return out;
+}
+
+// As the services (common/service make_pp): with CYCLONEDDS_URI set (the launcher, compose,
+// a deployment across hosts) Cyclone's configuration comes from there, e.g. another interface
+// and unicast peers, and --tag is added as a Discovery/Tag fragment; unset, loopback only.
+DomainParticipant make_participant(const RecorderConfig& cfg) {
+  const auto domain = static_cast<dds_domainid_t>(cfg.domain);
+  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
+    std::string config = uri;
+    if (!cfg.tag.empty()) {
+      config += ",<CycloneDDS><Domain Id=\"any\"><Discovery><Tag>" + cfg.tag +
+                "</Tag></Discovery></Domain></CycloneDDS>";
+    }
+    return DomainParticipant(Domain::acquire(domain, config));
+  }
+  LoopbackOptions net;
+  net.tag = cfg.tag;
+  return make_loopback_participant(domain, net);
 }
 
 }  // namespace
@@ -79,9 +110,7 @@ int run_recorder(const RecorderConfig& cfg, const std::atomic<bool>& stop, std::
   const auto start = Clock::now();
   RecorderNode node(cfg, start);  // creates the file first: a bad path fails before DDS
 
-  LoopbackOptions net;
-  net.tag = cfg.tag;
-  auto pp = make_loopback_participant(static_cast<dds_domainid_t>(cfg.domain), net);
+  auto pp = make_participant(cfg);
   auto readers = make_readers<msg::DacCommand, msg::AdcFrame, msg::Reference, msg::Measurement,
                               msg::VoltageCommand, msg::ControllerStatus, msg::AmplifierStatus,
                               msg::LoadEvent, msg::SimTruth, msg::ClockTick, msg::CycleDone,

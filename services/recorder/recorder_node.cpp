@@ -157,7 +157,7 @@ RecorderNode::RecorderNode(const RecorderConfig& cfg, Clock::time_point now)
 }
 
 void RecorderNode::on_sample(size_t topic_index, const void* sample, int64_t writer,
-                             int64_t rx_time_ns) {
+                             int64_t rx_time_ns, const std::string& partition) {
   recording::Row row = recording::encode_rig_sample(topic_index, sample);
   const auto& schema = writer_.topics()[topic_index];
   losses_.observe(schema.topic, writer, recording::rig_instance_key(topic_index, sample),
@@ -173,7 +173,7 @@ void RecorderNode::on_sample(size_t topic_index, const void* sample, int64_t wri
     c.config_json = std::get<std::string>(row[static_cast<size_t>(json_field_)]);
     writer_.add_run_config(std::move(c));
   }
-  writer_.append(topic_index, std::move(row), writer, rx_time_ns);
+  writer_.append(topic_index, std::move(row), writer, rx_time_ns, partition);
 }
 
 void RecorderNode::flush() {

@@ -52,8 +52,10 @@ class RecorderNode {
   // files (ConfigError naming a missing/invalid one).
   explicit RecorderNode(const RecorderConfig& cfg, Clock::time_point now = Clock::now());
 
-  // One rig sample (raw struct of topic `topic_index`, order of kAllTopics).
-  void on_sample(size_t topic_index, const void* sample, int64_t writer, int64_t rx_time_ns);
+  // One rig sample (raw struct of topic `topic_index`, order of kAllTopics), read in DDS
+  // partition `partition` ("" = the default partition).
+  void on_sample(size_t topic_index, const void* sample, int64_t writer, int64_t rx_time_ns,
+                 const std::string& partition = {});
 
   // Writes a batch when one is due; true if it did.
   bool maybe_flush(Clock::time_point now = Clock::now());

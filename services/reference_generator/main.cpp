@@ -1,7 +1,10 @@
 // reference_generator service: the scenario's reference q*(t) on hasel/eng/reference.
 // lockstep: one Reference per ClockTick (+ CycleDone); realtime: at rate_Hz on the wall clock,
-// t = 0 when the plant simulator reports RUNNING.
+// t = 0 when the plant simulator reports RUNNING (`start_with_plant`, default true), or at
+// once (false: a rig on real hardware has no plant simulator).
+#include <deque>
 #include <iostream>
+#include <vector>
 
 #include "hasel/control/config_files.hpp"
 #include "hasel/service/runtime.hpp"
@@ -17,11 +20,13 @@ int main(int argc, char** argv) {
   if (!opt) return 0;
   return run_main("reference_generator", [&] {
     const Common c = load_common(*opt, "reference_generator");
-    c.section.allow_only({"scenario", "rate_Hz"});
+    c.section.allow_only({"scenario", "rate_Hz", "start_with_plant", "actuators", "actuator_count"});
+    const bool start_with_plant = c.section.boolean("start_with_plant", true);
     const std::string scen = c.section.has("scenario") ? c.section.path("scenario") : c.root.path("scenario");
     const auto sf = control::load_scenario_file(scen);
     const double rate = c.section.number("rate_Hz", 1.0 / c.period_s, 1.0, 100000.0);
-    services::ReferenceGeneratorNode node(sf.config.reference, c.actuator);
+    std::deque<services::ReferenceGeneratorNode> nodes;  // one per actuator, same trajectory
+    for (uint32_t a : c.actuators) nodes.emplace_back(sf.config.reference, a);
 
     Shell sh(c, sig);
     auto& pp = sh.participant();
@@ -48,13 +53,15 @@ int main(int argc, char** argv) {
         sh.input_seen();
         for (const auto& t : ticks) {
           const int64_t t0 = monotonic_ns();
-          ref_w.write(node.step(static_cast<double>(t.sample_time_ns) * 1e-9, t.sample_time_ns,
-                                t.sample_time_ns));
+          for (auto& node : nodes) {
+            ref_w.write(node.step(static_cast<double>(t.sample_time_ns) * 1e-9, t.sample_time_ns,
+                                  t.sample_time_ns));
+          }
           msg::CycleDone d{};
           d.seq = done_seq++;
           d.sample_time_ns = d.source_time_ns = t.sample_time_ns;
           dds::set_string(d.service, c.instance);
-          d.actuator_id = c.actuator;
+          d.actuator_id = c.actuators.size() == 1 ? c.actuator : hasel_ALL_ACTUATORS;  // one per process
           d.tick = t.tick;
           done_w.write(d);
           stats.add(monotonic_ns() - t0);
@@ -63,9 +70,10 @@ int main(int argc, char** argv) {
     } else {
       require_matched(ref_w, "Reference output", c.startup_timeout_s, sig);
       sh.set_running();
-      const std::string plant = instance_name("plant_simulator", c.actuator);
+      const std::string plant =
+          instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator));
       // t = 0 when the loop starts.
-      while (!sh.peers().running(plant)) {
+      while (start_with_plant && !sh.peers().running(plant)) {
         if (!sh.wait(std::chrono::milliseconds(20))) break;
         sh.check_inactivity("RUNNING plant simulator");
       }
@@ -81,11 +89,12 @@ int main(int argc, char** argv) {
         }
         sched.tick(now_m, &stats);
         const int64_t now = realtime_ns();
-        ref_w.write(node.step(static_cast<double>(now - t0) * 1e-9, now, now));
+        for (auto& node : nodes) ref_w.write(node.step(static_cast<double>(now - t0) * 1e-9, now, now));
       }
     }
     std::cerr << c.instance << ": exit (" << (sh.end_reason.empty() ? "done" : sh.end_reason) << ")\n";
-    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"published", node.published()},
+    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", c.actuators.size()},
+                               {"published", nodes.size() * nodes.front().published()},
                                {c.mode == Mode::kLockstep ? "compute" : "schedule_lateness", stats.summary()}});
     return 0;
   });

@@ -1,11 +1,20 @@
 # Multi-process tests: the five services over Cyclone DDS on loopback (label integration).
-# Domain ids 150-199 belong to this suite (see test_rig.cpp).
+# Domain ids 150-169 belong to test_rig.cpp, 170-179 to test_device.cpp (device partitions,
+# IIO backend, shadow twin).
 hasel_add_gtest(integration_tests SERIAL
   SOURCES test_rig.cpp
   LIBS hasel_service hasel_control_sim
   LABELS integration)
+hasel_add_gtest(device_integration_tests SERIAL
+  SOURCES test_device.cpp
+  LIBS hasel_service hasel_control_sim hasel_recording hasel_io
+  LABELS integration)
 foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator)
   string(TOUPPER ${svc} SVC)
-  target_compile_definitions(integration_tests PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
-  add_dependencies(integration_tests ${svc})
+  foreach(t integration_tests device_integration_tests)
+    target_compile_definitions(${t} PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
+    add_dependencies(${t} ${svc})
+  endforeach()
 endforeach()
+target_compile_definitions(device_integration_tests PRIVATE HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
+add_dependencies(device_integration_tests recorder)

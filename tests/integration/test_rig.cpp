@@ -88,6 +88,7 @@ class Child {
     ::kill(pid_, SIGKILL);
     wait(5);
   }
+  void signal(int sig) { ::kill(pid_, sig); }
   void stop() {
     if (pid_ <= 0 || status_) return;
     ::kill(pid_, SIGTERM);
@@ -170,6 +171,27 @@ class Rig {
   std::string log(const std::string& kind) const { return dir_ + "/" + kind + ".log"; }
   Child& child(const std::string& kind) { return *children_.at(kind); }
 
+  /// Publishes hasel/sys/estop as the test driver (latched = stop, false = release).
+  /// Creates the e-stop writer and waits until the amplifier's reader matched it (a writer
+  /// created at the moment of the stop would first have to be discovered: ~10 ms).
+  void prepare_estop() {
+    estop_t_ = std::make_unique<dds::Topic<msg::EStop>>(*pp_);
+    estop_w_ = std::make_unique<dds::DataWriter<msg::EStop>>(*pp_, *estop_t_);
+    const int64_t end = service::monotonic_ns() + 30'000'000'000LL;
+    while (estop_w_->matched_readers() < 1 && service::monotonic_ns() < end) usleep(2000);
+    ASSERT_GE(estop_w_->matched_readers(), 1u) << "the amplifier has no EStop reader";
+  }
+  void publish_estop(bool latched, const std::string& reason) {
+    msg::EStop e{};
+    e.seq = estop_seq_++;
+    e.sample_time_ns = e.source_time_ns = service::realtime_ns();
+    dds::set_string(e.source, "test_driver");
+    e.actuator_id = hasel_ALL_ACTUATORS;
+    e.latched = latched;
+    dds::set_string(e.reason, reason);
+    estop_w_->write(e);
+  }
+
   /// Waits for the data writers, then says RUNNING (the plant starts its clock).
   void join(double timeout_s = 30) {
     const auto t = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
@@ -249,6 +271,9 @@ class Rig {
   std::unique_ptr<dds::Topic<msg::LoadEvent>> load_t_;
   std::unique_ptr<dds::DataReader<msg::LoadEvent>> load_r_;
   std::map<std::string, std::unique_ptr<Child>> children_;
+  std::unique_ptr<dds::Topic<msg::EStop>> estop_t_;
+  std::unique_ptr<dds::DataWriter<msg::EStop>> estop_w_;
+  uint64_t estop_seq_ = 0;
 };
 
 json rig_config(const std::string& file) {
@@ -432,6 +457,63 @@ TEST(Rig, KilledControllerDrivesAmplifierToZero) {
   for (const auto& a : rig.rec.astatus) watchdog |= a.state == hasel_AMPLIFIER_WATCHDOG && a.watchdog_trips > 0;
   EXPECT_TRUE(watchdog) << "AmplifierStatus never reported WATCHDOG";
 }
+
+// The latched e-stop, raised through the hasel/sys/estop topic or by SIGUSR1 to the amplifier:
+// the DAC reaches 0 V within 10 control periods and stays there to the end of the run although
+// the controller keeps commanding and the raiser releases its latch; AmplifierStatus says ESTOP.
+void check_estop_latches(const char* name, int domain, bool by_signal) {
+  json cfg = rig_config("rig_realtime.json");
+  cfg["plant_simulator"]["duration_s"] = 3.0;
+  Rig rig(name, domain, cfg);
+  if (!by_signal) rig.prepare_estop();
+  rig.join();
+  int64_t raised_at = 0;
+  bool released = false;
+  const auto st = rig.run_until_plant_exits(60, [&] {
+    if (raised_at == 0 && rig.rec.truth.size() > 1500) {
+      raised_at = service::realtime_ns();
+      if (by_signal) rig.child("amplifier_output").signal(SIGUSR1);
+      else rig.publish_estop(true, "integration test");
+    }
+    if (!by_signal && raised_at != 0 && !released && service::realtime_ns() - raised_at > 500'000'000) {
+      rig.publish_estop(false, "integration test releases");  // must not re-arm the output
+      released = true;
+    }
+  });
+  ASSERT_TRUE(st && *st == 0) << slurp(rig.log("plant_simulator"));
+  ASSERT_GT(raised_at, 0);
+  double before = 0;
+  int64_t zero_at = 0;
+  size_t after = 0, nonzero_after = 0;
+  for (const auto& d : rig.rec.dac) {
+    if (d.sample_time_ns <= raised_at) {
+      before = d.dac_V;
+    } else {
+      if (zero_at == 0 && d.dac_V == 0.0) zero_at = d.sample_time_ns;
+      if (zero_at != 0) {
+        ++after;
+        if (d.dac_V != 0.0) ++nonzero_after;
+      }
+    }
+  }
+  ASSERT_GT(before, 0.05) << "amplifier not driving before the e-stop";
+  ASSERT_GT(zero_at, 0) << "never reached 0 V";
+  const double ms = static_cast<double>(zero_at - raised_at) * 1e-6;
+  std::cout << "  e-stop (" << (by_signal ? "SIGUSR1" : "topic") << ") -> DAC 0 V after " << ms
+            << " ms; " << after << " DAC samples after it, " << nonzero_after << " non-zero\n";
+  EXPECT_LT(ms, 10.0);
+  EXPECT_GT(after, 500u) << "the run should go on for > 0.5 s after the e-stop";
+  EXPECT_EQ(nonzero_after, 0u) << "the e-stop did not stay latched";
+  size_t commands_after = 0;
+  for (const auto& c : rig.rec.cmd) commands_after += c.sample_time_ns > zero_at && c.v_cmd_V > 50.0;
+  EXPECT_GT(commands_after, 100u) << "the controller should still be commanding (the latch, not it, holds 0 V)";
+  bool estop_status = false;
+  for (const auto& a : rig.rec.astatus) estop_status |= a.state == hasel_AMPLIFIER_ESTOP;
+  EXPECT_TRUE(estop_status) << "AmplifierStatus never reported ESTOP";
+}
+
+TEST(Rig, EStopTopicLatchesZeroOutput) { check_estop_latches("estop-topic", 157, false); }
+TEST(Rig, EStopSignalLatchesZeroOutput) { check_estop_latches("estop-usr1", 158, true); }
 
 // (e) Fig. 11 through DDS: the integral action rejects the +100 g load change.
 TEST(Rig, DisturbanceRejectedByIntegralAction) {

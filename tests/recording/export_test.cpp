@@ -1,4 +1,5 @@
 // Recording -> experiment CSV, read back with hasel::io::read_experiment.
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -127,6 +128,68 @@ TEST(Export, ErrorsNameTheFile) {
   } catch (const RecordingError& e) {
     EXPECT_NE(std::string(e.what()).find(empty), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("Measurement"), std::string::npos) << e.what();
+  }
+}
+
+// A rig (partition "sim") and its shadow twin (partition "shadow") write the same topics: the
+// partition column keeps them apart, and --shadow puts the twin's truth beside the rig's.
+TEST(Export, ShadowTwinSideBySide) {
+  const auto dir = temp_dir();
+  const auto db = (dir / "shadow.db").string();
+  {
+    RecordingWriter w(db, rig_topic_schemas());
+    const size_t ti = idx(hasel::dds::TopicTraits<msg::SimTruth>::name);
+    for (int k = 0; k < 50; ++k) {
+      const int64_t t = k * 1'000'000;
+      put(w, test::measurement(0, k, t, 1e-4 * k));
+      auto rig = test::truth(0, k, t, 10.0 * k);
+      auto twin = test::truth(0, k, t, 10.0 * k);
+      twin.q_m = 2e-6 * k;
+      twin.i_A = 3e-6;
+      w.append(ti, encode_rig_sample(ti, &rig), 1, 0, "sim");
+      w.append(ti, encode_rig_sample(ti, &twin), 2, 0, "shadow");
+    }
+    w.close();
+  }
+  RecordingReader r(db);
+  const std::string truth(hasel::dds::topic_names::kSimTruth);
+  EXPECT_EQ(r.partitions(truth), (std::vector<std::string>{"shadow", "sim"}));
+  EXPECT_EQ(r.count(truth), 100);
+  EXPECT_EQ(r.count(truth, 0u, std::string("shadow")), 50);
+  EXPECT_EQ(r.partitions(std::string(hasel::dds::topic_names::kMeasurement)), std::vector<std::string>{""});
+  // Ambiguous without naming the twin (or the rig's partition).
+  try {
+    export_experiment(db);
+    FAIL();
+  } catch (const RecordingError& e) {
+    EXPECT_NE(std::string(e.what()).find("--shadow"), std::string::npos) << e.what();
+  }
+  ExportOptions rig_only;
+  rig_only.partition = "sim";
+  const auto rig_cols = export_experiment(db, rig_only).experiment.columns;
+  EXPECT_EQ(std::find(rig_cols.begin(), rig_cols.end(), "q_sim_m"), rig_cols.end());
+  ExportOptions o;
+  o.shadow = "shadow";
+  const ExportResult res = export_experiment(db, o);
+  EXPECT_EQ(res.partition, "sim");
+  const auto csv = (dir / "side.csv").string();
+  io::write_experiment(res.experiment, csv);
+  const io::Experiment e = io::read_experiment(csv);
+  ASSERT_EQ(e.rows(), 50u);
+  for (size_t k = 0; k < 50; ++k) {
+    EXPECT_NEAR(e.column("q_true_m")[k], 10e-6 * k, 1e-15);  // rig truth
+    EXPECT_NEAR(e.column("q_sim_m")[k], 2e-6 * k, 1e-15);    // the twin's
+    EXPECT_NEAR(e.column("i_sim_A")[k], 3e-6, 1e-18);
+    EXPECT_NEAR(e.column("v_sim_V")[k], 10.0 * k, 1e-12);
+  }
+  EXPECT_EQ(e.meta.at("shadow_partition"), "shadow");
+  o.shadow = "nope";
+  o.partition = "sim";
+  try {
+    export_experiment(db, o);
+    FAIL();
+  } catch (const RecordingError& e) {
+    EXPECT_NE(std::string(e.what()).find("partition 'nope'"), std::string::npos) << e.what();
   }
 }
 

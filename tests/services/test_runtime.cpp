@@ -1,3 +1,6 @@
+#include <cmath>
+#include <algorithm>
+#include <vector>
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -65,6 +68,30 @@ TEST(LatencyStats, PercentilesAndMisses) {
   EXPECT_NEAR(s.p50(), 500000, 2000);
   EXPECT_NEAR(s.p99(), 990000, 2000);
   EXPECT_EQ(s.max(), 1000000);
+}
+
+TEST(LatencyStats, HistogramPercentilesMatchOrderStatistics) {
+  // Log-normal-ish latencies over six decades: every percentile within 0.2 % of the exact
+  // order statistic, and the run length does not matter (no window).
+  LatencyStats s;
+  std::vector<int64_t> v;
+  uint64_t x = 12345;
+  for (int i = 0; i < 200000; ++i) {
+    x = x * 6364136223846793005ULL + 1442695040888963407ULL;
+    const double u = static_cast<double>(x >> 11) / 9007199254740992.0;
+    const auto lat = static_cast<int64_t>(std::pow(10.0, 1.0 + 6.0 * u));
+    v.push_back(lat);
+    s.add(lat);
+  }
+  std::sort(v.begin(), v.end());
+  for (double p : {0.0, 0.01, 0.5, 0.9, 0.99, 0.999, 1.0}) {
+    const auto exact = v[static_cast<size_t>(p * static_cast<double>(v.size() - 1))];
+    EXPECT_NEAR(static_cast<double>(s.percentile(p)), static_cast<double>(exact),
+                std::max(1.0, 0.002 * static_cast<double>(exact))) << "p = " << p;
+  }
+  EXPECT_EQ(s.max(), v.back());
+  s.add(-5);  // clock skew: counted as 0, not a crash
+  EXPECT_EQ(s.percentile(0.0), 0);
 }
 
 TEST(PeriodicSchedule, CountsLateTicks) {

@@ -3,6 +3,9 @@
 //   1. ddsperf ping/pong (two processes, private domain, the project's loopback configuration
 //      from loopback_config_xml() written to a file and passed as CYCLONEDDS_URI): one-way
 //      latency (ddsperf reports half the round trip), median and p99.
+//   1b. The same ping/pong through hasel::dds (this program forks itself as the pong) with the
+//      lockstep streams' QoS and with the real-time control_stream QoS: what the project's
+//      layer and its WaitSet wake-up add before any service does work.
 //   2. The lockstep rig (five services, rig_lockstep.json on the Fig. 8 ramps): cycles per
 //      second and the per-hop latency from the DDS source timestamps (wall clock at each
 //      write; the sample times are simulated) along AdcFrame -> Measurement -> VoltageCommand
@@ -282,9 +285,99 @@ void print_stats(const char* name, const Stats& s, double scale, const char* uni
               s.p99 * scale, s.max * scale, unit, s.n);
 }
 
+// ---------------------------------------------------------------------------------------------
+// The project's DDS layer alone: ping/pong of AdcFrame -> Measurement with the lockstep QoS
+// (reliable, keep-all, partition "sim") and the services' wait pattern (a WaitSet with a
+// ReadCondition, take(), write). Separates what hasel::dds costs from what the services do.
+
+dds::Qos pingpong_qos(const std::string& profile) {
+  dds::Qos q = dds::qos_for(dds::profile_from_name(profile).value_or(dds::Profile::kLockstep));
+  q.partition("sim");
+  return q;
+}
+
+int run_pong(int domain, const std::string& tag, const std::string& profile) {
+  dds::LoopbackOptions net;
+  net.tag = tag;
+  auto pp = dds::make_loopback_participant(domain, net);
+  dds::Topic<msg::AdcFrame> in_t(pp);
+  dds::DataReader<msg::AdcFrame> in(pp, in_t, pingpong_qos(profile));
+  dds::Topic<msg::Measurement> out_t(pp);
+  dds::DataWriter<msg::Measurement> out(pp, out_t, pingpong_qos(profile));
+  dds::WaitSet ws(pp);
+  dds::ReadCondition rc(in);
+  ws.attach(rc);
+  int64_t last = service::monotonic_ns();
+  bool seen = false;
+  while (service::monotonic_ns() - last < (seen ? 3'000'000'000LL : 60'000'000'000LL)) {
+    ws.wait(std::chrono::milliseconds(100));
+    for (const auto& f : in.take()) {
+      msg::Measurement m{};
+      m.seq = f.seq;
+      m.sample_time_ns = f.sample_time_ns;
+      m.source_time_ns = f.source_time_ns;
+      out.write(m);
+      last = service::monotonic_ns();
+      seen = true;
+    }
+  }
+  return 0;
+}
+
+struct PingResult {
+  Stats one_way_us;
+  bool ok = false;
+};
+
+PingResult run_ping(int domain, const std::string& tag, const std::string& profile, double secs,
+                    const std::string& dir) {
+  PingResult r;
+  Child pong("/proc/self/exe", {"--pong", std::to_string(domain), tag, profile}, dir + "/hasel_pong.log");
+  dds::LoopbackOptions net;
+  net.tag = tag;
+  auto pp = dds::make_loopback_participant(domain, net);
+  dds::Topic<msg::AdcFrame> out_t(pp);
+  dds::DataWriter<msg::AdcFrame> out(pp, out_t, pingpong_qos(profile));
+  dds::Topic<msg::Measurement> in_t(pp);
+  dds::DataReader<msg::Measurement> in(pp, in_t, pingpong_qos(profile));
+  dds::WaitSet ws(pp);
+  dds::ReadCondition rc(in);
+  ws.attach(rc);
+  if (!in.wait_for_writers(1, std::chrono::seconds(30))) {
+    std::printf("  hasel pong did not come up (log %s/hasel_pong.log)\n", dir.c_str());
+    return r;
+  }
+  while (out.matched_readers() < 1) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  std::vector<double> half_rtt;
+  const int64_t end = service::monotonic_ns() + static_cast<int64_t>(secs * 1e9);
+  for (uint64_t k = 0; service::monotonic_ns() < end; ++k) {
+    msg::AdcFrame f{};
+    f.seq = k;
+    f.sample_time_ns = static_cast<int64_t>(k);
+    const int64_t t0 = service::monotonic_ns();
+    out.write(f);
+    bool got = false;
+    while (!got) {
+      ws.wait(std::chrono::seconds(2));
+      for (const auto& m : in.take()) got = got || m.seq == k;
+      if (!got && service::monotonic_ns() - t0 > 2'000'000'000LL) {
+        std::printf("  hasel ping: no reply to %lu\n", static_cast<unsigned long>(k));
+        return r;
+      }
+    }
+    if (k >= 100) half_rtt.push_back(static_cast<double>(service::monotonic_ns() - t0) * 1e-3 / 2);  // warm-up
+  }
+  pong.stop();
+  r.one_way_us = stats_of(half_rtt);
+  r.ok = r.one_way_us.n > 0;
+  return r;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc == 5 && std::string(argv[1]) == "--pong") return run_pong(std::atoi(argv[2]), argv[3], argv[4]);
   double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
   int domain = 60;
   for (int i = 1; i + 1 < argc; i += 2) {
@@ -309,8 +402,8 @@ int main(int argc, char** argv) {
   net.tag = tag;
   const std::string xml_path = dir + "/cyclonedds.xml";
   std::ofstream(xml_path) << dds::loopback_config_xml(net);
-  std::printf("bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d (realtime); logs in %s\n",
-              xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, dir.c_str());
+  std::printf("bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d (realtime), %d-%d (hasel ping/pong); logs in %s\n",
+              xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, domain + 3, domain + 4, dir.c_str());
 
   // 1. ddsperf
   std::printf("\n[1] ddsperf ping/pong, %.0f s, one-way latency (half round trip), reliable, KS 12 B\n", ddsperf_s);
@@ -319,6 +412,20 @@ int main(int argc, char** argv) {
   if (dp.ok)
     std::printf("  one-way latency: median %.1f us, p99 %.1f us (medians over %d 1-s intervals), max %.1f us, %ld round trips\n",
                 dp.p50_us, dp.p99_us, dp.intervals, dp.max_us, dp.count);
+
+  // 1b. the project's DDS layer, same config: the lockstep streams' QoS and the real-time one
+  std::printf("\n[1b] hasel::dds ping/pong (AdcFrame -> Measurement, WaitSet + take + write), %.0f s per QoS profile, one-way latency (half round trip)\n", ddsperf_s);
+  PingResult hp;
+  int ping_domain = domain + 3;
+  for (const char* profile : {"lockstep", "control_stream"}) {
+    const PingResult r = run_ping(ping_domain++, tag, profile, ddsperf_s, dir + "/ddsperf");
+    if (!r.ok) continue;
+    std::printf("  %-15s one-way median %.1f us, p99 %.1f us, max %.1f us, %zu round trips", profile,
+                r.one_way_us.p50, r.one_way_us.p99, r.one_way_us.max, r.one_way_us.n);
+    if (dp.ok) std::printf(" (%.2fx ddsperf's median)", r.one_way_us.p50 / dp.p50_us);
+    std::printf("\n");
+    if (std::string(profile) == "lockstep") hp = r;
+  }
 
   // 2. lockstep
   std::printf("\n[2] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles)\n", lockstep_s,
@@ -403,6 +510,7 @@ int main(int argc, char** argv) {
   // Summary against the targets.
   std::printf("\n== summary (figures only, nothing asserted)\n");
   if (dp.ok) std::printf("  ddsperf one-way median %.1f us, p99 %.1f us\n", dp.p50_us, dp.p99_us);
+  if (hp.ok) std::printf("  hasel::dds ping/pong (lockstep QoS) one-way median %.1f us, p99 %.1f us\n", hp.one_way_us.p50, hp.one_way_us.p99);
   if (!std::isnan(hop_p50_us)) {
     std::printf("  lockstep per-hop median %.1f us", hop_p50_us);
     if (dp.ok) std::printf(" = %.2fx the ddsperf median", hop_p50_us / dp.p50_us);

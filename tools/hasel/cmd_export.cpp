@@ -1,5 +1,6 @@
-// hasel export <recording.db> -o out.csv [--actuator N] [--dac-gain G]: converts a recorder
-// recording (services/recorder) to the experiment CSV, aligned on the Measurement stream.
+// hasel export <recording.db> -o out.csv [--actuator N] [--dac-gain G] [--partition P]
+// [--shadow S]: converts a recorder recording (services/recorder) to the experiment CSV,
+// aligned on the Measurement stream; --shadow adds the shadow twin's columns side by side.
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -15,6 +16,7 @@ void register_export(CLI::App& app) {
     std::string recording, out;
     int64_t actuator = -1;
     double dac_gain = 0;
+    std::string partition, shadow;
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand(
@@ -26,8 +28,15 @@ void register_export(CLI::App& app) {
   sub->add_option("--dac-gain", args->dac_gain,
                   "amplifier gain [V/V] for v_V = DacCommand x gain when there is no SimTruth "
                   "(default: from the run configs)");
+  sub->add_option("--partition", args->partition,
+                  "the rig's device/simulation partition (default: the only one besides --shadow)");
+  sub->add_option("--shadow", args->shadow,
+                  "partition of a shadow twin (plant_simulator device \"shadow\"): adds q_sim_m, "
+                  "i_sim_A, v_sim_V, Q_sim_C beside the measured q_m, i_A");
   sub->callback([args] {
     recording::ExportOptions o;
+    if (!args->partition.empty()) o.partition = args->partition;
+    if (!args->shadow.empty()) o.shadow = args->shadow;
     if (args->actuator >= 0) o.actuator = static_cast<uint32_t>(args->actuator);
     if (args->dac_gain > 0) o.dac_gain = args->dac_gain;
     const recording::ExportResult r = recording::export_experiment(args->recording, o);
@@ -35,6 +44,7 @@ void register_export(CLI::App& app) {
     std::printf("%s: %zu rows of actuator %u (v_V from %s", args->out.c_str(),
                 r.experiment.rows(), r.actuator, r.v_source.c_str());
     if (r.dropped_leading) std::printf("; %zu leading rows before the first voltage skipped", r.dropped_leading);
+    if (!args->shadow.empty()) std::printf("; shadow twin from partition %s", args->shadow.c_str());
     std::printf(")\n");
   });
 }

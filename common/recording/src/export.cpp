@@ -100,17 +100,42 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
   const auto m = r.columns(meas, {"sample_time_ns", "q_m", "i_A", "q_est_m"}, a);
   const std::vector<double>& t = m[0];
 
-  auto stream = [&](std::string_view topic, const std::string& field) -> std::optional<std::vector<double>> {
+  // The rig's partition of the device/simulation topics (the shadow's is another).
+  std::optional<std::string> part = opt.partition;
+  if (!part) {
+    std::set<std::string> seen;
+    for (std::string_view tp : {tn::kSimTruth, tn::kDacCommand, tn::kAdcFrame}) {
+      for (const auto& p : r.partitions(std::string(tp))) {
+        if (!opt.shadow || p != *opt.shadow) seen.insert(p);
+      }
+    }
+    if (seen.size() > 1) {
+      std::string l;
+      for (const auto& p : seen) l += (l.empty() ? "" : ", ") + p;
+      throw RecordingError(path + ": device topics recorded in several partitions (" + l +
+                           "): choose the rig's with --partition (and the twin's with --shadow)");
+    }
+    if (!seen.empty()) part = *seen.begin();
+  }
+  res.partition = part.value_or("");
+  const auto partitioned = [](std::string_view topic) {
+    return topic.rfind("hasel/dev/", 0) == 0 || topic.rfind("hasel/sim/", 0) == 0;
+  };
+  auto stream_in = [&](std::string_view topic, const std::string& field,
+                       const std::optional<std::string>& p) -> std::optional<std::vector<double>> {
     const std::string name(topic);
-    if (r.count(name, a) == 0) return std::nullopt;
-    const auto c = r.columns(name, {"sample_time_ns", field}, a);
+    if (r.count(name, a, p) == 0) return std::nullopt;
+    const auto c = r.columns(name, {"sample_time_ns", field}, a, p);
     return nearest_previous(t, c[0], c[1]);
+  };
+  auto stream = [&](std::string_view topic, const std::string& field) {
+    return stream_in(topic, field, partitioned(topic) ? part : std::nullopt);
   };
 
   const auto cfgs = parsed_configs(r);
   std::vector<double> v;
   std::vector<std::pair<std::string, std::vector<double>>> extra;
-  const bool truth = r.count(std::string(tn::kSimTruth), a) > 0;
+  const bool truth = r.count(std::string(tn::kSimTruth), a, part) > 0;
   std::optional<double> load_mass;
   if (truth) {
     v = *stream(tn::kSimTruth, "v_applied_V");
@@ -129,7 +154,7 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
       }
     }
   } else {
-    const bool dac = r.count(std::string(tn::kDacCommand), a) > 0;
+    const bool dac = r.count(std::string(tn::kDacCommand), a, part) > 0;
     std::optional<double> gain = opt.dac_gain;
     if (!gain) gain = config_number(cfgs, {"dac_gain", "amplifier_gain", "gain_V_per_V", "hv_gain"});
     if (dac && gain) {
@@ -151,6 +176,22 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
   if (auto q_ref = stream(tn::kReference, "q_ref_m")) extra.emplace_back("q_ref_m", *q_ref);
   if (auto v_cmd = stream(tn::kVoltageCommand, "v_cmd_V")) extra.emplace_back("v_cmd_V", *v_cmd);
   extra.emplace_back("q_est_m", m[3]);
+  if (opt.shadow) {
+    // The shadow twin: the model's answer to the rig's own DAC commands.
+    if (r.count(std::string(tn::kSimTruth), a, opt.shadow) == 0) {
+      throw RecordingError(path + ": no SimTruth of actuator " + std::to_string(a) + " in partition '" +
+                           *opt.shadow + "' (the shadow twin's); recorded partitions of " +
+                           std::string(tn::kSimTruth) + ": " + [&] {
+                             std::string l;
+                             for (const auto& p : r.partitions(std::string(tn::kSimTruth))) l += (l.empty() ? "" : ", ") + ("'" + p + "'");
+                             return l.empty() ? std::string("none") : l;
+                           }());
+    }
+    extra.emplace_back("q_sim_m", *stream_in(tn::kSimTruth, "q_m", opt.shadow));
+    extra.emplace_back("i_sim_A", *stream_in(tn::kSimTruth, "i_A", opt.shadow));
+    extra.emplace_back("v_sim_V", *stream_in(tn::kSimTruth, "v_applied_V", opt.shadow));
+    extra.emplace_back("Q_sim_C", *stream_in(tn::kSimTruth, "Q_C", opt.shadow));
+  }
 
   size_t first = 0;
   while (first < v.size() && std::isnan(v[first])) ++first;
@@ -187,6 +228,8 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
   e.meta["recording"] = path;
   e.meta["actuator_id"] = a;
   e.meta["v_source"] = res.v_source;
+  e.meta["partition"] = res.partition;
+  if (opt.shadow) e.meta["shadow_partition"] = *opt.shadow;
   e.meta["t0_sample_time_ns"] = static_cast<int64_t>(t0);
   std::set<std::string> runs;
   for (const RunConfigRow& c : r.run_configs()) {

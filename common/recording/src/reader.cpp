@@ -59,6 +59,13 @@ RecordingReader::RecordingReader(const std::string& path) : path_(path) {
         ts.fields.push_back(std::move(d));
       }
     }
+    for (const TopicSchema& ts : topics_) {
+      Stmt c(db_, "SELECT name FROM pragma_table_info(?)", path_);
+      sqlite3_bind_text(c.s, 1, ts.table.c_str(), -1, SQLITE_TRANSIENT);
+      while (c.step(db_, path_)) {
+        if (c.text(0) == kPartitionColumn) partitioned_tables_.insert(ts.table);
+      }
+    }
   } catch (const RecordingError& e) {
     sqlite3_close(db_);
     db_ = nullptr;
@@ -88,13 +95,41 @@ const TopicSchema* RecordingReader::topic(const std::string& name) const {
   return nullptr;
 }
 
-int64_t RecordingReader::count(const std::string& topic, std::optional<uint32_t> actuator) const {
+std::string RecordingReader::where(const TopicSchema& t, std::optional<uint32_t> actuator,
+                                   const std::optional<std::string>& partition) const {
+  std::vector<std::string> c;
+  if (actuator) c.push_back("actuator_id = " + std::to_string(*actuator));
+  if (partition) {
+    if (partitioned_tables_.count(t.table)) {
+      std::string lit = "'";
+      for (char ch : *partition) lit += ch == '\'' ? std::string("''") : std::string(1, ch);
+      c.push_back(quote_ident(std::string(kPartitionColumn)) + " = " + lit + "'");
+    } else if (!partition->empty()) {
+      c.push_back("0");  // an older file holds the default partition only
+    }
+  }
+  std::string out;
+  for (const auto& x : c) out += (out.empty() ? " WHERE " : " AND ") + x;
+  return out;
+}
+
+int64_t RecordingReader::count(const std::string& topic, std::optional<uint32_t> actuator,
+                               const std::optional<std::string>& partition) const {
   const TopicSchema* t = this->topic(topic);
   if (!t) return 0;
-  std::string sql = "SELECT COUNT(*) FROM " + quote_ident(t->table);
-  if (actuator) sql += " WHERE actuator_id = " + std::to_string(*actuator);
-  Stmt s(db_, sql, path_);
+  Stmt s(db_, "SELECT COUNT(*) FROM " + quote_ident(t->table) + where(*t, actuator, partition), path_);
   return s.step(db_, path_) ? s.i64(0) : 0;
+}
+
+std::vector<std::string> RecordingReader::partitions(const std::string& topic) const {
+  const TopicSchema* t = this->topic(topic);
+  if (!t) return {};
+  if (!partitioned_tables_.count(t->table)) return {""};
+  std::vector<std::string> out;
+  Stmt s(db_, "SELECT DISTINCT " + quote_ident(std::string(kPartitionColumn)) + " FROM " +
+                  quote_ident(t->table) + " ORDER BY 1", path_);
+  while (s.step(db_, path_)) out.push_back(s.text(0));
+  return out;
 }
 
 std::vector<uint32_t> RecordingReader::actuators(const std::string& topic) const {
@@ -108,7 +143,8 @@ std::vector<uint32_t> RecordingReader::actuators(const std::string& topic) const
 
 std::vector<std::vector<double>> RecordingReader::columns(const std::string& topic,
                                                           const std::vector<std::string>& names,
-                                                          std::optional<uint32_t> actuator) const {
+                                                          std::optional<uint32_t> actuator,
+                                                          const std::optional<std::string>& partition) const {
   const TopicSchema* t = this->topic(topic);
   if (!t) throw RecordingError(path_ + ": topic " + topic + " not recorded");
   std::string sql = "SELECT ";
@@ -118,8 +154,7 @@ std::vector<std::vector<double>> RecordingReader::columns(const std::string& top
     }
     sql += (i ? "," : "") + quote_ident(names[i]);
   }
-  sql += " FROM " + quote_ident(t->table);
-  if (actuator) sql += " WHERE actuator_id = " + std::to_string(*actuator);
+  sql += " FROM " + quote_ident(t->table) + where(*t, actuator, partition);
   sql += " ORDER BY sample_time_ns, seq, id";
   Stmt s(db_, sql, path_);
   std::vector<std::vector<double>> out(names.size());

@@ -164,11 +164,12 @@ void RecordingWriter::create_schema() {
       field.step(db_, path_);
       sqlite3_reset(field.s);
     }
-    cols += ", " + std::string(kWriterColumn) + " INTEGER, " + std::string(kRxTimeColumn) + " INTEGER";
+    cols += ", " + std::string(kWriterColumn) + " INTEGER, " + std::string(kRxTimeColumn) + " INTEGER, " +
+            quote_ident(std::string(kPartitionColumn)) + " TEXT NOT NULL DEFAULT ''";
     exec("CREATE TABLE " + quote_ident(t.table) + "(" + cols + ")");
     const std::string sql = "INSERT INTO " + quote_ident(t.table) + "(" + names +
-                            std::string(kWriterColumn) + "," + std::string(kRxTimeColumn) +
-                            ") VALUES(" + marks + "?,?)";
+                            std::string(kWriterColumn) + "," + std::string(kRxTimeColumn) + "," +
+                            quote_ident(std::string(kPartitionColumn)) + ") VALUES(" + marks + "?,?,?)";
     sqlite3_stmt* s = nullptr;
     check(sqlite3_prepare_v2(db_, sql.c_str(), -1, &s, nullptr), db_, path_, "prepare " + sql);
     insert_.push_back(s);
@@ -189,7 +190,8 @@ void RecordingWriter::set_meta(const std::string& key, const std::string& value)
   s.step(db_, path_);
 }
 
-void RecordingWriter::append(size_t topic_index, Row row, int64_t writer, int64_t rx_time_ns) {
+void RecordingWriter::append(size_t topic_index, Row row, int64_t writer, int64_t rx_time_ns,
+                             std::string partition) {
   if (topic_index >= topics_.size()) {
     throw RecordingError(path_ + ": topic index " + std::to_string(topic_index) + " out of range");
   }
@@ -199,7 +201,7 @@ void RecordingWriter::append(size_t topic_index, Row row, int64_t writer, int64_
                          std::to_string(topics_[topic_index].fields.size()) + " fields");
   }
   if (pending() == 0) oldest_ = std::chrono::steady_clock::now();
-  pending_.push_back({topic_index, writer, rx_time_ns, std::move(row)});
+  pending_.push_back({topic_index, writer, rx_time_ns, std::move(row), std::move(partition)});
 }
 
 void RecordingWriter::add_run_config(RunConfigRow row) {
@@ -228,6 +230,7 @@ size_t RecordingWriter::flush() {
       for (const Value& v : p.row) bind_value(s, i++, v);
       sqlite3_bind_int64(s, i++, p.writer);
       sqlite3_bind_int64(s, i++, p.rx);
+      sqlite3_bind_text(s, i++, p.partition.data(), static_cast<int>(p.partition.size()), SQLITE_TRANSIENT);
       const int rc = sqlite3_step(s);
       sqlite3_reset(s);
       if (rc != SQLITE_DONE) detail::fail(db_, path_, "insert into " + topics_[p.topic].table);

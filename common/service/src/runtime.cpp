@@ -7,6 +7,7 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <cstdlib>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -179,8 +180,65 @@ std::string instance_name(const std::string& kind, uint32_t actuator) {
   return kind + "-" + std::to_string(actuator);
 }
 
+std::string instance_name(const std::string& kind, const std::vector<uint32_t>& actuators) {
+  if (actuators.empty()) return kind;
+  if (actuators.size() == 1) return instance_name(kind, actuators.front());
+  if (actuators.back() - actuators.front() + 1 == actuators.size()) {
+    return kind + "-" + std::to_string(actuators.front()) + ".." + std::to_string(actuators.back());
+  }
+  std::string s = kind + "-";
+  for (size_t i = 0; i < actuators.size(); ++i) s += (i ? "+" : "") + std::to_string(actuators[i]);
+  return s;
+}
+
+std::optional<size_t> index_of(const std::vector<uint32_t>& actuators, uint32_t actuator) {
+  const auto it = std::lower_bound(actuators.begin(), actuators.end(), actuator);
+  if (it == actuators.end() || *it != actuator) return std::nullopt;
+  return static_cast<size_t>(it - actuators.begin());
+}
+
+namespace {
+// `actuators` / `actuator_count` of one object, or nullopt when it has neither.
+std::optional<std::vector<uint32_t>> actuator_keys(const Config& c) {
+  const bool list = c.has("actuators"), count = c.has("actuator_count");
+  if (list && count) c.fail("actuator_count", "give either actuators or actuator_count, not both");
+  std::vector<uint32_t> ids;
+  if (count) {
+    const auto n = c.integer("actuator_count", std::nullopt, 1, static_cast<int64_t>(kMaxActuators));
+    for (int64_t i = 0; i < n; ++i) ids.push_back(static_cast<uint32_t>(i));
+    return ids;
+  }
+  if (!list) return std::nullopt;
+  const json& a = c.raw().at("actuators");
+  if (!a.is_array() || a.empty() || a.size() > kMaxActuators) {
+    c.fail("actuators", "expected a non-empty array of at most " + std::to_string(kMaxActuators) +
+                            " actuator ids");
+  }
+  for (const auto& e : a) {
+    if (!e.is_number_integer() || e.get<int64_t>() < 0 || e.get<int64_t>() > 4294967294LL) {
+      c.fail("actuators", "expected actuator ids in [0, 4294967294], got " + e.dump());
+    }
+    ids.push_back(static_cast<uint32_t>(e.get<int64_t>()));
+  }
+  std::sort(ids.begin(), ids.end());
+  if (std::adjacent_find(ids.begin(), ids.end()) != ids.end()) c.fail("actuators", "duplicate actuator id");
+  return ids;
+}
+}  // namespace
+
+std::vector<uint32_t> actuators_of(const Config& root, const std::string& kind,
+                                   std::optional<uint32_t> cli_actuator) {
+  if (cli_actuator) return {*cli_actuator};
+  if (auto s = actuator_keys(root.section(kind))) return *s;
+  if (auto t = actuator_keys(root)) {
+    if (root.has("actuator_id")) root.fail("actuator_id", "give either actuator_id or actuators/actuator_count");
+    return *t;
+  }
+  return {static_cast<uint32_t>(root.integer("actuator_id", 0, 0, 4294967294LL))};
+}
+
 Common load_common(const Options& o, const std::string& kind) {
-  Common c{kind, "", 0, "", 0, Mode::kLockstep, "sim", 1e-3, 1000000, 20, 5,
+  Common c{kind, "", 0, "", 0, {}, std::nullopt, Mode::kLockstep, "sim", 1e-3, 1000000, 20, 5,
            Config::load(o.config_path), Config(json::object(), o.config_path, kind, ".")};
   const Config& r = c.root;
   c.section = r.section(kind);
@@ -196,11 +254,13 @@ Common load_common(const Options& o, const std::string& kind) {
   c.peer_timeout_s = r.number("peer_timeout_s", 5, 0.05, 600);
   if (o.domain) c.domain = *o.domain;
   if (o.tag) c.tag = *o.tag;
-  if (o.actuator) c.actuator = *o.actuator;
+  c.cli_actuator = o.actuator;
+  c.actuators = actuators_of(r, kind, o.actuator);
+  c.actuator = c.actuators.front();
   if (o.mode) c.mode = *o.mode;
   if (o.partition) c.partition = *o.partition;
   c.period_ns = static_cast<int64_t>(std::llround(c.period_s * 1e9));
-  c.instance = instance_name(kind, c.actuator);
+  c.instance = instance_name(kind, c.actuators);
   for (char ch : c.tag) {
     if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '.' || ch == '-')) {
       r.fail("tag", "only [A-Za-z0-9_.-] allowed");
@@ -403,23 +463,44 @@ bool wait_until(const std::function<bool()>& ready, double timeout_s, const Sign
 // ------------------------------------------------------------------------------------------
 // Statistics
 
+LatencyStats::LatencyStats() : hist_((64 - kSubBits + 1) << kSubBits, 0) {}
+
+size_t LatencyStats::bucket_of(uint64_t v) {
+  constexpr uint64_t kSub = uint64_t{1} << kSubBits;
+  if (v < kSub) return static_cast<size_t>(v);
+  const int e = 63 - __builtin_clzll(v);  // floor(log2 v) >= kSubBits
+  const uint64_t sub = (v >> (e - kSubBits)) - kSub;
+  return static_cast<size_t>((static_cast<uint64_t>(e - kSubBits + 1) << kSubBits) + sub);
+}
+
+int64_t LatencyStats::bucket_mid(size_t b) {
+  constexpr size_t kSub = size_t{1} << kSubBits;
+  if (b < kSub) return static_cast<int64_t>(b);
+  const int shift = static_cast<int>(b >> kSubBits) - 1;  // e - kSubBits
+  const uint64_t lower = (kSub + (b & (kSub - 1))) << shift;
+  return static_cast<int64_t>(lower + ((uint64_t{1} << shift) >> 1));
+}
+
 void LatencyStats::add(int64_t latency_ns, int64_t deadline_ns) {
-  if (ring_.size() < kWindow) {
-    ring_.push_back(latency_ns);
-  } else {
-    ring_[n_ % kWindow] = latency_ns;
-  }
+  const size_t b = bucket_of(static_cast<uint64_t>(std::max<int64_t>(latency_ns, 0)));
+  ++hist_[b];
+  lo_ = std::min(lo_, b);
+  hi_ = std::max(hi_, b);
+  max_ = n_ == 0 ? latency_ns : std::max(max_, latency_ns);
   ++n_;
-  max_ = std::max(max_, latency_ns);
   if (deadline_ns > 0 && latency_ns > deadline_ns) ++misses_;
 }
 
 int64_t LatencyStats::percentile(double p) const {
-  if (ring_.empty()) return 0;
-  std::vector<int64_t> v = ring_;
-  const auto k = static_cast<size_t>(std::clamp(p, 0.0, 1.0) * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
+  if (n_ == 0) return 0;
+  // Rank of the order statistic (0-based), as std::nth_element would pick it.
+  const auto k = static_cast<uint64_t>(std::clamp(p, 0.0, 1.0) * static_cast<double>(n_ - 1));
+  uint64_t seen = 0;
+  for (size_t b = lo_; b <= hi_; ++b) {
+    seen += hist_[b];
+    if (seen > k) return std::min(bucket_mid(b), max_);
+  }
+  return max_;
 }
 
 json LatencyStats::summary() const {
@@ -468,9 +549,21 @@ int run_main(const std::string& service, const std::function<int()>& body) {
 
 namespace {
 dds::DomainParticipant make_pp(const Common& c) {
+  const auto domain = static_cast<dds_domainid_t>(c.domain);
+  // CYCLONEDDS_URI set (the launcher, compose, a two-host deployment): Cyclone's configuration
+  // from there, e.g. another interface and unicast peers; --tag / "tag" still separates runs.
+  // Unset: the loopback-only configuration (loopback_config_xml), nothing leaves 127.0.0.1.
+  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
+    std::string config = uri;
+    if (!c.tag.empty()) {
+      config += ",<CycloneDDS><Domain Id=\"any\"><Discovery><Tag>" + c.tag +
+                "</Tag></Discovery></Domain></CycloneDDS>";
+    }
+    return dds::DomainParticipant(dds::Domain::acquire(domain, config));
+  }
   dds::LoopbackOptions net;
   net.tag = c.tag;
-  return dds::make_loopback_participant(static_cast<dds_domainid_t>(c.domain), net);
+  return dds::make_loopback_participant(domain, net);
 }
 }  // namespace
 
@@ -478,7 +571,8 @@ Shell::Shell(const Common& c, Signals& sig)
     : c_(c), sig_(sig), pp_(make_pp(c)),
       hb_(std::make_unique<HeartbeatPublisher>(pp_, c.instance)),
       peers_(std::make_unique<PeerMonitor>(pp_)), ws_(pp_), stop_(pp_),
-      plant_(instance_name("plant_simulator", c.actuator)), created_(monotonic_ns()) {
+      plant_(instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator))),
+      created_(monotonic_ns()) {
   hb_cond_ = std::make_unique<dds::ReadCondition>(peers_->reader());
   ws_.attach(*hb_cond_);
   ws_.attach(stop_);

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <map>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -29,15 +30,21 @@ class RecordingReader {
   const std::vector<TopicSchema>& topics() const { return topics_; }
   const TopicSchema* topic(const std::string& name) const;  // nullptr if not recorded
 
-  // Number of rows of a topic (optionally of one actuator); 0 for unknown topics.
-  int64_t count(const std::string& topic, std::optional<uint32_t> actuator = {}) const;
+  // Number of rows of a topic (optionally of one actuator, of one partition); 0 for unknown
+  // topics. A partition filter on a recording without partition column (older files) matches
+  // the "" partition only.
+  int64_t count(const std::string& topic, std::optional<uint32_t> actuator = {},
+                const std::optional<std::string>& partition = {}) const;
   std::vector<uint32_t> actuators(const std::string& topic) const;
+  // The partitions a topic's samples were read in (sorted; {""} for older files).
+  std::vector<std::string> partitions(const std::string& topic) const;
 
   // Numeric columns of a topic ordered by (sample_time_ns, seq): columns[i][row]. Unknown
   // column names throw RecordingError.
   std::vector<std::vector<double>> columns(const std::string& topic,
                                            const std::vector<std::string>& names,
-                                           std::optional<uint32_t> actuator = {}) const;
+                                           std::optional<uint32_t> actuator = {},
+                                           const std::optional<std::string>& partition = {}) const;
 
   std::vector<RunConfigRow> run_configs() const;
   std::vector<StreamStats> losses() const;
@@ -46,6 +53,9 @@ class RecordingReader {
   std::string path_;
   sqlite3* db_ = nullptr;
   std::vector<TopicSchema> topics_;
+  std::set<std::string> partitioned_tables_;  // tables with a partition column
+  std::string where(const TopicSchema& t, std::optional<uint32_t> actuator,
+                    const std::optional<std::string>& partition) const;
 };
 
 }  // namespace hasel::recording

@@ -61,5 +61,8 @@ std::string unit_from_name(std::string_view field_name);
 // Extra columns the recorder adds to every sample table after the fields.
 inline constexpr std::string_view kWriterColumn = "rx_writer";   // DDS publication handle
 inline constexpr std::string_view kRxTimeColumn = "rx_time_ns";  // recorder CLOCK_REALTIME
+// DDS partition the sample was read in: the deployment partition ("sim", "rig", "shadow") for
+// device and simulation topics, "" for the others (the default partition).
+inline constexpr std::string_view kPartitionColumn = "partition";
 
 }  // namespace hasel::recording

@@ -50,8 +50,9 @@ class RecordingWriter {
   // Written at once, in its own transaction.
   void set_meta(const std::string& key, const std::string& value);
 
-  // Buffered until the next flush().
-  void append(size_t topic_index, Row row, int64_t writer, int64_t rx_time_ns);
+  // Buffered until the next flush(). partition: the DDS partition it was read in ("" = default).
+  void append(size_t topic_index, Row row, int64_t writer, int64_t rx_time_ns,
+              std::string partition = {});
   void add_run_config(RunConfigRow row);
   // The loss table is rewritten with the next flush (so it is as fresh as the last batch).
   void set_losses(std::vector<StreamStats> streams);
@@ -72,6 +73,7 @@ class RecordingWriter {
     size_t topic;
     int64_t writer, rx;
     Row row;
+    std::string partition;
   };
   void exec(const std::string& sql);
   void create_schema();

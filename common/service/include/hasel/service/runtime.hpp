@@ -99,10 +99,12 @@ std::optional<Options> parse_args(int argc, char** argv, const std::string& serv
 /// What every service takes from the file's top level (command-line values win).
 struct Common {
   std::string kind;      ///< "controller", ...
-  std::string instance;  ///< "<kind>-<actuator>": Heartbeat / CycleDone key
+  std::string instance;  ///< instance_name(kind, actuators): Heartbeat / CycleDone key
   int domain = 0;
   std::string tag;
-  uint32_t actuator = 0;
+  uint32_t actuator = 0;            ///< actuators.front()
+  std::vector<uint32_t> actuators;  ///< served by this process (one node each), ascending
+  std::optional<uint32_t> cli_actuator;  ///< --actuator (then every service serves only it)
   Mode mode = Mode::kLockstep;
   std::string partition = "sim";
   double period_s = 1e-3;
@@ -115,8 +117,21 @@ struct Common {
 
 Common load_common(const Options& o, const std::string& kind);
 
-/// Instance names: "<kind>-<actuator>".
+/// The actuators a service of `kind` serves: `--actuator` (one) wins; else `actuators`
+/// ([ids]) or `actuator_count` (N -> 0..N-1) of its own section; else the same keys at the top
+/// level; else `actuator_id` (default 0). Ids are unique, sorted, < ALL_ACTUATORS; at most
+/// kMaxActuators. Every service computes its peers' sets with this from the shared file.
+constexpr size_t kMaxActuators = 1024;
+std::vector<uint32_t> actuators_of(const Config& root, const std::string& kind,
+                                   std::optional<uint32_t> cli_actuator);
+
+/// Instance names: "<kind>-<actuator>" for one actuator (unchanged from the single-actuator
+/// rig), "<kind>-<first>..<last>" for a contiguous range, "<kind>-<a>+<b>+..." otherwise.
 std::string instance_name(const std::string& kind, uint32_t actuator);
+std::string instance_name(const std::string& kind, const std::vector<uint32_t>& actuators);
+
+/// Index of `actuator` in a sorted set, or nullopt (a sample for someone else's actuator).
+std::optional<size_t> index_of(const std::vector<uint32_t>& actuators, uint32_t actuator);
 
 // ------------------------------------------------------------------------------------------
 // QoS: realtime uses the topic's profile (control_stream = best-effort keep-last 1); lockstep
@@ -236,23 +251,33 @@ void require_matched(const Endpoint& ep, const char* what, double timeout_s, con
 
 // ------------------------------------------------------------------------------------------
 // Statistics: latency samples (ns) and deadline misses.
+//
+// Percentiles come from a log-linear histogram (256 linear buckets per power of two, exact
+// below 256 ns), so add() and p50()/p99() cost O(1) and O(buckets in use) whatever the run
+// length: a service may publish them in its status every cycle. Resolution: a percentile is
+// the midpoint of its bucket, within 0.2 % of the exact order statistic. max() is exact.
 
 class LatencyStats {
  public:
+  LatencyStats();
+  /// Negative latencies count as 0. deadline_ns > 0: latency above it is a deadline miss.
   void add(int64_t latency_ns, int64_t deadline_ns = 0);
   void miss() { ++misses_; }
   uint64_t count() const { return n_; }
   uint64_t deadline_misses() const { return misses_; }
-  int64_t percentile(double p) const;  ///< over the last kWindow samples
+  int64_t percentile(double p) const;  ///< over every sample added
   int64_t p50() const { return percentile(0.5); }
   int64_t p99() const { return percentile(0.99); }
   int64_t max() const { return max_; }
   /// {"count":..,"deadline_misses":..,"p50_us":..,"p99_us":..,"max_us":..}
   nlohmann::json summary() const;
-  static constexpr size_t kWindow = 1 << 16;
 
  private:
-  std::vector<int64_t> ring_;
+  static constexpr int kSubBits = 8;
+  static size_t bucket_of(uint64_t v);
+  static int64_t bucket_mid(size_t b);
+  std::vector<uint64_t> hist_;
+  size_t lo_ = SIZE_MAX, hi_ = 0;  ///< range of buckets in use
   uint64_t n_ = 0, misses_ = 0;
   int64_t max_ = 0;
 };
