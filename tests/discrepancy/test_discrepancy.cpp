@@ -9,6 +9,7 @@
 
 #include "hasel/discrepancy/diagnose.hpp"
 #include "hasel/identify/synthetic.hpp"
+#include "hidden_effect_support.hpp"
 
 namespace hd = hasel::discrepancy;
 namespace hi = hasel::identify;
@@ -17,67 +18,7 @@ using hd::EffectParamId;
 
 namespace {
 
-constexpr double kQNoise = 1e-6, kINoise = 2e-6, kRate = 200.0, kMass = 0.2;
-
-struct Run {
-  hd::Diagnosis d;
-  std::vector<hi::PreparedExperiment> fit, hold;
-};
-
-Run run_case(const hd::EffectParams& eff,
-             const std::function<void(hasel::io::Experiment&)>& tamper = {},
-             std::vector<Effect> candidates = {}) {
-  const auto truth = hi::synthetic_truth();
-  auto a = hd::synthetic_record(truth, eff, kMass, 0, 10.0, kRate, 5000, kQNoise, kINoise, 11);
-  auto b = hd::synthetic_record(truth, eff, kMass, 1, 6.0, kRate, 5000, kQNoise, kINoise, 12);
-  if (tamper) { tamper(a); tamper(b); }
-  hi::PrepareOptions po;
-  po.target_rate_Hz = 0;
-  Run r;
-  r.fit.push_back(hi::prepare_experiment(a, po));
-  r.hold.push_back(hi::prepare_experiment(b, po));
-  hasel::model::ModelFile mf;
-  mf.params = truth;
-  hd::DiagnoseOptions o;
-  o.num_threads = 1;  // ctest runs the cases in parallel
-  o.candidates = candidates;
-  o.progress = [](const std::string& s) { std::printf("%s\n", s.c_str()); };
-  r.d = hd::diagnose(mf, r.fit, r.hold, o);
-  return r;
-}
-
-void expect_named(const Run& r, Effect e, const std::vector<std::pair<EffectParamId, double>>& truth) {
-  ASSERT_EQ(r.d.verdict, "named") << r.d.suggestion;
-  ASSERT_EQ(r.d.effects.size(), 1u);
-  EXPECT_EQ(r.d.effects[0], hd::effect_name(e));
-  for (auto [id, v] : truth) {
-    const double est = r.d.effect_params[id], sig = r.d.effect_sigma[id];
-    std::printf("parameter %d: truth %.6g estimate %.6g +- %.3g\n", static_cast<int>(id), v, est, sig);
-    EXPECT_NEAR(est, v, std::max(4 * sig, 0.1 * std::abs(v)));
-  }
-  for (const auto& R : r.d.experiments) {
-    std::printf("%s%s: fit q %.2f -> %.2f (ceiling %.2f), i %.2f -> %.2f (ceiling %.2f)\n", R.source.c_str(),
-                R.holdout ? " [held out]" : "", R.nominal.fit_q, R.augmented.fit_q, R.nominal.ceiling_q,
-                R.nominal.fit_i, R.augmented.fit_i, R.nominal.ceiling_i);
-    EXPECT_GT(R.augmented.fit_q, R.nominal.ceiling_q - 3.0) << R.source;
-    EXPECT_GE(R.augmented.fit_q, R.nominal.fit_q - 0.05) << R.source;
-  }
-  // The augmented model file round-trips and carries the effect.
-  hasel::model::ModelFile mf;
-  mf.params = hi::synthetic_truth();
-  const auto aug = hd::augmented_model(mf, r.d);
-  ASSERT_EQ(aug.effects.size(), 1u);
-  EXPECT_EQ(aug.effects[0]["type"], hd::effect_name(e));
-  const auto back = hd::effects_from_json(aug.effects);
-  EXPECT_TRUE(back.on(e));
-}
-
-hd::EffectParams with(Effect e, std::vector<std::pair<EffectParamId, double>> v) {
-  hd::EffectParams p;
-  p.enable(e);
-  for (auto [id, x] : v) p[id] = x;
-  return p;
-}
+using namespace hidden_effect;
 
 }  // namespace
 
@@ -131,11 +72,13 @@ TEST(DiscrepancyDiagnose, NoEffectIsNoDiscrepancy) {
 
 TEST(DiscrepancyDiagnose, InventedEffectIsNotMisnamed) {
   // A 1.3 Hz table vibration on the laser reading: outside the catalogue.
-  const auto r = run_case({}, [](hasel::io::Experiment& e) {
+  CaseOptions c;
+  c.tamper = [](hasel::io::Experiment& e) {
     auto& q = e.column("q_m");
     const auto& t = e.column("t_s");
     for (std::size_t k = 0; k < q.size(); ++k) q[k] += 15e-6 * std::sin(2 * M_PI * 1.3 * t[k]);
-  });
+  };
+  const auto r = run_case({}, c);
   EXPECT_NE(r.d.verdict, "named");
   EXPECT_NE(r.d.verdict, "no_discrepancy");
 }
@@ -173,8 +116,9 @@ TEST(DiscrepancyDiagnose, CoulombFriction) {
 
 TEST(DiscrepancyReport, WritesJsonMarkdownAndSvg) {
   // Two candidates only: this case checks the files, the naming is checked above.
-  const auto r = run_case(with(Effect::kLeakage, {{EffectParamId::kLeakG, 4e-9}}), {},
-                          {Effect::kLeakage, Effect::kSensorDelay});
+  CaseOptions c;
+  c.candidates = {Effect::kLeakage, Effect::kSensorDelay};
+  const auto r = run_case(with(Effect::kLeakage, {{EffectParamId::kLeakG, 4e-9}}), c);
   ASSERT_EQ(r.d.verdict, "named");
   const auto dir = std::filesystem::temp_directory_path() / "hasel_discrepancy_report_test";
   hasel::model::ModelFile mf;
@@ -195,7 +139,9 @@ TEST(DiscrepancyDiagnose, TwoEffectsFoundInTwoRounds) {
   eff.enable(Effect::kViscoelasticCreep);
   eff[EffectParamId::kCreepK] = 200.0;
   eff[EffectParamId::kCreepTau] = 1.0;
-  const auto r = run_case(eff, {}, {Effect::kLeakage, Effect::kViscoelasticCreep, Effect::kChargeRetention});
+  CaseOptions c;
+  c.candidates = {Effect::kLeakage, Effect::kViscoelasticCreep, Effect::kChargeRetention};
+  const auto r = run_case(eff, c);
   ASSERT_EQ(r.d.verdict, "named") << r.d.suggestion;
   ASSERT_EQ(r.d.effects.size(), 2u);
   EXPECT_TRUE(r.d.effect_params.on(Effect::kLeakage));

@@ -7,6 +7,7 @@
 
 #include "hasel/discrepancy/diagnose.hpp"
 #include "hasel/identify/synthetic.hpp"
+#include "hidden_effect_support.hpp"
 
 namespace hd = hasel::discrepancy;
 namespace hi = hasel::identify;
@@ -15,64 +16,7 @@ using hd::EffectParamId;
 
 namespace {
 
-constexpr double kQNoise = 1e-6, kINoise = 2e-6, kRate = 200.0, kMass = 0.2;
-
-hd::EffectParams with(Effect e, std::vector<std::pair<EffectParamId, double>> v) {
-  hd::EffectParams p;
-  p.enable(e);
-  for (auto [id, x] : v) p[id] = x;
-  return p;
-}
-
-struct Run {
-  hd::Diagnosis d;
-  std::vector<hi::PreparedExperiment> fit, hold;
-};
-
-Run run_case(const hd::EffectParams& eff, bool use_current = true) {
-  const auto truth = hi::synthetic_truth();
-  auto a = hd::synthetic_record(truth, eff, kMass, 0, 10.0, kRate, 5000, kQNoise, kINoise, 11);
-  auto b = hd::synthetic_record(truth, eff, kMass, 1, 6.0, kRate, 5000, kQNoise, kINoise, 12);
-  hi::PrepareOptions po;
-  po.target_rate_Hz = 0;
-  Run r;
-  r.fit.push_back(hi::prepare_experiment(a, po));
-  r.hold.push_back(hi::prepare_experiment(b, po));
-  hasel::model::ModelFile mf;
-  mf.params = truth;
-  hd::DiagnoseOptions o;
-  o.num_threads = 1;  // ctest runs the cases in parallel
-  o.use_current = use_current;
-  o.progress = [](const std::string& s) { std::printf("%s\n", s.c_str()); };
-  r.d = hd::diagnose(mf, r.fit, r.hold, o);
-  return r;
-}
-
-void expect_named(const Run& r, Effect e, const std::vector<std::pair<EffectParamId, double>>& truth) {
-  ASSERT_EQ(r.d.verdict, "named") << r.d.suggestion;
-  ASSERT_EQ(r.d.effects.size(), 1u);
-  EXPECT_EQ(r.d.effects[0], hd::effect_name(e));
-  for (auto [id, v] : truth) {
-    const double est = r.d.effect_params[id], sig = r.d.effect_sigma[id];
-    std::printf("parameter %d: truth %.6g estimate %.6g +- %.3g\n", static_cast<int>(id), v, est, sig);
-    EXPECT_NEAR(est, v, std::max(4 * sig, 0.1 * std::abs(v)));
-  }
-  for (const auto& R : r.d.experiments) {
-    std::printf("%s%s: fit q %.2f -> %.2f (ceiling %.2f), i %.2f -> %.2f (ceiling %.2f)\n", R.source.c_str(),
-                R.holdout ? " [held out]" : "", R.nominal.fit_q, R.augmented.fit_q, R.nominal.ceiling_q,
-                R.nominal.fit_i, R.augmented.fit_i, R.nominal.ceiling_i);
-    EXPECT_GT(R.augmented.fit_q, R.nominal.ceiling_q - 3.0) << R.source;
-    EXPECT_GE(R.augmented.fit_q, R.nominal.fit_q - 0.05) << R.source;
-  }
-  hasel::model::ModelFile mf;
-  mf.params = hi::synthetic_truth();
-  const auto aug = hd::augmented_model(mf, r.d);
-  ASSERT_EQ(aug.effects.size(), 1u);
-  EXPECT_EQ(aug.effects[0]["type"], hd::effect_name(e));
-  const auto back = hd::effects_from_json(aug.effects);
-  EXPECT_TRUE(back.on(e));
-  for (auto [id, v] : truth) EXPECT_DOUBLE_EQ(back[id], r.d.effect_params[id]);
-}
+using namespace hidden_effect;
 
 }  // namespace
 
