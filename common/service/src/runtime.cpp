@@ -7,6 +7,7 @@
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <cmath>
 #include <filesystem>
@@ -188,7 +189,17 @@ std::string instance_name(const std::string& kind, const std::vector<uint32_t>& 
   }
   std::string s = kind + "-";
   for (size_t i = 0; i < actuators.size(); ++i) s += (i ? "+" : "") + std::to_string(actuators[i]);
-  return s;
+  if (s.size() <= 63) return s;  // NAME_LEN of Heartbeat.service / CycleDone.service
+  // Too long for the IDL bound: first, last, count and a hash of the set (FNV-1a), still the
+  // same on every side that computes it.
+  uint32_t h = 2166136261u;
+  for (uint32_t a : actuators) {
+    for (int b = 0; b < 4; ++b) h = (h ^ ((a >> (8 * b)) & 0xFFu)) * 16777619u;
+  }
+  char hex[9];
+  std::snprintf(hex, sizeof hex, "%08x", h);
+  return kind + "-" + std::to_string(actuators.front()) + "~" + std::to_string(actuators.back()) + "n" +
+         std::to_string(actuators.size()) + "h" + hex;
 }
 
 std::optional<size_t> index_of(const std::vector<uint32_t>& actuators, uint32_t actuator) {
