@@ -87,7 +87,10 @@ TEST(PlantSimulatorNodeEffects, SensorDelayDelaysOnlyTheLaser) {
   const auto d = run(cfg, 5.0, 100);
   const double lsb = 20.0 / 65536;
   for (std::size_t k = 10; k < d.size(); ++k) {
-    EXPECT_NEAR(d[k].truth.q_m, nom[k].truth.q_m, 1e-8);  // the plant integrates at rtol 1e-6
+    // The truth is untouched up to integration error: the delayed run integrates the 13-state
+    // effects system, the nominal one 7 states, both at rtol 1e-6 (seen more than 1e-8 m and
+    // less than 1e-7 m apart over 5 s), far below the laser's LSB (0.3 um).
+    EXPECT_NEAR(d[k].truth.q_m, nom[k].truth.q_m, 1e-7);
     EXPECT_NEAR(d[k].adc.laser_V, nom[k - 5].adc.laser_V, 1.01 * lsb) << k;
   }
 }

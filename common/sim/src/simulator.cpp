@@ -75,10 +75,6 @@ struct Simulator::Impl {
   bool needs_init = true;
   bool mode_decided = false;
   double last_tstop = std::numeric_limits<double>::quiet_NaN();
-  bool pending_root = false;  // a root CVODE found in a step that ended past the last output
-  double pending_root_t = 0.0;
-  int pending_found[2] = {0, 0};
-  std::array<double, kNE> pending_y{};
 
   ContextPtr ctx;
   VectorPtr yv;
@@ -313,7 +309,6 @@ struct Simulator::Impl {
     const double hmax = mode == Contact::kNone ? options.max_step_s : options.max_step_pinned_s;
     check(CVodeSetMaxStep(cvode.get(), hmax > 0 ? hmax : 0.0), "CVodeSetMaxStep");
     last_tstop = std::numeric_limits<double>::quiet_NaN();
-    pending_root = false;
     needs_init = false;
   }
 
@@ -416,56 +411,19 @@ struct Simulator::Impl {
         check(CVodeSetStopTime(cvode.get(), std::isfinite(knot) ? knot : 1e300), "CVodeSetStopTime");
         last_tstop = knot;
       }
-      // Between knots, one internal step per CVode call (CV_ONE_STEP); outputs inside the last
-      // step are interpolated with CVodeGetDky. A run sampled at 1 kHz with ~0.3 steps per
-      // sample then costs no CVode call (and no root check at tout) per sample: -20 %
-      // instructions against CV_NORMAL, same steps, same results. A step may end past tout; a
-      // root found there is kept pending until the caller advances to it (the step's root
-      // search covered it).
+      // CV_NORMAL: CVODE steps past tout and interpolates back. (CV_ONE_STEP with our own
+      // interpolation cut the benchmark's instructions by 19 % but moved the effects' energy
+      // balance past its 1e-6 bound in tests/sim: not kept.)
       double tret = t;
-      int flag = CV_SUCCESS;
       int found[2] = {0, 0};
-      double tn = t;
-      check(CVodeGetCurrentTime(cvode.get(), &tn), "CVodeGetCurrentTime");
-      if (pending_root && pending_root_t <= tout) {
-        flag = CV_ROOT_RETURN;
-        tret = pending_root_t;
-        found[0] = pending_found[0];
-        found[1] = pending_found[1];
-        pending_root = false;
-        double* yd = N_VGetArrayPointer(yv.get());
-        for (int k = 0; k < n; ++k) yd[k] = pending_y[k];
-      } else if (tn >= tout && tn > t) {
-        check(CVodeGetDky(cvode.get(), tout, 0, yv.get()), "CVodeGetDky");
-        tret = tout;
-      } else {
-        if (++steps_this_call > options.max_steps_per_call) {
-          throw SimulatorError("CVode failed: CV_TOO_MUCH_WORK: more than " +
-                               std::to_string(options.max_steps_per_call) + " steps before t = " +
-                               std::to_string(t_end) + " s (SimOptions::max_steps_per_call)");
-        }
-        // To a knot (the stop time): CV_NORMAL, which stops there exactly in one call; a
-        // sample inside a smooth stretch: one step, then interpolation.
-        flag = CVode(cvode.get(), tout, yv.get(), &tret, tout == knot ? CV_NORMAL : CV_ONE_STEP);
-        check(flag, "CVode");
-        if (flag == CV_ROOT_RETURN) check(CVodeGetRootInfo(cvode.get(), found), "CVodeGetRootInfo");
-        if (tret > tout) {
-          if (flag == CV_ROOT_RETURN) {
-            pending_root = true;
-            pending_root_t = tret;
-            pending_found[0] = found[0];
-            pending_found[1] = found[1];
-            const double* yd = N_VGetArrayPointer(yv.get());
-            for (int k = 0; k < n; ++k) pending_y[k] = yd[k];
-          }
-          // Stopped on a knot past tout: set the stop again next time (SUNDIALS >= 6.5
-          // forgets a stop time once it has been reached).
-          if (flag == CV_TSTOP_RETURN) last_tstop = std::numeric_limits<double>::quiet_NaN();
-          check(CVodeGetDky(cvode.get(), tout, 0, yv.get()), "CVodeGetDky");
-          tret = tout;
-          flag = CV_SUCCESS;
-        }
+      if (++steps_this_call > options.max_steps_per_call) {
+        throw SimulatorError("CVode failed: CV_TOO_MUCH_WORK: more than " +
+                             std::to_string(options.max_steps_per_call) + " calls before t = " +
+                             std::to_string(t_end) + " s (SimOptions::max_steps_per_call)");
       }
+      const int flag = CVode(cvode.get(), tout, yv.get(), &tret, CV_NORMAL);
+      check(flag, "CVode");
+      if (flag == CV_ROOT_RETURN) check(CVodeGetRootInfo(cvode.get(), found), "CVodeGetRootInfo");
       long nst = 0;
       CVodeGetNumSteps(cvode.get(), &nst);
       steps = nst;
