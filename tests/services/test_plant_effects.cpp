@@ -81,6 +81,7 @@ TEST(PlantSimulatorNodeEffects, LeakageShowsOnTheCurrentMonitorInAHold) {
 
 TEST(PlantSimulatorNodeEffects, SensorDelayDelaysOnlyTheLaser) {
   auto cfg = quiet();
+  cfg.plant.rtol = 1e-9;  // tight, so that the two runs' integration errors are far below 1e-8 m
   const auto nom = run(cfg, 5.0, 100);
   cfg.plant.effects.enable(Effect::kSensorDelay);
   cfg.plant.effects[EffectParamId::kDelay] = 0.005;
@@ -88,9 +89,9 @@ TEST(PlantSimulatorNodeEffects, SensorDelayDelaysOnlyTheLaser) {
   const double lsb = 20.0 / 65536;
   for (std::size_t k = 10; k < d.size(); ++k) {
     // The truth is untouched up to integration error: the delayed run integrates the 13-state
-    // effects system, the nominal one 7 states, both at rtol 1e-6 (seen more than 1e-8 m and
-    // less than 1e-7 m apart over 5 s), far below the laser's LSB (0.3 um).
-    EXPECT_NEAR(d[k].truth.q_m, nom[k].truth.q_m, 1e-7);
+    // effects system, the nominal one 7 states (at the default rtol 1e-6 they were seen about
+    // 1e-7 m apart), far below the laser's LSB (0.3 um).
+    EXPECT_NEAR(d[k].truth.q_m, nom[k].truth.q_m, 1e-8);
     EXPECT_NEAR(d[k].adc.laser_V, nom[k - 5].adc.laser_V, 1.01 * lsb) << k;
   }
 }

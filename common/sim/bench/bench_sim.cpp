@@ -1,8 +1,10 @@
 // Benchmark (prints figures; not a test): 10 s of the default rig (5 kV step, then a 1 Hz
 // sine) with 1 kHz output, by CVODE and by classic RK4 at the largest step that stays stable.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <vector>
 
 #include "hasel/model/model_file.hpp"
 #include "hasel/sim/simulator.hpp"
@@ -69,15 +71,22 @@ int main() {
   for (double rtol : {1e-6, 1e-5, 1e-4}) {
     sim::SimOptions o;
     o.rtol = rtol;
-    const int reps = 5;
+    // Median of 9 runs: a single run's wall time swings by +-20 % when other work shares the
+    // two cores; the median is what a user sees, the best run what the code can do.
+    const int reps = 9;
     std::vector<sim::SimPoint> pts;
-    const auto t0 = Clock::now();
-    for (int r = 0; r < reps; ++r) pts = sim::simulate(params, 0.2, input, T, 1000, {}, o);
-    const double wall = std::chrono::duration<double>(Clock::now() - t0).count() / reps;
+    std::vector<double> walls;
+    for (int r = 0; r < reps; ++r) {
+      const auto t0 = Clock::now();
+      pts = sim::simulate(params, 0.2, input, T, 1000, {}, o);
+      walls.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
+    }
+    std::sort(walls.begin(), walls.end());
+    const double wall = walls[reps / 2];
     double err = 0;
     for (std::size_t k = 0; k < pts.size(); ++k) err = std::max(err, std::abs(pts[k].q_m - ref[k].q_m));
-    std::printf("  CVODE BDF rtol %.0e: wall %.4f s -> %6.0f x real time, max |q - q_ref| %.3f um\n",
-                rtol, wall, T / wall, err * 1e6);
+    std::printf("  CVODE BDF rtol %.0e: wall %.4f s (median of %d) -> %6.0f x real time (best run %.0f x), "
+                "max |q - q_ref| %.3f um\n", rtol, wall, reps, T / wall, T / walls.front(), err * 1e6);
     if (rtol == opt.rtol) wall_cvode = wall, q_cvode = pts.back().q_m;
   }
   auto t0 = Clock::now();

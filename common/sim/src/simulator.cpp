@@ -75,6 +75,11 @@ struct Simulator::Impl {
   bool needs_init = true;
   bool mode_decided = false;
   double last_tstop = std::numeric_limits<double>::quiet_NaN();
+  double t_cvode = 0.0;  // CVODE's internal time: the end of its last step
+  bool root_pending = false;  // CVODE found a root beyond the last output time
+  double root_t = 0.0;
+  std::array<double, kNE> root_y{};
+  std::array<int, 2> root_found{};
 
   ContextPtr ctx;
   VectorPtr yv;
@@ -111,7 +116,12 @@ struct Simulator::Impl {
     a[0] = o.atol_q_m;
     a[1] = o.atol_p_kgmps;
     a[2] = o.atol_Q_C;
-    a[3] = a[4] = a[5] = a[6] = o.atol_energy_J;
+    a[3] = a[4] = a[5] = o.atol_energy_J;
+    // int |V i| dt is only the scale of the energy-balance error: kept out of the error test
+    // and the Newton convergence test (an infinite tolerance gives it zero weight), since its
+    // kink at every sign change of the current cost error-test failures (bench: 3131 -> 2603
+    // steps). It is integrated on the steps the other states choose.
+    a[6] = 1e300;
     if (with_effects) {
       a[kY] = o.atol_Q_C / C0;  // y is a voltage: the charge tolerance over C(0)
       a[kXc] = o.atol_q_m;
@@ -302,6 +312,7 @@ struct Simulator::Impl {
       check(CVodeSetJacFn(mem, &Impl::f_jac), "CVodeSetJacFn");
       check(CVodeSetMaxNumSteps(mem, options.max_steps_per_call), "CVodeSetMaxNumSteps");
       check(CVodeRootInit(mem, 2, &Impl::f_root), "CVodeRootInit");
+      check(CVodeSetNonlinConvCoef(mem, options.nonlin_conv_coef), "CVodeSetNonlinConvCoef");
     } else {
       check(CVodeReInit(cvode.get(), t, yv.get()), "CVodeReInit");
     }
@@ -391,6 +402,39 @@ struct Simulator::Impl {
     return (1 - f) * a.second + f * b.second;
   }
 
+  // Handle a root CVODE returned at (t, y): pin on the stop reached or release from it.
+  void process_root(const int found[2]) {
+    if (mode == Contact::kNone) {
+      if (found[0]) pin(Contact::kRest, 0.0);
+      else if (found[1]) pin(Contact::kFullZip, q_max);
+      const double F = net_force(y.data());
+      if ((mode == Contact::kRest && F > 0.0) || (mode == Contact::kFullZip && F < 0.0))
+        release();
+    } else {
+      release();
+    }
+    needs_init = true;
+    mode_decided = true;
+  }
+
+  void print_stats() const {
+    long nst = 0, nfe = 0, nls = 0, netf = 0, nni = 0, nncf = 0;
+    CVodeGetNumSteps(cvode.get(), &nst);
+    CVodeGetNumRhsEvals(cvode.get(), &nfe);
+    CVodeGetNumLinSolvSetups(cvode.get(), &nls);
+    CVodeGetNumErrTestFails(cvode.get(), &netf);
+    CVodeGetNumNonlinSolvIters(cvode.get(), &nni);
+    CVodeGetNumNonlinSolvConvFails(cvode.get(), &nncf);
+    std::fprintf(stderr, "t=%g nst=%ld nfe=%ld nls=%ld netf=%ld nni=%ld nncf=%ld\n", t, nst, nfe,
+                 nls, netf, nni, nncf);
+  }
+
+  // CVODE is driven one internal step at a time (CV_ONE_STEP) and the outputs are CVODE's own
+  // interpolant (CVodeGetDky), which is what CV_NORMAL returns too. Done here, it saves the
+  // second interpolation CV_NORMAL makes at every output for its root check and the entry
+  // cost of a CVode call per output. A root found beyond the output time stays pending: the
+  // outputs before it are interpolated from the same step, and the switch happens when time
+  // reaches it (unless a new input or load restarts CVODE first, which forgets it).
   void advance_to(double t_end) {
     if (!(t_end >= t)) throw SimulatorError("advance_to: time must not go back");
     int guard = 0;
@@ -402,60 +446,61 @@ struct Simulator::Impl {
         if (!mode_decided) settle_contact();
         mode_decided = false;
         init_cvode();
+        t_cvode = t;
+        root_pending = false;
       }
       // CVODE may step past t_end and interpolate back (that is what keeps steps long); it
       // must not step past a knot of the input, where the right-hand side kinks or jumps.
       const double knot = held ? std::numeric_limits<double>::infinity() : input.next_knot_after(t);
       const double tout = std::min(t_end, knot);
+      if (root_pending && root_t <= tout) {
+        t = root_t;
+        y = root_y;
+        root_pending = false;
+        process_root(root_found.data());
+        if (++guard > 100000) throw SimulatorError("contact chattering: too many switches");
+        continue;
+      }
+      if (t_cvode >= tout) {  // inside the last step: interpolate
+        check(CVodeGetDky(cvode.get(), tout, 0, yv.get()), "CVodeGetDky");
+        const double* yd = N_VGetArrayPointer(yv.get());
+        for (int k = 0; k < n; ++k) y[k] = yd[k];
+        t = tout;
+        if (!held && t == knot && input.jumps_at(t))
+          needs_init = true;  // restart after a jump of the input (a kink needs only the stop)
+        continue;
+      }
+      if (root_pending) {
+        // Cannot happen: a pending root lies inside the last step, so tout < root_t <= t_cvode.
+        throw SimulatorError("internal: stepping past a pending root");
+      }
       if (knot != last_tstop) {
         check(CVodeSetStopTime(cvode.get(), std::isfinite(knot) ? knot : 1e300), "CVodeSetStopTime");
         last_tstop = knot;
       }
-      // CV_NORMAL: CVODE steps past tout and interpolates back. (CV_ONE_STEP with our own
-      // interpolation cut the benchmark's instructions by 19 % but moved the effects' energy
-      // balance past its 1e-6 bound in tests/sim: not kept.)
-      double tret = t;
-      int found[2] = {0, 0};
       if (++steps_this_call > options.max_steps_per_call) {
         throw SimulatorError("CVode failed: CV_TOO_MUCH_WORK: more than " +
-                             std::to_string(options.max_steps_per_call) + " calls before t = " +
+                             std::to_string(options.max_steps_per_call) + " steps before t = " +
                              std::to_string(t_end) + " s (SimOptions::max_steps_per_call)");
       }
-      const int flag = CVode(cvode.get(), tout, yv.get(), &tret, CV_NORMAL);
+      double tret = t;
+      const int flag = CVode(cvode.get(), tout, yv.get(), &tret, CV_ONE_STEP);
       check(flag, "CVode");
-      if (flag == CV_ROOT_RETURN) check(CVodeGetRootInfo(cvode.get(), found), "CVodeGetRootInfo");
+      check(CVodeGetCurrentTime(cvode.get(), &t_cvode), "CVodeGetCurrentTime");
+      if (flag == CV_ROOT_RETURN) {
+        check(CVodeGetRootInfo(cvode.get(), root_found.data()), "CVodeGetRootInfo");
+        const double* yd = N_VGetArrayPointer(yv.get());
+        for (int k = 0; k < n; ++k) root_y[k] = yd[k];
+        root_t = tret;
+        root_pending = true;
+      }
+    }
+    if (cvode) {
       long nst = 0;
       CVodeGetNumSteps(cvode.get(), &nst);
       steps = nst;
-      static const bool print_stats = std::getenv("HASEL_CVODE_STATS") != nullptr;
-      if (print_stats) {
-        long nfe = 0, nls = 0, netf = 0, nni = 0, nncf = 0;
-        CVodeGetNumRhsEvals(cvode.get(), &nfe);
-        CVodeGetNumLinSolvSetups(cvode.get(), &nls);
-        CVodeGetNumErrTestFails(cvode.get(), &netf);
-        CVodeGetNumNonlinSolvIters(cvode.get(), &nni);
-        CVodeGetNumNonlinSolvConvFails(cvode.get(), &nncf);
-        std::fprintf(stderr, "t=%g nst=%ld nfe=%ld nls=%ld netf=%ld nni=%ld nncf=%ld\n", t, nst, nfe, nls, netf, nni, nncf);
-      }
-      const double* yd = N_VGetArrayPointer(yv.get());
-      for (int k = 0; k < n; ++k) y[k] = yd[k];
-      t = tret;
-      if (flag == CV_ROOT_RETURN) {
-        if (mode == Contact::kNone) {
-          if (found[0]) pin(Contact::kRest, 0.0);
-          else if (found[1]) pin(Contact::kFullZip, q_max);
-          const double F = net_force(y.data());
-          if ((mode == Contact::kRest && F > 0.0) || (mode == Contact::kFullZip && F < 0.0))
-            release();
-        } else {
-          release();
-        }
-        needs_init = true;
-        mode_decided = true;
-        if (++guard > 100000) throw SimulatorError("contact chattering: too many switches");
-      } else if (!held && t == knot && input.jumps_at(t)) {
-        needs_init = true;  // restart after a jump of the input (a kink needs only the stop)
-      }
+      static const bool stats_wanted = std::getenv("HASEL_CVODE_STATS") != nullptr;
+      if (stats_wanted) print_stats();
     }
     sync_energy();
     record_history();

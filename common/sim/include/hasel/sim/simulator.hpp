@@ -50,6 +50,11 @@ struct SimOptions {
   /// charge moves, and the first kink of the input after that fails the error test at hmin.
   double max_step_pinned_s = 1e-3;
   long max_steps_per_call = 200000;
+  /// CVODE's Newton convergence coefficient (CVodeSetNonlinConvCoef; CVODE's default 0.1).
+  /// A looser Newton solve leaves an iteration error that the local error test then sees:
+  /// on bench_sim's case (rtol 1e-6) 0.1 takes 2603 steps with 215 error-test failures,
+  /// 0.01 takes 1076 steps with 31 (results within the same error of the reference).
+  double nonlin_conv_coef = 0.01;
 };
 
 enum class Contact { kNone = 0, kRest = 1, kFullZip = 2 };
