@@ -31,12 +31,19 @@ struct CaseOptions {
   std::function<void(hasel::io::Experiment&)> tamper;  ///< applied to both records
   std::vector<hd::Effect> candidates;                  ///< empty: the whole catalogue
   bool use_current = true;
+  // The records (defaults: 10 s of two trapezoids fitted, 6 s of biased sines held out).
+  int fit_profile = 0, hold_profile = 1;
+  double fit_s = 10.0, hold_s = 6.0, rate_Hz = kRate, mass_kg = kMass, volts = 5000;
+  double q_noise_m = kQNoise, i_noise_A = kINoise;
+  unsigned seed = 11;
 };
 
 inline Run run_case(const hd::EffectParams& eff, const CaseOptions& c = {}) {
   const auto truth = hi::synthetic_truth();
-  auto a = hd::synthetic_record(truth, eff, kMass, 0, 10.0, kRate, 5000, kQNoise, kINoise, 11);
-  auto b = hd::synthetic_record(truth, eff, kMass, 1, 6.0, kRate, 5000, kQNoise, kINoise, 12);
+  auto a = hd::synthetic_record(truth, eff, c.mass_kg, c.fit_profile, c.fit_s, c.rate_Hz, c.volts,
+                                c.q_noise_m, c.i_noise_A, c.seed);
+  auto b = hd::synthetic_record(truth, eff, c.mass_kg, c.hold_profile, c.hold_s, c.rate_Hz, c.volts,
+                                c.q_noise_m, c.i_noise_A, c.seed + 1);
   if (c.tamper) {
     c.tamper(a);
     c.tamper(b);

@@ -70,6 +70,31 @@ TEST(DiscrepancyDiagnose, NoEffectIsNoDiscrepancy) {
   EXPECT_EQ(r.d.verdict, "no_discrepancy");
 }
 
+TEST(DiscrepancyDiagnose, NoEffectWithVoltageKinksOffTheSampleGridIsNoDiscrepancy) {
+  // A staircase at 250 Hz whose 80 ms ramps start and end between samples: the model sees the
+  // linear interpolation of the sampled V, so the residuals carry structure (Ljung-Box, corr
+  // with dV/dt, loop area flag it) but no excess over the noise, and no candidate explains it.
+  CaseOptions c;
+  c.fit_profile = 3;
+  c.hold_profile = 4;
+  c.fit_s = 8;
+  c.hold_s = 5;
+  c.rate_Hz = 250;
+  c.mass_kg = 0.1;
+  c.volts = 4000;
+  c.q_noise_m = 0.6e-6;
+  c.i_noise_A = 1e-6;
+  c.seed = 300;
+  const auto r = run_case({}, c);
+  EXPECT_EQ(r.d.verdict, "no_discrepancy");
+  bool flagged = false;
+  for (const auto& R : r.d.experiments) flagged = flagged || !R.noise_failures.empty();
+  EXPECT_TRUE(flagged) << "the case no longer exercises structure below the noise";
+  bool noted = false;
+  for (const auto& n : r.d.notes) noted = noted || n.find("below the noise level") != std::string::npos;
+  EXPECT_TRUE(noted);
+}
+
 TEST(DiscrepancyDiagnose, InventedEffectIsNotMisnamed) {
   // A 1.3 Hz table vibration on the laser reading: outside the catalogue.
   CaseOptions c;

@@ -5,7 +5,8 @@
 //                                              60 s at 1 kHz, + half as long held out); prints
 //                                              the data, the wall time, the per-candidate times
 //                                              and the verdict on the 60 s target.
-//   bench_discrepancy --suite [--quick]        synthetic evaluation suite (suite.hpp): naming
+//   bench_discrepancy --suite [--quick] [--only LABEL] [--verbose] [--threads N]
+//                                              synthetic evaluation suite (suite.hpp): naming
 //                                              accuracy, false-discovery rate, confusion table.
 #include <chrono>
 #include <cstdio>
@@ -64,12 +65,20 @@ int run_benchmark(double duration, double rate) {
 int main(int argc, char** argv) {
   if (argc > 1 && std::strcmp(argv[1], "--suite") == 0) {
     bool quick = false;
+    bool verbose = false;
     int threads = 2;
+    std::string only;
     for (int k = 2; k < argc; ++k) {
       if (std::strcmp(argv[k], "--quick") == 0) quick = true;
-      if (std::strcmp(argv[k], "--threads") == 0 && k + 1 < argc) threads = std::atoi(argv[++k]);
+      else if (std::strcmp(argv[k], "--verbose") == 0) verbose = true;
+      else if (std::strcmp(argv[k], "--threads") == 0 && k + 1 < argc) threads = std::atoi(argv[++k]);
+      else if (std::strcmp(argv[k], "--only") == 0 && k + 1 < argc) only = argv[++k];
+      else {
+        std::fprintf(stderr, "bench_discrepancy: unknown argument '%s'\n", argv[k]);
+        return 2;
+      }
     }
-    return hasel::discrepancy::bench::run_suite(quick, threads);
+    return hasel::discrepancy::bench::run_suite(quick, threads, only, verbose);
   }
   const double duration = argc > 1 ? std::atof(argv[1]) : 60.0;
   const double rate = argc > 2 ? std::atof(argv[2]) : 1000.0;

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <functional>
 #include <map>
 #include <string>
@@ -126,11 +127,15 @@ std::vector<Case> make_cases(bool quick) {
 
 }  // namespace
 
-int run_suite(bool quick, int threads) {
+int run_suite(bool quick, int threads, const std::string& only, bool verbose) {
   using Clock = std::chrono::steady_clock;
   const auto t0 = Clock::now();
   const auto truth = identify::synthetic_truth();
-  const auto cases = make_cases(quick);
+  auto cases = make_cases(quick);
+  if (!only.empty())
+    cases.erase(std::remove_if(cases.begin(), cases.end(),
+                               [&](const Case& c) { return c.label.find(only) == std::string::npos; }),
+                cases.end());
   std::printf("suite: %zu cases (%s)\n", cases.size(), quick ? "quick" : "full");
   std::map<std::string, std::map<std::string, int>> confusion;
   int effect_cases = 0, correct = 0, namings = 0, false_namings = 0, clean_cases = 0, clean_named = 0;
@@ -147,6 +152,8 @@ int run_suite(bool quick, int threads) {
     mf.params = truth;
     DiagnoseOptions o;
     o.num_threads = threads;
+    if (const char* s = std::getenv("HASEL_SUITE_SUBSTEPS")) o.integrator.substeps = std::atoi(s);
+    if (verbose) o.progress = [](const std::string& m) { std::printf("    %s\n", m.c_str()); };
     const auto tc = Clock::now();
     const auto d = diagnose(mf, fit, hold, o);
     const double secs = std::chrono::duration<double>(Clock::now() - tc).count();

@@ -7,9 +7,12 @@
 // naming accuracy, the false-discovery rate and the confusion table.
 #pragma once
 
+#include <string>
+
 namespace hasel::discrepancy::bench {
 
-/// quick: one size per effect. Returns 0 (figures are printed; no pass/fail).
-int run_suite(bool quick, int threads);
+/// quick: one size per effect; only: run the cases whose label contains it; verbose: print
+/// the diagnosis' progress. Returns 0 (figures are printed; no pass/fail).
+int run_suite(bool quick, int threads, const std::string& only = "", bool verbose = false);
 
 }  // namespace hasel::discrepancy::bench

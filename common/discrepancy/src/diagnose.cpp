@@ -714,6 +714,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
   double cur_score = D.baseline_score, cur_chi2 = chi2_tot0;
   std::vector<Effect> named;
   std::string stop_reason;
+  bool any_decisive = false;  // some candidate's score gain passed `decisive` in some round
   if (consistent) {
     D.verdict = "no_discrepancy";
     say("residuals are consistent with the noise: no discrepancy");
@@ -838,6 +839,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
     });
     const auto& c1 = results[0];
     const bool decisive = c1.delta_score > opt.decisive;
+    any_decisive = any_decisive || decisive;
     // Clear margin: the runner-up is worse by the absolute margin and by 10 % of what the best
     // candidate still leaves unexplained (its excess chi-square over the noise).
     const double c1_excess = std::max(0.0, c1.chi2_fit + c1.chi2_holdout - n_tot);
@@ -880,6 +882,23 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
     break;
   }
   const double final_explained = (chi2_tot0 - cur_chi2) / std::max(chi2_tot0 - n_tot, 1e-9);
+  // Structure below the noise: some residual test flagged the records, but the residuals
+  // carry no excess over the noise (the chi-square test passes on all data) and no candidate
+  // gives decisive evidence. Sampling the input (the model interpolates the measured V between
+  // samples; the true V kinks between them) leaves such structure in effect-free records at
+  // a few per cent of the noise variance; it is not a discrepancy the data can attribute.
+  const bool below_noise = named.empty() && !any_decisive && noise_consistent(chi2_tot0, base.fit.n() + base.hold.n(), opt);
+  if (D.verdict.empty() && below_noise) {
+    D.verdict = "no_discrepancy";
+    std::string flagged;
+    for (const auto& R : D.experiments)
+      for (const auto& f : R.noise_failures) flagged += (flagged.empty() ? "" : ", ") + R.source + ":" + f;
+    char b[200];
+    std::snprintf(b, sizeof b, "chi2/n %.4g over all %zu samples is consistent with the noise and no candidate gives decisive evidence",
+                  chi2_tot0 / std::max(1.0, n_tot), base.fit.n() + base.hold.n());
+    D.notes.push_back(std::string("residual structure below the noise level: ") + b + " (tests flagged: " + flagged + ")");
+    say("residual structure below the noise level (chi2 consistent, no decisive candidate): no discrepancy");
+  }
   if (D.verdict.empty()) {
     if (!named.empty() && final_explained >= opt.explained) {
       D.verdict = "named";
