@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <functional>
 #include <map>
 #include <string>
@@ -152,7 +151,6 @@ int run_suite(bool quick, int threads, const std::string& only, bool verbose) {
     mf.params = truth;
     DiagnoseOptions o;
     o.num_threads = threads;
-    if (const char* s = std::getenv("HASEL_SUITE_SUBSTEPS")) o.integrator.substeps = std::atoi(s);
     if (verbose) o.progress = [](const std::string& m) { std::printf("    %s\n", m.c_str()); };
     const auto tc = Clock::now();
     const auto d = diagnose(mf, fit, hold, o);
