@@ -8,7 +8,7 @@ hasel_add_gtest(fleet_unit_tests
   LABELS services)
 hasel_add_gtest(fleet_integration_tests SERIAL
   SOURCES test_fleet.cpp
-  LIBS hasel_service hasel_control_sim hasel_recording
+  LIBS hasel_service hasel_control_sim hasel_recording hasel_deploy
   LABELS integration)
 target_include_directories(fleet_integration_tests PRIVATE ${HASEL_SOURCE_DIR}/tools/bench_fleet)
 foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator recorder)

@@ -3,11 +3,11 @@
 # IIO backend, shadow twin).
 hasel_add_gtest(integration_tests SERIAL
   SOURCES test_rig.cpp
-  LIBS hasel_service hasel_control_sim
+  LIBS hasel_service hasel_control_sim hasel_deploy
   LABELS integration)
 hasel_add_gtest(device_integration_tests SERIAL
   SOURCES test_device.cpp
-  LIBS hasel_service hasel_control_sim hasel_recording hasel_io
+  LIBS hasel_service hasel_control_sim hasel_recording hasel_io hasel_deploy
   LABELS integration)
 foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator)
   string(TOUPPER ${svc} SVC)

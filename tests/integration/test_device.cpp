@@ -6,8 +6,6 @@
 //   174 iio start-up errors                       175 shadow twin in real time
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -25,6 +23,7 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/control/metrics.hpp"
 #include "hasel/dds/dds.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/schema.hpp"
@@ -62,57 +61,9 @@ json summary_of(const std::string& log) {
   return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
 }
 
-class Child {
- public:
-  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& log,
-        const std::vector<std::pair<std::string, std::string>>& env = {}) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      sigset_t none;
-      sigemptyset(&none);
-      sigprocmask(SIG_SETMASK, &none, nullptr);
-      for (const auto& [k, v] : env) setenv(k.c_str(), v.c_str(), 1);
-      FILE* f = fopen(log.c_str(), "w");
-      if (f) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      std::vector<char*> argv;
-      argv.push_back(const_cast<char*>(exe.c_str()));
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(exe.c_str(), argv.data());
-      _exit(127);
-    }
-  }
-  ~Child() { stop(); }
-  std::optional<int> wait(double timeout_s) {
-    if (status_) return status_;
-    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
-    for (;;) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        return status_;
-      }
-      if (service::monotonic_ns() >= end) return std::nullopt;
-      usleep(2000);
-    }
-  }
-  void stop() {
-    if (pid_ <= 0 || status_) return;
-    ::kill(pid_, SIGTERM);
-    if (!wait(5)) {
-      ::kill(pid_, SIGKILL);
-      wait(3);
-    }
-  }
-
- private:
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-};
+// The services and the recorder: stdout + stderr into a log; SIGTERM, then SIGKILL after 5 s,
+// on destruction.
+using Child = deploy::ChildProcess;
 
 json rig_config(const std::string& file) {
   const std::string dir = kSrc + "/deploy/services/";
@@ -216,7 +167,14 @@ class Procs {
       args = {"--config", cfg_path, "--domain", std::to_string(domain_), "--tag", tag_};
     }
     args.insert(args.end(), extra.begin(), extra.end());
-    children_[name] = std::make_unique<Child>(kExe.at(kind), args, log(name), env);
+    deploy::ProcessSpec spec;
+    spec.name = name;
+    spec.exe = kExe.at(kind);
+    spec.args = args;
+    for (const auto& [k, v] : env) spec.env[k] = v;
+    spec.log_file = log(name);
+    spec.stop_grace_s = 5;
+    children_[name] = std::make_unique<Child>(spec);
   }
   std::string log(const std::string& name) const { return (dir_ / (name + ".log")).string(); }
   Child& child(const std::string& name) { return *children_.at(name); }

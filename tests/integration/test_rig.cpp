@@ -7,8 +7,6 @@
 //   155 disturbance Fig. 11 (IA)                156 dead peer -> plant exits with an error
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -24,6 +22,7 @@
 
 #include "hasel/control/config_files.hpp"
 #include "hasel/dds/dds.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/service/runtime.hpp"
 
 namespace fs = std::filesystem;
@@ -44,64 +43,8 @@ const Exe kPeers[] = {{"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
                       {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE}};
 const char* kPlantExe = HASEL_PLANT_SIMULATOR_EXE;
 
-// A child process; SIGTERM then SIGKILL on destruction. PR_SET_PDEATHSIG kills it if the test
-// process dies first.
-class Child {
- public:
-  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      sigset_t none;
-      sigemptyset(&none);
-      sigprocmask(SIG_SETMASK, &none, nullptr);
-      FILE* f = fopen(log.c_str(), "w");
-      if (f) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      std::vector<char*> argv;
-      argv.push_back(const_cast<char*>(exe.c_str()));
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(exe.c_str(), argv.data());
-      _exit(127);
-    }
-  }
-  ~Child() { stop(); }
-  pid_t pid() const { return pid_; }
-  /// Exit status if it has exited (waits up to timeout_s), else nullopt.
-  std::optional<int> wait(double timeout_s) {
-    if (status_) return status_;
-    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
-    for (;;) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        return status_;
-      }
-      if (service::monotonic_ns() >= end) return std::nullopt;
-      usleep(2000);
-    }
-  }
-  void kill9() {
-    ::kill(pid_, SIGKILL);
-    wait(5);
-  }
-  void signal(int sig) { ::kill(pid_, sig); }
-  void stop() {
-    if (pid_ <= 0 || status_) return;
-    ::kill(pid_, SIGTERM);
-    if (!wait(3)) {
-      ::kill(pid_, SIGKILL);
-      wait(3);
-    }
-  }
-
- private:
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-};
+// The services: stdout + stderr into a log; SIGTERM, then SIGKILL after 3 s, on destruction.
+using Child = deploy::ChildProcess;
 
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
@@ -433,7 +376,7 @@ TEST(Rig, KilledControllerDrivesAmplifierToZero) {
   const auto st = rig.run_until_plant_exits(60, [&] {
     if (killed_at == 0 && rig.rec.truth.size() > 1500) {
       killed_at = service::realtime_ns();
-      rig.child("controller").kill9();
+      rig.child("controller").stop(SIGKILL, 5);
     }
   });
   ASSERT_TRUE(st && *st == 0) << slurp(rig.log("plant_simulator"));
@@ -557,7 +500,7 @@ TEST(Rig, DeadPeerEndsLockstepRunWithError) {
     static bool done = false;
     if (!done && rig.rec.truth.size() > 50) {
       done = true;
-      rig.child("controller").kill9();
+      rig.child("controller").stop(SIGKILL, 5);
     }
   });
   ASSERT_TRUE(st.has_value()) << "plant hung";

@@ -16,7 +16,6 @@
 #include <sched.h>
 #include <signal.h>
 #include <sys/ioctl.h>
-#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -43,6 +42,7 @@
 
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/deployment.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/recording/reader.hpp"
 
 namespace fs = std::filesystem;
@@ -200,66 +200,25 @@ class TwoHosts {
   int ctl_sock_ = -1;
 };
 
+using Child = deploy::ChildProcess;
+
 // `ip netns exec <ns> <exe> <args>` with CYCLONEDDS_URI; stdout and stderr to a log. SIGTERM
-// then SIGKILL on destruction; PR_SET_PDEATHSIG kills it if the test process dies first (ip
-// netns exec execs the program in place, so the pid is the service's).
-class Child {
- public:
-  Child(const std::string& ns, const std::string& exe, const std::vector<std::string>& args,
-        const std::string& cyclone_uri, const std::string& log) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      sigset_t none;
-      sigemptyset(&none);
-      sigprocmask(SIG_SETMASK, &none, nullptr);
-      if (FILE* f = fopen(log.c_str(), "w")) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      setenv("CYCLONEDDS_URI", cyclone_uri.c_str(), 1);
-      std::vector<std::string> all{"ip", "netns", "exec", ns, exe};
-      all.insert(all.end(), args.begin(), args.end());
-      std::vector<char*> argv;
-      for (auto& a : all) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execvp("ip", argv.data());
-      _exit(127);
-    }
-  }
-  ~Child() { stop(SIGTERM, 3); }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  /// Exit status if it has exited (waits up to timeout_s), else nullopt.
-  std::optional<int> wait(double timeout_s) {
-    if (status_ || pid_ <= 0) return status_;
-    const int64_t end = monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
-    for (;;) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        return status_;
-      }
-      if (monotonic_ns() >= end) return std::nullopt;
-      usleep(2000);
-    }
-  }
-  /// sig, then SIGKILL after grace_s; the exit status.
-  std::optional<int> stop(int sig, double grace_s) {
-    if (pid_ <= 0 || status_) return status_;
-    ::kill(pid_, sig);
-    if (!wait(grace_s)) {
-      ::kill(pid_, SIGKILL);
-      wait(3);
-    }
-    return status_;
-  }
-
- private:
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-};
+// then SIGKILL after 3 s on destruction (ip netns exec execs the program in place, so the pid is
+// the service's).
+std::unique_ptr<Child> start_in_namespace(const std::string& ns, const std::string& exe,
+                                          const std::vector<std::string>& args,
+                                          const std::string& cyclone_uri, const std::string& name,
+                                          const std::string& log) {
+  deploy::ProcessSpec spec;
+  spec.name = name;
+  spec.exe = deploy::find_executable("ip", "");
+  if (spec.exe.empty()) spec.exe = "ip";  // fails to exec: status 127, the reason in the log
+  spec.args = {"netns", "exec", ns, exe};
+  spec.args.insert(spec.args.end(), args.begin(), args.end());
+  spec.env["CYCLONEDDS_URI"] = cyclone_uri;
+  spec.log_file = log;
+  return std::make_unique<Child>(spec);
+}
 
 json rig_config(const std::string& file) {
   const std::string dir = kSrc + "/deploy/services/";
@@ -318,7 +277,7 @@ class AcrossMachines : public ::testing::Test {
 
   Child& start(const std::string& name, const std::string& ns, const std::string& exe,
                const std::vector<std::string>& args, const std::string& xml_file) {
-    children_[name] = std::make_unique<Child>(ns, exe, args, "file://" + xml_file, log(name));
+    children_[name] = start_in_namespace(ns, exe, args, "file://" + xml_file, name, log(name));
     return *children_[name];
   }
   Child& child(const std::string& name) { return *children_.at(name); }
@@ -386,8 +345,8 @@ TEST_F(AcrossMachines, LoopRunsAndLinkDownDrivesAmplifierToZero) {
   ASSERT_TRUE(st.has_value()) << "plant did not finish";
   ASSERT_EQ(*st, 0) << slurp(log("plant_simulator"));
   child("amplifier_output").wait(5);  // ends with the plant (writes 0 V at exit)
-  const auto rec_st = child("recorder").stop(SIGINT, 15);
-  ASSERT_TRUE(rec_st && *rec_st == 0) << slurp(log("recorder"));
+  const int rec_st = child("recorder").stop(SIGINT, 15);
+  ASSERT_EQ(rec_st, 0) << slurp(log("recorder"));
 
   const recording::RecordingReader r(db);
   using namespace dds::topic_names;

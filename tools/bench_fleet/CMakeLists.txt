@@ -3,7 +3,7 @@
 # deadline misses, recorder loss by sequence gaps), against the 16-actuator target. A benchmark
 # program, not a ctest: prints figures. fleet_run.hpp is shared with tests/fleet.
 add_executable(bench_fleet bench_fleet.cpp)
-target_link_libraries(bench_fleet PRIVATE hasel_service hasel_control_sim hasel_recording nlohmann_json::nlohmann_json
+target_link_libraries(bench_fleet PRIVATE hasel_service hasel_control_sim hasel_recording hasel_deploy nlohmann_json::nlohmann_json
   CLI11::CLI11)
 target_compile_definitions(bench_fleet PRIVATE HASEL_SOURCE_DIR="${HASEL_SOURCE_DIR}")
 foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator recorder)

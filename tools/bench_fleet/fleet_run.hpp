@@ -6,8 +6,6 @@
 #pragma once
 
 #include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -26,6 +24,7 @@
 
 #include "hasel/control/closed_loop.hpp"
 #include "hasel/control/config_files.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/recording/reader.hpp"
 #include "hasel/service/runtime.hpp"
 
@@ -50,56 +49,11 @@ inline json summary_of(const std::string& log) {
   return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
 }
 
-/// A child process; SIGTERM then SIGKILL on destruction; dies with its parent.
-class Child {
- public:
-  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      sigset_t none;
-      sigemptyset(&none);
-      sigprocmask(SIG_SETMASK, &none, nullptr);
-      if (FILE* f = fopen(log.c_str(), "w")) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      std::vector<char*> argv{const_cast<char*>(exe.c_str())};
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(exe.c_str(), argv.data());
-      _exit(127);
-    }
-  }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-  ~Child() { stop(); }
-  /// Exit status once exited (waits up to timeout_s), else nullopt.
-  std::optional<int> wait(double timeout_s) {
-    if (status_) return status_;
-    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
-    for (;;) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        return status_;
-      }
-      if (service::monotonic_ns() >= end) return std::nullopt;
-      usleep(5000);
-    }
-  }
-  void stop(double grace_s = 5) {
-    if (pid_ <= 0 || status_) return;
-    ::kill(pid_, SIGTERM);
-    if (!wait(grace_s)) {
-      ::kill(pid_, SIGKILL);
-      wait(3);
-    }
-  }
-
- private:
-  pid_t pid_ = -1;
-  std::optional<int> status_;
+/// A service process of a run: stdout + stderr into `log`; stop() and the destructor send
+/// SIGTERM, then SIGKILL after 5 s; dies with its parent.
+struct Child : deploy::ChildProcess {
+  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& log)
+      : deploy::ChildProcess(exe, args, log, 5) {}
 };
 
 struct Executables {
@@ -169,7 +123,7 @@ class FleetRun {
     }
     if (recorder_) {
       std::this_thread::sleep_for(std::chrono::milliseconds(500));
-      recorder_->stop(10);
+      recorder_->stop(SIGTERM, 10);
     }
     return st;
   }

@@ -18,9 +18,6 @@
 // median one-way latency); lockstep >= 5x faster than real time at 1 kHz (5000 cycles/s).
 //
 //   bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -41,6 +38,7 @@
 #include <vector>
 
 #include "hasel/dds/dds.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/service/runtime.hpp"
 
 namespace fs = std::filesystem;
@@ -56,52 +54,15 @@ std::string slurp(const std::string& path) {
   return ss.str();
 }
 
-class Child {
- public:
-  Child(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      FILE* f = fopen(log.c_str(), "w");
-      if (f) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      std::vector<char*> argv{const_cast<char*>(exe.c_str())};
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execvp(exe.c_str(), argv.data());
-      std::fprintf(stderr, "exec %s failed\n", exe.c_str());
-      _exit(127);
-    }
-  }
-  ~Child() { stop(); }
-  std::optional<int> wait(double timeout_s) {
-    if (status_) return status_;
-    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-    for (;;) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        return status_;
-      }
-      if (std::chrono::steady_clock::now() >= end) return std::nullopt;
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    }
-  }
-  void stop() {
-    if (pid_ <= 0 || status_) return;
-    ::kill(pid_, SIGTERM);
-    if (!wait(3)) {
-      ::kill(pid_, SIGKILL);
-      wait(3);
-    }
-  }
+// ddsperf, the services and the hasel pong: stdout + stderr into a log; SIGTERM, then SIGKILL
+// after 3 s, on stop() or destruction.
+using Child = deploy::ChildProcess;
 
- private:
-  pid_t pid_ = -1;
-  std::optional<int> status_;
-};
+/// ddsperf from the PATH ("ddsperf" if there is none: its exec fails, status 127).
+std::string ddsperf_exe() {
+  const std::string p = deploy::find_executable("ddsperf", "");
+  return p.empty() ? "ddsperf" : p;
+}
 
 struct Stats {
   double p50 = NAN, p99 = NAN, max = NAN;
@@ -141,9 +102,9 @@ DdsperfResult run_ddsperf(int domain, const std::string& xml_path, double secs, 
   const std::string dur = std::to_string(static_cast<int>(std::ceil(secs)));
   DdsperfResult r;
   {
-    Child pong("ddsperf", {"-i", d, "-D", std::to_string(static_cast<int>(secs) + 15), "pong"}, dir + "/pong.log");
+    Child pong(ddsperf_exe(), {"-i", d, "-D", std::to_string(static_cast<int>(secs) + 15), "pong"}, dir + "/pong.log");
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    Child ping("ddsperf", {"-i", d, "-D", dur, "ping"}, dir + "/ping.log");
+    Child ping(ddsperf_exe(), {"-i", d, "-D", dur, "ping"}, dir + "/ping.log");
     const auto st = ping.wait(secs + 30);
     pong.stop();
     if (!st) {

@@ -116,7 +116,8 @@ std::string describe_exit(const std::string& name, int status) {
          describe_status(status);
 }
 
-ChildProcess::ChildProcess(const ProcessSpec& spec) : name_(spec.name), log_(spec.log_file) {
+ChildProcess::ChildProcess(const ProcessSpec& spec)
+    : name_(spec.name), log_(spec.log_file), stop_grace_s_(spec.stop_grace_s) {
   // Everything the child needs is built before fork (no allocation in the child).
   std::vector<std::string> env_store;
   for (char** e = environ; e && *e; ++e) {
@@ -189,8 +190,25 @@ ChildProcess::ChildProcess(const ProcessSpec& spec) : name_(spec.name), log_(spe
   }
 }
 
+namespace {
+ProcessSpec logged_spec(const std::string& exe, const std::vector<std::string>& args,
+                        const std::string& log_file, double stop_grace_s) {
+  ProcessSpec spec;
+  spec.name = std::filesystem::path(exe).filename().string();
+  spec.exe = exe;
+  spec.args = args;
+  spec.log_file = log_file;
+  spec.stop_grace_s = stop_grace_s;
+  return spec;
+}
+}  // namespace
+
+ChildProcess::ChildProcess(const std::string& exe, const std::vector<std::string>& args,
+                           const std::string& log_file, double stop_grace_s)
+    : ChildProcess(logged_spec(exe, args, log_file, stop_grace_s)) {}
+
 ChildProcess::~ChildProcess() {
-  if (pid_ > 0 && !poll()) stop(SIGTERM, 3);
+  if (pid_ > 0 && !poll()) stop();
   close_output();
 }
 
@@ -219,6 +237,8 @@ std::optional<int> ChildProcess::wait(double timeout_s) {
 void ChildProcess::signal(int sig) {
   if (pid_ > 0 && !poll()) ::kill(pid_, sig);
 }
+
+int ChildProcess::stop() { return stop(SIGTERM, stop_grace_s_); }
 
 int ChildProcess::stop(int first, double grace_s) {
   if (auto s = poll()) return *s;

@@ -1,8 +1,9 @@
-// Child processes of the launchers (`hasel launch`, `hasel rig`): fork + exec with a working
-// directory and extra environment, output into a log file or a pipe, exit status as a number
-// (128 + signal when killed), stop = a first signal, a grace period, then SIGKILL. Children die
-// with the launcher (PR_SET_PDEATHSIG) and live in their own process group, so a terminal's
-// Ctrl-C reaches the launcher only and the launcher decides how they stop.
+// Child processes of the launchers (`hasel launch`, `hasel rig`), and of the multi-process tests
+// and rig benchmarks: fork + exec with a working directory and extra environment, output into a
+// log file or a pipe, exit status as a number (128 + signal when killed), stop = a first signal,
+// a grace period, then SIGKILL. Children die with the launcher (PR_SET_PDEATHSIG) and live in
+// their own process group, so a terminal's Ctrl-C reaches the launcher only and the launcher
+// decides how they stop.
 #pragma once
 
 #include <sys/types.h>
@@ -24,6 +25,8 @@ struct ProcessSpec {
   std::map<std::string, std::string> env;  ///< set on top of the launcher's environment
   std::string log_file;  ///< stdout + stderr into this file (truncated) unless `capture`
   bool capture = false;  ///< stdout + stderr into a pipe: output_fd()
+  /// stop() and the destructor: SIGTERM, then SIGKILL after this many seconds.
+  double stop_grace_s = 3;
 };
 
 class ChildProcess {
@@ -31,7 +34,11 @@ class ChildProcess {
   /// Starts the process. Throws std::runtime_error if fork/pipe fail; a failed exec shows as
   /// status 127 with the reason in the output.
   explicit ChildProcess(const ProcessSpec& spec);
-  ~ChildProcess();  ///< stop(SIGTERM, 3 s) if still running
+  /// The common case: `exe args...` with stdout + stderr into log_file (truncated), named after
+  /// the executable's file name, the launcher's working directory and environment.
+  ChildProcess(const std::string& exe, const std::vector<std::string>& args,
+               const std::string& log_file, double stop_grace_s = 3);
+  ~ChildProcess();  ///< stop() if still running
   ChildProcess(const ChildProcess&) = delete;
   ChildProcess& operator=(const ChildProcess&) = delete;
 
@@ -51,9 +58,12 @@ class ChildProcess {
   void signal(int sig);
   /// `first` now, SIGKILL after grace_s; the exit status (waits for it).
   int stop(int first, double grace_s);
+  /// stop(SIGTERM, the spec's stop_grace_s).
+  int stop();
 
  private:
   std::string name_, log_;
+  double stop_grace_s_ = 3;
   pid_t pid_ = -1;
   int out_fd_ = -1;
   std::optional<int> status_;
