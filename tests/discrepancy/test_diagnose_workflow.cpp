@@ -148,6 +148,32 @@ TEST(DiagnoseLoadEvents, FromColumnOrSidecarAndSegmented) {
   EXPECT_TRUE(has_regime);
 }
 
+TEST(DiagnoseLoadEvents, AKnownLoadChangeIsSimulatedNotReportedAsADiscrepancy) {
+  // 200 g, then 300 g from t = 3 s (on the sample grid), in both records: the diagnosis
+  // simulates the known schedule (momentum kept), so an effect-free record stays clean. The
+  // same records with the schedule withheld are not (the test's teeth).
+  const auto truth = hi::synthetic_truth();
+  const std::vector<hd::LoadEvent> loads{{3.0, 0.3}};
+  const auto a = hd::synthetic_record(truth, {}, 0.2, 0, 10.0, 200, 5000, 1e-6, 2e-6, 41, loads);
+  const auto b = hd::synthetic_record(truth, {}, 0.2, 1, 6.0, 200, 5000, 1e-6, 2e-6, 42, loads);
+  const auto pa = prepared(a), pb = prepared(b);
+  hasel::model::ModelFile mf;
+  mf.params = truth;
+  hd::DiagnoseOptions o;
+  o.num_threads = 1;
+  o.candidates = {Effect::kLoadMassError, Effect::kLeakage};
+  o.load_events[pa.source] = hd::load_events(a);
+  o.load_events[pb.source] = hd::load_events(b);
+  ASSERT_EQ(o.load_events[pa.source].size(), 1u);
+  const auto known = hd::diagnose(mf, {pa}, {pb}, o);
+  EXPECT_EQ(known.verdict, "no_discrepancy");
+  for (const auto& R : known.experiments) EXPECT_GT(R.nominal.fit_q, R.nominal.ceiling_q - 0.05) << R.source;
+  o.load_events.clear();
+  const auto withheld = hd::diagnose(mf, {pa}, {pb}, o);
+  EXPECT_NE(withheld.verdict, "no_discrepancy");
+  EXPECT_LT(withheld.experiments[0].nominal.fit_q, known.experiments[0].nominal.fit_q - 1.0);
+}
+
 // Zipping threshold hidden in records at one voltage level (fast ramps, 18 um noise), stroke only:
 // a load-mass error shifts the one equilibrium just as well, so the two explain the data nearly
 // equally and the verdict must be ambiguous, naming both and an experiment that separates them.

@@ -88,7 +88,7 @@ AugTrajectory<T> simulate(const Problem& P, const Data& d, const T* z) {
   EffectParamsT<T> e;
   apply(P, z, p, e);
   return simulate_record<T>(p, e, d.r.mass_kg, d.r.t, d.r.v, d.r.dt_s, d.r.curvature_weight, P.integ,
-                            d.r.factor > 1);
+                            d.r.factor > 1, d.r.loads);
 }
 
 template <typename T>
@@ -544,8 +544,10 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
     parallel_for(all.size(), opt.num_threads, [&](std::size_t k) {
       const auto& e = *all[k];
       const auto i = corrected_current(e);
+      const auto le = opt.load_events.find(e.source);
       recs[k].r = make_fit_record(e, i, identify::noise_sigma(i), P.base_p, P.base_e, P.integ,
-                                  P.use_current, opt.fit_rate, &logs[k]);
+                                  P.use_current, opt.fit_rate, &logs[k],
+                                  le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second);
     });
     for (std::size_t k = 0; k < all.size(); ++k) {
       say(logs[k]);
@@ -706,6 +708,11 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
   // Name: rounds of candidate fits.
   const double chi2_tot0 = base.fit.total() + base.hold.total();
   const double n_tot = static_cast<double>(base.fit.n() + base.hold.n());
+  // The excess chi-square a candidate must explain is never taken below its own noise
+  // fluctuation sqrt(2 n): below that there is nothing to explain, and a decisive but small
+  // gain (an effect fitting a sampling artefact, e.g. mass_scale 0.9999 on an effect-free
+  // staircase at 250 Hz: chi2 -19 of 6500) must not count as explaining all of it.
+  const double excess_floor = std::sqrt(2.0 * std::max(1.0, n_tot));
   bool consistent = noise_consistent(chi2_tot0, base.fit.n() + base.hold.n(), opt);
   for (const auto& R : D.experiments) consistent = consistent && R.consistent_with_noise;
   std::vector<FreeP> cur_fp = nominal_fp;
@@ -714,7 +721,6 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
   double cur_score = D.baseline_score, cur_chi2 = chi2_tot0;
   std::vector<Effect> named;
   std::string stop_reason;
-  bool any_decisive = false;  // some candidate's score gain passed `decisive` in some round
   if (consistent) {
     D.verdict = "no_discrepancy";
     say("residuals are consistent with the noise: no discrepancy");
@@ -773,7 +779,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
       cr.bic = cr.chi2_fit + cr.k * lnn;
       cr.score = cr.bic + cr.chi2_holdout;
       cr.delta_score = cur_score - cr.score;
-      cr.explained = (cur_chi2 - (cr.chi2_fit + cr.chi2_holdout)) / std::max(cur_chi2 - n_tot, 1e-9);
+      cr.explained = (cur_chi2 - (cr.chi2_fit + cr.chi2_holdout)) / std::max(cur_chi2 - n_tot, excess_floor);
       model::ModelParamsT<double> p;
       apply(j.Q, j.fo.z.data(), p, cr.fitted);
       cr.nominal_params = p;
@@ -839,14 +845,13 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
     });
     const auto& c1 = results[0];
     const bool decisive = c1.delta_score > opt.decisive;
-    any_decisive = any_decisive || decisive;
     // Clear margin: the runner-up is worse by the absolute margin and by 10 % of what the best
     // candidate still leaves unexplained (its excess chi-square over the noise).
     const double c1_excess = std::max(0.0, c1.chi2_fit + c1.chi2_holdout - n_tot);
     const bool margin_ok = results.size() < 2 ||
                            results[1].score - c1.score > std::max(opt.margin, 0.1 * c1_excess);
     for (auto& r : results) D.candidates.push_back(r);
-    const double total_explained = (chi2_tot0 - (c1.chi2_fit + c1.chi2_holdout)) / std::max(chi2_tot0 - n_tot, 1e-9);
+    const double total_explained = (chi2_tot0 - (c1.chi2_fit + c1.chi2_holdout)) / std::max(chi2_tot0 - n_tot, excess_floor);
     const bool can_continue = round < opt.max_rounds;
     if (decisive && margin_ok && (c1.explained >= opt.explained || (can_continue && c1.explained >= 0.3))) {
       const Effect e = parse_effect(c1.effect);
@@ -881,23 +886,23 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
                            : "no candidate gives decisive evidence";
     break;
   }
-  const double final_explained = (chi2_tot0 - cur_chi2) / std::max(chi2_tot0 - n_tot, 1e-9);
+  const double final_explained = (chi2_tot0 - cur_chi2) / std::max(chi2_tot0 - n_tot, excess_floor);
   // Structure below the noise: some residual test flagged the records, but the residuals
   // carry no excess over the noise (the chi-square test passes on all data) and no candidate
-  // gives decisive evidence. Sampling the input (the model interpolates the measured V between
+  // explains a material part of it (none was named). Sampling the input (the model interpolates the measured V between
   // samples; the true V kinks between them) leaves such structure in effect-free records at
   // a few per cent of the noise variance; it is not a discrepancy the data can attribute.
-  const bool below_noise = named.empty() && !any_decisive && noise_consistent(chi2_tot0, base.fit.n() + base.hold.n(), opt);
+  const bool below_noise = named.empty() && noise_consistent(chi2_tot0, base.fit.n() + base.hold.n(), opt);
   if (D.verdict.empty() && below_noise) {
     D.verdict = "no_discrepancy";
     std::string flagged;
     for (const auto& R : D.experiments)
       for (const auto& f : R.noise_failures) flagged += (flagged.empty() ? "" : ", ") + R.source + ":" + f;
     char b[200];
-    std::snprintf(b, sizeof b, "chi2/n %.4g over all %zu samples is consistent with the noise and no candidate gives decisive evidence",
+    std::snprintf(b, sizeof b, "chi2/n %.4g over all %zu samples is consistent with the noise and no candidate explains a material part of it",
                   chi2_tot0 / std::max(1.0, n_tot), base.fit.n() + base.hold.n());
     D.notes.push_back(std::string("residual structure below the noise level: ") + b + " (tests flagged: " + flagged + ")");
-    say("residual structure below the noise level (chi2 consistent, no decisive candidate): no discrepancy");
+    say("residual structure below the noise level (chi2 consistent, no candidate named): no discrepancy");
   }
   if (D.verdict.empty()) {
     if (!named.empty() && final_explained >= opt.explained) {

@@ -110,7 +110,7 @@ FitRecord decimate_record(const identify::PreparedExperiment& e, const std::vect
 FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vector<double>& i,
                           double sigma_i, const model::ModelParams& p, const EffectParams& effects,
                           const AugOptions& integ, bool use_current, const FitRateOptions& opt,
-                          std::string* log) {
+                          std::string* log, const std::vector<LoadEvent>& loads) {
   const double rate = 1.0 / e.dt_s;
   auto say = [&](const FitRecord& r, const char* how) {
     if (!log) return;
@@ -120,16 +120,22 @@ FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vect
                   100 * r.masked_fraction, r.err_rms_q, r.err_rms_i);
     *log = b;
   };
+  // Every record carries the load schedule its simulations apply.
+  auto decimate = [&](int f) {
+    FitRecord r = decimate_record(e, i, sigma_i, f);
+    r.loads = loads;
+    return r;
+  };
   std::string tried;
   if (opt.rate_Hz < 0) {
-    auto r = decimate_record(e, i, sigma_i, 1);
+    auto r = decimate(1);
     say(r, "native");
     return r;
   }
   if (opt.rate_Hz > 0) {
     int f = std::max(1, static_cast<int>(std::floor(rate / opt.rate_Hz + 1e-9)));
     if (f % 2 == 0) --f;
-    auto r = decimate_record(e, i, sigma_i, std::max(1, f));
+    auto r = decimate(std::max(1, f));
     say(r, "fixed");
     return r;
   }
@@ -138,15 +144,15 @@ FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vect
     if (rate / f >= opt.min_rate_Hz && e.size() / static_cast<std::size_t>(f) >= opt.min_samples) tries.push_back(f);
   std::reverse(tries.begin(), tries.end());
   if (tries.empty()) {
-    auto r = decimate_record(e, i, sigma_i, 1);
+    auto r = decimate(1);
     say(r, "native: too short to decimate");
     return r;
   }
-  const auto native = simulate_record<double>(p, effects, e.mass_kg, e.t, e.v, e.dt_s, 0.0, integ);
+  const auto native = simulate_record<double>(p, effects, e.mass_kg, e.t, e.v, e.dt_s, 0.0, integ, false, loads);
   for (int f : tries) {
-    FitRecord r = decimate_record(e, i, sigma_i, f);
+    FitRecord r = decimate(f);
     const auto ref = decimate_trajectory(native, f);
-    const auto tr = simulate_record<double>(p, effects, r.mass_kg, r.t, r.v, r.dt_s, r.curvature_weight, integ, true);
+    const auto tr = simulate_record<double>(p, effects, r.mass_kg, r.t, r.v, r.dt_s, r.curvature_weight, integ, true, loads);
     const std::size_t nb = r.size();
     std::vector<std::uint8_t> bq(nb, 0), bi(nb, 0);
     std::vector<double> eq(nb), ei(nb);
@@ -187,7 +193,7 @@ FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vect
       return r;
     }
   }
-  auto r = decimate_record(e, i, sigma_i, 1);
+  auto r = decimate(1);
   say(r, "native: no coarser rate reproduces the nominal model");
   if (log) *log += " " + tried;
   return r;

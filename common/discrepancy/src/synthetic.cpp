@@ -96,7 +96,8 @@ double synthetic_voltage(int profile, double x, double D, double volts, unsigned
 
 io::Experiment synthetic_record(const model::ModelParams& truth, const EffectParams& effects,
                                 double mass_kg, int profile, double duration_s, double rate_Hz,
-                                double volts, double q_noise_m, double i_noise_A, unsigned seed) {
+                                double volts, double q_noise_m, double i_noise_A, unsigned seed,
+                                const std::vector<LoadEvent>& loads) {
   // The truth is integrated on a grid 4x finer than the record (2 substeps each), the delay
   // applied there (Catmull-Rom), then sampled: q as point samples (a laser), i as the mean over
   // each sampling interval (an integrating converter).
@@ -110,7 +111,8 @@ io::Experiment synthetic_record(const model::ModelParams& truth, const EffectPar
   }
   AugOptions ao;
   ao.substeps = 2;
-  const auto tr = simulate_record<double>(truth, effects, mass_kg, tf, vf, 1.0 / (rate_Hz * kOver), 0.0, ao);
+  const auto tr = simulate_record<double>(truth, effects, mass_kg, tf, vf, 1.0 / (rate_Hz * kOver), 0.0, ao,
+                                          false, loads);
   std::mt19937 rng(seed);
   std::normal_distribution<double> nq(0.0, q_noise_m), ni(0.0, i_noise_A);
   std::vector<double> t(n), v(n), q(n), i(n);
@@ -131,6 +133,17 @@ io::Experiment synthetic_record(const model::ModelParams& truth, const EffectPar
   io::Experiment e;
   e.columns = {"t_s", "v_V", "q_m", "i_A"};
   e.values = {t, v, q, i};
+  if (!loads.empty()) {
+    std::vector<double> m(n, mass_kg);
+    std::size_t next = 0;
+    double cur = mass_kg;
+    for (std::size_t k = 0; k < n; ++k) {
+      while (next < loads.size() && loads[next].t_s <= t[k]) cur = loads[next++].mass_kg;
+      m[k] = cur;
+    }
+    e.columns.push_back("load_mass_kg");
+    e.values.push_back(m);
+  }
   e.meta = {{"load_mass_kg", mass_kg}, {"description", "synthetic discrepancy record"}};
   const auto& names = synthetic_profile_names();
   e.source = "synthetic-" + (profile >= 0 && profile < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(profile)] : std::string("?")) +

@@ -19,6 +19,8 @@
 //   x_c dot = (q - x_c) / tau_c,  x_h w dot = qdot - |qdot|_e w
 //   S(u) = u, or the smoothed (u - V_on^2)^+ with the zipping threshold.
 // Output: q(t - tau_d) (sensor_delay, linear interpolation between samples), i.
+// Load changes (LoadEvent): the mass m changes at the first sample at or after the event's
+// time, momentum kept (an inelastic change, as in the CVODE simulator's set_load_mass).
 // Integrator: the SDIRK3 of quasi_static.hpp on four (or six) states, 2 substeps per sample by
 // default, Newton in double with the exact Jacobian (Jets), one derivative-carrying Newton step
 // in T. Contacts by projection (q, p pinned; the hysteresis state does not move while pinned,
@@ -40,6 +42,12 @@
 #include "hasel/model/hasel_model.hpp"
 
 namespace hasel::discrepancy {
+
+/// A change of the load mass during a record (from the CSV's load_mass_kg column or the
+/// sidecar's load_changes list; see diagnose.hpp's load_events()).
+struct LoadEvent {
+  double t_s = 0, mass_kg = 0;
+};
 
 struct AugOptions {
   int substeps = 2;
@@ -127,7 +135,7 @@ template <int NS, typename T>
 AugTrajectory<T> simulate_augmented_n(const model::ModelParamsT<T>& params,
                                       const EffectParamsT<T>& effects, double mass_kg,
                                       const std::vector<double>& t, const std::vector<double>& v,
-                                      const AugOptions& opt) {
+                                      const AugOptions& opt, const std::vector<LoadEvent>& loads) {
   using identify::detail::kA;
   using identify::detail::kC;
   using identify::detail::kGamma;
@@ -138,12 +146,16 @@ AugTrajectory<T> simulate_augmented_n(const model::ModelParamsT<T>& params,
   const model::ModelParams pd = model::param_values(params);
   const EffectParams ed = effects.template map<double>([](const T& x) { return value_of(x); });
   const double C0 = model::HaselModel(pd, 0.1).capacitance(0.0);
-  const T mT = effects.on(Effect::kLoadMassError) ? T(mass_kg) * effects[E::kMassScale] : T(mass_kg);
+  auto model_mass = [&](double load_kg) {
+    return effects.on(Effect::kLoadMassError) ? T(load_kg) * effects[E::kMassScale] : T(load_kg);
+  };
+  const T mT = model_mass(mass_kg);
   const double m = value_of(mT);
-  const AugModelT<T> MT{model::HaselModelT<T>(params, mT), effects, C0};
-  const AugModelT<double> MD{model::HaselModel(pd, m), ed, C0};
-  const AugModelT<JN> MJ{model::HaselModelT<JN>(pd.cast<JN>(), JN(m)),
-                         ed.map<JN>([](double x) { return JN(x); }), C0};
+  AugModelT<T> MT{model::HaselModelT<T>(params, mT), effects, C0};
+  AugModelT<double> MD{model::HaselModel(pd, m), ed, C0};
+  AugModelT<JN> MJ{model::HaselModelT<JN>(pd.cast<JN>(), JN(m)),
+                   ed.map<JN>([](double x) { return JN(x); }), C0};
+  std::size_t next_load = 0;
   const T q_max_T = MT.mdl.full_zip_stroke();
   const double q_max = value_of(q_max_T);
   const std::size_t n = t.size();
@@ -202,6 +214,13 @@ AugTrajectory<T> simulate_augmented_n(const model::ModelParamsT<T>& params,
   const double knee = pd.r_ohm * ed[E::kIMax];  // width of the limit's knee in V_e [V]
   const int sub = std::max(1, opt.substeps);
   for (std::size_t k = 0; k + 1 < n; ++k) {
+    while (next_load < loads.size() && loads[next_load].t_s <= t[k]) {
+      const T mk = model_mass(loads[next_load].mass_kg);
+      MT.mdl.set_mass(mk);
+      MD.mdl.set_mass(value_of(mk));
+      MJ.mdl.set_mass(JN(value_of(mk)));
+      ++next_load;
+    }
     const double h = (t[k + 1] - t[k]) / sub;
     const double slope = (v[k + 1] - v[k]) / (t[k + 1] - t[k]);
     for (int s = 0; s < sub; ++s) {
@@ -322,17 +341,19 @@ inline double rest_capacitance(const model::ModelParams& p) {
   return model::HaselModel(p, 0.1).capacitance(0.0);
 }
 
-/// Simulates nominal + effects from the static equilibrium for v[0].
+/// Simulates nominal + effects from the static equilibrium for v[0] with the load mass_kg,
+/// changed by `loads` (sorted by time) during the record.
 template <typename T>
 AugTrajectory<T> simulate_augmented(const model::ModelParamsT<T>& params,
                                     const EffectParamsT<T>& effects, double mass_kg,
                                     const std::vector<double>& t, const std::vector<double>& v,
-                                    const AugOptions& opt = {}) {
+                                    const AugOptions& opt = {},
+                                    const std::vector<LoadEvent>& loads = {}) {
   if (t.size() != v.size() || t.size() < 2)
     throw std::runtime_error("simulate_augmented: t and v must have equal length >= 2");
   if (effects.on(Effect::kHysteresis) || effects.on(Effect::kAmplifierCurrentLimit))
-    return detail::simulate_augmented_n<6>(params, effects, mass_kg, t, v, opt);
-  return detail::simulate_augmented_n<4>(params, effects, mass_kg, t, v, opt);
+    return detail::simulate_augmented_n<6>(params, effects, mass_kg, t, v, opt, loads);
+  return detail::simulate_augmented_n<4>(params, effects, mass_kg, t, v, opt, loads);
 }
 
 }  // namespace hasel::discrepancy

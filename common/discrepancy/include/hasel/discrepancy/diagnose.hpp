@@ -19,12 +19,6 @@
 
 namespace hasel::discrepancy {
 
-/// A change of the load mass during a record (from the CSV's `load_mass_kg` column or the
-/// sidecar's `load_changes` list, see load_events()).
-struct LoadEvent {
-  double t_s = 0, mass_kg = 0;
-};
-
 struct DiagnoseOptions {
   bool use_current = true;                     ///< fit and test the current channel too
   std::vector<identify::Param> refit_nominal;  ///< nominal parameters refitted with each effect
@@ -182,9 +176,11 @@ double synthetic_voltage(int profile, double t_s, double duration_s, double volt
 
 /// Synthetic record for tests and the benchmark: nominal + effects driven by a profile above;
 /// the truth integrated on a 4x finer grid (q sampled as points, i averaged over each sample
-/// interval); white noise on q and i.
+/// interval); white noise on q and i. With `loads` the mass changes during the record and the
+/// record gets a load_mass_kg column (the form hasel experiment and hasel export write).
 io::Experiment synthetic_record(const model::ModelParams& truth, const EffectParams& effects,
                                 double mass_kg, int profile, double duration_s, double rate_Hz,
-                                double volts, double q_noise_m, double i_noise_A, unsigned seed);
+                                double volts, double q_noise_m, double i_noise_A, unsigned seed,
+                                const std::vector<LoadEvent>& loads = {});
 
 }  // namespace hasel::discrepancy

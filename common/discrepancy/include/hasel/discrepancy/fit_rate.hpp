@@ -47,6 +47,7 @@ struct FitRecord {
   double sigma_q = 0, sigma_i = 0;   ///< noise at the fit rate
   double masked_fraction = 0;        ///< samples masked by the validation
   double err_rms_q = 0, err_rms_i = 0;  ///< validation error on the unmasked samples [sigmas]
+  std::vector<LoadEvent> loads;      ///< load changes during the record (mass_kg at the start)
   std::size_t size() const { return t.size(); }
 };
 
@@ -95,11 +96,12 @@ std::vector<T> measured_stroke(const std::vector<T>& q, bool delay, const T& tau
 template <typename T>
 AugTrajectory<T> simulate_record(const model::ModelParamsT<T>& p, EffectParamsT<T> e, double mass_kg,
                                  const std::vector<double>& t, const std::vector<double>& v, double dt,
-                                 double w, const AugOptions& integ, bool interval_current = false) {
+                                 double w, const AugOptions& integ, bool interval_current = false,
+                                 const std::vector<LoadEvent>& loads = {}) {
   const bool delay = e.on(Effect::kSensorDelay);
   const T tau = e[EffectParamId::kDelay];
   e.active &= ~(1u << static_cast<int>(Effect::kSensorDelay));
-  auto tr = simulate_augmented<T>(p, e, mass_kg, t, v, integ);
+  auto tr = simulate_augmented<T>(p, e, mass_kg, t, v, integ, loads);
   tr.q = measured_stroke(tr.q_true, delay, tau, dt, w);
   if (interval_current && tr.i.size() > 1) {
     const std::size_t n = tr.i.size();
@@ -127,6 +129,6 @@ FitRecord decimate_record(const identify::PreparedExperiment& e, const std::vect
 FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vector<double>& i,
                           double sigma_i, const model::ModelParams& p, const EffectParams& effects,
                           const AugOptions& integ, bool use_current, const FitRateOptions& opt,
-                          std::string* log = nullptr);
+                          std::string* log = nullptr, const std::vector<LoadEvent>& loads = {});
 
 }  // namespace hasel::discrepancy
