@@ -109,6 +109,40 @@ TEST(DiagnoseResidualTests, WhiteNoisePassesStructuredResidualsFail) {
   EXPECT_GT(std::abs(tl.loop_area), 0.02);
 }
 
+TEST(DiagnoseRegimes, FrequencyBandsSeparateSlowAndFastExcitation) {
+  // 0-3 s held at 3 kV, 3-7 s a 1 Hz sine, 7-11 s a 5 Hz sine (both +-1.5 kV about 3 kV), then 0 V.
+  std::vector<double> t, v;
+  for (int k = 0; k <= 13 * 500; ++k) {
+    const double x = k / 500.0;
+    t.push_back(x);
+    v.push_back(x < 3 ? 3000 : x < 7 ? 3000 + 1500 * std::sin(2 * M_PI * 1.0 * (x - 3))
+                : x < 11 ? 3000 + 1500 * std::sin(2 * M_PI * 5.0 * (x - 7)) : 0.0);
+  }
+  const auto b = hd::frequency_bands(t, v);
+  auto at = [&](double x) { return b[static_cast<std::size_t>(std::lround(x * 500))]; };
+  EXPECT_EQ(at(1.0), 0);   // hold
+  EXPECT_EQ(at(5.0), 1);   // 1 Hz
+  EXPECT_EQ(at(9.0), 2);   // 5 Hz
+  EXPECT_EQ(at(12.8), 0);  // rest at 0 V
+  EXPECT_EQ(hd::frequency_bands(t, v, 0.5)[2500], 2);  // 1 Hz is high against a 0.5 Hz split
+  // The diagnosis reports both bands beside the voltage regimes.
+  const auto truth = hi::synthetic_truth();
+  const auto e = prepared(hd::synthetic_record(truth, {}, 0.2, 5, 8.0, 200, 5000, 1e-6, 2e-6, 7));
+  hasel::model::ModelFile mf;
+  mf.params = truth;
+  hd::DiagnoseOptions o;
+  o.num_threads = 1;
+  o.candidates = {Effect::kLeakage};
+  const auto d = hd::diagnose(mf, {e}, {}, o);
+  bool low = false, high = false;
+  for (const auto& r : d.experiments[0].regimes) {
+    low = low || (r.regime == "low_frequency" && r.n > 0);
+    high = high || (r.regime == "high_frequency" && r.n > 0);
+  }
+  EXPECT_TRUE(low);   // the chirp starts at 0.5 Hz
+  EXPECT_TRUE(high);  // and ends at 5 Hz
+}
+
 TEST(DiagnoseLoadEvents, FromColumnOrSidecarAndSegmented) {
   const auto truth = hi::synthetic_truth();
   auto e = hd::synthetic_record(truth, {}, 0.2, 3, 7.0, 200, 5000, 1e-6, 2e-6, 4);

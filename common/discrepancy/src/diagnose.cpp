@@ -377,6 +377,37 @@ std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector
   return reg;
 }
 
+std::vector<int> frequency_bands(const std::vector<double>& t, const std::vector<double>& v,
+                                 double split_Hz, double window_s) {
+  const std::size_t n = v.size();
+  std::vector<int> band(n, 0);
+  if (n < 5) return band;
+  const double dt = (t.back() - t.front()) / static_cast<double>(n - 1);
+  double vmax = 0;
+  for (double x : v) vmax = std::max(vmax, std::abs(x));
+  if (!(vmax > 0)) return band;
+  // Prefix sums of V, V^2 and (dV/dt)^2 (central differences) for O(1) windows.
+  std::vector<double> s1(n + 1, 0.0), s2(n + 1, 0.0), sd(n + 1, 0.0);
+  for (std::size_t j = 0; j < n; ++j) {
+    const std::size_t a = j == 0 ? 0 : j - 1, b = j + 1 < n ? j + 1 : n - 1;
+    const double vd = (v[b] - v[a]) / ((b - a) * dt);
+    s1[j + 1] = s1[j] + v[j];
+    s2[j + 1] = s2[j] + v[j] * v[j];
+    sd[j + 1] = sd[j] + vd * vd;
+  }
+  const auto hw = static_cast<std::size_t>(std::max(2L, std::lround(0.5 * window_s / dt)));
+  for (std::size_t j = 0; j < n; ++j) {
+    const std::size_t a = j > hw ? j - hw : 0, b = std::min(n, j + hw + 1);
+    const double c = static_cast<double>(b - a);
+    const double mean = (s1[b] - s1[a]) / c;
+    const double var = std::max(0.0, (s2[b] - s2[a]) / c - mean * mean);
+    if (std::sqrt(var) < 0.02 * vmax) continue;
+    const double f = std::sqrt((sd[b] - sd[a]) / c / var) / (2 * M_PI);
+    band[j] = f < split_Hz ? 1 : 2;
+  }
+  return band;
+}
+
 std::vector<LoadEvent> load_events(const io::Experiment& e) {
   std::vector<LoadEvent> out;
   if (e.has("load_mass_kg") && e.has("t_s")) {
@@ -636,20 +667,26 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<PreparedEx
         ri[j] = e.i_valid[j] ? e.i[j] - tr.i[j] : 0.0;
       }
       R.tests = residual_tests(e.t, e.v, rq, P.use_current ? ri : std::vector<double>{}, e.q_valid, e.sigma_q, reg);
-      for (int g = 0; g < kNumRegimes; ++g) {
+      // Residual statistics over the samples of one regime or band.
+      auto add_stats = [&](const std::string& name, const std::vector<int>& label, int g) {
         RegimeStats s;
-        s.regime = regime_name(g);
+        s.regime = name;
         double sq2 = 0, si2 = 0, mq = 0, mi = 0;
         for (std::size_t j = 0; j < e.size(); ++j) {
-          if (reg[j] != g || !e.q_valid[j]) continue;
+          if (label[j] != g || !e.q_valid[j]) continue;
           ++s.n; sq2 += rq[j] * rq[j]; mq += rq[j]; si2 += ri[j] * ri[j]; mi += ri[j];
         }
-        if (s.n == 0) continue;
+        if (s.n == 0) return;
         const double nn = static_cast<double>(s.n);
         s.rms_q = std::sqrt(sq2 / nn); s.mean_q = mq / nn; s.rms_i = std::sqrt(si2 / nn); s.mean_i = mi / nn;
         s.rms_q_sigma = s.rms_q / e.sigma_q; s.rms_i_sigma = s.rms_i / e.sigma_i;
         R.regimes.push_back(s);
-      }
+      };
+      for (int g = 0; g < kNumRegimes; ++g) add_stats(regime_name(g), reg, g);
+      // Frequency bands (overlapping the regimes above).
+      const auto bands = frequency_bands(e.t, e.v);
+      add_stats("low_frequency", bands, 1);
+      add_stats("high_frequency", bands, 2);
       // Constant-load intervals.
       if (!loads.empty()) {
         std::vector<double> edges{e.t.front()};

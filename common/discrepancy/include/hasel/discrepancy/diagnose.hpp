@@ -59,7 +59,9 @@ struct LoadSegment {
 
 /// Residual statistics of one channel over one regime.
 struct RegimeStats {
-  std::string regime;  ///< rising, falling, holding, zero_after, rest
+  /// rising, falling, holding, zero_after, rest, load_change (one per sample), and the
+  /// frequency bands low_frequency, high_frequency (overlapping them; frequency_bands()).
+  std::string regime;
   std::size_t n = 0;
   double rms_q = 0, mean_q = 0, rms_i = 0, mean_i = 0;  ///< SI
   double rms_q_sigma = 0, rms_i_sigma = 0;               ///< in noise sigmas
@@ -162,6 +164,13 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
 /// 5 load_change (the `load_window_s` after each load event, whatever the voltage does).
 std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector<double>& v,
                                  const std::vector<LoadEvent>& loads = {}, double load_window_s = 1.0);
+
+/// Frequency content of the voltage around each sample: 0 none (V flat over the window, or
+/// moving by less than 2 % of full scale rms), 1 low, 2 high (the effective frequency
+/// f = rms(dV/dt) / (2 pi rms(V - mean V)) over a centred window of `window_s` below / at or
+/// above `split_Hz`; a sine of frequency f0 gives f0, a ramp of duration T about 0.28 / T).
+std::vector<int> frequency_bands(const std::vector<double>& t, const std::vector<double>& v,
+                                 double split_Hz = 2.0, double window_s = 1.0);
 
 /// Load changes of a record: where its `load_mass_kg` column changes value, else the sidecar's
 /// `load_changes` array ([{"t_s": .., "load_mass_kg": ..}], the form of the scenario files).
