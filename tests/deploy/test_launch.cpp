@@ -3,6 +3,7 @@
 //   161 SIGKILL of one child: the launcher fails at once naming it and stops the others
 //   162 --only: exactly one service starts; --duration ends it with exit 0
 //   163 SIGINT to the launcher: forwarded, everything stops, exit 130
+//   164 the sim-fleet deployment (four actuators) on a 0.5 s scenario: every actuator recorded
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>
@@ -44,9 +45,9 @@ struct TempDir {
 
 std::string tag(const char* what) { return std::string(what) + "-" + std::to_string(getpid()); }
 
-/// A copy of the sim deployment on a config whose scenario lasts `duration_s` (0 = as is),
-/// with absolute paths so it runs from `dir`. Returns the deployment file.
-std::string short_sim(const fs::path& dir, double duration_s) {
+/// A copy of a deployment (default sim) on a config whose scenario lasts `duration_s` (0 = as
+/// is), with absolute paths so it runs from `dir`. Returns the deployment file.
+std::string short_sim(const fs::path& dir, double duration_s, const std::string& deployment = "sim") {
   json cfg = json::parse(deploy_test::slurp(kSrc + "/deploy/services/rig_lockstep.json"));
   for (const char* k : {"scenario", "controller_file", "model"}) {
     if (cfg.contains(k))
@@ -57,7 +58,7 @@ std::string short_sim(const fs::path& dir, double duration_s) {
   if (duration_s > 0) cfg["plant_simulator"]["duration_s"] = duration_s;
   cfg["plant_simulator"]["wait_for"] = {"recorder"};
   std::ofstream(dir / "rig.json") << cfg.dump(2);
-  json d = json::parse(deploy_test::slurp(kSrc + "/deploy/deployments/sim.json"));
+  json d = json::parse(deploy_test::slurp(kSrc + "/deploy/deployments/" + deployment + ".json"));
   for (auto& s : d["services"]) {
     if (s.contains("config")) s["config"] = (dir / "rig.json").string();
     if (!s.contains("args")) continue;
@@ -66,7 +67,7 @@ std::string short_sim(const fs::path& dir, double duration_s) {
       if (args[i] == "--run-config") args[i + 1] = (dir / "rig.json").string();
     }
   }
-  const fs::path f = dir / "sim.json";  // the name of the deployment is the file's stem
+  const fs::path f = dir / (deployment + ".json");  // the name of the deployment is the file's stem
   std::ofstream(f) << d.dump(2);
   return f.string();
 }
@@ -227,4 +228,30 @@ TEST(Launch, SigintIsForwardedAndStopsEverything) {
   EXPECT_NE(out.find("SIGINT received: stopping every process"), std::string::npos) << out;
   EXPECT_NE(out.find("recorder stopped"), std::string::npos) << out;
   for (const auto& [name, pid] : pids) EXPECT_FALSE(alive(pid)) << name << " survived";
+}
+
+TEST(Launch, FleetDeploymentRecordsEveryActuator) {
+  TempDir t;
+  const std::string f = short_sim(t.path, 0.5, "sim-fleet");
+  Launch l(
+      {f, "--domain", "164", "--tag", tag("launch164"), "--run-dir", (t.path / "run").string()},
+      t.path);
+  const auto st = l.child->wait(180);
+  ASSERT_TRUE(st.has_value()) << "launcher did not end\n" << l.output();
+  const std::string out = l.output();
+  ASSERT_EQ(*st, 0) << out;
+  // One process per service, each serving the four actuators.
+  EXPECT_EQ(l.pids().size(), 6u);
+  for (const char* s : {"sensor_acquisition", "controller", "amplifier_output", "plant_simulator"})
+    EXPECT_NE(out.find(std::string(s) + "-0..3 summary {\"actuators\":4"), std::string::npos) << s << "\n" << out;
+  EXPECT_NE(out.find("0 lost (0.0000 %)"), std::string::npos) << out;
+  // Every actuator's loop is in the recording, 501 ticks each.
+  for (int a : {0, 3}) {
+    const auto csv = t.path / ("a" + std::to_string(a) + ".csv");
+    const auto r = deploy_test::run_hasel({"export", (t.path / "run/sim-fleet.db").string(), "-o", csv.string(),
+                                           "--actuator", std::to_string(a)},
+                                          (t.path / "export.log").string(), 60);
+    ASSERT_EQ(r.status, 0) << r.output;
+    EXPECT_EQ(deploy_test::lines_of(deploy_test::slurp(csv.string())).size(), 502u) << a;  // header + 501
+  }
 }

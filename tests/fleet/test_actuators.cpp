@@ -2,7 +2,11 @@
 // process instance names built from it, and the routing index used by every service main.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdio>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "hasel/service/runtime.hpp"
@@ -62,6 +66,28 @@ TEST(Actuators, BadSetsNameTheKey) {
             std::string::npos);
   EXPECT_NE(msg({{"controller", {{"actuators", {0, 0}}}}}).find("rig.json: controller.actuators: duplicate"),
             std::string::npos);
+}
+
+TEST(Actuators, ActuatorCountOnTheCommandLineReplacesTheFileKeys) {
+  // A file with actuator keys at the top and in sections; --actuator-count 4 gives every
+  // service, in its own and its peers' view, actuators 0..3 (what the sim-fleet deployment does).
+  const std::string path = "/tmp/hasel_actuator_count_" + std::to_string(getpid()) + ".json";
+  std::ofstream(path) << json{{"actuator_id", 2},
+                              {"controller", {{"actuators", {5, 6}}}},
+                              {"plant_simulator", {{"actuator_count", 2}, {"duration_s", 1.0}}}}
+                             .dump();
+  std::vector<std::string> args{"controller", "--config", path, "--actuator-count", "4"};
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  const auto o = hasel::service::parse_args(static_cast<int>(argv.size()), argv.data(), "controller", "test");
+  ASSERT_TRUE(o && o->actuator_count);
+  const auto c = hasel::service::load_common(*o, "controller");
+  EXPECT_EQ(c.actuators, (Ids{0, 1, 2, 3}));
+  EXPECT_EQ(c.instance, "controller-0..3");
+  for (const char* peer : {"plant_simulator", "sensor_acquisition", "amplifier_output"})
+    EXPECT_EQ(actuators_of(c.root, peer, c.cli_actuator), (Ids{0, 1, 2, 3})) << peer;
+  EXPECT_DOUBLE_EQ(c.root.section("plant_simulator").number("duration_s"), 1.0);  // the rest is kept
+  std::remove(path.c_str());
 }
 
 TEST(Actuators, InstanceNamesOfProcesses) {

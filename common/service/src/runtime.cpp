@@ -149,13 +149,17 @@ std::optional<Options> parse_args(int argc, char** argv, const std::string& serv
   Options o;
   int domain = 0;
   std::string tag, mode, partition;
-  uint32_t actuator = 0;
+  uint32_t actuator = 0, actuator_count = 0;
   uint64_t seed = 0;
   app.add_option("--config", o.config_path, "service configuration (JSON, see services/README.md)")
       ->required();
   auto* d = app.add_option("--domain", domain, "DDS domain id (overrides the file)");
   auto* t = app.add_option("--tag", tag, "discovery tag [A-Za-z0-9_.-] (isolates runs)");
   auto* a = app.add_option("--actuator", actuator, "actuator id (overrides the file)");
+  auto* n = app.add_option("--actuator-count", actuator_count,
+                           "serve actuators 0..N-1 (replaces the file's actuator keys for every service)")
+                ->check(CLI::Range(1, static_cast<int>(kMaxActuators)))
+                ->excludes(a);
   auto* m = app.add_option("--mode", mode, "lockstep | realtime (overrides the file)")
                 ->check(CLI::IsMember({"lockstep", "realtime"}));
   auto* p = app.add_option("--partition", partition, "deployment partition: sim | rig | shadow");
@@ -171,6 +175,7 @@ std::optional<Options> parse_args(int argc, char** argv, const std::string& serv
   if (*d) o.domain = domain;
   if (*t) o.tag = tag;
   if (*a) o.actuator = actuator;
+  if (*n) o.actuator_count = actuator_count;
   if (*m) o.mode = mode == "lockstep" ? Mode::kLockstep : Mode::kRealtime;
   if (*p) o.partition = partition;
   if (*s) o.seed = seed;
@@ -248,9 +253,25 @@ std::vector<uint32_t> actuators_of(const Config& root, const std::string& kind,
   return {static_cast<uint32_t>(root.integer("actuator_id", 0, 0, 4294967294LL))};
 }
 
+namespace {
+/// The file with its actuator keys (top level and every section) replaced by actuator_count n.
+Config with_actuator_count(const Config& root, uint32_t n, const std::string& path) {
+  json j = root.raw();
+  for (auto& [key, value] : j.items()) {
+    if (!value.is_object()) continue;
+    for (const char* k : {"actuators", "actuator_count", "actuator_id"}) value.erase(k);
+  }
+  for (const char* k : {"actuators", "actuator_count", "actuator_id"}) j.erase(k);
+  j["actuator_count"] = n;
+  return Config(std::move(j), path, "", fs::absolute(path).parent_path().string());
+}
+}  // namespace
+
 Common load_common(const Options& o, const std::string& kind) {
+  Config root = Config::load(o.config_path);
+  if (o.actuator_count) root = with_actuator_count(root, *o.actuator_count, o.config_path);
   Common c{kind, "", 0, "", 0, {}, std::nullopt, Mode::kLockstep, "sim", 1e-3, 1000000, 20, 5,
-           Config::load(o.config_path), Config(json::object(), o.config_path, kind, ".")};
+           std::move(root), Config(json::object(), o.config_path, kind, ".")};
   const Config& r = c.root;
   c.section = r.section(kind);
   c.domain = static_cast<int>(r.integer("domain_id", 0, 0, 232));

@@ -86,12 +86,16 @@ struct Options {
   std::optional<int> domain;
   std::optional<std::string> tag;
   std::optional<uint32_t> actuator;
+  /// --actuator-count N: every service, in its own and its peers' view, serves 0..N-1 (the
+  /// file's actuator keys are replaced by actuator_count N). Lets one deployment run the same
+  /// service file with N actuators.
+  std::optional<uint32_t> actuator_count;
   std::optional<Mode> mode;
   std::optional<std::string> partition;
   std::optional<uint64_t> seed;  ///< used by the plant simulator only
 };
 
-/// Parses --config --domain --tag --actuator --mode --partition --seed --help. Returns
+/// Parses --config --domain --tag --actuator --actuator-count --mode --partition --seed --help. Returns
 /// nullopt after printing help (exit 0) ; exits with status 2 on a usage error.
 std::optional<Options> parse_args(int argc, char** argv, const std::string& service,
                                   const std::string& description);
