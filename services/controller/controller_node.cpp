@@ -8,10 +8,14 @@ ControllerServiceNode::ControllerServiceNode(const ControllerServiceConfig& cfg)
     : cfg_(cfg), ctl_(cfg.model, cfg.controller) {}
 
 ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement& m) {
+  const bool stalled = started_ && cfg_.resume_gap_periods > 0 &&
+                       static_cast<double>(m.sample_time_ns - last_ns_) * 1e-9 >
+                           cfg_.resume_gap_periods * cfg_.controller.period_s;
   if (!started_) {
     started_ = true;
     t0_ns_ = m.sample_time_ns;
   }
+  last_ns_ = m.sample_time_ns;
   Output o{};
   msg::VoltageCommand& c = o.command;
   msg::ControllerStatus& st = o.status;
@@ -32,12 +36,36 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   in.ref.q_m = ref_->q_ref_m;
   in.ref.dq_mps = ref_->dq_ref_mps;
   in.ref.ddq_mps2 = ref_->ddq_ref_mps2;
+  if (stalled && std::isfinite(m.q_est_m)) {
+    const double d0 = m.q_est_m - ref_->q_ref_m;
+    if (std::abs(d0) > 0) {
+      resume_ = Resume{in.t_s, d0, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps,
+                       std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0};
+      ++resumes_;
+    }
+  }
+  if (resume_) {
+    const double u = (in.t_s - resume_->t0_s) / resume_->duration_s;
+    if (u >= 1.0) {
+      resume_.reset();
+    } else {
+      // Raised-cosine blend: no jump in the reference's velocity at either end.
+      const double T = resume_->duration_s, d0 = resume_->offset_m;
+      in.ref.q_m += d0 * 0.5 * (1.0 + std::cos(M_PI * u));
+      in.ref.dq_mps -= d0 * 0.5 * M_PI / T * std::sin(M_PI * u);
+      in.ref.ddq_mps2 -= d0 * 0.5 * M_PI * M_PI / (T * T) * std::cos(M_PI * u);
+    }
+  }
   const double L = cfg_.controller.feedforward_lead_s;
   in.ref_lead = in.ref;
   in.ref_lead.q_m += ref_->dq_ref_mps * L + 0.5 * ref_->ddq_ref_mps2 * L * L;
   in.ref_lead.dq_mps += ref_->ddq_ref_mps2 * L;
   const control::ControlOutput out = ctl_.step(in);
   c.v_cmd_V = out.v_cmd_V;
+  if (resume_) {
+    c.v_cmd_V = std::min(c.v_cmd_V, resume_->v_last_V + cfg_.resume_slew_V_per_s * cfg_.controller.period_s);
+    resume_->v_last_V = c.v_cmd_V;
+  }
   st.mode = out.input_fault ? hasel_CONTROLLER_FAULT : hasel_CONTROLLER_CLOSED_LOOP;
   st.integral_state = out.x_c_C;
   st.error_m = m.q_est_m - ref_->q_ref_m;

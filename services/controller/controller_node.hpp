@@ -5,6 +5,19 @@
 // the controller only applies the control law, as control::ControllerNode does after its
 // estimators. A feedforward lead is served by extrapolating the latest reference
 // (q + dq L + ddq L^2 / 2), since the reference arrives as samples, not as a function.
+//
+// Resume after a stall: when consecutive measurements are more than `resume_gap_periods`
+// control periods apart (the process was not scheduled, or the sensor stream stopped), the
+// amplifier's watchdog has meanwhile ramped the output down and the stroke has fallen. Handing
+// the law the full error at once makes it fire a saturated pulse: measured on the real-time rig,
+// a 60 ms stall on the 0.5 mm plateau overshot to 1.06 mm. Instead the reference re-approaches
+// from the measured stroke along a raised cosine: q_r(t) = q_ref(t) + d0 (1 + cos(pi u)) / 2,
+// u = (t - t0) / T, d0 = q(t0) - q_ref(t0), T = (pi/2) |d0| / resume_rate (peak speed
+// resume_rate), with its velocity and acceleration, until t0 + T (a bumpless resume). The
+// electrodes were discharged meanwhile, and the law's charge loop alone would fire a burst at
+// V_max to recharge them (4 ms at 8-10 kV, an overshoot to 0.65-0.86 mm with the re-approach
+// alone): during the re-approach the command rises by at most resume_slew from the measured
+// voltage (it may always fall).
 #pragma once
 
 #include <cstdint>
@@ -20,6 +33,9 @@ struct ControllerServiceConfig {
   uint32_t actuator_id = 0;
   model::ModelParams model = model::default_rig_params();
   control::ControllerConfig controller;
+  double resume_gap_periods = 10;  ///< a larger gap between measurements is a stall; 0: off
+  double resume_rate_mps = 5e-3;   ///< peak speed of the re-approach after a stall [m/s]
+  double resume_slew_V_per_s = 5e4;  ///< and the largest rise of the command meanwhile [V/s]
 };
 
 class ControllerServiceNode {
@@ -39,6 +55,9 @@ class ControllerServiceNode {
   Output step(const msg::Measurement& m);
 
   const control::IdaPbcController& law() const { return ctl_; }
+  /// Stalls seen (re-approaches started) and whether one is under way.
+  uint64_t resumes() const { return resumes_; }
+  bool resuming() const { return resume_.has_value(); }
 
  private:
   ControllerServiceConfig cfg_;
@@ -46,7 +65,14 @@ class ControllerServiceNode {
   std::optional<msg::Reference> ref_;
   bool started_ = false;
   int64_t t0_ns_ = 0;
+  int64_t last_ns_ = 0;
   uint64_t seq_ = 0;
+  struct Resume {
+    double t0_s, offset_m, duration_s;
+    double v_last_V;  // the command's rise is slew-limited from the measured voltage
+  };
+  std::optional<Resume> resume_;
+  uint64_t resumes_ = 0;
 };
 
 }  // namespace hasel::services

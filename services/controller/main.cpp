@@ -25,7 +25,8 @@ int main(int argc, char** argv) {
   if (!opt) return 0;
   return run_main("controller", [&] {
     const Common c = load_common(*opt, "controller");
-    c.section.allow_only({"controller_file", "status_every", "actuators", "actuator_count"});
+    c.section.allow_only({"controller_file", "status_every", "actuators", "actuator_count",
+                          "resume_gap_periods", "resume_rate_mps", "resume_slew_V_per_s"});
     const std::string ctl_path =
         c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
     const auto cf = control::load_controller_file(ctl_path);
@@ -33,6 +34,9 @@ int main(int argc, char** argv) {
     cfg.model = services::controller_model(c.root);
     cfg.controller = cf.controller;
     cfg.controller.period_s = c.period_s;
+    cfg.resume_gap_periods = c.section.number("resume_gap_periods", cfg.resume_gap_periods, 0, 1e6);
+    cfg.resume_rate_mps = c.section.number("resume_rate_mps", cfg.resume_rate_mps, 1e-6, 10);
+    cfg.resume_slew_V_per_s = c.section.number("resume_slew_V_per_s", cfg.resume_slew_V_per_s, 1.0, 1e9);
     const auto status_every = c.section.integer("status_every", 1, 1, 1000000);
     const size_t na = c.actuators.size();
     std::deque<services::ControllerServiceNode> nodes;  // deque: nodes are not moved
@@ -137,7 +141,9 @@ int main(int argc, char** argv) {
       if (c.mode == Mode::kLockstep) sh.check_inactivity(waiting_for_reference ? "Reference" : "Measurement");
     }
     std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps},
+    uint64_t resumes = 0;
+    for (const auto& n : nodes) resumes += n.resumes();
+    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps}, {"resumes", resumes},
                                {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
     return 0;
   });

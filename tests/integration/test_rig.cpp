@@ -401,6 +401,55 @@ TEST(Rig, KilledControllerDrivesAmplifierToZero) {
   EXPECT_TRUE(watchdog) << "AmplifierStatus never reported WATCHDOG";
 }
 
+// A controller stalled for 60 ms on the 0.5 mm plateau (SIGSTOP / SIGCONT: a scheduling
+// hiccup, not a crash): the amplifier's watchdog ramps the output down meanwhile, and after the
+// resume the loop returns to the plateau without a kick (the controller's re-approach from the
+// measured stroke; without it the stroke overshot to 1.06 mm).
+TEST(Rig, StalledControllerRecoversWithoutRunaway) {
+  json cfg = rig_config("rig_realtime.json");
+  cfg["plant_simulator"]["duration_s"] = 2.0;
+  Rig rig("stall", 159, cfg);
+  rig.join();
+  int64_t stopped_at = 0, resumed_at = 0;
+  const auto st = rig.run_until_plant_exits(60, [&] {
+    if (stopped_at == 0 && rig.rec.truth.size() > 700) {
+      stopped_at = service::realtime_ns();
+      rig.child("controller").signal(SIGSTOP);
+    } else if (stopped_at && !resumed_at && service::realtime_ns() - stopped_at > 60'000'000) {
+      resumed_at = service::realtime_ns();
+      rig.child("controller").signal(SIGCONT);
+    }
+  });
+  ASSERT_TRUE(st && *st == 0) << slurp(rig.log("plant_simulator"));
+  ASSERT_GT(resumed_at, 0);
+  const auto& R = rig.rec;
+  const int64_t r0 = R.ref.front().sample_time_ns;
+  std::size_t j = 0;
+  double q_max = 0, q_min = 1, err_late = 0;
+  int n_late = 0;
+  for (const auto& x : R.truth) {
+    while (j + 1 < R.ref.size() && R.ref[j + 1].sample_time_ns <= x.sample_time_ns) ++j;
+    const double tr = static_cast<double>(x.sample_time_ns - r0) * 1e-9;
+    if (x.sample_time_ns < stopped_at || tr >= 1.45) continue;  // the plateau ends at 1.5 s
+    q_max = std::max(q_max, x.q_m);
+    q_min = std::min(q_min, x.q_m);
+    if (static_cast<double>(x.sample_time_ns - resumed_at) * 1e-9 > 0.3) {
+      err_late += std::fabs(x.q_m - R.ref[j].q_ref_m);
+      ++n_late;
+    }
+  }
+  std::cout << "  stall 60 ms at t = " << (stopped_at - r0) * 1e-9 << " s on the 0.5 mm plateau: q between "
+            << q_min * 1e3 << " and " << q_max * 1e3 << " mm until the ramp; mean |e| from 0.3 s after the resume "
+            << (n_late ? err_late / n_late * 1e6 : -1) << " um (" << n_late << " samples)\n";
+  bool watchdog = false;
+  for (const auto& a : R.astatus) watchdog |= a.watchdog_trips > 0;
+  EXPECT_TRUE(watchdog) << "the stall did not trip the watchdog: the test does not exercise it";
+  EXPECT_LT(q_min, 0.4e-3) << "the stroke did not drop during the stall";
+  EXPECT_LT(q_max, 0.65e-3) << "overshot after the stall (1.06 mm without the re-approach)";
+  ASSERT_GT(n_late, 200);
+  EXPECT_LT(err_late / n_late, 0.1 * 0.5e-3) << "did not return to the 0.5 mm plateau";
+}
+
 // The latched e-stop, raised through the hasel/sys/estop topic or by SIGUSR1 to the amplifier:
 // the DAC reaches 0 V within 10 control periods and stays there to the end of the run although
 // the controller keeps commanding and the raiser releases its latch; AmplifierStatus says ESTOP.

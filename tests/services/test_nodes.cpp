@@ -96,6 +96,47 @@ TEST(ControllerServiceNode, HoldsWithoutReferenceThenControls) {
   EXPECT_EQ(o.command.source_time_ns, kT);
 }
 
+TEST(ControllerServiceNode, ReapproachesTheReferenceAfterAStall) {
+  ControllerServiceConfig on_cfg, off_cfg;
+  off_cfg.resume_gap_periods = 0;  // off
+  ControllerServiceNode on(on_cfg), off(off_cfg);
+  msg::Reference r{};
+  r.q_ref_m = 0.5e-3;
+  msg::Measurement m{};
+  m.q_est_m = 0.5e-3;
+  for (auto* n : {&on, &off}) {
+    n->on_reference(r);
+    for (int k = 1; k <= 10; ++k) {
+      m.sample_time_ns = m.source_time_ns = k * kT;
+      n->step(m);
+    }
+  }
+  EXPECT_EQ(on.resumes(), 0u);  // 1 ms apart: no stall
+  // 60 ms without measurements; meanwhile the stroke fell to rest.
+  m.sample_time_ns = m.source_time_ns = 70 * kT;
+  m.q_est_m = 0;
+  const double v_on = on.step(m).command.v_cmd_V, v_off = off.step(m).command.v_cmd_V;
+  EXPECT_EQ(on.resumes(), 1u);
+  EXPECT_TRUE(on.resuming());
+  EXPECT_EQ(off.resumes(), 0u);
+  EXPECT_LT(v_on, 0.5 * v_off) << "the resumed law should not see the whole 0.5 mm at once";
+  EXPECT_LE(v_on, on_cfg.resume_slew_V_per_s * 1e-3 + 1e-9);  // rises from the monitor's 0 V
+  // The re-approach lasts (pi/2) |d0| / rate = (pi/2) 0.5 mm / 5 mm/s = 157 ms, then the
+  // reference is the scenario's; the command rises by at most the resume slew per period.
+  double v_prev = v_on;
+  for (int k = 71; k <= 70 + 156; ++k) {
+    m.sample_time_ns = m.source_time_ns = k * kT;
+    const double v = on.step(m).command.v_cmd_V;
+    EXPECT_LE(v, v_prev + on_cfg.resume_slew_V_per_s * 1e-3 + 1e-9) << k;
+    v_prev = v;
+  }
+  EXPECT_TRUE(on.resuming());
+  m.sample_time_ns = m.source_time_ns = (70 + 158) * kT;
+  on.step(m);
+  EXPECT_FALSE(on.resuming());
+  EXPECT_EQ(on.resumes(), 1u);
+}
+
 TEST(AmplifierOutputNode, ZeroUnlessActiveAndLimits) {
   AmplifierOutputConfig cfg;
   AmplifierOutputNode a(cfg);
