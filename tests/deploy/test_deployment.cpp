@@ -21,19 +21,8 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() /
-           ("deploy_test_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
+struct TempDir : deploy_test::TempDir {
+  TempDir() : deploy_test::TempDir("deploy_test") {}
 };
 
 json sim_json() { return json::parse(deploy_test::slurp(kSrc + "/deploy/deployments/sim.json")); }

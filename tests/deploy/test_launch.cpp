@@ -28,19 +28,8 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    path = fs::temp_directory_path() /
-           ("deploy_launch_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
+struct TempDir : deploy_test::TempDir {
+  TempDir() : deploy_test::TempDir("deploy_launch") {}
 };
 
 std::string tag(const char* what) { return std::string(what) + "-" + std::to_string(getpid()); }

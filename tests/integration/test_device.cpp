@@ -46,20 +46,9 @@ const std::map<std::string, std::string> kExe = {
 const std::vector<std::string> kRigServices = {"reference_generator", "sensor_acquisition", "controller",
                                                "amplifier_output", "plant_simulator"};
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string slurp(const std::string& path) { return deploy::read_file(path); }
 
-json summary_of(const std::string& log) {
-  const std::string s = slurp(log);
-  const auto p = s.rfind(" summary {");
-  if (p == std::string::npos) return nullptr;
-  const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
-}
+json summary_of(const std::string& log) { return deploy::summary_in_log(log); }
 
 // The services and the recorder: stdout + stderr into a log; SIGTERM, then SIGKILL after 5 s,
 // on destruction.

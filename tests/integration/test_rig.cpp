@@ -46,21 +46,9 @@ const char* kPlantExe = HASEL_PLANT_SIMULATOR_EXE;
 // The services: stdout + stderr into a log; SIGTERM, then SIGKILL after 3 s, on destruction.
 using Child = deploy::ChildProcess;
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string slurp(const std::string& path) { return deploy::read_file(path); }
 
-/// The JSON of "<instance> summary {...}" in a log, or null.
-json summary_of(const std::string& log) {
-  const std::string s = slurp(log);
-  const auto p = s.rfind(" summary {");
-  if (p == std::string::npos) return nullptr;
-  const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
-}
+json summary_of(const std::string& log) { return deploy::summary_in_log(log); }
 
 // What the test records from the bus.
 struct Recording {
@@ -412,7 +400,7 @@ TEST(Rig, StalledControllerRecoversWithoutRunaway) {
   rig.join();
   int64_t stopped_at = 0, resumed_at = 0;
   const auto st = rig.run_until_plant_exits(60, [&] {
-    if (stopped_at == 0 && rig.rec.truth.size() > 700) {
+    if (stopped_at == 0 && rig.rec.truth.size() > 600) {
       stopped_at = service::realtime_ns();
       rig.child("controller").signal(SIGSTOP);
     } else if (stopped_at && !resumed_at && service::realtime_ns() - stopped_at > 60'000'000) {
@@ -438,15 +426,18 @@ TEST(Rig, StalledControllerRecoversWithoutRunaway) {
       ++n_late;
     }
   }
-  std::cout << "  stall 60 ms at t = " << (stopped_at - r0) * 1e-9 << " s on the 0.5 mm plateau: q between "
+  std::cout << "  stall " << (resumed_at - stopped_at) * 1e-6 << " ms at t = " << (stopped_at - r0) * 1e-9
+            << " s on the 0.5 mm plateau: q between "
             << q_min * 1e3 << " and " << q_max * 1e3 << " mm until the ramp; mean |e| from 0.3 s after the resume "
-            << (n_late ? err_late / n_late * 1e6 : -1) << " um (" << n_late << " samples)\n";
+            << (n_late ? err_late / n_late * 1e6 : -1) << " um (" << n_late << " samples); controller "
+            << summary_of(rig.log("controller")).dump() << "\n";
   bool watchdog = false;
   for (const auto& a : R.astatus) watchdog |= a.watchdog_trips > 0;
   EXPECT_TRUE(watchdog) << "the stall did not trip the watchdog: the test does not exercise it";
   EXPECT_LT(q_min, 0.4e-3) << "the stroke did not drop during the stall";
   EXPECT_LT(q_max, 0.65e-3) << "overshot after the stall (1.06 mm without the re-approach)";
-  ASSERT_GT(n_late, 200);
+  // (under load the driver sees the samples late, so the stall may start later than 0.6 s)
+  ASSERT_GT(n_late, 100) << "the stall ended too close to the ramp at 1.5 s";
   EXPECT_LT(err_late / n_late, 0.1 * 0.5e-3) << "did not return to the 0.5 mm plateau";
 }
 

@@ -68,22 +68,9 @@ int64_t monotonic_ns() {
       .count();
 }
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string slurp(const std::string& path) { return deploy::read_file(path); }
 
-/// The JSON of "<instance> summary {...}" in a log, or null.
-json summary_of(const std::string& log) {
-  const std::string s = slurp(log);
-  const auto p = s.rfind(" summary {");
-  if (p == std::string::npos) return nullptr;
-  const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
-                     nullptr, false);
-}
+json summary_of(const std::string& log) { return deploy::summary_in_log(log); }
 
 struct Cmd {
   int status;

@@ -60,12 +60,7 @@ struct RigArgs {
   double progress_s = 2;
 };
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+std::string slurp(const std::string& path) { return deploy::read_file(path); }
 
 std::string tail_of(const std::string& path, std::size_t lines) {
   const std::string s = slurp(path);
@@ -77,15 +72,7 @@ std::string tail_of(const std::string& path, std::size_t lines) {
   return s.substr(p == 0 ? 0 : p + 1);
 }
 
-/// The JSON of the last "<instance> summary {...}" line of a log, or null.
-json summary_of(const std::string& log) {
-  const std::string s = slurp(log);
-  const auto p = s.rfind(" summary {");
-  if (p == std::string::npos) return nullptr;
-  const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
-                     nullptr, false);
-}
+json summary_of(const std::string& log) { return deploy::summary_in_log(log); }
 
 using Child = deploy::ChildProcess;
 

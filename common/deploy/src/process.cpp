@@ -14,6 +14,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 #include <thread>
 
@@ -372,5 +374,21 @@ StopSignals::~StopSignals() {
 
 int StopSignals::received() const { return g_first_signal.load(); }
 int StopSignals::count() const { return g_signal_count.load(); }
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+nlohmann::json summary_in_log(const std::string& path) {
+  const std::string s = read_file(path);
+  const auto p = s.rfind(" summary {");
+  if (p == std::string::npos) return nullptr;
+  const auto e = s.find('\n', p);
+  return nlohmann::json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
+                               nullptr, false);
+}
 
 }  // namespace hasel::deploy

@@ -15,6 +15,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 namespace hasel::deploy {
 
 struct ProcessSpec {
@@ -116,5 +118,12 @@ class StopSignals {
   int received() const;
   int count() const;
 };
+
+/// The whole content of a file ("" if it cannot be read): a child's log.
+std::string read_file(const std::string& path);
+
+/// The JSON of the last "<instance> summary {...}" line in a child's log (what every service
+/// prints at exit, service::print_summary), or null when there is none.
+nlohmann::json summary_in_log(const std::string& path);
 
 }  // namespace hasel::deploy
