@@ -7,10 +7,13 @@ namespace hasel::services {
 ControllerServiceNode::ControllerServiceNode(const ControllerServiceConfig& cfg)
     : cfg_(cfg), ctl_(cfg.model, cfg.controller) {}
 
-ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement& m) {
-  const bool stalled = started_ && cfg_.resume_gap_periods > 0 &&
-                       static_cast<double>(m.sample_time_ns - last_ns_) * 1e-9 >
-                           cfg_.resume_gap_periods * cfg_.controller.period_s;
+ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement& m, int64_t wall_ns) {
+  const double gap_s = cfg_.resume_gap_periods * cfg_.controller.period_s;
+  const bool stalled =
+      started_ && cfg_.resume_gap_periods > 0 &&
+      (static_cast<double>(m.sample_time_ns - last_ns_) * 1e-9 > gap_s ||
+       (wall_ns != 0 && last_wall_ns_ != 0 && static_cast<double>(wall_ns - last_wall_ns_) * 1e-9 > gap_s));
+  last_wall_ns_ = wall_ns;
   if (!started_) {
     started_ = true;
     t0_ns_ = m.sample_time_ns;
@@ -36,13 +39,18 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   in.ref.q_m = ref_->q_ref_m;
   in.ref.dq_mps = ref_->dq_ref_mps;
   in.ref.ddq_mps2 = ref_->ddq_ref_mps2;
-  if (stalled && std::isfinite(m.q_est_m)) {
+  auto start_resume = [&](double v_from) {
     const double d0 = m.q_est_m - ref_->q_ref_m;
-    if (std::abs(d0) > 0) {
-      resume_ = Resume{in.t_s, d0, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps,
-                       std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0};
-      ++resumes_;
-    }
+    resume_ = Resume{in.t_s, d0, std::max(0.05, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps), v_from};
+  };
+  const double v_measured = std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0;
+  if (stalled && std::isfinite(m.q_est_m)) {
+    start_resume(v_measured);
+    ++resumes_;
+  } else if (resume_ && std::isfinite(m.q_est_m)) {
+    const double u = std::min(1.0, (in.t_s - resume_->t0_s) / resume_->duration_s);
+    const double q_r = ref_->q_ref_m + resume_->offset_m * 0.5 * (1.0 + std::cos(M_PI * u));
+    if (std::abs(m.q_est_m - q_r) > cfg_.resume_reanchor_m) start_resume(std::min(resume_->v_last_V, v_measured));
   }
   if (resume_) {
     const double u = (in.t_s - resume_->t0_s) / resume_->duration_s;

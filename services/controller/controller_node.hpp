@@ -13,7 +13,10 @@
 // a 60 ms stall on the 0.5 mm plateau overshot to 1.06 mm. Instead the reference re-approaches
 // from the measured stroke along a raised cosine: q_r(t) = q_ref(t) + d0 (1 + cos(pi u)) / 2,
 // u = (t - t0) / T, d0 = q(t0) - q_ref(t0), T = (pi/2) |d0| / resume_rate (peak speed
-// resume_rate), with its velocity and acceleration, until t0 + T (a bumpless resume). The
+// resume_rate, at least 50 ms), with its velocity and acceleration, until t0 + T (a bumpless
+// resume); a stall is a gap in sample time or, in real time, in this process's own wall clock.
+// A sample that deviates from the re-approach by more than resume_reanchor (the stale samples
+// of a burst come first, then the fallen stroke) restarts it from there. The
 // electrodes were discharged meanwhile, and the law's charge loop alone would fire a burst at
 // V_max to recharge them (4 ms at 8-10 kV, an overshoot to 0.65-0.86 mm with the re-approach
 // alone): during the re-approach the command rises by at most resume_slew from the measured
@@ -36,6 +39,7 @@ struct ControllerServiceConfig {
   double resume_gap_periods = 10;  ///< a larger gap between measurements is a stall; 0: off
   double resume_rate_mps = 5e-3;   ///< peak speed of the re-approach after a stall [m/s]
   double resume_slew_V_per_s = 5e4;  ///< and the largest rise of the command meanwhile [V/s]
+  double resume_reanchor_m = 5e-5;   ///< deviation from the re-approach that restarts it [m]
 };
 
 class ControllerServiceNode {
@@ -51,8 +55,10 @@ class ControllerServiceNode {
     msg::ControllerStatus status;
   };
   /// Trigger. Without any reference yet: HOLD at 0 V. Non-finite estimates: FAULT (the law's
-  /// safe fallback). Latency fields of the status are left to the service.
-  Output step(const msg::Measurement& m);
+  /// safe fallback). Latency fields of the status are left to the service. `wall_ns` (real
+  /// time: the monotonic clock when the sample is processed; 0 in lockstep) detects a stall of
+  /// this process too: after it, the queued samples arrive in a burst, 1 ms apart in sample time.
+  Output step(const msg::Measurement& m, int64_t wall_ns = 0);
 
   const control::IdaPbcController& law() const { return ctl_; }
   /// Stalls seen (re-approaches started) and whether one is under way.
@@ -65,7 +71,7 @@ class ControllerServiceNode {
   std::optional<msg::Reference> ref_;
   bool started_ = false;
   int64_t t0_ns_ = 0;
-  int64_t last_ns_ = 0;
+  int64_t last_ns_ = 0, last_wall_ns_ = 0;
   uint64_t seq_ = 0;
   struct Resume {
     double t0_s, offset_m, duration_s;

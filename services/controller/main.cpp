@@ -26,7 +26,8 @@ int main(int argc, char** argv) {
   return run_main("controller", [&] {
     const Common c = load_common(*opt, "controller");
     c.section.allow_only({"controller_file", "status_every", "actuators", "actuator_count",
-                          "resume_gap_periods", "resume_rate_mps", "resume_slew_V_per_s"});
+                          "resume_gap_periods", "resume_rate_mps", "resume_slew_V_per_s",
+                          "resume_reanchor_m"});
     const std::string ctl_path =
         c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
     const auto cf = control::load_controller_file(ctl_path);
@@ -37,6 +38,7 @@ int main(int argc, char** argv) {
     cfg.resume_gap_periods = c.section.number("resume_gap_periods", cfg.resume_gap_periods, 0, 1e6);
     cfg.resume_rate_mps = c.section.number("resume_rate_mps", cfg.resume_rate_mps, 1e-6, 10);
     cfg.resume_slew_V_per_s = c.section.number("resume_slew_V_per_s", cfg.resume_slew_V_per_s, 1.0, 1e9);
+    cfg.resume_reanchor_m = c.section.number("resume_reanchor_m", cfg.resume_reanchor_m, 1e-9, 1.0);
     const auto status_every = c.section.integer("status_every", 1, 1, 1000000);
     const size_t na = c.actuators.size();
     std::deque<services::ControllerServiceNode> nodes;  // deque: nodes are not moved
@@ -105,7 +107,7 @@ int main(int argc, char** argv) {
             refs[i].erase(refs[i].begin(), std::next(it));
           }
           const int64_t t0 = monotonic_ns();
-          auto out = node.step(m);
+          auto out = node.step(m, c.mode == Mode::kRealtime ? t0 : 0);
           cmd_w.write(out.command);
           if (c.mode == Mode::kLockstep) {
             stats.add(monotonic_ns() - t0);

@@ -122,19 +122,56 @@ TEST(ControllerServiceNode, ReapproachesTheReferenceAfterAStall) {
   EXPECT_LT(v_on, 0.5 * v_off) << "the resumed law should not see the whole 0.5 mm at once";
   EXPECT_LE(v_on, on_cfg.resume_slew_V_per_s * 1e-3 + 1e-9);  // rises from the monitor's 0 V
   // The re-approach lasts (pi/2) |d0| / rate = (pi/2) 0.5 mm / 5 mm/s = 157 ms, then the
-  // reference is the scenario's; the command rises by at most the resume slew per period.
+  // reference is the scenario's; the command rises by at most the resume slew per period. The
+  // stroke here follows the re-approach q_r = q_ref + d0 (1 + cos(pi u)) / 2 exactly.
+  const double T = 0.5 * M_PI * 0.5e-3 / on_cfg.resume_rate_mps;
   double v_prev = v_on;
   for (int k = 71; k <= 70 + 156; ++k) {
+    const double u = (k - 70) * 1e-3 / T;
     m.sample_time_ns = m.source_time_ns = k * kT;
+    m.q_est_m = 0.5e-3 - 0.5e-3 * 0.5 * (1 + std::cos(M_PI * u));
     const double v = on.step(m).command.v_cmd_V;
     EXPECT_LE(v, v_prev + on_cfg.resume_slew_V_per_s * 1e-3 + 1e-9) << k;
     v_prev = v;
   }
   EXPECT_TRUE(on.resuming());
   m.sample_time_ns = m.source_time_ns = (70 + 158) * kT;
+  m.q_est_m = 0.5e-3;
   on.step(m);
   EXPECT_FALSE(on.resuming());
   EXPECT_EQ(on.resumes(), 1u);
+}
+
+TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
+  // After SIGSTOP / SIGCONT the queued samples arrive in a burst, 1 ms apart in sample time:
+  // the first ones still show the stroke on the plateau, then it has fallen. The wall clock
+  // of the processing shows the stall; the fallen stroke re-anchors the re-approach.
+  ControllerServiceConfig cfg;
+  ControllerServiceNode n(cfg);
+  msg::Reference r{};
+  r.q_ref_m = 0.5e-3;
+  n.on_reference(r);
+  msg::Measurement m{};
+  m.q_est_m = 0.5e-3;
+  int64_t wall = 1'000'000'000;
+  for (int k = 1; k <= 10; ++k) {
+    m.sample_time_ns = m.source_time_ns = k * kT;
+    n.step(m, wall += kT);
+  }
+  wall += 60 * kT;  // stopped for 60 ms
+  m.sample_time_ns = m.source_time_ns = 11 * kT;  // the first queued sample: not fallen yet
+  n.step(m, wall);
+  EXPECT_EQ(n.resumes(), 1u);
+  EXPECT_TRUE(n.resuming());
+  double v_max = 0;
+  for (int k = 12; k <= 30; ++k) {  // the rest of the burst: the stroke has fallen to 0
+    m.sample_time_ns = m.source_time_ns = k * kT;
+    m.q_est_m = 0;
+    v_max = std::max(v_max, n.step(m, wall += 10'000).command.v_cmd_V);
+  }
+  EXPECT_TRUE(n.resuming());
+  EXPECT_LE(v_max, 21 * cfg.resume_slew_V_per_s * 1e-3 + 1e-9) << "the command must stay slew-limited";
+  EXPECT_EQ(n.resumes(), 1u);  // one stall, re-anchored, not a second one
 }
 
 TEST(AmplifierOutputNode, ZeroUnlessActiveAndLimits) {
