@@ -24,6 +24,7 @@
 #include "hasel/control/metrics.hpp"
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/process.hpp"
+#include "lockstep_trace.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/schema.hpp"
@@ -194,27 +195,8 @@ std::optional<int> run_until_exit(Driver& d, Child& plant, double timeout_s) {
   d.drain();
   return st;
 }
-
-struct Trace {
-  std::vector<double> t, q, qr, v;
-};
-
-// Lockstep: truth, reference and command at the same sample times.
-Trace lockstep_trace(const std::vector<msg::SimTruth>& truth, const std::vector<msg::Reference>& refs,
-                     const std::vector<msg::VoltageCommand>& cmds) {
-  std::map<int64_t, double> ref, cmd;
-  for (const auto& x : refs) ref[x.sample_time_ns] = x.q_ref_m;
-  for (const auto& x : cmds) cmd[x.sample_time_ns] = x.v_cmd_V;
-  Trace tr;
-  for (const auto& x : truth) {
-    if (!ref.count(x.sample_time_ns) || !cmd.count(x.sample_time_ns)) continue;
-    tr.t.push_back(static_cast<double>(x.sample_time_ns) * 1e-9);
-    tr.q.push_back(x.q_m);
-    tr.qr.push_back(ref[x.sample_time_ns]);
-    tr.v.push_back(cmd[x.sample_time_ns]);
-  }
-  return tr;
-}
+using rig_test::lockstep_trace;
+using rig_test::Trace;
 
 struct Lockstep {
   Trace trace;

@@ -23,6 +23,7 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/process.hpp"
+#include "lockstep_trace.hpp"
 #include "hasel/service/runtime.hpp"
 
 namespace fs = std::filesystem;
@@ -215,25 +216,8 @@ json rig_config(const std::string& file) {
   return j;
 }
 
-// Lockstep trace: truth q, reference and command at the same sample times.
-struct Trace {
-  std::vector<double> t, q, qr, v;
-};
-
-Trace lockstep_trace(const Recording& r) {
-  std::map<int64_t, double> ref, cmd;
-  for (const auto& x : r.ref) ref[x.sample_time_ns] = x.q_ref_m;
-  for (const auto& x : r.cmd) cmd[x.sample_time_ns] = x.v_cmd_V;
-  Trace tr;
-  for (const auto& x : r.truth) {
-    if (!ref.count(x.sample_time_ns) || !cmd.count(x.sample_time_ns)) continue;
-    tr.t.push_back(static_cast<double>(x.sample_time_ns) * 1e-9);
-    tr.q.push_back(x.q_m);
-    tr.qr.push_back(ref[x.sample_time_ns]);
-    tr.v.push_back(cmd[x.sample_time_ns]);
-  }
-  return tr;
-}
+using rig_test::Trace;
+Trace lockstep_trace(const Recording& r) { return rig_test::lockstep_trace(r.truth, r.ref, r.cmd); }
 
 control::ClosedLoopConfig in_process(const json& cfg, double duration_s) {
   auto sf = control::load_scenario_file(cfg["scenario"].get<std::string>());
