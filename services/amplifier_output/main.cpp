@@ -73,8 +73,8 @@ int main(int argc, char** argv) {
     dds::DataWriter<msg::AmplifierStatus> st_w(pp, st_t);
     dds::Topic<msg::CycleDone> done_t(pp);
     std::unique_ptr<dds::DataWriter<msg::CycleDone>> done_w;
-    sh.attach(cmd_r);
-    sh.attach(es_r);
+    sh.listen(cmd_r);
+    sh.listen(es_r);
     std::unique_ptr<iio::SysfsDac> dac_port;
     if (device == DeviceBackend::kIio) {
       if (!wait_for_device(iio_cfg->dac, c.instance, c.startup_timeout_s, sig)) return 0;
@@ -115,6 +115,9 @@ int main(int argc, char** argv) {
     for (const auto& node : nodes) last_state.push_back(node.state());
     std::map<uint64_t, size_t> done_count;  // lockstep: tick -> actuators done
     uint64_t done_seq = 0, outputs = 0;
+    // Status samples of a step are written at its end, after the DacCommands and the CycleDone
+    // (which the plant is waiting for).
+    std::vector<msg::AmplifierStatus> status_out;
     const auto publish = [&](size_t i, services::AmplifierOutputNode::Output o, int64_t now_m) {
       if (dac_port) o.dac.dac_V = dac_port->write(o.dac.dac_V);  // the hardware first
       dac_w.write(o.dac);
@@ -123,7 +126,7 @@ int main(int argc, char** argv) {
       if (o.status.state != last_state[i] || now_m - last_status[i] >= status_period ||
           c.mode == Mode::kLockstep) {
         o.status.seq = status_seq[i]++;
-        st_w.write(o.status);
+        status_out.push_back(o.status);
         last_status[i] = now_m;
         if (o.status.state != last_state[i]) {
           std::cerr << instance_name(c.kind, c.actuators[i]) << ": " << (o.status.state == hasel_AMPLIFIER_ACTIVE ? "ACTIVE"
@@ -135,11 +138,9 @@ int main(int argc, char** argv) {
         last_state[i] = o.status.state;
       }
     };
-    for (;;) {
-      const auto timeout = c.mode == Mode::kLockstep
-                               ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
-                               : std::chrono::nanoseconds(std::max<int64_t>(0, sched.next_deadline() - monotonic_ns()));
-      if (!sh.wait(timeout)) break;
+    // One processing step: in the readers' listeners, and in the main thread after each wake-up
+    // (the real-time period timer and the watchdog).
+    const auto step = [&] {
       if (sig.take_usr1()) {
         for (auto& node : nodes) node.estop("SIGUSR1");
       }
@@ -180,10 +181,26 @@ int main(int argc, char** argv) {
             if (now_m - last_out[i] >= c.period_ns) publish(i, nodes[i].step(realtime_ns()), now_m);
           }
         }
-      } else {
-        sh.check_inactivity("VoltageCommand");
       }
+      for (const auto& st : status_out) st_w.write(st);
+      status_out.clear();
+    };
+    auto dispatch = sh.dispatch(step);
+    for (;;) {
+      int64_t next_deadline = 0;
+      {
+        auto lk = sh.lock();
+        next_deadline = sched.next_deadline();
+      }
+      const auto timeout = c.mode == Mode::kLockstep
+                               ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
+                               : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
+      if (!sh.wait(timeout)) break;
+      auto lk = sh.lock();
+      step();
+      if (c.mode == Mode::kLockstep) sh.check_inactivity("VoltageCommand");
     }
+    { auto stopped = std::move(dispatch); }  // listeners off: the exit path owns the nodes
     // Leave the hardware at 0 V.
     // (Realtime only: in lockstep the clock has stopped and the plant is gone.)
     for (auto& node : nodes) node.deactivate();

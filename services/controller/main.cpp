@@ -59,8 +59,8 @@ int main(int argc, char** argv) {
     dds::DataWriter<msg::ControllerStatus> st_w(pp, st_t);
     dds::Topic<msg::CycleDone> done_t(pp);
     std::unique_ptr<dds::DataWriter<msg::CycleDone>> done_w;
-    sh.attach(ref_r);
-    sh.attach(meas_r);
+    sh.listen(ref_r);
+    sh.listen(meas_r);
     require_matched(meas_r, "Measurement input", c.startup_timeout_s, sig);
     require_matched(ref_r, "Reference input", c.startup_timeout_s, sig);
     require_matched(cmd_w, "VoltageCommand output", c.startup_timeout_s, sig);
@@ -77,7 +77,9 @@ int main(int argc, char** argv) {
     std::map<uint64_t, size_t> done_count;                     // lockstep: tick -> actuators done
     std::vector<uint64_t> steps_of(na, 0), status_seq(na, 0);
     uint64_t done_seq = 0, steps = 0;
-    while (sh.wait(std::chrono::milliseconds(50))) {
+    bool waiting_for_reference = false;
+    // One processing step: in the readers' listeners, and in the main thread after each wake-up.
+    const auto step = [&] {
       for (const auto& r : ref_r.take()) {
         const auto i = index_of(c.actuators, r.actuator_id);
         if (!i) continue;
@@ -92,7 +94,7 @@ int main(int argc, char** argv) {
         pending[*i].push_back(m);
       }
       if (!ms.empty()) sh.input_seen();
-      bool waiting_for_reference = false;
+      waiting_for_reference = false;
       for (size_t i = 0; i < na; ++i) {
         auto& node = nodes[i];
         while (!pending[i].empty()) {
@@ -140,8 +142,14 @@ int main(int argc, char** argv) {
           pending[i].pop_front();
         }
       }
+    };
+    auto dispatch = sh.dispatch(step);
+    while (sh.wait(std::chrono::milliseconds(50))) {
+      auto lk = sh.lock();
+      step();
       if (c.mode == Mode::kLockstep) sh.check_inactivity(waiting_for_reference ? "Reference" : "Measurement");
     }
+    { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
     std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
     uint64_t resumes = 0;
     for (const auto& n : nodes) resumes += n.resumes();

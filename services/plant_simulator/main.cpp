@@ -162,7 +162,7 @@ int main(int argc, char** argv) {
     if (device != DeviceBackend::kIio) {
       const std::string& in_part = device == DeviceBackend::kShadow ? shadow_of : c.partition;
       dac_r = std::make_unique<dds::DataReader<msg::DacCommand>>(pp, dac_t, stream_qos<msg::DacCommand>(c.mode, in_part));
-      sh.attach(*dac_r);
+      if (device == DeviceBackend::kShadow || c.mode == Mode::kRealtime) sh.attach(*dac_r);  // lockstep: listen(), below
     }
     dds::Topic<msg::ClockTick> tick_t(pp);
     dds::Topic<msg::CycleDone> done_t(pp);
@@ -171,7 +171,6 @@ int main(int argc, char** argv) {
     if (c.mode == Mode::kLockstep && device != DeviceBackend::kShadow) {
       tick_w = std::make_unique<dds::DataWriter<msg::ClockTick>>(pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
       done_r = std::make_unique<dds::DataReader<msg::CycleDone>>(pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
-      sh.attach(*done_r);
       require_matched(*tick_w, "ClockTick output", c.startup_timeout_s, sig);
       require_matched(*done_r, "CycleDone input", c.startup_timeout_s, sig);
       if (dac_r) require_matched(*dac_r, "DacCommand input", c.startup_timeout_s, sig);
@@ -208,11 +207,14 @@ int main(int argc, char** argv) {
     LatencyStats cycle;   // lockstep: wall time per cycle; realtime: ADC -> DAC loop latency
     LatencyStats sched_stats;
     uint64_t ticks = 0, load_events = 0;
-    // Tick k of every actuator: load events and SimTruth per actuator, one ClockTick, then the
-    // AdcFrames (the single-actuator order).
+    // Tick k of every actuator: load events per actuator, one ClockTick, the AdcFrames, then
+    // the SimTruths (nobody in the loop waits for them).
     std::vector<services::PlantSimulatorNode::Output> outs(na);
+    LatencyStats compute;  // CPU time of the plant models per tick (CVODE, sensors, ADC)
     const auto step_all = [&](uint64_t k, int64_t stamp) {
+      const int64_t t0 = monotonic_ns();
       for (size_t i = 0; i < na; ++i) outs[i] = nodes[i].step(k, stamp);
+      compute.add(monotonic_ns() - t0);
       return outs;
     };
     const auto publish = [&](const std::vector<services::PlantSimulatorNode::Output>& os, uint64_t k,
@@ -227,7 +229,6 @@ int main(int argc, char** argv) {
           fake_adc->set_V(iio_cfg->adc.current.channel, o.adc.current_monitor_V);
           fake_adc->set_V(iio_cfg->adc.voltage.channel, o.adc.voltage_monitor_V);
         }
-        truth_w.write(o.truth);
       }
       if (tick_w) {
         msg::ClockTick t{};
@@ -240,6 +241,7 @@ int main(int argc, char** argv) {
       if (adc_w) {
         for (const auto& o : os) adc_w->write(o.adc);
       }
+      for (const auto& o : os) truth_w.write(o.truth);  // off the loop's critical path: last
     };
     const int64_t wall0 = monotonic_ns();
     bool aborted = false;
@@ -269,51 +271,79 @@ int main(int argc, char** argv) {
         if (!rig_ended) sh.check_inactivity("DacCommand of partition " + shadow_of);
       }
     } else if (c.mode == Mode::kLockstep) {
-      for (uint64_t k = 0; k <= n && !aborted; ++k) {
-        const int64_t c0 = monotonic_ns();
-        const int64_t tk = static_cast<int64_t>(k) * c.period_ns;
+      // Tick k: publish, then collect DacCommand k of every actuator and CycleDone k of every
+      // peer; the tick that completes them starts tick k+1 at once. The collecting step runs
+      // in the DacCommand and CycleDone listeners (Shell::listen) and in this thread after
+      // each wake-up; this thread also watches for a silent peer and for the end.
+      uint64_t k = 0;
+      int64_t tk = 0, c0 = 0, last_progress = 0;
+      std::set<std::string> done;
+      std::vector<char> have(na, 0);
+      size_t n_have = 0;
+      bool finished = false;
+      const auto start_tick = [&](uint64_t kk) {
+        k = kk;
+        tk = static_cast<int64_t>(k) * c.period_ns;
+        c0 = last_progress = monotonic_ns();
+        done.clear();
+        std::fill(have.begin(), have.end(), device == DeviceBackend::kIio);  // iio: the file, read at the end
+        n_have = device == DeviceBackend::kIio ? na : 0;
         publish(step_all(k, tk), k, tk);
-        std::set<std::string> done;
-        std::vector<char> have(na, device == DeviceBackend::kIio);  // iio: the file, read below
-        size_t n_have = device == DeviceBackend::kIio ? na : 0;
-        int64_t last_progress = monotonic_ns();
-        while (!(n_have == na && done.size() >= peers.size())) {
-          if (!sh.wait(std::chrono::milliseconds(50))) {
-            aborted = true;
-            break;
-          }
-          for (const auto& d : dac_r ? dac_r->take() : std::vector<msg::DacCommand>{}) {
-            const auto i = index_of(c.actuators, d.actuator_id);
-            if (i && d.sample_time_ns == tk) {
-              nodes[*i].on_dac(d);
-              if (!have[*i]) ++n_have;
-              have[*i] = 1;
-              last_progress = monotonic_ns();
-            }
-          }
-          for (const auto& d : done_r->take()) {
-            const std::string who(dds::get_string(d.service));
-            if (d.tick == k && std::find(peers.begin(), peers.end(), who) != peers.end()) {
-              done.insert(who);
-              last_progress = monotonic_ns();
-            }
-          }
-          if (monotonic_ns() - last_progress > static_cast<int64_t>(c.peer_timeout_s * 1e9)) {
-            std::string m;
-            for (size_t i = 0; i < na; ++i) {
-              if (!have[i]) m += " DacCommand(actuator " + std::to_string(c.actuators[i]) + ")";
-            }
-            for (const auto& p : peers) {
-              if (!done.count(p)) m += " " + p;
-            }
-            throw PeerTimeout("tick " + std::to_string(k) + ": nothing from" + m + " for peer_timeout_s = " +
-                              std::to_string(c.peer_timeout_s) + " s (peer dead?)");
+      };
+      const auto collect = [&] {
+        if (finished) return;
+        for (const auto& d : dac_r ? dac_r->take() : std::vector<msg::DacCommand>{}) {
+          const auto i = index_of(c.actuators, d.actuator_id);
+          if (i && d.sample_time_ns == tk) {
+            nodes[*i].on_dac(d);
+            if (!have[*i]) ++n_have;
+            have[*i] = 1;
+            last_progress = monotonic_ns();
           }
         }
-        if (!aborted) {
-          if (fake_dac) node.on_dac(dac_from_file(tk));  // written before CycleDone k
-          ++ticks;
-          cycle.add(monotonic_ns() - c0);
+        for (const auto& d : done_r->take()) {
+          const std::string who(dds::get_string(d.service));
+          if (d.tick == k && std::find(peers.begin(), peers.end(), who) != peers.end()) {
+            done.insert(who);
+            last_progress = monotonic_ns();
+          }
+        }
+        if (!(n_have == na && done.size() >= peers.size())) return;
+        if (fake_dac) node.on_dac(dac_from_file(tk));  // written before CycleDone k
+        ++ticks;
+        cycle.add(monotonic_ns() - c0);
+        if (k == n) {
+          finished = true;
+          sh.wake();
+          return;
+        }
+        start_tick(k + 1);
+      };
+      if (dac_r) sh.listen(*dac_r);
+      sh.listen(*done_r);
+      {
+        auto lk = sh.lock();
+        start_tick(0);
+      }
+      auto dispatch = sh.dispatch(collect);
+      for (;;) {
+        if (!sh.wait(std::chrono::milliseconds(50))) {
+          aborted = true;
+          break;
+        }
+        auto lk = sh.lock();
+        collect();
+        if (finished) break;
+        if (monotonic_ns() - last_progress > static_cast<int64_t>(c.peer_timeout_s * 1e9)) {
+          std::string m;
+          for (size_t i = 0; i < na; ++i) {
+            if (!have[i]) m += " DacCommand(actuator " + std::to_string(c.actuators[i]) + ")";
+          }
+          for (const auto& p : peers) {
+            if (!done.count(p)) m += " " + p;
+          }
+          throw PeerTimeout("tick " + std::to_string(k) + ": nothing from" + m + " for peer_timeout_s = " +
+                            std::to_string(c.peer_timeout_s) + " s (peer dead?)");
         }
       }
     } else {
@@ -367,7 +397,7 @@ int main(int argc, char** argv) {
                         {"cycles_per_s", wall > 0 ? static_cast<double>(ticks) / wall : 0.0},
                         {"sim_s", static_cast<double>(ticks) * c.period_s},
                         {"load_events", load_events}, {"seed", cfg.sensors.seed},
-                        {"sim_steps", sim_steps}, {"actuators", na}};
+                        {"sim_steps", sim_steps}, {"actuators", na}, {"step_compute", compute.summary()}};
     if (c.mode == Mode::kLockstep) {
       j["cycle_wall"] = cycle.summary();
     } else {

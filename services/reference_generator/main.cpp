@@ -38,19 +38,16 @@ int main(int argc, char** argv) {
       dds::DataReader<msg::ClockTick> tick_r(pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
       dds::Topic<msg::CycleDone> done_t(pp);
       dds::DataWriter<msg::CycleDone> done_w(pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
-      sh.attach(tick_r);
+      sh.listen(tick_r);
       require_matched(tick_r, "ClockTick input", c.startup_timeout_s, sig);
       require_matched(ref_w, "Reference output", c.startup_timeout_s, sig);
       require_matched(done_w, "CycleDone output", c.startup_timeout_s, sig);
       sh.set_running();
       uint64_t done_seq = 0;
-      while (sh.wait(std::chrono::milliseconds(50))) {
+      // One processing step: in the ClockTick listener, and in the main thread after each wake-up.
+      const auto step = [&] {
         const auto ticks = tick_r.take();
-        if (ticks.empty()) {
-          sh.check_inactivity("ClockTick");
-          continue;
-        }
-        sh.input_seen();
+        if (!ticks.empty()) sh.input_seen();
         for (const auto& t : ticks) {
           const int64_t t0 = monotonic_ns();
           for (auto& node : nodes) {
@@ -66,6 +63,12 @@ int main(int argc, char** argv) {
           done_w.write(d);
           stats.add(monotonic_ns() - t0);
         }
+      };
+      auto dispatch = sh.dispatch(step);
+      while (sh.wait(std::chrono::milliseconds(50))) {
+        auto lk = sh.lock();
+        step();
+        sh.check_inactivity("ClockTick");
       }
     } else {
       require_matched(ref_w, "Reference output", c.startup_timeout_s, sig);

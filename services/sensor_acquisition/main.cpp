@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
     std::unique_ptr<iio::SysfsAdc> adc_port;
     if (device == DeviceBackend::kDds) {
       adc_r = std::make_unique<dds::DataReader<msg::AdcFrame>>(pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
-      sh.attach(*adc_r);
+      sh.listen(*adc_r);
     } else {
       adc_w = std::make_unique<dds::DataWriter<msg::AdcFrame>>(pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
       if (!wait_for_device(iio_cfg->adc, c.instance, c.startup_timeout_s, sig)) return 0;
@@ -94,10 +94,10 @@ int main(int argc, char** argv) {
                 << adc_port->laser().calibration().scale_source << ")\n";
       if (c.mode == Mode::kLockstep) {
         tick_r = std::make_unique<dds::DataReader<msg::ClockTick>>(pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
-        sh.attach(*tick_r);
+        sh.listen(*tick_r);
       }
     }
-    sh.attach(cmd_r);
+    sh.listen(cmd_r);
     if (adc_r) require_matched(*adc_r, "AdcFrame input", c.startup_timeout_s, sig);
     if (tick_r) require_matched(*tick_r, "ClockTick input", c.startup_timeout_s, sig);
     require_matched(meas_w, "Measurement output", c.startup_timeout_s, sig);
@@ -130,11 +130,9 @@ int main(int argc, char** argv) {
     sched.start(monotonic_ns());
     LatencyStats sched_stats;
     uint64_t rt_tick = 0;
-    for (;;) {
-      const bool timer = device == DeviceBackend::kIio && c.mode == Mode::kRealtime;
-      const auto timeout = timer ? std::chrono::nanoseconds(std::max<int64_t>(0, sched.next_deadline() - monotonic_ns()))
-                                 : std::chrono::nanoseconds(std::chrono::milliseconds(50));
-      if (!sh.wait(timeout)) break;
+    bool waiting_for_command = false;
+    // One processing step: in the readers' listeners, and in the main thread after each wake-up.
+    const auto step = [&] {
       for (const auto& cmd : cmd_r.take()) {
         if (const auto i = index_of(c.actuators, cmd.actuator_id)) nodes[*i].on_command(cmd);
       }
@@ -167,7 +165,7 @@ int main(int argc, char** argv) {
           pending[0].push_back(f);
         }
       }
-      bool waiting_for_command = false;
+      waiting_for_command = false;
       for (size_t i = 0; i < na; ++i) {
         auto& node = nodes[i];
         while (!pending[i].empty()) {
@@ -203,8 +201,23 @@ int main(int argc, char** argv) {
           pending[i].pop_front();
         }
       }
+    };
+    const bool timer = device == DeviceBackend::kIio && c.mode == Mode::kRealtime;
+    auto dispatch = sh.dispatch(step);
+    for (;;) {
+      int64_t next_deadline = 0;
+      {
+        auto lk = sh.lock();
+        next_deadline = sched.next_deadline();
+      }
+      const auto timeout = timer ? std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()))
+                                 : std::chrono::nanoseconds(std::chrono::milliseconds(50));
+      if (!sh.wait(timeout)) break;
+      auto lk = sh.lock();
+      step();
       if (c.mode == Mode::kLockstep) sh.check_inactivity(!waiting_for_command ? (tick_r ? "ClockTick" : "AdcFrame") : "VoltageCommand");
     }
+    { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
     uint64_t dropouts = 0, outliers = 0, saturations = 0;
     for (const auto& node : nodes) {
       dropouts += node.dropouts();

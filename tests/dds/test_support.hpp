@@ -38,6 +38,7 @@ enum DomainIds : dds_domainid_t {
   kDispose = 128,
   kPublisherPartition = 129,
   kTopicRegistry = 130,
+  kListenerData = 131,
   kLastReserved = 149,
 };
 

@@ -1,6 +1,8 @@
 // WaitSet wake-ups: data, guard condition, timeout.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <mutex>
 #include <thread>
 
 #include "samples.hpp"
@@ -90,6 +92,60 @@ TEST(WaitSet, TimeoutReturnsNothing) {
 
   WaitSet empty_ws(p);  // nothing attached: still just times out
   EXPECT_TRUE(empty_ws.wait(10ms).empty());
+}
+
+}  // namespace
+}  // namespace hasel::dds::test
+
+namespace hasel::dds::test {
+namespace {
+
+// The data-available listener runs the callback for every sample (here, with writer and reader
+// in one process, Cyclone delivers in the writing thread itself), can take and write there,
+// and after remove_listener() nothing runs and the samples stay in the cache.
+TEST(DataReaderListener, TakesEverySampleOnTheDeliveryThreadUntilRemoved) {
+  auto pub = participant(kListenerData);
+  auto sub = participant(kListenerData);
+  Topic<msg::VoltageCommand> pt(pub), st(sub);
+  Topic<msg::DacCommand> echo_pub_t(sub), echo_sub_t(pub);
+  DataWriter<msg::VoltageCommand> w(pub, pt, qos_for(Profile::kLockstep));
+  DataReader<msg::VoltageCommand> r(sub, st, qos_for(Profile::kLockstep));
+  DataWriter<msg::DacCommand> echo_w(sub, echo_pub_t, qos_for(Profile::kLockstep));
+  DataReader<msg::DacCommand> echo_r(pub, echo_sub_t, qos_for(Profile::kLockstep));
+  ASSERT_TRUE(w.wait_for_readers(1, 5s));
+  ASSERT_TRUE(echo_w.wait_for_readers(1, 5s));
+
+  std::mutex mu;
+  std::vector<uint64_t> seqs;
+  r.on_data_available([&] {
+    for (const auto& c : r.take()) {  // take and write inside the listener
+      msg::DacCommand d{};
+      d.seq = c.seq;
+      echo_w.write(d);
+      std::lock_guard<std::mutex> lk(mu);
+      seqs.push_back(c.seq);
+    }
+  });
+  constexpr uint64_t kN = 50;
+  for (uint64_t k = 0; k < kN; ++k) w.write(make_sample<msg::VoltageCommand>(k));
+  const auto echoes = take_n(pub, echo_r, kN);
+  ASSERT_EQ(echoes.size(), kN);
+  std::vector<uint64_t> echoed;
+  for (const auto& e : echoes) echoed.push_back(e.seq);
+  std::sort(echoed.begin(), echoed.end());  // one instance per sample: take order is per instance
+  for (uint64_t k = 0; k < kN; ++k) EXPECT_EQ(echoed[k], make_sample<msg::VoltageCommand>(k).seq);
+  {
+    std::lock_guard<std::mutex> lk(mu);
+    ASSERT_EQ(seqs.size(), kN);
+  }
+
+  r.remove_listener();
+  w.write(make_sample<msg::VoltageCommand>(kN));
+  const auto left = take_n(sub, r, 1);  // stays in the cache for the WaitSet
+  ASSERT_EQ(left.size(), 1u);
+  EXPECT_EQ(left[0].seq, make_sample<msg::VoltageCommand>(kN).seq);
+  std::lock_guard<std::mutex> lk(mu);
+  EXPECT_EQ(seqs.size(), kN);
 }
 
 }  // namespace

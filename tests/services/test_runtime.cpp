@@ -5,6 +5,8 @@
 
 #include <cstdio>
 #include <fstream>
+#include <thread>
+#include <unistd.h>
 
 #include "hasel/service/runtime.hpp"
 
@@ -102,4 +104,88 @@ TEST(PeriodicSchedule, CountsLateTicks) {
   p.tick(3500, &s);   // 2.5 periods late
   EXPECT_EQ(s.deadline_misses(), 1u);
   EXPECT_EQ(p.next_deadline(), 2000);  // one period per tick (no catch-up burst below 20 periods)
+}
+
+// Shell::listen + dispatch: the step runs for every sample without the main thread waiting,
+// the main thread's own step call under lock() sees the same state, an exception thrown by the
+// step in a listener comes out of the next wait(), and after it the listeners are off. Domain
+// 221 (services suite), its own tag.
+TEST(ShellDispatch, StepRunsInListenersAndItsErrorsComeOutOfWait) {
+  Signals& sig = Signals::install();
+  Options o;
+  o.config_path = write_tmp("shell_dispatch.json", R"({"domain_id": 221})");
+  o.tag = "shell-dispatch-" + std::to_string(::getpid());
+  const Common c = load_common(o, "controller");
+  ASSERT_TRUE(c.listener_dispatch);  // the default
+  Shell sh(c, sig);
+  hasel::dds::Topic<hasel::msg::Reference> topic(sh.participant());
+  hasel::dds::DataReader<hasel::msg::Reference> reader(sh.participant(), topic,
+                                                      stream_qos<hasel::msg::Reference>(Mode::kLockstep, "sim"));
+  auto pub = hasel::dds::make_loopback_participant(221, [&] {
+    hasel::dds::LoopbackOptions n;
+    n.tag = *o.tag;
+    return n;
+  }());
+  hasel::dds::Topic<hasel::msg::Reference> pub_topic(pub);
+  hasel::dds::DataWriter<hasel::msg::Reference> writer(pub, pub_topic,
+                                                      stream_qos<hasel::msg::Reference>(Mode::kLockstep, "sim"));
+  ASSERT_TRUE(writer.wait_for_readers(1, std::chrono::seconds(10)));
+  std::vector<uint64_t> seen;
+  const auto write = [&](uint64_t seq) {
+    hasel::msg::Reference r{};
+    r.seq = seq;
+    writer.write(r);
+  };
+  write(0);  // before dispatch: dispatch() runs the step once for it
+  sh.listen(reader);
+  auto dispatch = sh.dispatch([&] {
+    for (const auto& r : reader.take()) {
+      if (r.seq == 99) throw std::runtime_error("step failed at seq 99");
+      seen.push_back(r.seq);
+    }
+  });
+  for (uint64_t k = 1; k <= 20; ++k) write(k);
+  const auto deadline = monotonic_ns() + 10'000'000'000LL;
+  for (;;) {  // the listener does the work; this thread only looks
+    {
+      auto lk = sh.lock();
+      if (seen.size() == 21) break;
+    }
+    ASSERT_LT(monotonic_ns(), deadline) << "the listener did not take every sample";
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  for (uint64_t k = 0; k <= 20; ++k) EXPECT_EQ(seen[k], k);
+  write(99);
+  bool thrown = false;
+  for (int i = 0; i < 100 && !thrown; ++i) {
+    try {
+      sh.wait(std::chrono::milliseconds(100));
+    } catch (const std::runtime_error& e) {
+      thrown = true;
+      EXPECT_STREQ(e.what(), "step failed at seq 99");
+    }
+  }
+  EXPECT_TRUE(thrown) << "the listener's exception did not reach wait()";
+  write(100);  // the listeners are off: it stays in the cache
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  {
+    auto lk = sh.lock();
+    EXPECT_EQ(seen.size(), 21u);
+  }
+  const auto left = reader.take();
+  ASSERT_EQ(left.size(), 1u);
+  EXPECT_EQ(left[0].seq, 100u);
+}
+
+TEST(ShellDispatch, BadDispatchKeyNamesFileAndKey) {
+  Options o;
+  o.config_path = write_tmp("shell_dispatch_bad.json", R"({"dispatch": "polling"})");
+  try {
+    load_common(o, "controller");
+    FAIL() << "no error for dispatch = polling";
+  } catch (const std::exception& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("shell_dispatch_bad.json"), std::string::npos) << m;
+    EXPECT_NE(m.find("dispatch"), std::string::npos) << m;
+  }
 }

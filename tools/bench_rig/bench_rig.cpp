@@ -21,14 +21,17 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <condition_variable>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <regex>
@@ -148,7 +151,7 @@ struct Stamped {
 class RigRun {
  public:
   RigRun(const std::string& cfg_file, int domain, const std::string& tag, double duration_s,
-         const std::string& dir)
+         const std::string& dir, const std::string& dispatch = "listener")
       : dir_(dir) {
     const std::string base = std::string(HASEL_SOURCE_DIR) + "/deploy/services/";
     json cfg = json::parse(slurp(base + cfg_file));
@@ -156,6 +159,7 @@ class RigRun {
       cfg[k] = fs::absolute(base + cfg[k].get<std::string>()).lexically_normal().string();
     cfg["plant_simulator"]["duration_s"] = duration_s;
     cfg["plant_simulator"]["wait_for"] = json::array({"bench_driver"});
+    cfg["dispatch"] = dispatch;
     mode_ = cfg.value("mode", "lockstep") == "realtime" ? service::Mode::kRealtime : service::Mode::kLockstep;
     const std::string cfg_path = dir + "/rig.json";
     std::ofstream(cfg_path) << cfg.dump(2);
@@ -257,7 +261,7 @@ dds::Qos pingpong_qos(const std::string& profile) {
   return q;
 }
 
-int run_pong(int domain, const std::string& tag, const std::string& profile) {
+int run_pong(int domain, const std::string& tag, const std::string& profile, const std::string& trigger) {
   dds::LoopbackOptions net;
   net.tag = tag;
   auto pp = dds::make_loopback_participant(domain, net);
@@ -267,11 +271,9 @@ int run_pong(int domain, const std::string& tag, const std::string& profile) {
   dds::DataWriter<msg::Measurement> out(pp, out_t, pingpong_qos(profile));
   dds::WaitSet ws(pp);
   dds::ReadCondition rc(in);
-  ws.attach(rc);
-  int64_t last = service::monotonic_ns();
-  bool seen = false;
-  while (service::monotonic_ns() - last < (seen ? 3'000'000'000LL : 60'000'000'000LL)) {
-    ws.wait(std::chrono::milliseconds(100));
+  std::atomic<int64_t> last{service::monotonic_ns()};
+  std::atomic<bool> seen{false};
+  const auto answer = [&] {
     for (const auto& f : in.take()) {
       msg::Measurement m{};
       m.seq = f.seq;
@@ -281,7 +283,21 @@ int run_pong(int domain, const std::string& tag, const std::string& profile) {
       last = service::monotonic_ns();
       seen = true;
     }
+  };
+  if (trigger == "listener") {
+    in.on_data_available(answer);
+  } else {
+    ws.attach(rc);
   }
+  while (service::monotonic_ns() - last < (seen ? 3'000'000'000LL : 60'000'000'000LL)) {
+    if (trigger == "listener") {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    } else {
+      ws.wait(std::chrono::milliseconds(100));
+      answer();
+    }
+  }
+  in.remove_listener();
   return 0;
 }
 
@@ -290,10 +306,13 @@ struct PingResult {
   bool ok = false;
 };
 
-PingResult run_ping(int domain, const std::string& tag, const std::string& profile, double secs,
-                    const std::string& dir) {
+// trigger "waitset": the services' pattern (a thread blocked in a WaitSet takes and writes);
+// "listener": take and write in the data-available listener on both sides, as ddsperf does.
+PingResult run_ping(int domain, const std::string& tag, const std::string& profile,
+                    const std::string& trigger, double secs, const std::string& dir) {
   PingResult r;
-  Child pong("/proc/self/exe", {"--pong", std::to_string(domain), tag, profile}, dir + "/hasel_pong.log");
+  Child pong("/proc/self/exe", {"--pong", std::to_string(domain), tag, profile, trigger},
+             dir + "/hasel_pong_" + trigger + ".log");
   dds::LoopbackOptions net;
   net.tag = tag;
   auto pp = dds::make_loopback_participant(domain, net);
@@ -305,29 +324,66 @@ PingResult run_ping(int domain, const std::string& tag, const std::string& profi
   dds::ReadCondition rc(in);
   ws.attach(rc);
   if (!in.wait_for_writers(1, std::chrono::seconds(30))) {
-    std::printf("  hasel pong did not come up (log %s/hasel_pong.log)\n", dir.c_str());
+    std::printf("  hasel pong did not come up (log %s/hasel_pong_%s.log)\n", dir.c_str(), trigger.c_str());
     return r;
   }
   while (out.matched_readers() < 1) std::this_thread::sleep_for(std::chrono::milliseconds(2));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   std::vector<double> half_rtt;
+  half_rtt.reserve(static_cast<size_t>(secs * 200000));
   const int64_t end = service::monotonic_ns() + static_cast<int64_t>(secs * 1e9);
-  for (uint64_t k = 0; service::monotonic_ns() < end; ++k) {
+  const auto ping = [&](uint64_t k) {
     msg::AdcFrame f{};
     f.seq = k;
     f.sample_time_ns = static_cast<int64_t>(k);
-    const int64_t t0 = service::monotonic_ns();
+    f.source_time_ns = service::monotonic_ns();  // the send time travels with the ping
     out.write(f);
-    bool got = false;
-    while (!got) {
-      ws.wait(std::chrono::seconds(2));
-      for (const auto& m : in.take()) got = got || m.seq == k;
-      if (!got && service::monotonic_ns() - t0 > 2'000'000'000LL) {
-        std::printf("  hasel ping: no reply to %lu\n", static_cast<unsigned long>(k));
-        return r;
+  };
+  if (trigger == "listener") {
+    std::mutex mu;
+    std::condition_variable cv;
+    bool finished = false;
+    uint64_t k = 0;
+    in.on_data_available([&] {
+      for (const auto& m : in.take()) {
+        if (m.seq != k) continue;
+        const int64_t now = service::monotonic_ns();
+        if (k >= 100) half_rtt.push_back(static_cast<double>(now - m.source_time_ns) * 1e-3 / 2);  // warm-up
+        if (now >= end) {
+          std::lock_guard<std::mutex> lk(mu);
+          finished = true;
+          cv.notify_one();
+          return;
+        }
+        ping(++k);
       }
+    });
+    ping(0);
+    std::unique_lock<std::mutex> lk(mu);
+    if (!cv.wait_until(lk, std::chrono::steady_clock::now() + std::chrono::duration<double>(secs + 5),
+                       [&] { return finished; })) {
+      lk.unlock();
+      in.remove_listener();
+      std::printf("  hasel ping (listener): no reply to %lu\n", static_cast<unsigned long>(k));
+      return r;
     }
-    if (k >= 100) half_rtt.push_back(static_cast<double>(service::monotonic_ns() - t0) * 1e-3 / 2);  // warm-up
+    lk.unlock();
+    in.remove_listener();
+  } else {
+    for (uint64_t k = 0; service::monotonic_ns() < end; ++k) {
+      const int64_t t0 = service::monotonic_ns();
+      ping(k);
+      bool got = false;
+      while (!got) {
+        ws.wait(std::chrono::seconds(2));
+        for (const auto& m : in.take()) got = got || m.seq == k;
+        if (!got && service::monotonic_ns() - t0 > 2'000'000'000LL) {
+          std::printf("  hasel ping: no reply to %lu\n", static_cast<unsigned long>(k));
+          return r;
+        }
+      }
+      if (k >= 100) half_rtt.push_back(static_cast<double>(service::monotonic_ns() - t0) * 1e-3 / 2);  // warm-up
+    }
   }
   pong.stop();
   r.one_way_us = stats_of(half_rtt);
@@ -335,10 +391,67 @@ PingResult run_ping(int domain, const std::string& tag, const std::string& profi
   return r;
 }
 
+struct LockstepResult {
+  double cps = NAN, cycle_p50_us = NAN, hop_p50_us = NAN;
+};
+
+// The lockstep rig (rig_lockstep.json) with `dispatch` ("listener" or "waitset"): cycles per
+// second from the plant's summary and the per-hop latencies from the DDS source timestamps.
+LockstepResult run_lockstep(const std::string& dispatch, int domain, const std::string& tag,
+                            double lockstep_s, const std::string& dir) {
+  LockstepResult r;
+  std::printf("\n[2%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), dispatch %s\n",
+              dispatch == "listener" ? "" : "b", lockstep_s, std::lround(lockstep_s / 1e-3) + 1, dispatch.c_str());
+  fs::create_directories(dir);
+  RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch);
+  const int st = rig.run(lockstep_s * 20 + 120);
+  if (st != 0) {
+    std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
+    return r;
+  }
+  const json ps = summary_of(rig.log("plant_simulator"));
+  if (ps.is_object()) {
+    r.cps = ps.value("cycles_per_s", NAN);
+    std::printf("  plant: %s ticks in %.2f s wall: %.0f cycles/s (%.2fx real time at 1 kHz); cycle wall %s\n",
+                ps.value("ticks", json()).dump().c_str(), ps.value("wall_s", NAN), r.cps, r.cps / 1000,
+                ps.value("cycle_wall", json()).dump().c_str());
+    std::printf("  plant model compute per tick (CVODE + sensors): %s, %s CVODE steps in all\n",
+                ps.value("step_compute", json()).dump().c_str(), ps.value("sim_steps", json()).dump().c_str());
+  }
+  const auto adc = by_sample(rig.adc), meas = by_sample(rig.meas), cmd = by_sample(rig.cmd), dac = by_sample(rig.dac);
+  std::vector<double> h1, h2, h3, h4, cyc, all;
+  for (auto it = adc.begin(); it != adc.end(); ++it) {
+    const int64_t k = it->first;
+    auto m = meas.find(k), c = cmd.find(k), d = dac.find(k);
+    if (m != meas.end()) h1.push_back((m->second - it->second) * 1e-3);
+    if (m != meas.end() && c != cmd.end()) h2.push_back((c->second - m->second) * 1e-3);
+    if (c != cmd.end() && d != dac.end()) h3.push_back((d->second - c->second) * 1e-3);
+    auto nx = std::next(it);
+    if (nx != adc.end()) {
+      cyc.push_back((nx->second - it->second) * 1e-3);
+      if (d != dac.end()) h4.push_back((nx->second - d->second) * 1e-3);
+    }
+  }
+  for (auto* v : {&h1, &h2, &h3, &h4})
+    for (double x : *v) all.push_back(x);
+  std::printf("  received: AdcFrame %zu, Measurement %zu, VoltageCommand %zu, DacCommand %zu (best-effort reader)\n",
+              rig.adc.size(), rig.meas.size(), rig.cmd.size(), rig.dac.size());
+  std::printf("  per hop, DDS source timestamp of the output - of the input (DDS + the service's work) [us]:\n");
+  print_stats("AdcFrame -> Measurement (sensor)", stats_of(h1), 1, "us");
+  print_stats("Measurement -> VoltageCommand (ctl)", stats_of(h2), 1, "us");
+  print_stats("VoltageCommand -> DacCommand (amp)", stats_of(h3), 1, "us");
+  print_stats("DacCommand -> next AdcFrame (plant)", stats_of(h4), 1, "us");
+  print_stats("all hops", stats_of(all), 1, "us");
+  print_stats("cycle (AdcFrame k -> k+1)", stats_of(cyc), 1, "us");
+  r.hop_p50_us = stats_of(all).p50;
+  r.cycle_p50_us = stats_of(cyc).p50;
+  return r;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc == 5 && std::string(argv[1]) == "--pong") return run_pong(std::atoi(argv[2]), argv[3], argv[4]);
+  if (argc == 6 && std::string(argv[1]) == "--pong") return run_pong(std::atoi(argv[2]), argv[3], argv[4], argv[5]);
   double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
   int domain = 60;
   for (int i = 1; i + 1 < argc; i += 2) {
@@ -364,7 +477,8 @@ int main(int argc, char** argv) {
   const std::string xml_path = dir + "/cyclonedds.xml";
   std::ofstream(xml_path) << dds::loopback_config_xml(net);
   std::printf("bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d (realtime), %d-%d (hasel ping/pong); logs in %s\n",
-              xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, domain + 3, domain + 4, dir.c_str());
+              xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, domain + 3, domain + 6, dir.c_str());
+  std::printf("  (domain %d: the lockstep baseline with waitset dispatch)\n", domain + 7);
 
   // 1. ddsperf
   std::printf("\n[1] ddsperf ping/pong, %.0f s, one-way latency (half round trip), reliable, KS 12 B\n", ddsperf_s);
@@ -375,67 +489,30 @@ int main(int argc, char** argv) {
                 dp.p50_us, dp.p99_us, dp.intervals, dp.max_us, dp.count);
 
   // 1b. the project's DDS layer, same config: the lockstep streams' QoS and the real-time one
-  std::printf("\n[1b] hasel::dds ping/pong (AdcFrame -> Measurement, WaitSet + take + write), %.0f s per QoS profile, one-way latency (half round trip)\n", ddsperf_s);
-  PingResult hp;
+  std::printf("\n[1b] hasel::dds ping/pong (AdcFrame -> Measurement: take + write in a WaitSet thread or in the listener), %.0f s per case, one-way latency (half round trip)\n", ddsperf_s);
+  PingResult hp, hp_listener;
   int ping_domain = domain + 3;
-  for (const char* profile : {"lockstep", "control_stream"}) {
-    const PingResult r = run_ping(ping_domain++, tag, profile, ddsperf_s, dir + "/ddsperf");
-    if (!r.ok) continue;
-    std::printf("  %-15s one-way median %.1f us, p99 %.1f us, max %.1f us, %zu round trips", profile,
-                r.one_way_us.p50, r.one_way_us.p99, r.one_way_us.max, r.one_way_us.n);
-    if (dp.ok) std::printf(" (%.2fx ddsperf's median)", r.one_way_us.p50 / dp.p50_us);
-    std::printf("\n");
-    if (std::string(profile) == "lockstep") hp = r;
-  }
-
-  // 2. lockstep
-  std::printf("\n[2] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles)\n", lockstep_s,
-              std::lround(lockstep_s / 1e-3) + 1);
-  double cps = NAN, cycle_p50_us = NAN, hop_p50_us = NAN;
-  const int kHops = 4;  // ADC, Measurement, VoltageCommand, DacCommand: sequential DDS hops per cycle
-  {
-    fs::create_directories(dir + "/lockstep");
-    RigRun rig("rig_lockstep.json", domain + 1, tag, lockstep_s, dir + "/lockstep");
-    const int st = rig.run(lockstep_s * 20 + 120);
-    if (st != 0) {
-      std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
-    } else {
-      const json ps = summary_of(rig.log("plant_simulator"));
-      if (ps.is_object()) {
-        cps = ps.value("cycles_per_s", NAN);
-        std::printf("  plant: %s ticks in %.2f s wall: %.0f cycles/s (%.2fx real time at 1 kHz); cycle wall %s\n",
-                    ps.value("ticks", json()).dump().c_str(), ps.value("wall_s", NAN), cps, cps / 1000,
-                    ps.value("cycle_wall", json()).dump().c_str());
-      }
-      const auto adc = by_sample(rig.adc), meas = by_sample(rig.meas), cmd = by_sample(rig.cmd), dac = by_sample(rig.dac);
-      std::vector<double> h1, h2, h3, h4, cyc, all3;
-      for (auto it = adc.begin(); it != adc.end(); ++it) {
-        const int64_t k = it->first;
-        auto m = meas.find(k), c = cmd.find(k), d = dac.find(k);
-        if (m != meas.end()) h1.push_back((m->second - it->second) * 1e-3);
-        if (m != meas.end() && c != cmd.end()) h2.push_back((c->second - m->second) * 1e-3);
-        if (c != cmd.end() && d != dac.end()) h3.push_back((d->second - c->second) * 1e-3);
-        auto nx = std::next(it);
-        if (nx != adc.end()) {
-          cyc.push_back((nx->second - it->second) * 1e-3);
-          if (d != dac.end()) h4.push_back((nx->second - d->second) * 1e-3);
-        }
-      }
-      for (auto* v : {&h1, &h2, &h3, &h4})
-        for (double x : *v) all3.push_back(x);
-      std::printf("  received: AdcFrame %zu, Measurement %zu, VoltageCommand %zu, DacCommand %zu (best-effort reader)\n",
-                  rig.adc.size(), rig.meas.size(), rig.cmd.size(), rig.dac.size());
-      std::printf("  per hop, DDS source timestamp of the output - of the input (DDS + the service's work) [us]:\n");
-      print_stats("AdcFrame -> Measurement (sensor)", stats_of(h1), 1, "us");
-      print_stats("Measurement -> VoltageCommand (ctl)", stats_of(h2), 1, "us");
-      print_stats("VoltageCommand -> DacCommand (amp)", stats_of(h3), 1, "us");
-      print_stats("DacCommand -> next AdcFrame (plant)", stats_of(h4), 1, "us");
-      print_stats("all hops", stats_of(all3), 1, "us");
-      print_stats("cycle (AdcFrame k -> k+1)", stats_of(cyc), 1, "us");
-      hop_p50_us = stats_of(all3).p50;
-      cycle_p50_us = stats_of(cyc).p50;
+  for (const char* trigger : {"waitset", "listener"}) {
+    for (const char* profile : {"lockstep", "control_stream"}) {
+      const PingResult r = run_ping(ping_domain++, tag, profile, trigger, ddsperf_s, dir + "/ddsperf");
+      if (!r.ok) continue;
+      std::printf("  %-8s %-15s one-way median %.1f us, p99 %.1f us, max %.1f us, %zu round trips", trigger, profile,
+                  r.one_way_us.p50, r.one_way_us.p99, r.one_way_us.max, r.one_way_us.n);
+      if (dp.ok) std::printf(" (%.2fx ddsperf's median)", r.one_way_us.p50 / dp.p50_us);
+      std::printf("\n");
+      if (std::string(profile) == "lockstep") (std::string(trigger) == "listener" ? hp_listener : hp) = r;
     }
   }
+
+  // 2. lockstep: the services as they run (listener dispatch), then the old way (a WaitSet
+  // thread woken per input) as the baseline of the same invocation.
+  const int kHops = 4;  // ADC, Measurement, VoltageCommand, DacCommand: sequential DDS hops per cycle
+  const LockstepResult ls = run_lockstep("listener", domain + 1, tag, lockstep_s, dir + "/lockstep");
+  const LockstepResult ls_base = run_lockstep("waitset", domain + 7, tag, lockstep_s, dir + "/lockstep_waitset");
+  const double cps = ls.cps, cycle_p50_us = ls.cycle_p50_us, hop_p50_us = ls.hop_p50_us;
+  if (!std::isnan(ls.cps) && !std::isnan(ls_base.cps))
+    std::printf("\n  listener vs waitset dispatch: %.0f / %.0f cycles/s = %.2fx; per-hop median %.1f / %.1f us\n",
+                ls.cps, ls_base.cps, ls.cps / ls_base.cps, ls.hop_p50_us, ls_base.hop_p50_us);
 
   // 3. realtime
   std::printf("\n[3] real-time rig at 1 kHz, %.1f s\n", realtime_s);
@@ -471,7 +548,8 @@ int main(int argc, char** argv) {
   // Summary against the targets.
   std::printf("\n== summary (figures only, nothing asserted)\n");
   if (dp.ok) std::printf("  ddsperf one-way median %.1f us, p99 %.1f us\n", dp.p50_us, dp.p99_us);
-  if (hp.ok) std::printf("  hasel::dds ping/pong (lockstep QoS) one-way median %.1f us, p99 %.1f us\n", hp.one_way_us.p50, hp.one_way_us.p99);
+  if (hp.ok) std::printf("  hasel::dds ping/pong (lockstep QoS, waitset) one-way median %.1f us, p99 %.1f us\n", hp.one_way_us.p50, hp.one_way_us.p99);
+  if (hp_listener.ok) std::printf("  hasel::dds ping/pong (lockstep QoS, listener) one-way median %.1f us, p99 %.1f us\n", hp_listener.one_way_us.p50, hp_listener.one_way_us.p99);
   if (!std::isnan(hop_p50_us)) {
     std::printf("  lockstep per-hop median %.1f us", hop_p50_us);
     if (dp.ok) std::printf(" = %.2fx the ddsperf median", hop_p50_us / dp.p50_us);

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <utility>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -270,7 +271,7 @@ Config with_actuator_count(const Config& root, uint32_t n, const std::string& pa
 Common load_common(const Options& o, const std::string& kind) {
   Config root = Config::load(o.config_path);
   if (o.actuator_count) root = with_actuator_count(root, *o.actuator_count, o.config_path);
-  Common c{kind, "", 0, "", 0, {}, std::nullopt, Mode::kLockstep, "sim", 1e-3, 1000000, 20, 5,
+  Common c{kind, "", 0, "", 0, {}, std::nullopt, Mode::kLockstep, "sim", 1e-3, 1000000, 20, 5, true,
            std::move(root), Config(json::object(), o.config_path, kind, ".")};
   const Config& r = c.root;
   c.section = r.section(kind);
@@ -284,6 +285,9 @@ Common load_common(const Options& o, const std::string& kind) {
   c.period_s = r.number("period_s", 1e-3, 1e-5, 1.0);
   c.startup_timeout_s = r.number("startup_timeout_s", 20, 0.1, 600);
   c.peer_timeout_s = r.number("peer_timeout_s", 5, 0.05, 600);
+  const std::string dispatch = r.string("dispatch", "listener");
+  if (dispatch != "listener" && dispatch != "waitset") r.fail("dispatch", "expected \"listener\" or \"waitset\"");
+  c.listener_dispatch = dispatch == "listener";
   if (o.domain) c.domain = *o.domain;
   if (o.tag) c.tag = *o.tag;
   c.cli_actuator = o.actuator;
@@ -602,12 +606,13 @@ dds::DomainParticipant make_pp(const Common& c) {
 Shell::Shell(const Common& c, Signals& sig)
     : c_(c), sig_(sig), pp_(make_pp(c)),
       hb_(std::make_unique<HeartbeatPublisher>(pp_, c.instance)),
-      peers_(std::make_unique<PeerMonitor>(pp_)), ws_(pp_), stop_(pp_),
+      peers_(std::make_unique<PeerMonitor>(pp_)), ws_(pp_), stop_(pp_), wake_(pp_),
       plant_(instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator))),
       created_(monotonic_ns()) {
   hb_cond_ = std::make_unique<dds::ReadCondition>(peers_->reader());
   ws_.attach(*hb_cond_);
   ws_.attach(stop_);
+  ws_.attach(wake_);
   sig_.attach(&stop_);
   if (sig_.stop_requested()) stop_.trigger();
 }
@@ -620,12 +625,55 @@ Shell::~Shell() {
   }
 }
 
+Shell::Dispatch Shell::dispatch(std::function<void()> step) {
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    step_ = std::move(step);
+    dispatching_ = true;
+  }
+  for (auto& l : listened_) {
+    l.install([this] {
+      std::lock_guard<std::mutex> lk(step_mu_);
+      if (!dispatching_) return;
+      try {
+        step_();
+      } catch (...) {
+        step_error_ = std::current_exception();
+        dispatching_ = false;
+        stop_.trigger();  // wakes the main thread, whose wait() rethrows
+      }
+    });
+  }
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    if (dispatching_) step_();
+  }
+  return Dispatch(this);
+}
+
+void Shell::stop_dispatch() noexcept {
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    dispatching_ = false;
+  }
+  for (auto& l : listened_) l.remove();  // returns once no listener call is running
+}
+
 bool Shell::wait(std::chrono::nanoseconds timeout) {
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
+  }
   if (sig_.stop_requested()) {
     end_reason = "signal " + std::to_string(sig_.last_signal());
     return false;
   }
   ws_.wait(timeout);
+  if (wake_.triggered()) wake_.reset_trigger();
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
+  }
   if (sig_.stop_requested()) {
     end_reason = "signal " + std::to_string(sig_.last_signal());
     return false;

@@ -6,7 +6,9 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <limits>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -51,6 +53,36 @@ class DataReader : public Entity {
   DataReader(const Subscriber& subscriber, const Topic<T>& topic,
              const Qos& qos = qos_for(TopicTraits<T>::profile))
       : Entity(create(subscriber.handle(), topic, qos), &subscriber), name_(topic.name()) {}
+
+  DataReader(DataReader&&) noexcept = default;
+  DataReader& operator=(DataReader&&) noexcept = default;
+  ~DataReader() { remove_listener(); }
+
+  // The data-available listener (ISO C++ DDS: DataReaderListener::on_data_available).
+  // `on_data` runs on the Cyclone thread that delivers the sample (the receive thread for a
+  // remote writer) as soon as it is in the cache: no other thread has to be woken, which on
+  // this host halves a ping/pong's one-way latency (bench_rig [1b]: waitset 40 us, listener
+  // about ddsperf's 16 us). Rules of a listener: do not block for long, do not create or
+  // delete entities, and do not throw (it is called from C: an escaping exception ends the
+  // process). Writing and taking are fine. Replaces an earlier listener.
+  void on_data_available(std::function<void()> on_data) {
+    remove_listener();
+    if (!on_data) return;
+    auto fn = std::make_unique<std::function<void()>>(std::move(on_data));
+    dds_listener_t* l = dds_create_listener(fn.get());
+    dds_lset_data_available(l, &DataReader::data_available_trampoline);
+    const dds_return_t rc = dds_set_listener(handle(), l);
+    dds_delete_listener(l);
+    check(rc, "dds_set_listener", name_);
+    listener_fn_ = std::move(fn);
+  }
+  // Removes the listener. Cyclone's dds_set_listener returns only once no call of the old
+  // listener is running, so the function can be destroyed after it.
+  void remove_listener() noexcept {
+    if (!listener_fn_) return;
+    if (ancestors_alive() && handle() > 0) (void)dds_set_listener(handle(), nullptr);
+    listener_fn_.reset();
+  }
 
   // Removes up to max_samples samples from the reader cache and returns those carrying data
   // (instance-state notifications are consumed and dropped).
@@ -147,7 +179,12 @@ class DataReader : public Entity {
     return static_cast<size_t>(got);
   }
 
+  static void data_available_trampoline(dds_entity_t, void* arg) noexcept {
+    (*static_cast<std::function<void()>*>(arg))();
+  }
+
   std::string name_;
+  std::unique_ptr<std::function<void()>> listener_fn_;  // stable address: the listener's arg
 };
 
 }  // namespace hasel::dds

@@ -1,7 +1,7 @@
-// Waiting without listeners: a WaitSet blocks a service thread until data arrives on one of
-// its ReadConditions, a GuardCondition (e.g. shutdown) is triggered, or a timeout elapses.
-// Listeners are deliberately not wrapped: they run on Cyclone's receive threads, where
-// blocking or creating entities is unsafe.
+// Waiting in a thread: a WaitSet blocks a service thread until data arrives on one of its
+// ReadConditions, a GuardCondition (e.g. shutdown) is triggered, or a timeout elapses. The
+// other way in is the reader's data-available listener (DataReader::on_data_available),
+// which runs on Cyclone's delivery thread without waking anyone.
 #pragma once
 
 #include <dds/dds.h>

@@ -9,6 +9,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
+#include <exception>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -115,6 +116,10 @@ struct Common {
   int64_t period_ns = 1000000;
   double startup_timeout_s = 20;  ///< discovery / peers
   double peer_timeout_s = 5;      ///< lockstep: a silent peer for this long ends the run
+  /// `dispatch`: "listener" (default): inputs are processed in the readers' data-available
+  /// listeners (Shell::listen); "waitset": by the main thread woken by a WaitSet (the
+  /// baseline bench_rig compares against).
+  bool listener_dispatch = true;
   Config root;
   Config section;  ///< the service's own section (root[kind])
 };
@@ -334,10 +339,46 @@ class Shell {
     conds_.push_back(std::make_unique<dds::ReadCondition>(reader));
     ws_.attach(*conds_.back());
   }
+
+  /// Event-driven inputs. A reader given to listen() (instead of attach()) runs the service's
+  /// processing step in its data-available listener, on the Cyclone thread that received the
+  /// sample, from the moment dispatch() installs it: a hop then costs what ddsperf's does
+  /// (bench_rig [1b]: 13 us one-way, against 35 us when a WaitSet thread has to be woken).
+  /// The step runs under the shell's mutex, so the main thread, which still waits for the
+  /// stop signal, heartbeats and timeouts, calls the same step (and reads the state it
+  /// shares) under lock(). An exception from the step in a listener stops the listeners and
+  /// is rethrown by the next wait() in the main thread.
+  template <typename T>
+  void listen(dds::DataReader<T>& reader) {
+    if (!c_.listener_dispatch) return attach(reader);
+    listened_.push_back({[&reader](std::function<void()> fn) { reader.on_data_available(std::move(fn)); },
+                         [&reader] { reader.remove_listener(); }});
+  }
+  /// Removes the listeners on destruction (declare it after every reader, writer and state the
+  /// step uses, so it goes first when the scope unwinds).
+  class Dispatch {
+   public:
+    explicit Dispatch(Shell* sh) : sh_(sh) {}
+    Dispatch(Dispatch&& o) noexcept : sh_(o.sh_) { o.sh_ = nullptr; }
+    Dispatch(const Dispatch&) = delete;
+    Dispatch& operator=(const Dispatch&) = delete;
+    ~Dispatch() {
+      if (sh_) sh_->stop_dispatch();
+    }
+
+   private:
+    Shell* sh_;
+  };
+  /// Installs `step` in the listeners of the listen()ed readers and runs it once (samples that
+  /// came before).
+  [[nodiscard]] Dispatch dispatch(std::function<void()> step);
+  std::unique_lock<std::mutex> lock() { return std::unique_lock<std::mutex>(step_mu_); }
   /// Waits up to `timeout`; false when the service should end (signal; or, with
   /// `end_with_plant`, the plant simulator's heartbeat says STOPPING/FAILED or it is gone).
   bool wait(std::chrono::nanoseconds timeout);
   void set_running() { hb_->set_state(hasel_SERVICE_RUNNING); }
+  /// Makes the main thread's wait() return now (from a listener, say: "the run is complete").
+  void wake() { wake_.trigger(); }
   /// Lockstep inactivity: an input arrived now.
   void input_seen() { last_input_ = monotonic_ns(); seen_input_ = true; }
   /// Throws PeerTimeout when no input came for peer_timeout_s (startup_timeout_s before the
@@ -354,11 +395,22 @@ class Shell {
   std::unique_ptr<PeerMonitor> peers_;
   dds::WaitSet ws_;
   dds::GuardCondition stop_;
+  dds::GuardCondition wake_;
   std::unique_ptr<dds::ReadCondition> hb_cond_;
   std::vector<std::unique_ptr<dds::ReadCondition>> conds_;
   std::string plant_;
   int64_t last_input_ = 0, created_ = 0;
   bool seen_input_ = false;
+  struct Listened {
+    std::function<void(std::function<void()>)> install;
+    std::function<void()> remove;
+  };
+  void stop_dispatch() noexcept;
+  std::vector<Listened> listened_;
+  std::mutex step_mu_;
+  std::function<void()> step_;
+  bool dispatching_ = false;           // under step_mu_
+  std::exception_ptr step_error_;      // under step_mu_
 };
 
 /// The tick of a lockstep sample time (times are tick * period).
