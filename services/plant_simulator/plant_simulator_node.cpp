@@ -10,6 +10,7 @@ sim::SimOptions options(const control::PlantConfig& p) {
   sim::SimOptions o;
   o.rtol = p.rtol;
   o.max_steps_per_call = 50000;
+  o.max_order = 3;  // an input that kinks every period: as control::run_closed_loop
   return o;
 }
 }  // namespace

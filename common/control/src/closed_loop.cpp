@@ -42,6 +42,12 @@ ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg) {
   sim::SimOptions opt;
   opt.rtol = cfg.plant.rtol;
   opt.max_steps_per_call = 50000;
+  // The input kinks at every period start (and at each ramp end): BDF order 3 at most, the
+  // orders 4 and 5 mostly fail error tests there. Fig. 8 at rtol 1e-6 against order 5: 0.6 %
+  // fewer steps, 16 % fewer error-test failures, 6 % fewer right-hand sides, 13 % fewer
+  // instructions (CPU 1.34 -> 1.15 s); over all deploy/scenarios 12 % fewer instructions,
+  // order 4 in between.
+  opt.max_order = 3;
   sim::Simulator sim(plant_params, cfg.plant.effects, cfg.plant.load_mass_kg * cfg.plant.mass_scale, opt);
   sim.reset({std::max(cfg.start_m, 0.0), 0.0, 0.0}, 0.0);
   SensorAcquisition sensors(cfg.sensors);

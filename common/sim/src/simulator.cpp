@@ -1,6 +1,7 @@
 #include "hasel/sim/simulator.hpp"
 
 #include <ceres/jet.h>
+#include <Eigen/Dense>
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
@@ -47,6 +48,114 @@ using MatrixPtr = std::unique_ptr<std::remove_pointer_t<SUNMatrix>, MatrixDelete
 using SolverPtr = std::unique_ptr<std::remove_pointer_t<SUNLinearSolver>, SolverDeleter>;
 using CvodePtr = std::unique_ptr<void, CvodeDeleter>;
 
+// Linear solver for CVODE's Newton matrix M = I - gamma J that uses the block structure of J:
+// the energy integrals (and, with effects, the delivered charge) are quadratures, which no
+// right-hand side reads, so their columns of J are zero and
+//   M = [M_dd 0; M_qd I]   (d: the dynamic states, q: the quadratures).
+// Solving M x = b is then an LU of M_dd (3 x 3, 6 x 6 with effects; Eigen's fixed-size
+// PartialPivLU) and x_q = b_q - M_qd x_d
+// instead of SUNDIALS' dense LU of the whole 7 x 7 (13 x 13) matrix. Every new Jacobian is
+// checked for the structure (check_structure), and one without it goes to SUNDIALS' dense
+// solver, so the answer is the same up to rounding either way. Closed-loop Fig. 8 (11.5 s,
+// rtol 1e-6; CVODE's counters equal to a few steps in 850000): 24 % fewer instructions
+// (16.9e9 -> 12.8e9 with f_linsys, which fills only the blocks used), CPU 1.61 -> 1.34 s.
+struct BlockSolver {
+  static constexpr int kMaxD = 6;
+  SUNLinearSolver dense = nullptr;  // fallback (owned by the Impl)
+  int n = 0, nd = 0;
+  std::array<int, kNE> dyn{}, quad{};  // dynamic / quadrature state indices
+  bool use_dense = false;
+  Eigen::PartialPivLU<Eigen::Matrix<double, 3, 3>> lu3;  // M_dd of the nominal model
+  Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu6;  // M_dd with effects
+  Eigen::Matrix<double, kNE, kMaxD> mqd;                 // M_qd (rows: quadratures)
+
+  static BlockSolver* self(SUNLinearSolver S) { return static_cast<BlockSolver*>(S->content); }
+
+  /// Whether J's quadrature columns are zero (decided at each Jacobian evaluation).
+  void check_structure(SUNMatrix J) {
+    use_dense = false;
+    for (int jq = 0; jq < n - nd && !use_dense; ++jq)
+      for (int r = 0; r < n; ++r)
+        if (SM_ELEMENT_D(J, r, quad[jq]) != 0.0) {
+          use_dense = true;
+          break;
+        }
+  }
+
+  /// A = I - gamma J: with the structure only the blocks M_dd and M_qd that setup reads.
+  void fill(SUNMatrix J, SUNMatrix A, double gamma) const {
+    if (use_dense) {
+      for (int c = 0; c < n; ++c)
+        for (int r = 0; r < n; ++r)
+          SM_ELEMENT_D(A, r, c) = (r == c ? 1.0 : 0.0) - gamma * SM_ELEMENT_D(J, r, c);
+      return;
+    }
+    for (int jd = 0; jd < nd; ++jd) {
+      const int c = dyn[jd];
+      for (int r = 0; r < n; ++r) SM_ELEMENT_D(A, r, c) = -gamma * SM_ELEMENT_D(J, r, c);
+      SM_ELEMENT_D(A, c, c) += 1.0;
+    }
+  }
+
+  static int setup(SUNLinearSolver S, SUNMatrix A) {
+    BlockSolver& b = *self(S);
+    if (b.use_dense) return SUNLinSolSetup(b.dense, A);
+    return b.nd == 3 ? b.setup_fixed<3>(A, b.lu3) : b.setup_fixed<6>(A, b.lu6);
+  }
+
+  // Eigen's fixed-size LU with partial pivoting (as SUNDlsMat_denseGETRF, unrolled).
+  template <int ND, typename LU>
+  int setup_fixed(SUNMatrix A, LU& lu) {
+    Eigen::Matrix<double, ND, ND> mdd;
+    for (int i = 0; i < ND; ++i)
+      for (int j = 0; j < ND; ++j) mdd(i, j) = SM_ELEMENT_D(A, dyn[i], dyn[j]);
+    for (int i = 0; i < n - ND; ++i)
+      for (int j = 0; j < ND; ++j) mqd(i, j) = SM_ELEMENT_D(A, quad[i], dyn[j]);
+    lu.compute(mdd);
+    // A zero pivot: singular (CVODE treats the failure as recoverable and retries).
+    if ((lu.matrixLU().diagonal().array() == 0.0).any()) return SUNLS_LUFACT_FAIL;
+    return SUNLS_SUCCESS;
+  }
+
+  template <int ND, typename LU>
+  void solve_fixed(const LU& lu, const double* rhs, double* out) const {
+    Eigen::Matrix<double, ND, 1> bd;
+    for (int i = 0; i < ND; ++i) bd(i) = rhs[dyn[i]];
+    const Eigen::Matrix<double, ND, 1> z = lu.solve(bd);
+    for (int i = 0; i < n - ND; ++i) out[quad[i]] = rhs[quad[i]] - mqd.row(i).head<ND>().dot(z);
+    for (int i = 0; i < ND; ++i) out[dyn[i]] = z(i);
+  }
+
+  static int solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector bv, realtype tol) {
+    BlockSolver& b = *self(S);
+    if (b.use_dense) return SUNLinSolSolve(b.dense, A, x, bv, tol);
+    const double* rhs = N_VGetArrayPointer(bv);
+    double* out = N_VGetArrayPointer(x);
+    if (b.nd == 3) b.solve_fixed<3>(b.lu3, rhs, out);
+    else b.solve_fixed<6>(b.lu6, rhs, out);
+    return SUNLS_SUCCESS;
+  }
+
+  /// A SUNLinearSolver whose content is `this` (which must outlive it).
+  SUNLinearSolver make(SUNContext ctx) {
+    SUNLinearSolver S = SUNLinSolNewEmpty(ctx);
+    if (!S) return nullptr;
+    S->content = this;
+    S->ops->gettype = [](SUNLinearSolver) { return SUNLINEARSOLVER_DIRECT; };
+    S->ops->getid = [](SUNLinearSolver) { return SUNLINEARSOLVER_CUSTOM; };
+    S->ops->initialize = [](SUNLinearSolver S) { return SUNLinSolInitialize(self(S)->dense); };
+    S->ops->setup = &BlockSolver::setup;
+    S->ops->solve = &BlockSolver::solve;
+    S->ops->lastflag = [](SUNLinearSolver S) { return SUNLinSolLastFlag(self(S)->dense); };
+    S->ops->free = [](SUNLinearSolver S) {
+      S->content = nullptr;
+      SUNLinSolFreeEmpty(S);
+      return SUNLS_SUCCESS;
+    };
+    return S;
+  }
+};
+
 }  // namespace
 
 struct Simulator::Impl {
@@ -72,6 +181,8 @@ struct Simulator::Impl {
   std::vector<ContactEvent> events;
   std::string last_error;
   long steps = 0;
+  // CVODE's counters of the runs before the last (Re)Init: CVodeReInit zeroes them.
+  std::array<long, 7> banked{};  // nst, nfe, nls, netf, nni, nncf, nje
   bool needs_init = true;
   bool mode_decided = false;
   double last_tstop = std::numeric_limits<double>::quiet_NaN();
@@ -85,7 +196,10 @@ struct Simulator::Impl {
   VectorPtr yv;
   VectorPtr abstol;
   MatrixPtr jac;
-  SolverPtr solver;
+  MatrixPtr jsaved;  // the Jacobian of the last evaluation (f_linsys)
+  SolverPtr dense_solver;
+  BlockSolver block;
+  SolverPtr solver;  // the BlockSolver, after dense_solver (freed first)
   CvodePtr cvode;
 
   Impl(model::ModelParams p, model::EffectParams e, double m, SimOptions o)
@@ -106,22 +220,40 @@ struct Simulator::Impl {
     yv.reset(N_VNew_Serial(n, ctx.get()));
     abstol.reset(N_VNew_Serial(n, ctx.get()));
     jac.reset(SUNDenseMatrix(n, n, ctx.get()));
-    if (!yv || !abstol || !jac) throw SimulatorError("SUNDIALS allocation failed");
+    jsaved.reset(SUNDenseMatrix(n, n, ctx.get()));
+    if (!yv || !abstol || !jac || !jsaved) throw SimulatorError("SUNDIALS allocation failed");
     // Fused vector operations: N_VLinearCombination & co. in one loop instead of a chain of
     // N_VLinearSum calls (CVODE's vector calls dominate for a system this small).
     N_VEnableFusedOps_Serial(yv.get(), SUNTRUE);
-    solver.reset(SUNLinSol_Dense(yv.get(), jac.get(), ctx.get()));
-    if (!solver) throw SimulatorError("SUNLinSol_Dense failed");
+    dense_solver.reset(SUNLinSol_Dense(yv.get(), jac.get(), ctx.get()));
+    if (!dense_solver) throw SimulatorError("SUNLinSol_Dense failed");
+    block.dense = dense_solver.get();
+    block.n = n;
+    if (with_effects) {
+      block.nd = 6;
+      block.dyn = {0, 1, 2, kY, kXc, kW};
+      block.quad = {3, 4, 5, 6, kEEff, kEThr, kQDel};
+    } else {
+      block.nd = 3;
+      block.dyn = {0, 1, 2};
+      block.quad = {3, 4, 5, 6};
+    }
+    solver.reset(block.make(ctx.get()));
+    if (!solver) throw SimulatorError("SUNLinSolNewEmpty failed");
     double* a = N_VGetArrayPointer(abstol.get());
     a[0] = o.atol_q_m;
     a[1] = o.atol_p_kgmps;
     a[2] = o.atol_Q_C;
     a[3] = a[4] = a[5] = o.atol_energy_J;
     // int |V i| dt is only the scale of the energy-balance error: kept out of the error test
-    // and the Newton convergence test (an infinite tolerance gives it zero weight), since its
+    // and the Newton convergence test (a huge tolerance gives it zero weight), since its
     // kink at every sign change of the current cost error-test failures (bench: 3131 -> 2603
-    // steps). It is integrated on the steps the other states choose.
-    a[6] = 1e300;
+    // steps). It is integrated on the steps the other states choose. 1e100, not 1e300: with
+    // the weight 1e-300 every weighted norm squares a product near 1e-300 and underflows
+    // into subnormals, which the FPU handles in microcode; that alone took 13 % of the
+    // closed-loop Fig. 8 (1.87 -> 1.62 s CPU, the same steps to the last one, as with
+    // flush-to-zero). (x 1e-100)^2 stays normal and is still nothing beside the other terms.
+    a[6] = 1e100;
     if (with_effects) {
       a[kY] = o.atol_Q_C / C0;  // y is a voltage: the charge tolerance over C(0)
       a[kXc] = o.atol_q_m;
@@ -272,6 +404,25 @@ struct Simulator::Impl {
     return 0;
   }
 
+  // CVODE's linear system A = I - gamma J (CVodeSetLinSysFn): J from f_jac into jsaved when
+  // CVODE asks for a new one (!jok), else the saved J; the BlockSolver fills and factors only
+  // the blocks it uses (CVODE's own version copies and scales the whole matrix every setup).
+  static int f_linsys(realtype tt, N_Vector yy, N_Vector fy, SUNMatrix A, booleantype jok,
+                      booleantype* jcur, realtype gamma, void* ud, N_Vector t1, N_Vector t2,
+                      N_Vector t3) {
+    auto* self = static_cast<Impl*>(ud);
+    SUNMatrix J = self->jsaved.get();
+    *jcur = SUNFALSE;
+    if (!jok) {
+      const int r = f_jac(tt, yy, fy, J, ud, t1, t2, t3);
+      if (r != 0) return r;
+      self->block.check_structure(J);
+      *jcur = SUNTRUE;
+    }
+    self->block.fill(J, A, gamma);
+    return 0;
+  }
+
   static int f_root(realtype, N_Vector yy, realtype* g, void* ud) {
     auto* self = static_cast<Impl*>(ud);
     const double* x = N_VGetArrayPointer(yy);
@@ -309,11 +460,14 @@ struct Simulator::Impl {
       check(CVodeSetUserData(mem, this), "CVodeSetUserData");
       check(CVodeSVtolerances(mem, options.rtol, abstol.get()), "CVodeSVtolerances");
       check(CVodeSetLinearSolver(mem, solver.get(), jac.get()), "CVodeSetLinearSolver");
-      check(CVodeSetJacFn(mem, &Impl::f_jac), "CVodeSetJacFn");
+      check(CVodeSetLinSysFn(mem, &Impl::f_linsys), "CVodeSetLinSysFn");
       check(CVodeSetMaxNumSteps(mem, options.max_steps_per_call), "CVodeSetMaxNumSteps");
       check(CVodeRootInit(mem, 2, &Impl::f_root), "CVodeRootInit");
       check(CVodeSetNonlinConvCoef(mem, options.nonlin_conv_coef), "CVodeSetNonlinConvCoef");
+      check(CVodeSetMaxOrd(mem, options.max_order), "CVodeSetMaxOrd");
     } else {
+      const auto c = counters();
+      for (std::size_t k = 0; k < banked.size(); ++k) banked[k] += c[k];
       check(CVodeReInit(cvode.get(), t, yv.get()), "CVodeReInit");
     }
     set_root_direction();
@@ -417,16 +571,28 @@ struct Simulator::Impl {
     mode_decided = true;
   }
 
+  std::array<long, 7> counters() const {
+    std::array<long, 7> c{};
+    if (!cvode) return c;
+    CVodeGetNumSteps(cvode.get(), &c[0]);
+    CVodeGetNumRhsEvals(cvode.get(), &c[1]);
+    CVodeGetNumLinSolvSetups(cvode.get(), &c[2]);
+    CVodeGetNumErrTestFails(cvode.get(), &c[3]);
+    CVodeGetNumNonlinSolvIters(cvode.get(), &c[4]);
+    CVodeGetNumNonlinSolvConvFails(cvode.get(), &c[5]);
+    CVodeGetNumJacEvals(cvode.get(), &c[6]);
+    return c;
+  }
+
+  // HASEL_CVODE_STATS: this run's counters (since the last (Re)Init), then the totals.
   void print_stats() const {
-    long nst = 0, nfe = 0, nls = 0, netf = 0, nni = 0, nncf = 0;
-    CVodeGetNumSteps(cvode.get(), &nst);
-    CVodeGetNumRhsEvals(cvode.get(), &nfe);
-    CVodeGetNumLinSolvSetups(cvode.get(), &nls);
-    CVodeGetNumErrTestFails(cvode.get(), &netf);
-    CVodeGetNumNonlinSolvIters(cvode.get(), &nni);
-    CVodeGetNumNonlinSolvConvFails(cvode.get(), &nncf);
-    std::fprintf(stderr, "t=%g nst=%ld nfe=%ld nls=%ld netf=%ld nni=%ld nncf=%ld\n", t, nst, nfe,
-                 nls, netf, nni, nncf);
+    const auto c = counters();
+    std::fprintf(stderr,
+                 "t=%g nst=%ld nfe=%ld nls=%ld netf=%ld nni=%ld nncf=%ld nje=%ld | total nst=%ld "
+                 "nfe=%ld nls=%ld netf=%ld nni=%ld nncf=%ld nje=%ld\n",
+                 t, c[0], c[1], c[2], c[3], c[4], c[5], c[6], banked[0] + c[0], banked[1] + c[1],
+                 banked[2] + c[2], banked[3] + c[3], banked[4] + c[4], banked[5] + c[5],
+                 banked[6] + c[6]);
   }
 
   // CVODE is driven one internal step at a time (CV_ONE_STEP) and the outputs are CVODE's own
@@ -498,7 +664,7 @@ struct Simulator::Impl {
     if (cvode) {
       long nst = 0;
       CVodeGetNumSteps(cvode.get(), &nst);
-      steps = nst;
+      steps = banked[0] + nst;
       static const bool stats_wanted = std::getenv("HASEL_CVODE_STATS") != nullptr;
       if (stats_wanted) print_stats();
     }
@@ -552,6 +718,12 @@ void Simulator::set_input(PiecewiseLinear signal) {
   // across the control periods of the plant simulator (one piece per period, a kink at its
   // start) was tried and took more steps (about 137 per 1 ms period against 120 with the
   // restart, closed-loop Fig. 8): high-order steps fail their error test at every kink.
+  // Tried again with nonlin_conv_coef 0.01 (and a knot at the period end, so that CVODE
+  // stops there): 3 % fewer steps (824000 against 852000 over Fig. 8's 11.5 s) but 14 % more
+  // error-test failures, 6 times the convergence failures and 2 % more instructions; a
+  // CVodeSetInitStep after the restart (previous last step, or 1 % .. 30 % of r C) instead
+  // of CVODE's own estimate did not help either (0 .. +1 % steps, up to 60 % more error-test
+  // failures).
   impl_->input = std::move(signal);
   impl_->held = false;
   impl_->needs_init = true;

@@ -55,6 +55,11 @@ struct SimOptions {
   /// on bench_sim's case (rtol 1e-6) 0.1 takes 2603 steps with 215 error-test failures,
   /// 0.01 takes 1076 steps with 31 (results within the same error of the reference).
   double nonlin_conv_coef = 0.01;
+  /// Largest BDF order (CVodeSetMaxOrd; CVODE's default 5). Order 5 pays on long smooth
+  /// stretches (bench_sim at rtol 1e-6: order 3 takes 40 % longer); an input that kinks
+  /// every control period restarts CVODE at order 1 each period and high-order steps fail
+  /// their error test at the kinks, so the closed loop asks for 3 (control::run_closed_loop).
+  int max_order = 5;
 };
 
 enum class Contact { kNone = 0, kRest = 1, kFullZip = 2 };
@@ -133,6 +138,8 @@ class Simulator {
   const EnergyAccount& energy() const;
   const std::vector<ContactEvent>& contact_events() const;
   const model::HaselModel& model() const;
+  /// CVODE steps since construction, over all restarts (each input, load change and contact
+  /// switch re-initialises CVODE, which zeroes its own counter).
   long steps_taken() const;
 
  private:
