@@ -116,7 +116,12 @@ TEST(ShellDispatch, StepRunsInListenersAndItsErrorsComeOutOfWait) {
   o.config_path = write_tmp("shell_dispatch.json", R"({"domain_id": 221})");
   o.tag = "shell-dispatch-" + std::to_string(::getpid());
   const Common c = load_common(o, "controller");
-  ASSERT_TRUE(c.listener_dispatch);  // the default
+  ASSERT_TRUE(c.listener_dispatch);  // the default in lockstep
+  {
+    Options rt = o;
+    rt.mode = Mode::kRealtime;
+    EXPECT_FALSE(load_common(rt, "controller").listener_dispatch);  // auto: the WaitSet in real time
+  }
   Shell sh(c, sig);
   hasel::dds::Topic<hasel::msg::Reference> topic(sh.participant());
   hasel::dds::DataReader<hasel::msg::Reference> reader(sh.participant(), topic,

@@ -285,9 +285,9 @@ Common load_common(const Options& o, const std::string& kind) {
   c.period_s = r.number("period_s", 1e-3, 1e-5, 1.0);
   c.startup_timeout_s = r.number("startup_timeout_s", 20, 0.1, 600);
   c.peer_timeout_s = r.number("peer_timeout_s", 5, 0.05, 600);
-  const std::string dispatch = r.string("dispatch", "listener");
-  if (dispatch != "listener" && dispatch != "waitset") r.fail("dispatch", "expected \"listener\" or \"waitset\"");
-  c.listener_dispatch = dispatch == "listener";
+  const std::string dispatch = r.string("dispatch", "auto");
+  if (dispatch != "auto" && dispatch != "listener" && dispatch != "waitset")
+    r.fail("dispatch", "expected \"auto\", \"listener\" or \"waitset\"");
   if (o.domain) c.domain = *o.domain;
   if (o.tag) c.tag = *o.tag;
   c.cli_actuator = o.actuator;
@@ -295,6 +295,11 @@ Common load_common(const Options& o, const std::string& kind) {
   c.actuator = c.actuators.front();
   if (o.mode) c.mode = *o.mode;
   if (o.partition) c.partition = *o.partition;
+  // auto: listeners in lockstep; in real time the WaitSet thread, whose keep-last-1 caches drop
+  // what an overloaded service cannot catch up with (listeners leave the backlog in the
+  // socket: bench_fleet, 16 actuators at 1 kHz: loop p99 4.3 s and 21 % recorder loss, against
+  // 23 ms and none with the WaitSet).
+  c.listener_dispatch = dispatch == "listener" || (dispatch == "auto" && c.mode == Mode::kLockstep);
   c.period_ns = static_cast<int64_t>(std::llround(c.period_s * 1e9));
   c.instance = instance_name(kind, c.actuators);
   for (char ch : c.tag) {

@@ -116,9 +116,9 @@ struct Common {
   int64_t period_ns = 1000000;
   double startup_timeout_s = 20;  ///< discovery / peers
   double peer_timeout_s = 5;      ///< lockstep: a silent peer for this long ends the run
-  /// `dispatch`: "listener" (default): inputs are processed in the readers' data-available
-  /// listeners (Shell::listen); "waitset": by the main thread woken by a WaitSet (the
-  /// baseline bench_rig compares against).
+  /// `dispatch`: "listener": inputs are processed in the readers' data-available listeners
+  /// (Shell::listen); "waitset": by the main thread woken by a WaitSet (the baseline bench_rig
+  /// compares against); "auto" (default): listener in lockstep, waitset in real time.
   bool listener_dispatch = true;
   Config root;
   Config section;  ///< the service's own section (root[kind])
