@@ -4,13 +4,17 @@
 //      from loopback_config_xml() written to a file and passed as CYCLONEDDS_URI): one-way
 //      latency (ddsperf reports half the round trip), median and p99.
 //   1b. The same ping/pong through hasel::dds (this program forks itself as the pong) with the
-//      lockstep streams' QoS and with the real-time control_stream QoS: what the project's
-//      layer and its WaitSet wake-up add before any service does work.
+//      lockstep streams' QoS and with the real-time control_stream QoS, take + write in a
+//      WaitSet thread and in the data-available listener: what the project's layer and a
+//      thread wake-up add before any service does work.
 //   2. The lockstep rig (five services, rig_lockstep.json on the Fig. 8 ramps): cycles per
 //      second and the per-hop latency from the DDS source timestamps (wall clock at each
 //      write; the sample times are simulated) along AdcFrame -> Measurement -> VoltageCommand
 //      -> DacCommand -> next AdcFrame, matched by sample_time_ns. This process subscribes
-//      best-effort (never slows a writer) and joins the start as "bench_driver".
+//      best-effort (never slows a writer) and joins the start as "bench_driver". [2] with
+//      the services' lockstep dispatch (listeners), [2b] the baseline of the same invocation
+//      with "dispatch": "waitset", [2c] (informative) [2] with the plant model at rtol 1e-4.
+//      The plant's summary gives its model compute per tick.
 //   3. The real-time rig at 1 kHz: sensor -> DAC latency (DacCommand write time - AdcFrame
 //      sample time, both CLOCK_REALTIME) p50/p99/max, and the plant's own figures.
 //
@@ -151,7 +155,7 @@ struct Stamped {
 class RigRun {
  public:
   RigRun(const std::string& cfg_file, int domain, const std::string& tag, double duration_s,
-         const std::string& dir, const std::string& dispatch = "listener")
+         const std::string& dir, const std::string& dispatch = "listener", double plant_rtol = 0)
       : dir_(dir) {
     const std::string base = std::string(HASEL_SOURCE_DIR) + "/deploy/services/";
     json cfg = json::parse(slurp(base + cfg_file));
@@ -160,6 +164,13 @@ class RigRun {
     cfg["plant_simulator"]["duration_s"] = duration_s;
     cfg["plant_simulator"]["wait_for"] = json::array({"bench_driver"});
     cfg["dispatch"] = dispatch;
+    if (plant_rtol > 0) {  // a copy of the scenario with the plant's tolerance changed
+      json sc = json::parse(slurp(cfg["scenario"].get<std::string>()));
+      sc["plant"]["rtol"] = plant_rtol;
+      const std::string sc_path = dir + "/scenario_rtol.json";
+      std::ofstream(sc_path) << sc.dump(2);
+      cfg["scenario"] = sc_path;
+    }
     mode_ = cfg.value("mode", "lockstep") == "realtime" ? service::Mode::kRealtime : service::Mode::kLockstep;
     const std::string cfg_path = dir + "/rig.json";
     std::ofstream(cfg_path) << cfg.dump(2);
@@ -397,13 +408,15 @@ struct LockstepResult {
 
 // The lockstep rig (rig_lockstep.json) with `dispatch` ("listener" or "waitset"): cycles per
 // second from the plant's summary and the per-hop latencies from the DDS source timestamps.
-LockstepResult run_lockstep(const std::string& dispatch, int domain, const std::string& tag,
-                            double lockstep_s, const std::string& dir) {
+LockstepResult run_lockstep(const char* label, const std::string& dispatch, int domain, const std::string& tag,
+                            double lockstep_s, const std::string& dir, double plant_rtol = 0) {
   LockstepResult r;
-  std::printf("\n[2%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), dispatch %s\n",
-              dispatch == "listener" ? "" : "b", lockstep_s, std::lround(lockstep_s / 1e-3) + 1, dispatch.c_str());
+  std::printf("\n[%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), dispatch %s", label, lockstep_s,
+              std::lround(lockstep_s / 1e-3) + 1, dispatch.c_str());
+  if (plant_rtol > 0) std::printf(", plant rtol %g (informative)", plant_rtol);
+  std::printf("\n");
   fs::create_directories(dir);
-  RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch);
+  RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch, plant_rtol);
   const int st = rig.run(lockstep_s * 20 + 120);
   if (st != 0) {
     std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
@@ -478,7 +491,7 @@ int main(int argc, char** argv) {
   std::ofstream(xml_path) << dds::loopback_config_xml(net);
   std::printf("bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d (realtime), %d-%d (hasel ping/pong); logs in %s\n",
               xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, domain + 3, domain + 6, dir.c_str());
-  std::printf("  (domain %d: the lockstep baseline with waitset dispatch)\n", domain + 7);
+  std::printf("  (domains %d, %d: the lockstep baseline with waitset dispatch, the plant at rtol 1e-4)\n", domain + 7, domain + 8);
 
   // 1. ddsperf
   std::printf("\n[1] ddsperf ping/pong, %.0f s, one-way latency (half round trip), reliable, KS 12 B\n", ddsperf_s);
@@ -507,12 +520,18 @@ int main(int argc, char** argv) {
   // 2. lockstep: the services as they run (listener dispatch), then the old way (a WaitSet
   // thread woken per input) as the baseline of the same invocation.
   const int kHops = 4;  // ADC, Measurement, VoltageCommand, DacCommand: sequential DDS hops per cycle
-  const LockstepResult ls = run_lockstep("listener", domain + 1, tag, lockstep_s, dir + "/lockstep");
-  const LockstepResult ls_base = run_lockstep("waitset", domain + 7, tag, lockstep_s, dir + "/lockstep_waitset");
+  const LockstepResult ls = run_lockstep("2", "listener", domain + 1, tag, lockstep_s, dir + "/lockstep");
+  const LockstepResult ls_base = run_lockstep("2b", "waitset", domain + 7, tag, lockstep_s, dir + "/lockstep_waitset");
+  // Informative: the same loop with the plant model at rtol 1e-4 (closed-loop Fig. 8 in process:
+  // stroke within 0.13 um of rtol 1e-6, below the laser's 1 um noise), how the loop scales with
+  // a cheaper plant. The targets are judged on [2] (the scenario's rtol 1e-6).
+  const LockstepResult ls_rtol = run_lockstep("2c", "listener", domain + 8, tag, lockstep_s, dir + "/lockstep_rtol", 1e-4);
   const double cps = ls.cps, cycle_p50_us = ls.cycle_p50_us, hop_p50_us = ls.hop_p50_us;
   if (!std::isnan(ls.cps) && !std::isnan(ls_base.cps))
     std::printf("\n  listener vs waitset dispatch: %.0f / %.0f cycles/s = %.2fx; per-hop median %.1f / %.1f us\n",
                 ls.cps, ls_base.cps, ls.cps / ls_base.cps, ls.hop_p50_us, ls_base.hop_p50_us);
+  if (!std::isnan(ls_rtol.cps))
+    std::printf("  plant at rtol 1e-4 (informative): %.0f cycles/s, cycle median %.1f us\n", ls_rtol.cps, ls_rtol.cycle_p50_us);
 
   // 3. realtime
   std::printf("\n[3] real-time rig at 1 kHz, %.1f s\n", realtime_s);
