@@ -196,8 +196,8 @@ int main(int argc, char** argv) {
                                ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
                                : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
       if (!sh.wait(timeout)) break;
+      sh.step();
       auto lk = sh.lock();
-      step();
       if (c.mode == Mode::kLockstep) sh.check_inactivity("VoltageCommand");
     }
     { auto stopped = std::move(dispatch); }  // listeners off: the exit path owns the nodes

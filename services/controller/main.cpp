@@ -145,8 +145,8 @@ int main(int argc, char** argv) {
     };
     auto dispatch = sh.dispatch(step);
     while (sh.wait(std::chrono::milliseconds(50))) {
+      sh.step();
       auto lk = sh.lock();
-      step();
       if (c.mode == Mode::kLockstep) sh.check_inactivity(waiting_for_reference ? "Reference" : "Measurement");
     }
     { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes

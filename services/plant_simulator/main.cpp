@@ -331,8 +331,8 @@ int main(int argc, char** argv) {
           aborted = true;
           break;
         }
+        sh.step();
         auto lk = sh.lock();
-        collect();
         if (finished) break;
         if (monotonic_ns() - last_progress > static_cast<int64_t>(c.peer_timeout_s * 1e9)) {
           std::string m;

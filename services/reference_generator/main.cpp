@@ -66,8 +66,8 @@ int main(int argc, char** argv) {
       };
       auto dispatch = sh.dispatch(step);
       while (sh.wait(std::chrono::milliseconds(50))) {
+        sh.step();
         auto lk = sh.lock();
-        step();
         sh.check_inactivity("ClockTick");
       }
     } else {

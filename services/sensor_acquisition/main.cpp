@@ -213,8 +213,8 @@ int main(int argc, char** argv) {
       const auto timeout = timer ? std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()))
                                  : std::chrono::nanoseconds(std::chrono::milliseconds(50));
       if (!sh.wait(timeout)) break;
+      sh.step();
       auto lk = sh.lock();
-      step();
       if (c.mode == Mode::kLockstep) sh.check_inactivity(!waiting_for_command ? (tick_r ? "ClockTick" : "AdcFrame") : "VoltageCommand");
     }
     { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes

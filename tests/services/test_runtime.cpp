@@ -151,7 +151,9 @@ TEST(ShellDispatch, StepRunsInListenersAndItsErrorsComeOutOfWait) {
   });
   for (uint64_t k = 1; k <= 20; ++k) write(k);
   const auto deadline = monotonic_ns() + 10'000'000'000LL;
-  for (;;) {  // the listener does the work; this thread only looks
+  // The writer shares this process's Cyclone instance, which delivers in write() itself: the
+  // listener runs on this thread here (between processes, on the receive thread).
+  for (;;) {
     {
       auto lk = sh.lock();
       if (seen.size() == 21) break;
@@ -193,4 +195,42 @@ TEST(ShellDispatch, BadDispatchKeyNamesFileAndKey) {
     EXPECT_NE(m.find("shell_dispatch_bad.json"), std::string::npos) << m;
     EXPECT_NE(m.find("dispatch"), std::string::npos) << m;
   }
+}
+
+// A step that throws on dispatch()'s first call: the exception comes out of dispatch() and no
+// listener is left behind to run on the caller's unwound state. Domain 222.
+TEST(ShellDispatch, AFirstStepThatThrowsLeavesNoListener) {
+  Signals& sig = Signals::install();
+  Options o;
+  o.config_path = write_tmp("shell_dispatch_throw.json", R"({"domain_id": 222})");
+  o.tag = "shell-dispatch-throw-" + std::to_string(::getpid());
+  const Common c = load_common(o, "controller");
+  Shell sh(c, sig);
+  const auto qos = stream_qos<hasel::msg::Reference>(Mode::kLockstep, "sim");
+  hasel::dds::Topic<hasel::msg::Reference> topic(sh.participant());
+  hasel::dds::DataReader<hasel::msg::Reference> reader(sh.participant(), topic, qos);
+  hasel::dds::LoopbackOptions net;
+  net.tag = *o.tag;
+  auto pub = hasel::dds::make_loopback_participant(222, net);
+  hasel::dds::Topic<hasel::msg::Reference> pub_topic(pub);
+  hasel::dds::DataWriter<hasel::msg::Reference> writer(pub, pub_topic, qos);
+  ASSERT_TRUE(writer.wait_for_readers(1, std::chrono::seconds(10)));
+  hasel::msg::Reference r{};
+  writer.write(r);
+  sh.listen(reader);
+  int calls = 0;
+  EXPECT_THROW(
+      {
+        auto d = sh.dispatch([&] {
+          ++calls;
+          throw std::runtime_error("first step failed");
+        });
+      },
+      std::runtime_error);
+  EXPECT_EQ(calls, 1);
+  r.seq = 1;
+  writer.write(r);  // same process: a listener still installed would run in this write
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(calls, 1);
+  EXPECT_EQ(reader.take().size(), 2u);  // both samples are still in the cache
 }

@@ -631,6 +631,7 @@ Shell::~Shell() {
 }
 
 Shell::Dispatch Shell::dispatch(std::function<void()> step) {
+  Dispatch guard(this);  // first: a throw below (an install, the first step) removes the listeners
   {
     std::lock_guard<std::mutex> lk(step_mu_);
     step_ = std::move(step);
@@ -645,15 +646,27 @@ Shell::Dispatch Shell::dispatch(std::function<void()> step) {
       } catch (...) {
         step_error_ = std::current_exception();
         dispatching_ = false;
-        stop_.trigger();  // wakes the main thread, whose wait() rethrows
+        try {
+          wake_.trigger();  // the main thread's wait() rethrows
+        } catch (...) {
+          // Cyclone refused (entity gone): the next wait() still finds the error
+        }
       }
     });
   }
-  {
-    std::lock_guard<std::mutex> lk(step_mu_);
-    if (dispatching_) step_();
-  }
-  return Dispatch(this);
+  step_locked_impl();
+  return guard;
+}
+
+void Shell::step() {
+  std::lock_guard<std::mutex> lk(step_mu_);
+  step_locked_impl();
+}
+
+void Shell::step_locked_impl() {
+  // A listener's step failed: its error, not another step on half-updated state.
+  if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
+  if (dispatching_) step_();
 }
 
 void Shell::stop_dispatch() noexcept {

@@ -372,6 +372,10 @@ class Shell {
   /// Installs `step` in the listeners of the listen()ed readers and runs it once (samples that
   /// came before).
   [[nodiscard]] Dispatch dispatch(std::function<void()> step);
+  /// The main thread's call of the step (after a wait), under the mutex; rethrows a listener's
+  /// failure instead of stepping again, and does nothing once the dispatch has stopped.
+  void step();
+  /// The mutex of the step: hold it to read what the step writes (do not call step() with it).
   std::unique_lock<std::mutex> lock() { return std::unique_lock<std::mutex>(step_mu_); }
   /// Waits up to `timeout`; false when the service should end (signal; or, with
   /// `end_with_plant`, the plant simulator's heartbeat says STOPPING/FAILED or it is gone).
@@ -406,6 +410,7 @@ class Shell {
     std::function<void()> remove;
   };
   void stop_dispatch() noexcept;
+  void step_locked_impl();  // under step_mu_
   std::vector<Listened> listened_;
   std::mutex step_mu_;
   std::function<void()> step_;
