@@ -106,41 +106,66 @@ TEST(PeriodicSchedule, CountsLateTicks) {
   EXPECT_EQ(p.next_deadline(), 2000);  // one period per tick (no catch-up burst below 20 periods)
 }
 
+namespace {
+// The options of a Shell test on its own domain id and tag (services suite: 221-222).
+Options shell_options(const std::string& name, int domain) {
+  Options o;
+  o.config_path = write_tmp(name + ".json", "{\"domain_id\": " + std::to_string(domain) + "}");
+  o.tag = name + "-" + std::to_string(::getpid());
+  return o;
+}
+
+// A Shell with a Reference reader (lockstep QoS) and a writer on a second participant of the
+// same domain and tag, matched.
+struct ShellWithReader {
+  ShellWithReader(const Options& o, Signals& sig)
+      : c(load_common(o, "controller")),
+        sh(c, sig),
+        topic(sh.participant()),
+        reader(sh.participant(), topic, qos()),
+        pub(hasel::dds::make_loopback_participant(c.domain, net(*o.tag))),
+        pub_topic(pub),
+        writer(pub, pub_topic, qos()) {}
+  static hasel::dds::Qos qos() { return stream_qos<hasel::msg::Reference>(Mode::kLockstep, "sim"); }
+  static hasel::dds::LoopbackOptions net(const std::string& tag) {
+    hasel::dds::LoopbackOptions n;
+    n.tag = tag;
+    return n;
+  }
+  void write(uint64_t seq) {
+    hasel::msg::Reference r{};
+    r.seq = seq;
+    writer.write(r);
+  }
+  const Common c;
+  Shell sh;
+  hasel::dds::Topic<hasel::msg::Reference> topic;
+  hasel::dds::DataReader<hasel::msg::Reference> reader;
+  hasel::dds::DomainParticipant pub;
+  hasel::dds::Topic<hasel::msg::Reference> pub_topic;
+  hasel::dds::DataWriter<hasel::msg::Reference> writer;
+};
+}  // namespace
+
 // Shell::listen + dispatch: the step runs for every sample without the main thread waiting,
 // the main thread's own step call under lock() sees the same state, an exception thrown by the
 // step in a listener comes out of the next wait(), and after it the listeners are off. Domain
 // 221 (services suite), its own tag.
 TEST(ShellDispatch, StepRunsInListenersAndItsErrorsComeOutOfWait) {
   Signals& sig = Signals::install();
-  Options o;
-  o.config_path = write_tmp("shell_dispatch.json", R"({"domain_id": 221})");
-  o.tag = "shell-dispatch-" + std::to_string(::getpid());
-  const Common c = load_common(o, "controller");
-  ASSERT_TRUE(c.listener_dispatch);  // the default in lockstep
+  const Options o = shell_options("shell-dispatch", 221);
+  ASSERT_TRUE(load_common(o, "controller").listener_dispatch);  // the default in lockstep
   {
     Options rt = o;
     rt.mode = Mode::kRealtime;
     EXPECT_FALSE(load_common(rt, "controller").listener_dispatch);  // auto: the WaitSet in real time
   }
-  Shell sh(c, sig);
-  hasel::dds::Topic<hasel::msg::Reference> topic(sh.participant());
-  hasel::dds::DataReader<hasel::msg::Reference> reader(sh.participant(), topic,
-                                                      stream_qos<hasel::msg::Reference>(Mode::kLockstep, "sim"));
-  auto pub = hasel::dds::make_loopback_participant(221, [&] {
-    hasel::dds::LoopbackOptions n;
-    n.tag = *o.tag;
-    return n;
-  }());
-  hasel::dds::Topic<hasel::msg::Reference> pub_topic(pub);
-  hasel::dds::DataWriter<hasel::msg::Reference> writer(pub, pub_topic,
-                                                      stream_qos<hasel::msg::Reference>(Mode::kLockstep, "sim"));
-  ASSERT_TRUE(writer.wait_for_readers(1, std::chrono::seconds(10)));
+  ShellWithReader t(o, sig);
+  Shell& sh = t.sh;
+  auto& reader = t.reader;
+  ASSERT_TRUE(t.writer.wait_for_readers(1, std::chrono::seconds(10)));
   std::vector<uint64_t> seen;
-  const auto write = [&](uint64_t seq) {
-    hasel::msg::Reference r{};
-    r.seq = seq;
-    writer.write(r);
-  };
+  const auto write = [&](uint64_t seq) { t.write(seq); };
   write(0);  // before dispatch: dispatch() runs the step once for it
   sh.listen(reader);
   auto dispatch = sh.dispatch([&] {
@@ -201,22 +226,11 @@ TEST(ShellDispatch, BadDispatchKeyNamesFileAndKey) {
 // listener is left behind to run on the caller's unwound state. Domain 222.
 TEST(ShellDispatch, AFirstStepThatThrowsLeavesNoListener) {
   Signals& sig = Signals::install();
-  Options o;
-  o.config_path = write_tmp("shell_dispatch_throw.json", R"({"domain_id": 222})");
-  o.tag = "shell-dispatch-throw-" + std::to_string(::getpid());
-  const Common c = load_common(o, "controller");
-  Shell sh(c, sig);
-  const auto qos = stream_qos<hasel::msg::Reference>(Mode::kLockstep, "sim");
-  hasel::dds::Topic<hasel::msg::Reference> topic(sh.participant());
-  hasel::dds::DataReader<hasel::msg::Reference> reader(sh.participant(), topic, qos);
-  hasel::dds::LoopbackOptions net;
-  net.tag = *o.tag;
-  auto pub = hasel::dds::make_loopback_participant(222, net);
-  hasel::dds::Topic<hasel::msg::Reference> pub_topic(pub);
-  hasel::dds::DataWriter<hasel::msg::Reference> writer(pub, pub_topic, qos);
-  ASSERT_TRUE(writer.wait_for_readers(1, std::chrono::seconds(10)));
-  hasel::msg::Reference r{};
-  writer.write(r);
+  ShellWithReader t(shell_options("shell-dispatch-throw", 222), sig);
+  Shell& sh = t.sh;
+  auto& reader = t.reader;
+  ASSERT_TRUE(t.writer.wait_for_readers(1, std::chrono::seconds(10)));
+  t.write(0);
   sh.listen(reader);
   int calls = 0;
   EXPECT_THROW(
@@ -228,8 +242,7 @@ TEST(ShellDispatch, AFirstStepThatThrowsLeavesNoListener) {
       },
       std::runtime_error);
   EXPECT_EQ(calls, 1);
-  r.seq = 1;
-  writer.write(r);  // same process: a listener still installed would run in this write
+  t.write(1);  // same process: a listener still installed would run in this write
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
   EXPECT_EQ(calls, 1);
   EXPECT_EQ(reader.take().size(), 2u);  // both samples are still in the cache
