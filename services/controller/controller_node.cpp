@@ -48,9 +48,16 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     start_resume(v_measured);
     ++resumes_;
   } else if (resume_ && std::isfinite(m.q_est_m)) {
+    // The stroke may lag the re-approach (between where it began and where it is now): a
+    // restart there would begin again at zero speed, and under load, with the watchdog
+    // tripping, the approach crawled (0.5 s for 0.5 mm). Only a stroke outside that band (the
+    // fallen stroke after a burst's stale samples, or ahead of the re-approach), or off the
+    // reference when the re-approach ends, restarts it.
     const double u = std::min(1.0, (in.t_s - resume_->t0_s) / resume_->duration_s);
-    const double q_r = ref_->q_ref_m + resume_->offset_m * 0.5 * (1.0 + std::cos(M_PI * u));
-    if (std::abs(m.q_est_m - q_r) > cfg_.resume_reanchor_m) start_resume(std::min(resume_->v_last_V, v_measured));
+    const double d0 = resume_->offset_m, d_r = d0 * 0.5 * (1.0 + std::cos(M_PI * u));
+    const double e = m.q_est_m - ref_->q_ref_m, tol = cfg_.resume_reanchor_m;
+    const bool outside = u < 1.0 ? e < std::min(d0, d_r) - tol || e > std::max(d0, d_r) + tol : std::abs(e) > tol;
+    if (outside) start_resume(std::min(resume_->v_last_V, v_measured));
   }
   if (resume_) {
     const double u = (in.t_s - resume_->t0_s) / resume_->duration_s;

@@ -15,8 +15,12 @@
 // u = (t - t0) / T, d0 = q(t0) - q_ref(t0), T = (pi/2) |d0| / resume_rate (peak speed
 // resume_rate, at least 50 ms), with its velocity and acceleration, until t0 + T (a bumpless
 // resume); a stall is a gap in sample time or, in real time, in this process's own wall clock.
-// A sample that deviates from the re-approach by more than resume_reanchor (the stale samples
-// of a burst come first, then the fallen stroke) restarts it from there. The
+// A stroke outside the band between where the re-approach began and where it is now, by more
+// than resume_reanchor (the stale samples of a burst come first, then the fallen stroke; or the
+// stroke fell back, or ran ahead), or off the reference by that much when it ends, restarts it
+// from there. A stroke that merely lags inside the band keeps it: a restart begins at zero
+// speed, and under load (late samples, watchdog trips) restarts on every lag made the approach
+// crawl, 0.5 s for 0.5 mm. The
 // electrodes were discharged meanwhile, and the law's charge loop alone would fire a burst at
 // V_max to recharge them (4 ms at 8-10 kV, an overshoot to 0.65-0.86 mm with the re-approach
 // alone): during the re-approach the command rises by at most resume_slew from the measured

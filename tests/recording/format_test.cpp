@@ -125,7 +125,8 @@ TEST(Writer, RoundTripWithoutDds) {
     w.add_run_config({"file:x.json", "run-1", "sim", 0, 0, 0, R"({"load_mass_kg": 0.2})"});
     LossCounter lc;
     lc.observe("test/stream", 77, "actuator_id=0", 0);
-    lc.observe("test/stream", 77, "actuator_id=0", 3);
+    lc.observe("test/stream", 77, "actuator_id=0", 4);
+    lc.observe("test/stream", 77, "actuator_id=0", 2);  // late
     w.set_losses(lc.streams());
     w.close();
     EXPECT_EQ(w.rows_written(), 250u);
@@ -158,6 +159,7 @@ TEST(Writer, RoundTripWithoutDds) {
   const auto l = r.losses();
   ASSERT_EQ(l.size(), 1u);
   EXPECT_EQ(l[0].lost, 2u);
+  EXPECT_EQ(l[0].late, 1u);
   EXPECT_EQ(l[0].writer, 77);
   // Plain SQL works too (what `sqlite3 rt.db` shows).
   EXPECT_EQ(sql_count(db, "SELECT COUNT(*) FROM test_stream WHERE note = 'n7'"), 1);
@@ -215,6 +217,35 @@ TEST(Writer, FlushDueByRowsAndPeriod) {
   w.append(0, Row{int64_t{2}, int64_t{0}, int64_t{0}, 0.0, int64_t{0}, std::string()}, 1, 0);
   EXPECT_TRUE(w.flush_due(std::chrono::steady_clock::now()));
   EXPECT_THROW(w.append(0, Row{int64_t{1}}, 1, 0), RecordingError);  // wrong width
+}
+
+// Out of order: Cyclone can deliver a reliable writer's samples out of order while a newly
+// matched reader catches up. A late seq fills its gap (not lost, not a duplicate).
+TEST(Loss, LateSamplesFillTheirGap) {
+  LossCounter lc;
+  for (uint64_t s : {0, 2, 3, 1, 4, 9, 7, 7, 10}) lc.observe("t", 1, "a", s);
+  auto st = lc.streams();
+  ASSERT_EQ(st.size(), 1u);
+  EXPECT_EQ(st[0].received, 9u);
+  EXPECT_EQ(st[0].late, 2u);        // 1 and the first 7
+  EXPECT_EQ(st[0].duplicates, 1u);  // the second 7
+  EXPECT_EQ(st[0].lost, 3u);        // 5, 6, 8
+  EXPECT_EQ(st[0].gaps, 2u);
+  EXPECT_EQ(lc.total_lost(), 3u);
+  // The start of a stream arriving late: 3 then 1 then 0 (2 still missing), then 2.
+  for (uint64_t s : {3, 4, 1, 0}) lc.observe("t", 2, "a", s);
+  EXPECT_EQ(lc.streams()[1].lost, 1u);
+  EXPECT_EQ(lc.streams()[1].first_seq, 0u);
+  lc.observe("t", 2, "a", 2);
+  st = lc.streams();
+  EXPECT_EQ(st[1].lost, 0u);
+  EXPECT_EQ(st[1].late, 3u);
+  EXPECT_EQ(st[1].restarts, 0u);
+  // Later on a seq 0 is a restart again, not a late start.
+  for (uint64_t s = 5; s < 100; ++s) lc.observe("t", 2, "a", s);
+  lc.observe("t", 2, "a", 0);
+  EXPECT_EQ(lc.streams()[1].restarts, 1u);
+  EXPECT_EQ(lc.total_lost(), 3u);
 }
 
 TEST(Loss, SequenceGapsPerStream) {

@@ -142,6 +142,67 @@ TEST(ControllerServiceNode, ReapproachesTheReferenceAfterAStall) {
   EXPECT_EQ(on.resumes(), 1u);
 }
 
+// Under load the stroke lags the re-approach (the law is late, the watchdog trips): a restart
+// from the lagging stroke would begin again at zero speed, and in the real-time rig under load
+// the approach crawled (0.5 s for 0.5 mm, the plateau missed by 56-280 um). A lag keeps the
+// re-approach; a stroke that falls back below where it began restarts it.
+TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
+  const auto stalled_node = [](ControllerServiceNode& n, double q_fallen) {
+    msg::Reference r{};
+    r.q_ref_m = 0.5e-3;
+    n.on_reference(r);
+    msg::Measurement m{};
+    m.q_est_m = 0.5e-3;
+    for (int k = 1; k <= 10; ++k) {
+      m.sample_time_ns = m.source_time_ns = k * kT;
+      n.step(m);
+    }
+    m.sample_time_ns = m.source_time_ns = 70 * kT;
+    m.q_est_m = q_fallen;
+    n.step(m);
+    return m;
+  };
+  ControllerServiceConfig cfg;
+  const double rate = cfg.resume_rate_mps;
+  {
+    ControllerServiceNode n(cfg);
+    msg::Measurement m = stalled_node(n, 0.0);
+    ASSERT_EQ(n.resumes(), 1u);
+    // The stroke follows the re-approach 30 ms late: 150 um behind at its peak speed (3x the
+    // re-anchor distance), 43 um when it ends.
+    const double d0 = -0.5e-3, T = 0.5 * M_PI * 0.5e-3 / rate, lag = 0.030;
+    double worst = 0;
+    for (int k = 71; k <= 70 + 158; ++k) {
+      const double t = (k - 70) * 1e-3;
+      const double u = std::clamp((t - lag) / T, 0.0, 1.0), u_r = std::min(1.0, t / T);
+      m.sample_time_ns = m.source_time_ns = k * kT;
+      m.q_est_m = 0.5e-3 + d0 * 0.5 * (1 + std::cos(M_PI * u));
+      worst = std::max(worst, std::abs(m.q_est_m - (0.5e-3 + d0 * 0.5 * (1 + std::cos(M_PI * u_r)))));
+      n.step(m);
+    }
+    EXPECT_GT(worst, 2 * cfg.resume_reanchor_m) << "the test does not lag";
+    EXPECT_FALSE(n.resuming()) << "a lagging stroke restarted the re-approach";
+    EXPECT_EQ(n.resumes(), 1u);
+  }
+  {
+    ControllerServiceNode n(cfg);
+    msg::Measurement m = stalled_node(n, 0.2e-3);  // re-approach from 0.2 mm: 94 ms
+    // The stroke falls back to 0.1 mm after 10 ms. A restart begins the command's rise again
+    // from the measured voltage (the monitor reads 0 V here), so the command drops to one slew step.
+    const double step_V = cfg.resume_slew_V_per_s * 1e-3;
+    double v_before = 0, v_at_fall = 0;
+    for (int k = 71; k <= 80; ++k) {
+      m.sample_time_ns = m.source_time_ns = k * kT;
+      m.q_est_m = k < 80 ? 0.2e-3 : 0.1e-3;
+      (k < 80 ? v_before : v_at_fall) = n.step(m).command.v_cmd_V;
+    }
+    EXPECT_GT(v_before, 3 * step_V) << "the test needs a command that has risen";
+    EXPECT_LE(v_at_fall, step_V + 1e-9) << "a stroke below where the re-approach began must restart it";
+    EXPECT_TRUE(n.resuming());
+    EXPECT_EQ(n.resumes(), 1u);  // restarted, not a second stall
+  }
+}
+
 TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
   // After SIGSTOP / SIGCONT the queued samples arrive in a burst, 1 ms apart in sample time:
   // the first ones still show the stroke on the plateau, then it has fallen. The wall clock

@@ -176,8 +176,15 @@ std::vector<RunConfigRow> RecordingReader::run_configs() const {
 
 std::vector<StreamStats> RecordingReader::losses() const {
   std::vector<StreamStats> out;
-  Stmt s(db_, "SELECT topic,writer,instance,first_seq,last_seq,received,lost,gaps,duplicates,"
-              "restarts FROM losses ORDER BY topic, instance, writer", path_);
+  // `late` came with the out-of-order accounting; older recordings read it as 0.
+  bool has_late = false;
+  {
+    Stmt c(db_, "SELECT name FROM pragma_table_info('losses')", path_);
+    while (c.step(db_, path_)) has_late |= c.text(0) == "late";
+  }
+  Stmt s(db_, std::string("SELECT topic,writer,instance,first_seq,last_seq,received,lost,gaps,duplicates,"
+                          "restarts,") + (has_late ? "late" : "0") + " FROM losses ORDER BY topic, instance, writer",
+         path_);
   while (s.step(db_, path_)) {
     StreamStats st;
     st.topic = s.text(0);
@@ -190,6 +197,7 @@ std::vector<StreamStats> RecordingReader::losses() const {
     st.gaps = static_cast<uint64_t>(s.i64(7));
     st.duplicates = static_cast<uint64_t>(s.i64(8));
     st.restarts = static_cast<uint64_t>(s.i64(9));
+    st.late = static_cast<uint64_t>(s.i64(10));
     out.push_back(std::move(st));
   }
   return out;

@@ -113,7 +113,7 @@ void RecordingWriter::create_schema() {
        "service TEXT, seq INTEGER, sample_time_ns INTEGER, rx_time_ns INTEGER, config_json TEXT)");
   exec("CREATE TABLE losses(topic TEXT NOT NULL, instance TEXT NOT NULL, writer INTEGER NOT NULL, "
        "first_seq INTEGER, last_seq INTEGER, received INTEGER, lost INTEGER, gaps INTEGER, "
-       "duplicates INTEGER, restarts INTEGER, PRIMARY KEY(topic, instance, writer))");
+       "duplicates INTEGER, restarts INTEGER, late INTEGER, PRIMARY KEY(topic, instance, writer))");
   {
     detail::Stmt meta(db_, "INSERT INTO meta VALUES(?,?)", path_);
     const std::pair<std::string, std::string> kv[] = {
@@ -259,14 +259,14 @@ size_t RecordingWriter::flush() {
     }
     if (pending_losses_) {
       exec("DELETE FROM losses");
-      detail::Stmt l(db_, "INSERT INTO losses VALUES(?,?,?,?,?,?,?,?,?,?)", path_);
+      detail::Stmt l(db_, "INSERT INTO losses VALUES(?,?,?,?,?,?,?,?,?,?,?)", path_);
       for (const StreamStats& s : *pending_losses_) {
         sqlite3_bind_text(l.s, 1, s.topic.c_str(), -1, SQLITE_TRANSIENT);
         sqlite3_bind_text(l.s, 2, s.key.c_str(), -1, SQLITE_TRANSIENT);
         sqlite3_bind_int64(l.s, 3, s.writer);
-        const uint64_t v[] = {s.first_seq, s.last_seq, s.received, s.lost,
-                              s.gaps,      s.duplicates, s.restarts};
-        for (int k = 0; k < 7; ++k) sqlite3_bind_int64(l.s, 4 + k, static_cast<int64_t>(v[k]));
+        const uint64_t v[] = {s.first_seq, s.last_seq,   s.received, s.lost,
+                              s.gaps,      s.duplicates, s.restarts, s.late};
+        for (int k = 0; k < 8; ++k) sqlite3_bind_int64(l.s, 4 + k, static_cast<int64_t>(v[k]));
         l.step(db_, path_);
         sqlite3_reset(l.s);
       }
