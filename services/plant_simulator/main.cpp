@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
     Common c = load_common(*opt, "plant_simulator");
     const Config& s = c.section;
     s.allow_only({"scenario", "duration_s", "seed", "peers", "wait_for", "hardware", "adc_bits",
-                  "adc_range_V", "laser_dropouts", "device", "shadow_of", "actuators", "actuator_count"});
+                  "adc_range_V", "laser_dropouts", "device", "shadow_of", "actuators", "actuator_count", "rtol"});
     const DeviceBackend device = device_backend(s, /*allow_shadow=*/true);
     const size_t na = c.actuators.size();
     if (device != DeviceBackend::kDds && na > 1) {
@@ -72,6 +72,9 @@ int main(int argc, char** argv) {
     services::PlantSimulatorConfig cfg;
     cfg.actuator_id = c.actuator;
     cfg.plant = sf.config.plant;
+    // The model's CVODE tolerance: the scenario's (plant.rtol, 1e-6 by default) unless this
+    // section says otherwise; the deploy/services files ask for 1e-4 (see services/README.md).
+    if (s.has("rtol")) cfg.plant.rtol = s.number("rtol", 1e-6, 1e-12, 1e-3);
     cfg.sensors = sf.config.sensors;
     cfg.amplifier = sf.config.amplifier;
     cfg.start_m = sf.config.start_m;
@@ -202,7 +205,8 @@ int main(int argc, char** argv) {
     }
     sh.set_running();
     std::cerr << c.instance << ": " << to_string(c.mode) << " run of " << n + 1 << " ticks, seed "
-              << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), device " << to_string(device)
+              << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), rtol " << cfg.plant.rtol
+              << ", device " << to_string(device)
               << (device == DeviceBackend::kShadow ? " of partition " + shadow_of : std::string()) << "\n";
     LatencyStats cycle;   // lockstep: wall time per cycle; realtime: ADC -> DAC loop latency
     LatencyStats sched_stats;
@@ -397,7 +401,8 @@ int main(int argc, char** argv) {
                         {"cycles_per_s", wall > 0 ? static_cast<double>(ticks) / wall : 0.0},
                         {"sim_s", static_cast<double>(ticks) * c.period_s},
                         {"load_events", load_events}, {"seed", cfg.sensors.seed},
-                        {"sim_steps", sim_steps}, {"actuators", na}, {"step_compute", compute.summary()}};
+                        {"sim_steps", sim_steps}, {"rtol", cfg.plant.rtol}, {"actuators", na},
+                        {"step_compute", compute.summary()}};
     if (c.mode == Mode::kLockstep) {
       j["cycle_wall"] = cycle.summary();
     } else {

@@ -511,6 +511,13 @@ TEST(DeviceBackends, IioStartupErrorsNameFileAndKey) {
   EXPECT_NE(s.find("not ready"), std::string::npos) << s;
   EXPECT_NE(a.find("bad.json: amplifier_output.device: expected \"dds\" or \"iio\""), std::string::npos) << a;
   EXPECT_NE(a2.find("bad2.json: iio.dac.chanel: unknown key"), std::string::npos) << a2;
+  // Not the IIO backend's, but the same start-up path: the plant model's tolerance.
+  json bad3 = rig_config("rig_lockstep.json");
+  bad3["plant_simulator"]["rtol"] = 0.5;
+  procs.spawn("plant3", "plant_simulator", procs.write_config("bad3", bad3));
+  EXPECT_EQ(procs.child("plant3").wait(20).value_or(-1), 2);
+  const std::string p3 = slurp(procs.log("plant3"));
+  EXPECT_NE(p3.find("bad3.json: plant_simulator.rtol"), std::string::npos) << p3;
   std::error_code ec;
   procs.stop_all();
   if (!::testing::Test::HasFailure()) fs::remove_all(dir, ec);

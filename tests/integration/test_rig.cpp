@@ -248,6 +248,9 @@ TEST(Rig, LockstepFig8MatchesInProcessRunner) {
   ASSERT_TRUE(st.has_value()) << "plant did not finish";
   ASSERT_EQ(*st, 0) << slurp(rig.log("plant_simulator"));
   print_figures(rig);
+  // The rig's plant integrates at its section's rtol (1e-4), the in-process runner at the
+  // scenario's (1e-6): the comparison below bounds what the looser tolerance costs.
+  EXPECT_EQ(summary_of(rig.log("plant_simulator")).value("rtol", 0.0), cfg["plant_simulator"]["rtol"].get<double>());
   const Trace tr = lockstep_trace(rig.rec);
   const auto ref_cfg = in_process(cfg, D);
   ASSERT_EQ(tr.t.size(), static_cast<size_t>(std::llround(D / 1e-3)) + 1);

@@ -13,7 +13,8 @@
 //      -> DacCommand -> next AdcFrame, matched by sample_time_ns. This process subscribes
 //      best-effort (never slows a writer) and joins the start as "bench_driver". [2] with
 //      the services' lockstep dispatch (listeners), [2b] the baseline of the same invocation
-//      with "dispatch": "waitset", [2c] (informative) [2] with the plant model at rtol 1e-4.
+//      with "dispatch": "waitset", [2c] (informative) [2] with the plant model at the scenario's
+//      rtol 1e-6 instead of the services files' 1e-4.
 //      The plant's summary gives its model compute per tick.
 //   3. The real-time rig at 1 kHz: sensor -> DAC latency (DacCommand write time - AdcFrame
 //      sample time, both CLOCK_REALTIME) p50/p99/max, and the plant's own figures.
@@ -164,13 +165,7 @@ class RigRun {
     cfg["plant_simulator"]["duration_s"] = duration_s;
     cfg["plant_simulator"]["wait_for"] = json::array({"bench_driver"});
     cfg["dispatch"] = dispatch;
-    if (plant_rtol > 0) {  // a copy of the scenario with the plant's tolerance changed
-      json sc = json::parse(slurp(cfg["scenario"].get<std::string>()));
-      sc["plant"]["rtol"] = plant_rtol;
-      const std::string sc_path = dir + "/scenario_rtol.json";
-      std::ofstream(sc_path) << sc.dump(2);
-      cfg["scenario"] = sc_path;
-    }
+    if (plant_rtol > 0) cfg["plant_simulator"]["rtol"] = plant_rtol;  // the model's CVODE tolerance
     mode_ = cfg.value("mode", "lockstep") == "realtime" ? service::Mode::kRealtime : service::Mode::kLockstep;
     const std::string cfg_path = dir + "/rig.json";
     std::ofstream(cfg_path) << cfg.dump(2);
@@ -491,7 +486,7 @@ int main(int argc, char** argv) {
   std::ofstream(xml_path) << dds::loopback_config_xml(net);
   std::printf("bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d (realtime), %d-%d (hasel ping/pong); logs in %s\n",
               xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, domain + 3, domain + 6, dir.c_str());
-  std::printf("  (domains %d, %d: the lockstep baseline with waitset dispatch, the plant at rtol 1e-4)\n", domain + 7, domain + 8);
+  std::printf("  (domains %d, %d: the lockstep baseline with waitset dispatch, the plant at rtol 1e-6)\n", domain + 7, domain + 8);
 
   // 1. ddsperf
   std::printf("\n[1] ddsperf ping/pong, %.0f s, one-way latency (half round trip), reliable, KS 12 B\n", ddsperf_s);
@@ -522,16 +517,17 @@ int main(int argc, char** argv) {
   const int kHops = 4;  // ADC, Measurement, VoltageCommand, DacCommand: sequential DDS hops per cycle
   const LockstepResult ls = run_lockstep("2", "listener", domain + 1, tag, lockstep_s, dir + "/lockstep");
   const LockstepResult ls_base = run_lockstep("2b", "waitset", domain + 7, tag, lockstep_s, dir + "/lockstep_waitset");
-  // Informative: the same loop with the plant model at rtol 1e-4 (closed-loop Fig. 8 in process:
-  // stroke within 0.13 um of rtol 1e-6, below the laser's 1 um noise), how the loop scales with
-  // a cheaper plant. The targets are judged on [2] (the scenario's rtol 1e-6).
-  const LockstepResult ls_rtol = run_lockstep("2c", "listener", domain + 8, tag, lockstep_s, dir + "/lockstep_rtol", 1e-4);
+  // Informative: the same loop with the plant model at the scenario's rtol 1e-6 instead of the
+  // services files' 1e-4 (closed-loop Fig. 8 in process against rtol 1e-8: stroke within
+  // 0.13 um at 1e-4, 4.5 nm at 1e-6; the laser's noise is 1 um), what the fidelity costs.
+  // The targets are judged on [2], the rig as deployed.
+  const LockstepResult ls_rtol = run_lockstep("2c", "listener", domain + 8, tag, lockstep_s, dir + "/lockstep_rtol", 1e-6);
   const double cps = ls.cps, cycle_p50_us = ls.cycle_p50_us, hop_p50_us = ls.hop_p50_us;
   if (!std::isnan(ls.cps) && !std::isnan(ls_base.cps))
     std::printf("\n  listener vs waitset dispatch: %.0f / %.0f cycles/s = %.2fx; per-hop median %.1f / %.1f us\n",
                 ls.cps, ls_base.cps, ls.cps / ls_base.cps, ls.hop_p50_us, ls_base.hop_p50_us);
   if (!std::isnan(ls_rtol.cps))
-    std::printf("  plant at rtol 1e-4 (informative): %.0f cycles/s, cycle median %.1f us\n", ls_rtol.cps, ls_rtol.cycle_p50_us);
+    std::printf("  plant at rtol 1e-6 (informative): %.0f cycles/s, cycle median %.1f us\n", ls_rtol.cps, ls_rtol.cycle_p50_us);
 
   // 3. realtime
   std::printf("\n[3] real-time rig at 1 kHz, %.1f s\n", realtime_s);
