@@ -48,11 +48,8 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     start_resume(v_measured);
     ++resumes_;
   } else if (resume_ && std::isfinite(m.q_est_m)) {
-    // The stroke may lag the re-approach (between where it began and where it is now): a
-    // restart there would begin again at zero speed, and under load, with the watchdog
-    // tripping, the approach crawled (0.5 s for 0.5 mm). Only a stroke outside that band (the
-    // fallen stroke after a burst's stale samples, or ahead of the re-approach), or off the
-    // reference when the re-approach ends, restarts it.
+    // Restart only from a stroke outside the band [where it began, where it is now] (a lag
+    // inside it keeps the re-approach: see the header), or off the reference at its end.
     const double u = std::min(1.0, (in.t_s - resume_->t0_s) / resume_->duration_s);
     const double d0 = resume_->offset_m, d_r = d0 * 0.5 * (1.0 + std::cos(M_PI * u));
     const double e = m.q_est_m - ref_->q_ref_m, tol = cfg_.resume_reanchor_m;
