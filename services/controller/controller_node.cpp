@@ -44,7 +44,17 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     resume_ = Resume{in.t_s, d0, std::max(0.05, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps), v_from};
   };
   const double v_measured = std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0;
-  if (stalled && std::isfinite(m.q_est_m)) {
+  // The amplifier not applying the commands (its watchdog ramped it down, an e-stop, not yet
+  // active): the monitor far below the last command for resume_outage_periods samples in a row.
+  const bool amp_out = cfg_.resume_outage_periods > 0 && std::isfinite(m.v_monitor_V) &&
+                       last_cmd_V_ > kOutageMinCommand_V && v_measured < 0.5 * last_cmd_V_;
+  amp_out_samples_ = amp_out ? amp_out_samples_ + 1 : 0;
+  const bool outage = amp_out_samples_ > 0 && static_cast<double>(amp_out_samples_) >= cfg_.resume_outage_periods;
+  if (outage) {
+    amp_out_samples_ = 0;
+    ++outages_;
+  }
+  if ((stalled || outage) && std::isfinite(m.q_est_m)) {
     start_resume(v_measured);
     ++resumes_;
   } else if (resume_ && std::isfinite(m.q_est_m)) {
@@ -78,6 +88,7 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     c.v_cmd_V = std::min(c.v_cmd_V, resume_->v_last_V + cfg_.resume_slew_V_per_s * cfg_.controller.period_s);
     resume_->v_last_V = c.v_cmd_V;
   }
+  last_cmd_V_ = c.v_cmd_V;
   st.mode = out.input_fault ? hasel_CONTROLLER_FAULT : hasel_CONTROLLER_CLOSED_LOOP;
   st.integral_state = out.x_c_C;
   st.error_m = m.q_est_m - ref_->q_ref_m;

@@ -25,6 +25,15 @@
 // V_max to recharge them (4 ms at 8-10 kV, an overshoot to 0.65-0.86 mm with the re-approach
 // alone): during the re-approach the command rises by at most resume_slew from the measured
 // voltage (it may always fall).
+//
+// The same happens when the amplifier stops applying the commands while this process runs on
+// (its watchdog trips when the commands come late, an e-stop): the stroke falls and the law,
+// integral included, keeps pushing. With two CPU hogs beside the real-time rig the watchdog
+// once held the output near 0 V for tens of ms with no stall here, and the stroke overshot to
+// 0.70 mm when the amplifier came back. So a voltage monitor below half the last command
+// (which is above kOutageMinCommand_V) for resume_outage_periods samples in a row starts a
+// re-approach too (counted in resumes() and outages()). The amplifier's own current limit
+// lags a 10 kV step by about 3 ms, well inside the 10 periods.
 #pragma once
 
 #include <cstdint>
@@ -44,6 +53,7 @@ struct ControllerServiceConfig {
   double resume_rate_mps = 5e-3;   ///< peak speed of the re-approach after a stall [m/s]
   double resume_slew_V_per_s = 5e4;  ///< and the largest rise of the command meanwhile [V/s]
   double resume_reanchor_m = 5e-5;   ///< deviation from the re-approach that restarts it [m]
+  double resume_outage_periods = 10; ///< amplifier not following this long: re-approach; 0: off
 };
 
 class ControllerServiceNode {
@@ -67,6 +77,8 @@ class ControllerServiceNode {
   const control::IdaPbcController& law() const { return ctl_; }
   /// Stalls seen (re-approaches started) and whether one is under way.
   uint64_t resumes() const { return resumes_; }
+  uint64_t outages() const { return outages_; }  ///< of those, started by an amplifier outage
+  static constexpr double kOutageMinCommand_V = 500.0;
   bool resuming() const { return resume_.has_value(); }
 
  private:
@@ -82,7 +94,9 @@ class ControllerServiceNode {
     double v_last_V;  // the command's rise is slew-limited from the measured voltage
   };
   std::optional<Resume> resume_;
-  uint64_t resumes_ = 0;
+  uint64_t resumes_ = 0, outages_ = 0;
+  double last_cmd_V_ = 0;
+  int64_t amp_out_samples_ = 0;
 };
 
 }  // namespace hasel::services

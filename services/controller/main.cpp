@@ -27,7 +27,7 @@ int main(int argc, char** argv) {
     const Common c = load_common(*opt, "controller");
     c.section.allow_only({"controller_file", "status_every", "actuators", "actuator_count",
                           "resume_gap_periods", "resume_rate_mps", "resume_slew_V_per_s",
-                          "resume_reanchor_m"});
+                          "resume_reanchor_m", "resume_outage_periods"});
     const std::string ctl_path =
         c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
     const auto cf = control::load_controller_file(ctl_path);
@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
     cfg.resume_rate_mps = c.section.number("resume_rate_mps", cfg.resume_rate_mps, 1e-6, 10);
     cfg.resume_slew_V_per_s = c.section.number("resume_slew_V_per_s", cfg.resume_slew_V_per_s, 1.0, 1e9);
     cfg.resume_reanchor_m = c.section.number("resume_reanchor_m", cfg.resume_reanchor_m, 1e-9, 1.0);
+    cfg.resume_outage_periods = c.section.number("resume_outage_periods", cfg.resume_outage_periods, 0, 1e6);
     const auto status_every = c.section.integer("status_every", 1, 1, 1000000);
     const size_t na = c.actuators.size();
     std::deque<services::ControllerServiceNode> nodes;  // deque: nodes are not moved
@@ -151,9 +152,12 @@ int main(int argc, char** argv) {
     }
     { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
     std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-    uint64_t resumes = 0;
-    for (const auto& n : nodes) resumes += n.resumes();
-    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps}, {"resumes", resumes},
+    uint64_t resumes = 0, outages = 0;
+    for (const auto& n : nodes) {
+      resumes += n.resumes();
+      outages += n.outages();
+    }
+    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps}, {"resumes", resumes}, {"amplifier_outages", outages},
                                {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
     return 0;
   });

@@ -96,8 +96,16 @@ TEST(ControllerServiceNode, HoldsWithoutReferenceThenControls) {
   EXPECT_EQ(o.command.source_time_ns, kT);
 }
 
+// The stall tests feed a voltage monitor that reads 0 V throughout, which the amplifier-outage
+// detector would rightly call an outage: it is off there (it has its own test below).
+ControllerServiceConfig stall_only() {
+  ControllerServiceConfig c;
+  c.resume_outage_periods = 0;
+  return c;
+}
+
 TEST(ControllerServiceNode, ReapproachesTheReferenceAfterAStall) {
-  ControllerServiceConfig on_cfg, off_cfg;
+  ControllerServiceConfig on_cfg = stall_only(), off_cfg = stall_only();
   off_cfg.resume_gap_periods = 0;  // off
   ControllerServiceNode on(on_cfg), off(off_cfg);
   msg::Reference r{};
@@ -162,7 +170,7 @@ TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
     n.step(m);
     return m;
   };
-  ControllerServiceConfig cfg;
+  ControllerServiceConfig cfg = stall_only();
   const double rate = cfg.resume_rate_mps;
   {
     ControllerServiceNode n(cfg);
@@ -203,11 +211,59 @@ TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
   }
 }
 
+// The amplifier stops applying the commands while the controller runs on (its watchdog, an
+// e-stop): after resume_outage_periods samples with the monitor below half the last command
+// the controller re-approaches from the stroke, its command rising from the measured voltage.
+// A monitor that follows (lagging a step for a few periods, as the current limit makes it)
+// starts nothing.
+TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
+  ControllerServiceConfig cfg;
+  const double step_V = cfg.resume_slew_V_per_s * 1e-3;
+  ControllerServiceNode n(cfg);
+  msg::Reference r{};
+  r.q_ref_m = 0.5e-3;
+  n.on_reference(r);
+  msg::Measurement m{};
+  m.q_est_m = 0.45e-3;
+  double v = 0;
+  int k = 1;
+  for (; k <= 30; ++k) {  // the monitor follows the last command, 3 periods behind a step
+    m.sample_time_ns = m.source_time_ns = k * kT;
+    m.v_monitor_V = k <= 3 ? 0.0 : v;
+    v = n.step(m).command.v_cmd_V;
+  }
+  ASSERT_GT(v, ControllerServiceNode::kOutageMinCommand_V) << "the test needs a command above the outage floor";
+  EXPECT_EQ(n.resumes(), 0u);
+  EXPECT_FALSE(n.resuming());
+  // The amplifier's output falls to 0 V and stays there; the stroke falls meanwhile.
+  double v_last = 0;
+  for (int j = 0; j < cfg.resume_outage_periods; ++j, ++k) {
+    m.sample_time_ns = m.source_time_ns = k * kT;
+    m.v_monitor_V = 0.0;
+    m.q_est_m = 0.3e-3;
+    v_last = n.step(m).command.v_cmd_V;
+  }
+  EXPECT_EQ(n.resumes(), 1u);
+  EXPECT_EQ(n.outages(), 1u);
+  EXPECT_TRUE(n.resuming());
+  EXPECT_LE(v_last, step_V + 1e-9) << "the command must rise from the measured 0 V";
+  ControllerServiceConfig off = cfg;
+  off.resume_outage_periods = 0;
+  ControllerServiceNode n_off(off);
+  n_off.on_reference(r);
+  for (int j = 1; j <= 60; ++j) {
+    m.sample_time_ns = m.source_time_ns = j * kT;
+    m.v_monitor_V = 0.0;
+    n_off.step(m);
+  }
+  EXPECT_EQ(n_off.resumes(), 0u);
+}
+
 TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
   // After SIGSTOP / SIGCONT the queued samples arrive in a burst, 1 ms apart in sample time:
   // the first ones still show the stroke on the plateau, then it has fallen. The wall clock
   // of the processing shows the stall; the fallen stroke re-anchors the re-approach.
-  ControllerServiceConfig cfg;
+  ControllerServiceConfig cfg = stall_only();
   ControllerServiceNode n(cfg);
   msg::Reference r{};
   r.q_ref_m = 0.5e-3;
