@@ -104,6 +104,16 @@ ControllerServiceConfig stall_only() {
   return c;
 }
 
+// Gives the node the 0.5 mm plateau as its reference; returns a Measurement at stroke q.
+msg::Measurement on_plateau_reference(ControllerServiceNode& n, double q_m) {
+  msg::Reference r{};
+  r.q_ref_m = 0.5e-3;
+  n.on_reference(r);
+  msg::Measurement m{};
+  m.q_est_m = q_m;
+  return m;
+}
+
 TEST(ControllerServiceNode, ReapproachesTheReferenceAfterAStall) {
   ControllerServiceConfig on_cfg = stall_only(), off_cfg = stall_only();
   off_cfg.resume_gap_periods = 0;  // off
@@ -156,11 +166,7 @@ TEST(ControllerServiceNode, ReapproachesTheReferenceAfterAStall) {
 // re-approach; a stroke that falls back below where it began restarts it.
 TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
   const auto stalled_node = [](ControllerServiceNode& n, double q_fallen) {
-    msg::Reference r{};
-    r.q_ref_m = 0.5e-3;
-    n.on_reference(r);
-    msg::Measurement m{};
-    m.q_est_m = 0.5e-3;
+    msg::Measurement m = on_plateau_reference(n, 0.5e-3);
     for (int k = 1; k <= 10; ++k) {
       m.sample_time_ns = m.source_time_ns = k * kT;
       n.step(m);
@@ -220,11 +226,7 @@ TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
   ControllerServiceConfig cfg;
   const double step_V = cfg.resume_slew_V_per_s * 1e-3;
   ControllerServiceNode n(cfg);
-  msg::Reference r{};
-  r.q_ref_m = 0.5e-3;
-  n.on_reference(r);
-  msg::Measurement m{};
-  m.q_est_m = 0.45e-3;
+  msg::Measurement m = on_plateau_reference(n, 0.45e-3);
   double v = 0;
   int k = 1;
   for (; k <= 30; ++k) {  // the monitor follows the last command, 3 periods behind a step
@@ -250,7 +252,7 @@ TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
   ControllerServiceConfig off = cfg;
   off.resume_outage_periods = 0;
   ControllerServiceNode n_off(off);
-  n_off.on_reference(r);
+  on_plateau_reference(n_off, 0.45e-3);
   for (int j = 1; j <= 60; ++j) {
     m.sample_time_ns = m.source_time_ns = j * kT;
     m.v_monitor_V = 0.0;
@@ -265,11 +267,7 @@ TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
   // of the processing shows the stall; the fallen stroke re-anchors the re-approach.
   ControllerServiceConfig cfg = stall_only();
   ControllerServiceNode n(cfg);
-  msg::Reference r{};
-  r.q_ref_m = 0.5e-3;
-  n.on_reference(r);
-  msg::Measurement m{};
-  m.q_est_m = 0.5e-3;
+  msg::Measurement m = on_plateau_reference(n, 0.5e-3);
   int64_t wall = 1'000'000'000;
   for (int k = 1; k <= 10; ++k) {
     m.sample_time_ns = m.source_time_ns = k * kT;
