@@ -1,0 +1,26 @@
+// The QoS of a data stream in each clock mode.
+#pragma once
+
+#include <string>
+
+#include "hasel/dds/dds.hpp"
+#include "hasel/service/args.hpp"
+
+namespace hasel::service {
+
+// QoS: realtime uses the topic's profile (control_stream = best-effort keep-last 1); lockstep
+// makes every data stream reliable keep-all (the lockstep profile), so no sample is dropped.
+
+template <typename T>
+dds::Qos stream_qos(Mode mode, const std::string& partition) {
+  if (mode == Mode::kRealtime || dds::TopicTraits<T>::profile != dds::Profile::kControlStream) {
+    return dds::topic_qos<T>(partition);
+  }
+  dds::Qos q = dds::qos_for(dds::Profile::kLockstep);
+  if (!partition.empty() && dds::partitioned_by_deployment(dds::TopicTraits<T>::layer)) {
+    q.partition(partition);
+  }
+  return q;
+}
+
+}  // namespace hasel::service

@@ -1,0 +1,120 @@
+// Shell: what every service main needs around its node: the loopback participant, a WaitSet
+// with the stop GuardCondition and the Heartbeat reader attached, the heartbeat publisher,
+// inactivity timeouts and "the plant simulator has ended" detection, and the dispatch of the
+// node's step (listeners or the main thread).
+#pragma once
+
+#include <chrono>
+#include <exception>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include "hasel/dds/dds.hpp"
+#include "hasel/service/args.hpp"
+#include "hasel/service/clock.hpp"
+#include "hasel/service/heartbeat.hpp"
+#include "hasel/service/peer_monitor.hpp"
+#include "hasel/service/run_main.hpp"
+#include "hasel/service/signals.hpp"
+
+namespace hasel::service {
+
+class Shell {
+ public:
+  Shell(const Common& c, Signals& sig);
+  ~Shell();
+  dds::DomainParticipant& participant() { return pp_; }
+  HeartbeatPublisher& heartbeat() { return *hb_; }
+  PeerMonitor& peers() { return *peers_; }
+  const Common& common() const { return c_; }
+  Signals& signals() { return sig_; }
+
+  /// Attaches a ReadCondition on `reader` to the WaitSet.
+  template <typename T>
+  void attach(const dds::DataReader<T>& reader) {
+    conds_.push_back(std::make_unique<dds::ReadCondition>(reader));
+    ws_.attach(*conds_.back());
+  }
+
+  /// Event-driven inputs. A reader given to listen() (instead of attach()) runs the service's
+  /// processing step in its data-available listener, on the Cyclone thread that received the
+  /// sample, from the moment dispatch() installs it: a hop then costs what ddsperf's does
+  /// (bench_rig [1b]: 13 us one-way, against 35 us when a WaitSet thread has to be woken).
+  /// The step runs under the shell's mutex, so the main thread, which still waits for the
+  /// stop signal, heartbeats and timeouts, calls the same step (and reads the state it
+  /// shares) under lock(). An exception from the step in a listener stops the listeners and
+  /// is rethrown by the next wait() in the main thread.
+  template <typename T>
+  void listen(dds::DataReader<T>& reader) {
+    if (!c_.listener_dispatch) return attach(reader);
+    listened_.push_back({[&reader](std::function<void()> fn) { reader.on_data_available(std::move(fn)); },
+                         [&reader] { reader.remove_listener(); }});
+  }
+  /// Removes the listeners on destruction (declare it after every reader, writer and state the
+  /// step uses, so it goes first when the scope unwinds).
+  class Dispatch {
+   public:
+    explicit Dispatch(Shell* sh) : sh_(sh) {}
+    Dispatch(Dispatch&& o) noexcept : sh_(o.sh_) { o.sh_ = nullptr; }
+    Dispatch(const Dispatch&) = delete;
+    Dispatch& operator=(const Dispatch&) = delete;
+    ~Dispatch() {
+      if (sh_) sh_->stop_dispatch();
+    }
+
+   private:
+    Shell* sh_;
+  };
+  /// Installs `step` in the listeners of the listen()ed readers and runs it once (samples that
+  /// came before).
+  [[nodiscard]] Dispatch dispatch(std::function<void()> step);
+  /// The main thread's call of the step (after a wait), under the mutex; rethrows a listener's
+  /// failure instead of stepping again, and does nothing once the dispatch has stopped.
+  void step();
+  /// The mutex of the step: hold it to read what the step writes (do not call step() with it).
+  std::unique_lock<std::mutex> lock() { return std::unique_lock<std::mutex>(step_mu_); }
+  /// Waits up to `timeout`; false when the service should end (signal; or, with
+  /// `end_with_plant`, the plant simulator's heartbeat says STOPPING/FAILED or it is gone).
+  bool wait(std::chrono::nanoseconds timeout);
+  void set_running() { hb_->set_state(hasel_SERVICE_RUNNING); }
+  /// Makes the main thread's wait() return now (from a listener, say: "the run is complete").
+  void wake() { wake_.trigger(); }
+  /// Lockstep inactivity: an input arrived now.
+  void input_seen() { last_input_ = monotonic_ns(); seen_input_ = true; }
+  /// Throws PeerTimeout when no input came for peer_timeout_s (startup_timeout_s before the
+  /// first one).
+  void check_inactivity(const std::string& waiting_for) const;
+  bool end_with_plant = true;
+  std::string end_reason;
+
+ private:
+  const Common& c_;
+  Signals& sig_;
+  dds::DomainParticipant pp_;
+  std::unique_ptr<HeartbeatPublisher> hb_;
+  std::unique_ptr<PeerMonitor> peers_;
+  dds::WaitSet ws_;
+  dds::GuardCondition stop_;
+  dds::GuardCondition wake_;
+  std::unique_ptr<dds::ReadCondition> hb_cond_;
+  std::vector<std::unique_ptr<dds::ReadCondition>> conds_;
+  std::string plant_;
+  int64_t last_input_ = 0, created_ = 0;
+  bool seen_input_ = false;
+  struct Listened {
+    std::function<void(std::function<void()>)> install;
+    std::function<void()> remove;
+  };
+  void stop_dispatch() noexcept;
+  void step_locked_impl();  // under step_mu_
+  std::vector<Listened> listened_;
+  std::mutex step_mu_;
+  std::function<void()> step_;
+  bool dispatching_ = false;           // under step_mu_
+  std::exception_ptr step_error_;      // under step_mu_
+};
+
+}  // namespace hasel::service

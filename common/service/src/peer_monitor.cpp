@@ -1,0 +1,70 @@
+#include "hasel/service/peer_monitor.hpp"
+
+#include <chrono>
+#include <thread>
+
+#include "hasel/service/clock.hpp"
+
+namespace hasel::service {
+
+PeerMonitor::PeerMonitor(const dds::DomainParticipant& pp)
+    : topic_(pp), reader_(pp, topic_, dds::qos_for(dds::Profile::kStatus).keep_last(4)) {}
+
+PeerMonitor::Peer* PeerMonitor::find(const std::string& name) {
+  for (auto& p : peers_) {
+    if (p.first == name) return &p.second;
+  }
+  return nullptr;
+}
+const PeerMonitor::Peer* PeerMonitor::find(const std::string& name) const {
+  for (const auto& p : peers_) {
+    if (p.first == name) return &p.second;
+  }
+  return nullptr;
+}
+
+void PeerMonitor::poll() {
+  for (const auto& s : reader_.take_with_info()) {
+    const std::string name(dds::get_string(s.data.service));
+    Peer* p = find(name);
+    if (!p) {
+      peers_.push_back({name, Peer{}});
+      p = &peers_.back().second;
+    }
+    if (s.info.valid_data) {
+      p->state = s.data.state;
+      p->gone = false;
+    } else if (s.info.instance_state != dds::InstanceState::kAlive) {
+      p->gone = true;
+    }
+  }
+}
+
+bool PeerMonitor::running(const std::string& instance) const {
+  const Peer* p = find(instance);
+  return p && !p->gone && p->state == hasel_SERVICE_RUNNING;
+}
+
+bool PeerMonitor::ended(const std::string& instance) const {
+  const Peer* p = find(instance);
+  return p && (p->gone || p->state == hasel_SERVICE_STOPPING || p->state == hasel_SERVICE_FAILED);
+}
+
+std::vector<std::string> PeerMonitor::missing(const std::vector<std::string>& instances) const {
+  std::vector<std::string> out;
+  for (const auto& i : instances) {
+    if (!running(i)) out.push_back(i);
+  }
+  return out;
+}
+
+bool wait_until(const std::function<bool()>& ready, double timeout_s, const Signals& sig) {
+  const int64_t deadline = monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
+  while (!ready()) {
+    if (sig.stop_requested() || monotonic_ns() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  return true;
+}
+
+}  // namespace hasel::service

@@ -1,0 +1,45 @@
+#include "hasel/service/run_main.hpp"
+
+#include <iostream>
+
+#include "hasel/control/config_files.hpp"
+#include "hasel/model/model_file.hpp"
+
+namespace hasel::service {
+
+using nlohmann::json;
+
+void print_summary(const std::string& instance, const json& j) {
+  std::cerr << instance << " summary " << j.dump() << std::endl;
+}
+
+int run_main(const std::string& service, const std::function<int()>& body) {
+  try {
+    return body();
+  } catch (const ConfigError& e) {
+    std::cerr << service << ": configuration error: " << e.what() << std::endl;
+    return 2;
+  } catch (const control::ConfigFileError& e) {
+    std::cerr << service << ": configuration error: " << e.what() << std::endl;
+    return 2;
+  } catch (const model::ModelFileError& e) {
+    std::cerr << service << ": configuration error: " << e.what() << std::endl;
+    return 2;
+  } catch (const PeerTimeout& e) {
+    std::cerr << service << ": peer timeout: " << e.what() << std::endl;
+    return 3;
+  } catch (const std::exception& e) {
+    std::cerr << service << ": error: " << e.what() << std::endl;
+    return 1;
+  }
+}
+
+int serve(int argc, char** argv, const std::string& service, const std::string& description,
+          const std::function<int(const Options&, Signals&)>& body) {
+  Signals& sig = Signals::install();
+  const auto opt = parse_args(argc, argv, service, description);
+  if (!opt) return 0;
+  return run_main(service, [&] { return body(*opt, sig); });
+}
+
+}  // namespace hasel::service

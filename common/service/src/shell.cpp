@@ -1,0 +1,137 @@
+#include "hasel/service/shell.hpp"
+
+#include <cstdlib>
+#include <utility>
+
+namespace hasel::service {
+
+namespace {
+dds::DomainParticipant make_pp(const Common& c) {
+  const auto domain = static_cast<dds_domainid_t>(c.domain);
+  // CYCLONEDDS_URI set (the launcher, compose, a two-host deployment): Cyclone's configuration
+  // from there, e.g. another interface and unicast peers; --tag / "tag" still separates runs.
+  // Unset: the loopback-only configuration (loopback_config_xml), nothing leaves 127.0.0.1.
+  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
+    std::string config = uri;
+    if (!c.tag.empty()) {
+      config += ",<CycloneDDS><Domain Id=\"any\"><Discovery><Tag>" + c.tag +
+                "</Tag></Discovery></Domain></CycloneDDS>";
+    }
+    return dds::DomainParticipant(dds::Domain::acquire(domain, config));
+  }
+  dds::LoopbackOptions net;
+  net.tag = c.tag;
+  return dds::make_loopback_participant(domain, net);
+}
+}  // namespace
+
+Shell::Shell(const Common& c, Signals& sig)
+    : c_(c), sig_(sig), pp_(make_pp(c)),
+      hb_(std::make_unique<HeartbeatPublisher>(pp_, c.instance)),
+      peers_(std::make_unique<PeerMonitor>(pp_)), ws_(pp_), stop_(pp_), wake_(pp_),
+      plant_(instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator))),
+      created_(monotonic_ns()) {
+  hb_cond_ = std::make_unique<dds::ReadCondition>(peers_->reader());
+  ws_.attach(*hb_cond_);
+  ws_.attach(stop_);
+  ws_.attach(wake_);
+  sig_.attach(&stop_);
+  if (sig_.stop_requested()) stop_.trigger();
+}
+
+Shell::~Shell() {
+  sig_.detach();
+  if (hb_) {
+    hb_->set_state(hasel_SERVICE_STOPPING);
+    hb_->stop();
+  }
+}
+
+Shell::Dispatch Shell::dispatch(std::function<void()> step) {
+  Dispatch guard(this);  // first: a throw below (an install, the first step) removes the listeners
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    step_ = std::move(step);
+    dispatching_ = true;
+  }
+  for (auto& l : listened_) {
+    l.install([this] {
+      std::lock_guard<std::mutex> lk(step_mu_);
+      if (!dispatching_) return;
+      try {
+        step_();
+      } catch (...) {
+        step_error_ = std::current_exception();
+        dispatching_ = false;
+        try {
+          wake_.trigger();  // the main thread's wait() rethrows
+        } catch (...) {
+          // Cyclone refused (entity gone): the next wait() still finds the error
+        }
+      }
+    });
+  }
+  step_locked_impl();
+  return guard;
+}
+
+void Shell::step() {
+  std::lock_guard<std::mutex> lk(step_mu_);
+  step_locked_impl();
+}
+
+void Shell::step_locked_impl() {
+  // A listener's step failed: its error, not another step on half-updated state.
+  if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
+  if (dispatching_) step_();
+}
+
+void Shell::stop_dispatch() noexcept {
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    dispatching_ = false;
+  }
+  for (auto& l : listened_) l.remove();  // returns once no listener call is running
+}
+
+bool Shell::wait(std::chrono::nanoseconds timeout) {
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
+  }
+  if (sig_.stop_requested()) {
+    end_reason = "signal " + std::to_string(sig_.last_signal());
+    return false;
+  }
+  ws_.wait(timeout);
+  if (wake_.triggered()) wake_.reset_trigger();
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
+  }
+  if (sig_.stop_requested()) {
+    end_reason = "signal " + std::to_string(sig_.last_signal());
+    return false;
+  }
+  peers_->poll();
+  if (end_with_plant && peers_->ended(plant_)) {
+    end_reason = "plant simulator ended";
+    return false;
+  }
+  return true;
+}
+
+void Shell::check_inactivity(const std::string& waiting_for) const {
+  const int64_t now = monotonic_ns();
+  if (!seen_input_) {
+    if (now - created_ > static_cast<int64_t>(c_.startup_timeout_s * 1e9)) {
+      throw PeerTimeout(c_.instance + ": no " + waiting_for + " within startup_timeout_s = " +
+                        std::to_string(c_.startup_timeout_s) + " s");
+    }
+  } else if (now - last_input_ > static_cast<int64_t>(c_.peer_timeout_s * 1e9)) {
+    throw PeerTimeout(c_.instance + ": no " + waiting_for + " for peer_timeout_s = " +
+                      std::to_string(c_.peer_timeout_s) + " s (peer dead?)");
+  }
+}
+
+}  // namespace hasel::service
