@@ -2,7 +2,7 @@
 add_library(hasel_plant_simulator_node STATIC plant_simulator_node.cpp)
 target_include_directories(hasel_plant_simulator_node PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hasel_plant_simulator_node PUBLIC hasel_control_sim hasel_idl hasel_dds)
-# The sensors' Calibration type comes from the sensor_acquisition node.
-target_link_libraries(hasel_plant_simulator_node PUBLIC hasel_sensor_acquisition_node)
-add_executable(plant_simulator main.cpp)
+# The sensors' Calibration type comes from the service runtime (common/service).
+target_link_libraries(hasel_plant_simulator_node PUBLIC hasel_service)
+add_executable(plant_simulator main.cpp plant_simulator_dds.cpp)
 target_link_libraries(plant_simulator PRIVATE hasel_plant_simulator_node hasel_service)

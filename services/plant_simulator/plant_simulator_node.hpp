@@ -20,9 +20,11 @@
 
 #include "hasel/control/closed_loop.hpp"
 #include "hasel/dds/topics.hpp"
-#include "sensor_acquisition_node.hpp"
+#include "hasel/service/calibration.hpp"
 
 namespace hasel::services {
+
+using Calibration = service::Calibration;
 
 struct LaserDropout {
   double t_s = 0, duration_s = 0;  ///< the laser reads out of range (its rail) meanwhile

@@ -3,5 +3,5 @@ add_library(hasel_reference_generator_node STATIC reference_generator_node.cpp)
 target_include_directories(hasel_reference_generator_node PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hasel_reference_generator_node PUBLIC hasel_control hasel_idl hasel_dds)
 
-add_executable(reference_generator main.cpp)
+add_executable(reference_generator main.cpp reference_generator_dds.cpp)
 target_link_libraries(reference_generator PRIVATE hasel_reference_generator_node hasel_service)

@@ -2,103 +2,11 @@
 // lockstep: one Reference per ClockTick (+ CycleDone); realtime: at rate_Hz on the wall clock,
 // t = 0 when the plant simulator reports RUNNING (`start_with_plant`, default true), or at
 // once (false: a rig on real hardware has no plant simulator).
-#include <deque>
-#include <iostream>
-#include <vector>
-
-#include "hasel/control/config_files.hpp"
-#include "hasel/service/runtime.hpp"
-#include "reference_generator_node.hpp"
-
-using namespace hasel;
-using namespace hasel::service;
+#include "hasel/service/run_main.hpp"
+#include "reference_generator_dds.hpp"
 
 int main(int argc, char** argv) {
-  Signals& sig = Signals::install();
-  const auto opt = parse_args(argc, argv, "reference_generator",
-                              "Publishes the scenario's reference trajectory (hasel/eng/reference).");
-  if (!opt) return 0;
-  return run_main("reference_generator", [&] {
-    const Common c = load_common(*opt, "reference_generator");
-    c.section.allow_only({"scenario", "rate_Hz", "start_with_plant", "actuators", "actuator_count"});
-    const bool start_with_plant = c.section.boolean("start_with_plant", true);
-    const std::string scen = c.section.has("scenario") ? c.section.path("scenario") : c.root.path("scenario");
-    const auto sf = control::load_scenario_file(scen);
-    const double rate = c.section.number("rate_Hz", 1.0 / c.period_s, 1.0, 100000.0);
-    std::deque<services::ReferenceGeneratorNode> nodes;  // one per actuator, same trajectory
-    for (uint32_t a : c.actuators) nodes.emplace_back(sf.config.reference, a);
-
-    Shell sh(c, sig);
-    auto& pp = sh.participant();
-    dds::Topic<msg::Reference> ref_t(pp);
-    dds::DataWriter<msg::Reference> ref_w(pp, ref_t, stream_qos<msg::Reference>(c.mode, c.partition));
-    LatencyStats stats;
-    if (c.mode == Mode::kLockstep) {
-      dds::Topic<msg::ClockTick> tick_t(pp);
-      dds::DataReader<msg::ClockTick> tick_r(pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
-      dds::Topic<msg::CycleDone> done_t(pp);
-      dds::DataWriter<msg::CycleDone> done_w(pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
-      sh.listen(tick_r);
-      require_matched(tick_r, "ClockTick input", c.startup_timeout_s, sig);
-      require_matched(ref_w, "Reference output", c.startup_timeout_s, sig);
-      require_matched(done_w, "CycleDone output", c.startup_timeout_s, sig);
-      sh.set_running();
-      uint64_t done_seq = 0;
-      // One processing step: in the ClockTick listener, and in the main thread after each wake-up.
-      const auto step = [&] {
-        const auto ticks = tick_r.take();
-        if (!ticks.empty()) sh.input_seen();
-        for (const auto& t : ticks) {
-          const int64_t t0 = monotonic_ns();
-          for (auto& node : nodes) {
-            ref_w.write(node.step(static_cast<double>(t.sample_time_ns) * 1e-9, t.sample_time_ns,
-                                  t.sample_time_ns));
-          }
-          msg::CycleDone d{};
-          d.seq = done_seq++;
-          d.sample_time_ns = d.source_time_ns = t.sample_time_ns;
-          dds::set_string(d.service, c.instance);
-          d.actuator_id = c.actuators.size() == 1 ? c.actuator : hasel_ALL_ACTUATORS;  // one per process
-          d.tick = t.tick;
-          done_w.write(d);
-          stats.add(monotonic_ns() - t0);
-        }
-      };
-      auto dispatch = sh.dispatch(step);
-      while (sh.wait(std::chrono::milliseconds(50))) {
-        sh.step();
-        auto lk = sh.lock();
-        sh.check_inactivity("ClockTick");
-      }
-    } else {
-      require_matched(ref_w, "Reference output", c.startup_timeout_s, sig);
-      sh.set_running();
-      const std::string plant =
-          instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator));
-      // t = 0 when the loop starts.
-      while (start_with_plant && !sh.peers().running(plant)) {
-        if (!sh.wait(std::chrono::milliseconds(20))) break;
-        sh.check_inactivity("RUNNING plant simulator");
-      }
-      const int64_t period = static_cast<int64_t>(1e9 / rate);
-      PeriodicSchedule sched(period);
-      const int64_t t0 = realtime_ns();
-      sched.start(monotonic_ns());
-      while (!sig.stop_requested()) {
-        const int64_t now_m = monotonic_ns();
-        if (now_m < sched.next_deadline()) {
-          if (!sh.wait(std::chrono::nanoseconds(sched.next_deadline() - now_m))) break;
-          continue;
-        }
-        sched.tick(now_m, &stats);
-        const int64_t now = realtime_ns();
-        for (auto& node : nodes) ref_w.write(node.step(static_cast<double>(now - t0) * 1e-9, now, now));
-      }
-    }
-    std::cerr << c.instance << ": exit (" << (sh.end_reason.empty() ? "done" : sh.end_reason) << ")\n";
-    print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", c.actuators.size()},
-                               {"published", nodes.size() * nodes.front().published()},
-                               {c.mode == Mode::kLockstep ? "compute" : "schedule_lateness", stats.summary()}});
-    return 0;
-  });
+  return hasel::service::serve(argc, argv, "reference_generator",
+                               "Publishes the scenario's reference trajectory (hasel/eng/reference).",
+                               hasel::services::run_reference_generator);
 }

@@ -24,14 +24,11 @@
 #include "hasel/dds/topics.hpp"
 #include "hasel/model/hasel_model.hpp"
 #include "hasel/model/model_file.hpp"
+#include "hasel/service/calibration.hpp"
 
 namespace hasel::services {
 
-struct Calibration {
-  double laser_m_per_V = 1e-3, laser_offset_V = 0.0;       ///< 1 mm/V laser
-  double current_A_per_V = 2e-4, current_offset_V = 0.0;   ///< 0.2 mA/V current monitor
-  double voltage_V_per_V = 1000.0, voltage_offset_V = 0.0; ///< 1 kV/V voltage monitor
-};
+using Calibration = service::Calibration;
 
 struct Detection {
   double laser_min_V = -0.5, laser_max_V = 9.99;  ///< valid laser output

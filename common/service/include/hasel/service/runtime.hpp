@@ -11,6 +11,7 @@
 #include "hasel/service/args.hpp"
 #include "hasel/service/clock.hpp"
 #include "hasel/service/config.hpp"
+#include "hasel/service/cycle_done.hpp"
 #include "hasel/service/heartbeat.hpp"
 #include "hasel/service/latency_stats.hpp"
 #include "hasel/service/peer_monitor.hpp"

@@ -1,13 +1,16 @@
 // Reads a "calibration" object (shared by sensor_acquisition, which applies it, and the plant
-// simulator, which uses it as the sensors' true scale factors unless it has its own).
+// simulator, which uses it as the sensors' true scale factors unless it has its own), and the
+// model the controller and the estimator believe (controller, sensor_acquisition).
 #pragma once
 
-#include "hasel/service/runtime.hpp"
-#include "sensor_acquisition_node.hpp"
+#include "hasel/model/hasel_model.hpp"
+#include "hasel/model/model_file.hpp"
+#include "hasel/service/calibration.hpp"
+#include "hasel/service/config.hpp"
 
-namespace hasel::services {
+namespace hasel::service {
 
-inline Calibration parse_calibration(const service::Config& s) {
+inline Calibration parse_calibration(const Config& s) {
   s.allow_only({"laser_m_per_V", "laser_offset_V", "current_A_per_V", "current_offset_V",
                 "voltage_V_per_V", "voltage_offset_V"});
   Calibration c;
@@ -21,9 +24,9 @@ inline Calibration parse_calibration(const service::Config& s) {
 }
 
 /// The model the controller and estimator believe: root "model" file, or the default rig.
-inline model::ModelParams controller_model(const service::Config& root) {
+inline model::ModelParams controller_model(const Config& root) {
   if (root.has("model")) return model::load_model_file(root.path("model")).params;
   return model::default_rig_params();
 }
 
-}  // namespace hasel::services
+}  // namespace hasel::service

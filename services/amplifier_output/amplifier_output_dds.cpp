@@ -1,0 +1,216 @@
+// The amplifier_output service on DDS (see main.cpp for what it does and services/README.md for its
+// configuration).
+#include <deque>
+#include <iostream>
+#include <vector>
+
+#include "amplifier_output_dds.hpp"
+#include "amplifier_output_node.hpp"
+#include "hasel/service/iio_config.hpp"
+#include "hasel/service/cycle_done.hpp"
+#include "hasel/service/runtime.hpp"
+
+namespace hasel::services {
+
+using namespace hasel::service;
+
+int run_amplifier_output(const Options& opt, Signals& sig) {
+  const Common c = load_common(opt, "amplifier_output");
+  const Config& s = c.section;
+  s.allow_only({"gain_V_per_V", "v_max_V", "dac_max_V", "slew_V_per_s", "ramp_down_V_per_s",
+                "watchdog_periods", "stale_periods", "auto_activate", "status_rate_Hz", "device",
+                "actuators", "actuator_count"});
+  const DeviceBackend device = device_backend(s);
+  const size_t na = c.actuators.size();
+  if (device == DeviceBackend::kIio && na > 1) {
+    s.fail("device", "iio serves one actuator (this process has " + std::to_string(na) + ")");
+  }
+  std::optional<IioSettings> iio_cfg;
+  if (device == DeviceBackend::kIio) iio_cfg = parse_iio(c.root);
+  services::AmplifierOutputConfig cfg;
+  cfg.period_ns = c.period_ns;
+  cfg.gain_V_per_V = s.number("gain_V_per_V", cfg.gain_V_per_V, 1, 1e5);
+  cfg.v_max_V = s.number("v_max_V", cfg.v_max_V, 0, 1e5);
+  cfg.dac_max_V = s.number("dac_max_V", cfg.dac_max_V, 0, 10);
+  cfg.slew_V_per_s = s.number("slew_V_per_s", cfg.slew_V_per_s, 1, 1e12);
+  cfg.ramp_down_V_per_s = s.number("ramp_down_V_per_s", cfg.ramp_down_V_per_s, 1, 1e12);
+  cfg.watchdog_periods = static_cast<int>(s.integer("watchdog_periods", cfg.watchdog_periods, 1, 100000));
+  cfg.stale_periods = static_cast<int>(s.integer("stale_periods", cfg.stale_periods, 1, 100000));
+  const bool auto_activate = s.boolean("auto_activate", true);
+  const double status_rate = s.number("status_rate_Hz", 50, 0.1, 10000);
+  std::deque<services::AmplifierOutputNode> nodes;
+  for (uint32_t a : c.actuators) {
+    cfg.actuator_id = a;
+    nodes.emplace_back(cfg);
+  }
+
+  Shell sh(c, sig);
+  sh.end_with_plant = c.mode == Mode::kLockstep;  // realtime: keep guarding the output
+  auto& pp = sh.participant();
+  dds::Topic<msg::VoltageCommand> cmd_t(pp);
+  dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition));
+  dds::Topic<msg::EStop> es_t(pp);
+  dds::DataReader<msg::EStop> es_r(pp, es_t);
+  dds::Topic<msg::DacCommand> dac_t(pp);
+  dds::DataWriter<msg::DacCommand> dac_w(pp, dac_t, stream_qos<msg::DacCommand>(c.mode, c.partition));
+  dds::Topic<msg::AmplifierStatus> st_t(pp);
+  dds::DataWriter<msg::AmplifierStatus> st_w(pp, st_t);
+  dds::Topic<msg::CycleDone> done_t(pp);
+  std::unique_ptr<dds::DataWriter<msg::CycleDone>> done_w;
+  sh.listen(cmd_r);
+  sh.listen(es_r);
+  std::unique_ptr<iio::SysfsDac> dac_port;
+  if (device == DeviceBackend::kIio) {
+    if (!wait_for_device(iio_cfg->dac, c.instance, c.startup_timeout_s, sig)) return 0;
+    dac_port = std::make_unique<iio::SysfsDac>(iio_cfg->dac);
+    dac_port->write(0.0);
+    std::cerr << c.instance << ": iio DAC " << dac_port->channel().raw_path().string() << " scale "
+              << dac_port->channel().calibration().scale_mV << " mV ("
+              << dac_port->channel().calibration().scale_source << ")\n";
+  } else {
+    require_matched(dac_w, "DacCommand output", c.startup_timeout_s, sig);
+  }
+  if (c.mode == Mode::kLockstep) {
+    done_w = std::make_unique<dds::DataWriter<msg::CycleDone>>(
+        pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
+    require_matched(cmd_r, "VoltageCommand input", c.startup_timeout_s, sig);
+    require_matched(*done_w, "CycleDone output", c.startup_timeout_s, sig);
+  }
+  // The first status (INACTIVE, 0 V), then RUNNING.
+  // AmplifierStatus is decimated (status_rate_Hz) in real time: its seq counts the status
+  // samples published per actuator, so the recorder's gap count is a real loss.
+  std::vector<uint64_t> status_seq(na, 0);
+  for (size_t i = 0; i < na; ++i) {
+    auto st = nodes[i].step(c.mode == Mode::kLockstep ? 0 : realtime_ns()).status;
+    st.seq = status_seq[i]++;
+    st_w.write(st);
+  }
+  sh.set_running();
+  if (auto_activate && c.mode == Mode::kRealtime) {
+    for (auto& node : nodes) node.activate(realtime_ns());
+  }
+  PeriodicSchedule sched(c.period_ns);
+  sched.start(monotonic_ns());
+  LatencyStats sched_stats;
+  const int64_t status_period = static_cast<int64_t>(1e9 / status_rate);
+  // Per actuator (index into c.actuators).
+  std::vector<int64_t> last_status(na, 0), last_out(na, 0);
+  std::vector<hasel_AmplifierState> last_state;
+  for (const auto& node : nodes) last_state.push_back(node.state());
+  CycleDoneTally done_tally(c.instance, c.actuator, na);  // lockstep
+  uint64_t outputs = 0;
+  // Status samples of a step are written at its end, after the DacCommands and the CycleDone
+  // (which the plant is waiting for).
+  std::vector<msg::AmplifierStatus> status_out;
+  const auto publish = [&](size_t i, services::AmplifierOutputNode::Output o, int64_t now_m) {
+    if (dac_port) o.dac.dac_V = dac_port->write(o.dac.dac_V);  // the hardware first
+    dac_w.write(o.dac);
+    ++outputs;
+    last_out[i] = now_m;
+    if (o.status.state != last_state[i] || now_m - last_status[i] >= status_period ||
+        c.mode == Mode::kLockstep) {
+      o.status.seq = status_seq[i]++;
+      status_out.push_back(o.status);
+      last_status[i] = now_m;
+      if (o.status.state != last_state[i]) {
+        std::cerr << instance_name(c.kind, c.actuators[i]) << ": " << (o.status.state == hasel_AMPLIFIER_ACTIVE ? "ACTIVE"
+                                            : o.status.state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG"
+                                            : o.status.state == hasel_AMPLIFIER_ESTOP ? "ESTOP"
+                                                                                      : "INACTIVE")
+                  << ": " << dds::get_string(o.status.reason) << "\n";
+      }
+      last_state[i] = o.status.state;
+    }
+  };
+  // One processing step: in the readers' listeners, and in the main thread after each wake-up
+  // (the real-time period timer and the watchdog).
+  const auto step = [&] {
+    if (sig.take_usr1()) {
+      for (auto& node : nodes) node.estop("SIGUSR1");
+    }
+    for (const auto& e : es_r.take()) {
+      for (auto& node : nodes) node.on_estop(e);  // the node checks the actuator id
+    }
+    const auto cmds = cmd_r.take();
+    if (!cmds.empty()) sh.input_seen();
+    for (const auto& cmd : cmds) {
+      const auto idx = index_of(c.actuators, cmd.actuator_id);
+      if (!idx) continue;
+      const size_t i = *idx;
+      auto& node = nodes[i];
+      const int64_t now = c.mode == Mode::kLockstep ? cmd.sample_time_ns : realtime_ns();
+      if (c.mode == Mode::kLockstep && auto_activate && node.state() == hasel_AMPLIFIER_INACTIVE &&
+          !node.estopped()) {
+        node.activate(now);
+      }
+      node.on_command(cmd, now);
+      publish(i, node.step(now), monotonic_ns());
+      const uint64_t tick = tick_of(cmd.sample_time_ns, c.period_ns);
+      if (done_w) {  // once every actuator's DacCommand of this tick is out
+        if (const auto d = done_tally.done(tick, cmd.sample_time_ns)) done_w->write(*d);
+      }
+    }
+    if (c.mode == Mode::kRealtime) {
+      const int64_t now_m = monotonic_ns();
+      if (now_m >= sched.next_deadline()) {
+        sched.tick(now_m, &sched_stats);
+        for (size_t i = 0; i < na; ++i) {
+          if (now_m - last_out[i] >= c.period_ns) publish(i, nodes[i].step(realtime_ns()), now_m);
+        }
+      }
+    }
+    for (const auto& st : status_out) st_w.write(st);
+    status_out.clear();
+  };
+  auto dispatch = sh.dispatch(step);
+  for (;;) {
+    int64_t next_deadline = 0;
+    {
+      auto lk = sh.lock();
+      next_deadline = sched.next_deadline();
+    }
+    const auto timeout = c.mode == Mode::kLockstep
+                             ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
+                             : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
+    if (!sh.wait(timeout)) break;
+    sh.step();
+    auto lk = sh.lock();
+    if (c.mode == Mode::kLockstep) sh.check_inactivity("VoltageCommand");
+  }
+  { auto stopped = std::move(dispatch); }  // listeners off: the exit path owns the nodes
+  // Leave the hardware at 0 V.
+  // (Realtime only: in lockstep the clock has stopped and the plant is gone.)
+  for (auto& node : nodes) node.deactivate();
+  if (dac_port) {
+    try {
+      dac_port->write(0.0);
+    } catch (const std::exception& e) {
+      std::cerr << c.instance << ": could not write 0 V at exit: " << e.what() << "\n";
+    }
+  }
+  if (c.mode == Mode::kRealtime) {
+    for (size_t i = 0; i < na; ++i) {
+      auto o = nodes[i].step(realtime_ns());
+      o.status.seq = status_seq[i]++;
+      try {
+        dac_w.write(o.dac);
+        st_w.write(o.status);
+      } catch (...) {
+      }
+    }
+  }
+  uint64_t rejected = 0, trips = 0;
+  bool estopped = false;
+  for (const auto& node : nodes) {
+    rejected += node.rejected();
+    trips += node.watchdog_trips();
+    estopped = estopped || node.estopped();
+  }
+  std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
+  print_summary(c.instance, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
+                             {"outputs", outputs}, {"rejected", rejected}, {"watchdog_trips", trips},
+                             {"estop", estopped}, {"schedule_lateness", sched_stats.summary()}});
+  return 0;
+}
+
+}  // namespace hasel::services
