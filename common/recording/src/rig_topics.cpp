@@ -229,6 +229,49 @@ Row encode_rig_sample(size_t topic_index, const void* sample) {
   return row;
 }
 
+void decode_rig_row(size_t topic_index, const Row& row, void* sample) {
+  check_index(topic_index);
+  const auto& fields = bindings()[topic_index].fields;
+  if (row.size() < fields.size())
+    throw RecordingError(std::string(kAllTopics[topic_index].name) + ": row has " +
+                         std::to_string(row.size()) + " values, " + std::to_string(fields.size()) +
+                         " fields expected");
+  std::memset(sample, 0, kAllTopics[topic_index].sample_size);
+  char* base = static_cast<char*>(sample);
+  for (size_t k = 0; k < fields.size(); ++k) {
+    const Binding& b = fields[k];
+    const Value& v = row[k];
+    if (std::holds_alternative<std::monostate>(v)) continue;
+    const auto as_int = [&]() -> int64_t {
+      if (const auto* i = std::get_if<int64_t>(&v)) return *i;
+      if (const auto* d = std::get_if<double>(&v)) return static_cast<int64_t>(*d);
+      throw RecordingError(std::string(kAllTopics[topic_index].name) + "." + b.name + ": text for a number");
+    };
+    const auto put = [&](auto x) { std::memcpy(base + b.offset, &x, sizeof x); };
+    switch (b.raw) {
+      case Raw::kU64: put(static_cast<uint64_t>(as_int())); break;
+      case Raw::kI64: put(as_int()); break;
+      case Raw::kU32: put(static_cast<uint32_t>(as_int())); break;
+      case Raw::kI32:
+      case Raw::kEnum: put(static_cast<int32_t>(as_int())); break;
+      case Raw::kBool: put(as_int() != 0); break;
+      case Raw::kF64: {
+        const auto* d = std::get_if<double>(&v);
+        put(d != nullptr ? *d : static_cast<double>(as_int()));
+        break;
+      }
+      case Raw::kStr: {
+        const auto* s = std::get_if<std::string>(&v);
+        if (s == nullptr || s->size() >= b.size)
+          throw RecordingError(std::string(kAllTopics[topic_index].name) + "." + b.name +
+                               ": not a string of at most " + std::to_string(b.size - 1) + " bytes");
+        std::memcpy(base + b.offset, s->data(), s->size());
+        break;
+      }
+    }
+  }
+}
+
 std::string rig_instance_key(size_t topic_index, const void* sample) {
   check_index(topic_index);
   std::string out;

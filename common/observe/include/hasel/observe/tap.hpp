@@ -1,0 +1,76 @@
+// The read-only DDS tap: one reader per chosen rig topic on a domain, no writer at all, so
+// joining a running rig (lockstep or real time) adds readers and nothing else. Used by
+// `hasel dashboard`, `echo`, `hz` and the Foxglove bridge.
+//
+// Reader QoS (observer_reader_qos): never one that can slow a writer down.
+//   control_stream, lockstep, event  best-effort, keep-all, volatile: matches any writer; a
+//                                    reliable keep-all writer (ClockTick, LoadEvent) never
+//                                    waits for this reader's acknowledgements
+//   status, estop, config            the writer's reliability and transient-local durability
+//                                    (so the latched state reaches a late joiner), keep-all;
+//                                    those writers keep the last 1/16/32 samples, so a slow
+//                                    reader only misses overwritten ones
+// Device and simulation topics are read in each of `partitions` (the deployment's: "sim" for
+// the simulated rig, "rig" on hardware); the others in the default partition.
+#pragma once
+
+#include <chrono>
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "hasel/dds/domain_participant.hpp"
+#include "hasel/dds/qos.hpp"
+#include "hasel/dds/qos_profiles.hpp"
+
+namespace hasel::observe {
+
+dds::Qos observer_reader_qos(dds::Profile writer_profile);
+
+struct TapOptions {
+  int domain = 42;
+  std::string tag;  // discovery tag of the rig ([A-Za-z0-9_.-]; "" = none)
+  std::vector<std::string> partitions = {"sim"};
+  std::vector<std::size_t> topics;  // indices into dds::kAllTopics; empty = every topic
+  // Appended to the Cyclone configuration (a <CycloneDDS> fragment), e.g. a DDS Security
+  // section once the rig uses it. With CYCLONEDDS_URI set, the configuration starts from
+  // there (as the services do); unset, it is loopback only (dds::loopback_config_xml).
+  std::string extra_config_xml;
+};
+
+// The participant the tap (and the other read-only tools) join with.
+dds::DomainParticipant make_observer_participant(const TapOptions& options);
+
+struct TapSample {
+  std::size_t topic;          // index in dds::kAllTopics
+  const void* data;           // the hasel_<Type>
+  int64_t source_timestamp_ns;
+  int64_t publication_handle;  // identifies the writer
+  const std::string& partition;
+};
+
+class Tap {
+ public:
+  explicit Tap(const TapOptions& options);
+  ~Tap();
+  Tap(const Tap&) = delete;
+  Tap& operator=(const Tap&) = delete;
+
+  // Takes every sample that has arrived and calls `fn` for each valid one; returns how many.
+  std::size_t poll(const std::function<void(const TapSample&)>& fn);
+  // Blocks until a sample is there (true) or `timeout` passes (false).
+  bool wait(std::chrono::milliseconds timeout);
+  // Writers matched by the reader(s) of `topic` (all partitions).
+  std::size_t matched_writers(std::size_t topic) const;
+
+  dds::DomainParticipant& participant();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace hasel::observe
