@@ -12,12 +12,16 @@ HASEL_PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libsqlite3-dev sqlite3               # recordings
   gnuplot-nox                          # report plots
+  libcpp-httplib-dev                   # hasel dashboard: HTTP + Server-Sent Events on 127.0.0.1
+  libzstd-dev liblz4-dev               # hasel export --format mcap: compressed chunks
+  libwebsocketpp-dev libasio-dev       # hasel foxglove: Foxglove WebSocket protocol server
   iproute2                             # network-namespace test
 )
 # Test-only: validates the generated compose files without a Docker engine (tests/deploy).
 # Left out of the service image (deploy/docker/Dockerfile sets HASEL_IMAGE=1).
+# chromium: the dashboard's browser test (tests/observe, headless, driven by playwright-core).
 if [ -z "${HASEL_IMAGE:-}" ]; then
-  HASEL_PACKAGES+=(docker-compose)
+  HASEL_PACKAGES+=(docker-compose chromium)
 fi
 
 hasel_install_packages() {

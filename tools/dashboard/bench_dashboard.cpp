@@ -1,0 +1,195 @@
+// bench_dashboard: the dashboard's CPU overhead on a lockstep rig, in one invocation.
+//
+// Runs `hasel rig` (lockstep, --duration D) --pairs times without and with a dashboard,
+// alternating. "With": a `hasel dashboard` process on the rig's domain and tag, and an SSE
+// client in this process reading /api/events the whole time (as an open browser tab does).
+// CPU time = user + system of the `hasel rig` process tree (wait4: the rig reaps its six
+// children) and of the dashboard process. Prints per pair and the medians:
+//   overhead = (rig CPU with + dashboard CPU) / rig CPU without - 1
+//   dashboard share = dashboard CPU / rig CPU with
+//   wall ratio = rig wall with / rig wall without
+//
+//   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 243]
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <httplib.h>
+#include <regex>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Proc {
+  pid_t pid = -1;
+  std::string log;
+};
+
+Proc spawn(const std::string& exe, const std::vector<std::string>& args, const std::string& log) {
+  Proc p;
+  p.log = log;
+  p.pid = fork();
+  if (p.pid == 0) {
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
+    FILE* f = fopen(log.c_str(), "w");
+    if (f) {
+      dup2(fileno(f), 1);
+      dup2(fileno(f), 2);
+    }
+    std::vector<char*> argv{const_cast<char*>(exe.c_str())};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(exe.c_str(), argv.data());
+    _exit(127);
+  }
+  return p;
+}
+
+struct Done {
+  int status;
+  double cpu_s;
+};
+
+Done reap(const Proc& p) {
+  int st = 0;
+  struct rusage ru {};
+  if (wait4(p.pid, &st, 0, &ru) != p.pid) throw std::runtime_error("wait4 failed");
+  const double cpu = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+                     1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+  return {WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st), cpu};
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+struct RigRun {
+  double cpu_s, wall_s, dash_cpu_s = 0;
+  long events = 0;
+};
+
+RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string& domain,
+               const std::string& tag, double duration, bool with_dashboard) {
+  Proc dash;
+  std::atomic<bool> stop_client{false};
+  std::atomic<long> events{0};
+  std::thread client;
+  if (with_dashboard) {
+    dash = spawn(hasel, {"dashboard", "--domain", domain, "--tag", tag, "--port", "0"},
+                 (dir / "dashboard.log").string());
+    const std::regex url(R"(http://127\.0\.0\.1:(\d+)/)");
+    std::smatch m;
+    const auto t0 = Clock::now();
+    std::string out;
+    while (!std::regex_search(out = slurp(dash.log), m, url)) {
+      if (Clock::now() - t0 > std::chrono::seconds(30)) throw std::runtime_error("dashboard did not start: " + out);
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const int port = std::stoi(m[1]);
+    client = std::thread([port, &stop_client, &events] {
+      httplib::Client cli("127.0.0.1", port);
+      cli.set_read_timeout(5, 0);
+      cli.Get("/api/events", [&](const char* data, size_t n) {
+        for (size_t i = 0; i + 1 < n; ++i) {
+          if (data[i] == '\n' && data[i + 1] == '\n') ++events;
+        }
+        return !stop_client.load();
+      });
+    });
+  }
+  const auto t0 = Clock::now();
+  const Proc rig = spawn(hasel, {"rig", "--domain", domain, "--tag", tag, "--duration",
+                                 std::to_string(duration), "--out-dir", dir.string(), "--name",
+                                 "bench", "--progress", "0"},
+                         (dir / "rig.log").string());
+  const Done r = reap(rig);
+  RigRun out{r.cpu_s, std::chrono::duration<double>(Clock::now() - t0).count()};
+  if (r.status != 0) throw std::runtime_error("hasel rig failed:\n" + slurp((dir / "rig.log").string()));
+  if (with_dashboard) {
+    stop_client = true;
+    kill(dash.pid, SIGTERM);
+    const Done d = reap(dash);
+    client.join();
+    out.dash_cpu_s = d.cpu_s;
+    out.events = events.load();
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string hasel;
+  double duration = 3;
+  int pairs = 3;
+  std::string domain = "243";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const auto next = [&]() -> std::string {
+      if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "--hasel") hasel = next();
+    else if (a == "--duration") duration = std::stod(next());
+    else if (a == "--pairs") pairs = std::stoi(next());
+    else if (a == "--domain") domain = next();
+    else {
+      std::fprintf(stderr, "bench_dashboard: unknown option %s\n", a.c_str());
+      return 2;
+    }
+  }
+  if (hasel.empty()) {
+    std::fprintf(stderr, "usage: bench_dashboard --hasel PATH [--duration S] [--pairs N] [--domain ID]\n");
+    return 2;
+  }
+  const fs::path dir = fs::temp_directory_path() / ("hasel_bench_dashboard-" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string tag = "bench-dash-" + std::to_string(getpid());
+  std::vector<double> overhead, share, wall;
+  std::printf("bench_dashboard: lockstep rig, %.1f s of the Fig. 8 scenario, %d pairs\n", duration, pairs);
+  std::printf("%5s %12s %12s %12s %10s %10s %8s\n", "pair", "rig CPU off", "rig CPU on", "dash CPU",
+              "wall off", "wall on", "events");
+  try {
+    for (int p = 0; p < pairs; ++p) {
+      const RigRun off = run_rig(hasel, dir, domain, tag, duration, false);
+      const RigRun on = run_rig(hasel, dir, domain, tag, duration, true);
+      std::printf("%5d %11.3fs %11.3fs %11.3fs %9.2fs %9.2fs %8ld\n", p, off.cpu_s, on.cpu_s,
+                  on.dash_cpu_s, off.wall_s, on.wall_s, on.events);
+      overhead.push_back((on.cpu_s + on.dash_cpu_s) / off.cpu_s - 1);
+      share.push_back(on.dash_cpu_s / on.cpu_s);
+      wall.push_back(on.wall_s / off.wall_s);
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_dashboard: %s\n", e.what());
+    return 1;
+  }
+  fs::remove_all(dir);
+  std::printf("median CPU overhead (rig on + dashboard) / rig off - 1: %+.1f %%\n", 100 * median(overhead));
+  std::printf("median dashboard CPU / rig CPU:                         %.1f %%\n", 100 * median(share));
+  std::printf("median wall time ratio on / off:                        %.3f\n", median(wall));
+  return 0;
+}

@@ -1,0 +1,160 @@
+#include "dashboard.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <httplib.h>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+
+#include "hasel/recording/reader.hpp"
+
+namespace hasel::dashboard {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+using nlohmann::json;
+
+namespace {
+
+constexpr const char* kHost = "127.0.0.1";  // never any other address
+
+int64_t mono_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
+}  // namespace
+
+std::string default_web_dir() {
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (ec) return "web";
+  return (exe.parent_path() / "web").string();
+}
+
+struct Dashboard::Impl {
+  explicit Impl(const DashboardOptions& o) : opts(o), state(o.live), tap(o.tap) {
+    if (!(opts.update_hz > 0 && opts.update_hz <= 1000))
+      throw std::invalid_argument("dashboard: update rate " + std::to_string(opts.update_hz) +
+                                  " Hz outside (0, 1000]");
+    if (!(opts.poll_ms > 0 && opts.poll_ms <= 1000))
+      throw std::invalid_argument("dashboard: poll period " + std::to_string(opts.poll_ms) +
+                                  " ms outside (0, 1000]");
+    web_dir = opts.web_dir.empty() ? default_web_dir() : opts.web_dir;
+    web_ok = fs::exists(fs::path(web_dir) / "index.html");
+    if (web_ok && !server.set_mount_point("/", web_dir))
+      throw std::runtime_error("dashboard: cannot serve the folder " + web_dir);
+    if (!web_ok) {
+      server.Get("/", [this](const httplib::Request&, httplib::Response& res) {
+        res.status = 503;
+        res.set_content("The dashboard page is not built: " + web_dir +
+                            "/index.html is missing (the build bundles web/ with npm; see "
+                            "docs/observe.md). /api/state and /api/events work.\n",
+                        "text/plain");
+      });
+    }
+    server.Get("/api/info", [this](const httplib::Request&, httplib::Response& res) {
+      const json j = {{"domain", opts.tap.domain},          {"tag", opts.tap.tag},
+                      {"partitions", opts.tap.partitions},  {"update_hz", opts.update_hz},
+                      {"decimation_s", opts.live.decimation_s}, {"capacity", opts.live.capacity},
+                      {"recording", opts.recording},        {"pid", static_cast<long>(getpid())}};
+      res.set_content(j.dump(), "application/json");
+    });
+    server.Get("/api/state", [this](const httplib::Request&, httplib::Response& res) {
+      observe::LiveState::Cursor cursor;
+      res.set_header("Cache-Control", "no-store");
+      res.set_content(state.update(cursor, mono_ns()).dump(), "application/json");
+    });
+    server.Get("/api/events", [this](const httplib::Request&, httplib::Response& res) {
+      auto cursor = std::make_shared<observe::LiveState::Cursor>();
+      auto next = std::make_shared<Clock::time_point>(Clock::now());
+      const auto period = std::chrono::duration_cast<Clock::duration>(
+          std::chrono::duration<double>(1.0 / opts.update_hz));
+      res.set_header("Cache-Control", "no-store");
+      res.set_header("X-Accel-Buffering", "no");
+      res.set_chunked_content_provider(
+          "text/event-stream", [this, cursor, next, period](size_t, httplib::DataSink& sink) {
+            if (stopping.load()) return false;
+            std::this_thread::sleep_until(*next);
+            const auto now = Clock::now();
+            *next += period;
+            if (*next < now) *next = now + period;  // fell behind: no burst to catch up
+            if (stopping.load()) return false;
+            const std::string msg = "data: " + state.update(*cursor, mono_ns()).dump() + "\n\n";
+            return sink.write(msg.data(), msg.size());
+          });
+    });
+    if (opts.port == 0) {
+      bound_port = server.bind_to_any_port(kHost);
+      if (bound_port <= 0) throw std::runtime_error("dashboard: cannot bind a port on 127.0.0.1");
+    } else {
+      if (!server.bind_to_port(kHost, opts.port))
+        throw std::runtime_error("dashboard: cannot bind 127.0.0.1:" + std::to_string(opts.port) +
+                                 " (in use?)");
+      bound_port = opts.port;
+    }
+  }
+
+  void read_recorder_losses() {
+    if (opts.recording.empty()) return;
+    try {
+      const recording::RecordingReader r(opts.recording);
+      state.set_recorder_losses(r.losses(), opts.recording);
+    } catch (const std::exception&) {
+      // Not created yet, or between the recorder's writes: keep the last numbers.
+    }
+  }
+
+  DashboardOptions opts;
+  observe::LiveState state;
+  observe::Tap tap;
+  httplib::Server server;
+  std::string web_dir;
+  bool web_ok = false;
+  int bound_port = 0;
+  std::atomic<bool> stopping{false};
+};
+
+Dashboard::Dashboard(const DashboardOptions& options) : impl_(std::make_unique<Impl>(options)) {}
+
+Dashboard::~Dashboard() {
+  impl_->stopping = true;
+  impl_->server.stop();
+}
+
+int Dashboard::port() const { return impl_->bound_port; }
+
+std::string Dashboard::url() const { return "http://127.0.0.1:" + std::to_string(port()) + "/"; }
+
+const observe::LiveState& Dashboard::state() const { return impl_->state; }
+
+void Dashboard::run(const std::atomic<bool>& stop) {
+  Impl& d = *impl_;
+  std::thread http([&d] { d.server.listen_after_bind(); });
+  const auto poll = std::chrono::duration_cast<Clock::duration>(
+      std::chrono::duration<double, std::milli>(d.opts.poll_ms));
+  auto next_poll = Clock::now();
+  auto next_losses = Clock::now();
+  const auto on_sample = [&d](const observe::TapSample& s) {
+    d.state.on_sample(s.topic, s.data, s.publication_handle, mono_ns());
+  };
+  while (!stop.load()) {
+    d.tap.poll(on_sample);
+    const auto now = Clock::now();
+    if (now >= next_losses) {
+      d.read_recorder_losses();
+      next_losses = now + std::chrono::seconds(1);
+    }
+    next_poll += poll;
+    if (next_poll < now) next_poll = now;
+    std::this_thread::sleep_until(next_poll);
+  }
+  d.tap.poll(on_sample);
+  d.stopping = true;
+  d.server.stop();
+  http.join();
+}
+
+}  // namespace hasel::dashboard

@@ -1,0 +1,57 @@
+// The live dashboard's server: a read-only tap on the rig's domain (observe::Tap) feeding an
+// observe::LiveState, and an HTTP server on 127.0.0.1 (cpp-httplib) that serves the bundled
+// page (web/, built by npm + esbuild into <hasel dir>/web) and pushes updates to it as
+// Server-Sent Events.
+//
+//   GET /              the page (index.html and its assets from the web directory)
+//   GET /api/events    text/event-stream: one `data: <update JSON>` event every 1/update_hz s,
+//                      each with the trace points the client has not had (decimated, see
+//                      LiveState), the latest sample of each per-actuator topic, the services'
+//                      heartbeats and the counters
+//   GET /api/state     one update with the whole kept trace, as JSON
+//   GET /api/info      domain, tag, partitions, rates
+// Only ever bound to 127.0.0.1; port 0 picks a free one (port() tells which).
+#pragma once
+
+#include <atomic>
+#include <memory>
+#include <string>
+
+#include "hasel/observe/live_state.hpp"
+#include "hasel/observe/tap.hpp"
+
+namespace hasel::dashboard {
+
+struct DashboardOptions {
+  observe::TapOptions tap;
+  observe::LiveConfig live;
+  int port = 0;
+  std::string web_dir;       // "" = default_web_dir()
+  double update_hz = 30;     // SSE events per second per client
+  double poll_ms = 20;       // how often the tap is drained
+  std::string recording;     // a recording being written: its losses are shown (optional)
+};
+
+// <directory of the running executable>/web, where the build puts the bundled page.
+std::string default_web_dir();
+
+class Dashboard {
+ public:
+  // Joins the domain and binds the port; throws (naming the port or directory) on failure.
+  explicit Dashboard(const DashboardOptions& options);
+  ~Dashboard();
+  Dashboard(const Dashboard&) = delete;
+  Dashboard& operator=(const Dashboard&) = delete;
+
+  int port() const;
+  std::string url() const;  // http://127.0.0.1:<port>/
+  // Serves until `stop` becomes true.
+  void run(const std::atomic<bool>& stop);
+  const observe::LiveState& state() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace hasel::dashboard
