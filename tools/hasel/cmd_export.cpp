@@ -1,12 +1,15 @@
 // hasel export <recording.db> -o out.csv [--actuator N] [--dac-gain G] [--partition P]
 // [--shadow S]: converts a recorder recording (services/recorder) to the experiment CSV,
 // aligned on the Measurement stream; --shadow adds the shadow twin's columns side by side.
+// --format mcap [--compression zstd|lz4|none]: every recorded topic into an MCAP file instead
+// (observe/mcap.hpp), for Foxglove Studio, PlotJuggler and the mcap tools.
 #include <cstdio>
 #include <memory>
 #include <string>
 
 #include "commands.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "hasel/observe/mcap.hpp"
 #include "hasel/recording/export.hpp"
 
 namespace hasel::cli {
@@ -17,6 +20,7 @@ void register_export(CLI::App& app) {
     int64_t actuator = -1;
     double dac_gain = 0;
     std::string partition, shadow;
+    std::string format = "csv", compression = "zstd";
   };
   auto args = std::make_shared<Args>();
   CLI::App* sub = app.add_subcommand(
@@ -33,7 +37,18 @@ void register_export(CLI::App& app) {
   sub->add_option("--shadow", args->shadow,
                   "partition of a shadow twin (plant_simulator device \"shadow\"): adds q_sim_m, "
                   "i_sim_A, v_sim_V, Q_sim_C beside the measured q_m, i_A");
+  sub->add_option("--format", args->format, "csv (experiment CSV) or mcap (every topic)")
+      ->capture_default_str()->check(CLI::IsMember({"csv", "mcap"}));
+  sub->add_option("--compression", args->compression, "MCAP chunk compression: zstd, lz4, none")
+      ->capture_default_str()->check(CLI::IsMember({"zstd", "lz4", "none"}));
   sub->callback([args] {
+    if (args->format == "mcap") {
+      const auto r = observe::export_mcap(args->recording, args->out,
+                                          observe::mcap_compression_from_name(args->compression));
+      std::printf("%s: %zu messages on %zu channels in %zu %s chunks\n", args->out.c_str(), r.messages,
+                  r.channels, r.chunks, args->compression.c_str());
+      return;
+    }
     recording::ExportOptions o;
     if (!args->partition.empty()) o.partition = args->partition;
     if (!args->shadow.empty()) o.shadow = args->shadow;

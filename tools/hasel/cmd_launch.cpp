@@ -54,6 +54,8 @@ struct LaunchArgs {
   std::string bin_dir;
   std::string root = HASEL_SOURCE_DIR;
   bool dry_run = false;
+  bool dashboard = false;
+  int dashboard_port = 8642;
 };
 
 std::string join(const std::vector<std::string>& v) {
@@ -368,6 +370,12 @@ int run_launch(const LaunchArgs& a) {
   fs::create_directories(run_abs / "logs");
   std::ofstream(run_abs / "cyclonedds.xml") << deploy::render_cyclone_file(plan);
   std::ofstream(run_abs / "launch_plan.json") << deploy::plan_json(plan, uri, exes).dump(2) << "\n";
+  std::unique_ptr<deploy::ChildProcess> dashboard;  // read-only: not part of the plan
+  if (a.dashboard) {
+    dashboard = start_dashboard_child({"launch", plan.domain_id, plan.tag, plan.partition, "",
+                                       (run_abs / "logs" / "dashboard.log").string(),
+                                       a.dashboard_port, {{"CYCLONEDDS_URI", uri}}});
+  }
   Launcher l(plan, exes, run_abs, a.duration_s);
   return l.run();
 }
@@ -398,6 +406,9 @@ void register_launch(CLI::App& app) {
                   "folder of the service executables (default: <build>/services beside hasel)");
   sub->add_option("--root", a->root, "source root: working directory of the processes")
       ->capture_default_str();
+  sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard)");
+  sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
+      ->capture_default_str()->check(CLI::Range(0, 65535));
   sub->add_flag("--dry-run", a->dry_run,
                 "print the plan (commands, environment, ...) as JSON and exit");
   sub->callback([a, sub] {

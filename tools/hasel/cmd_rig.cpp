@@ -9,6 +9,9 @@
 //   <out-dir>/<name>.csv         its export (+ .meta.json with "scenario", "controller_file")
 //   <out-dir>/<name>.rig.json    the rig configuration the services ran with
 //   <out-dir>/<name>.logs/*.log  one log per process
+//   <out-dir>/<name>.cyclonedds.xml  the Cyclone configuration (loopback, the run's tag) an
+//                                outside tool needs to join: CYCLONEDDS_URI=file://<it>
+// --dashboard also starts `hasel dashboard` on the run's domain and tag (cmd_dashboard.cpp).
 // Processes are started and stopped with the helpers of `hasel launch` (hasel/deploy/process.hpp).
 //
 // The plant waits for the recorder's RUNNING heartbeat (it is added to plant_simulator.wait_for)
@@ -34,6 +37,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "hasel/dds/domain_participant.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
@@ -58,6 +62,8 @@ struct RigArgs {
   int64_t seed = -1;
   double timeout_s = 900;
   double progress_s = 2;
+  bool dashboard = false;
+  int dashboard_port = 8642;
 };
 
 std::string slurp(const std::string& path) { return deploy::read_file(path); }
@@ -165,12 +171,20 @@ void run_rig(const RigArgs& a) {
     fs::remove(f, ec);
   }
   std::ofstream(cfg_path) << cfg.dump(2) << "\n";
+  const std::string xml_path = (out / (a.name + ".cyclonedds.xml")).string();
+  {
+    dds::LoopbackOptions net;
+    net.tag = tag;
+    std::ofstream(xml_path) << dds::loopback_config_xml(net) << "\n";
+  }
 
   std::printf("rig: %s run of %s with %s, %.2f s (%ld ticks), domain %d, tag %s (loopback only)\n",
               mode.c_str(), fs::path(scenario).filename().string().c_str(),
               fs::path(controller).filename().string().c_str(), duration,
               std::lround(duration / period) + 1, a.domain, tag.c_str());
   std::printf("rig: config %s, logs in %s\n", cfg_path.c_str(), logs.string().c_str());
+  std::printf("rig: outside tools join with CYCLONEDDS_URI=file://%s (domain %d)\n", xml_path.c_str(),
+              a.domain);
   std::fflush(stdout);
 
   const deploy::StopSignals signals;  // SIGINT/SIGTERM -> stop everything and fail
@@ -193,6 +207,11 @@ void run_rig(const RigArgs& a) {
       fail("recorder exited with status " + std::to_string(*st) + " before it started recording",
            ch["recorder"].get());
     if (elapsed() > 20) fail("recorder did not create " + db + " within 20 s", ch["recorder"].get());
+  }
+  std::unique_ptr<Child> dashboard;
+  if (a.dashboard) {
+    dashboard = start_dashboard_child({"rig", a.domain, tag, cfg.value("partition", "sim"), db,
+                                       log_of("dashboard"), a.dashboard_port, {}});
   }
   for (const auto& k : kinds) {
     if (k == "recorder") continue;
@@ -320,6 +339,9 @@ void register_rig(CLI::App& app) {
   sub->add_option("--seed", a->seed, "plant noise seed (overrides the config's)");
   sub->add_option("--timeout", a->timeout_s, "fail if the run takes longer [s]")->capture_default_str();
   sub->add_option("--progress", a->progress_s, "progress line period [s], 0 = none")->capture_default_str();
+  sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard) during the run");
+  sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
+      ->capture_default_str()->check(CLI::Range(0, 65535));
   sub->callback([a] { run_rig(*a); });
 }
 

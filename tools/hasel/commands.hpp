@@ -3,6 +3,11 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <map>
+#include <memory>
+#include <string>
+
+#include "hasel/deploy/process.hpp"
 
 namespace hasel::cli {
 
@@ -17,6 +22,21 @@ void register_metrics(CLI::App& app);
 void register_rig(CLI::App& app);
 void register_launch(CLI::App& app);   // cmd_launch.cpp: deployments on this machine
 void register_compose(CLI::App& app);  // cmd_compose.cpp: their docker-compose files
+// Looking at a running rig (read-only DDS participants) and replaying recordings.
+void register_dashboard(CLI::App& app);  // cmd_dashboard.cpp
+void register_foxglove(CLI::App& app);   // cmd_dashboard.cpp
+void register_observe(CLI::App& app);    // cmd_observe.cpp: topics, echo, hz
+void register_replay(CLI::App& app);     // cmd_replay.cpp
+// cmd_dashboard.cpp: `hasel dashboard` as a child of `hasel rig/launch --dashboard`; returns
+// once it serves, after printing "<who>: dashboard <url>". Stopped when the pointer goes.
+struct DashboardChild {
+  std::string who;  // prefix of the printed line ("rig", "launch")
+  int domain = 42;
+  std::string tag, partition, recording, log_file;
+  int port = 8642;
+  std::map<std::string, std::string> env;  // e.g. CYCLONEDDS_URI of a deployment
+};
+std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild& c);
 // cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV.
 void print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
 

@@ -1,0 +1,39 @@
+# tests/observe: the read-only tools (label observe; DDS domain ids 240-249):
+#   240 dashboard in headless Chromium against `hasel rig`   241 topics/echo/hz against a rig
+#   242 replay of a recording into echo                       243 bench_dashboard
+#   244 MCAP export read back with @mcap/core (Node.js)      245 Foxglove bridge + @foxglove/ws-protocol
+hasel_add_gtest(observe_unit_tests
+  SOURCES test_live_state.cpp test_sample_json.cpp
+  LIBS hasel_observe
+  LABELS observe)
+
+hasel_add_gtest(observe_cli_tests SERIAL
+  SOURCES test_observe_cli.cpp
+  LIBS hasel_observe
+  LABELS "observe;integration")
+target_compile_definitions(observe_cli_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
+add_dependencies(observe_cli_tests hasel recorder reference_generator sensor_acquisition
+  controller amplifier_output plant_simulator)
+
+if(HASEL_WEB_AVAILABLE)
+  add_test(NAME observe.McapReadBackWithMcapCore
+    COMMAND ${HASEL_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/mcap_export.test.mjs)
+  set_tests_properties(observe.McapReadBackWithMcapCore PROPERTIES
+    LABELS "observe;integration" RUN_SERIAL TRUE TIMEOUT 300
+    ENVIRONMENT "HASEL_CLI_EXE=$<TARGET_FILE:hasel>;HASEL_NODE_MODULES=${HASEL_WEB_NODE_DIR}/node_modules")
+  find_program(HASEL_CHROMIUM_EXE chromium)
+  add_test(NAME observe.FoxgloveWebSocketClient
+    COMMAND ${HASEL_NODE} --experimental-websocket --test ${CMAKE_CURRENT_SOURCE_DIR}/foxglove_ws.test.mjs)
+  set_tests_properties(observe.FoxgloveWebSocketClient PROPERTIES
+    LABELS "observe;integration" RUN_SERIAL TRUE TIMEOUT 300
+    ENVIRONMENT "HASEL_CLI_EXE=$<TARGET_FILE:hasel>;HASEL_NODE_MODULES=${HASEL_WEB_NODE_DIR}/node_modules")
+  if(HASEL_CHROMIUM_EXE)
+    add_test(NAME observe.DashboardInChromium
+      COMMAND ${HASEL_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_browser.test.mjs)
+    set_tests_properties(observe.DashboardInChromium PROPERTIES
+      LABELS "observe;integration;browser" RUN_SERIAL TRUE TIMEOUT 300
+      ENVIRONMENT "HASEL_CLI_EXE=$<TARGET_FILE:hasel>;HASEL_NODE_MODULES=${HASEL_WEB_NODE_DIR}/node_modules;HASEL_ARTIFACT_DIR=${CMAKE_BINARY_DIR}/test-artifacts/observe;HASEL_CHROMIUM=${HASEL_CHROMIUM_EXE}")
+  else()
+    message(WARNING "chromium not found: observe.DashboardInChromium is not registered")
+  endif()
+endif()

@@ -1,0 +1,222 @@
+// `hasel topics`, `echo`, `hz` against a running real-time rig (domain 241), and `hasel
+// replay` of its recording into `hasel echo` (domain 242): what the tools print is checked
+// against the recording (same seq, sample time and values), not against fixed numbers.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "hasel/recording/reader.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+const std::string kSrc = HASEL_SOURCE_DIR;
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// `hasel <args>` in the background, output to `log`; killed if still running at destruction.
+class Cli {
+ public:
+  Cli(const std::vector<std::string>& args, std::string log) : log_(std::move(log)) {
+    pid_ = fork();
+    if (pid_ == 0) {
+      prctl(PR_SET_PDEATHSIG, SIGKILL);
+      FILE* f = fopen(log_.c_str(), "w");
+      if (f) {
+        dup2(fileno(f), 1);
+        dup2(fileno(f), 2);
+      }
+      std::vector<char*> argv{const_cast<char*>(HASEL_CLI_EXE)};
+      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+      argv.push_back(nullptr);
+      execv(HASEL_CLI_EXE, argv.data());
+      _exit(127);
+    }
+  }
+  ~Cli() {
+    if (status_ < 0) {
+      kill(pid_, SIGKILL);
+      int st;
+      waitpid(pid_, &st, 0);
+    }
+  }
+  // Exit status, or -1 if still running after timeout_s (then it is stopped with SIGTERM).
+  int wait(double timeout_s) {
+    const auto end = Clock::now() + std::chrono::duration<double>(timeout_s);
+    while (status_ < 0) {
+      int st = 0;
+      if (waitpid(pid_, &st, WNOHANG) == pid_) {
+        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+        break;
+      }
+      if (Clock::now() > end) {
+        kill(pid_, SIGTERM);
+        waitpid(pid_, &st, 0);
+        status_ = 999;
+        return -1;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return status_;
+  }
+  bool running() {
+    int st = 0;
+    if (status_ < 0 && waitpid(pid_, &st, WNOHANG) == pid_)
+      status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+    return status_ < 0;
+  }
+  std::string output() const { return slurp(log_); }
+
+ private:
+  std::string log_;
+  pid_t pid_ = -1;
+  int status_ = -1;
+};
+
+std::vector<json> json_lines(const std::string& text) {
+  std::vector<json> out;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty() && line[0] == '{') out.push_back(json::parse(line));
+  }
+  return out;
+}
+
+// The recorded Measurement rows of actuator 0 by seq: {sample_time_ns, q_m, i_A, v_monitor_V}.
+std::map<uint64_t, std::vector<double>> recorded_measurements(const std::string& db) {
+  hasel::recording::RecordingReader r(db);
+  const auto cols = r.columns("hasel/eng/measurement", {"seq", "q_m", "i_A", "v_monitor_V"}, 0u);
+  std::map<uint64_t, std::vector<double>> out;
+  for (std::size_t k = 0; k < cols[0].size(); ++k)
+    out[static_cast<uint64_t>(cols[0][k])] = {cols[1][k], cols[2][k], cols[3][k]};
+  return out;
+}
+
+void expect_echo_matches(const std::vector<json>& lines, const std::string& db, std::size_t min) {
+  const auto rec = recorded_measurements(db);
+  ASSERT_GE(lines.size(), min);
+  for (const json& j : lines) {
+    EXPECT_EQ(j["actuator_id"], 0);
+    const auto it = rec.find(j["seq"].get<uint64_t>());
+    ASSERT_NE(it, rec.end()) << "echoed seq " << j["seq"] << " not in " << db;
+    EXPECT_EQ(j["q_m"].get<double>(), it->second[0]) << j.dump();
+    EXPECT_EQ(j["i_A"].get<double>(), it->second[1]) << j.dump();
+    EXPECT_EQ(j["v_monitor_V"].get<double>(), it->second[2]) << j.dump();
+  }
+}
+
+}  // namespace
+
+TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
+  const fs::path dir = fs::temp_directory_path() / ("hasel_observe_cli-" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string tag = "observe-cli-" + std::to_string(getpid());
+  const std::string d = dir.string();
+  Cli rig({"rig", "--config", kSrc + "/deploy/services/rig_realtime.json", "--duration", "8",
+           "--domain", "241", "--tag", tag, "--out-dir", d, "--name", "rt", "--progress", "0.5",
+           "--timeout", "120"},
+          d + "/rig.log");
+  // Wait until the plant runs (the rig's progress line shows recorded cycles).
+  const auto t0 = Clock::now();
+  while (rig.output().find("cycles/s recorded") == std::string::npos) {
+    ASSERT_TRUE(rig.running()) << rig.output();
+    ASSERT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 60) << rig.output();
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  const std::vector<std::string> on = {"--domain", "241", "--tag", tag};
+  auto with = [&](std::vector<std::string> a) {
+    a.insert(a.end(), on.begin(), on.end());
+    return a;
+  };
+  Cli topics(with({"topics", "--json", "--wait", "1.5"}), d + "/topics.log");
+  Cli echo(with({"echo", "measurement", "--actuator", "0", "-n", "20", "--duration", "20"}), d + "/echo.log");
+  Cli hz(with({"hz", "eng/measurement", "--window", "1", "--duration", "3.2"}), d + "/hz.log");
+  ASSERT_EQ(topics.wait(30), 0) << topics.output();
+  ASSERT_EQ(echo.wait(30), 0) << echo.output();
+  ASSERT_EQ(hz.wait(30), 0) << hz.output();
+  ASSERT_EQ(rig.wait(120), 0) << rig.output();
+  const std::string db = d + "/rt.db";
+
+  // topics: the rig's processes with their endpoints, the recorder's readers in partition sim.
+  const json view = json::parse(topics.output());
+  std::map<std::string, int> writers_of;
+  bool recorder_reads_sim = false, self_seen = false;
+  for (const auto& p : view["participants"]) {
+    self_seen = self_seen || p["self"].get<bool>();
+    for (const auto& e : p["endpoints"]) {
+      if (e["kind"] == "writer") ++writers_of[e["topic"].get<std::string>()];
+      if (p["process"].get<std::string>().find("recorder") != std::string::npos &&
+          e["kind"] == "reader" && e["topic"] == "hasel/dev/adc_frame") {
+        for (const auto& part : e["partitions"]) recorder_reads_sim = recorder_reads_sim || part == "sim";
+      }
+    }
+  }
+  EXPECT_TRUE(self_seen);
+  EXPECT_GE(view["participants"].size(), 7u) << view.dump(1);  // 6 processes + this tool
+  for (const char* t : {"hasel/eng/measurement", "hasel/eng/reference", "hasel/eng/voltage_command",
+                        "hasel/dev/adc_frame", "hasel/dev/dac_command", "hasel/sys/heartbeat"})
+    EXPECT_GE(writers_of[t], 1) << t;
+  EXPECT_TRUE(recorder_reads_sim);
+
+  // echo: 20 samples of actuator 0, each equal to its recorded row.
+  const auto lines = json_lines(echo.output());
+  EXPECT_EQ(lines.size(), 20u);
+  expect_echo_matches(lines, db, 20);
+
+  // hz: at the rig's 1 kHz in sample time (real time: sample time is the wall clock).
+  const std::regex re(R"(([0-9.]+) /s of sample time)");
+  int windows = 0;
+  for (std::sregex_iterator it(hz.output().begin(), hz.output().end(), re), end; it != end; ++it) {
+    const double r = std::stod((*it)[1]);
+    EXPECT_NEAR(r, 1000.0, 100.0) << hz.output();
+    ++windows;
+  }
+  EXPECT_GE(windows, 2) << hz.output();
+
+  // replay into another domain, listened to by echo: the recorded samples come back.
+  Cli echo2({"echo", "measurement", "--actuator", "0", "-n", "50", "--duration", "60", "--domain",
+             "242", "--tag", tag},
+            d + "/echo2.log");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  Cli replay({"replay", db, "--domain", "242", "--tag", tag, "--mode", "original", "--settle", "1.5"},
+             d + "/replay.log");
+  ASSERT_EQ(replay.wait(60), 0) << replay.output();
+  ASSERT_EQ(echo2.wait(30), 0) << echo2.output() << replay.output();
+  expect_echo_matches(json_lines(echo2.output()), db, 50);
+  EXPECT_NE(replay.output().find("hasel/eng/measurement"), std::string::npos) << replay.output();
+  EXPECT_EQ(replay.output().find("voltage_command"), std::string::npos) << "commands replayed";
+
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
+TEST(ObserveCli, BadTopicAndRefusedCommandReplayNameTheProblem) {
+  const std::string d = fs::temp_directory_path().string();
+  Cli bad({"echo", "nosuchtopic", "--domain", "243", "--duration", "1"}, d + "/observe_bad.log");
+  EXPECT_EQ(bad.wait(30), 1);
+  EXPECT_NE(bad.output().find("unknown topic 'nosuchtopic'"), std::string::npos) << bad.output();
+  Cli nohz({"hz", "clock_tick", "--actuator", "0", "--domain", "243", "--duration", "1"}, d + "/observe_bad2.log");
+  EXPECT_EQ(nohz.wait(30), 1);
+  EXPECT_NE(nohz.output().find("not per actuator"), std::string::npos) << nohz.output();
+}
