@@ -1,7 +1,8 @@
-# tests/observe: the read-only tools (label observe; DDS domain ids 240-249):
-#   240 dashboard in headless Chromium against `hasel rig`   241 topics/echo/hz against a rig
-#   242 replay of a recording into echo                       243 bench_dashboard
-#   244 MCAP export read back with @mcap/core (Node.js)      245 Foxglove bridge + @foxglove/ws-protocol
+# tests/observe: the read-only tools (label observe; DDS domain ids 223-229):
+#   223 dashboard in headless Chromium against `hasel rig`   224 topics/echo/hz against a rig
+#   225 replay of a recording into echo                       226 bad-input cases
+#   227 MCAP export read back with @mcap/core (Node.js)      228 Foxglove bridge + @foxglove/ws-protocol
+#   229 bench_dashboard's default
 hasel_add_gtest(observe_unit_tests
   SOURCES test_live_state.cpp test_sample_json.cpp
   LIBS hasel_observe

@@ -1,6 +1,6 @@
 // The live dashboard in a real browser: Debian's headless Chromium (driven by playwright-core)
 // opens `hasel dashboard` while `hasel rig` runs a short lockstep Fig. 8 on its own domain
-// (240) and tag, over loopback. Asserts that the values the page shows (DOM hook: data-raw,
+// (223) and tag, over loopback. Asserts that the values the page shows (DOM hook: data-raw,
 // data-sample-time-ns of each value cell, and the plotted trace) equal the recording's rows of
 // the same sample time, that the page got >= 20 updates/s, and that the services' heartbeats
 // are listed; keeps two screenshots (mid-run and final) in HASEL_ARTIFACT_DIR.
@@ -25,7 +25,7 @@ const require = createRequire(path.join(env("HASEL_NODE_MODULES"), "noop.js"));
 const { chromium } = require("playwright-core");
 const ARTIFACTS = env("HASEL_ARTIFACT_DIR");
 const CHROMIUM = process.env.HASEL_CHROMIUM || "/usr/bin/chromium";
-const DOMAIN = "240";
+const DOMAIN = "223";
 const TAG = `dash-browser-${process.pid}`;
 
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
@@ -80,11 +80,12 @@ function checkCells(db, cells, label) {
     if (!(c.field in SCALE)) continue;
     const table = TABLES[c.topic];
     assert.ok(table, `${label}: unexpected topic ${c.topic}`);
-    const rec = sql(db, `SELECT printf('%.17g', "${c.field}") FROM ${table} WHERE actuator_id=${Number(c.actuator)} ` +
+    const rec = sql(db, `SELECT printf('%!.17g', "${c.field}") FROM ${table} WHERE actuator_id=${Number(c.actuator)} ` +
       `AND sample_time_ns=${c.t} AND seq=${Number(c.seq)};`);
     assert.notEqual(rec, "", `${label}: ${c.topic}.${c.field} at t=${c.t} seq=${c.seq} is not in the recording`);
     const recorded = Number(rec.split("\n")[0]);
-    assert.equal(Number(c.raw), recorded, `${label}: ${c.topic}.${c.field} at t=${c.t}: page ${c.raw}, recording ${rec}`);
+    // ===, not Object.is: SQLite stores -0.0 as 0.
+    assert.ok(Number(c.raw) === recorded, `${label}: ${c.topic}.${c.field} at t=${c.t}: page ${c.raw}, recording ${rec}`);
     const [scale, unit] = SCALE[c.field];
     assert.equal(c.text, `${(recorded * scale).toFixed(4)} ${unit}`, `${label}: text of ${c.topic}.${c.field}`);
     checked += 1;
@@ -151,13 +152,13 @@ test("dashboard in headless Chromium shows the values of the recording", { timeo
     assert.ok(trace && trace.t_ns.length > 100, `trace has ${trace ? trace.t_ns.length : 0} points`);
     const step = Math.max(1, Math.floor(trace.t_ns.length / 25));
     for (let k = 0; k < trace.t_ns.length; k += step) {
-      const row = sql(db, `SELECT printf('%.17g|%.17g|%.17g', q_m, v_monitor_V, i_A) FROM eng_measurement ` +
+      const row = sql(db, `SELECT printf('%!.17g|%!.17g|%!.17g', q_m, v_monitor_V, i_A) FROM eng_measurement ` +
         `WHERE actuator_id=0 AND sample_time_ns=${trace.t_ns[k]};`);
       assert.notEqual(row, "", `trace point t=${trace.t_ns[k]} not recorded`);
       const [rq, rv, ri] = row.split("\n")[0].split("|").map(Number);
-      assert.equal(trace.q_m[k], rq, `trace q_m at ${trace.t_ns[k]}`);
-      assert.equal(trace.v_monitor_V[k], rv, `trace v_monitor_V at ${trace.t_ns[k]}`);
-      assert.equal(trace.i_A[k], ri, `trace i_A at ${trace.t_ns[k]}`);
+      assert.ok(trace.q_m[k] === rq, `trace q_m at ${trace.t_ns[k]}: ${trace.q_m[k]} vs ${rq}`);
+      assert.ok(trace.v_monitor_V[k] === rv, `trace v_monitor_V at ${trace.t_ns[k]}`);
+      assert.ok(trace.i_A[k] === ri, `trace i_A at ${trace.t_ns[k]}`);
     }
     // Decimation: one point per >= 5 ms of sample time.
     for (let k = 1; k < trace.t_ns.length; ++k) assert.ok(trace.t_ns[k] - trace.t_ns[k - 1] >= 5e6);

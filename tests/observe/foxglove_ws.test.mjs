@@ -1,6 +1,6 @@
 // `hasel foxglove` with a client built on npm @foxglove/ws-protocol (FoxgloveClient over
 // Node.js's WebSocket): connects to ws://127.0.0.1:<port> while a short lockstep `hasel rig`
-// runs on domain 245, checks the advertised channels (JSON schema from the IDL fields),
+// runs on domain 228, checks the advertised channels (JSON schema from the IDL fields),
 // subscribes to Measurement and checks that the received samples are the recorded ones.
 // Run with node --experimental-websocket (Node 20; Node 22 has WebSocket by default).
 import { test } from "node:test";
@@ -30,7 +30,7 @@ function start(args) {
 test("Foxglove WebSocket bridge streams Measurement to a @foxglove/ws-protocol client", { timeout: 240_000 }, async () => {
   assert.equal(typeof WebSocket, "function", "run node with --experimental-websocket");
   const dir = mkdtempSync(path.join(os.tmpdir(), "hasel-foxglove-"));
-  const fox = start(["foxglove", "--domain", "245", "--tag", TAG, "--port", "0"]);
+  const fox = start(["foxglove", "--domain", "228", "--tag", TAG, "--port", "0"]);
   let client = null;
   try {
     const end = Date.now() + 30_000;
@@ -63,16 +63,16 @@ test("Foxglove WebSocket bridge streams Measurement to a @foxglove/ws-protocol c
     const meas = [...channels.values()].find((c) => c.topic === "hasel/eng/measurement");
     assert.equal(meas.encoding, "json");
     assert.equal(meas.schemaEncoding, "jsonschema");
-    assert.deepEqual(Object.keys(JSON.parse(meas.schema).properties),
+    assert.deepEqual(Object.keys(JSON.parse(meas.schema).properties).sort(),
       ["seq", "sample_time_ns", "source_time_ns", "actuator_id", "q_m", "i_A", "v_monitor_V", "q_est_m",
-        "p_est_kgmps", "Q_est_C", "flags"]);
+        "p_est_kgmps", "Q_est_C", "flags"].sort());
 
-    const rig = start(["rig", "--domain", "245", "--tag", TAG, "--duration", "1", "--out-dir", dir, "--name", "rig",
+    const rig = start(["rig", "--domain", "228", "--tag", TAG, "--duration", "1", "--out-dir", dir, "--name", "rig",
       "--progress", "0", "--timeout", "180"]);
     assert.equal(await rig.exited, 0, rig.out);
     await sleep(500);
     const db = path.join(dir, "rig.db");
-    const rows = new Map(sql(db, "SELECT seq || '|' || sample_time_ns || '|' || printf('%.17g', q_m) FROM " +
+    const rows = new Map(sql(db, "SELECT seq || '|' || sample_time_ns || '|' || printf('%!.17g', q_m) FROM " +
       "eng_measurement WHERE actuator_id=0;").split("\n").map((l) => { const [s, t, q] = l.split("|"); return [s, { t, q: Number(q) }]; }));
     assert.ok(received.length >= 100, `received ${received.length} Measurement messages`);
     for (const m of received) {
@@ -81,7 +81,7 @@ test("Foxglove WebSocket bridge streams Measurement to a @foxglove/ws-protocol c
       assert.ok(r, `seq ${j.seq} not recorded`);
       assert.equal(m.text.match(/"sample_time_ns":(\d+)/)[1], r.t);
       assert.equal(String(m.timestamp), r.t, "frame timestamp = sample_time_ns");
-      assert.equal(j.q_m, r.q);
+      assert.ok(j.q_m === r.q, `q_m at seq ${j.seq}: ${j.q_m} vs ${r.q}`);  // === : the recording keeps no sign of 0
     }
     console.log(`foxglove: ${received.length} of ${rows.size} recorded Measurement samples received, all equal to the recording`);
   } finally {

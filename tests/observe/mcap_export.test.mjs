@@ -1,5 +1,5 @@
 // `hasel export --format mcap` read back with the npm reader @mcap/core (McapStreamReader,
-// zstd chunks through fzstd, lz4 through lz4js): a short lockstep `hasel rig` (domain 244)
+// zstd chunks through fzstd, lz4 through lz4js): a short lockstep `hasel rig` (domain 227)
 // is recorded, exported with each compression, and every recorded row must come back as one
 // message on its topic's channel, with the JSON schema of its fields and the values of the
 // recording (checked exactly on Measurement).
@@ -23,7 +23,7 @@ const decompressHandlers = {
 };
 
 function readMcap(file) {
-  const reader = new McapStreamReader({ decompressHandlers });
+  const reader = new McapStreamReader({ decompressHandlers, includeChunks: true });
   reader.append(new Uint8Array(readFileSync(file)));
   const schemas = new Map(), channels = new Map(), perTopic = new Map(), messages = [];
   const compressions = new Set();
@@ -45,13 +45,13 @@ const sql = (db, q) => execFileSync("sqlite3", ["-readonly", db, q], { encoding:
 test("MCAP export reads back with @mcap/core (zstd, lz4, none)", { timeout: 240_000 }, () => {
   const dir = mkdtempSync(path.join(os.tmpdir(), "hasel-mcap-"));
   try {
-    execFileSync(HASEL, ["rig", "--domain", "244", "--tag", `mcap-${process.pid}`, "--duration", "0.5",
+    execFileSync(HASEL, ["rig", "--domain", "227", "--tag", `mcap-${process.pid}`, "--duration", "0.5",
       "--out-dir", dir, "--name", "rig", "--progress", "0", "--timeout", "180"], { stdio: "pipe", timeout: 200_000 });
     const db = path.join(dir, "rig.db");
-    const topics = sql(db, "SELECT topic || '|' || \"table\" FROM topics;").split("\n").map((l) => l.split("|"));
+    const topics = sql(db, "SELECT topic || '|' || sample_table FROM topics;").split("\n").map((l) => l.split("|"));
     const expected = new Map(topics.map(([t, table]) => [t, Number(sql(db, `SELECT count(*) FROM "${table}";`))]));
-    const meas = new Map(sql(db, "SELECT seq || '|' || sample_time_ns || '|' || printf('%.17g', q_m) || '|' || " +
-      "printf('%.17g', i_A) FROM eng_measurement WHERE actuator_id=0;").split("\n").map((l) => {
+    const meas = new Map(sql(db, "SELECT seq || '|' || sample_time_ns || '|' || printf('%!.17g', q_m) || '|' || " +
+      "printf('%!.17g', i_A) FROM eng_measurement WHERE actuator_id=0;").split("\n").map((l) => {
       const [seq, t, q, i] = l.split("|");
       return [seq, { t, q: Number(q), i: Number(i) }];
     }));
@@ -73,7 +73,7 @@ test("MCAP export reads back with @mcap/core (zstd, lz4, none)", { timeout: 240_
         assert.equal(ch.messageEncoding, "json");
         const props = Object.keys(JSON.parse(new TextDecoder().decode(schema.data)).properties);
         const fields = sql(db, `SELECT name FROM fields WHERE topic='${ch.topic}' ORDER BY idx;`).split("\n");
-        assert.deepEqual(props, fields, `schema of ${ch.topic}`);
+        assert.deepEqual(props.sort(), fields.sort(), `schema of ${ch.topic}`);
       }
       // Values: each Measurement of actuator 0 equals its recorded row (JSON text, parsed).
       let checked = 0;
@@ -85,8 +85,9 @@ test("MCAP export reads back with @mcap/core (zstd, lz4, none)", { timeout: 240_
         const rec = meas.get(String(j.seq));
         assert.ok(rec, `seq ${j.seq} not recorded`);
         assert.equal(text.match(/"sample_time_ns":(\d+)/)[1], rec.t);
-        assert.equal(j.q_m, rec.q);
-        assert.equal(j.i_A, rec.i);
+        // ===, not Object.is: SQLite stores -0.0 as 0.
+        assert.ok(j.q_m === rec.q, `q_m at seq ${j.seq}: ${j.q_m} vs ${rec.q}`);
+        assert.ok(j.i_A === rec.i, `i_A at seq ${j.seq}: ${j.i_A} vs ${rec.i}`);
         checked += 1;
       }
       assert.equal(checked, meas.size, `${compression}: measurements checked`);

@@ -1,5 +1,5 @@
-// `hasel topics`, `echo`, `hz` against a running real-time rig (domain 241), and `hasel
-// replay` of its recording into `hasel echo` (domain 242): what the tools print is checked
+// `hasel topics`, `echo`, `hz` against a running real-time rig (domain 224), and `hasel
+// replay` of its recording into `hasel echo` (domain 225): what the tools print is checked
 // against the recording (same seq, sample time and values), not against fixed numbers.
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -135,7 +135,7 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
   const std::string tag = "observe-cli-" + std::to_string(getpid());
   const std::string d = dir.string();
   Cli rig({"rig", "--config", kSrc + "/deploy/services/rig_realtime.json", "--duration", "8",
-           "--domain", "241", "--tag", tag, "--out-dir", d, "--name", "rt", "--progress", "0.5",
+           "--domain", "224", "--tag", tag, "--out-dir", d, "--name", "rt", "--progress", "0.5",
            "--timeout", "120"},
           d + "/rig.log");
   // Wait until the plant runs (the rig's progress line shows recorded cycles).
@@ -145,7 +145,7 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
     ASSERT_LT(std::chrono::duration<double>(Clock::now() - t0).count(), 60) << rig.output();
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  const std::vector<std::string> on = {"--domain", "241", "--tag", tag};
+  const std::vector<std::string> on = {"--domain", "224", "--tag", tag};
   auto with = [&](std::vector<std::string> a) {
     a.insert(a.end(), on.begin(), on.end());
     return a;
@@ -197,10 +197,10 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
 
   // replay into another domain, listened to by echo: the recorded samples come back.
   Cli echo2({"echo", "measurement", "--actuator", "0", "-n", "50", "--duration", "60", "--domain",
-             "242", "--tag", tag},
+             "225", "--tag", tag},
             d + "/echo2.log");
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  Cli replay({"replay", db, "--domain", "242", "--tag", tag, "--mode", "original", "--settle", "1.5"},
+  Cli replay({"replay", db, "--domain", "225", "--tag", tag, "--mode", "original", "--settle", "1.5"},
              d + "/replay.log");
   ASSERT_EQ(replay.wait(60), 0) << replay.output();
   ASSERT_EQ(echo2.wait(30), 0) << echo2.output() << replay.output();
@@ -213,10 +213,10 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
 
 TEST(ObserveCli, BadTopicAndRefusedCommandReplayNameTheProblem) {
   const std::string d = fs::temp_directory_path().string();
-  Cli bad({"echo", "nosuchtopic", "--domain", "243", "--duration", "1"}, d + "/observe_bad.log");
+  Cli bad({"echo", "nosuchtopic", "--domain", "226", "--duration", "1"}, d + "/observe_bad.log");
   EXPECT_EQ(bad.wait(30), 1);
   EXPECT_NE(bad.output().find("unknown topic 'nosuchtopic'"), std::string::npos) << bad.output();
-  Cli nohz({"hz", "clock_tick", "--actuator", "0", "--domain", "243", "--duration", "1"}, d + "/observe_bad2.log");
+  Cli nohz({"hz", "clock_tick", "--actuator", "0", "--domain", "226", "--duration", "1"}, d + "/observe_bad2.log");
   EXPECT_EQ(nohz.wait(30), 1);
   EXPECT_NE(nohz.output().find("not per actuator"), std::string::npos) << nohz.output();
 }

@@ -9,7 +9,7 @@
 //   dashboard share = dashboard CPU / rig CPU with
 //   wall ratio = rig wall with / rig wall without
 //
-//   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 243]
+//   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 229]
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
@@ -146,7 +146,7 @@ int main(int argc, char** argv) {
   std::string hasel;
   double duration = 3;
   int pairs = 3;
-  std::string domain = "243";
+  std::string domain = "229";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const auto next = [&]() -> std::string {

@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "hasel/observe/sample_json.hpp"
 #include "hasel/recording/reader.hpp"
 
 namespace hasel::dashboard {
@@ -34,8 +35,19 @@ std::string default_web_dir() {
   return (exe.parent_path() / "web").string();
 }
 
+// The topics the page shows; nothing else is subscribed to (no lockstep, device or config
+// traffic reaches this process).
+observe::TapOptions shown_topics(observe::TapOptions t) {
+  if (t.topics.empty()) {
+    for (const char* name : {"reference", "measurement", "voltage_command", "controller_status",
+                             "amplifier_status", "heartbeat"})
+      t.topics.push_back(observe::require_topic(name));
+  }
+  return t;
+}
+
 struct Dashboard::Impl {
-  explicit Impl(const DashboardOptions& o) : opts(o), state(o.live), tap(o.tap) {
+  explicit Impl(const DashboardOptions& o) : opts(o), state(o.live), tap(shown_topics(o.tap)) {
     if (!(opts.update_hz > 0 && opts.update_hz <= 1000))
       throw std::invalid_argument("dashboard: update rate " + std::to_string(opts.update_hz) +
                                   " Hz outside (0, 1000]");
