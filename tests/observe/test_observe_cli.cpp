@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -185,15 +186,22 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
   EXPECT_EQ(lines.size(), 20u);
   expect_echo_matches(lines, db, 20);
 
-  // hz: at the rig's 1 kHz in sample time (real time: sample time is the wall clock).
-  const std::regex re(R"(([0-9.]+) /s of sample time)");
+  // hz: each window's count is what the rig published in that window's sample-time range
+  // (the recording's rows there; a best-effort reader may miss a few under load, never more).
+  const std::regex re(R"(\(([0-9]+) samples in [0-9.]+ s\) +[0-9.]+ /s of sample time  \(sample_time_ns ([0-9]+) \.\. ([0-9]+)\))");
+  hasel::recording::RecordingReader rr(db);
+  const auto times = rr.columns("hasel/eng/measurement", {"sample_time_ns"}, 0u)[0];
   int windows = 0;
-  for (std::sregex_iterator it(hz.output().begin(), hz.output().end(), re), end; it != end; ++it) {
-    const double r = std::stod((*it)[1]);
-    EXPECT_NEAR(r, 1000.0, 100.0) << hz.output();
+  const std::string hz_out = hz.output();
+  for (std::sregex_iterator it(hz_out.begin(), hz_out.end(), re), end; it != end; ++it) {
+    const long n = std::stol((*it)[1]);
+    const double a = std::stod((*it)[2]), b = std::stod((*it)[3]);
+    const long recorded = std::count_if(times.begin(), times.end(), [&](double t) { return t >= a && t <= b; });
+    EXPECT_LE(n, recorded) << hz_out;
+    EXPECT_GE(n, 0.9 * static_cast<double>(recorded)) << hz_out;
     ++windows;
   }
-  EXPECT_GE(windows, 2) << hz.output();
+  EXPECT_GE(windows, 2) << hz_out;
 
   // replay into another domain, listened to by echo: the recorded samples come back.
   Cli echo2({"echo", "measurement", "--actuator", "0", "-n", "50", "--duration", "60", "--domain",

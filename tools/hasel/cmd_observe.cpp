@@ -144,7 +144,9 @@ void run_hz(const HzArgs& a) {
       const double span = static_cast<double>(t_max - t_min) * 1e-9;
       std::printf("hz: %8.1f /s wall  (%ld samples in %.2f s)", static_cast<double>(n) / dt, n, dt);
       if (n > 1 && span > 0)
-        std::printf("  %8.1f /s of sample time", static_cast<double>(n - 1) / span);
+        std::printf("  %8.1f /s of sample time  (sample_time_ns %lld .. %lld)",
+                    static_cast<double>(n - 1) / span, static_cast<long long>(t_min),
+                    static_cast<long long>(t_max));
       std::printf("\n");
       std::fflush(stdout);
       n = 0;
