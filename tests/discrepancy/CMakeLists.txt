@@ -21,3 +21,8 @@ hasel_add_gtest(test_diagnose_workflow
 if(TARGET hasel)
   target_compile_definitions(test_diagnose_workflow PRIVATE HASEL_CLI="$<TARGET_FILE:hasel>")
 endif()
+# The workflow's stages one by one (stages.hpp).
+hasel_add_gtest(test_stages
+  SOURCES test_stages.cpp
+  LIBS hasel_discrepancy hasel_identify hasel_model hasel_io
+  LABELS discrepancy)

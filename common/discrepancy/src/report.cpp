@@ -106,18 +106,6 @@ std::string safe_name(std::string s) {
 
 }  // namespace
 
-model::ModelFile augmented_model(const model::ModelFile& nominal, const Diagnosis& d) {
-  model::ModelFile m = nominal;
-  m.params = d.nominal_params;
-  m.effects = nlohmann::json::array();
-  for (const auto& c : catalogue())
-    if (d.effect_params.on(c.effect)) m.effects.push_back(effect_to_json(c.effect, d.effect_params, &d.effect_sigma));
-  std::string names;
-  for (const auto& e : d.effects) names += (names.empty() ? "" : " + ") + e;
-  m.description = nominal.description + " | augmented by hasel diagnose: " + (names.empty() ? "no effect" : names);
-  return m;
-}
-
 nlohmann::json report_json(const Diagnosis& d) {
   using nlohmann::json;
   json j;

@@ -1,0 +1,114 @@
+// Stage "rank and decide": the evidence of every candidate of a round (chi-square, AIC, BIC,
+// held-out chi-square, score, share of the excess explained), the round's decision (name the
+// best, ambiguous, or stop) and the verdict after the rounds.
+#include "hasel/discrepancy/stages.hpp"
+
+#include <algorithm>
+#include <cstdio>
+
+namespace hasel::discrepancy::stages {
+
+CandidateResult evidence(const Job& j, int round, const State& S, const Baseline& B) {
+  CandidateResult cr;
+  cr.effect = effect_info(j.effect).name;
+  cr.round = round;
+  cr.k = static_cast<int>(j.Q.fp.size());
+  cr.chi2_fit = j.fo.fit.total();
+  cr.chi2_holdout = j.fo.hold.total();
+  cr.aic = cr.chi2_fit + 2.0 * cr.k;
+  cr.bic = cr.chi2_fit + cr.k * B.lnn;
+  cr.score = cr.bic + cr.chi2_holdout;
+  cr.delta_score = S.score - cr.score;
+  cr.explained = (S.chi2 - (cr.chi2_fit + cr.chi2_holdout)) / std::max(S.chi2 - B.n_total, B.excess_floor);
+  model::ModelParams p;
+  apply(j.Q, j.fo.z.data(), p, cr.fitted);
+  cr.nominal_params = p;
+  for (std::size_t k = 0; k < j.Q.fp.size(); ++k)
+    cr.params.push_back({j.Q.fp[k].name, j.fo.z[k] * j.Q.fp[k].scale, j.fo.sigma[k], 0});
+  cr.seconds = j.seconds;
+  cr.finalist = j.finalist;
+  cr.iterations = j.iterations;
+  return cr;
+}
+
+Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, const Baseline& B, int round,
+                         const DiagnoseOptions& opt) {
+  Decision d;
+  std::sort(results.begin(), results.end(), [](const auto& a, const auto& b) {
+    if (a.finalist != b.finalist) return a.finalist;
+    return a.score < b.score;
+  });
+  d.results = std::move(results);
+  if (d.results.empty()) return d;
+  const auto& c1 = d.results[0];
+  d.decisive = c1.delta_score > opt.decisive;
+  // Clear margin: the runner-up is worse by the absolute margin and by 10 % of what the best
+  // candidate still leaves unexplained (its excess chi-square over the noise).
+  const double c1_excess = std::max(0.0, c1.chi2_fit + c1.chi2_holdout - B.n_total);
+  d.margin_ok = d.results.size() < 2 || d.results[1].score - c1.score > std::max(opt.margin, 0.1 * c1_excess);
+  d.total_explained = (B.chi2_total - (c1.chi2_fit + c1.chi2_holdout)) /
+                      std::max(B.chi2_total - B.n_total, B.excess_floor);
+  const bool can_continue = round < opt.max_rounds;
+  if (d.decisive && d.margin_ok && (c1.explained >= opt.explained || (can_continue && c1.explained >= 0.3))) {
+    d.action = Decision::kName;
+    return d;
+  }
+  if (d.decisive && !d.margin_ok && c1.explained >= opt.explained && S.named.empty())
+    d.action = Decision::kAmbiguous;
+  d.stop_reason = d.decisive ? (d.margin_ok ? "best candidate explains too little" : "no clear margin")
+                             : "no candidate gives decisive evidence";
+  return d;
+}
+
+void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason,
+              const DiagnoseOptions& opt, const Progress& say) {
+  const double final_explained = (B.chi2_total - S.chi2) / std::max(B.chi2_total - B.n_total, B.excess_floor);
+  const std::size_t n = B.fit.fit.n() + B.fit.hold.n();
+  // Structure below the noise: some residual test flagged the records, but the residuals
+  // carry no excess over the noise (the chi-square test passes on all data) and no candidate
+  // explains a material part of it (none was named). Sampling the input (the model
+  // interpolates the measured V between samples; the true V kinks between them) leaves such
+  // structure in effect-free records at a few per cent of the noise variance; it is not a
+  // discrepancy the data can attribute.
+  const bool below_noise = S.named.empty() && noise_consistent(B.chi2_total, n, opt);
+  if (D.verdict.empty() && below_noise) {
+    D.verdict = "no_discrepancy";
+    std::string flagged;
+    for (const auto& R : D.experiments)
+      for (const auto& f : R.noise_failures) flagged += (flagged.empty() ? "" : ", ") + R.source + ":" + f;
+    char b[200];
+    std::snprintf(b, sizeof b, "chi2/n %.4g over all %zu samples is consistent with the noise and no candidate explains a material part of it",
+                  B.chi2_total / std::max(1.0, B.n_total), n);
+    D.notes.push_back(std::string("residual structure below the noise level: ") + b + " (tests flagged: " + flagged + ")");
+    say("residual structure below the noise level (chi2 consistent, no candidate named): no discrepancy");
+  }
+  if (D.verdict.empty()) {
+    if (!S.named.empty() && final_explained >= opt.explained) {
+      D.verdict = "named";
+    } else {
+      D.verdict = "unexplained";
+      if (!S.named.empty()) {
+        D.notes.push_back("partially explained (" + std::to_string(100 * final_explained) + " % of the excess chi2) by:");
+        for (auto e : S.named) D.notes.push_back("  " + effect_name(e));
+        S.named.clear();
+        S.e = B.effects;
+        S.p = B.params;
+        S.sigma = EffectParams{};
+      }
+      // Where it sits: the worst regime of the worst experiment.
+      double worst = 0;
+      std::string where;
+      for (const auto& R : D.experiments)
+        for (const auto& s : R.regimes)
+          if (s.rms_q_sigma > worst) { worst = s.rms_q_sigma; where = R.source + ", regime " + s.regime; }
+      D.suggestion = "largest q residual: " + where + " (" + std::to_string(worst) + " sigma rms)" +
+                     (stop_reason.empty() ? "" : "; " + stop_reason);
+    }
+  }
+  for (auto e : S.named) D.effects.push_back(effect_name(e));
+  D.effect_params = S.e;
+  D.nominal_params = S.p;
+  D.effect_sigma = S.sigma;
+}
+
+}  // namespace hasel::discrepancy::stages

@@ -1,0 +1,124 @@
+// Stage "load": the records at their fit rate (fit_rate.hpp), the nominal parameters to refit,
+// the candidates and the baseline fit every later decision is measured against.
+#include "hasel/discrepancy/stages.hpp"
+
+#include <algorithm>
+#include <cstdio>
+
+namespace hasel::discrepancy::stages {
+namespace {
+
+double median(std::vector<double> x) {
+  if (x.empty()) return 0.0;
+  const auto mid = x.begin() + static_cast<long>(x.size() / 2);
+  std::nth_element(x.begin(), mid, x.end());
+  return *mid;
+}
+
+std::vector<FreeP> nominal_free_params(const model::ModelFile& nominal, const DiagnoseOptions& opt) {
+  std::vector<FreeP> out;
+  const auto specs = identify::default_specs(nominal.params);
+  for (auto id : opt.refit_nominal) {
+    FreeP f;
+    f.nominal = true;
+    f.nid = id;
+    f.name = identify::param_name(id);
+    const auto& sp = specs[static_cast<std::size_t>(id)];
+    f.lo = sp.lower;
+    f.hi = sp.upper;
+    const double v0 = identify::param_ref(nominal.params, id);
+    f.scale = std::abs(v0) > 1e-12 ? std::abs(v0) : sp.typical;
+    out.push_back(f);
+  }
+  return out;
+}
+
+}  // namespace
+
+/// Current with an offset taken only where the true current is zero in every catalogue effect:
+/// quiet samples at (near) zero voltage. identify's offset also uses DC holds, where leakage
+/// carries a real current.
+std::vector<double> corrected_current(const identify::PreparedExperiment& e) {
+  std::vector<double> i = e.i;
+  double vmax = 0;
+  for (double x : e.v) vmax = std::max(vmax, std::abs(x));
+  std::vector<double> quiet;
+  for (std::size_t j = 2; j + 2 < e.size(); ++j)
+    if (std::abs(e.v[j]) < 0.03 * vmax && std::abs(e.v[j + 2] - e.v[j - 2]) < 0.01 * vmax)
+      quiet.push_back(e.i[j] + e.current_offset_A);
+  if (quiet.size() > 20) {
+    const double off = median(quiet);
+    for (double& x : i) x = x + e.current_offset_A - off;
+  }
+  return i;
+}
+
+Baseline load(const model::ModelFile& nominal, const std::vector<identify::PreparedExperiment>& fit,
+              const std::vector<identify::PreparedExperiment>& holdout, const DiagnoseOptions& opt,
+              const Progress& say) {
+  if (fit.empty()) throw std::invalid_argument("diagnose: no experiment to fit");
+  Baseline B;
+  Problem& P = B.P;
+  P.base_p = nominal.params;
+  P.base_e = effects_from_json(nominal.effects);
+  P.use_current = opt.use_current;
+  P.integ = opt.integrator;
+  B.effects = P.base_e;
+  // The fit records: each experiment at the rate chosen (and validated) for it.
+  {
+    std::vector<const identify::PreparedExperiment*> all;
+    for (const auto& e : fit) all.push_back(&e);
+    for (const auto& e : holdout) all.push_back(&e);
+    std::vector<FitRecord> recs(all.size());
+    std::vector<std::string> logs(all.size());
+    parallel_for(all.size(), opt.num_threads, [&](std::size_t k) {
+      const auto& e = *all[k];
+      const auto i = corrected_current(e);
+      const auto le = opt.load_events.find(e.source);
+      recs[k] = make_fit_record(e, i, identify::noise_sigma(i), P.base_p, P.base_e, P.integ, P.use_current,
+                                opt.fit_rate, &logs[k],
+                                le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second);
+    });
+    for (std::size_t k = 0; k < all.size(); ++k) {
+      say(logs[k]);
+      (k < fit.size() ? P.fit : P.hold).push_back(std::move(recs[k]));
+    }
+  }
+  B.candidates = opt.candidates;
+  if (B.candidates.empty())
+    for (const auto& c : catalogue()) B.candidates.push_back(c.effect);
+  B.nominal_fp = nominal_free_params(nominal, opt);
+
+  // Baseline (nominal, possibly refitted).
+  say("baseline: simulating the nominal model on " + std::to_string(fit.size()) + " fit + " +
+      std::to_string(holdout.size()) + " held-out experiments");
+  P.fp = B.nominal_fp;
+  B.fit = run_fit(P, {z_of(P.fp, P.base_p, P.base_e)}, opt);
+  {
+    model::ModelParams p;
+    EffectParams e;
+    apply(P, B.fit.z.data(), p, e);
+    P.base_p = p;
+  }
+  B.params = P.base_p;
+  const auto& base = B.fit;
+  B.lnn = std::log(std::max<double>(2.0, static_cast<double>(base.fit.n())));
+  B.score = base.fit.total() + static_cast<double>(B.nominal_fp.size()) * B.lnn + base.hold.total();
+  B.chi2_total = base.fit.total() + base.hold.total();
+  B.n_total = static_cast<double>(base.fit.n() + base.hold.n());
+  // The excess chi-square a candidate must explain is never taken below its own noise
+  // fluctuation sqrt(2 n): below that there is nothing to explain, and a decisive but small
+  // gain (an effect fitting a sampling artefact, e.g. mass_scale 0.9999 on an effect-free
+  // staircase at 250 Hz: chi2 -19 of 6500) must not count as explaining all of it.
+  B.excess_floor = std::sqrt(2.0 * std::max(1.0, B.n_total));
+  {
+    char b[200];
+    std::snprintf(b, sizeof b, "baseline chi2/n: fit %.4g (n %zu), held-out %.4g (n %zu)",
+                  base.fit.total() / std::max<std::size_t>(1, base.fit.n()), base.fit.n(),
+                  base.hold.n() ? base.hold.total() / base.hold.n() : 0.0, base.hold.n());
+    say(b);
+  }
+  return B;
+}
+
+}  // namespace hasel::discrepancy::stages
