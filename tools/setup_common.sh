@@ -11,7 +11,8 @@ HASEL_PACKAGES=(
   libceres-dev                         # least squares (identification)
   libgtest-dev libgmock-dev libbenchmark-dev
   libsqlite3-dev sqlite3               # recordings
-  gnuplot-nox                          # report plots
+  gnuplot-nox fonts-dejavu-core        # figures (pngcairo + svg terminals; the font they use)
+  libpng-dev                           # common/plot reads PNGs back (figure checks)
   iproute2                             # network-namespace test
 )
 # Test-only: validates the generated compose files without a Docker engine (tests/deploy).
