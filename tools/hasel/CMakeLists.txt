@@ -1,6 +1,11 @@
+# The figures of the tool (plot_figures.*): a library so tests/plot can render them directly.
+add_library(hasel_figures STATIC plot_figures.cpp run_dir.cpp)
+target_include_directories(hasel_figures PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(hasel_figures PUBLIC hasel_plot hasel_control_sim hasel_identify hasel_io hasel_model)
+
 # `hasel` sub-command sources: every cmd_*.cpp in this folder.
 file(GLOB HASEL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
 add_executable(hasel main.cpp ${HASEL_CLI_SOURCES})
-target_link_libraries(hasel PRIVATE hasel_control_sim hasel_identify hasel_discrepancy hasel_sim hasel_io
+target_link_libraries(hasel PRIVATE hasel_figures hasel_plot hasel_control_sim hasel_identify hasel_discrepancy hasel_sim hasel_io
   hasel_model hasel_recording hasel_deploy CLI11::CLI11)
 target_compile_definitions(hasel PRIVATE HASEL_SOURCE_DIR="${HASEL_SOURCE_DIR}")

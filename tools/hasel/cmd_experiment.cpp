@@ -1,6 +1,8 @@
 // hasel experiment <scenario.json>: runs a closed-loop scenario in process (simulator + sensor
 // model + estimator + IDA-PBC controller + amplifier model), prints a metrics table per
-// controller and writes one experiment CSV per controller.
+// controller, writes one experiment CSV per controller and draws its figure (`hasel plot`: the
+// paper's layout for the scenario, plus the Bode summary when the runs hold sines of several
+// frequencies; --no-plot: none).
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -21,6 +23,7 @@ struct ExperimentArgs {
   double mass_scale = 0, stiffness_scale = 0;
   double q_noise_m = -1;
   bool no_csv = false;
+  bool no_plot = false;
 };
 
 std::string controller_path(const std::string& name, const std::string& scenario_path) {
@@ -81,8 +84,10 @@ void run_experiment(const ExperimentArgs& a) {
       cfg.name.c_str(), a.scenario.c_str(),
       cfg.duration_s > 0 ? cfg.duration_s : cfg.reference.duration_s(), cfg.plant.load_mass_kg,
       cfg.plant.mass_scale, cfg.plant.stiffness_scale, cfg.sensors.q_noise_m, cfg.period_s);
+  std::vector<std::string> csvs;
   for (const auto& name : ctls) {
-    const auto cf = control::load_controller_file(controller_path(name, a.scenario));
+    const std::string cpath = controller_path(name, a.scenario);
+    const auto cf = control::load_controller_file(cpath);
     const auto run_cfg = control::with_controller(cfg, cf);
     const auto r = control::run_closed_loop(run_cfg);
     print_metrics(cf.controller.name, r);
@@ -91,9 +96,18 @@ void run_experiment(const ExperimentArgs& a) {
       const auto path =
           (std::filesystem::path(a.out_dir) / (cfg.name + "__" + cf.controller.name + ".csv"))
               .string();
-      io::write_experiment(control::to_experiment(r, run_cfg), path);
+      io::Experiment e = control::to_experiment(r, run_cfg);
+      e.meta["scenario"] = std::filesystem::absolute(a.scenario).lexically_normal().string();
+      e.meta["controller_file"] = std::filesystem::absolute(cpath).lexically_normal().string();
+      e.meta["controller"] = cf.controller.name;
+      io::write_experiment(e, path);
       std::printf("   wrote %s\n", path.c_str());
+      if (!r.failed) csvs.push_back(path);
     }
+  }
+  if (!a.no_plot && !csvs.empty()) {
+    std::printf("\n");
+    plot_inputs(csvs);
   }
 }
 
@@ -112,7 +126,8 @@ void register_experiment(CLI::App& app) {
   sub->add_option("--mass-scale", a->mass_scale, "plant load mass x this (robustness)");
   sub->add_option("--stiffness-scale", a->stiffness_scale, "plant spring stiffness x this");
   sub->add_option("--q-noise", a->q_noise_m, "laser noise sigma [m]");
-  sub->add_flag("--no-csv", a->no_csv, "do not write CSVs");
+  sub->add_flag("--no-csv", a->no_csv, "do not write CSVs (nor figures)");
+  sub->add_flag("--no-plot", a->no_plot, "do not draw the figures");
   sub->callback([a] { run_experiment(*a); });
 }
 

@@ -1,8 +1,11 @@
 // hasel identify: fit the model's coefficients (paper eq. 33) to experiment CSVs, print the
-// estimates with standard errors and the fit per experiment, write a fitted model file.
+// estimates with standard errors and the fit per experiment, write a fitted model file and one
+// figure per experiment beside it (<out>.fit_<k>_<source>.png/.svg: measured vs the initial and
+// the identified model; --no-plot: none).
 // Method: common/identify/README.md.
 #include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -10,6 +13,7 @@
 #include <stdexcept>
 
 #include "commands.hpp"
+#include "plot_figures.hpp"
 #include "hasel/identify/identify.hpp"
 #include "hasel/model/model_file.hpp"
 
@@ -30,6 +34,7 @@ struct IdentifyArgs {
   int substeps = 2;
   int threads = 2;
   bool no_force = false, no_output_error = false, fit_current = false, quiet = false;
+  bool no_plot = false;
   std::string charge = "voltage";
 };
 
@@ -136,6 +141,12 @@ void run_identify(const IdentifyArgs& a) {
   model::validate(out.params, a.out);
   model::save_model_file(out, a.out);
   std::printf("\nwrote %s (%.1f s)\n", a.out.c_str(), res.total_time_s);
+  if (!a.no_plot) {
+    const std::string stem = (std::filesystem::path(a.out).parent_path() /
+                              std::filesystem::path(a.out).stem()).string();
+    for (const auto& png : write_identification_figures(exps, mf.params, res.params, stem + ".fit_"))
+      std::printf("wrote %s (+ .svg, .csv)\n", png.c_str());
+  }
 }
 
 }  // namespace
@@ -163,6 +174,7 @@ void register_identify(CLI::App& app) {
   sub->add_flag("--no-output-error", a->no_output_error, "force fit only");
   sub->add_flag("--fit-current", a->fit_current, "output error also fits the current i");
   sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
+  sub->add_flag("--no-plot", a->no_plot, "do not draw the measured-vs-model figures");
   sub->callback([a] { run_identify(*a); });
 }
 

@@ -17,40 +17,13 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "plot_figures.hpp"
 #include "hasel/control/config_files.hpp"
 #include "hasel/control/metrics.hpp"
 #include "hasel/io/experiment_csv.hpp"
 
 namespace hasel::cli {
 namespace {
-
-// Holds and ramps from a sampled piecewise-linear q_ref (fallback without a scenario).
-control::Trajectory trajectory_from_samples(const std::vector<double>& t,
-                                            const std::vector<double>& qr) {
-  control::Trajectory tr(qr.empty() ? 0.0 : qr.front());
-  if (t.size() < 2) return tr;
-  const double tol = 1e-10;  // [m] per sample: a change of slope smaller than this is the same segment
-  std::size_t i0 = 0;
-  auto close = [&](std::size_t a, std::size_t b) {  // segment over samples a..b
-    const double d = t[b] - t[a];
-    if (d <= 0) return;
-    if (std::fabs(qr[b] - qr[a]) < tol)
-      tr.hold(d);
-    else
-      tr.ramp(qr[b], d);
-  };
-  for (std::size_t i = 1; i + 1 < t.size(); ++i) {
-    const double d0 = qr[i] - qr[i - 1], d1 = qr[i + 1] - qr[i];
-    const double h0 = t[i] - t[i - 1], h1 = t[i + 1] - t[i];
-    if (!(h0 > 0 && h1 > 0)) continue;
-    if (std::fabs(d1 - d0 * h1 / h0) > tol) {  // slope changes at sample i
-      close(i0, i);
-      i0 = i;
-    }
-  }
-  close(i0, t.size() - 1);
-  return tr;
-}
 
 void print_table(const control::Metrics& m) {
   std::printf("   max |e| %.4f mm   RMS e %.4f mm   max e_r on plateaus %.3f %%\n",
@@ -85,52 +58,12 @@ void print_table(const control::Metrics& m) {
 
 void print_csv_metrics(const std::string& csv_path, const std::string& scenario_arg) {
   const io::Experiment e = io::read_experiment(csv_path);
-  if (!e.has("q_ref_m"))
-    throw std::runtime_error(csv_path + ": no q_ref_m column (a closed-loop run is needed)");
-  std::vector<double> t = e.column("t_s");
-  // Lockstep recordings: sample times are simulation times; shift to the reference's clock.
-  if (e.meta.contains("t0_sample_time_ns") && e.meta["t0_sample_time_ns"].is_number()) {
-    const double t0 = e.meta["t0_sample_time_ns"].get<double>() * 1e-9;
-    if (t0 != 0 && std::fabs(t0) < 1e6) {
-      for (double& x : t) x += t0;
-    }
-  }
-  std::string q_name = "q_m";
-  if (e.has("q_true_m")) {
-    bool finite = true;
-    for (double x : e.column("q_true_m")) finite = finite && std::isfinite(x);
-    if (finite) q_name = "q_true_m";
-  }
-  const std::string v_name = e.has("v_cmd_V") ? "v_cmd_V" : "v_V";
-  const auto& q = e.column(q_name);
-  const auto& qr = e.column("q_ref_m");
-  const auto& v = e.column(v_name);
-
-  std::string scenario = scenario_arg;
-  if (scenario.empty() && e.meta.contains("scenario") && e.meta["scenario"].is_string()) {
-    scenario = e.meta["scenario"].get<std::string>();
-    if (!std::filesystem::exists(scenario)) {
-      std::printf("   (scenario %s of the sidecar not found: segments from q_ref_m)\n",
-                  scenario.c_str());
-      scenario.clear();
-    }
-  }
-  control::Trajectory ref;
-  control::MetricsConfig mc;
-  std::vector<std::pair<double, double>> loads;
-  if (!scenario.empty()) {
-    const auto sf = control::load_scenario_file(scenario);
-    ref = sf.config.reference;
-    mc = sf.config.metrics;
-    for (const auto& l : sf.config.plant.load_changes) loads.emplace_back(l.t_s, l.mass_kg);
-  } else {
-    ref = trajectory_from_samples(t, qr);
-  }
-  const auto m = control::compute_metrics({t, q, qr, v, v}, ref, loads, mc);
+  const CsvMetrics r = csv_metrics(e, scenario_arg);
+  if (!r.note.empty()) std::printf("   (%s)\n", r.note.c_str());
   std::printf("\n== metrics of %s (%zu rows, %.3f s; q from %s, v from %s; segments from %s)\n",
-              csv_path.c_str(), e.rows(), t.empty() ? 0.0 : t.back() - t.front(), q_name.c_str(),
-              v_name.c_str(), scenario.empty() ? "q_ref_m" : scenario.c_str());
-  print_table(m);
+              csv_path.c_str(), e.rows(), r.t.empty() ? 0.0 : r.t.back() - r.t.front(),
+              r.q_name.c_str(), r.v_name.c_str(), r.scenario.empty() ? "q_ref_m" : r.scenario.c_str());
+  print_table(r.metrics);
 }
 
 void register_metrics(CLI::App& app) {

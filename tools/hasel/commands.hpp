@@ -3,6 +3,8 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <string>
+#include <vector>
 
 namespace hasel::cli {
 
@@ -17,7 +19,13 @@ void register_metrics(CLI::App& app);
 void register_rig(CLI::App& app);
 void register_launch(CLI::App& app);   // cmd_launch.cpp: deployments on this machine
 void register_compose(CLI::App& app);  // cmd_compose.cpp: their docker-compose files
+void register_plot(CLI::App& app);     // cmd_plot.cpp: figures
 // cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV.
 void print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
+// cmd_plot.cpp (also used by rig, experiment): figures of recordings, CSVs and folders (see
+// there); returns the PNGs written.
+std::vector<std::string> plot_inputs(const std::vector<std::string>& inputs,
+                                     const std::string& out_dir = {},
+                                     const std::string& scenario = {});
 
 }  // namespace hasel::cli

@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   hasel::cli::register_rig(app);
   hasel::cli::register_launch(app);
   hasel::cli::register_compose(app);
+  hasel::cli::register_plot(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
