@@ -3,7 +3,7 @@ add_library(hasel_discrepancy src/effects.cpp src/diagnose.cpp src/report.cpp sr
   src/fit_rate.cpp)
 target_include_directories(hasel_discrepancy PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hasel_discrepancy PUBLIC hasel_identify hasel_model hasel_io Ceres::ceres
-  Eigen3::Eigen)
+  Eigen3::Eigen PRIVATE hasel_plot)
 
 # Benchmark (prints figures; not a ctest).
 add_executable(bench_discrepancy bench/bench_discrepancy.cpp bench/suite.cpp)

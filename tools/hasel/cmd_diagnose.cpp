@@ -1,6 +1,6 @@
 // hasel diagnose: simulate the model with each experiment's measured voltage, locate where the
 // residuals sit, name the catalogue effect that explains them, write the augmented model file and
-// a report (report.json, report.md, SVG plots). Method: common/discrepancy/README.md.
+// a report (report.json, report.md, one figure per experiment: PNG + SVG; --no-plot: none). Method: common/discrepancy/README.md.
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -20,7 +20,7 @@ struct DiagnoseArgs {
   std::string model_path, out;
   std::vector<std::string> data, holdout, refit, candidates;
   double mass_kg = 0, rate_Hz = 0, fit_rate_Hz = 0, t_begin_s = 0, t_end_s = 0;
-  bool no_current = false, quiet = false;
+  bool no_current = false, quiet = false, no_plot = false;
   int rounds = 2, max_iterations = 40, threads = 2, substeps = 2;
 };
 
@@ -79,7 +79,7 @@ void run_diagnose(const DiagnoseArgs& a) {
       std::fflush(stdout);
     };
   const auto d = discrepancy::diagnose(mf, fit, hold, o);
-  discrepancy::write_report(mf, d, a.out);
+  discrepancy::write_report(mf, d, a.out, !a.no_plot);
   std::printf("\nverdict: %s", d.verdict.c_str());
   for (const auto& e : d.effects) std::printf(" %s", e.c_str());
   std::printf("\n%s\n", d.suggestion.c_str());
@@ -87,7 +87,8 @@ void run_diagnose(const DiagnoseArgs& a) {
     std::printf("  %-50s %-9s fit q %7.2f -> %7.2f %%  i %7.2f -> %7.2f %%\n", R.source.c_str(),
                 R.holdout ? "held out" : "fit", R.nominal.fit_q, R.augmented.fit_q, R.nominal.fit_i,
                 R.augmented.fit_i);
-  std::printf("wrote %s/report.json, report.md, plots%s (%.1f s)\n", a.out.c_str(),
+  std::printf("wrote %s/report.json, report.md%s%s (%.1f s)\n", a.out.c_str(),
+              a.no_plot ? "" : ", figures plot_*.png/.svg",
               d.effects.empty() ? "" : ", augmented_model.json", d.seconds);
 }
 
@@ -115,6 +116,7 @@ void register_diagnose(CLI::App& app) {
   sub->add_option("--threads", a->threads, "threads for Ceres");
   sub->add_flag("--no-current", a->no_current, "fit and test the stroke only (untrusted current monitor)");
   sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
+  sub->add_flag("--no-plot", a->no_plot, "do not draw the figures");
   sub->callback([a] { run_diagnose(*a); });
 }
 

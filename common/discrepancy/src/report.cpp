@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "hasel/discrepancy/diagnose.hpp"
+#include "hasel/plot/comparison.hpp"
 
 namespace hasel::discrepancy {
 namespace {
@@ -14,86 +15,6 @@ std::string fmt(const char* f, double x) {
   char b[64];
   std::snprintf(b, sizeof b, f, x);
   return b;
-}
-
-struct Series {
-  std::string name, color;
-  const std::vector<double>* y;
-};
-
-/// One panel of a stacked SVG plot: polylines over t, decimated to <= 1500 points (min/max kept).
-void panel(std::ostream& os, double x0, double y0, double w, double h, const std::string& title,
-           const std::vector<double>& t, const std::vector<Series>& ss, double yscale,
-           const std::string& unit) {
-  double lo = INFINITY, hi = -INFINITY;
-  for (const auto& s : ss)
-    for (double v : *s.y)
-      if (std::isfinite(v)) { lo = std::min(lo, v * yscale); hi = std::max(hi, v * yscale); }
-  if (!(hi > lo)) { lo -= 1; hi += 1; }
-  const double pad = 0.05 * (hi - lo);
-  lo -= pad; hi += pad;
-  const double t0 = t.front(), t1 = t.back();
-  auto X = [&](double tt) { return x0 + 60 + (w - 70) * (tt - t0) / std::max(t1 - t0, 1e-12); };
-  auto Y = [&](double v) { return y0 + 20 + (h - 40) * (1 - (v - lo) / (hi - lo)); };
-  os << "<rect x='" << x0 + 60 << "' y='" << y0 + 20 << "' width='" << w - 70 << "' height='" << h - 40
-     << "' fill='none' stroke='#888'/>\n";
-  os << "<text x='" << x0 + 62 << "' y='" << y0 + 14 << "' font-size='12'>" << title << " [" << unit << "]</text>\n";
-  for (int k = 0; k <= 4; ++k) {
-    const double v = lo + (hi - lo) * k / 4;
-    os << "<text x='" << x0 + 2 << "' y='" << Y(v) + 4 << "' font-size='10'>" << fmt("%.4g", v) << "</text>\n";
-  }
-  os << "<text x='" << x0 + w - 60 << "' y='" << y0 + h - 4 << "' font-size='10'>t [s] " << fmt("%.3g", t0)
-     << " .. " << fmt("%.3g", t1) << "</text>\n";
-  double lx = x0 + 200;
-  for (const auto& s : ss) {
-    const std::size_t n = s.y->size();
-    const std::size_t stride = std::max<std::size_t>(1, n / 1500);
-    os << "<polyline fill='none' stroke-width='1' stroke='" << s.color << "' points='";
-    for (std::size_t a = 0; a < n; a += stride) {
-      const std::size_t b = std::min(n, a + stride);
-      std::size_t imin = a, imax = a;
-      for (std::size_t j = a; j < b; ++j) {
-        if ((*s.y)[j] < (*s.y)[imin]) imin = j;
-        if ((*s.y)[j] > (*s.y)[imax]) imax = j;
-      }
-      for (std::size_t j : {std::min(imin, imax), std::max(imin, imax)})
-        if (std::isfinite((*s.y)[j]))
-          os << fmt("%.1f", X(t[j])) << "," << fmt("%.1f", Y((*s.y)[j] * yscale)) << " ";
-    }
-    os << "'/>\n<text x='" << lx << "' y='" << y0 + 14 << "' font-size='11' fill='" << s.color << "'>" << s.name << "</text>\n";
-    lx += 110;
-  }
-}
-
-void write_svg(const ExperimentReport& R, const std::string& path, bool has_aug) {
-  std::ofstream os(path);
-  const double W = 1000, H = 220;
-  const int panels = 4;
-  os << "<svg xmlns='http://www.w3.org/2000/svg' width='" << W << "' height='" << H * panels + 30
-     << "' font-family='sans-serif'>\n<rect width='100%' height='100%' fill='white'/>\n";
-  os << "<text x='10' y='18' font-size='14'>" << R.source << (R.holdout ? " (held out)" : " (fitted)") << "</text>\n";
-  std::vector<double> rn(R.q.size()), ra(R.q.size()), rin(R.q.size()), ria(R.q.size());
-  for (std::size_t j = 0; j < R.q.size(); ++j) {
-    rn[j] = R.q_valid[j] ? R.q[j] - R.q_nom[j] : NAN;
-    ra[j] = R.q_valid[j] && has_aug ? R.q[j] - R.q_aug[j] : NAN;
-    rin[j] = R.i[j] - R.i_nom[j];
-    ria[j] = has_aug ? R.i[j] - R.i_aug[j] : NAN;
-  }
-  std::vector<double> qm(R.q);
-  for (std::size_t j = 0; j < qm.size(); ++j) if (!R.q_valid[j]) qm[j] = NAN;
-  std::vector<Series> s1{{"measured", "#000000", &qm}, {"nominal", "#d62728", &R.q_nom}};
-  if (has_aug) s1.push_back({"augmented", "#1f77b4", &R.q_aug});
-  panel(os, 0, 30, W, H, "stroke q", R.t, s1, 1e3, "mm");
-  std::vector<Series> s2{{"nominal", "#d62728", &rn}};
-  if (has_aug) s2.push_back({"augmented", "#1f77b4", &ra});
-  panel(os, 0, 30 + H, W, H, "q residual (measured - model)", R.t, s2, 1e6, "um");
-  std::vector<Series> s3{{"measured", "#000000", &R.i}, {"nominal", "#d62728", &R.i_nom}};
-  if (has_aug) s3.push_back({"augmented", "#1f77b4", &R.i_aug});
-  panel(os, 0, 30 + 2 * H, W, H, "current i", R.t, s3, 1e6, "uA");
-  std::vector<Series> s4{{"nominal", "#d62728", &rin}};
-  if (has_aug) s4.push_back({"augmented", "#1f77b4", &ria});
-  panel(os, 0, 30 + 3 * H, W, H, "i residual", R.t, s4, 1e6, "uA");
-  os << "</svg>\n";
 }
 
 std::string safe_name(std::string s) {
@@ -256,11 +177,13 @@ std::string report_markdown(const Diagnosis& d) {
       << fmt("%.1f", T.hold_drift_z) << ") | " << fmt("%.3f", T.loop_area) << " (" << fmt("%.1f", T.loop_area_z) << ") | "
       << fmt("%.2f", T.corr_i_V) << " |\n";
   }
-  o << "\nPlots: one SVG per experiment (measured / nominal / augmented, residuals).\n";
+  o << "\nFigures: plot_<k>_<experiment>.png / .svg per experiment (measured / nominal / augmented, "
+       "residuals, voltage; the series in .csv, drawn again by `hasel plot <this folder>`).\n";
   return o.str();
 }
 
-void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std::string& dir) {
+void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std::string& dir,
+                  bool figures) {
   std::filesystem::create_directories(dir);
   {
     std::ofstream f(dir + "/report.json");
@@ -272,8 +195,19 @@ void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std
   }
   if (!d.effects.empty()) model::save_model_file(augmented_model(nominal, d), dir + "/augmented_model.json");
   int k = 0;
-  for (const auto& R : d.experiments)
-    write_svg(R, dir + "/plot_" + std::to_string(k++) + "_" + safe_name(R.source) + ".svg", !R.q_aug.empty());
+  for (const auto& R : d.experiments) {
+    if (!figures) break;
+    plot::ComparisonData c;
+    c.title = R.source + (R.holdout ? " (held out)" : " (fitted)");
+    c.t = R.t;
+    c.v = R.v;
+    c.q = R.q;
+    c.i = R.i;
+    c.q_valid = R.q_valid;
+    c.models.push_back({"nominal", R.q_nom, R.i_nom});
+    if (!R.q_aug.empty()) c.models.push_back({"augmented", R.q_aug, R.i_aug});
+    plot::write_comparison(c, dir + "/plot_" + std::to_string(k++) + "_" + safe_name(R.source));
+  }
 }
 
 }  // namespace hasel::discrepancy
