@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "hasel/recording/rig_topics.hpp"
@@ -74,6 +75,7 @@ void apply_config_json(RecorderConfig& c, const json& j, const std::string& sour
       }
       c.duration_s = v.get<double>();
     } else if (k == "run_config_files") strings(c.run_config_files);
+    else if (k == "attach_files") strings(c.attach_files);
     else if (k == "description" || k == "comment") continue;  // free text
     else throw ConfigError(key_error(source, k, "unknown key"));
   }
@@ -152,6 +154,17 @@ RecorderNode::RecorderNode(const RecorderConfig& cfg, Clock::time_point now)
       throw ConfigError(f + ": run-config file is not valid JSON: " + e.what());
     }
     writer_.add_run_config(std::move(row));
+  }
+  std::set<std::string> stored;
+  std::vector<std::string> to_attach = cfg.run_config_files;
+  to_attach.insert(to_attach.end(), cfg.attach_files.begin(), cfg.attach_files.end());
+  for (const std::string& f : to_attach) {
+    try {
+      for (const auto& a : recording::attachments_of(f))
+        if (stored.insert(a.path).second) writer_.add_file(a);
+    } catch (const recording::RecordingError& e) {
+      throw ConfigError(e.what());
+    }
   }
   flush();
 }

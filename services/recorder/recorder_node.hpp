@@ -34,6 +34,9 @@ struct RecorderConfig {
   int status_ms = 1000;   // 0: no periodic status line
   double duration_s = 0;  // 0: until SIGINT/SIGTERM
   std::vector<std::string> run_config_files;  // stored in run_configs (origin "file:<path>")
+  // Stored in the table `files` with the files they name (scenario, controller, model); the
+  // run-config files are stored there too.
+  std::vector<std::string> attach_files;
 };
 
 // Applies the keys of a JSON object (same names as the fields above) on top of `cfg`.

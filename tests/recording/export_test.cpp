@@ -97,14 +97,53 @@ TEST(Export, AmplifierOutputAndConfigMassWithoutTruth) {
   ExportOptions o;
   o.actuator = 1;
   const ExportResult r = export_experiment(db, o);
-  EXPECT_EQ(r.v_source, "AmplifierStatus.output_V");
+  // No SimTruth: hardware. v_V is the amplifier's measured output (the monitor), which
+  // Measurement carries from the first sample on.
+  EXPECT_EQ(r.v_source, "Measurement.v_monitor_V");
   const auto csv = (dir / "out.csv").string();
   io::write_experiment(r.experiment, csv);
   const io::Experiment e = io::read_experiment(csv);
-  ASSERT_EQ(e.rows(), 99u);
-  EXPECT_DOUBLE_EQ(e.column("v_V")[0], 20.0);
+  ASSERT_EQ(e.rows(), 100u);
+  EXPECT_DOUBLE_EQ(e.column("v_V")[0], 100 + 1);
+  ASSERT_TRUE(e.has("v_monitor_V"));
+  EXPECT_DOUBLE_EQ(e.column("v_monitor_V")[10], e.column("v_V")[10]);
   EXPECT_DOUBLE_EQ(e.meta.at("load_mass_kg").get<double>(), 0.2);  // from the run config
   EXPECT_FALSE(e.has("q_true_m"));
+}
+
+TEST(Export, HardwareVoltageIsTheMonitorAndTheDacCommandIsKept) {
+  const auto dir = temp_dir();
+  const auto db = (dir / "hw.db").string();
+  {
+    RecordingWriter w(db, rig_topic_schemas());
+    for (int k = 0; k < 50; ++k) {
+      const int64_t t = 1'000'000'000 + k * 1'000'000;
+      auto m = test::measurement(3, k, t, 1e-4 * k);
+      m.v_monitor_V = 900.0 + k;  // the amplifier lags the command: 1000 + 10 k
+      put(w, m);
+      auto d = test::zeroed<msg::DacCommand>();
+      d.actuator_id = 3;
+      d.seq = k;
+      d.sample_time_ns = t;
+      d.dac_V = 1.0 + 0.01 * k;
+      const size_t i = idx(hasel::dds::TopicTraits<msg::DacCommand>::name);
+      w.append(i, encode_rig_sample(i, &d), 1, 0, "rig");
+    }
+    RunConfigRow rc;
+    rc.origin = "file:rig_iio.json";
+    rc.config_json = R"({"amplifier_output": {"gain_V_per_V": 1000}})";
+    w.add_run_config(rc);
+    w.close();
+  }
+  const ExportResult r = export_experiment(db);
+  EXPECT_EQ(r.v_source, "Measurement.v_monitor_V");
+  EXPECT_EQ(r.partition, "rig");
+  const io::Experiment& e = r.experiment;
+  ASSERT_EQ(e.rows(), 50u);
+  EXPECT_DOUBLE_EQ(e.column("v_V")[20], 920.0);
+  EXPECT_DOUBLE_EQ(e.column("v_monitor_V")[20], 920.0);
+  ASSERT_TRUE(e.has("v_dac_V"));
+  EXPECT_NEAR(e.column("v_dac_V")[20], 1200.0, 1e-9);
 }
 
 TEST(Export, ErrorsNameTheFile) {

@@ -36,6 +36,8 @@ TopicSchema small_schema() {
   return t;
 }
 
+void write_file(const std::filesystem::path& p, const std::string& text) { std::ofstream(p) << text; }
+
 int64_t sql_count(const std::string& db, const std::string& sql) {
   sqlite3* h = nullptr;
   EXPECT_EQ(sqlite3_open_v2(db.c_str(), &h, SQLITE_OPEN_READONLY, nullptr), SQLITE_OK);
@@ -165,6 +167,39 @@ TEST(Writer, RoundTripWithoutDds) {
   EXPECT_EQ(sql_count(db, "SELECT COUNT(*) FROM test_stream WHERE note = 'n7'"), 1);
   EXPECT_EQ(sql_count(db, "SELECT samples FROM topics WHERE topic = 'test/stream'"), 250);
   EXPECT_EQ(sql_count(db, "SELECT COUNT(*) FROM fields"), 6);
+}
+
+TEST(Writer, ClosedRecordingHasIndexVersionFilesAndNoWal) {
+  namespace fs = std::filesystem;
+  const auto dir = temp_dir();
+  const auto db = (dir / "idx.db").string();
+  write_file(dir / "scenario.json", R"({"schema": "hasel-scenario/1", "name": "s"})");
+  {
+    RecordingWriter w(db, {small_schema()});
+    w.add_file(read_attachment((dir / "scenario.json").string()));
+    for (int i = 0; i < 10; ++i)
+      w.append(0, Row{int64_t{i}, int64_t{1000 * i}, int64_t{i % 2}, 0.001 * i, int64_t{0}, std::string("x")}, 1, 0);
+    w.flush();
+    EXPECT_TRUE(fs::exists(db + "-wal")) << "WAL mode while recording";
+    w.close();
+  }
+  EXPECT_FALSE(fs::exists(db + "-wal"));
+  EXPECT_FALSE(fs::exists(db + "-shm"));
+  {
+    RecordingReader r(db);
+    EXPECT_EQ(r.count("test/stream"), 10);
+    EXPECT_FALSE(r.meta().at("hasel_version").empty());
+    EXPECT_NE(r.meta().at("hasel_version"), "unknown") << "built from a git checkout";
+    const auto files = r.files();
+    ASSERT_EQ(files.size(), 1u);
+    EXPECT_EQ(files[0].role, "scenario");
+    EXPECT_EQ(files[0].path, (dir / "scenario.json").string());
+    EXPECT_EQ(files[0].content, R"({"schema": "hasel-scenario/1", "name": "s"})");
+  }
+  EXPECT_FALSE(fs::exists(db + "-wal")) << "a reader leaves nothing either";
+  EXPECT_FALSE(fs::exists(db + "-shm"));
+  EXPECT_EQ(sql_count(db, "SELECT COUNT(*) FROM sqlite_master WHERE type='index' AND "
+                          "name='test_stream_by_time' AND sql LIKE '%(actuator_id, sample_time_ns)%'"), 1);
 }
 
 TEST(Writer, RefusesExistingFileAndNamesIt) {

@@ -173,6 +173,45 @@ TEST(RecorderNode, RecordsCountsLossAndRunConfigsWithoutDds) {
   EXPECT_EQ(r.meta().at("recorder.partitions"), "sim");
 }
 
+TEST(RecorderNode, StoresTheRunConfigAndTheFilesItNames) {
+  const auto dir = temp_dir();
+  std::filesystem::create_directories(dir / "scenarios");
+  std::filesystem::create_directories(dir / "models");
+  write_file(dir / "models" / "m.json", R"({"schema": "hasel-model/1", "params": {}})");
+  write_file(dir / "scenarios" / "s.json",
+             R"({"schema": "hasel-scenario/1", "plant": {"model_file": "../models/m.json"}})");
+  write_file(dir / "ctl.json", R"({"schema": "hasel-controller/1", "name": "c"})");
+  write_file(dir / "rig.json", R"({"schema": "hasel-services/1", "scenario": "scenarios/s.json",
+                                   "controller_file": "ctl.json", "plant_simulator": {"model": "models/m.json"}})");
+  recorder::RecorderConfig cfg;
+  cfg.output = (dir / "files.db").string();
+  cfg.run_config_files = {(dir / "rig.json").string()};
+  {
+    recorder::RecorderNode node(cfg);
+    node.close();
+  }
+  RecordingReader r(cfg.output);
+  const auto files = r.files();
+  ASSERT_EQ(files.size(), 4u);  // the model once, though named twice
+  EXPECT_EQ(files[0].role, "run_config");
+  EXPECT_EQ(files[1].role, "scenario");
+  EXPECT_EQ(files[2].role, "model");
+  EXPECT_EQ(files[2].path, (dir / "models" / "m.json").string());
+  EXPECT_EQ(files[2].content, R"({"schema": "hasel-model/1", "params": {}})");
+  EXPECT_EQ(files[3].role, "controller");
+
+  // A named file that is missing is an error naming the file and the key.
+  write_file(dir / "bad.json", R"({"scenario": "nope.json"})");
+  cfg.output = (dir / "bad.db").string();
+  cfg.run_config_files = {(dir / "bad.json").string()};
+  try {
+    recorder::RecorderNode node(cfg);
+    FAIL() << "no error";
+  } catch (const recorder::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.json: key 'scenario'"), std::string::npos) << e.what();
+  }
+}
+
 // ---- end to end over DDS ----------------------------------------------------------------------
 
 TEST(RecorderExe, EndToEndCountsZeroLossThenGaps) {

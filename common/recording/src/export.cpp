@@ -136,6 +136,8 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
   std::vector<double> v;
   std::vector<std::pair<std::string, std::vector<double>>> extra;
   const bool truth = r.count(std::string(tn::kSimTruth), a, part) > 0;
+  const std::vector<double> v_monitor = r.columns(meas, {"v_monitor_V"}, a)[0];
+  extra.emplace_back("v_monitor_V", v_monitor);
   std::optional<double> load_mass;
   if (truth) {
     v = *stream(tn::kSimTruth, "v_applied_V");
@@ -154,12 +156,24 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
       }
     }
   } else {
+    // Hardware: the amplifier's measured output (its monitor) is what drove the actuator; the
+    // DAC command times the gain is only the ideal (kept as v_dac_V when both exist).
     const bool dac = r.count(std::string(tn::kDacCommand), a, part) > 0;
     std::optional<double> gain = opt.dac_gain;
     if (!gain) gain = config_number(cfgs, {"dac_gain", "amplifier_gain", "gain_V_per_V", "hv_gain"});
+    std::optional<std::vector<double>> v_dac;
     if (dac && gain) {
-      v = *stream(tn::kDacCommand, "dac_V");
-      for (double& x : v) x *= *gain;
+      v_dac = *stream(tn::kDacCommand, "dac_V");
+      for (double& x : *v_dac) x *= *gain;
+    }
+    bool monitor = false;
+    for (double x : v_monitor) monitor = monitor || std::isfinite(x);
+    if (monitor) {
+      v = v_monitor;
+      res.v_source = "Measurement.v_monitor_V";
+      if (v_dac) extra.emplace_back("v_dac_V", *v_dac);
+    } else if (v_dac) {
+      v = *v_dac;
       res.v_source = "DacCommand.dac_V x " + std::to_string(*gain);
     } else if (r.count(std::string(tn::kAmplifierStatus), a) > 0) {
       v = *stream(tn::kAmplifierStatus, "output_V");
@@ -169,7 +183,7 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
                            ": voltage only as DacCommand and no amplifier gain in the run "
                            "configs: give it (hasel export --dac-gain)");
     } else {
-      v = r.columns(meas, {"v_monitor_V"}, a)[0];
+      v = v_monitor;
       res.v_source = "Measurement.v_monitor_V";
     }
   }

@@ -174,6 +174,17 @@ std::vector<RunConfigRow> RecordingReader::run_configs() const {
   return out;
 }
 
+std::vector<AttachedFile> RecordingReader::files() const {
+  std::vector<AttachedFile> out;
+  {
+    Stmt c(db_, "SELECT count(*) FROM sqlite_master WHERE type='table' AND name='files'", path_);
+    if (!c.step(db_, path_) || c.i64(0) == 0) return out;
+  }
+  Stmt s(db_, "SELECT role,path,content FROM files ORDER BY id", path_);
+  while (s.step(db_, path_)) out.push_back({s.text(0), s.text(1), s.text(2)});
+  return out;
+}
+
 std::vector<StreamStats> RecordingReader::losses() const {
   std::vector<StreamStats> out;
   // `late` came with the out-of-order accounting; older recordings read it as 0.

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <utility>
 
+#include "hasel/recording/version.hpp"
 #include "sqlite_util.hpp"
 
 namespace hasel::recording {
@@ -114,6 +115,8 @@ void RecordingWriter::create_schema() {
   exec("CREATE TABLE losses(topic TEXT NOT NULL, instance TEXT NOT NULL, writer INTEGER NOT NULL, "
        "first_seq INTEGER, last_seq INTEGER, received INTEGER, lost INTEGER, gaps INTEGER, "
        "duplicates INTEGER, restarts INTEGER, late INTEGER, PRIMARY KEY(topic, instance, writer))");
+  exec("CREATE TABLE files(id INTEGER PRIMARY KEY, role TEXT NOT NULL, path TEXT NOT NULL, "
+       "size INTEGER NOT NULL, content TEXT NOT NULL)");
   {
     detail::Stmt meta(db_, "INSERT INTO meta VALUES(?,?)", path_);
     const std::pair<std::string, std::string> kv[] = {
@@ -121,6 +124,7 @@ void RecordingWriter::create_schema() {
         {"format_version", std::to_string(kFormatVersion)},
         {"created_ns", std::to_string(realtime_ns())},
         {"sqlite_version", sqlite3_libversion()},
+        {"hasel_version", HASEL_VERSION},
     };
     for (const auto& [k, v] : kv) {
       sqlite3_bind_text(meta.s, 1, k.c_str(), -1, SQLITE_TRANSIENT);
@@ -188,6 +192,27 @@ void RecordingWriter::set_meta(const std::string& key, const std::string& value)
   sqlite3_bind_text(s.s, 1, key.c_str(), -1, SQLITE_TRANSIENT);
   sqlite3_bind_text(s.s, 2, value.c_str(), -1, SQLITE_TRANSIENT);
   s.step(db_, path_);
+}
+
+void RecordingWriter::add_file(const AttachedFile& f) {
+  if (!db_) throw RecordingError(path_ + ": recording is closed");
+  detail::Stmt s(db_, "INSERT INTO files(role,path,size,content) VALUES(?,?,?,?)", path_);
+  sqlite3_bind_text(s.s, 1, f.role.c_str(), -1, SQLITE_TRANSIENT);
+  sqlite3_bind_text(s.s, 2, f.path.c_str(), -1, SQLITE_TRANSIENT);
+  sqlite3_bind_int64(s.s, 3, static_cast<int64_t>(f.content.size()));
+  sqlite3_bind_text(s.s, 4, f.content.data(), static_cast<int>(f.content.size()), SQLITE_TRANSIENT);
+  s.step(db_, path_);
+}
+
+void RecordingWriter::create_indexes() {
+  exec("BEGIN");
+  for (const TopicSchema& t : topics_) {
+    const bool act = t.field_index("actuator_id") >= 0, time = t.field_index("sample_time_ns") >= 0;
+    if (!time) continue;
+    exec("CREATE INDEX IF NOT EXISTS " + quote_ident(t.table + "_by_time") + " ON " + quote_ident(t.table) +
+         (act ? "(actuator_id, sample_time_ns)" : "(sample_time_ns)"));
+  }
+  exec("COMMIT");
 }
 
 void RecordingWriter::append(size_t topic_index, Row row, int64_t writer, int64_t rx_time_ns,
@@ -290,9 +315,14 @@ void RecordingWriter::close() {
   if (!db_) return;
   try {
     flush();
+    create_indexes();
     set_meta("closed_ns", std::to_string(realtime_ns()));
     set_meta("clean_shutdown", "1");
-    sqlite3_wal_checkpoint_v2(db_, nullptr, SQLITE_CHECKPOINT_TRUNCATE, nullptr, nullptr);
+    // Everything into the main file, then out of WAL mode: no -wal / -shm beside a closed
+    // recording, and readers (read-only) need none either.
+    check(sqlite3_wal_checkpoint_v2(db_, nullptr, SQLITE_CHECKPOINT_TRUNCATE, nullptr, nullptr), db_,
+          path_, "WAL checkpoint");
+    exec("PRAGMA journal_mode=DELETE");
   } catch (...) {
     for (void* s : insert_) sqlite3_finalize(static_cast<sqlite3_stmt*>(s));
     sqlite3_finalize(static_cast<sqlite3_stmt*>(insert_config_));

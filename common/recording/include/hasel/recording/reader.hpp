@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "hasel/recording/attachments.hpp"
 #include "hasel/recording/loss.hpp"
 #include "hasel/recording/schema.hpp"
 #include "hasel/recording/writer.hpp"
@@ -48,6 +49,8 @@ class RecordingReader {
 
   std::vector<RunConfigRow> run_configs() const;
   std::vector<StreamStats> losses() const;
+  // The stored files (empty for recordings made before the table existed).
+  std::vector<AttachedFile> files() const;
 
  private:
   std::string path_;

@@ -1,4 +1,5 @@
-// Writes a recording (SQLite, WAL mode, synchronous=NORMAL). See services/recorder/README.md
+// Writes a recording (SQLite, WAL mode while recording, synchronous=NORMAL; a closed one is in
+// rollback-journal mode with nothing beside it). See services/recorder/README.md
 // for the schema. Rows are buffered and written in batches, one transaction each, so a
 // process killed at any moment leaves every committed batch readable.
 #pragma once
@@ -10,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "hasel/recording/attachments.hpp"
 #include "hasel/recording/loss.hpp"
 #include "hasel/recording/schema.hpp"
 
@@ -50,6 +52,9 @@ class RecordingWriter {
   // Written at once, in its own transaction.
   void set_meta(const std::string& key, const std::string& value);
 
+  // Stores a file's contents (table `files`), at once.
+  void add_file(const AttachedFile& file);
+
   // Buffered until the next flush(). partition: the DDS partition it was read in ("" = default).
   void append(size_t topic_index, Row row, int64_t writer, int64_t rx_time_ns,
               std::string partition = {});
@@ -61,7 +66,8 @@ class RecordingWriter {
   bool flush_due(std::chrono::steady_clock::time_point now = std::chrono::steady_clock::now()) const;
   // Writes everything pending in ONE transaction; returns the number of sample rows.
   size_t flush();
-  // flush(), "clean_shutdown" meta, WAL checkpoint, close. Further calls are no-ops.
+  // flush(), the (actuator_id, sample_time_ns) indexes, "clean_shutdown" meta, WAL checkpoint
+  // and journal_mode=DELETE (no -wal/-shm left), close. Further calls are no-ops.
   void close();
 
   uint64_t rows_written() const { return rows_written_; }
@@ -77,6 +83,7 @@ class RecordingWriter {
   };
   void exec(const std::string& sql);
   void create_schema();
+  void create_indexes();
 
   std::string path_;
   std::vector<TopicSchema> topics_;
