@@ -1,13 +1,16 @@
 // The main job (`hasel rig`, what ./run.sh runs) end to end: recorder + five services in
 // lockstep over loopback DDS on a shortened Fig. 8 scenario, exported to CSV; the metrics
-// computed from the CSV match the in-process run_closed_loop. Domain ids (190-199):
+// computed from the CSV match the in-process run_closed_loop; every run in its own folder with
+// its figure, a recording that stores its files. Domain ids (190-199):
 //   190 shortened Fig. 8 vs run_closed_loop     191 a failing service -> non-zero exit
+//   192 the emulated IIO rig (partition rig)    (none) hardware config refused without devices
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -20,6 +23,8 @@
 
 #include "hasel/control/config_files.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "hasel/plot/png_image.hpp"
+#include "hasel/recording/reader.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -104,8 +109,33 @@ TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
   std::cout << r.output;
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("max e_r on plateaus"), std::string::npos);
-  ASSERT_TRUE(fs::exists(dir.path + "/t.db"));
-  const io::Experiment e = io::read_experiment(dir.path + "/t.csv");
+  // The run's own folder <out>/t-YYYYMMDD-HHMMSS, and latest -> it.
+  ASSERT_TRUE(fs::is_symlink(dir.path + "/latest"));
+  const std::string run = fs::canonical(dir.path + "/latest").string();
+  EXPECT_EQ(fs::path(run).filename().string().rfind("t-", 0), 0u) << run;
+  EXPECT_EQ(fs::path(run).filename().string().size(), std::string("t-YYYYMMDD-HHMMSS").size()) << run;
+  ASSERT_TRUE(fs::exists(run + "/t.db"));
+  EXPECT_FALSE(fs::exists(run + "/t.db-wal"));
+  EXPECT_FALSE(fs::exists(run + "/t.db-shm"));
+  EXPECT_TRUE(fs::exists(run + "/logs/plant_simulator.log"));
+  {
+    const recording::RecordingReader rec(run + "/t.db");
+    EXPECT_FALSE(rec.meta().at("hasel_version").empty());
+    std::vector<std::string> roles;
+    for (const auto& f : rec.files()) {
+      roles.push_back(f.role);
+      if (f.role == "scenario") EXPECT_EQ(f.content, slurp(kSrc + "/deploy/scenarios/fig8_ramps.json"));
+    }
+    for (const char* role : {"run_config", "scenario", "controller"})
+      EXPECT_NE(std::find(roles.begin(), roles.end(), role), roles.end()) << role;
+  }
+  // The figure (Fig. 8 layout) beside the CSV: reference black, stroke blue.
+  ASSERT_TRUE(fs::exists(run + "/t.svg"));
+  const plot::RgbImage png = plot::read_png(run + "/t.png");
+  EXPECT_EQ(png.width, 1200u);
+  EXPECT_GT(png.count_near("#0072B2", 40), 300u);
+  EXPECT_GT(png.count_near("#D55E00", 40), 300u);
+  const io::Experiment e = io::read_experiment(run + "/t.csv");
   ASSERT_TRUE(e.meta.contains("scenario")) << e.meta.dump();
   EXPECT_EQ(e.meta.value("t0_sample_time_ns", int64_t{-1}), 0);
   ASSERT_TRUE(e.has("q_true_m") && e.has("q_ref_m") && e.has("v_cmd_V"));
@@ -143,7 +173,7 @@ TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
   EXPECT_LT(m.plateaus[0].max_er, 0.05);
 
   // `hasel metrics` on the CSV prints the same table (scenario from the sidecar).
-  const CliRun mr = run_hasel({"metrics", dir.path + "/t.csv"}, dir.path + "/metrics.log", 60);
+  const CliRun mr = run_hasel({"metrics", run + "/t.csv"}, dir.path + "/metrics.log", 60);
   ASSERT_EQ(mr.status, 0) << mr.output;
   EXPECT_NE(mr.output.find("q from q_true_m"), std::string::npos) << mr.output;
   EXPECT_NE(mr.output.find("fig8_ramps.json"), std::string::npos) << mr.output;
@@ -165,4 +195,50 @@ TEST(MainJob, FailingServiceGivesNonZeroExitNamingIt) {
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.status, -1) << "timed out";
   EXPECT_NE(r.output.find("amplifier_output exited with status 2"), std::string::npos) << r.output;
+}
+
+TEST(MainJob, ExistingRunDirIsNotOverwritten) {
+  TempDir dir("keep");
+  fs::create_directories(dir.path + "/run");
+  std::ofstream(dir.path + "/run/t.db") << "an earlier recording";
+  const CliRun r = run_hasel({"rig", "--duration", "0.1", "--domain", "191", "--tag",
+                              "mainkeep-" + std::to_string(getpid()), "--run-dir", dir.path + "/run",
+                              "--name", "t", "--progress", "0"},
+                             dir.path + "/hasel.log", 60);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("t.db: exists"), std::string::npos) << r.output;
+  EXPECT_EQ(slurp(dir.path + "/run/t.db"), "an earlier recording");
+}
+
+TEST(MainJob, HardwareConfigWithoutDevicesIsRefusedNamingWhy) {
+  TempDir dir("hw");
+  const CliRun r = run_hasel({"rig", "--config", kSrc + "/deploy/services/rig_iio.json", "--duration", "1",
+                              "--domain", "193", "--out-dir", dir.path, "--progress", "0"},
+                             dir.path + "/hasel.log", 30);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.output.find("runs on hardware (no plant_simulator section)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("does not exist"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir.path + "/latest")) << "refused before any run folder";
+}
+
+TEST(MainJob, EmulatedIioRigRecordsItsPartitionAndRemovesTheTree) {
+  TempDir dir("iio");
+  const std::string tag = "mainiio-" + std::to_string(getpid());
+  const CliRun r = run_hasel({"rig", "--config", kSrc + "/deploy/services/rig_emulated.json", "--duration", "0.5",
+                              "--domain", "192", "--tag", tag, "--out-dir", dir.path, "--name", "emu",
+                              "--progress", "0", "--no-plot"},
+                             dir.path + "/hasel.log", 240);
+  std::cout << r.output;
+  ASSERT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("partition rig"), std::string::npos) << r.output;
+  const std::string run = fs::canonical(dir.path + "/latest").string();
+  const recording::RecordingReader rec(run + "/emu.db");
+  for (const char* topic : {"hasel/dev/adc_frame", "hasel/dev/dac_command", "hasel/sim/truth"}) {
+    EXPECT_GT(rec.count(topic, std::nullopt, std::string("rig")), 400) << topic;
+  }
+  EXPECT_FALSE(fs::exists("/dev/shm/hasel-iio-" + tag)) << "temporary IIO tree left";
+  EXPECT_FALSE(fs::exists(run + "/emu.png")) << "--no-plot";
+  const io::Experiment e = io::read_experiment(run + "/emu.csv");
+  EXPECT_TRUE(e.has("v_monitor_V"));
+  EXPECT_EQ(e.meta.value("partition", std::string()), "rig");
 }

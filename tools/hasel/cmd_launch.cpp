@@ -14,6 +14,10 @@
 //   - SIGINT / SIGTERM: forwarded as SIGINT to every child (recorder last), SIGKILL after
 //     stop_grace_s (at once on a second Ctrl-C); exit 128 + signal.
 // Stopping = SIGINT, then SIGKILL after the grace period. No DDS in this process.
+// Each run gets a new folder, <deployment run_dir>-YYYYMMDD-HHMMSS (results/latest -> it), so
+// no recording is replaced; --run-dir names the folder exactly (the recorder then refuses an
+// existing recording unless --overwrite). Temporary IIO trees (HASEL_IIO_ROOT under
+// /dev/shm/hasel-iio-) are removed when the run ends.
 #include <signal.h>
 
 #include <algorithm>
@@ -35,6 +39,7 @@
 #include "hasel/deploy/compose.hpp"
 #include "hasel/deploy/deployment.hpp"
 #include "hasel/deploy/process.hpp"
+#include "run_dir.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -54,6 +59,7 @@ struct LaunchArgs {
   std::string bin_dir;
   std::string root = HASEL_SOURCE_DIR;
   bool dry_run = false;
+  bool overwrite = false;
 };
 
 std::string join(const std::vector<std::string>& v) {
@@ -343,9 +349,18 @@ int run_launch(const LaunchArgs& a) {
   deploy::Overrides o;
   if (a.domain >= 0) o.domain_id = a.domain;
   if (a.tag_set) o.tag = a.tag;
-  if (!a.run_dir.empty()) o.run_dir = fs::absolute(a.run_dir).lexically_normal().string();
+  if (!a.run_dir.empty()) {
+    o.run_dir = fs::absolute(a.run_dir).lexically_normal().string();
+  } else if (!a.dry_run) {
+    const fs::path rd = fs::path(d.run_dir).is_absolute() ? fs::path(d.run_dir) : fs::path(root) / d.run_dir;
+    o.run_dir = new_run_dir(rd.parent_path().string(), rd.filename().string());
+  }
   o.only = a.only;
-  const deploy::Plan plan = deploy::make_plan(d, root, o);
+  deploy::Plan plan = deploy::make_plan(d, root, o);
+  if (a.overwrite) {
+    for (auto& p : plan.processes)
+      if (p.program == "recorder") p.args.push_back("--overwrite");
+  }
   const fs::path run_abs =
       fs::path(plan.run_dir).is_absolute() ? fs::path(plan.run_dir) : fs::path(root) / plan.run_dir;
   const std::string uri = "file://" + (run_abs / "cyclonedds.xml").string();
@@ -368,6 +383,23 @@ int run_launch(const LaunchArgs& a) {
   fs::create_directories(run_abs / "logs");
   std::ofstream(run_abs / "cyclonedds.xml") << deploy::render_cyclone_file(plan);
   std::ofstream(run_abs / "launch_plan.json") << deploy::plan_json(plan, uri, exes).dump(2) << "\n";
+  for (const auto& p : plan.processes) {
+    std::error_code ec;
+    const fs::path ready = fs::path(p.ready_file).is_absolute() ? fs::path(p.ready_file) : fs::path(root) / p.ready_file;
+    if (!p.ready_file.empty() && fs::exists(ready, ec) && !a.overwrite)
+      throw std::runtime_error(ready.string() + ": exists (" + p.name +
+                               "'s output; a recording is never replaced without --overwrite)");
+  }
+  struct IioTrees {  // removed however the run ends
+    std::vector<std::string> roots;
+    ~IioTrees() {
+      for (const auto& r : roots) remove_iio_tree(r);
+    }
+  } trees;
+  for (const auto& p : plan.processes) {
+    const auto it = p.env.find("HASEL_IIO_ROOT");
+    if (it != p.env.end()) trees.roots.push_back(it->second);
+  }
   Launcher l(plan, exes, run_abs, a.duration_s);
   return l.run();
 }
@@ -393,7 +425,9 @@ void register_launch(CLI::App& app) {
                   "one had to be killed)")
       ->check(CLI::PositiveNumber);
   sub->add_option("--run-dir", a->run_dir,
-                  "folder for logs and outputs (${run_dir}; default: the deployment's)");
+                  "folder for logs and outputs (${run_dir}; default: a new <deployment's run_dir>-"
+                  "YYYYMMDD-HHMMSS, results/latest -> it)");
+  sub->add_flag("--overwrite", a->overwrite, "let the recorder replace an existing recording (with --run-dir)");
   sub->add_option("--bin-dir", a->bin_dir,
                   "folder of the service executables (default: <build>/services beside hasel)");
   sub->add_option("--root", a->root, "source root: working directory of the processes")
