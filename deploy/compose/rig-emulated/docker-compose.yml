@@ -9,7 +9,7 @@ services:
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
     working_dir: "/opt/hasel-rig"
-    command: ["recorder", "--domain", "42", "--tag", "rig-emulated", "--partition", "rig", "-o", "results/rig-emulated/rig-emulated.db", "--overwrite", "--status-ms", "0", "--run-config", "deploy/services/rig_emulated.json"]
+    command: ["recorder", "--domain", "42", "--tag", "rig-emulated", "--partition", "rig", "-o", "results/rig-emulated/rig-emulated.db", "--status-ms", "0", "--run-config", "deploy/services/rig_emulated.json", "--run-config", "deploy/deployments/rig-emulated.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"

@@ -9,7 +9,7 @@ services:
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
     working_dir: "/opt/hasel-rig"
-    command: ["recorder", "--domain", "42", "--tag", "rig", "--partition", "rig", "-o", "results/rig/rig.db", "--overwrite", "--status-ms", "0", "--run-config", "deploy/services/rig_iio.json"]
+    command: ["recorder", "--domain", "42", "--tag", "rig", "--partition", "rig", "-o", "results/rig/rig.db", "--status-ms", "0", "--run-config", "deploy/services/rig_iio.json", "--run-config", "deploy/deployments/rig.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig"]

@@ -9,7 +9,7 @@ services:
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
     working_dir: "/opt/hasel-rig"
-    command: ["recorder", "--domain", "42", "--tag", "shadow", "--partition", "sim", "--partition", "shadow", "-o", "results/shadow/shadow.db", "--overwrite", "--status-ms", "0", "--run-config", "deploy/services/rig_lockstep.json", "--run-config", "deploy/services/shadow.json"]
+    command: ["recorder", "--domain", "42", "--tag", "shadow", "--partition", "sim", "--partition", "shadow", "-o", "results/shadow/shadow.db", "--status-ms", "0", "--run-config", "deploy/services/rig_lockstep.json", "--run-config", "deploy/services/shadow.json", "--run-config", "deploy/deployments/shadow.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]

@@ -9,7 +9,7 @@ services:
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
     working_dir: "/opt/hasel-rig"
-    command: ["recorder", "--domain", "42", "--tag", "sim-realtime", "--partition", "sim", "-o", "results/sim-realtime/sim-realtime.db", "--overwrite", "--status-ms", "0", "--run-config", "deploy/services/rig_realtime.json"]
+    command: ["recorder", "--domain", "42", "--tag", "sim-realtime", "--partition", "sim", "-o", "results/sim-realtime/sim-realtime.db", "--status-ms", "0", "--run-config", "deploy/services/rig_realtime.json", "--run-config", "deploy/deployments/sim-realtime.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim-realtime:/opt/hasel-rig/results/sim-realtime"]

@@ -9,7 +9,7 @@ services:
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
     working_dir: "/opt/hasel-rig"
-    command: ["recorder", "--domain", "42", "--tag", "sim", "--partition", "sim", "-o", "results/sim/sim.db", "--overwrite", "--status-ms", "0", "--run-config", "deploy/services/rig_lockstep.json"]
+    command: ["recorder", "--domain", "42", "--tag", "sim", "--partition", "sim", "-o", "results/sim/sim.db", "--status-ms", "0", "--run-config", "deploy/services/rig_lockstep.json", "--run-config", "deploy/deployments/sim.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim:/opt/hasel-rig/results/sim"]
