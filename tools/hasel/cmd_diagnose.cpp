@@ -2,6 +2,8 @@
 // residuals sit, name the catalogue effect that explains them, write the augmented model file and
 // a report (report.json, report.md, one figure per experiment: PNG + SVG; --no-plot: none). Method: common/discrepancy/README.md.
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -79,7 +81,15 @@ void run_diagnose(const DiagnoseArgs& a) {
       std::fflush(stdout);
     };
   const auto d = discrepancy::diagnose(mf, fit, hold, o);
-  discrepancy::write_report(mf, d, a.out, !a.no_plot);
+  if (a.no_plot) {  // write_report without the figures
+    std::filesystem::create_directories(a.out);
+    std::ofstream(a.out + "/report.json") << discrepancy::report_json(d).dump(2) << "\n";
+    std::ofstream(a.out + "/report.md") << discrepancy::report_markdown(d);
+    if (!d.effects.empty())
+      model::save_model_file(discrepancy::augmented_model(mf, d), a.out + "/augmented_model.json");
+  } else {
+    discrepancy::write_report(mf, d, a.out);
+  }
   std::printf("\nverdict: %s", d.verdict.c_str());
   for (const auto& e : d.effects) std::printf(" %s", e.c_str());
   std::printf("\n%s\n", d.suggestion.c_str());

@@ -182,8 +182,7 @@ std::string report_markdown(const Diagnosis& d) {
   return o.str();
 }
 
-void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std::string& dir,
-                  bool figures) {
+void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std::string& dir) {
   std::filesystem::create_directories(dir);
   {
     std::ofstream f(dir + "/report.json");
@@ -196,7 +195,6 @@ void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std
   if (!d.effects.empty()) model::save_model_file(augmented_model(nominal, d), dir + "/augmented_model.json");
   int k = 0;
   for (const auto& R : d.experiments) {
-    if (!figures) break;
     plot::ComparisonData c;
     c.title = R.source + (R.holdout ? " (held out)" : " (fitted)");
     c.t = R.t;

@@ -152,10 +152,8 @@ model::ModelFile augmented_model(const model::ModelFile& nominal, const Diagnosi
 
 nlohmann::json report_json(const Diagnosis& d);
 std::string report_markdown(const Diagnosis& d);
-/// Writes report.json, report.md, augmented_model.json (when named) and, with `figures`, one
-/// figure per experiment (plot_<k>_<source>.png/.svg/.csv, common/plot comparison layout).
-void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std::string& dir,
-                  bool figures = true);
+/// Writes report.json, report.md, augmented_model.json (when named) and one SVG per experiment.
+void write_report(const model::ModelFile& nominal, const Diagnosis& d, const std::string& dir);
 
 /// Residual analysis of one series (exposed for tests).
 ResidualTests residual_tests(const std::vector<double>& t, const std::vector<double>& v,
