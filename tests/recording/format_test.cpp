@@ -2,6 +2,8 @@
 // recording that survives kill -9 of its writer.
 #include <signal.h>
 #include <sqlite3.h>
+
+#include <fstream>
 #include <sys/wait.h>
 #include <unistd.h>
 

@@ -1,5 +1,6 @@
 #include "plot_figures.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -134,7 +135,7 @@ plot::Figure tracking_figure(const io::Experiment& e, const CsvMetrics& cm) {
   const auto& q = e.column(cm.q_name);
   plot::Panel ps{"reference and stroke", "stroke q [mm]"};
   ps.series.push_back({"reference q*", t, plot::scaled(qr, 1e3), "#000000", 1.6, 1});
-  ps.series.push_back({cm.q_name == "q_true_m" ? "stroke q (plant)" : "stroke q (laser)", t,
+  ps.series.push_back({cm.q_name == "q_true_m" ? "stroke q (plant)" : "stroke q", t,
                        plot::scaled(q, 1e3), "#0072B2", 1.6});
   if (cm.q_name == "q_true_m" && e.has("q_m") && varies(e.column("q_m")))
     ps.series.push_back({"laser q_m", t, plot::scaled(e.column("q_m"), 1e3), "#56B4E9", 1.0, 2});
@@ -150,10 +151,6 @@ plot::Figure tracking_figure(const io::Experiment& e, const CsvMetrics& cm) {
   for (std::size_t j = 0; j < n; ++j) err[j] = (qr[j] - q[j]) * 1e6;
   pe.series.push_back({"e", t, err, "#D55E00", 1.2});
   pe.notes.push_back(fmt("max |e| %.1f µm", m.max_abs_error_m * 1e6) + fmt(", RMS %.1f µm", m.rms_error_m * 1e6));
-  for (const auto& l : m.loads)
-    pe.notes.push_back(fmt("%.0f g", l.mass_kg * 1e3) + fmt(" at %.2f s: ", l.t_s) +
-                       fmt("peak %.0f µm", l.peak_deviation_m * 1e6) +
-                       (l.recovery_s >= 0 ? fmt(", recovered %.2f s", l.recovery_s) : ", not recovered"));
   pe.vlines = marks;
   f.panels.push_back(pe);
 
@@ -173,9 +170,19 @@ plot::Figure tracking_figure(const io::Experiment& e, const CsvMetrics& cm) {
 
   if (e.has("load_mass_kg") && varies(e.column("load_mass_kg"))) {
     plot::Panel pl{"load mass", "load [g]"};
-    pl.series.push_back({"load", t, plot::scaled(e.column("load_mass_kg"), 1e3), "#CC79A7", 1.6});
+    const auto g = plot::scaled(e.column("load_mass_kg"), 1e3);
+    double gmax = 0;
+    for (double x : g)
+      if (std::isfinite(x)) gmax = std::max(gmax, x);
+    pl.series.push_back({"load", t, g, "#CC79A7", 1.6});
+    pl.ymin = 0;
+    pl.ymax = 1.2 * gmax;
+    for (const auto& l : m.loads)
+      pl.notes.push_back(fmt("%.0f g", l.mass_kg * 1e3) + fmt(" at %.2f s: ", l.t_s) +
+                         fmt("peak %.0f µm", l.peak_deviation_m * 1e6) +
+                         (l.recovery_s >= 0 ? fmt(", recovered %.2f s", l.recovery_s) : ", not recovered"));
     pl.vlines = marks;
-    pl.weight = 0.5;
+    pl.weight = 0.6;
     f.panels.push_back(pl);
   }
   return f;

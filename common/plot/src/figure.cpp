@@ -215,6 +215,12 @@ std::string gnuplot_script(const Figure& f, const std::string& terminal, const s
   if (f.logx) {
     g << "set logscale x\n";
     if (points_only) { xlo /= 1.25; xhi *= 1.25; }
+    // 1-2-5 ticks per decade (gnuplot labels only the decades, often none in a short range).
+    std::string tics;
+    for (double dec = std::pow(10.0, std::floor(std::log10(xlo))); dec <= xhi; dec *= 10)
+      for (double m : {1.0, 2.0, 5.0})
+        if (m * dec >= xlo && m * dec <= xhi) tics += (tics.empty() ? "" : ", ") + num(m * dec);
+    if (!tics.empty()) g << "set xtics (" << tics << ")\n";
   } else if (points_only || !(xhi > xlo)) {
     const double pad = xhi > xlo ? 0.05 * (xhi - xlo) : std::max(1.0, std::fabs(xlo) * 0.1);
     xlo -= pad;
