@@ -88,7 +88,7 @@ TEST(PlotFigures, LoadStepLayoutShowsTheLoadAndItsRecovery) {
   expect_figure(dir.path + "/figs/fig11", 1200, {"#000000", "#0072B2", "#D55E00", "#CC79A7"});
   const std::string svg = plot::testing::slurp(dir.path + "/figs/fig11.svg");
   EXPECT_NE(svg.find("load [g]"), std::string::npos);
-  EXPECT_NE(svg.find("300 g at 2.00 s"), std::string::npos);
+  EXPECT_NE(svg.find("300 g at 2.00 s: peak"), std::string::npos);
 }
 
 TEST(PlotFigures, IdentificationMeasuredVsInitialAndIdentifiedModel) {

@@ -40,7 +40,7 @@ TEST(PlotFigure, TwoPanelsDrawEachSeriesInItsColour) {
   f.panels.back().vlines = {0.5, 1.5};
   const Rendered r = render(f, dir.path + "/fig");
   expect_figure(dir.path + "/fig", 1200, {kPalette[4], kPalette[5], kPalette[3]});
-  const std::string svg = testing::slurp(r.svg);
+  const std::string svg = hasel::plot::testing::slurp(r.svg);
   EXPECT_NE(svg.find("sine &amp; cosine &lt;test"), std::string::npos) << "title escaped for XML";
   // The panels share the x axis: the bottom half holds the third colour only.
   const RgbImage img = read_png(r.png);
