@@ -11,7 +11,8 @@ HASEL_PACKAGES=(
   libceres-dev                         # least squares (identification)
   libgtest-dev libgmock-dev libbenchmark-dev
   libsqlite3-dev sqlite3               # recordings
-  gnuplot-nox                          # report plots
+  gnuplot-nox fonts-dejavu-core        # figures (pngcairo + svg terminals; the font they use)
+  libpng-dev                           # common/plot reads PNGs back (figure checks)
   libcpp-httplib-dev                   # hasel dashboard: HTTP + Server-Sent Events on 127.0.0.1
   libzstd-dev liblz4-dev               # hasel export --format mcap: compressed chunks
   libwebsocketpp-dev libasio-dev       # hasel foxglove: Foxglove WebSocket protocol server

@@ -6,6 +6,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "hasel/deploy/process.hpp"
 
@@ -37,7 +38,13 @@ struct DashboardChild {
   std::map<std::string, std::string> env;  // e.g. CYCLONEDDS_URI of a deployment
 };
 std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild& c);
+void register_plot(CLI::App& app);     // cmd_plot.cpp: figures
 // cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV.
 void print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
+// cmd_plot.cpp (also used by rig, experiment): figures of recordings, CSVs and folders (see
+// there); returns the PNGs written.
+std::vector<std::string> plot_inputs(const std::vector<std::string>& inputs,
+                                     const std::string& out_dir = {},
+                                     const std::string& scenario = {});
 
 }  // namespace hasel::cli

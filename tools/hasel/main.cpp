@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   hasel::cli::register_foxglove(app);
   hasel::cli::register_observe(app);
   hasel::cli::register_replay(app);
+  hasel::cli::register_plot(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
