@@ -15,22 +15,35 @@ void AmplifierOutputNode::activate(int64_t now_ns) {
 
 void AmplifierOutputNode::deactivate() { active_ = false; }
 
-bool AmplifierOutputNode::on_command(const msg::VoltageCommand& c, int64_t now_ns) {
+bool AmplifierOutputNode::reject(uint64_t& counter, const char* why) {
+  ++counter;
+  ++rejected_;
+  reason_ = why;
+  return false;
+}
+
+bool AmplifierOutputNode::on_command(const msg::VoltageCommand& c, int64_t now_ns, CommandWriter writer) {
   if (c.actuator_id != cfg_.actuator_id) return false;
-  if (!std::isfinite(c.v_cmd_V)) {
-    ++rejected_;
-    reason_ = "rejected non-finite command";
-    return false;
+  if (writer.handle != 0 && !writer.authorised) {
+    return reject(rejected_writer_, "rejected command from an unauthorised writer");
   }
-  if (now_ns - c.source_time_ns > int64_t{cfg_.stale_periods} * cfg_.period_ns) {
-    ++rejected_;
-    reason_ = "rejected stale command";
-    return false;
+  if (writer.handle != 0 && pinned_ != 0 && writer.handle != pinned_) {
+    return reject(rejected_writer_, "rejected command from a second writer");
   }
-  target_V_ = std::clamp(c.v_cmd_V, 0.0, cfg_.v_max_V);
+  if (!std::isfinite(c.v_cmd_V)) return reject(rejected_value_, "rejected non-finite command");
+  if (c.v_cmd_V < 0.0 || c.v_cmd_V > cfg_.v_max_V) {
+    return reject(rejected_value_, "rejected command outside [0, v_max_V]");
+  }
+  // 128 bits: any two int64 times differ by less than 2^64.
+  const __int128 age = static_cast<__int128>(now_ns) - c.source_time_ns;
+  const __int128 T = cfg_.period_ns;
+  if (age > T * cfg_.stale_periods) return reject(rejected_time_, "rejected stale command");
+  if (-age > T * cfg_.future_periods) return reject(rejected_time_, "rejected command from the future");
+  target_V_ = c.v_cmd_V;
   last_cmd_rx_ns_ = now_ns;
   last_cmd_src_ns_ = c.source_time_ns;
   have_cmd_ = true;
+  if (writer.handle != 0) pinned_ = writer.handle;
   return true;
 }
 
@@ -49,9 +62,18 @@ void AmplifierOutputNode::estop(const std::string& reason) {
 }
 
 AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
-  const double dt =
-      stepped_ ? std::max<double>(0.0, static_cast<double>(now_ns - last_step_ns_) * 1e-9)
-               : static_cast<double>(cfg_.period_ns) * 1e-9;
+  const double T = static_cast<double>(cfg_.period_ns) * 1e-9;
+  double dt = T;
+  if (stepped_) {
+    const __int128 gap = static_cast<__int128>(now_ns) - last_step_ns_;
+    if (gap > static_cast<__int128>(cfg_.period_ns) * cfg_.dac_deadline_periods) {
+      // The DAC side has meanwhile fallen back to 0 V: start from there, not from a value
+      // that is no longer applied (a step up after the gap).
+      out_V_ = 0.0;
+      ++dac_gaps_;
+    }
+    dt = std::clamp(static_cast<double>(gap) * 1e-9, 0.0, T);
+  }
   stepped_ = true;
   last_step_ns_ = now_ns;
   const auto toward = [&](double target, double rate) {
@@ -66,12 +88,14 @@ AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
     state_ = hasel_AMPLIFIER_INACTIVE;
     reason_ = "inactive";
     out_V_ = 0.0;
-  } else if (now_ns - last_cmd_rx_ns_ > int64_t{cfg_.watchdog_periods} * cfg_.period_ns) {
+  } else if (static_cast<__int128>(now_ns) - last_cmd_rx_ns_ >
+             static_cast<__int128>(cfg_.watchdog_periods) * cfg_.period_ns) {
     if (state_ != hasel_AMPLIFIER_WATCHDOG) {
       ++trips_;
       reason_ = have_cmd_ ? "watchdog: no fresh command" : "watchdog: no command yet";
     }
     state_ = hasel_AMPLIFIER_WATCHDOG;
+    pinned_ = 0;  // the writer fell silent: its successor may take over
     toward(0.0, cfg_.ramp_down_V_per_s);
   } else {
     if (state_ != hasel_AMPLIFIER_ACTIVE) reason_ = "active";
@@ -89,6 +113,8 @@ AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
   o.status.output_V = o.dac.dac_V * cfg_.gain_V_per_V;
   dds::set_string_truncated(o.status.reason, reason_);
   o.status.watchdog_trips = trips_;
+  o.status.rejected_commands = rejected_;
+  o.status.rejected_writer = rejected_writer_;
   return o;
 }
 

@@ -31,19 +31,40 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     st.mode = hasel_CONTROLLER_HOLD;
     return o;
   }
+  // The reference in force: the latest one, or while it is lost the last stroke held still.
+  const bool was_lost = ref_lost_;
+  ref_lost_ = cfg_.reference_timeout_s > 0 &&
+              static_cast<double>(m.sample_time_ns - ref_->sample_time_ns) * 1e-9 > cfg_.reference_timeout_s;
+  if (ref_lost_ && !was_lost) ++reference_losses_;
+  msg::Reference ref = *ref_;
+  if (ref_lost_) ref.dq_ref_mps = ref.ddq_ref_mps2 = 0.0;
   control::ControlInput in;
   in.t_s = static_cast<double>(m.sample_time_ns - t0_ns_) * 1e-9;
   in.q_m = m.q_est_m;
   in.p_kgmps = m.p_est_kgmps;
   in.Q_C = m.Q_est_C;
-  in.ref.q_m = ref_->q_ref_m;
-  in.ref.dq_mps = ref_->dq_ref_mps;
-  in.ref.ddq_mps2 = ref_->ddq_ref_mps2;
+  in.ref.q_m = ref.q_ref_m;
+  in.ref.dq_mps = ref.dq_ref_mps;
+  in.ref.ddq_mps2 = ref.ddq_ref_mps2;
   auto start_resume = [&](double v_from) {
-    const double d0 = m.q_est_m - ref_->q_ref_m;
+    const double d0 = m.q_est_m - ref.q_ref_m;
     resume_ = Resume{in.t_s, d0, std::max(0.05, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps), v_from};
   };
   const double v_measured = std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0;
+  // First sample with a reference on a loaded actuator: start from the measured state.
+  const bool first = !initialised_;
+  initialised_ = true;
+  const bool loaded = std::isfinite(m.q_est_m) && (v_measured > kLoaded_V || m.q_est_m > cfg_.resume_reanchor_m);
+  if (first && cfg_.bumpless_start && loaded) {
+    bumpless_ = true;
+    start_resume(v_measured);
+    last_cmd_V_ = v_measured;
+  }
+  // References back after a loss: re-approach the (possibly distant) new one.
+  if (was_lost && !ref_lost_ && std::isfinite(m.q_est_m)) {
+    start_resume(last_cmd_V_);
+    ++resumes_;
+  }
   // The amplifier not applying the commands (its watchdog ramped it down, an e-stop, not yet
   // active): the monitor far below the last command for resume_outage_periods samples in a row.
   const bool amp_out = cfg_.resume_outage_periods > 0 && std::isfinite(m.v_monitor_V) &&
@@ -62,7 +83,7 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     // inside it keeps the re-approach: see the header), or off the reference at its end.
     const double u = std::min(1.0, (in.t_s - resume_->t0_s) / resume_->duration_s);
     const double d0 = resume_->offset_m, d_r = d0 * 0.5 * (1.0 + std::cos(M_PI * u));
-    const double e = m.q_est_m - ref_->q_ref_m, tol = cfg_.resume_reanchor_m;
+    const double e = m.q_est_m - ref.q_ref_m, tol = cfg_.resume_reanchor_m;
     const bool outside = u < 1.0 ? e < std::min(d0, d_r) - tol || e > std::max(d0, d_r) + tol : std::abs(e) > tol;
     if (outside) start_resume(std::min(resume_->v_last_V, v_measured));
   }
@@ -80,8 +101,9 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   }
   const double L = cfg_.controller.feedforward_lead_s;
   in.ref_lead = in.ref;
-  in.ref_lead.q_m += ref_->dq_ref_mps * L + 0.5 * ref_->ddq_ref_mps2 * L * L;
-  in.ref_lead.dq_mps += ref_->ddq_ref_mps2 * L;
+  in.ref_lead.q_m += ref.dq_ref_mps * L + 0.5 * ref.ddq_ref_mps2 * L * L;
+  in.ref_lead.dq_mps += ref.ddq_ref_mps2 * L;
+  if (first && bumpless_) ctl_.initialise_output(in, v_measured);
   const control::ControlOutput out = ctl_.step(in);
   c.v_cmd_V = out.v_cmd_V;
   if (resume_) {
@@ -89,9 +111,11 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     resume_->v_last_V = c.v_cmd_V;
   }
   last_cmd_V_ = c.v_cmd_V;
-  st.mode = out.input_fault ? hasel_CONTROLLER_FAULT : hasel_CONTROLLER_CLOSED_LOOP;
+  st.mode = out.input_fault ? hasel_CONTROLLER_FAULT
+            : ref_lost_     ? hasel_CONTROLLER_HOLD
+                            : hasel_CONTROLLER_CLOSED_LOOP;
   st.integral_state = out.x_c_C;
-  st.error_m = m.q_est_m - ref_->q_ref_m;
+  st.error_m = m.q_est_m - ref.q_ref_m;
   st.saturated = out.saturated;
   return o;
 }

@@ -34,6 +34,19 @@
 // (which is above kOutageMinCommand_V) for resume_outage_periods samples in a row starts a
 // re-approach too (counted in resumes() and outages()). The amplifier's own current limit
 // lags a 10 kV step by about 3 ms, well inside the 10 periods.
+//
+// Bumpless (re)start (`bumpless_start`): a controller whose first sample with a reference finds
+// the actuator loaded (voltage monitor above kLoaded_V or stroke above resume_reanchor_m: it
+// restarted while another instance, or its predecessor, held the actuator up) starts from the
+// measured state: a re-approach from the measured stroke as after a stall, and the integral
+// state set so that the first command equals the measured voltage
+// (IdaPbcController::initialise_output). From rest (the normal start) nothing changes.
+//
+// Reference lost (`reference_timeout_s`): a reference older than that (by its sample time
+// against the measurement's) means the reference generator is dead or stalled. The controller
+// holds position: the last reference's stroke with zero rates, mode HOLD, counted in
+// reference_losses(). When references come again it re-approaches the new one from the
+// measured stroke (a restarted generator may resume elsewhere on the trajectory).
 #pragma once
 
 #include <cstdint>
@@ -54,6 +67,8 @@ struct ControllerServiceConfig {
   double resume_slew_V_per_s = 5e4;  ///< and the largest rise of the command meanwhile [V/s]
   double resume_reanchor_m = 5e-5;   ///< deviation from the re-approach that restarts it [m]
   double resume_outage_periods = 10; ///< amplifier not following this long: re-approach; 0: off
+  bool bumpless_start = true;        ///< a loaded first sample: start from the measured state
+  double reference_timeout_s = 0.1;  ///< an older reference is lost: hold position; 0: off
 };
 
 class ControllerServiceNode {
@@ -79,13 +94,18 @@ class ControllerServiceNode {
   uint64_t resumes() const { return resumes_; }
   uint64_t outages() const { return outages_; }  ///< of those, started by an amplifier outage
   static constexpr double kOutageMinCommand_V = 500.0;
+  static constexpr double kLoaded_V = 100.0;  ///< a monitor above this at start: loaded
   bool resuming() const { return resume_.has_value(); }
+  bool bumpless_started() const { return bumpless_; }
+  bool reference_lost() const { return ref_lost_; }
+  uint64_t reference_losses() const { return reference_losses_; }
 
  private:
   ControllerServiceConfig cfg_;
   control::IdaPbcController ctl_;
   std::optional<msg::Reference> ref_;
-  bool started_ = false;
+  bool started_ = false, initialised_ = false, bumpless_ = false, ref_lost_ = false;
+  uint64_t reference_losses_ = 0;
   int64_t t0_ns_ = 0;
   int64_t last_ns_ = 0, last_wall_ns_ = 0;
   uint64_t seq_ = 0;

@@ -31,6 +31,7 @@ void PlantSimulatorNode::on_dac(const msg::DacCommand& d) {
   if (d.actuator_id != cfg_.actuator_id) return;
   dac_V_ = std::isfinite(d.dac_V) ? std::clamp(d.dac_V, 0.0, 10.0) : 0.0;
   dac_src_ns_ = d.source_time_ns;
+  fresh_dac_ = true;
 }
 
 void PlantSimulatorNode::add_load_change(double t_s, double mass_kg) {
@@ -53,6 +54,17 @@ PlantSimulatorNode::Output PlantSimulatorNode::step(uint64_t tick, int64_t stamp
   const double T = static_cast<double>(cfg_.period_ns) * 1e-9;
   const double tk = static_cast<double>(tick) * T;
   Output o{};
+  if (fresh_dac_) {
+    fresh_dac_ = false;
+    have_dac_ = true;
+    dac_expired_ = false;
+    dac_tick_ = tick;
+  } else if (have_dac_ && cfg_.dac_deadline_periods > 0 &&
+             tick >= dac_tick_ + static_cast<uint64_t>(cfg_.dac_deadline_periods)) {
+    dac_V_ = 0.0;  // the DAC's deadline: the last command has expired
+    if (!dac_expired_) ++dac_trips_;
+    dac_expired_ = true;
+  }
   if (started_) {
     // The command latched during the last period acts over [t_prev, t_k].
     const double C_load = sim_.model().capacitance(std::max(q_prev_, 0.0));

@@ -13,6 +13,10 @@
 // quantises to adc_bits over [-adc_range_V, +adc_range_V] and clips at the rails.
 // The amplifier's bandwidth is represented by its current limit (the slew of a capacitive
 // load): the same model as run_closed_loop, so both runners can be compared.
+// DAC deadline (the rig's hardware watchdog, see docs/safety.md): when no DacCommand was
+// latched during the last dac_deadline_periods steps, the DAC input falls back to 0 V (counted in dac_deadline_trips()) until a DacCommand comes again. The
+// amplifier service publishes one DacCommand per period in real time, so its death or stall
+// reaches 0 V here however it happens; in lockstep every tick carries one.
 #pragma once
 
 #include <cstdint>
@@ -41,13 +45,14 @@ struct PlantSimulatorConfig {
   double start_m = 0.0;
   int64_t period_ns = 1000000;
   std::vector<LaserDropout> laser_dropouts;  ///< fault injection
+  int dac_deadline_periods = 4;  ///< 0: off (the DAC holds its last value)
 };
 
 class PlantSimulatorNode {
  public:
   explicit PlantSimulatorNode(const PlantSimulatorConfig& cfg);
 
-  /// Latched: the DAC volts applied from the next step on.
+  /// Latched: the DAC volts applied from the next step on (the deadline counts from it).
   void on_dac(const msg::DacCommand& d);
   /// Adds a load change (absolute mass) at t_s (before scaling), e.g. from a LoadEvent.
   void add_load_change(double t_s, double mass_kg);
@@ -64,6 +69,7 @@ class PlantSimulatorNode {
   double adc(double v) const;
   const sim::Simulator& simulator() const { return sim_; }
   double dac_V() const { return dac_V_; }
+  uint64_t dac_deadline_trips() const { return dac_trips_; }
 
  private:
   PlantSimulatorConfig cfg_;
@@ -74,6 +80,8 @@ class PlantSimulatorNode {
   size_t next_load_ = 0;
   double dac_V_ = 0, Q_prev_ = 0, q_prev_ = 0;
   int64_t dac_src_ns_ = 0;
+  uint64_t dac_tick_ = 0, dac_trips_ = 0;
+  bool fresh_dac_ = false, have_dac_ = false, dac_expired_ = false;
   bool started_ = false;
   uint64_t seq_ = 0, load_seq_ = 0;
   double t_prev_ = 0;

@@ -97,9 +97,16 @@ TEST(ControllerServiceNode, HoldsWithoutReferenceThenControls) {
 }
 
 // The stall tests feed a voltage monitor that reads 0 V throughout, which the amplifier-outage
-// detector would rightly call an outage: it is off there (it has its own test below).
+// detector would rightly call an outage: it is off there (it has its own test below). They
+// start at a raised stroke with one reference sample: the bumpless start and the reference
+// timeout (their own tests below) are off too.
+ControllerServiceConfig without_start_rules(ControllerServiceConfig c = {}) {
+  c.bumpless_start = false;
+  c.reference_timeout_s = 0;
+  return c;
+}
 ControllerServiceConfig stall_only() {
-  ControllerServiceConfig c;
+  ControllerServiceConfig c = without_start_rules();
   c.resume_outage_periods = 0;
   return c;
 }
@@ -223,7 +230,7 @@ TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
 // A monitor that follows (lagging a step for a few periods, as the current limit makes it)
 // starts nothing.
 TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
-  ControllerServiceConfig cfg;
+  ControllerServiceConfig cfg = without_start_rules();
   const double step_V = cfg.resume_slew_V_per_s * 1e-3;
   ControllerServiceNode n(cfg);
   msg::Measurement m = on_plateau_reference(n, 0.45e-3);
@@ -289,6 +296,100 @@ TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
   EXPECT_EQ(n.resumes(), 1u);  // one stall, re-anchored, not a second one
 }
 
+// A controller that starts while the actuator is held up (at 4 mm and 4 kV by its predecessor)
+// commands the measured voltage first, then re-approaches the reference; without the rule the
+// law sees a discharged integral and the full error and saturates.
+TEST(ControllerServiceNode, ABumplessStartCommandsThePresentOutput) {
+  ControllerServiceConfig cfg;
+  cfg.controller.integral_action = true;
+  cfg.controller.gains.Ki_ohm_per_F = 1e9;
+  ControllerServiceConfig off = cfg;
+  off.bumpless_start = false;
+  ControllerServiceNode on(cfg), plain(off);
+  for (auto* n : {&on, &plain}) {
+    msg::Reference r{};
+    r.q_ref_m = 5e-3;
+    n->on_reference(r);
+  }
+  msg::Measurement m{};
+  m.q_est_m = 4e-3;
+  m.v_monitor_V = 4000.0;
+  m.Q_est_C = on.law().model().capacitance(4e-3) * 4000.0;
+  const double v_on = on.step(m).command.v_cmd_V;
+  const double v_plain = plain.step(m).command.v_cmd_V;
+  EXPECT_TRUE(on.bumpless_started());
+  EXPECT_TRUE(on.resuming());
+  EXPECT_NEAR(v_on, 4000.0, cfg.resume_slew_V_per_s * 1e-3 + 1.0) << "the first command is the present output";
+  EXPECT_FALSE(plain.bumpless_started());
+  EXPECT_GT(std::fabs(v_plain - 4000.0), 100.0) << "without the rule the first command jumps (test premise)";
+  // From rest nothing changes: the same command as without the rule.
+  ControllerServiceNode rest_on(cfg), rest_off(off);
+  msg::Measurement z{};
+  for (auto* n : {&rest_on, &rest_off}) {
+    msg::Reference r{};
+    r.q_ref_m = 1e-3;
+    n->on_reference(r);
+  }
+  EXPECT_EQ(rest_on.step(z).command.v_cmd_V, rest_off.step(z).command.v_cmd_V);
+  EXPECT_FALSE(rest_on.bumpless_started());
+}
+
+TEST(IdaPbcController, InitialiseOutputSetsTheIntegralForThePresentVoltage) {
+  control::ControllerConfig c;
+  c.integral_action = true;
+  c.gains.Ki_ohm_per_F = 1e9;
+  control::IdaPbcController law(model::default_rig_params(), c);
+  control::ControlInput in;
+  in.q_m = 3e-3;
+  in.Q_C = law.model().capacitance(3e-3) * 3000.0;
+  in.ref.q_m = 3e-3;
+  in.ref_lead = in.ref;
+  ASSERT_TRUE(law.initialise_output(in, 3000.0));
+  EXPECT_NEAR(law.step(in).v_cmd_V, 3000.0, 1e-6);
+  control::ControllerConfig no_ia = c;
+  no_ia.integral_action = false;
+  control::IdaPbcController p(model::default_rig_params(), no_ia);
+  EXPECT_FALSE(p.initialise_output(in, 3000.0)) << "without IA no state can carry the output";
+}
+
+// A reference older than reference_timeout_s: hold the last stroke (zero rates), mode HOLD,
+// counted; fresh references again: closed loop, re-approach from the measured stroke.
+TEST(ControllerServiceNode, ALostReferenceHoldsPositionAndIsReported) {
+  ControllerServiceConfig cfg;
+  cfg.bumpless_start = false;
+  cfg.resume_outage_periods = 0;  // the monitor reads 0 V here
+  ControllerServiceNode n(cfg);
+  msg::Reference r{};
+  r.q_ref_m = 1e-3;
+  r.dq_ref_mps = 2e-3;  // a ramp: held still once lost
+  msg::Measurement m{};
+  m.q_est_m = 1e-3;
+  int k = 0;
+  for (; k < 50; ++k) {
+    r.sample_time_ns = m.sample_time_ns = m.source_time_ns = k * kT;
+    n.on_reference(r);
+    EXPECT_EQ(n.step(m).status.mode, hasel_CONTROLLER_CLOSED_LOOP);
+  }
+  const int64_t last_ref = r.sample_time_ns;
+  msg::ControllerStatus st{};
+  for (; k < 250; ++k) {
+    m.sample_time_ns = m.source_time_ns = k * kT;
+    st = n.step(m).status;
+    const bool lost = m.sample_time_ns - last_ref > static_cast<int64_t>(cfg.reference_timeout_s * 1e9);
+    ASSERT_EQ(n.reference_lost(), lost) << "k = " << k;
+  }
+  EXPECT_EQ(st.mode, hasel_CONTROLLER_HOLD);
+  EXPECT_NEAR(st.error_m, 0.0, 1e-12) << "holds the last reference's stroke";
+  EXPECT_EQ(n.reference_losses(), 1u);
+  const auto resumes = n.resumes();
+  r.q_ref_m = 2e-3;
+  r.sample_time_ns = m.sample_time_ns = k * kT;
+  n.on_reference(r);
+  EXPECT_EQ(n.step(m).status.mode, hasel_CONTROLLER_CLOSED_LOOP);
+  EXPECT_EQ(n.resumes(), resumes + 1);
+  EXPECT_TRUE(n.resuming());
+}
+
 TEST(AmplifierOutputNode, ZeroUnlessActiveAndLimits) {
   AmplifierOutputConfig cfg;
   AmplifierOutputNode a(cfg);
@@ -299,11 +400,96 @@ TEST(AmplifierOutputNode, ZeroUnlessActiveAndLimits) {
   auto o = a.step(kT);
   EXPECT_NEAR(o.dac.dac_V, 3.0, 1e-12);
   EXPECT_EQ(o.status.state, hasel_AMPLIFIER_ACTIVE);
-  a.on_command(cmd(50000, 2 * kT), 2 * kT);
-  EXPECT_NEAR(a.step(2 * kT).dac.dac_V, 10.0, 1e-12);  // v_max
+  EXPECT_FALSE(a.on_command(cmd(50000, 2 * kT), 2 * kT));  // above v_max: an error, not 10 kV
+  EXPECT_FALSE(a.on_command(cmd(-1, 2 * kT), 2 * kT));
+  EXPECT_NEAR(a.step(2 * kT).dac.dac_V, 3.0, 1e-12);  // the previous target stays
   EXPECT_FALSE(a.on_command(cmd(std::nan(""), 3 * kT), 3 * kT));
+  EXPECT_FALSE(a.on_command(cmd(std::numeric_limits<double>::infinity(), 3 * kT), 3 * kT));
   EXPECT_FALSE(a.on_command(cmd(1000, 0), 100 * kT));  // stale
-  EXPECT_EQ(a.rejected(), 2u);
+  EXPECT_EQ(a.rejected(), 5u);
+  EXPECT_EQ(a.rejected_value(), 4u);
+  EXPECT_EQ(a.rejected_time(), 1u);
+}
+
+// [now - stale, now + future]: the bounds inclusive, the extremes of int64 without overflow
+// (UBSan would flag the subtraction in 64 bits).
+TEST(AmplifierOutputNode, TimestampWindowWithoutOverflow) {
+  AmplifierOutputConfig cfg;
+  AmplifierOutputNode a(cfg);
+  const int64_t now = 1'700'000'000'000'000'000;
+  a.activate(now);
+  EXPECT_TRUE(a.on_command(cmd(100, now - cfg.stale_periods * kT), now));
+  EXPECT_FALSE(a.on_command(cmd(100, now - cfg.stale_periods * kT - 1), now));
+  EXPECT_TRUE(a.on_command(cmd(100, now + cfg.future_periods * kT), now));
+  EXPECT_FALSE(a.on_command(cmd(100, now + cfg.future_periods * kT + 1), now));
+  EXPECT_FALSE(a.on_command(cmd(100, now + 3'600'000'000'000), now));  // an hour ahead
+  EXPECT_FALSE(a.on_command(cmd(100, std::numeric_limits<int64_t>::min()), now));
+  EXPECT_FALSE(a.on_command(cmd(100, std::numeric_limits<int64_t>::max()), now));
+  EXPECT_FALSE(a.on_command(cmd(100, 0), std::numeric_limits<int64_t>::min()));
+  EXPECT_EQ(a.rejected_time(), 6u);
+  EXPECT_EQ(a.rejected(), 6u);
+}
+
+// The writer check: unauthorised writers always rejected; the first accepted writer is pinned
+// and a second one rejected while the first keeps the watchdog fed; after the watchdog trips
+// (the pinned writer fell silent: a dead controller) a new writer takes over.
+TEST(AmplifierOutputNode, OnlyThePinnedAuthorisedWriterCommands) {
+  AmplifierOutputConfig cfg;
+  AmplifierOutputNode a(cfg);
+  a.activate(0);
+  const CommandWriter ctl{11, true}, rogue{22, true}, anon{33, false};
+  EXPECT_FALSE(a.on_command(cmd(9000, 0), 0, anon));
+  EXPECT_TRUE(a.on_command(cmd(2000, 0), 0, ctl));
+  EXPECT_EQ(a.pinned_writer(), 11u);
+  a.step(0);
+  int64_t t = 0;
+  for (int k = 1; k <= 5; ++k) {
+    t = k * kT;
+    EXPECT_FALSE(a.on_command(cmd(9000, t), t, rogue));
+    EXPECT_TRUE(a.on_command(cmd(2000, t), t, ctl));
+    EXPECT_NEAR(a.step(t).status.output_V, 2000, 1e-6);
+  }
+  EXPECT_EQ(a.rejected_writer(), 6u);
+  const auto st = a.step(t).status;
+  EXPECT_EQ(st.rejected_writer, 6u);
+  EXPECT_EQ(st.rejected_commands, 6u);
+  // The controller dies: the watchdog trips and releases the pin.
+  for (int k = 6; k <= 6 + cfg.watchdog_periods + 1; ++k) a.step(t = k * kT);
+  EXPECT_EQ(a.state(), hasel_AMPLIFIER_WATCHDOG);
+  EXPECT_EQ(a.pinned_writer(), 0u);
+  t += kT;
+  const CommandWriter restarted{44, true};
+  EXPECT_TRUE(a.on_command(cmd(1000, t), t, restarted));
+  EXPECT_EQ(a.pinned_writer(), 44u);
+}
+
+// The slew limit bounds dV/dt at the output however late an update comes, and after a gap
+// longer than the DAC deadline (this process stopped; the DAC side fell back to 0 V) the
+// output rises from 0 V, not from where it was.
+TEST(AmplifierOutputNode, SlewIsARealBoundAndAGapRestartsFromZero) {
+  AmplifierOutputConfig cfg;
+  AmplifierOutputNode a(cfg);
+  a.activate(0);
+  const double step_V = cfg.slew_V_per_s * 1e-3;
+  a.on_command(cmd(10000, 0), 0);
+  double prev = 0;
+  int64_t t = 0;
+  for (int k = 0; k < 20; ++k) {
+    t = k * kT;
+    a.on_command(cmd(10000, t), t);
+    const double v = a.step(t).status.output_V;
+    EXPECT_LE(v - prev, step_V + 1e-6) << "k = " << k;
+    prev = v;
+  }
+  EXPECT_NEAR(prev, 10000, 1e-6);
+  // A 200 ms gap: first update after it starts from 0 V and rises by one period's slew.
+  t += 200 * kT;
+  a.on_command(cmd(10000, t), t);
+  EXPECT_NEAR(a.step(t).status.output_V, step_V, 1e-6);
+  EXPECT_EQ(a.dac_gaps(), 1u);
+  // A late update within the deadline: at most one period's slew, not dt's.
+  a.on_command(cmd(10000, t + 3 * kT), t + 3 * kT);
+  EXPECT_NEAR(a.step(t + 3 * kT).status.output_V, 2 * step_V, 1e-6);
 }
 
 TEST(AmplifierOutputNode, SlewLimit) {
@@ -393,6 +579,38 @@ TEST(PlantSimulatorNode, DrivesModelAndQuantises) {
   EXPECT_NEAR(o.adc.laser_V, o.truth.q_m / 1e-3, lsb);
   EXPECT_NEAR(o.adc.voltage_monitor_V, 5.0, lsb);
   EXPECT_EQ(p.adc(50.0), 10.0 - lsb);  // clipped at the rail
+}
+
+// The DAC deadline: a DacCommand held for dac_deadline_periods steps without a new one falls
+// back to 0 V (the applied voltage follows at the amplifier's current limit); a new command
+// restores it.
+TEST(PlantSimulatorNode, DacDeadlineFallsBackToZero) {
+  PlantSimulatorConfig cfg;
+  PlantSimulatorNode p(cfg);
+  msg::DacCommand d{};
+  d.dac_V = 4.0;
+  p.step(0, 0);
+  uint64_t k = 1;
+  for (; k <= 20; ++k) {
+    p.on_dac(d);
+    p.step(k, 0);
+  }
+  EXPECT_EQ(p.dac_V(), 4.0);
+  int zero_after = -1;
+  for (int j = 1; j <= 20; ++j, ++k) {
+    const auto o = p.step(k, 0);
+    if (j < cfg.dac_deadline_periods) {
+      EXPECT_EQ(p.dac_V(), 4.0) << "j = " << j;
+    }
+    if (zero_after < 0 && o.truth.v_applied_V == 0.0) zero_after = j;
+  }
+  EXPECT_EQ(p.dac_V(), 0.0);
+  EXPECT_EQ(p.dac_deadline_trips(), 1u);
+  ASSERT_GT(zero_after, 0) << "the applied voltage never reached 0 V";
+  EXPECT_LE(zero_after, 10) << "applied voltage at 0 V within 10 periods of the last command";
+  p.on_dac(d);
+  p.step(k, 0);
+  EXPECT_EQ(p.dac_V(), 4.0);
 }
 
 TEST(PlantSimulatorNode, SameSeedSameFrames) {

@@ -36,6 +36,44 @@ void IdaPbcController::equilibrium(const RefSample& r, double* Q_star, double* V
   *Q_star = s.C * V;
 }
 
+double IdaPbcController::ida_pbc_part(const ControlInput& in, ControlOutput* o) const {
+  const auto& k = cfg_.gains;
+  const double r = model_.params().r_ohm;
+  const double m = model_.mass();
+  const RefSample& ref = cfg_.feedforward ? in.ref_lead : in.ref;
+  equilibrium(ref, &o->Q_star_C, &o->V_star_V);
+  const double q = std::clamp(in.q_m, q_lo_, q_hi_);
+  const double C = model_.capacitance(q);
+  const double e = in.q_m - in.ref.q_m;  // position error against the present reference
+  // p* = 0 in the paper (regulation); the tracking variants use p* = m q*'.
+  const double p_star = (cfg_.feedforward || cfg_.reference_velocity) ? m * ref.dq_mps : 0.0;
+  const double v_err = (in.p_kgmps - p_star) / m;
+  // (23)
+  return -k.alpha1_A_per_N * r * k.kp_N_per_m * e - k.kQ_per_F * (in.Q_C - o->Q_star_C) + in.Q_C / C -
+         k.alpha2_C_per_m * r * v_err;
+}
+
+bool IdaPbcController::initialise_output(const ControlInput& in, double v_present_V) {
+  const auto& k = cfg_.gains;
+  const RefSample& ref = cfg_.feedforward ? in.ref_lead : in.ref;
+  const bool finite = std::isfinite(in.q_m) && std::isfinite(in.p_kgmps) && std::isfinite(in.Q_C) &&
+                      std::isfinite(ref.q_m) && std::isfinite(ref.dq_mps) &&
+                      std::isfinite(ref.ddq_mps2) && std::isfinite(v_present_V);
+  if (!cfg_.integral_action || !(k.Ki_ohm_per_F > 0) || !finite) return false;
+  ControlOutput o;
+  const double beta = ida_pbc_part(in, &o);
+  if (!std::isfinite(beta)) return false;
+  const double v = std::clamp(v_present_V, cfg_.v_min_V, cfg_.v_max_V);
+  const double span = cfg_.v_max_V - cfg_.v_min_V;
+  const double u_i = std::clamp(v - beta, -span, span);
+  const double r = model_.params().r_ohm;
+  const double sign = cfg_.integral_form == IntegralForm::kCorrected ? -1.0 : +1.0;
+  // u_i = sign K_i / r (Q - x_c)
+  x_c_ = in.Q_C - u_i * r / (sign * k.Ki_ohm_per_F);
+  last_safe_V_ = v;
+  return true;
+}
+
 ControlOutput IdaPbcController::step(const ControlInput& in) {
   ControlOutput o;
   const auto& k = cfg_.gains;
@@ -54,17 +92,10 @@ ControlOutput IdaPbcController::step(const ControlInput& in) {
     o.saturated = true;
     return o;
   }
-  equilibrium(ref, &o.Q_star_C, &o.V_star_V);
-  const double q = std::clamp(in.q_m, q_lo_, q_hi_);
-  const double C = model_.capacitance(q);
-  const double e = in.q_m - in.ref.q_m;  // position error against the present reference
-  // p* = 0 in the paper (regulation); the tracking variants use p* = m q*'.
+  const double beta = ida_pbc_part(in, &o);
+  const double e = in.q_m - in.ref.q_m;
   const double p_star = (cfg_.feedforward || cfg_.reference_velocity) ? m * ref.dq_mps : 0.0;
   const double v_err = (in.p_kgmps - p_star) / m;
-  // (23)
-  const double beta = -k.alpha1_A_per_N * r * k.kp_N_per_m * e -
-                      k.kQ_per_F * (in.Q_C - o.Q_star_C) + in.Q_C / C -
-                      k.alpha2_C_per_m * r * v_err;
   // (31) with the sign of (27)+(29) (corrected) or as printed; (32) for x_c.
   double u_i = 0;
   double x_c_rate = 0;

@@ -91,6 +91,13 @@ class IdaPbcController {
   /// One control period: inputs at t_k -> the voltage to hold over [t_k, t_k + T).
   ControlOutput step(const ControlInput& in);
   void reset(double x_c_C = 0.0);
+  /// Bumpless start from a loaded actuator: sets the integral state x_c so that step(in), with
+  /// the state unchanged, commands v_present_V (the voltage the amplifier applies now), within
+  /// the authority the anti-windup allows |u_i| <= v_max - v_min. (23) at the input gives the
+  /// IDA-PBC part beta; u_i = v_present - beta; x_c = Q -/+ u_i r / K_i (corrected / as printed).
+  /// Returns false (nothing changed) without integral action or with non-finite inputs: then
+  /// there is no state that could carry the present output.
+  bool initialise_output(const ControlInput& in, double v_present_V);
 
   /// Equilibrium charge and voltage of the controller's model at reference r (23): static when
   /// the feedforward is off, dynamic (m q*'' + b q*') when on. V* is clamped to [0, v_max].
@@ -103,6 +110,9 @@ class IdaPbcController {
  private:
   model::HaselModel model_;
   ControllerConfig cfg_;
+  /// (23) without u_i at `in`, and the equilibrium it uses.
+  double ida_pbc_part(const ControlInput& in, ControlOutput* o) const;
+
   double q_lo_, q_hi_;
   double x_c_ = 0;
   double last_safe_V_ = 0;
