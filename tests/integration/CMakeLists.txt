@@ -1,6 +1,6 @@
 # Multi-process tests: the five services over Cyclone DDS on loopback (label integration).
 # Domain ids 150-169 belong to test_rig.cpp, 170-179 to test_device.cpp (device partitions,
-# IIO backend, shadow twin).
+# IIO backend, shadow twin), 240-245 to test_safe_state.cpp (kill / stop of each service).
 hasel_add_gtest(integration_tests SERIAL
   SOURCES test_rig.cpp
   LIBS hasel_service hasel_control_sim hasel_deploy
@@ -9,12 +9,18 @@ hasel_add_gtest(device_integration_tests SERIAL
   SOURCES test_device.cpp
   LIBS hasel_service hasel_control_sim hasel_recording hasel_io hasel_deploy
   LABELS integration)
+hasel_add_gtest(safe_state_tests SERIAL
+  SOURCES test_safe_state.cpp
+  LIBS hasel_service hasel_deploy
+  LABELS integration)
 foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator)
   string(TOUPPER ${svc} SVC)
-  foreach(t integration_tests device_integration_tests)
+  foreach(t integration_tests device_integration_tests safe_state_tests)
     target_compile_definitions(${t} PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
     add_dependencies(${t} ${svc})
   endforeach()
 endforeach()
-target_compile_definitions(device_integration_tests PRIVATE HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
-add_dependencies(device_integration_tests recorder)
+foreach(t device_integration_tests safe_state_tests)
+  target_compile_definitions(${t} PRIVATE HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
+  add_dependencies(${t} recorder)
+endforeach()

@@ -22,6 +22,8 @@ int main(int argc, char** argv) {
   hasel::cli::register_foxglove(app);
   hasel::cli::register_observe(app);
   hasel::cli::register_replay(app);
+  hasel::cli::register_security(app);
+  hasel::cli::register_estop(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

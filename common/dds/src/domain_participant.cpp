@@ -1,6 +1,9 @@
 #include "hasel/dds/domain_participant.hpp"
 
+#include <dlfcn.h>
+
 #include <chrono>
+#include <filesystem>
 #include <map>
 #include <mutex>
 #include <sstream>
@@ -72,8 +75,67 @@ std::string loopback_config_xml(const LoopbackOptions& o) {
     x << "<Tracing><Verbosity>" << o.trace_verbosity << "</Verbosity><OutputFile>" << o.trace_file
       << "</OutputFile></Tracing>";
   }
+  if (o.security) {
+    const SecurityFiles& f = *o.security;
+    for (const std::string* p : {&f.identity_ca, &f.identity_certificate, &f.private_key, &f.permissions_ca,
+                                 &f.governance, &f.permissions, &f.plugin_dir}) {
+      if (!is_path_safe(*p) || (p != &f.plugin_dir && p->empty())) {
+        throw Error(DDS_RETCODE_BAD_PARAMETER, "loopback_config_xml", "bad security file path: '" + *p + "'");
+      }
+    }
+    const std::string dir = f.plugin_dir.empty() ? default_security_plugin_dir() : f.plugin_dir;
+    const auto lib = [&](const char* name, const char* init, const char* fini) {
+      const std::string path = dir.empty() ? std::string(name) : dir + "/lib" + name + ".so";
+      return "<Library path=\"" + path + "\" initFunction=\"" + init + "\" finalizeFunction=\"" + fini + "\"/>";
+    };
+    x << "<Security><Authentication>"
+      << lib("dds_security_auth", "init_authentication", "finalize_authentication")
+      << "<IdentityCertificate>file:" << f.identity_certificate << "</IdentityCertificate>"
+      << "<IdentityCA>file:" << f.identity_ca << "</IdentityCA>"
+      << "<PrivateKey>file:" << f.private_key << "</PrivateKey>"
+      << "</Authentication><AccessControl>"
+      << lib("dds_security_ac", "init_access_control", "finalize_access_control")
+      << "<PermissionsCA>file:" << f.permissions_ca << "</PermissionsCA>"
+      << "<Governance>file:" << f.governance << "</Governance>"
+      << "<Permissions>file:" << f.permissions << "</Permissions>"
+      << "</AccessControl><Cryptographic>"
+      << lib("dds_security_crypto", "init_crypto", "finalize_crypto")
+      << "</Cryptographic></Security>";
+  }
   x << "</Domain></CycloneDDS>";
   return x.str();
+}
+
+std::string default_security_plugin_dir() {
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<void*>(&dds_create_participant), &info) == 0 || !info.dli_fname) return {};
+  const std::filesystem::path libdir = std::filesystem::path(info.dli_fname).parent_path();
+  for (const auto& d : {libdir / "libddsc0debian", libdir}) {
+    std::error_code ec;
+    if (std::filesystem::exists(d / "libdds_security_auth.so", ec)) return d.string();
+  }
+  return {};
+}
+
+SecurityFiles security_files(const std::string& dir, const std::string& identity) {
+  const std::filesystem::path d(dir), id = d / identity;
+  SecurityFiles f;
+  f.identity_ca = (d / "identity_ca.pem").string();
+  f.permissions_ca = (d / "permissions_ca.pem").string();
+  f.governance = (d / "governance.p7s").string();
+  f.identity_certificate = (id / "cert.pem").string();
+  f.private_key = (id / "key.pem").string();
+  f.permissions = (id / "permissions.p7s").string();
+  for (const std::string* p : {&f.identity_ca, &f.permissions_ca, &f.governance, &f.identity_certificate,
+                               &f.private_key, &f.permissions}) {
+    std::error_code ec;
+    if (!std::filesystem::exists(*p, ec)) {
+      throw Error(DDS_RETCODE_BAD_PARAMETER, "security_files",
+                  *p + ": missing (security material of identity '" + identity + "'; `hasel security init " + dir +
+                      "` creates it)");
+    }
+  }
+  return f;
 }
 
 Domain::Domain(dds_domainid_t id, std::string config_xml)

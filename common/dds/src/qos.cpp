@@ -59,8 +59,14 @@ Qos& Qos::liveliness(Liveliness kind, Duration lease_duration) {
   return *this;
 }
 
+Qos& Qos::user_data(std::string bytes) {
+  user_data_ = std::move(bytes);
+  return *this;
+}
+
 Qos Qos::merged_with(const Qos& o) const {
   Qos r = *this;
+  if (o.user_data_) r.user_data_ = o.user_data_;
   if (o.reliability_) r.reliability_ = o.reliability_;
   if (o.history_) r.history_ = o.history_;
   if (o.durability_) r.durability_ = o.durability_;
@@ -108,6 +114,7 @@ UniqueQos Qos::to_c() const {
     }
     dds_qset_liveliness(q.get(), k, liveliness_->lease_duration.count());
   }
+  if (user_data_) dds_qset_userdata(q.get(), user_data_->data(), user_data_->size());
   return q;
 }
 
@@ -168,6 +175,14 @@ Qos Qos::from_c(const dds_qos_t* q) {
       r.liveliness_ = LivelinessPolicy{kind, Duration{lease}};
     }
   }
+  {
+    void* value = nullptr;
+    size_t size = 0;
+    if (dds_qget_userdata(q, &value, &size)) {
+      r.user_data_ = std::string(static_cast<const char*>(value), size);
+      dds_free(value);
+    }
+  }
   return r;
 }
 
@@ -181,7 +196,7 @@ Qos Qos::of(dds_entity_t entity) {
 bool Qos::operator==(const Qos& o) const {
   return reliability_ == o.reliability_ && history_ == o.history_ && durability_ == o.durability_ &&
          latency_budget_ == o.latency_budget_ && deadline_ == o.deadline_ &&
-         partitions_ == o.partitions_ && liveliness_ == o.liveliness_;
+         partitions_ == o.partitions_ && liveliness_ == o.liveliness_ && user_data_ == o.user_data_;
 }
 
 namespace {

@@ -9,6 +9,8 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -124,6 +126,22 @@ class DataReader : public Entity {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
     return true;
+  }
+
+  // The USER_DATA of a matched writer (SampleInfo::publication_handle); nullopt when that
+  // writer is not (or no longer) matched, "" when it has none.
+  std::optional<std::string> matched_publication_user_data(dds_instance_handle_t publication) const {
+    dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(handle(), publication);
+    if (ep == nullptr) return std::nullopt;
+    std::string out;
+    void* value = nullptr;
+    size_t size = 0;
+    if (ep->qos && dds_qget_userdata(ep->qos, &value, &size) && value) {
+      out.assign(static_cast<const char*>(value), size);
+      dds_free(value);
+    }
+    dds_builtintopic_free_endpoint(ep);
+    return out;
   }
 
   const std::string& topic_name() const noexcept { return name_; }

@@ -19,6 +19,25 @@
 namespace hasel::dds {
 
 // Options of the loopback-only Cyclone configuration (see loopback_config_xml()).
+// DDS Security with Cyclone's built-in plugins (authentication PKI-DH, access control with
+// signed governance and permissions, AES-GCM crypto). Paths of PEM files and of S/MIME-signed
+// XML documents; `hasel security init DIR` makes them (security_files() gives its layout).
+struct SecurityFiles {
+  std::string identity_ca, identity_certificate, private_key;
+  std::string permissions_ca, governance, permissions;
+  // Folder of libdds_security_{auth,ac,crypto}.so; empty: found next to libddsc (Debian puts
+  // them in <libdir>/libddsc0debian), else the loader's search path.
+  std::string plugin_dir;
+};
+
+// The files of `identity` (a service kind or "operator") in a `hasel security init` folder:
+// DIR/identity_ca.pem, DIR/permissions_ca.pem, DIR/governance.p7s, DIR/<identity>/cert.pem,
+// key.pem, permissions.p7s. Throws Error (BAD_PARAMETER) naming the first file missing.
+SecurityFiles security_files(const std::string& dir, const std::string& identity);
+
+// Where the security plugins are (see SecurityFiles::plugin_dir); empty if not found.
+std::string default_security_plugin_dir();
+
 struct LoopbackOptions {
   // Discovery/Tag: participants discover only peers with the same tag. Tests use a per-test
   // (and per-process) tag so concurrent runs on one host never see each other. Allowed
@@ -35,6 +54,8 @@ struct LoopbackOptions {
   // Non-empty: Cyclone tracing to this file, at `trace_verbosity` ("config", "fine", ...).
   std::string trace_file;
   std::string trace_verbosity = "config";
+  // Set: DDS Security on for this domain (Domain/Security section).
+  std::optional<SecurityFiles> security;
 };
 
 // Cyclone 0.10 XML that keeps all traffic on the loopback interface:
@@ -45,7 +66,8 @@ struct LoopbackOptions {
 //   General/DontRoute true                         SO_DONTROUTE: never via a gateway
 //   Discovery/ParticipantIndex auto                unicast discovery needs port indices
 //   Discovery/Peers/Peer 127.0.0.1                 where unicast discovery looks
-//   Discovery/MaxAutoParticipantIndex, Tag, ExternalDomainId, Tracing from `options`.
+//   Discovery/MaxAutoParticipantIndex, Tag, ExternalDomainId, Tracing from `options`;
+//   Security/{Authentication, AccessControl, Cryptographic} when options.security is set.
 // Throws Error (BAD_PARAMETER) on an invalid option.
 std::string loopback_config_xml(const LoopbackOptions& options = {});
 

@@ -71,6 +71,9 @@ class Qos {
   Qos& partition(std::string name);                 // replaces any partition list
   Qos& partitions(std::vector<std::string> names);  // empty list = the default partition
   Qos& liveliness(Liveliness kind, Duration lease_duration = kInfinite);
+  // USER_DATA: bytes a remote reader sees in the matched publication's data (e.g. the role of
+  // a writer; claimed, not proven: under DDS Security the permissions are the proof).
+  Qos& user_data(std::string bytes);
 
   // --- accessors: std::nullopt when the policy is not set -----------------------------------
   const std::optional<ReliabilityPolicy>& reliability() const { return reliability_; }
@@ -80,6 +83,7 @@ class Qos {
   const std::optional<Duration>& deadline() const { return deadline_; }
   const std::optional<std::vector<std::string>>& partitions() const { return partitions_; }
   const std::optional<LivelinessPolicy>& liveliness() const { return liveliness_; }
+  const std::optional<std::string>& user_data() const { return user_data_; }
 
   // A copy of *this where every policy set in `overrides` replaces ours.
   Qos merged_with(const Qos& overrides) const;
@@ -106,6 +110,7 @@ class Qos {
   std::optional<Duration> deadline_;
   std::optional<std::vector<std::string>> partitions_;
   std::optional<LivelinessPolicy> liveliness_;
+  std::optional<std::string> user_data_;
 };
 
 }  // namespace hasel::dds
