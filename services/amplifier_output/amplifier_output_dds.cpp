@@ -2,6 +2,7 @@
 // configuration).
 #include <deque>
 #include <iostream>
+#include <map>
 #include <vector>
 
 #include "amplifier_output_dds.hpp"
@@ -18,8 +19,9 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   const Common c = load_common(opt, "amplifier_output");
   const Config& s = c.section;
   s.allow_only({"gain_V_per_V", "v_max_V", "dac_max_V", "slew_V_per_s", "ramp_down_V_per_s",
-                "watchdog_periods", "stale_periods", "auto_activate", "status_rate_Hz", "device",
-                "actuators", "actuator_count"});
+                "watchdog_periods", "stale_periods", "future_periods", "dac_deadline_periods",
+                "authorised_writer", "auto_activate", "status_rate_Hz", "device", "actuators",
+                "actuator_count"});
   const DeviceBackend device = device_backend(s);
   const size_t na = c.actuators.size();
   if (device == DeviceBackend::kIio && na > 1) {
@@ -36,6 +38,11 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   cfg.ramp_down_V_per_s = s.number("ramp_down_V_per_s", cfg.ramp_down_V_per_s, 1, 1e12);
   cfg.watchdog_periods = static_cast<int>(s.integer("watchdog_periods", cfg.watchdog_periods, 1, 100000));
   cfg.stale_periods = static_cast<int>(s.integer("stale_periods", cfg.stale_periods, 1, 100000));
+  cfg.future_periods = static_cast<int>(s.integer("future_periods", cfg.future_periods, 0, 100000));
+  cfg.dac_deadline_periods = static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 1, 100000));
+  // The USER_DATA the authorised VoltageCommand writer carries (the controller's); "" accepts
+  // any writer (still pinned to one at a time).
+  const std::string authorised_writer = s.string("authorised_writer", std::string(kControllerWriterRole));
   const bool auto_activate = s.boolean("auto_activate", true);
   const double status_rate = s.number("status_rate_Hz", 50, 0.1, 10000);
   std::deque<services::AmplifierOutputNode> nodes;
@@ -124,6 +131,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   };
   // One processing step: in the readers' listeners, and in the main thread after each wake-up
   // (the real-time period timer and the watchdog).
+  std::map<dds_instance_handle_t, bool> writer_ok;  // VoltageCommand writers seen: authorised?
   const auto step = [&] {
     if (sig.take_usr1()) {
       for (auto& node : nodes) node.estop("SIGUSR1");
@@ -131,9 +139,24 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     for (const auto& e : es_r.take()) {
       for (auto& node : nodes) node.on_estop(e);  // the node checks the actuator id
     }
-    const auto cmds = cmd_r.take();
-    if (!cmds.empty()) sh.input_seen();
-    for (const auto& cmd : cmds) {
+    const auto samples = cmd_r.take_with_info();
+    if (!samples.empty()) sh.input_seen();
+    for (const auto& smp : samples) {
+      if (!smp.info.valid_data) continue;
+      const msg::VoltageCommand& cmd = smp.data;
+      // The writer's identity: its publication handle, authorised if its USER_DATA names the
+      // controller role (looked up once per writer).
+      const dds_instance_handle_t ph = smp.info.publication_handle;
+      auto known = writer_ok.find(ph);
+      if (known == writer_ok.end()) {
+        const auto ud = cmd_r.matched_publication_user_data(ph);
+        const bool ok = authorised_writer.empty() || (ud && *ud == authorised_writer);
+        known = writer_ok.emplace(ph, ok).first;
+        if (!ok) {
+          std::cerr << c.instance << ": VoltageCommand writer " << ph << " is not the controller (user data '"
+                    << (ud ? *ud : std::string("?")) << "'): its commands are rejected\n";
+        }
+      }
       const auto idx = index_of(c.actuators, cmd.actuator_id);
       if (!idx) continue;
       const size_t i = *idx;
@@ -143,7 +166,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
           !node.estopped()) {
         node.activate(now);
       }
-      node.on_command(cmd, now);
+      node.on_command(cmd, now, services::CommandWriter{ph, known->second});
       publish(i, node.step(now), monotonic_ns());
       const uint64_t tick = tick_of(cmd.sample_time_ns, c.period_ns);
       if (done_w) {  // once every actuator's DacCommand of this tick is out
@@ -199,16 +222,21 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
       }
     }
   }
-  uint64_t rejected = 0, trips = 0;
+  uint64_t rejected = 0, trips = 0, rejected_writer = 0, rejected_time = 0, rejected_value = 0;
   bool estopped = false;
   for (const auto& node : nodes) {
     rejected += node.rejected();
+    rejected_writer += node.rejected_writer();
+    rejected_time += node.rejected_time();
+    rejected_value += node.rejected_value();
     trips += node.watchdog_trips();
     estopped = estopped || node.estopped();
   }
   std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
   print_summary(c.instance, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
-                             {"outputs", outputs}, {"rejected", rejected}, {"watchdog_trips", trips},
+                             {"outputs", outputs}, {"rejected", rejected}, {"rejected_writer", rejected_writer},
+                             {"rejected_time", rejected_time}, {"rejected_value", rejected_value},
+                             {"watchdog_trips", trips},
                              {"estop", estopped}, {"schedule_lateness", sched_stats.summary()}});
   return 0;
 }

@@ -20,7 +20,7 @@ int run_controller(const Options& opt, Signals& sig) {
   const Common c = load_common(opt, "controller");
   c.section.allow_only({"controller_file", "status_every", "actuators", "actuator_count",
                         "resume_gap_periods", "resume_rate_mps", "resume_slew_V_per_s",
-                        "resume_reanchor_m", "resume_outage_periods"});
+                        "resume_reanchor_m", "resume_outage_periods", "bumpless_start", "reference_timeout_s"});
   const std::string ctl_path =
       c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
   const auto cf = control::load_controller_file(ctl_path);
@@ -33,6 +33,8 @@ int run_controller(const Options& opt, Signals& sig) {
   cfg.resume_slew_V_per_s = c.section.number("resume_slew_V_per_s", cfg.resume_slew_V_per_s, 1.0, 1e9);
   cfg.resume_reanchor_m = c.section.number("resume_reanchor_m", cfg.resume_reanchor_m, 1e-9, 1.0);
   cfg.resume_outage_periods = c.section.number("resume_outage_periods", cfg.resume_outage_periods, 0, 1e6);
+  cfg.bumpless_start = c.section.boolean("bumpless_start", cfg.bumpless_start);
+  cfg.reference_timeout_s = c.section.number("reference_timeout_s", cfg.reference_timeout_s, 0, 1e6);
   const auto status_every = c.section.integer("status_every", 1, 1, 1000000);
   const size_t na = c.actuators.size();
   std::deque<services::ControllerServiceNode> nodes;  // deque: nodes are not moved
@@ -48,7 +50,8 @@ int run_controller(const Options& opt, Signals& sig) {
   dds::Topic<msg::Measurement> meas_t(pp);
   dds::DataReader<msg::Measurement> meas_r(pp, meas_t, stream_qos<msg::Measurement>(c.mode, c.partition));
   dds::Topic<msg::VoltageCommand> cmd_t(pp);
-  dds::DataWriter<msg::VoltageCommand> cmd_w(pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition));
+  dds::DataWriter<msg::VoltageCommand> cmd_w(
+      pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition).user_data(std::string(kControllerWriterRole)));
   dds::Topic<msg::ControllerStatus> st_t(pp);
   dds::DataWriter<msg::ControllerStatus> st_w(pp, st_t);
   dds::Topic<msg::CycleDone> done_t(pp);

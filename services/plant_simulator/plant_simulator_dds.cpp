@@ -22,7 +22,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   Common c = load_common(opt, "plant_simulator");
   const Config& s = c.section;
   s.allow_only({"scenario", "duration_s", "seed", "peers", "wait_for", "hardware", "adc_bits",
-                "adc_range_V", "laser_dropouts", "device", "shadow_of", "actuators", "actuator_count", "rtol"});
+                "adc_range_V", "laser_dropouts", "device", "shadow_of", "actuators", "actuator_count", "rtol",
+                "dac_deadline_periods"});
   const DeviceBackend device = device_backend(s, /*allow_shadow=*/true);
   const size_t na = c.actuators.size();
   if (device != DeviceBackend::kDds && na > 1) {
@@ -50,6 +51,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   // The model's CVODE tolerance: the scenario's (plant.rtol, 1e-6 by default) unless this
   // section says otherwise; the deploy/services files ask for 1e-4 (see services/README.md).
   if (s.has("rtol")) cfg.plant.rtol = s.number("rtol", 1e-6, 1e-12, 1e-3);
+  // The DAC's deadline (0: it holds the last command, as a bare DAC does).
+  cfg.dac_deadline_periods = static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 0, 100000));
   cfg.sensors = sf.config.sensors;
   cfg.amplifier = sf.config.amplifier;
   cfg.start_m = sf.config.start_m;
@@ -386,6 +389,9 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
     j["deadline_misses"] = sched_stats.deadline_misses() + cycle.deadline_misses();
   }
   std::cerr << c.instance << ": exit (" << (aborted ? "signal" : "done") << ")\n";
+  uint64_t dac_trips = 0;
+  for (const auto& x : nodes) dac_trips += x.dac_deadline_trips();
+  j["dac_deadline_trips"] = dac_trips;
   print_summary(c.instance, j);
   return aborted ? 1 : 0;
 }
