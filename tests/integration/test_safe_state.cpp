@@ -6,7 +6,7 @@
 // 0 V within 10 control periods of the signal. The reference generator and the recorder are not
 // in the high-voltage path: their loss must leave the actuator under control (the controller
 // holds position and reports HOLD; the recorder's loss changes nothing).
-// Domain ids 240-245 (one per service), loopback, a tag per test and process.
+// Domain ids 181-186 (one per service), loopback, a tag per test and process.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>
@@ -226,9 +226,9 @@ void check_service(const std::string& kind, int domain, Expect expect) {
 
 }  // namespace
 
-TEST(SafeState, ControllerStopOrDeathReachesZeroVolts) { check_service("controller", 240, Expect::kZero); }
-TEST(SafeState, SensorAcquisitionStopOrDeathReachesZeroVolts) { check_service("sensor_acquisition", 241, Expect::kZero); }
-TEST(SafeState, AmplifierOutputStopOrDeathReachesZeroVolts) { check_service("amplifier_output", 242, Expect::kZero); }
-TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) { check_service("plant_simulator", 243, Expect::kZeroDac); }
-TEST(SafeState, ReferenceGeneratorLossHoldsPosition) { check_service("reference_generator", 244, Expect::kHold); }
-TEST(SafeState, RecorderLossLeavesTheLoopAlone) { check_service("recorder", 245, Expect::kUnaffected); }
+TEST(SafeState, ControllerStopOrDeathReachesZeroVolts) { check_service("controller", 181, Expect::kZero); }
+TEST(SafeState, SensorAcquisitionStopOrDeathReachesZeroVolts) { check_service("sensor_acquisition", 182, Expect::kZero); }
+TEST(SafeState, AmplifierOutputStopOrDeathReachesZeroVolts) { check_service("amplifier_output", 183, Expect::kZero); }
+TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) { check_service("plant_simulator", 184, Expect::kZeroDac); }
+TEST(SafeState, ReferenceGeneratorLossHoldsPosition) { check_service("reference_generator", 185, Expect::kHold); }
+TEST(SafeState, RecorderLossLeavesTheLoopAlone) { check_service("recorder", 186, Expect::kUnaffected); }
