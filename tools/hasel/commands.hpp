@@ -39,6 +39,8 @@ struct DashboardChild {
 };
 std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild& c);
 void register_plot(CLI::App& app);     // cmd_plot.cpp: figures
+void register_security(CLI::App& app);  // cmd_security.cpp: hasel security init DIR
+void register_estop(CLI::App& app);     // cmd_estop.cpp: the operator's e-stop
 // cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV.
 void print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
 // cmd_plot.cpp (also used by rig, experiment): figures of recordings, CSVs and folders (see
