@@ -9,6 +9,11 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithDebInfo)
 endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# CI (test.sh) builds with -DHASEL_WERROR=ON: a warning in the project's own code fails it.
+option(HASEL_WERROR "treat compiler warnings in the project's targets as errors" OFF)
+if(HASEL_WERROR)
+  add_compile_options(-Werror)
+endif()
 
 # Every dependency is a Debian bookworm package (see test.sh for the list).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -25,7 +30,12 @@ find_package(Threads REQUIRED)
 enable_testing()
 include(GoogleTest)
 
-# The source folder, so tests and tools can find deploy/ files without copying them.
+# The source folder, so tests can find deploy/ files without copying them. Tools never use it:
+# they find their data relative to their own executable (common/deploy data_dir.hpp); in the
+# build tree, the installed tree's share/hasel-rig is a link to the source folder (so `hasel
+# launch` runs its processes in the source root, as the docker images do).
+file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/share)
+file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_BINARY_DIR}/share/hasel-rig SYMBOLIC)
 set(HASEL_SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
 # Where the read-only shared data lives beside the checkout (absent in some clones).
 get_filename_component(HASEL_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" ABSOLUTE)
@@ -67,3 +77,17 @@ hasel_add_subdirs(common)
 hasel_add_subdirs(services)
 hasel_add_subdirs(tools)
 hasel_add_subdirs(tests)
+
+# cmake --install build --prefix P: the layout common/deploy/include/hasel/deploy/data_dir.hpp
+# resolves at run time (no build-time path in the binaries; the tree can be moved):
+#   P/bin/hasel, P/libexec/hasel-rig/<service>, P/share/hasel-rig/deploy/, P/share/doc/hasel-rig/
+include(GNUInstallDirs)
+install(TARGETS hasel RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+foreach(svc recorder reference_generator sensor_acquisition controller amplifier_output plant_simulator)
+  if(TARGET ${svc})
+    install(TARGETS ${svc} RUNTIME DESTINATION ${CMAKE_INSTALL_LIBEXECDIR}/hasel-rig)
+  endif()
+endforeach()
+install(DIRECTORY deploy/ DESTINATION ${CMAKE_INSTALL_DATADIR}/hasel-rig/deploy)
+install(FILES README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/hasel-rig)
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/hasel-rig/docs)

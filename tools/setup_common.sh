@@ -43,11 +43,15 @@ hasel_install_packages() {
   fi
 }
 
+# hasel_build [cmake -D options...]: configures build/ (RelWithDebInfo) when new, or applies the
+# given options to it, then builds everything.
 hasel_build() {
   local jobs
   jobs=$(nproc 2>/dev/null || echo 2)
   if [ ! -f build/CMakeCache.txt ]; then
-    cmake -S . -B build -DCMAKE_BUILD_TYPE=RelWithDebInfo
+    cmake -S . -B build -DCMAKE_BUILD_TYPE=RelWithDebInfo "$@"
+  elif [ $# -gt 0 ]; then
+    cmake -S . -B build "$@"
   fi
   cmake --build build -j "$jobs"
 }

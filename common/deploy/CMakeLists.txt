@@ -3,6 +3,7 @@
 # `hasel launch` and `hasel rig`. No DDS: only files, strings and processes.
 add_library(hasel_deploy STATIC
   src/compose.cpp
+  src/data_dir.cpp
   src/deployment.cpp
   src/process.cpp
 )

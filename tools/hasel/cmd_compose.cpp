@@ -19,6 +19,7 @@
 
 #include "commands.hpp"
 #include "hasel/deploy/compose.hpp"
+#include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/deployment.hpp"
 
 namespace hasel::cli {
@@ -31,7 +32,7 @@ struct ComposeArgs {
   bool all = false;
   bool check = false;
   std::string output;
-  std::string root = HASEL_SOURCE_DIR;
+  std::string root = deploy::data_dir();
 };
 
 std::string slurp(const fs::path& p) {
@@ -122,7 +123,7 @@ void register_compose(CLI::App& app) {
                 "write nothing; exit 1 if a committed file is stale or missing");
   sub->add_option("-o,--output", a->output,
                   "compose file to write ('-' = stdout); cyclonedds.xml goes beside it");
-  sub->add_option("--root", a->root, "source root")->capture_default_str();
+  sub->add_option("--root", a->root, "data root holding deploy/ ($HASEL_DATA_DIR, else beside hasel)")->capture_default_str();
   sub->callback([a] {
     const int rc = run_compose(*a);
     if (rc != 0) {

@@ -9,6 +9,7 @@
 
 #include "commands.hpp"
 #include "hasel/control/config_files.hpp"
+#include "hasel/deploy/data_dir.hpp"
 #include "hasel/io/experiment_csv.hpp"
 
 namespace hasel::cli {
@@ -27,7 +28,7 @@ std::string controller_path(const std::string& name, const std::string& scenario
   namespace fs = std::filesystem;
   if (fs::exists(name)) return name;
   for (const fs::path& base : {fs::path(scenario_path).parent_path() / ".." / "controllers",
-                               fs::path(HASEL_SOURCE_DIR) / "deploy" / "controllers"}) {
+                               fs::path(deploy::deploy_path("controllers"))}) {
     if (fs::exists(base / name)) return (base / name).string();
   }
   throw std::runtime_error(name +

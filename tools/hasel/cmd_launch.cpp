@@ -33,6 +33,7 @@
 
 #include "commands.hpp"
 #include "hasel/deploy/compose.hpp"
+#include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/deployment.hpp"
 #include "hasel/deploy/process.hpp"
 
@@ -52,7 +53,7 @@ struct LaunchArgs {
   double duration_s = 0;
   std::string run_dir;
   std::string bin_dir;
-  std::string root = HASEL_SOURCE_DIR;
+  std::string root = deploy::data_dir();
   bool dry_run = false;
   bool dashboard = false;
   int dashboard_port = 8642;
@@ -403,8 +404,8 @@ void register_launch(CLI::App& app) {
   sub->add_option("--run-dir", a->run_dir,
                   "folder for logs and outputs (${run_dir}; default: the deployment's)");
   sub->add_option("--bin-dir", a->bin_dir,
-                  "folder of the service executables (default: <build>/services beside hasel)");
-  sub->add_option("--root", a->root, "source root: working directory of the processes")
+                  "folder of the service executables (default: <prefix>/libexec/hasel-rig, or <build>/services, beside hasel)");
+  sub->add_option("--root", a->root, "data root holding deploy/ ($HASEL_DATA_DIR, else beside hasel): working directory of the processes")
       ->capture_default_str();
   sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard)");
   sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")

@@ -38,6 +38,7 @@
 
 #include "commands.hpp"
 #include "hasel/dds/domain_participant.hpp"
+#include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
@@ -51,7 +52,7 @@ using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
 struct RigArgs {
-  std::string config = std::string(HASEL_SOURCE_DIR) + "/deploy/services/rig_lockstep.json";
+  std::string config = deploy::deploy_path("services/rig_lockstep.json");
   std::string scenario, controller;
   double duration_s = 0;
   int domain = 42;
@@ -335,7 +336,7 @@ void register_rig(CLI::App& app) {
   sub->add_option("--out-dir,-o", a->out_dir, "folder for the recording, CSV and logs")->capture_default_str();
   sub->add_option("--name", a->name, "base name of the output files")->capture_default_str();
   sub->add_option("--bin-dir", a->bin_dir,
-                  "folder of the service executables (default: <build>/services beside hasel)");
+                  "folder of the service executables (default: <prefix>/libexec/hasel-rig, or <build>/services, beside hasel)");
   sub->add_option("--seed", a->seed, "plant noise seed (overrides the config's)");
   sub->add_option("--timeout", a->timeout_s, "fail if the run takes longer [s]")->capture_default_str();
   sub->add_option("--progress", a->progress_s, "progress line period [s], 0 = none")->capture_default_str();

@@ -10,12 +10,13 @@
 
 #include "commands.hpp"
 #include "hasel/control/tune.hpp"
+#include "hasel/deploy/data_dir.hpp"
 
 namespace hasel::cli {
 namespace {
 
 struct TuneArgs {
-  std::string controller = std::string(HASEL_SOURCE_DIR) + "/deploy/controllers/ida_pbc_ia.json";
+  std::string controller = deploy::deploy_path("controllers/ida_pbc_ia.json");
   std::vector<std::string> scenarios;
   std::string out = "results/tuned_controller.json";
   int evaluations = 30;
@@ -50,7 +51,7 @@ void print_score(const char* title, const control::TuneScore& s, const control::
 void run_tune(const TuneArgs& a) {
   std::vector<std::string> scen = a.scenarios;
   if (scen.empty()) {
-    const std::string d = std::string(HASEL_SOURCE_DIR) + "/deploy/scenarios/";
+    const std::string d = deploy::deploy_path("scenarios") + "/";
     scen = {d + "fig8_ramps.json", d + "fig10_sine_5hz.json", d + "fig11_disturbance.json"};
   }
   std::vector<control::TuneCase> cases;

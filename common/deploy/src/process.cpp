@@ -96,14 +96,6 @@ std::string find_executable(const std::string& program, const std::string& bin_d
   return "";
 }
 
-std::string services_dir_beside_self() {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  if (ec) return "";
-  return (self.parent_path() / ".." / ".." / "services").lexically_normal().string();
-}
-
 std::string describe_status(int status) {
   if (status > 128 && status < 128 + 65) {
     const char* n = signal_name(status - 128);

@@ -17,6 +17,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "hasel/deploy/data_dir.hpp"  // services_dir_beside_self()
+
 namespace hasel::deploy {
 
 struct ProcessSpec {
@@ -76,8 +78,6 @@ class ChildProcess {
 std::string find_executable(const std::string& program, const std::string& bin_dir,
                             bool search_path = true);
 
-/// <build>/services for a tool at <build>/tools/<name>/<exe> ("" if /proc/self/exe is unreadable).
-std::string services_dir_beside_self();
 
 /// "status 3", "killed by signal 9 (SIGKILL)": an exit status in words.
 std::string describe_status(int status);
