@@ -1,6 +1,6 @@
 # The installed tree (label install): `cmake --install` into a temporary prefix, the prefix moved
 # elsewhere, then `hasel rig --duration 1` run from another directory; --version, --help
-# defaults and exit codes of `hasel`. Domain id 211 belongs to this suite, loopback only.
+# defaults and exit codes of `hasel`. Domain id 220 belongs to this suite, loopback only.
 hasel_add_gtest(install_tests SERIAL
   SOURCES test_install.cpp
   LIBS nlohmann_json::nlohmann_json
