@@ -89,5 +89,9 @@ foreach(svc recorder reference_generator sensor_acquisition controller amplifier
   endif()
 endforeach()
 install(DIRECTORY deploy/ DESTINATION ${CMAKE_INSTALL_DATADIR}/hasel-rig/deploy)
+# The dashboard's bundled page is looked up beside the executable (tools/dashboard).
+if(HASEL_WEB_AVAILABLE)
+  install(DIRECTORY ${HASEL_WEB_OUT_DIR}/ DESTINATION ${CMAKE_INSTALL_BINDIR}/web OPTIONAL)
+endif()
 install(FILES README.md DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/hasel-rig)
 install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DATADIR}/doc/hasel-rig/docs)
