@@ -6,16 +6,6 @@ target_link_libraries(hasel_figures PUBLIC hasel_plot hasel_control_sim hasel_id
 # `hasel` sub-command sources: every cmd_*.cpp in this folder.
 file(GLOB HASEL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
 
-# hasel --version: git describe of the source, computed at every build (version.cpp is
-# rewritten only when it changes); "<project version>-nogit" outside a git checkout.
-set(HASEL_VERSION_CPP ${CMAKE_CURRENT_BINARY_DIR}/version.cpp)
-add_custom_target(hasel_version
-  COMMAND ${CMAKE_COMMAND} -DSRC=${PROJECT_SOURCE_DIR} -DOUT=${HASEL_VERSION_CPP}
-          -DFALLBACK=${PROJECT_VERSION}-nogit -P ${PROJECT_SOURCE_DIR}/cmake/hasel_version.cmake
-  BYPRODUCTS ${HASEL_VERSION_CPP}
-  COMMENT "hasel --version: git describe")
-
-add_executable(hasel main.cpp ${HASEL_CLI_SOURCES} ${HASEL_VERSION_CPP})
-add_dependencies(hasel hasel_version)
+add_executable(hasel main.cpp ${HASEL_CLI_SOURCES})
 target_link_libraries(hasel PRIVATE hasel_figures hasel_plot hasel_control_sim hasel_identify hasel_discrepancy hasel_sim hasel_io
-  hasel_model hasel_recording hasel_deploy hasel_dashboard hasel_observe hasel_dds CLI11::CLI11)
+  hasel_model hasel_recording hasel_deploy hasel_dashboard hasel_observe hasel_dds hasel_version CLI11::CLI11)

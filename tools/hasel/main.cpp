@@ -8,10 +8,7 @@
 #include <iostream>
 
 #include "commands.hpp"
-
-namespace hasel {
-const char* version();  // version.cpp, generated at build time (git describe)
-}
+#include "hasel/version.hpp"
 
 namespace {
 constexpr int kExitFailure = 1;

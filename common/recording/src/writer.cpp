@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <utility>
 
-#include "hasel/recording/version.hpp"
+#include "hasel/version.hpp"
 #include "sqlite_util.hpp"
 
 namespace hasel::recording {
@@ -124,7 +124,7 @@ void RecordingWriter::create_schema() {
         {"format_version", std::to_string(kFormatVersion)},
         {"created_ns", std::to_string(realtime_ns())},
         {"sqlite_version", sqlite3_libversion()},
-        {"hasel_version", HASEL_VERSION},
+        {"hasel_version", hasel::version()},
     };
     for (const auto& [k, v] : kv) {
       sqlite3_bind_text(meta.s, 1, k.c_str(), -1, SQLITE_TRANSIENT);
