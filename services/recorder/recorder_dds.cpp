@@ -24,14 +24,12 @@ int64_t realtime_ns() {
       .count();
 }
 
-// Reader QoS: best-effort/volatile/keep-all for the control streams (matches any writer;
-// never slows a writer down), the writer's own reliability and durability with keep-all
-// for the others (so latched status, e-stops and configs reach a late-joining recorder).
+// Reader QoS: the observation path (observer_reader_qos in common/dds qos_profiles.hpp), so a
+// stalled recorder costs recorded rows, counted as losses, never a write of the loop.
 // Device and simulation topics: one reader per deployment partition, so every row knows the
 // partition it came from (a rig and its shadow twin write the same topics).
 Qos reader_qos(const TopicInfo& info, const std::string& partition) {
-  Qos q = info.profile == Profile::kControlStream ? recorder_reader_qos()
-                                                  : recorder_reader_qos(info.profile);
+  Qos q = observer_reader_qos(info.profile);
   if (!partition.empty()) q.partition(partition);
   return q;
 }

@@ -4,6 +4,7 @@
 //   170 dds vs iio (lockstep, fake sysfs tree)   171 iio in real time at 1 kHz
 //   172 two rigs in two partitions, one domain   173 shadow twin + recorder + side-by-side export
 //   174 iio start-up errors                       175 shadow twin in real time
+//   176-178 stalled recorder vs the lockstep loop (5 s, 8 s, unstalled reference)
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>
@@ -17,6 +18,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <tuple>
 #include <string>
 #include <vector>
 
@@ -27,6 +29,7 @@
 #include "lockstep_trace.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
+#include "hasel/recording/reader.hpp"
 #include "hasel/recording/schema.hpp"
 #include "hasel/service/runtime.hpp"
 
@@ -581,4 +584,141 @@ TEST(ShadowTwin, FollowsARealtimeRig) {
   std::error_code ec;
   procs.stop_all();
   if (!::testing::Test::HasFailure()) fs::remove_all(dir, ec);
+}
+
+// Observers never stop the loop: the recorder is SIGSTOPped for stall_s seconds in the middle
+// of a lockstep Fig. 8 run (domains 176, 177; the unstalled reference on 178). Its readers use
+// the observation path (common/dds observer_reader_qos), so the loop's keep-all reliable writers
+// never wait for it: the run completes, its trajectory is bit-identical to the unstalled run,
+// and the recording misses a stretch of every stream that it counts exactly: for each stream,
+// recorded rows + lost (seq gaps) + head (before the first recorded seq) = what the writer
+// wrote (the last seq seen by this test's own reliable readers + 1), and the last recorded seq is the
+// writer's last (the recorder is resumed before the run ends, so its tail is on the bus).
+namespace {
+
+struct Observed {
+  Trace trace;
+  bool resumed_before_end = true;
+  std::map<std::string, size_t> written;  // topic -> samples on the bus
+  std::map<std::string, int64_t> rows;    // topic -> rows in the recording
+  std::map<std::string, recording::StreamStats> loss;
+};
+
+Observed run_observed(const std::string& name, int domain, double D, double stall_s) {
+  const std::string tag = name + "-" + std::to_string(getpid());
+  const fs::path dir = scratch_dir(name);
+  json cfg = rig_config("rig_lockstep.json");
+  cfg["plant_simulator"]["duration_s"] = D;
+  cfg["plant_simulator"]["wait_for"] = json::array({"test_driver", "recorder"});
+  Driver drv(domain, tag, service::Mode::kLockstep, {"sim"});
+  Procs procs(dir, domain, tag);
+  const std::string db = (dir / "rec.db").string();
+  procs.spawn("recorder", "recorder", "", {"-o", db, "--partition", "sim"});
+  const std::string cp = procs.write_config("rig", cfg);
+  for (const auto& s : kRigServices) procs.spawn(s, s, cp);
+  Observed out;
+  EXPECT_TRUE(drv.truth_reader("sim").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
+  drv.running();
+  Child& plant = procs.child("plant_simulator");
+  Child& rec = procs.child("recorder");
+  const int64_t end = service::monotonic_ns() + 400'000'000'000LL;
+  int64_t stopped_at = 0;
+  bool stalled = false, done_stall = stall_s <= 0;
+  std::optional<int> st;
+  while (service::monotonic_ns() < end) {
+    drv.drain();
+    if (!done_stall && !stalled && drv.bus["sim"].truth.size() >= 500) {
+      rec.signal(SIGSTOP);
+      stalled = true;
+      stopped_at = service::monotonic_ns();
+    }
+    if (stalled && service::monotonic_ns() - stopped_at >= static_cast<int64_t>(stall_s * 1e9)) {
+      rec.signal(SIGCONT);
+      stalled = false;
+      done_stall = true;
+      std::cout << "  " << name << ": recorder stalled " << stall_s << " s from tick 500 to tick "
+                << drv.bus["sim"].truth.size() << "\n";
+    }
+    st = plant.wait(0.005);
+    if (st) break;
+  }
+  if (stalled || !done_stall) {
+    out.resumed_before_end = false;
+    rec.signal(SIGCONT);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  drv.drain();
+  EXPECT_TRUE(st && *st == 0) << procs.logs();
+  for (const auto& s : kRigServices) {
+    if (s == "plant_simulator") continue;
+    const auto rc = procs.child(s).wait(30);
+    EXPECT_TRUE(rc && *rc == 0) << s << ":\n" << slurp(procs.log(s));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_EQ(rec.stop(), 0) << slurp(procs.log("recorder"));
+  std::cout << "  " << name << " plant: " << summary_of(procs.log("plant_simulator")).dump() << "\n";
+  out.trace = lockstep_trace(drv.bus["sim"].truth, drv.ref, drv.cmd);
+  // What each writer wrote: seq counts from 0, so the last seq on this test's reliable bus + 1
+  // (the amplifier's first DacCommand, seq 0, is written before any reader has matched it).
+  const auto count = [](const auto& v) {
+    uint64_t n = 0;
+    for (const auto& x : v) n = std::max<uint64_t>(n, x.seq + 1);
+    EXPECT_GE(n, v.size());
+    return static_cast<size_t>(n);
+  };
+  out.written = {{"hasel/sim/truth", count(drv.bus["sim"].truth)},
+                 {"hasel/dev/adc_frame", count(drv.bus["sim"].adc)},
+                 {"hasel/dev/dac_command", count(drv.bus["sim"].dac)},
+                 {"hasel/eng/reference", count(drv.ref)},
+                 {"hasel/eng/voltage_command", count(drv.cmd)}};
+  recording::RecordingReader r(db);
+  for (const auto& [topic, n] : out.written) out.rows[topic] = r.count(topic);
+  for (const auto& s : r.losses()) {
+    if (!out.written.count(s.topic)) continue;
+    EXPECT_FALSE(out.loss.count(s.topic)) << s.topic << ": more than one stream";
+    out.loss[s.topic] = s;
+  }
+  if (!::testing::Test::HasFailure()) {
+    std::error_code ec;
+    procs.stop_all();
+    fs::remove_all(dir, ec);
+  }
+  return out;
+}
+
+void expect_exact_losses(const Observed& o, bool stalled) {
+  ASSERT_TRUE(o.resumed_before_end) << "the run ended during the stall: lengthen D";
+  for (const auto& [topic, n] : o.written) {
+    SCOPED_TRACE(topic);
+    ASSERT_TRUE(o.loss.count(topic)) << "no loss row";
+    const auto& s = o.loss.at(topic);
+    EXPECT_EQ(static_cast<uint64_t>(o.rows.at(topic)), s.received);
+    EXPECT_EQ(s.received + s.lost + s.head(), n);
+    EXPECT_EQ(s.last_seq + 1, n);  // the tail is recorded
+    EXPECT_EQ(s.duplicates, 0u);
+    if (stalled) EXPECT_GT(s.lost, 0u) << "the stall cost no data: it tested nothing";
+    std::cout << "    " << topic << ": written " << n << ", recorded " << s.received << ", lost "
+              << s.lost << " in " << s.gaps << " gaps, head " << s.head() << "\n";
+  }
+}
+
+}  // namespace
+
+TEST(Observer, StalledRecorderNeverStopsTheLockstepLoop) {
+  // 30 s of simulated time (Fig. 8, then its last plateau held) run for >= 10 s on this
+  // machine's lockstep loop (<= 2800 cycles/s), longer than the 8 s stall that starts at tick 500.
+  const double D = 30.0;
+  const Observed ref = run_observed("observer178", 178, D, 0);
+  ASSERT_FALSE(::testing::Test::HasFailure());
+  expect_exact_losses(ref, false);
+  const size_t n = static_cast<size_t>(std::llround(D / 1e-3)) + 1;
+  ASSERT_EQ(ref.trace.t.size(), n);
+  for (const auto& [name, domain, stall] : {std::tuple{"observer176", 176, 5.0}, std::tuple{"observer177", 177, 8.0}}) {
+    SCOPED_TRACE(name);
+    const Observed o = run_observed(name, domain, D, stall);
+    ASSERT_EQ(o.trace.t.size(), n);
+    EXPECT_EQ(o.trace.q, ref.trace.q);    // bit-identical trajectory: the loop never waited
+    EXPECT_EQ(o.trace.v, ref.trace.v);
+    expect_exact_losses(o, true);
+  }
 }

@@ -314,6 +314,12 @@ TEST(Loss, SequenceGapsPerStream) {
   EXPECT_EQ(st[2].duplicates, 1u);
   EXPECT_EQ(st[2].restarts, 1u);
   EXPECT_NE(lc.report().find("6 lost"), std::string::npos) << lc.report();
+  // Heads: 5 samples before the first recorded one of (1, actuator_id=0), none elsewhere.
+  EXPECT_EQ(st[0].head(), 5u);
+  EXPECT_EQ(st[1].head(), 0u);
+  EXPECT_EQ(lc.total_head(), 5u);
+  EXPECT_NE(lc.report().find("5 before the first sample of a stream (head)"), std::string::npos)
+      << lc.report();
 }
 
 // A child process writes batches of kBatch rows, reporting each commit through a pipe, and

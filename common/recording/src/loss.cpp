@@ -67,6 +67,12 @@ uint64_t LossCounter::observe(const std::string& topic, int64_t writer, const st
   return 0;
 }
 
+uint64_t LossCounter::total_head() const {
+  uint64_t n = 0;
+  for (const auto& [k, s] : streams_) n += s.stats.head();
+  return n;
+}
+
 std::vector<StreamStats> LossCounter::streams() const {
   std::vector<StreamStats> out;
   out.reserve(streams_.size());
@@ -77,25 +83,31 @@ std::vector<StreamStats> LossCounter::streams() const {
 std::string LossCounter::report(bool all) const {
   std::string out;
   char line[512];
-  std::snprintf(line, sizeof line, "%-30s %-28s %12s %10s %8s %6s %6s %6s\n", "topic", "instance",
-                "received", "lost", "gaps", "dups", "rest.", "late");
+  std::snprintf(line, sizeof line, "%-30s %-28s %12s %10s %8s %6s %6s %6s %10s\n", "topic", "instance",
+                "received", "lost", "gaps", "dups", "rest.", "late", "head");
   out += line;
   for (const auto& [k, stream] : streams_) {
     const StreamStats& s = stream.stats;
-    if (!all && s.lost == 0 && s.duplicates == 0 && s.restarts == 0 && s.late == 0) continue;
-    std::snprintf(line, sizeof line, "%-30s %-28s %12llu %10llu %8llu %6llu %6llu %6llu\n",
+    if (!all && s.lost == 0 && s.duplicates == 0 && s.restarts == 0 && s.late == 0 && s.head() == 0) {
+      continue;
+    }
+    std::snprintf(line, sizeof line, "%-30s %-28s %12llu %10llu %8llu %6llu %6llu %6llu %10llu\n",
                   s.topic.c_str(), s.key.empty() ? "-" : s.key.c_str(),
                   static_cast<unsigned long long>(s.received),
                   static_cast<unsigned long long>(s.lost), static_cast<unsigned long long>(s.gaps),
                   static_cast<unsigned long long>(s.duplicates),
                   static_cast<unsigned long long>(s.restarts),
-                  static_cast<unsigned long long>(s.late));
+                  static_cast<unsigned long long>(s.late),
+                  static_cast<unsigned long long>(s.head()));
     out += line;
   }
-  std::snprintf(line, sizeof line, "total: %llu received, %llu lost (%.4f %%) in %zu streams\n",
+  const uint64_t head = total_head();
+  std::snprintf(line, sizeof line,
+                "total: %llu received, %llu lost (%.4f %%) in %zu streams, %llu before the first "
+                "sample of a stream (head)\n",
                 static_cast<unsigned long long>(received_), static_cast<unsigned long long>(lost_),
                 received_ + lost_ ? 100.0 * lost_ / double(received_ + lost_) : 0.0,
-                streams_.size());
+                streams_.size(), static_cast<unsigned long long>(head));
   out += line;
   return out;
 }

@@ -16,10 +16,20 @@
 //   event           reliable, keep-all, volatile
 //                   Discrete events (load changes): each one counts, none may be merged.
 //
-// Recorder readers: recorder_reader_qos() (best-effort, keep-all, volatile) matches EVERY
-// writer profile because best-effort/volatile requests are compatible with any offer.
-// recorder_reader_qos(profile) keeps the writer's reliability and durability (so reliable
-// streams are recorded reliably and latched status arrives) but with keep-all history.
+// Observers (the recorder, monitors, dashboards, a test watching the bus) read with
+// observer_reader_qos(profile), the one observation path. An observer must never be able to
+// stop the loop: a reliable reader that stops acknowledging (a stalled, SIGSTOPped or swapped
+// out recorder) makes every keep-all writer of its topic wait for it, and a lockstep
+// ClockTick/CycleDone write then times out after its 1 s max blocking and ends the run.
+//   control_stream, lockstep, event   best-effort, keep-all, volatile: the writer never waits
+//                                     for an observer; what an observer misses shows as a gap
+//                                     in `seq` (recording::LossCounter counts it)
+//   status, estop, config             the writer's reliability and durability (latched state
+//                                     reaches a late joiner), keep-all: their writers keep the
+//                                     last 1/32/16 samples per instance, so an observer that
+//                                     does not acknowledge costs only its own copy, never a write
+// recorder_reader_qos() (best-effort, keep-all, volatile) matches every writer profile;
+// recorder_reader_qos(profile) is observer_reader_qos(profile).
 #pragma once
 
 #include <chrono>
@@ -84,9 +94,17 @@ inline Qos qos_for(Profile p) {
 
 inline Qos recorder_reader_qos() { return Qos().best_effort().keep_all().volatile_durability(); }
 
-inline Qos recorder_reader_qos(Profile writer_profile) {
+// True for the profiles whose writers would wait for a reliable reader (keep-all history).
+constexpr bool writer_waits_for_readers(Profile p) {
+  return p == Profile::kControlStream || p == Profile::kLockstep || p == Profile::kEvent;
+}
+
+inline Qos observer_reader_qos(Profile writer_profile) {
+  if (writer_waits_for_readers(writer_profile)) return recorder_reader_qos();
   return qos_for(writer_profile).keep_all();
 }
+
+inline Qos recorder_reader_qos(Profile writer_profile) { return observer_reader_qos(writer_profile); }
 
 // Named shorthands.
 namespace profiles {

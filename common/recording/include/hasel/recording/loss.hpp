@@ -9,6 +9,12 @@
 // below the first seq seen while the stream is young (its start arrived late; a seq 0 later on
 // is a restart). The gaps of the last kLateWindow gap events are remembered for this; older
 // ones stay lost.
+//
+// The head of a stream: writers count seq from 0, so a stream whose first recorded seq is N
+// misses N samples before it (`head`): lost, or written before the recorder joined. A recorder
+// that a deployment starts before the loop (the plant's wait_for) makes every head sample a loss.
+// The tail (samples after the last recorded one) needs the writer's own count and is not known
+// here.
 #pragma once
 
 #include <cstdint>
@@ -31,6 +37,7 @@ struct StreamStats {
   uint64_t duplicates = 0; // seq <= last_seq, not a restart and not late
   uint64_t restarts = 0;   // seq went back to 0: the writer started over
   uint64_t late = 0;       // arrived after a later seq (out of order), then not lost
+  uint64_t head() const { return first_seq; }  // samples before the first recorded one
 };
 
 class LossCounter {
@@ -43,6 +50,7 @@ class LossCounter {
 
   uint64_t total_received() const { return received_; }
   uint64_t total_lost() const { return lost_; }
+  uint64_t total_head() const;  // sum of head() over the streams
   std::vector<StreamStats> streams() const;  // sorted by topic, key, writer
   // Multi-line table (one line per stream with loss, or all when all = true).
   std::string report(bool all = false) const;
