@@ -2,6 +2,9 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <tuple>
+
+#include <sqlite3.h>
 
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
@@ -167,6 +170,82 @@ TEST(Export, ErrorsNameTheFile) {
   } catch (const RecordingError& e) {
     EXPECT_NE(std::string(e.what()).find(empty), std::string::npos);
     EXPECT_NE(std::string(e.what()).find("Measurement"), std::string::npos) << e.what();
+  }
+}
+
+// Cells SQLite would read as 0 (NULL, text), an unknown format_version and a --partition that
+// matches nothing are errors that name what is wrong, not silently different exports.
+void exec_sql(const std::string& db, const std::string& sql) {
+  sqlite3* h = nullptr;
+  ASSERT_EQ(sqlite3_open(db.c_str(), &h), SQLITE_OK);
+  char* err = nullptr;
+  EXPECT_EQ(sqlite3_exec(h, sql.c_str(), nullptr, nullptr, &err), SQLITE_OK) << (err ? err : "");
+  sqlite3_free(err);
+  sqlite3_close(h);
+}
+
+std::string export_error(const std::string& db, const ExportOptions& o = {}) {
+  try {
+    export_experiment(db, o);
+  } catch (const RecordingError& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
+TEST(Export, BadCellsVersionAndPartitionAreErrors) {
+  const auto dir = temp_dir();
+  ExportOptions one;
+  one.actuator = 1;
+  const std::string table = table_name_for(hasel::dds::topic_names::kMeasurement);
+  // A text cell in a real column, a NULL in an integer one (a NULL real is a recorded NaN).
+  for (const auto& [column, cell, what] :
+       {std::tuple{"q_m", "'abc'", "text cell"}, std::tuple{"sample_time_ns", "NULL", "NULL cell"}}) {
+    SCOPED_TRACE(column);
+    const auto db = make_recording(dir, true);
+    ASSERT_NO_THROW(export_experiment(db, one));
+    exec_sql(db, "UPDATE " + table + " SET " + column + "=" + cell + " WHERE seq=3 AND actuator_id=1");
+    const std::string e = export_error(db, one);
+    EXPECT_NE(e.find(db), std::string::npos) << e;
+    EXPECT_NE(e.find(std::string("column ") + column), std::string::npos) << e;
+    EXPECT_NE(e.find(what), std::string::npos) << e;
+    std::filesystem::remove(db);
+  }
+  {
+    const auto db = make_recording(dir, true);
+    exec_sql(db, "UPDATE " + table + " SET q_m=NULL WHERE seq=3 AND actuator_id=1");
+    const auto e = export_experiment(db, one).experiment;
+    const auto& q = e.column("q_m");
+    EXPECT_EQ(std::count_if(q.begin(), q.end(), [](double x) { return std::isnan(x); }), 1);
+    std::filesystem::remove(db);
+  }
+  {
+    // A recorder killed before its close: the export warns and names the recovered range.
+    const auto db = make_recording(dir, true);
+    EXPECT_TRUE(export_experiment(db, one).warnings.empty());
+    exec_sql(db, "DELETE FROM meta WHERE key='clean_shutdown'");
+    const auto res = export_experiment(db, one);
+    ASSERT_EQ(res.warnings.size(), 1u);
+    EXPECT_NE(res.warnings[0].find("not closed cleanly"), std::string::npos) << res.warnings[0];
+    EXPECT_NE(res.warnings[0].find("5000000000..5099000000 (0.099 s, 100 rows)"), std::string::npos)
+        << res.warnings[0];
+    std::filesystem::remove(db);
+  }
+  {
+    const auto db = make_recording(dir, true);
+    exec_sql(db, "UPDATE meta SET value='99' WHERE key='format_version'");
+    const std::string e = export_error(db, one);
+    EXPECT_NE(e.find("'format_version': '99'"), std::string::npos) << e;
+    std::filesystem::remove(db);
+  }
+  {
+    const auto db = make_recording(dir, true);
+    ExportOptions o = one;
+    o.partition = "nope";
+    const std::string e = export_error(db, o);
+    EXPECT_NE(e.find("--partition 'nope' matches no recorded partition"), std::string::npos) << e;
+    o.partition = "";  // what make_recording wrote the truth in
+    EXPECT_NO_THROW(export_experiment(db, o));
   }
 }
 

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "commands.hpp"
+#include "option_checks.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/observe/mcap.hpp"
 #include "hasel/recording/export.hpp"
@@ -28,10 +29,12 @@ void register_export(CLI::App& app) {
   sub->add_option("recording", args->recording, "recording file (.db)")->required();
   sub->add_option("-o,--output", args->out, "experiment CSV to write")->required();
   sub->add_option("--actuator", args->actuator,
-                  "actuator id (required if the recording holds several)");
+                  "actuator id (required if the recording holds several)")
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--dac-gain", args->dac_gain,
                   "amplifier gain [V/V] for v_V = DacCommand x gain when there is no SimTruth "
-                  "(default: from the run configs)");
+                  "(default: from the run configs)")
+      ->check(checks::kPositive);
   sub->add_option("--partition", args->partition,
                   "the rig's device/simulation partition (default: the only one besides --shadow)");
   sub->add_option("--shadow", args->shadow,
@@ -55,6 +58,7 @@ void register_export(CLI::App& app) {
     if (args->actuator >= 0) o.actuator = static_cast<uint32_t>(args->actuator);
     if (args->dac_gain > 0) o.dac_gain = args->dac_gain;
     const recording::ExportResult r = recording::export_experiment(args->recording, o);
+    for (const std::string& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
     io::write_experiment(r.experiment, args->out);
     std::printf("%s: %zu rows of actuator %u (v_V from %s", args->out.c_str(),
                 r.experiment.rows(), r.actuator, r.v_source.c_str());

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -116,6 +117,22 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
                            "): choose the rig's with --partition (and the twin's with --shadow)");
     }
     if (!seen.empty()) part = *seen.begin();
+  }
+  if (opt.partition) {
+    // A partition that matches nothing would silently drop v_V, q_true_m, ... to other sources.
+    std::set<std::string> recorded;
+    for (std::string_view tp : {tn::kSimTruth, tn::kDacCommand, tn::kAdcFrame}) {
+      for (const auto& p : r.partitions(std::string(tp))) {
+        if (r.count(std::string(tp), {}, p) > 0) recorded.insert(p);
+      }
+    }
+    if (!recorded.empty() && !recorded.count(*opt.partition)) {
+      std::string l;
+      for (const auto& p : recorded) l += (l.empty() ? "'" : ", '") + p + "'";
+      throw RecordingError(path + ": --partition '" + *opt.partition +
+                           "' matches no recorded partition of the device/simulation topics "
+                           "(recorded: " + l + ")");
+    }
   }
   res.partition = part.value_or("");
   const auto partitioned = [](std::string_view topic) {
@@ -255,6 +272,21 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
     if (s.key == "actuator_id=" + std::to_string(a)) lost += s.lost;  // this actuator's streams
   }
   e.meta["recorded_lost_samples"] = lost;
+  const auto meta = r.meta();
+  const auto clean = meta.find("clean_shutdown");
+  const bool closed_cleanly = clean != meta.end() && clean->second == "1";
+  e.meta["clean_shutdown"] = closed_cleanly;
+  if (!closed_cleanly && !t.empty()) {
+    // The recorder died (kill -9, crash, power): what is there are its committed batches.
+    char w[512];
+    std::snprintf(w, sizeof w,
+                  "%s: not closed cleanly (no clean_shutdown: the recorder was killed or crashed); "
+                  "recovered its committed batches: actuator %u Measurement sample_time_ns "
+                  "%lld..%lld (%.3f s, %zu rows); samples after them were not recorded",
+                  path.c_str(), a, static_cast<long long>(t.front()), static_cast<long long>(t.back()),
+                  (t.back() - t.front()) * 1e-9, t.size());
+    res.warnings.push_back(w);
+  }
   return res;
 }
 

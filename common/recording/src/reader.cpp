@@ -2,7 +2,9 @@
 
 #include <sqlite3.h>
 
+#include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "sqlite_util.hpp"
@@ -29,6 +31,19 @@ RecordingReader::RecordingReader(const std::string& path) : path_(path) {
       if (s.step(db_, path_)) format = s.text(0);
     }
     if (format != kFormatName) throw RecordingError(path_ + ": not a hasel recording");
+    {
+      // A newer (or garbled) layout is refused rather than read as if it were this one.
+      std::string version;
+      Stmt s(db_, "SELECT value FROM meta WHERE key='format_version'", path_);
+      if (s.step(db_, path_)) version = s.text(0);
+      char* end = nullptr;
+      const long v = std::strtol(version.c_str(), &end, 10);
+      if (version.empty() || *end != '\0' || v < 1 || v > kFormatVersion) {
+        throw RecordingError(path_ + ": meta key 'format_version': '" + version +
+                             "' is not a version this build reads (1.." +
+                             std::to_string(kFormatVersion) + ")");
+      }
+    }
     Stmt t(db_, "SELECT topic,type_name,sample_table,profile,layer,per_actuator FROM topics "
                 "ORDER BY rowid", path_);
     while (t.step(db_, path_)) {
@@ -158,8 +173,28 @@ std::vector<std::vector<double>> RecordingReader::columns(const std::string& top
   sql += " ORDER BY sample_time_ns, seq, id";
   Stmt s(db_, sql, path_);
   std::vector<std::vector<double>> out(names.size());
+  std::vector<bool> real(names.size(), false);
+  for (size_t i = 0; i < names.size(); ++i) {
+    const int f = t->field_index(names[i]);
+    real[i] = f >= 0 && t->fields[static_cast<size_t>(f)].type == FieldType::kReal;
+  }
   while (s.step(db_, path_)) {
-    for (size_t i = 0; i < names.size(); ++i) out[i].push_back(s.real(static_cast<int>(i)));
+    for (size_t i = 0; i < names.size(); ++i) {
+      const int type = sqlite3_column_type(s.s, static_cast<int>(i));
+      if (type == SQLITE_NULL && real[i]) {
+        // How the writer stores NaN (sqlite3_bind_double turns NaN into NULL).
+        out[i].push_back(std::numeric_limits<double>::quiet_NaN());
+        continue;
+      }
+      if (type != SQLITE_INTEGER && type != SQLITE_FLOAT) {
+        // SQLite would read a NULL or text cell as 0: an error instead, named.
+        throw RecordingError(path_ + ": table " + t->table + ", column " + names[i] + ", row " +
+                             std::to_string(out[i].size() + 1) + ": " +
+                             (type == SQLITE_NULL ? "NULL" : type == SQLITE_TEXT ? "text" : "blob") +
+                             " cell where a number belongs");
+      }
+      out[i].push_back(s.real(static_cast<int>(i)));
+    }
   }
   return out;
 }

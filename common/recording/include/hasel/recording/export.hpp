@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "hasel/io/experiment_csv.hpp"
 
@@ -27,6 +28,8 @@ struct ExportResult {
   std::string v_source;        // which stream v_V came from
   std::string partition;       // the rig partition used for SimTruth / DacCommand
   size_t dropped_leading = 0;  // Measurement rows before the first v_V sample (not exported)
+  // E.g. a recording not closed cleanly (no clean_shutdown in meta), with the range recovered.
+  std::vector<std::string> warnings;
 };
 
 // Throws RecordingError naming the file on a missing/invalid recording, no Measurement
