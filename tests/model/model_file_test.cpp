@@ -93,7 +93,22 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"impossible_diamond", [](auto& j) { j["geometry"]["A_m2"] = 1e-4; },
                 "geometry.A_m2", "4A <= L_p^2"},
         BadCase{"electrode_too_long", [](auto& j) { j["geometry"]["L_e_m"] = 0.06; },
-                "geometry.L_e_m", "L_e <= L_p"}),
+                "geometry.L_e_m", "L_e <= L_p"},
+        BadCase{"unknown_key", [](auto& j) { j["geometry"]["foo"] = 1; }, "geometry.foo",
+                "unknown key"},
+        BadCase{"unknown_top_key", [](auto& j) { j["sprngs"] = nlohmann::json::object(); },
+                "'sprngs'", "unknown key"},
+        BadCase{"negative_stiffness", [](auto& j) { j["springs"]["v"]["theta0_N_per_m"] = -15; },
+                "springs.v.theta0_N_per_m", "must be > 0 on the stroke range"},
+        BadCase{"stiffness_negative_at_full_zip",
+                [](auto& j) { j["springs"]["h"]["theta1_N_per_m2"] = -1e9; },
+                "springs.h.theta0_N_per_m", "must be > 0 on the stroke range"},
+        BadCase{"negative_damping", [](auto& j) { j["springs"]["h"]["lambda0_Ns_per_m"] = -2; },
+                "springs.h.lambda0_Ns_per_m", "must be >= 0"},
+        BadCase{"absurd_stack", [](auto& j) { j["geometry"]["n_pouches"] = 1e9; },
+                "geometry.n_pouches", "at most 1000"},
+        BadCase{"infinite_energy_at_rest", [](auto& j) { j["springs"]["h"]["phi0_m"] = 1e308; },
+                "springs", "energy H at q = 0"}),
     [](const auto& info) { return std::string(info.param.name); });
 
 TEST(ModelFile, NonFiniteNumberIsRejected) {

@@ -1,10 +1,14 @@
 #include "hasel/model/model_file.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
+#include <utility>
+#include <vector>
 
 #include "hasel/model/geometry.hpp"
+#include "hasel/model/hasel_model.hpp"
 
 namespace hasel::model {
 namespace {
@@ -83,10 +87,94 @@ void validate(const ModelParams& p, const std::string& source) {
     fail(source, "geometry.L_e_m", "electrode longer than the pouch (needs L_e <= L_p)");
   if (4.0 * p.A_m2 == p.L_p_m * p.L_p_m)
     fail(source, "geometry.A_m2", "the pouch is a square at rest: no stroke is possible");
+  if (p.n_pouches > kMaxPouches) {
+    fail(source, "geometry.n_pouches",
+         "a stack of " + std::to_string(p.n_pouches) + " pouches (at most " +
+             std::to_string(static_cast<int>(kMaxPouches)) + ")");
+  }
+  // Stiffness k(q) = theta1 q + theta0 on the pouch's stroke range [0, full zip], damping
+  // b(l) = lambda1 l + lambda0 on spring lengths [0, L_p] (params.hpp): both linear, so their
+  // ends bound them. A spring that pushes (k <= 0) or a damper that feeds energy in (b < 0) is
+  // not a physical actuator.
+  const double q_zip = full_zip_stroke(p);
+  for (const auto& [name, s] : {std::pair<const char*, const SpringDamper&>{"v", p.v}, {"h", p.h}}) {
+    const std::string path = std::string("springs.") + name;
+    for (double qu : {0.0, q_zip}) {
+      const double k = s.theta1_N_per_m2 * qu + s.theta0_N_per_m;
+      if (!(k > 0)) {
+        fail(source, path + ".theta0_N_per_m",
+             "stiffness theta1 q + theta0 = " + std::to_string(k) + " N/m at q = " +
+                 std::to_string(qu) + " m (must be > 0 on the stroke range [0, " +
+                 std::to_string(q_zip) + "] m)");
+      }
+    }
+    for (double l : {0.0, p.L_p_m}) {
+      const double b = s.lambda1_Ns_per_m2 * l + s.lambda0_Ns_per_m;
+      if (!(b >= 0)) {
+        fail(source, path + ".lambda0_Ns_per_m",
+             "damping lambda1 l + lambda0 = " + std::to_string(b) + " N s/m at l = " +
+                 std::to_string(l) + " m (must be >= 0 on [0, L_p])");
+      }
+    }
+  }
+  // Energy at rest (q = 0, p = 0, Q = 0; 1 kg so p^2 / 2m = 0) and at full zip must be finite: e.g. a rest
+  // length phi0 = 1e308 gives H = inf in every row.
+  const HaselModelT<double> model(p, 1.0);
+  for (double q : {0.0, model.full_zip_stroke()}) {
+    const double H = model.hamiltonian({q, 0.0, 0.0});
+    if (!std::isfinite(H)) {
+      fail(source, "springs", "the energy H at q = " + std::to_string(q) +
+                                  " m is not finite (check phi0_m, theta*, the geometry)");
+    }
+  }
 }
+
+namespace {
+
+// The keys a model file may have, per object ("" = top level). A key not listed is a typo or a
+// setting this build does not know: an error, never ignored.
+const std::vector<std::pair<std::string, std::vector<std::string>>>& known_keys() {
+  static const std::vector<std::pair<std::string, std::vector<std::string>>> k = {
+      {"", {"schema", "description", "geometry", "electrical", "environment", "springs", "effects"}},
+      {"geometry", {"L_p_m", "L_e_m", "w_m", "t_m", "A_m2", "n_pouches"}},
+      {"electrical", {"eps_r", "eps_0_F_per_m", "r_ohm"}},
+      {"environment", {"g_m_per_s2"}},
+      {"springs", {"v", "h"}},
+      {"springs.v", {"phi1_m_per_kg", "phi0_m", "theta1_N_per_m2", "theta0_N_per_m",
+                     "lambda1_Ns_per_m2", "lambda0_Ns_per_m"}},
+      {"springs.h", {"phi1_m_per_kg", "phi0_m", "theta1_N_per_m2", "theta0_N_per_m",
+                     "lambda1_Ns_per_m2", "lambda0_Ns_per_m"}},
+  };
+  return k;
+}
+
+void reject_unknown_keys(const json& j, const std::string& source) {
+  for (const auto& [path, keys] : known_keys()) {
+    const json* o = &j;
+    for (size_t a = 0; !path.empty() && a != std::string::npos;) {
+      const size_t b = path.find('.', a);
+      const std::string part = path.substr(a, b == std::string::npos ? b : b - a);
+      if (!o->is_object() || !o->contains(part)) {
+        o = nullptr;
+        break;
+      }
+      o = &o->at(part);
+      a = b == std::string::npos ? b : b + 1;
+    }
+    if (!o || !o->is_object()) continue;  // missing / wrong type: reported where it is read
+    for (const auto& [k, v] : o->items()) {
+      if (std::find(keys.begin(), keys.end(), k) == keys.end()) {
+        fail(source, path.empty() ? k : path + "." + k, "unknown key");
+      }
+    }
+  }
+}
+
+}  // namespace
 
 ModelFile parse_model(const json& j, const std::string& source) {
   if (!j.is_object()) throw ModelFileError(source + ": expected a JSON object at top level");
+  reject_unknown_keys(j, source);
   ModelFile m;
   m.source = source;
   if (j.contains("description")) {

@@ -44,6 +44,9 @@ ModelFile load_model_file(const std::string& path);
 nlohmann::json to_json(const ModelFile& m);
 void save_model_file(const ModelFile& m, const std::string& path);
 
+/// Stacks of more pouches than this are refused as absurd (the rig has 10).
+inline constexpr double kMaxPouches = 1000;
+
 /// Checks physical admissibility of parameters; throws ModelFileError("<source>: <key>: ...").
 void validate(const ModelParams& p, const std::string& source);
 
