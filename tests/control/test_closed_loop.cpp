@@ -196,3 +196,18 @@ TEST(ClosedLoop, NodeSurvivesNonFiniteSensorSamples) {
     ASSERT_LE(c.v_cmd_V, 10000.0);
   }
 }
+
+// A run whose rows would not fit in memory is refused with the figure, before any allocation
+// (it was a bare std::bad_alloc).
+TEST(ClosedLoop, RefusesARunTooLongToHoldWithTheFigure) {
+  auto cfg = scenario_with("fig8_ramps.json", "ida_pbc_ia.json");
+  cfg.duration_s = 1e9;
+  try {
+    run_closed_loop(cfg);
+    FAIL() << "accepted";
+  } catch (const std::length_error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("1e+12 rows"), std::string::npos) << m;
+    EXPECT_NE(m.find("GB limit"), std::string::npos) << m;
+  }
+}

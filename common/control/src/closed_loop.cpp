@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
 
 namespace hasel::control {
 
@@ -55,7 +58,23 @@ ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg) {
   ControllerNode node(cfg.controller_model, cfg.controller, cfg.estimator, cfg.reference,
                       cfg.amplifier.gain_V_per_V);
   node.reset(0.0, cfg.start_m);
-  const auto n = static_cast<std::size_t>(std::floor(duration / T + 1e-9));
+  // The result is held in memory: refuse a run whose rows would not fit, with the figure,
+  // instead of a bare std::bad_alloc (a scenario of 1e9 s is 1e12 rows).
+  if (!std::isfinite(duration) || duration < 0) {
+    throw std::invalid_argument("closed loop: duration_s must be finite and >= 0, got " +
+                                std::to_string(duration));
+  }
+  const double rows = std::floor(duration / T + 1e-9) + 1;
+  const double bytes = rows * (sizeof(ClosedLoopRow) + sizeof(double));
+  if (bytes > kMaxClosedLoopBytes) {
+    char msg[256];
+    std::snprintf(msg, sizeof msg,
+                  "closed loop: %.0f s at %.3g s per period is %.3g rows (%.3g GB in memory), "
+                  "more than the %.3g GB limit: shorten the run",
+                  duration, T, rows, bytes * 1e-9, kMaxClosedLoopBytes * 1e-9);
+    throw std::length_error(msg);
+  }
+  const auto n = static_cast<std::size_t>(rows) - 1;
   res.rows.reserve(n + 1);
   std::size_t next_load = 0;
   double Q_prev = 0;

@@ -84,6 +84,10 @@ struct ClosedLoopResult {
 /// Applies plant scaling (mass and stiffness) to the nominal parameters.
 model::ModelParams scaled_plant_params(const PlantConfig& p);
 
+/// Memory a run's rows may take: run_closed_loop refuses a longer run (std::length_error with
+/// the figure) before allocating; a non-finite or negative duration is std::invalid_argument.
+inline constexpr double kMaxClosedLoopBytes = 4e9;
+
 ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg);
 
 io::Experiment to_experiment(const ClosedLoopResult& r, const ClosedLoopConfig& cfg);
