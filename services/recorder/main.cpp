@@ -4,6 +4,7 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
+#include <cmath>
 #include <iostream>
 
 #include "hasel/recording/schema.hpp"
@@ -26,15 +27,24 @@ int main(int argc, char** argv) {
   bool overwrite = false;
   app.add_option("--config", config_file, "JSON config file (keys as in README.md)");
   app.add_option("-o,--output", output, "recording file (default recording.db)");
-  app.add_option("--domain", domain, "DDS domain id (default 0)");
+  app.add_option("--domain", domain, "DDS domain id (default 0)")->check(CLI::Range(0, 232));
   app.add_option("--tag", tag, "Discovery/Tag: only peers with the same tag are seen");
   app.add_option("--partition", partitions,
                  "partition(s) of the device/simulation topics (default: sim); repeatable");
   app.add_option("--run-config", run_configs, "store this config file in run_configs; repeatable");
   app.add_option("--service-name", service_name, "Heartbeat key (default recorder)");
-  app.add_option("--batch-ms", batch_ms, "write a transaction at least this often (default 50)");
-  app.add_option("--status-ms", status_ms, "status line period, 0 = none (default 1000)");
-  app.add_option("--duration", duration_s, "stop after this many seconds (default: at SIGINT/SIGTERM)");
+  app.add_option("--batch-ms", batch_ms, "write a transaction at least this often (default 50)")
+      ->check(CLI::Range(1, 60000));
+  app.add_option("--status-ms", status_ms, "status line period, 0 = none (default 1000)")
+      ->check(CLI::Range(0, 3600000));
+  app.add_option("--duration", duration_s, "stop after this many seconds (default: at SIGINT/SIGTERM)")
+      ->check(CLI::Validator(
+          [](std::string& v) {
+            double x = 0;
+            const bool ok = CLI::detail::lexical_cast(v, x) && std::isfinite(x) && x > 0;
+            return ok ? std::string() : "must be a finite number > 0, got " + v;
+          },
+          "SECONDS"));
   app.add_flag("--overwrite", overwrite, "replace an existing recording file");
   CLI11_PARSE(app, argc, argv);
 

@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "commands.hpp"
+#include "option_checks.hpp"
 #include "hasel/discrepancy/diagnose.hpp"
 #include "hasel/identify/experiment_data.hpp"
 #include "hasel/model/model_file.hpp"
@@ -111,19 +112,20 @@ void register_diagnose(CLI::App& app) {
   sub->add_option("--data,-d", a->data, "experiment CSV to fit (repeat)")->required();
   sub->add_option("--holdout", a->holdout, "held-out experiment CSV for validation (repeat)");
   sub->add_option("--out,-o", a->out, "output directory")->required();
-  sub->add_option("--mass", a->mass_kg, "load mass [kg] (default: .meta.json)");
-  sub->add_option("--rate", a->rate_Hz, "load: block-average to at most this rate [Hz] (0: native, default)");
+  sub->add_option("--mass", a->mass_kg, "load mass [kg] (default: .meta.json)")->check(checks::kPositive);
+  sub->add_option("--rate", a->rate_Hz, "load: block-average to at most this rate [Hz] (0: native, default)")->check(checks::kNonNegative);
   sub->add_option("--fit-rate", a->fit_rate_Hz,
                   "fit at most this rate [Hz] (0: chosen per record and validated on the nominal model; "
-                  "-1: the loaded rate)");
-  sub->add_option("--t-begin", a->t_begin_s, "use samples from this time [s]");
-  sub->add_option("--t-end", a->t_end_s, "use samples before this time [s]");
+                  "-1: the loaded rate)")
+      ->check(checks::kFitRate);
+  sub->add_option("--t-begin", a->t_begin_s, "use samples from this time [s]")->check(checks::kNonNegative);
+  sub->add_option("--t-end", a->t_end_s, "use samples before this time [s]")->check(checks::kPositive);
   sub->add_option("--refit", a->refit, "nominal parameters refitted with each effect (comma list)");
   sub->add_option("--candidates", a->candidates, "effects to try (comma list; default: all)");
-  sub->add_option("--rounds", a->rounds, "rounds (a second round looks for a second effect)");
-  sub->add_option("--max-iterations", a->max_iterations, "per candidate fit and start");
-  sub->add_option("--substeps", a->substeps, "integrator steps per sample");
-  sub->add_option("--threads", a->threads, "threads for Ceres");
+  sub->add_option("--rounds", a->rounds, "rounds (a second round looks for a second effect)")->check(CLI::Range(1, 10));
+  sub->add_option("--max-iterations", a->max_iterations, "per candidate fit and start")->check(CLI::Range(1, 100000));
+  sub->add_option("--substeps", a->substeps, "integrator steps per sample")->check(CLI::Range(1, 1000));
+  sub->add_option("--threads", a->threads, "threads for Ceres")->check(CLI::Range(1, 256));
   sub->add_flag("--no-current", a->no_current, "fit and test the stroke only (untrusted current monitor)");
   sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
   sub->add_flag("--no-plot", a->no_plot, "do not draw the figures");

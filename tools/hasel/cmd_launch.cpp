@@ -36,6 +36,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "option_checks.hpp"
 #include "hasel/deploy/compose.hpp"
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/deployment.hpp"
@@ -432,7 +433,7 @@ void register_launch(CLI::App& app) {
   sub->add_option("--duration", a->duration_s,
                   "stop every process after this many seconds of wall clock (SIGINT; exit 0 unless "
                   "one had to be killed)")
-      ->check(CLI::PositiveNumber);
+      ->check(checks::kPositive);
   sub->add_option("--run-dir", a->run_dir,
                   "folder for logs and outputs (${run_dir}; default: a new <deployment's run_dir>-"
                   "YYYYMMDD-HHMMSS, results/latest -> it)");

@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "option_checks.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/model/model_file.hpp"
 #include "hasel/sim/open_loop.hpp"
@@ -22,8 +23,8 @@ void register_open_loop_demo(CLI::App& app) {
                                  "5 kV step with 200 g, then a 0.2 Hz sine; summary + CSV");
   sub->add_option("--model,-m", a->model_path, "model file (default: built-in default rig)")
       ->check(CLI::ExistingFile);
-  sub->add_option("--mass", a->demo.mass_kg, "load mass [kg]")->check(CLI::PositiveNumber);
-  sub->add_option("--volts", a->demo.step_V, "step level [V]");
+  sub->add_option("--mass", a->demo.mass_kg, "load mass [kg]")->check(checks::kPositive);
+  sub->add_option("--volts", a->demo.step_V, "step level [V]")->check(checks::range(0, 10000));
   sub->add_option("--out,-o", a->out, "output CSV path");
   sub->callback([a] {
     model::ModelFile mf;

@@ -54,6 +54,7 @@
 #include "commands.hpp"
 #include "hasel/dds/domain_participant.hpp"
 #include "hasel/deploy/data_dir.hpp"
+#include "option_checks.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
@@ -454,7 +455,7 @@ void register_rig(CLI::App& app) {
       ->check(CLI::ExistingFile);
   sub->add_option("--controller", a->controller, "controller file (overrides the config's)")
       ->check(CLI::ExistingFile);
-  sub->add_option("--duration", a->duration_s, "run only the first D seconds of the scenario");
+  sub->add_option("--duration", a->duration_s, "run only the first D seconds of the scenario")->check(checks::kPositive);
   sub->add_option("--domain", a->domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
   sub->add_option("--tag", a->tag, "discovery tag [A-Za-z0-9_.-] (default rig-<pid>)");
   sub->add_option("--out-dir,-o", a->out_dir, "results folder: each run in a new <name>-YYYYMMDD-HHMMSS folder in it, latest -> the newest")->capture_default_str();
@@ -465,9 +466,9 @@ void register_rig(CLI::App& app) {
   sub->add_flag("--no-plot", a->no_plot, "do not draw the figure");
   sub->add_option("--bin-dir", a->bin_dir,
                   "folder of the service executables (default: <prefix>/libexec/hasel-rig, or <build>/services, beside hasel)");
-  sub->add_option("--seed", a->seed, "plant noise seed (overrides the config's)");
-  sub->add_option("--timeout", a->timeout_s, "fail if the run takes longer [s]")->capture_default_str();
-  sub->add_option("--progress", a->progress_s, "progress line period [s], 0 = none")->capture_default_str();
+  sub->add_option("--seed", a->seed, "plant noise seed (overrides the config's)")->check(CLI::NonNegativeNumber);
+  sub->add_option("--timeout", a->timeout_s, "fail if the run takes longer [s]")->capture_default_str()->check(checks::kPositive);
+  sub->add_option("--progress", a->progress_s, "progress line period [s], 0 = none")->capture_default_str()->check(checks::kNonNegative);
   sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard) during the run");
   sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
       ->capture_default_str()->check(CLI::Range(0, 65535));
