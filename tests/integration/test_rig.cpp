@@ -5,6 +5,7 @@
 //   150 lockstep Fig. 8 vs run_closed_loop     151-152 determinism (two runs, same seed)
 //   153 realtime 1 kHz                          154 kill -9 controller -> amplifier to 0 V
 //   155 disturbance Fig. 11 (IA)                156 dead peer -> plant exits with an error
+//   169 kill -9 plant -> its peers exit non-zero naming it
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>
@@ -571,4 +572,29 @@ TEST(Rig, DeadPeerEndsLockstepRunWithError) {
   const std::string log = slurp(rig.log("plant_simulator"));
   EXPECT_NE(log.find("controller-0"), std::string::npos) << log;
   EXPECT_NE(log.find("peer timeout"), std::string::npos) << log;
+}
+
+// Peers end honestly: the plant killed with -9 sends no STOPPING heartbeat; once its liveliness
+// lease ends, each of its peers exits non-zero naming it (not "run ended normally", rc 0).
+TEST(Rig, PeersOfAKilledPlantExitNonZeroNamingIt) {
+  json cfg = rig_config("rig_lockstep.json");
+  cfg["plant_simulator"]["duration_s"] = 5.0;
+  Rig rig("plantkill", 169, cfg);
+  rig.join();
+  bool killed = false;
+  const auto st = rig.run_until_plant_exits(60, [&] {
+    if (!killed && rig.rec.truth.size() > 50) {
+      killed = true;
+      rig.child("plant_simulator").stop(SIGKILL, 5);
+    }
+  });
+  ASSERT_TRUE(killed && st.has_value());
+  for (const auto& p : kPeers) {
+    SCOPED_TRACE(p.kind);
+    const auto rc = rig.child(p.kind).wait(60);
+    ASSERT_TRUE(rc.has_value()) << "still running 60 s after the plant died";
+    EXPECT_NE(*rc, 0);
+    const std::string log = slurp(rig.log(p.kind));
+    EXPECT_NE(log.find("peer plant_simulator-0 died"), std::string::npos) << log;
+  }
 }

@@ -50,6 +50,16 @@ bool PeerMonitor::ended(const std::string& instance) const {
   return p && (p->gone || p->state == hasel_SERVICE_STOPPING || p->state == hasel_SERVICE_FAILED);
 }
 
+std::string PeerMonitor::died(const std::string& instance) const {
+  const Peer* p = find(instance);
+  if (!p) return {};
+  if (p->state == hasel_SERVICE_FAILED) return "its heartbeat reported FAILED";
+  if (p->gone && p->state != hasel_SERVICE_STOPPING) {
+    return "its heartbeat ended without STOPPING: killed or crashed";
+  }
+  return {};
+}
+
 std::vector<std::string> PeerMonitor::missing(const std::vector<std::string>& instances) const {
   std::vector<std::string> out;
   for (const auto& i : instances) {

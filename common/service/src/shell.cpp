@@ -115,6 +115,9 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
   }
   peers_->poll();
   if (end_with_plant && peers_->ended(plant_)) {
+    if (const std::string why = peers_->died(plant_); !why.empty()) {
+      throw PeerDied(c_.instance + ": peer " + plant_ + " died (" + why + ")");
+    }
     end_reason = "plant simulator ended";
     return false;
   }

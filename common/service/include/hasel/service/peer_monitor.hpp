@@ -23,6 +23,9 @@ class PeerMonitor {
   /// STOPPING or FAILED, or its writer is gone (after having been seen).
   bool ended(const std::string& instance) const;
   std::vector<std::string> missing(const std::vector<std::string>& instances) const;
+  /// Ended without a clean stop: its heartbeat said FAILED, or its writer went away (killed,
+  /// crashed: the liveliness lease ran out) while it was not STOPPING. "" if not; else why.
+  std::string died(const std::string& instance) const;
 
  private:
   struct Peer {

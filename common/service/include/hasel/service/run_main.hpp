@@ -15,10 +15,16 @@ namespace hasel::service {
 void print_summary(const std::string& instance, const nlohmann::json& j);
 
 /// Wraps a service main: catches ConfigError / other errors, prints them, returns the status
-/// (0 ok, 2 bad config, 1 runtime error, 3 peer timeout).
+/// (0 ok, 2 bad config, 1 runtime error, 3 peer timeout or a peer that died).
 class PeerTimeout : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
+};
+/// A peer this service depends on ended without a clean stop (FAILED, or killed); the message
+/// names it. Status 3, as a peer timeout.
+class PeerDied : public PeerTimeout {
+ public:
+  using PeerTimeout::PeerTimeout;
 };
 int run_main(const std::string& service, const std::function<int()>& body);
 
