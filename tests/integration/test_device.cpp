@@ -696,7 +696,9 @@ void expect_exact_losses(const Observed& o, bool stalled) {
     EXPECT_EQ(s.received + s.lost + s.head(), n);
     EXPECT_EQ(s.last_seq + 1, n);  // the tail is recorded
     EXPECT_EQ(s.duplicates, 0u);
-    if (stalled) EXPECT_GT(s.lost, 0u) << "the stall cost no data: it tested nothing";
+    if (stalled) {
+      EXPECT_GT(s.lost, 0u) << "the stall cost no data: it tested nothing";
+    }
     std::cout << "    " << topic << ": written " << n << ", recorded " << s.received << ", lost "
               << s.lost << " in " << s.gaps << " gaps, head " << s.head() << "\n";
   }

@@ -10,15 +10,6 @@ namespace hasel::observe {
 
 using namespace hasel::dds;
 
-Qos observer_reader_qos(Profile writer_profile) {
-  switch (writer_profile) {
-    case Profile::kStatus:
-    case Profile::kEStop:
-    case Profile::kConfig: return recorder_reader_qos(writer_profile);
-    default: return recorder_reader_qos();
-  }
-}
-
 DomainParticipant make_observer_participant(const TapOptions& o) {
   const auto domain = static_cast<dds_domainid_t>(o.domain);
   std::string extra = o.extra_config_xml;

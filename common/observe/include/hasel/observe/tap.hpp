@@ -2,7 +2,8 @@
 // joining a running rig (lockstep or real time) adds readers and nothing else. Used by
 // `hasel dashboard`, `echo`, `hz` and the Foxglove bridge.
 //
-// Reader QoS (observer_reader_qos): never one that can slow a writer down.
+// Reader QoS: dds::observer_reader_qos (common/dds qos_profiles.hpp), never one that can slow
+// a writer down.
 //   control_stream, lockstep, event  best-effort, keep-all, volatile: matches any writer; a
 //                                    reliable keep-all writer (ClockTick, LoadEvent) never
 //                                    waits for this reader's acknowledgements
@@ -27,8 +28,6 @@
 #include "hasel/dds/qos_profiles.hpp"
 
 namespace hasel::observe {
-
-dds::Qos observer_reader_qos(dds::Profile writer_profile);
 
 struct TapOptions {
   int domain = 42;
