@@ -20,7 +20,7 @@ inline std::string parse_finite(const std::string& s, double& x) {
 // Any finite number.
 inline const CLI::Validator kFinite(
     [](std::string& s) {
-      double x;
+      double x = 0;
       return detail::parse_finite(s, x);
     },
     "FINITE");
@@ -28,7 +28,7 @@ inline const CLI::Validator kFinite(
 // A finite number > 0.
 inline const CLI::Validator kPositive(
     [](std::string& s) {
-      double x;
+      double x = 0;
       if (auto e = detail::parse_finite(s, x); !e.empty()) return e;
       return x > 0 ? std::string() : "must be > 0, got " + s;
     },
@@ -37,7 +37,7 @@ inline const CLI::Validator kPositive(
 // A finite number >= 0.
 inline const CLI::Validator kNonNegative(
     [](std::string& s) {
-      double x;
+      double x = 0;
       if (auto e = detail::parse_finite(s, x); !e.empty()) return e;
       return x >= 0 ? std::string() : "must be >= 0, got " + s;
     },
@@ -46,7 +46,7 @@ inline const CLI::Validator kNonNegative(
 // diagnose --fit-rate: -1 (the loaded rate), 0 (chosen per record) or a rate > 0.
 inline const CLI::Validator kFitRate(
     [](std::string& s) {
-      double x;
+      double x = 0;
       if (auto e = detail::parse_finite(s, x); !e.empty()) return e;
       return x == -1 || x >= 0 ? std::string() : "must be -1, 0 or a rate > 0, got " + s;
     },
@@ -56,7 +56,7 @@ inline const CLI::Validator kFitRate(
 inline CLI::Validator range(double lo, double hi) {
   return CLI::Validator(
       [lo, hi](std::string& s) {
-        double x;
+        double x = 0;
         if (auto e = detail::parse_finite(s, x); !e.empty()) return e;
         if (x < lo || x > hi) {
           return "must be in [" + CLI::detail::to_string(lo) + ", " + CLI::detail::to_string(hi) +
