@@ -76,7 +76,7 @@ TEST(InstalledTree, RunsTheRigFromItsOwnFilesAfterBeingMoved) {
   fs::create_directories(elsewhere);
   const Result rig = run("cd " + q(elsewhere) + " && env -u HASEL_DATA_DIR " +
                          q(moved / "bin" / "hasel") +
-                         " rig --duration 1 --domain 220 --progress 0 --out-dir out --name moved");
+                         " rig --duration 1 --domain 220 --progress 0 --run-dir out --name moved");
   ASSERT_EQ(rig.status, 0) << rig.out;
   const fs::path out = elsewhere / "out";
   EXPECT_TRUE(fs::exists(out / "moved.csv")) << rig.out;

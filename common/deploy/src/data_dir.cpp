@@ -23,7 +23,12 @@ std::string data_dir() {
   const fs::path build = (self / ".." / ".." / "share" / kInstallName).lexically_normal();
   std::error_code ec;
   for (const fs::path& d : {installed, build}) {
-    if (fs::is_directory(d / "deploy", ec)) return d.string();
+    // canonical: in the build tree share/hasel-rig is a link to the source folder, and
+    // paths derived from it (compose build contexts, relative paths) must name the source.
+    if (fs::is_directory(d / "deploy", ec)) {
+      const fs::path real = fs::canonical(d, ec);
+      return ec ? d.string() : real.string();
+    }
   }
   return installed.string();
 }
