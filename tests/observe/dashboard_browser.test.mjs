@@ -119,7 +119,7 @@ test("dashboard in headless Chromium shows the values of the recording", { timeo
     console.log(`dashboard: ${rate.toFixed(1)} updates/s received by the page`);
     assert.ok(rate >= 20, `page received ${rate.toFixed(1)} updates/s, >= 20 expected`);
 
-    rig = start(["rig", "--domain", DOMAIN, "--tag", TAG, "--duration", "4", "--out-dir", dir, "--name", "rig",
+    rig = start(["rig", "--domain", DOMAIN, "--tag", TAG, "--duration", "4", "--run-dir", dir, "--name", "rig",
       "--progress", "0", "--timeout", "180"], "rig");
     // Mid-run: as soon as the page has plotted a few hundred ms of the run.
     await until("trace points on the page", async () => {

@@ -67,7 +67,7 @@ test("Foxglove WebSocket bridge streams Measurement to a @foxglove/ws-protocol c
       ["seq", "sample_time_ns", "source_time_ns", "actuator_id", "q_m", "i_A", "v_monitor_V", "q_est_m",
         "p_est_kgmps", "Q_est_C", "flags"].sort());
 
-    const rig = start(["rig", "--domain", "228", "--tag", TAG, "--duration", "1", "--out-dir", dir, "--name", "rig",
+    const rig = start(["rig", "--domain", "228", "--tag", TAG, "--duration", "1", "--run-dir", dir, "--name", "rig",
       "--progress", "0", "--timeout", "180"]);
     assert.equal(await rig.exited, 0, rig.out);
     await sleep(500);

@@ -46,7 +46,7 @@ test("MCAP export reads back with @mcap/core (zstd, lz4, none)", { timeout: 240_
   const dir = mkdtempSync(path.join(os.tmpdir(), "hasel-mcap-"));
   try {
     execFileSync(HASEL, ["rig", "--domain", "227", "--tag", `mcap-${process.pid}`, "--duration", "0.5",
-      "--out-dir", dir, "--name", "rig", "--progress", "0", "--timeout", "180"], { stdio: "pipe", timeout: 200_000 });
+      "--run-dir", dir, "--name", "rig", "--progress", "0", "--timeout", "180"], { stdio: "pipe", timeout: 200_000 });
     const db = path.join(dir, "rig.db");
     const topics = sql(db, "SELECT topic || '|' || sample_table FROM topics;").split("\n").map((l) => l.split("|"));
     const expected = new Map(topics.map(([t, table]) => [t, Number(sql(db, `SELECT count(*) FROM "${table}";`))]));

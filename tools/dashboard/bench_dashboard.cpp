@@ -123,7 +123,7 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
   }
   const auto t0 = Clock::now();
   const Proc rig = spawn(hasel, {"rig", "--domain", domain, "--tag", tag, "--duration",
-                                 std::to_string(duration), "--out-dir", dir.string(), "--name",
+                                 std::to_string(duration), "--run-dir", dir.string(), "--name",
                                  "bench", "--progress", "0"},
                          (dir / "rig.log").string());
   const Done r = reap(rig);
