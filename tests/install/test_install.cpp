@@ -101,8 +101,9 @@ TEST(HaselCli, DataDirFromTheEnvironmentIsTheDefaultConfigFolder) {
 TEST(HaselCli, BuildTreeFindsTheSourceDeployFolderBesideItself) {
   const Result r = run("env -u HASEL_DATA_DIR " + kHasel + " rig --help");
   EXPECT_EQ(r.status, 0) << r.out;
-  EXPECT_NE(r.out.find(std::string(HASEL_BINARY_DIR) + "/share/hasel-rig/deploy/services/rig_lockstep.json"),
-            std::string::npos)
+  // The build tree's share/hasel-rig is a link to the source folder; the tool names the source.
+  const std::string source = fs::canonical(fs::path(HASEL_BINARY_DIR) / "share" / "hasel-rig").string();
+  EXPECT_NE(r.out.find(source + "/deploy/services/rig_lockstep.json"), std::string::npos)
       << r.out;
 }
 
