@@ -162,9 +162,13 @@ TEST(DiagnoseLoadEvents, FromColumnOrSidecarAndSegmented) {
   EXPECT_NEAR(ev[0].t_s, 2.0, 1e-9);
   EXPECT_DOUBLE_EQ(ev[0].mass_kg, 0.25);
   const auto reg = hd::segment_regimes(t, e.column("v_V"), ev, 0.5);
-  for (std::size_t k = 0; k < t.size(); ++k)
-    if (t[k] >= 2.0 && t[k] < 2.5) EXPECT_EQ(reg[k], 5) << t[k];
-    else EXPECT_NE(reg[k], 5) << t[k];
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    if (t[k] >= 2.0 && t[k] < 2.5) {
+      EXPECT_EQ(reg[k], 5) << t[k];
+    } else {
+      EXPECT_NE(reg[k], 5) << t[k];
+    }
+  }
   // The diagnosis reports one segment per constant-load interval.
   const auto p = prepared(e);
   hasel::model::ModelFile mf;

@@ -124,7 +124,9 @@ TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
     std::vector<std::string> roles;
     for (const auto& f : rec.files()) {
       roles.push_back(f.role);
-      if (f.role == "scenario") EXPECT_EQ(f.content, slurp(kSrc + "/deploy/scenarios/fig8_ramps.json"));
+      if (f.role == "scenario") {
+        EXPECT_EQ(f.content, slurp(kSrc + "/deploy/scenarios/fig8_ramps.json"));
+      }
     }
     for (const char* role : {"run_config", "scenario", "controller"})
       EXPECT_NE(std::find(roles.begin(), roles.end(), role), roles.end()) << role;
