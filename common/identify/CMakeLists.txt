@@ -8,5 +8,6 @@ target_link_libraries(hasel_identify PUBLIC hasel_model hasel_io Ceres::ceres Ei
 # Benchmark (prints figures; not a ctest).
 add_executable(bench_identify bench/bench_identify.cpp)
 target_link_libraries(bench_identify PRIVATE hasel_identify hasel_sim)
-target_compile_definitions(bench_identify PRIVATE HASEL_SHARED_DIR="${HASEL_SHARED_DIR}")
+target_compile_definitions(bench_identify PRIVATE HASEL_SHARED_DIR="${HASEL_SHARED_DIR}"
+  HASEL_SOURCE_DIR="${HASEL_SOURCE_DIR}")
 

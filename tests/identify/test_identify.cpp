@@ -217,3 +217,136 @@ TEST(IdentifyRealData, EthStepsThenSines) {
     EXPECT_TRUE(std::isfinite(v.fit_q)) << name;
   }
 }
+
+// The admissible parametrisation: any point inside the bounds of the optimiser's unknowns maps
+// to a model with k_j > 0 and b_j >= 0 on the whole stroke range, and the map is invertible.
+TEST(IdentifyAdmissible, EveryPointInsideTheBoundsIsPassive) {
+  const hm::ModelParams p = hi::synthetic_truth();
+  const hi::FreeSet fs(hi::default_specs(p), p);
+  ASSERT_EQ(fs.size(), hi::kNumCoefficients);
+  const auto z0 = fs.to_z(p);
+  const hm::ModelParams back = fs.from_z(p, z0.data());
+  for (int k = 0; k < hi::kNumCoefficients; ++k) {
+    const auto id = static_cast<hi::Param>(k);
+    EXPECT_NEAR(hi::param_ref(back, id), hi::param_ref(p, id), 1e-9 * std::abs(hi::param_ref(p, id)) + 1e-15)
+        << hi::param_name(id);
+  }
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  int at_bound = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    std::vector<double> z(static_cast<std::size_t>(fs.size()));
+    for (int k = 0; k < fs.size(); ++k) {
+      const double lo = std::isfinite(fs.lower_z(k)) ? fs.lower_z(k) : z0[k] - 3 * std::abs(z0[k]) - 3;
+      const double hi_ = std::isfinite(fs.upper_z(k)) ? fs.upper_z(k) : z0[k] + 3 * std::abs(z0[k]) + 3;
+      // A quarter of the draws put the unknown exactly on a bound (the worst case).
+      const double r = u(rng);
+      z[static_cast<std::size_t>(k)] = r < 0.25 ? lo : lo + (hi_ - lo) * u(rng);
+      at_bound += r < 0.25;
+    }
+    const auto q = fs.from_z(p, z.data());
+    const auto bad = hi::admissibility_violations(q);
+    ASSERT_TRUE(bad.empty()) << bad.front();
+  }
+  EXPECT_GT(at_bound, 1000);
+  // The plain parametrisation does let such points through (what the constraint prevents).
+  hm::ModelParams neg = p;
+  neg.v.lambda1_Ns_per_m2 = -10 * std::abs(neg.v.lambda0_Ns_per_m) / hi::admissible_range(p).lv_max;
+  EXPECT_FALSE(hi::admissibility_violations(neg).empty());
+}
+
+TEST(IdentifyAdmissible, UserBoundOnAReparametrisedPairIsRejected) {
+  const hm::ModelParams p = hi::synthetic_truth();
+  auto specs = hi::default_specs(p);
+  specs[static_cast<std::size_t>(hi::Param::kVTheta1)].user_bound = true;
+  EXPECT_THROW(hi::FreeSet(specs, p), std::invalid_argument);
+  EXPECT_NO_THROW(hi::FreeSet(specs, p, /*admissible=*/false));
+}
+
+namespace {
+/// A synthetic record with a parallel capacitance, a leakage and a monitor offset added to the
+/// current, and a creeping laser baseline added to q.
+hasel::io::Experiment port_and_drift_experiment(double C_par, double G, double i0, double d0,
+                                                double d1) {
+  hi::SyntheticOptions so;
+  so.ramp_s = 0.05;
+  std::mt19937 rng(9);
+  auto e = hi::synthetic_experiment(hi::synthetic_truth(), 0.2, 5000, so, rng);
+  const auto& t = e.column("t_s");
+  const auto& v = e.column("v_V");
+  auto& i = e.column("i_A");
+  auto& q = e.column("q_m");
+  for (std::size_t k = 0; k < t.size(); ++k) {
+    const std::size_t a = k > 0 ? k - 1 : 0, b = std::min(t.size() - 1, k + 1);
+    const double vd = (v[b] - v[a]) / (t[b] - t[a]);
+    i[k] += C_par * vd + G * v[k] + i0;
+    q[k] += d0 + d1 * t[k];
+  }
+  return e;
+}
+}  // namespace
+
+// i_meas = g d(C V)/dt + C_par dV/dt + G V + i0: the linear port fit recovers eps_r (g = 1),
+// the parallel capacitance and the leakage from the current channel with the measured stroke.
+TEST(IdentifyPort, CurrentGivesCapacitanceScaleParallelCapacitanceAndLeakage) {
+  const double C_par = 2e-9, G = 5e-9;
+  const auto p = hi::prepare_experiment(port_and_drift_experiment(C_par, G, 30e-6, 0, 0));
+  const auto truth = hi::synthetic_truth();
+  hm::ModelParams start = truth;
+  start.eps_r *= 1.3;  // the port fit returns g eps_r, whatever eps_r the model starts from
+  const auto pe = hi::fit_port({p}, start);
+  ASSERT_TRUE(pe.fitted);
+  std::printf("g eps_r %.4f +- %.4f (truth %.4f), C_par %.4g +- %.2g F, G %.3g +- %.2g S, fit i %.2f %%\n",
+              pe.g_eps_r, pe.g_eps_r_sigma, truth.eps_r, pe.C_par_F, pe.C_par_sigma, pe.G_leak_S,
+              pe.G_leak_sigma, pe.fit_i.front());
+  EXPECT_NEAR(pe.g_eps_r, truth.eps_r, 3 * pe.g_eps_r_sigma);
+  EXPECT_LT(pe.g_eps_r_sigma, 0.05 * truth.eps_r);
+  EXPECT_NEAR(pe.C_par_F, C_par, 0.05 * C_par);
+  EXPECT_NEAR(pe.G_leak_S, G, 0.3 * G);
+  EXPECT_GT(pe.fit_i.front(), 80.0);
+}
+
+// A creeping baseline q_meas = q + d0 + d1 t is estimated at the rest samples by prepare and
+// fitted as an explicit drift term by the output error; both are reported.
+TEST(IdentifyDrift, CreepingBaselineIsAnExplicitReportedTerm) {
+  const double d0 = 50e-6, d1 = 100e-6;  // 0.05 mm + 0.1 mm/s
+  const auto p = hi::prepare_experiment(port_and_drift_experiment(0, 0, 0, d0, d1));
+  EXPECT_NEAR(p.baseline_offset_m, d0 + d1 * p.t[0], 10e-6);
+  EXPECT_NEAR(p.baseline_rate_m_per_s, d1, 20e-6);
+  hi::IdentifyOptions o;
+  o.force_stage = false;
+  o.starts = 1;
+  o.port = hi::PortMode::kNone;
+  o.max_iterations = 30;
+  auto specs = hi::default_specs(hi::synthetic_truth());
+  for (auto& s : specs) s.free = false;
+  specs[static_cast<std::size_t>(hi::Param::kVTheta0)].free = true;
+  o.specs = specs;
+  const auto res = hi::identify({p}, hi::synthetic_truth(), o);
+  ASSERT_EQ(res.drifts.size(), 1u);
+  const auto& d = res.drifts.front();
+  EXPECT_TRUE(d.fitted);
+  std::printf("drift: d0 %.3g +- %.2g um (truth %.3g), d1 %.3g +- %.2g um/s (truth %.3g), fit q %.2f %%\n",
+              d.offset_m * 1e6, d.offset_sigma * 1e6, (d0 + d1 * p.t[0]) * 1e6, d.rate_m_per_s * 1e6,
+              d.rate_sigma * 1e6, d1 * 1e6, res.fits.front().fit_q);
+  EXPECT_NEAR(d.offset_m, d0 + d1 * p.t[0], 3e-6);
+  EXPECT_NEAR(d.rate_m_per_s, d1, 3e-6);
+  EXPECT_GT(res.fits.front().fit_q, 98.0);
+}
+
+// A voltage monitor that reads an offset at zero command: measured and subtracted, reported.
+TEST(IdentifyData, VoltageMonitorOffsetAtZeroCommandIsSubtracted) {
+  auto e = small_experiment();
+  const auto v = e.column("v_V");
+  std::vector<double> cmd(v.size()), meas(v.size());
+  for (std::size_t k = 0; k < v.size(); ++k) {
+    cmd[k] = std::abs(v[k]) < 1e-9 ? 0.0 : v[k];
+    meas[k] = v[k] + 12.0;
+  }
+  e.set_column("v_V", meas);
+  e.set_column("v_cmd_V", cmd);
+  const auto p = hi::prepare_experiment(e);
+  EXPECT_TRUE(p.has_voltage_command);
+  EXPECT_NEAR(p.voltage_offset_V, 12.0, 1e-9);
+  EXPECT_NEAR(p.v.front(), 0.0, 1e-9);
+}

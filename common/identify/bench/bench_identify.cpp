@@ -1,6 +1,13 @@
 // bench_identify: wall time of the 9-experiment synthetic identification (paper design) and
 // exact (Jet) gradients against central finite differences: time per gradient and agreement.
 // Usage: bench_identify [--substeps N] [--starts N] [--seed S]
+//        bench_identify --eth [--rate HZ] [--baseline-full 1] [--dir DATA_DIR]
+// --eth: the five measured ETH files (HASEL_SHARED_DIR/data/eth-peano-hasel-60g) at --rate
+// (default 200 Hz), identified together. Prints the time of one output-error Jacobian
+// evaluation with today's defaults (the previous configuration: 2 substeps, one piece per
+// record, plain coefficients, no drift) and with the current ones, their ratio, and the wall
+// time of a full identification with the current defaults; --baseline-full 1 also runs the
+// full identification with the previous configuration and prints the wall-time ratio.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +18,7 @@
 
 #include "hasel/identify/identify.hpp"
 #include "hasel/identify/synthetic.hpp"
+#include "hasel/model/model_file.hpp"
 
 using namespace hasel;
 using Clock = std::chrono::steady_clock;
@@ -19,9 +27,86 @@ static double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
+static int eth_benchmark(double rate, bool baseline_full, std::string dir) {
+  if (dir.empty()) dir = std::string(HASEL_SHARED_DIR) + "/data/eth-peano-hasel-60g";
+  dir += "/";
+  const auto mf = model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
+  identify::PrepareOptions po;
+  po.target_rate_Hz = rate;
+  po.load_mass_kg = 0.060;
+  std::vector<identify::PreparedExperiment> exps;
+  auto t0 = Clock::now();
+  for (const char* f : {"steps.csv", "sine_1Hz.csv", "sine_3Hz.csv", "sine_5Hz.csv", "sine_7Hz.csv"})
+    exps.push_back(identify::load_experiment(dir + f, po));
+  std::size_t n = 0;
+  for (const auto& e : exps) n += e.size();
+  std::printf("ETH data: 5 files, %zu samples at %.0f Hz, loaded in %.2f s\n", n, 1.0 / exps[0].dt_s, since(t0));
+  identify::ParamSpecs specs = identify::default_specs(mf.params);
+  specs[static_cast<std::size_t>(identify::Param::kVPhi1)].free = false;  // one load mass
+  specs[static_cast<std::size_t>(identify::Param::kHPhi1)].free = false;
+  identify::IdentifyOptions before;  // the previous configuration
+  before.specs = specs;
+  before.admissible = false;
+  before.port = identify::PortMode::kNone;
+  before.fit_drift = false;
+  before.split_at_rest = false;
+  before.integrator.substeps = 2;
+  before.num_threads = 2;
+  identify::IdentifyOptions now;  // the current defaults (as hasel identify)
+  now.specs = specs;
+  now.integrator.substeps = 1;
+  now.num_threads = 2;
+  auto time_jac = [&](const identify::IdentifyOptions& o) {
+    double best = 1e300;
+    for (int r = 0; r < 2; ++r) {
+      const auto t = Clock::now();
+      identify::output_error_cost(exps, mf.params, o, true);
+      best = std::min(best, since(t));
+    }
+    return best;
+  };
+  const double tb = time_jac(before), tn = time_jac(now);
+  std::printf("output-error cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
+              "current %.3f s, ratio %.2fx\n", tb, tn, tb / tn);
+  auto run = [&](identify::IdentifyOptions o, const char* name) {
+    o.progress = [](const identify::Progress&) {};
+    const auto t = Clock::now();
+    const auto res = identify::identify(exps, mf.params, o);
+    const double w = since(t);
+    std::printf("%s identification, 5 files at %.0f Hz: %.1f s wall\n", name, rate, w);
+    for (const auto& st : res.stages)
+      std::printf("  stage %-24s starts %d iterations %3d  %.2f s (Jacobians %.2f s)\n", st.name.c_str(),
+                  st.starts, st.iterations, st.time_s, st.jacobian_time_s);
+    for (const auto& f : res.fits)
+      std::printf("  %-60s fit force %7.2f %%  q %7.2f %%  i %7.2f %%\n", f.source.c_str(), f.fit_force,
+                  f.fit_q, f.fit_i);
+    return w;
+  };
+  const double wn = run(now, "current");
+  if (baseline_full) {
+    const double wb = run(before, "previous");
+    std::printf("full identification wall time: previous %.1f s, current %.1f s, ratio %.2fx\n", wb,
+                wn, wb / wn);
+  }
+  return 0;
+}
+
 int main(int argc, char** argv) {
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress visible when redirected
   int substeps = 2, starts = 4;
   unsigned seed = 7;
+  for (int a = 1; a < argc; ++a)
+    if (!std::strcmp(argv[a], "--eth")) {
+      double rate = 200;
+      bool full = false;
+      std::string dir;
+      for (int b = 1; b + 1 < argc; ++b) {
+        if (!std::strcmp(argv[b], "--rate")) rate = std::atof(argv[b + 1]);
+        if (!std::strcmp(argv[b], "--baseline-full")) full = std::atoi(argv[b + 1]) != 0;
+        if (!std::strcmp(argv[b], "--dir")) dir = argv[b + 1];
+      }
+      return eth_benchmark(rate, full, dir);
+    }
   for (int a = 1; a + 1 < argc; a += 2) {
     if (!std::strcmp(argv[a], "--substeps")) substeps = std::atoi(argv[a + 1]);
     if (!std::strcmp(argv[a], "--starts")) starts = std::atoi(argv[a + 1]);

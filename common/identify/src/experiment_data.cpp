@@ -121,6 +121,19 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
                     " or give it explicitly (--mass)");
   }
 
+  // Voltage monitor offset at zero command.
+  double v_offset = 0.0;
+  const bool has_cmd = e.has("v_cmd_V");
+  if (has_cmd && opt.subtract_voltage_offset) {
+    const auto& vc = e.column("v_cmd_V");
+    std::vector<double> at_zero;
+    for (std::size_t k = b; k < en; ++k)
+      if (std::isfinite(vc[k]) && vc[k] == 0.0) at_zero.push_back(v0[k]);
+    if (at_zero.size() >= 10) v_offset = median(at_zero);
+  }
+  double i_peak = 0.0;
+  for (std::size_t k = b; k < en; ++k) i_peak = std::max(i_peak, std::abs(i0[k]));
+
   // Dropouts and outliers at the native rate.
   std::vector<std::uint8_t> bad(n0, 0);
   for (std::size_t k = 0; k < n0; ++k) {
@@ -161,6 +174,9 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
   o.mass_kg = mass;
   o.native_samples = n0;
   o.native_masked = static_cast<std::size_t>(std::count(masked.begin(), masked.end(), 1));
+  o.voltage_offset_V = v_offset;
+  o.has_voltage_command = has_cmd;
+  o.current_peak_A = i_peak;
   if (o.native_masked > n0 / 2)
     fail(src, std::to_string(o.native_masked) + " of " + std::to_string(n0) +
                   " laser samples are dropouts or outliers: too little usable data");
@@ -183,7 +199,7 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
       st += t0[b + k]; sv += v0[b + k]; si += i0[b + k];
       if (!masked[k]) { sq += q0[b + k]; ++nq; }
     }
-    o.t[j] = st / f; o.v[j] = sv / f; o.i[j] = si / f;
+    o.t[j] = st / f; o.v[j] = sv / f - v_offset; o.i[j] = si / f;
     o.q_valid[j] = 2 * nq >= f;
     o.q[j] = nq > 0 ? sq / nq : 0.0;
   }
@@ -217,6 +233,31 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
     fail(src, "no response: q_m varies by only " + num(qhi - qlo) + " m (noise " +
                   num(o.sigma_q_m) + " m)");
 
+  // Baseline of q at settled rest samples: least-squares line in t - t[0].
+  {
+    const double vabs = std::max(std::abs(*vmax), std::abs(*vmin));
+    const double thr = opt.baseline_v_fraction * vabs;
+    double last_high = -1e300;
+    double s0 = 0, s1 = 0, s2 = 0, sy = 0, sty = 0;
+    for (std::size_t j = 0; j < nb; ++j) {
+      if (std::abs(o.v[j]) >= thr) { last_high = o.t[j]; continue; }
+      if (o.t[j] - last_high < opt.baseline_settle_s || !o.q_valid[j]) continue;
+      const double tt = o.t[j] - o.t[0];
+      s0 += 1; s1 += tt; s2 += tt * tt; sy += o.q[j]; sty += tt * o.q[j];
+    }
+    const double det = s0 * s2 - s1 * s1;
+    o.baseline_samples = static_cast<std::size_t>(s0);
+    if (s0 >= 10 && det > 1e-12 * s0 * s0) {
+      o.baseline_offset_m = (s2 * sy - s1 * sty) / det;
+      o.baseline_rate_m_per_s = (s0 * sty - s1 * sy) / det;
+    } else if (s0 >= 1) {
+      o.baseline_offset_m = sy / s0;
+    }
+    o.q_force.resize(nb);
+    for (std::size_t j = 0; j < nb; ++j)
+      o.q_force[j] = o.q[j] - o.baseline_offset_m - o.baseline_rate_m_per_s * (o.t[j] - o.t[0]);
+  }
+
   // Savitzky-Golay derivatives.
   const int hw = std::max(opt.sg_order / 2 + 1,
                           static_cast<int>(std::lround(0.5 * opt.sg_window_s / o.dt_s)));
@@ -245,9 +286,9 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
     bool ok = true;
     for (int u = -hw; u <= hw; ++u) {
       const std::size_t k = static_cast<std::size_t>(static_cast<std::ptrdiff_t>(j) + u);
-      d1 += c1[static_cast<std::size_t>(u + hw)] * o.q[k];
-      d2 += c2[static_cast<std::size_t>(u + hw)] * o.q[k];
-      ok = ok && o.q_valid[k] && o.q[k] > contact && !kink[k];
+      d1 += c1[static_cast<std::size_t>(u + hw)] * o.q_force[k];
+      d2 += c2[static_cast<std::size_t>(u + hw)] * o.q_force[k];
+      ok = ok && o.q_valid[k] && o.q_force[k] > contact && !kink[k];
     }
     double dv = 0;
     for (int u = -hw; u <= hw; ++u)
@@ -274,6 +315,9 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
     o.current_offset_A = quiet.size() > 10 ? median(quiet) : 0.0;
     for (double& x : o.i) x -= o.current_offset_A;
     o.sigma_i_A = noise_sigma(o.i);
+    std::size_t lim = 0;
+    for (double x : o.i) lim += std::abs(x) >= 0.9 * i_peak;
+    o.current_limited_fraction = static_cast<double>(lim) / static_cast<double>(nb);
   }
   // Charge by trapezoidal integration of the current; the residual offset makes it drift, so a
   // line a + b t fitted to Q at low-voltage samples (where Q = C V is ~0) is removed.

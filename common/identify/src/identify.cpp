@@ -21,24 +21,20 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
-/// Parameters as Jets: free k carries d theta / d z_k = scale_k in lane k.
+/// Parameters as Jets: unknown z_k carries lane k; theta = A z (FreeSet).
 template <int N>
 model::ModelParamsT<JetN<N>> jet_params(const model::ModelParams& base, const FreeSet& fs,
                                         const double* z) {
-  auto p = base.cast<JetN<N>>();
-  for (int k = 0; k < fs.size(); ++k) {
-    JetN<N> x(fs.scale(k) * z[k]);
-    x.v[k] = fs.scale(k);
-    param_ref(p, fs.ids()[static_cast<std::size_t>(k)]) = x;
-  }
-  return p;
+  std::vector<JetN<N>> zj(static_cast<std::size_t>(fs.size()));
+  for (int k = 0; k < fs.size(); ++k) zj[static_cast<std::size_t>(k)] = JetN<N>(z[k], k);
+  return fs.from_z_t<JetN<N>>(base.cast<JetN<N>>(), zj.data());
 }
 
 /// F_m - F_e at one sample (see identify.hpp): dH_s/dq + b qdot + m qddot + dH_c/dq + m g.
 template <typename T>
 T force_residual(const model::HaselModelT<T>& mdl, const PreparedExperiment& e, std::size_t k,
                  ChargeSource cs) {
-  const auto s = mdl.stroke_terms(T(e.q[k]));
+  const auto s = mdl.stroke_terms(T(e.q_force[k]));
   T dHc_dq;
   if (cs == ChargeSource::kVoltage) {
     // Q/C = V - r i with i = d(C V)/dt (quasi-static, first order in r C; quasi_static.hpp),
@@ -100,32 +96,53 @@ class ForceCost final : public ceres::CostFunction {
   std::vector<std::size_t> idx_;
 };
 
-/// One experiment's output-error residuals: (q - qhat)/sigma_q on valid laser samples, then
-/// (i - ihat)/sigma_i on all samples when the current is fitted.
+/// Scales of the drift unknowns (offset [m], rate [m/s]) so that they are O(1).
+constexpr double kDriftOffsetScale = 1e-4;
+constexpr double kDriftRateScale = 1e-5;
+
+/// One segment [k0, k1) of one experiment: output-error residuals (q - qhat - drift)/sigma_q on
+/// valid laser samples, then (i - ihat)/sigma_i when the current is fitted. Parameter blocks:
+/// z (the free model parameters) and, with drift, (d0, d1) of the experiment.
 template <int N>
 class OutputErrorCost final : public ceres::CostFunction {
  public:
   OutputErrorCost(const PreparedExperiment& e, const model::ModelParams& base, const FreeSet& fs,
-                  bool fit_current, QuasiStaticOptions qs)
-      : e_(e), base_(base), fs_(fs), fit_i_(fit_current), qs_(qs) {
+                  bool fit_current, QuasiStaticOptions qs, std::size_t k0, std::size_t k1,
+                  bool drift, const PortEstimate* port, double port_offset)
+      : e_(e), base_(base), fs_(fs), fit_i_(fit_current), qs_(qs), k0_(k0), k1_(k1),
+        drift_(drift) {
     qs_.compute_current = fit_current;
-    for (std::size_t k = 0; k < e.size(); ++k)
+    t_.assign(e.t.begin() + static_cast<std::ptrdiff_t>(k0), e.t.begin() + static_cast<std::ptrdiff_t>(k1));
+    v_.assign(e.v.begin() + static_cast<std::ptrdiff_t>(k0), e.v.begin() + static_cast<std::ptrdiff_t>(k1));
+    for (std::size_t k = k0; k < k1; ++k)
       if (e.q_valid[k]) idx_.push_back(k);
     wq_ = 1.0 / std::max(e.sigma_q_m, 1e-9);
     wi_ = 1.0 / std::max(e.sigma_i_A, 1e-9);
-    set_num_residuals(static_cast<int>(idx_.size() + (fit_i_ ? e.size() : 0)));
+    if (fit_i_) {
+      gain_ = port && port->fitted ? port->gain : 1.0;
+      i_extra_.assign(k1 - k0, 0.0);
+      if (port && port->fitted)
+        for (std::size_t k = k0; k < k1; ++k) {
+          const double vd = k > 0 ? (e.v[k] - e.v[k - 1]) / (e.t[k] - e.t[k - 1]) : 0.0;
+          i_extra_[k - k0] = port->C_par_F * vd + port->G_leak_S * e.v[k] + port_offset;
+        }
+    }
+    set_num_residuals(static_cast<int>(idx_.size() + (fit_i_ ? k1 - k0 : 0)));
     mutable_parameter_block_sizes()->push_back(fs.size());
+    if (drift_) mutable_parameter_block_sizes()->push_back(2);
   }
 
   bool Evaluate(double const* const* par, double* res, double** jac) const override {
     try {
+      const double* d = drift_ ? par[1] : nullptr;
+      double* jd = drift_ && jac ? jac[1] : nullptr;
       if (!jac || !jac[0]) {
-        const auto tr = simulate_quasi_static(fs_.from_z(base_, par[0]), e_.mass_kg, e_.t, e_.v, qs_);
-        return fill(tr, res, nullptr);
+        const auto tr = simulate_quasi_static(fs_.from_z(base_, par[0]), e_.mass_kg, t_, v_, qs_);
+        return fill(tr, d, res, nullptr, jd);
       }
-      const auto tr = simulate_quasi_static(jet_params<N>(base_, fs_, par[0]), e_.mass_kg, e_.t,
-                                            e_.v, qs_);
-      return fill(tr, res, jac[0]);
+      const auto tr = simulate_quasi_static(jet_params<N>(base_, fs_, par[0]), e_.mass_kg, t_,
+                                            v_, qs_);
+      return fill(tr, d, res, jac[0], jd);
     } catch (const std::exception&) {
       return false;  // a trial point where the model cannot be evaluated: Ceres shrinks the step
     }
@@ -136,22 +153,36 @@ class OutputErrorCost final : public ceres::CostFunction {
   static double val(const JetN<N>& x) { return x.a; }
 
   template <typename T>
-  bool fill(const QsTrajectory<T>& tr, double* res, double* jac) const {
+  bool fill(const QsTrajectory<T>& tr, const double* d, double* res, double* jac,
+            double* jd) const {
     const int n = fs_.size();
     std::size_t r = 0;
-    auto put = [&](const T& model_value, double measured, double w) {
-      res[r] = w * (measured - val(model_value));
+    for (std::size_t k : idx_) {
+      const double tt = e_.t[k] - e_.t[0];
+      const double drift = d ? kDriftOffsetScale * d[0] + kDriftRateScale * d[1] * tt : 0.0;
+      const T& mv = tr.q[k - k0_];
+      res[r] = wq_ * (e_.q[k] - val(mv) - drift);
       if (jac) {
         if constexpr (!std::is_same_v<T, double>)
-          for (int k = 0; k < n; ++k) jac[r * n + k] = -w * model_value.v[k];
+          for (int c = 0; c < n; ++c) jac[r * n + c] = -wq_ * mv.v[c];
       }
-      return std::isfinite(res[r++]);
-    };
-    for (std::size_t k : idx_)
-      if (!put(tr.q[k], e_.q[k], wq_)) return false;
+      if (jd) {
+        jd[2 * r] = -wq_ * kDriftOffsetScale;
+        jd[2 * r + 1] = -wq_ * kDriftRateScale * tt;
+      }
+      if (!std::isfinite(res[r++])) return false;
+    }
     if (fit_i_)
-      for (std::size_t k = 0; k < e_.size(); ++k)
-        if (!put(tr.i[k], e_.i[k], wi_)) return false;
+      for (std::size_t k = k0_; k < k1_; ++k) {
+        const T& mv = tr.i[k - k0_];
+        res[r] = wi_ * (e_.i[k] - gain_ * val(mv) - i_extra_[k - k0_]);
+        if (jac) {
+          if constexpr (!std::is_same_v<T, double>)
+            for (int c = 0; c < n; ++c) jac[r * n + c] = -wi_ * gain_ * mv.v[c];
+        }
+        if (jd) jd[2 * r] = jd[2 * r + 1] = 0.0;
+        if (!std::isfinite(res[r++])) return false;
+      }
     return true;
   }
 
@@ -160,9 +191,37 @@ class OutputErrorCost final : public ceres::CostFunction {
   FreeSet fs_;
   bool fit_i_;
   QuasiStaticOptions qs_;
+  std::size_t k0_, k1_;
+  bool drift_;
+  std::vector<double> t_, v_, i_extra_;
+  double gain_ = 1.0;
   double wq_ = 1, wi_ = 1;
   std::vector<std::size_t> idx_;
 };
+
+/// Cut points of an experiment at rest intervals: the voltage below 2 % of its largest |v| for
+/// at least rest_s, cut a few samples before it rises again (the model is then at rest and
+/// starts from its static equilibrium, as simulate_quasi_static does at t[0]).
+std::vector<std::size_t> rest_cuts(const PreparedExperiment& e, double rest_s) {
+  std::vector<std::size_t> cuts{0};
+  double vmax = 0;
+  for (double x : e.v) vmax = std::max(vmax, std::abs(x));
+  const double thr = 0.02 * vmax;
+  double low_since = e.t.empty() ? 0.0 : e.t[0];
+  bool low = true;
+  const std::size_t margin = 3, min_len = 50;
+  for (std::size_t k = 0; k + 1 < e.size(); ++k) {
+    const bool lk = std::abs(e.v[k]) < thr;
+    if (lk && !low) low_since = e.t[k];
+    low = lk;
+    if (lk && std::abs(e.v[k + 1]) >= thr && e.t[k] - low_since >= rest_s && k > margin) {
+      const std::size_t c = k - margin;
+      if (c >= cuts.back() + min_len && e.size() - c >= min_len) cuts.push_back(c);
+    }
+  }
+  cuts.push_back(e.size());
+  return cuts;
+}
 
 template <template <int> class Cost, typename... Args>
 ceres::CostFunction* make_cost(int n_free, const Args&... args) {
@@ -197,33 +256,73 @@ enum class Stage { kForce, kOutputError };
 struct StageProblem {
   std::unique_ptr<ceres::Problem> problem;
   std::vector<double> z;
+  std::vector<double> drift;  ///< 2 per experiment (output error with drift), scaled
+  bool has_drift = false;
   std::vector<ceres::ResidualBlockId> blocks;
+  std::vector<std::size_t> block_experiment;  ///< experiment of each block
   std::size_t residuals = 0;
+  /// Parameter blocks in order: z, then the drift block of each experiment.
+  std::vector<double*> parameter_blocks() {
+    std::vector<double*> b{z.data()};
+    if (has_drift)
+      for (std::size_t e = 0; 2 * e < drift.size(); ++e) b.push_back(drift.data() + 2 * e);
+    return b;
+  }
+};
+
+/// Context of a build beyond z: drift start values, port (for the current residuals).
+struct BuildExtras {
+  const std::vector<double>* drift0 = nullptr;  ///< scaled, 2 per experiment
+  const PortEstimate* port = nullptr;
 };
 
 StageProblem build(Stage stage, const std::vector<PreparedExperiment>& exps,
                    const model::ModelParams& base, const FreeSet& fs, std::vector<double> z0,
-                   const IdentifyOptions& o, const std::vector<double>& force_weights) {
+                   const IdentifyOptions& o, const std::vector<double>& force_weights,
+                   const BuildExtras& x = {}) {
   StageProblem sp;
-  sp.problem = std::make_unique<ceres::Problem>();
+  ceres::Problem::Options po;
+  sp.problem = std::make_unique<ceres::Problem>(po);
   sp.z = std::move(z0);
   double* z = sp.z.data();
+  sp.has_drift = stage == Stage::kOutputError && o.fit_drift;
+  if (sp.has_drift) {
+    sp.drift.assign(2 * exps.size(), 0.0);
+    if (x.drift0) sp.drift = *x.drift0;
+  }
+  sp.problem->AddParameterBlock(z, fs.size());
   for (std::size_t e = 0; e < exps.size(); ++e) {
-    ceres::CostFunction* c =
-        stage == Stage::kForce
-            ? make_cost<ForceCost>(fs.size(), exps[e], base, fs, o.charge, force_weights[e])
-            : make_cost<OutputErrorCost>(fs.size(), exps[e], base, fs, o.fit_current,
-                                         o.integrator);
-    if (c->num_residuals() == 0) {
-      delete c;
-      continue;
+    std::vector<std::size_t> cuts{0, exps[e].size()};
+    if (stage == Stage::kOutputError && o.split_at_rest) cuts = rest_cuts(exps[e], o.rest_split_s);
+    for (std::size_t c = 0; c + 1 < cuts.size(); ++c) {
+      const double port_offset = x.port && x.port->fitted && e < x.port->offset_A.size() ? x.port->offset_A[e] : 0.0;
+      ceres::CostFunction* cf =
+          stage == Stage::kForce
+              ? make_cost<ForceCost>(fs.size(), exps[e], base, fs, o.charge, force_weights[e])
+              : make_cost<OutputErrorCost>(fs.size(), exps[e], base, fs, o.fit_current,
+                                           o.integrator, cuts[c], cuts[c + 1], sp.has_drift,
+                                           x.port, port_offset);
+      if (cf->num_residuals() == 0) {
+        delete cf;
+        continue;
+      }
+      sp.residuals += static_cast<std::size_t>(cf->num_residuals());
+      std::vector<double*> pb{z};
+      if (sp.has_drift) pb.push_back(sp.drift.data() + 2 * e);
+      sp.blocks.push_back(sp.problem->AddResidualBlock(cf, nullptr, pb));
+      sp.block_experiment.push_back(e);
     }
-    sp.residuals += static_cast<std::size_t>(c->num_residuals());
-    sp.blocks.push_back(sp.problem->AddResidualBlock(c, nullptr, z));
   }
   if (sp.blocks.empty())
     throw std::invalid_argument(std::string("identify: no usable samples for the ") +
                                 (stage == Stage::kForce ? "force" : "output-error") + " fit");
+  if (sp.has_drift)
+    for (std::size_t e = 0; e < exps.size(); ++e)
+      if (!sp.problem->HasParameterBlock(sp.drift.data() + 2 * e))
+      {
+        sp.problem->AddParameterBlock(sp.drift.data() + 2 * e, 2);
+        sp.problem->SetParameterBlockConstant(sp.drift.data() + 2 * e);
+      }
   for (int k = 0; k < fs.size(); ++k) {
     if (std::isfinite(fs.lower_z(k))) sp.problem->SetParameterLowerBound(z, k, fs.lower_z(k));
     if (std::isfinite(fs.upper_z(k))) sp.problem->SetParameterUpperBound(z, k, fs.upper_z(k));
@@ -312,7 +411,7 @@ ForceSeries force_series(const model::ModelParams& params, const PreparedExperim
   o.valid = e.force_valid;
   for (std::size_t k = 0; k < e.size(); ++k) {
     if (!e.force_valid[k]) continue;
-    const auto s = mdl.stroke_terms(e.q[k]);
+    const auto s = mdl.stroke_terms(e.q_force[k]);
     const double i = s.dC_dq * e.qdot[k] * e.v[k] + s.C * e.vdot[k];
     const double Vc = e.v[k] - params.r_ohm * i;
     const double dHc = charge == ChargeSource::kVoltage
@@ -324,8 +423,84 @@ ForceSeries force_series(const model::ModelParams& params, const PreparedExperim
   return o;
 }
 
+namespace {
+/// Central-difference dV/dt at sample k (matches a block-averaged current best).
+double vdot_central(const PreparedExperiment& e, std::size_t k) {
+  if (e.size() < 2) return 0.0;
+  const std::size_t a = k > 0 ? k - 1 : 0, b = std::min(e.size() - 1, k + 1);
+  return (e.v[b] - e.v[a]) / (e.t[b] - e.t[a]);
+}
+}  // namespace
+
+PortEstimate fit_port(const std::vector<PreparedExperiment>& exps, const model::ModelParams& params) {
+  PortEstimate pe;
+  const std::size_t E = exps.size();
+  const int n = 3 + static_cast<int>(E);
+  Eigen::MatrixXd AtA = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd Atb = Eigen::VectorXd::Zero(n);
+  double btb = 0;
+  std::vector<std::vector<double>> X1(E);
+  for (std::size_t e = 0; e < E; ++e) {
+    const auto& x = exps[e];
+    const model::HaselModel mdl(params, x.mass_kg);
+    X1[e].assign(x.size(), 0.0);
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      // Samples with a usable qdot (derivative window inside the record, laser valid).
+      if (!x.q_valid[k] || (x.qdot[k] == 0.0 && x.qddot[k] == 0.0)) continue;
+      const double q = std::max(0.0, x.q_force[k]);
+      const auto st = mdl.stroke_terms(q);
+      const double vd = vdot_central(x, k);
+      const double qd = q > 0.0 ? x.qdot[k] : 0.0;
+      X1[e][k] = st.dC_dq * qd * x.v[k] + st.C * vd;
+      Eigen::VectorXd row = Eigen::VectorXd::Zero(n);
+      row(0) = X1[e][k];
+      row(1) = vd;
+      row(2) = x.v[k];
+      row(3 + static_cast<int>(e)) = 1.0;
+      const double w = 1.0 / std::max(x.sigma_i_A, 1e-12);
+      AtA += w * w * row * row.transpose();
+      Atb += w * w * row * x.i[k];
+      btb += w * w * x.i[k] * x.i[k];
+      ++pe.samples;
+    }
+  }
+  if (pe.samples < static_cast<std::size_t>(10 * n)) return pe;
+  // Column scaling for conditioning.
+  Eigen::VectorXd sc = AtA.diagonal().cwiseSqrt();
+  for (int k = 0; k < n; ++k) if (!(sc(k) > 0)) sc(k) = 1.0;
+  const Eigen::MatrixXd M = sc.asDiagonal().inverse() * AtA * sc.asDiagonal().inverse();
+  const Eigen::VectorXd beta = sc.asDiagonal().inverse() * M.ldlt().solve(sc.asDiagonal().inverse() * Atb);
+  const double rss = std::max(0.0, btb - 2 * beta.dot(Atb) + beta.dot(AtA * beta));
+  const double s2 = rss / std::max<double>(1, static_cast<double>(pe.samples) - n);
+  const Eigen::MatrixXd cov = sc.asDiagonal().inverse() * M.inverse() * sc.asDiagonal().inverse() * s2;
+  pe.fitted = true;
+  pe.g_eps_r = beta(0) * params.eps_r;
+  pe.g_eps_r_sigma = std::sqrt(cov(0, 0)) * params.eps_r;
+  pe.C_par_F = beta(1);
+  pe.C_par_sigma = std::sqrt(cov(1, 1));
+  pe.G_leak_S = beta(2);
+  pe.G_leak_sigma = std::sqrt(cov(2, 2));
+  pe.eps_r = pe.g_eps_r;
+  pe.gain = 1.0;
+  for (std::size_t e = 0; e < E; ++e) pe.offset_A.push_back(beta(3 + static_cast<int>(e)));
+  for (std::size_t e = 0; e < E; ++e) {
+    const auto& x = exps[e];
+    std::vector<double> ih(x.size(), 0.0);
+    std::vector<std::uint8_t> m(x.size(), 0);
+    for (std::size_t k = 0; k < x.size(); ++k) {
+      if (!x.q_valid[k] || (x.qdot[k] == 0.0 && x.qddot[k] == 0.0)) continue;
+      m[k] = 1;
+      ih[k] = beta(0) * X1[e][k] + beta(1) * vdot_central(x, k) + beta(2) * x.v[k] + pe.offset_A[e];
+    }
+    pe.fit_i.push_back(fit_percent(x.i, ih, &m));
+  }
+  return pe;
+}
+
 ExperimentFit evaluate_fit(const model::ModelParams& params, const PreparedExperiment& e,
-                           const QuasiStaticOptions& integrator, ChargeSource charge) {
+                           const QuasiStaticOptions& integrator, ChargeSource charge,
+                           const DriftEstimate* drift, const PortEstimate* port,
+                           double port_offset_A) {
   ExperimentFit f;
   f.source = e.source;
   f.mass_kg = e.mass_kg;
@@ -334,41 +509,150 @@ ExperimentFit evaluate_fit(const model::ModelParams& params, const PreparedExper
   const auto fs = force_series(params, e, charge);
   f.fit_force = fit_percent(fs.F_e, fs.F_m, &fs.valid);
   try {
-    const auto tr = simulate_quasi_static(params, e.mass_kg, e.t, e.v, integrator);
-    f.fit_q = fit_percent(e.q, tr.q, &e.q_valid);
-    f.fit_i = fit_percent(e.i, tr.i);
+    QuasiStaticOptions qo = integrator;
+    qo.compute_current = true;
+    const auto tr = simulate_quasi_static(params, e.mass_kg, e.t, e.v, qo);
+    std::vector<double> qh = tr.q;
+    if (drift)
+      for (std::size_t k = 0; k < e.size(); ++k)
+        qh[k] += drift->offset_m + drift->rate_m_per_s * (e.t[k] - e.t[0]);
+    f.fit_q = fit_percent(e.q, qh, &e.q_valid);
+    double ss = 0;
+    std::size_t nv = 0;
+    for (std::size_t k = 0; k < e.size(); ++k)
+      if (e.q_valid[k]) { ss += std::pow(e.q[k] - qh[k], 2); ++nv; }
+    f.rms_q_m = nv ? std::sqrt(ss / static_cast<double>(nv)) : std::nan("");
+    std::vector<double> ih(e.size());
+    const model::HaselModel mdl(params, e.mass_kg);
+    for (std::size_t k = 0; k < e.size(); ++k) {
+      if (port && port->fitted) {
+        // Same regressors as fit_port, with the simulated stroke and velocity.
+        const auto st = mdl.stroke_terms(tr.q[k]);
+        const double vd = vdot_central(e, k);
+        ih[k] = port->gain * (st.dC_dq * tr.qdot[k] * e.v[k] + st.C * vd) + port->C_par_F * vd +
+                port->G_leak_S * e.v[k] + port_offset_A;
+      } else {
+        ih[k] = tr.i[k];
+      }
+    }
+    f.fit_i = fit_percent(e.i, ih);
   } catch (const std::exception&) {
     f.fit_q = f.fit_i = std::nan("");
   }
   return f;
 }
 
+namespace {
+
+/// Marginal information of z (Schur complement of the nuisance drift columns) and the
+/// covariance of all parameter blocks, from the Jacobian at the estimate.
+struct Information {
+  Eigen::MatrixXd full;      ///< J^T J over [z, drift...]
+  Eigen::MatrixXd cov_full;  ///< pseudo-inverse (eigenvalues below 1e-14 of the largest dropped)
+  std::vector<int> null_member;  ///< over z: part of a numerically null direction
+};
+
+Information information(StageProblem& sp, int n, int threads, double* cost,
+                        std::vector<double>* residuals) {
+  ceres::CRSMatrix crs;
+  ceres::Problem::EvaluateOptions eo;
+  eo.num_threads = std::max(1, threads);
+  eo.parameter_blocks = sp.parameter_blocks();
+  sp.problem->Evaluate(eo, cost, residuals, nullptr, &crs);
+  const int m = crs.num_cols;
+  Information inf;
+  inf.full = Eigen::MatrixXd::Zero(m, m);
+  for (int r = 0; r < crs.num_rows; ++r)
+    for (int a = crs.rows[r]; a < crs.rows[r + 1]; ++a)
+      for (int c = crs.rows[r]; c < crs.rows[r + 1]; ++c)
+        inf.full(crs.cols[a], crs.cols[c]) += crs.values[a] * crs.values[c];
+  // Bounds-constrained unknowns are still treated as free here (local information).
+  Eigen::VectorXd d = inf.full.diagonal().cwiseSqrt();
+  for (int k = 0; k < m; ++k) if (!(d(k) > 0)) d(k) = 1.0;
+  const Eigen::MatrixXd Fn = d.asDiagonal().inverse() * inf.full * d.asDiagonal().inverse();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Fn);
+  const double lmax = eig.eigenvalues().maxCoeff();
+  constexpr double kMinReciprocalCondition = 1e-12;
+  Eigen::MatrixXd pinv = Eigen::MatrixXd::Zero(m, m);
+  inf.null_member.assign(static_cast<std::size_t>(n), 0);
+  for (int i = 0; i < m; ++i) {
+    const double l = eig.eigenvalues()(i);
+    if (l > kMinReciprocalCondition * lmax) {
+      pinv += eig.eigenvectors().col(i) * eig.eigenvectors().col(i).transpose() / l;
+    } else {
+      for (int k = 0; k < n; ++k)
+        if (std::abs(eig.eigenvectors()(k, i)) > 0.1) inf.null_member[static_cast<std::size_t>(k)] = 1;
+    }
+  }
+  inf.cov_full = d.asDiagonal().inverse() * pinv * d.asDiagonal().inverse();
+  return inf;
+}
+
+}  // namespace
+
 IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
-                        const model::ModelParams& initial, const IdentifyOptions& o) {
+                        const model::ModelParams& initial_in, const IdentifyOptions& o) {
   const auto t0 = Clock::now();
   if (exps.empty()) throw std::invalid_argument("identify: no experiments");
   if (!o.force_stage && !o.output_error_stage)
     throw std::invalid_argument("identify: both stages are disabled");
-  const ParamSpecs specs = o.specs ? *o.specs : default_specs(initial);
-  const FreeSet fs(specs, initial);
-  if (fs.size() == 0) throw std::invalid_argument("identify: no free parameter");
-  const int n = fs.size();
+  ParamSpecs specs = o.specs ? *o.specs : default_specs(initial_in);
+  model::ModelParams initial = initial_in;
 
   IdentifyResult res;
-  res.free_ids = fs.ids();
+  // Electrical port from the current channel.
+  if (o.port != PortMode::kNone) {
+    const auto tp = Clock::now();
+    res.port = fit_port(exps, initial);
+    StageReport rep;
+    rep.name = "port (current)";
+    rep.time_s = seconds_since(tp);
+    rep.residuals = res.port.samples;
+    res.stages.push_back(rep);
+    if (!res.port.fitted) {
+      res.notes.push_back("electrical port: too few usable current samples; eps_r kept at the start value");
+    } else if (!(res.port.g_eps_r > 0)) {
+      res.notes.push_back("electrical port: the current gives a non-positive capacitance scale (g eps_r = " +
+                          std::to_string(res.port.g_eps_r) + "); eps_r kept at the start value");
+      res.port.fitted = false;
+    } else {
+      initial.eps_r = res.port.g_eps_r;  // g = 1 (kCurrent) or the start of the joint fit
+      if (o.port == PortMode::kCurrent) {
+        specs[static_cast<std::size_t>(Param::kEpsR)].free = false;
+      } else {
+        specs[static_cast<std::size_t>(Param::kEpsR)].free = true;
+      }
+    }
+  }
 
-  // Multi-start points (the first is the given start).
+  auto fs = std::make_unique<FreeSet>(specs, initial, o.admissible);
+  if (fs->size() == 0) throw std::invalid_argument("identify: no free parameter");
+  res.free_ids = fs->ids();
+
+  auto clamp_z = [&](std::vector<double>& z, const FreeSet& f) {
+    for (int k = 0; k < f.size(); ++k)
+      z[static_cast<std::size_t>(k)] = std::clamp(z[static_cast<std::size_t>(k)],
+                                                  std::isfinite(f.lower_z(k)) ? f.lower_z(k) : -1e300,
+                                                  std::isfinite(f.upper_z(k)) ? f.upper_z(k) : 1e300);
+  };
+  // Multi-start points (the first is the given start, moved inside the bounds).
   std::mt19937 rng(o.seed);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<std::vector<double>> starts;
-  starts.push_back(fs.to_z(initial));
+  {
+    std::vector<double> z0 = fs->to_z(initial);
+    const auto zc = z0;
+    clamp_z(z0, *fs);
+    for (int k = 0; k < fs->size(); ++k)
+      if (z0[static_cast<std::size_t>(k)] != zc[static_cast<std::size_t>(k)])
+        res.notes.push_back("start value of " + fs->unknown_name(k) +
+                            " was outside its admissible bound; moved onto it");
+    starts.push_back(z0);
+  }
   for (int s = 1; s < std::max(1, o.starts); ++s) {
     std::vector<double> z = starts.front();
-    for (int k = 0; k < n; ++k) {
-      z[k] *= 1.0 + o.start_spread * u(rng);
-      z[k] = std::clamp(z[k], std::isfinite(fs.lower_z(k)) ? fs.lower_z(k) : -1e300,
-                        std::isfinite(fs.upper_z(k)) ? fs.upper_z(k) : 1e300);
-    }
+    for (int k = 0; k < fs->size(); ++k) z[static_cast<std::size_t>(k)] *= 1.0 + o.start_spread * u(rng);
+    clamp_z(z, *fs);
     starts.push_back(z);
   }
 
@@ -376,8 +660,18 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
   for (std::size_t e = 0; e < exps.size(); ++e)
     weights[e] = 1.0 / (0.01 * exps[e].mass_kg * initial.g_m_per_s2);  // first guess: 1 % of mg
 
+  std::vector<double> drift(2 * exps.size(), 0.0);
+  for (std::size_t e = 0; e < exps.size(); ++e) {
+    drift[2 * e] = exps[e].baseline_offset_m / kDriftOffsetScale;
+    drift[2 * e + 1] = exps[e].baseline_rate_m_per_s / kDriftRateScale;
+  }
+  BuildExtras extras;
+  extras.drift0 = &drift;
+  extras.port = &res.port;
+
   auto run_multistart = [&](Stage stage, const std::vector<std::vector<double>>& zs,
-                            const char* name, const std::vector<double>& w) {
+                            const char* name, const std::vector<double>& w, const FreeSet& f,
+                            const model::ModelParams& base) {
     const auto ts = Clock::now();
     StageReport rep;
     rep.name = name;
@@ -385,7 +679,7 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
     std::vector<double> best;
     double best_cost = std::numeric_limits<double>::infinity();
     for (std::size_t s = 0; s < zs.size(); ++s) {
-      StageProblem sp = build(stage, exps, initial, fs, zs[s], o, w);
+      StageProblem sp = build(stage, exps, base, f, zs[s], o, w, extras);
       const auto sum = solve(sp, o, name, static_cast<int>(s), static_cast<int>(zs.size()), t0);
       rep.iterations += static_cast<int>(sum.iterations.size());
       rep.jacobian_evaluations += sum.num_jacobian_evaluations;
@@ -399,6 +693,7 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
           sum.termination_type != ceres::FAILURE) {
         best_cost = sum.final_cost;
         best = sp.z;
+        if (sp.has_drift) drift = sp.drift;
       }
     }
     rep.final_cost = best_cost;
@@ -410,24 +705,22 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
   std::vector<double> z = starts.front();
   Stage final_stage = Stage::kForce;
   if (o.force_stage) {
-    auto best = run_multistart(Stage::kForce, starts, "force", weights);
+    auto best = run_multistart(Stage::kForce, starts, "force", weights, *fs, initial);
     if (best.empty()) throw std::runtime_error("identify: the force fit failed from every start");
     // Re-weight each experiment by its residual scale (robust), then refine once.
     {
-      StageProblem sp = build(Stage::kForce, exps, initial, fs, best, o, weights);
-      std::size_t b = 0;
-      for (std::size_t e = 0; e < exps.size() && b < sp.blocks.size(); ++e) {
-        if (std::count(exps[e].force_valid.begin(), exps[e].force_valid.end(), 1) == 0) continue;
-        const auto r = block_residuals(sp, sp.blocks[b++]);
-        weights[e] *= 1.0 / std::max(robust_sigma(r), 1e-12);
+      StageProblem sp = build(Stage::kForce, exps, initial, *fs, best, o, weights);
+      for (std::size_t b = 0; b < sp.blocks.size(); ++b) {
+        const auto r = block_residuals(sp, sp.blocks[b]);
+        weights[sp.block_experiment[b]] *= 1.0 / std::max(robust_sigma(r), 1e-12);
       }
     }
-    z = run_multistart(Stage::kForce, {best}, "force (re-weighted)", weights);
+    z = run_multistart(Stage::kForce, {best}, "force (re-weighted)", weights, *fs, initial);
     if (z.empty()) z = best;
   }
   if (o.output_error_stage) {
     std::vector<std::vector<double>> zs = o.force_stage ? std::vector<std::vector<double>>{z} : starts;
-    auto best = run_multistart(Stage::kOutputError, zs, "output-error", weights);
+    auto best = run_multistart(Stage::kOutputError, zs, "output-error", weights, *fs, initial);
     if (best.empty()) {
       res.notes.push_back("output-error fit failed from every start; keeping the force fit");
     } else {
@@ -436,107 +729,182 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
     }
   }
 
-  // Uncertainty of the final stage at the estimate.
-  StageProblem sp = build(final_stage, exps, initial, fs, z, o, weights);
-  res.params = fs.from_z(initial, sp.z.data());
-  double cost = 0;
-  ceres::CRSMatrix crs;
-  ceres::Problem::EvaluateOptions eo;
-  eo.num_threads = std::max(1, o.num_threads);
-  std::vector<double> all_r;
-  sp.problem->Evaluate(eo, &cost, &all_r, nullptr, &crs);
-  const double dof = std::max<double>(1.0, static_cast<double>(sp.residuals) - n);
-  res.chi2_reduced = 2.0 * cost / dof;
-  {
-    double tau_sum = 0, w_sum = 0;
-    for (auto b : sp.blocks) {
-      auto r = block_residuals(sp, b);
-      // Only the q (or force) part is a time series of one channel; take the first samples.
-      tau_sum += autocorrelation_time(r) * static_cast<double>(r.size());
-      w_sum += static_cast<double>(r.size());
+  // Uncertainty of the final stage at the estimate; optionally reduce to an identifiable set.
+  model::ModelParams base = initial;
+  Eigen::MatrixXd cov_theta;
+  std::vector<int> null_member;
+  for (int round = 0;; ++round) {
+    StageProblem sp = build(final_stage, exps, base, *fs, z, o, weights, extras);
+    const int n = fs->size();
+    res.params = fs->from_z(base, sp.z.data());
+    double cost = 0;
+    std::vector<double> all_r;
+    const Information inf = information(sp, n, o.num_threads, &cost, &all_r);
+    const int m = static_cast<int>(inf.full.rows());
+    const double dof = std::max<double>(1.0, static_cast<double>(sp.residuals) - m);
+    res.chi2_reduced = 2.0 * cost / dof;
+    {
+      double tau_sum = 0, w_sum = 0;
+      for (auto b : sp.blocks) {
+        auto r = block_residuals(sp, b);
+        tau_sum += autocorrelation_time(r) * static_cast<double>(r.size());
+        w_sum += static_cast<double>(r.size());
+      }
+      res.autocorrelation_time = std::max(1.0, tau_sum / w_sum);
     }
-    res.autocorrelation_time = std::max(1.0, tau_sum / w_sum);
-  }
-  Eigen::MatrixXd JtJ = Eigen::MatrixXd::Zero(n, n);
-  for (int r = 0; r < crs.num_rows; ++r)
-    for (int a = crs.rows[r]; a < crs.rows[r + 1]; ++a)
-      for (int c = crs.rows[r]; c < crs.rows[r + 1]; ++c)
-        JtJ(crs.cols[a], crs.cols[c]) += crs.values[a] * crs.values[c];
-  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(JtJ);
-  const double lmax = eig.eigenvalues().maxCoeff();
-  constexpr double kMinReciprocalCondition = 1e-14;
-  std::vector<int> null_member(n, 0);
-  for (int i = 0; i < n; ++i) {
-    if (eig.eigenvalues()(i) > kMinReciprocalCondition * lmax) continue;
-    for (int k = 0; k < n; ++k)
-      if (std::abs(eig.eigenvectors()(k, i)) > 0.1) null_member[k] = 1;
-  }
-  Eigen::MatrixXd cov_z = Eigen::MatrixXd::Constant(n, n, std::nan(""));
-  {
-    ceres::Covariance::Options co;
-    co.algorithm_type = ceres::DENSE_SVD;
-    co.null_space_rank = -1;
-    co.min_reciprocal_condition_number = kMinReciprocalCondition;
-    co.num_threads = std::max(1, o.num_threads);
-    ceres::Covariance cov(co);
-    const double* zp = sp.z.data();
-    std::vector<std::pair<const double*, const double*>> blocks{{zp, zp}};
-    if (cov.Compute(blocks, sp.problem.get())) {
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> c(n, n);
-      cov.GetCovarianceBlock(zp, zp, c.data());
-      cov_z = c;
-    } else {
-      res.notes.push_back("ceres::Covariance failed: standard errors unavailable");
+    const double inflate = std::max(1.0, res.chi2_reduced) * res.autocorrelation_time;
+    const Eigen::MatrixXd cov_z = inf.cov_full.topLeftCorner(n, n);
+    cov_theta = fs->A() * cov_z * fs->A().transpose() * inflate;
+    null_member = inf.null_member;
+    // Drift estimates.
+    res.drifts.assign(exps.size(), DriftEstimate{});
+    for (std::size_t e = 0; e < exps.size(); ++e) {
+      auto& d = res.drifts[e];
+      d.rest_offset_m = exps[e].baseline_offset_m;
+      d.rest_rate_m_per_s = exps[e].baseline_rate_m_per_s;
+      if (sp.has_drift) {
+        d.fitted = true;
+        d.offset_m = sp.drift[2 * e] * kDriftOffsetScale;
+        d.rate_m_per_s = sp.drift[2 * e + 1] * kDriftRateScale;
+        const int c = n + 2 * static_cast<int>(e);
+        d.offset_sigma = std::sqrt(std::max(0.0, inf.cov_full(c, c) * inflate)) * kDriftOffsetScale;
+        d.rate_sigma = std::sqrt(std::max(0.0, inf.cov_full(c + 1, c + 1) * inflate)) * kDriftRateScale;
+      } else {
+        d.offset_m = d.rest_offset_m;
+        d.rate_m_per_s = d.rest_rate_m_per_s;
+      }
     }
+    // Active bounds.
+    res.active_constraints.clear();
+    for (int k = 0; k < n; ++k) {
+      const double zk = sp.z[static_cast<std::size_t>(k)];
+      for (bool lower : {true, false}) {
+        const double bz = lower ? fs->lower_z(k) : fs->upper_z(k);
+        if (std::isfinite(bz) && std::abs(zk - bz) <= 1e-6 * std::max(1.0, std::abs(bz)))
+          res.active_constraints.push_back(fs->bound_text(k, lower));
+      }
+    }
+    if (!o.reduce || round >= o.max_reductions || n <= 1) break;
+    // Worst parameter: in a null direction, else the largest relative standard error.
+    int worst = -1;
+    double worst_rel = o.max_relative_sigma;
+    std::string why;
+    for (int k = 0; k < n; ++k) {
+      const Param id = fs->ids()[static_cast<std::size_t>(k)];
+      const double v = param_ref(res.params, id);
+      const double sig = std::sqrt(std::max(0.0, cov_theta(k, k)));
+      const double rel = null_member[static_cast<std::size_t>(k)] ? INFINITY
+                         : sig / std::max(std::abs(v), 1e-300);
+      if (rel > worst_rel) {
+        worst_rel = rel;
+        worst = k;
+        why = null_member[static_cast<std::size_t>(k)]
+                  ? "in a numerically null direction of the Fisher information"
+                  : "relative standard error " + percent(100 * rel) + " > " +
+                        percent(100 * o.max_relative_sigma);
+      }
+    }
+    if (worst < 0) break;
+    const Param wid = fs->ids()[static_cast<std::size_t>(worst)];
+    std::ostringstream msg;
+    msg.precision(5);
+    msg << "fixed " << param_name(wid) << " at " << param_ref(res.params, wid) << ": " << why;
+    res.reductions.push_back(msg.str());
+    specs[static_cast<std::size_t>(wid)].free = false;
+    base = res.params;
+    auto nfs = std::make_unique<FreeSet>(specs, base, o.admissible);
+    if (nfs->size() == 0) break;
+    z = nfs->to_z(base);
+    clamp_z(z, *nfs);
+    fs = std::move(nfs);
+    // Refit the final stage from the current estimate with the reduced set.
+    auto best = run_multistart(final_stage, {z}, final_stage == Stage::kForce ? "force (reduced)" : "output-error (reduced)",
+                               weights, *fs, base);
+    if (!best.empty()) z = best;
   }
-  const double inflate = std::max(1.0, res.chi2_reduced) * res.autocorrelation_time;
-  res.covariance.resize(n, n);
-  for (int a = 0; a < n; ++a)
-    for (int b = 0; b < n; ++b)
-      res.covariance(a, b) = cov_z(a, b) * fs.scale(a) * fs.scale(b) * inflate;
+  res.free_ids = fs->ids();
+  const int n = fs->size();
+  res.covariance = cov_theta;
   res.correlation.resize(n, n);
   for (int a = 0; a < n; ++a)
     for (int b = 0; b < n; ++b)
       res.correlation(a, b) =
           res.covariance(a, b) / std::sqrt(res.covariance(a, a) * res.covariance(b, b));
+  for (int a = 0; a < n; ++a)
+    for (int b = a + 1; b < n; ++b)
+      if (std::abs(res.correlation(a, b)) > 0.9) {
+        res.correlated.emplace_back(param_name(fs->ids()[static_cast<std::size_t>(a)]),
+                                    param_name(fs->ids()[static_cast<std::size_t>(b)]));
+        res.correlated_rho.push_back(res.correlation(a, b));
+      }
+  if (o.port == PortMode::kJoint && res.port.fitted) {
+    res.port.eps_r = res.params.eps_r;
+    res.port.gain = res.port.g_eps_r / res.params.eps_r;
+    res.port.gain_assumed = false;
+  }
 
   for (Param id : all_params()) {
     ParameterEstimate pe;
     pe.id = id;
     pe.name = param_name(id);
-    pe.start = param_ref(initial, id);
+    pe.start = param_ref(initial_in, id);
     pe.value = param_ref(res.params, id);
-    const auto it = std::find(fs.ids().begin(), fs.ids().end(), id);
-    pe.free = it != fs.ids().end();
+    const auto it = std::find(fs->ids().begin(), fs->ids().end(), id);
+    pe.free = it != fs->ids().end();
+    for (const auto& r : res.reductions)
+      if (r.rfind("fixed " + pe.name + " ", 0) == 0) pe.fixed_reason = r.substr(6 + pe.name.size() + 1);
     if (pe.free) {
-      const int k = static_cast<int>(it - fs.ids().begin());
-      pe.sigma = std::sqrt(res.covariance(k, k));
-      const double ref = std::max(std::abs(pe.value), fs.scale(k));
-      if (JtJ(k, k) <= 1e-30 * std::max(1.0, JtJ.diagonal().maxCoeff())) {
+      const int k = static_cast<int>(it - fs->ids().begin());
+      pe.sigma = std::sqrt(std::max(0.0, res.covariance(k, k)));
+      const double ref = std::max(std::abs(pe.value), 1e-300);
+      if (null_member[static_cast<std::size_t>(k)]) {
         pe.identifiable = false;
         pe.sigma = std::numeric_limits<double>::infinity();
-        pe.note = "no influence on the fitted outputs";
-      } else if (null_member[k]) {
+        pe.note = "in a null direction of the Fisher information (a combination of parameters is unseen)";
+      } else if (!(pe.sigma <= o.max_relative_sigma * ref)) {
         pe.identifiable = false;
-        pe.sigma = std::numeric_limits<double>::infinity();
-        pe.note = "in a null direction of the Jacobian (a combination of parameters is unseen)";
-      } else if (!(pe.sigma <= ref)) {
-        pe.identifiable = false;
-        pe.note = "not identifiable from these data (standard error " + percent(100 * pe.sigma / ref) + ")";
+        pe.note = "not identifiable from these data (relative standard error " +
+                  percent(100 * pe.sigma / ref) + ")";
       }
       for (int b = 0; b < n; ++b)
         if (b != k && std::abs(res.correlation(k, b)) > 0.99) {
           pe.note += std::string(pe.note.empty() ? "" : "; ") + "correlation " +
                      std::to_string(res.correlation(k, b)).substr(0, 6) + " with " +
-                     param_name(fs.ids()[static_cast<std::size_t>(b)]);
+                     param_name(fs->ids()[static_cast<std::size_t>(b)]);
         }
       if (!pe.identifiable) res.notes.push_back(pe.name + ": " + pe.note);
     }
     res.estimates.push_back(pe);
   }
-  for (const auto& e : exps) res.fits.push_back(evaluate_fit(res.params, e, o.integrator, o.charge));
+  for (const auto& v : admissibility_violations(res.params))
+    res.notes.push_back("NOT ADMISSIBLE: " + v);
+  for (std::size_t e = 0; e < exps.size(); ++e)
+    res.fits.push_back(evaluate_fit(res.params, exps[e], o.integrator, o.charge, &res.drifts[e],
+                                    &res.port,
+                                    res.port.fitted ? res.port.offset_A[e] : 0.0));
   res.total_time_s = seconds_since(t0);
   return res;
+}
+
+double output_error_cost(const std::vector<PreparedExperiment>& exps,
+                         const model::ModelParams& params, const IdentifyOptions& o,
+                         bool with_jacobian) {
+  const ParamSpecs specs = o.specs ? *o.specs : default_specs(params);
+  const FreeSet fs(specs, params, o.admissible);
+  std::vector<double> drift(2 * exps.size(), 0.0);
+  for (std::size_t e = 0; e < exps.size(); ++e) {
+    drift[2 * e] = exps[e].baseline_offset_m / kDriftOffsetScale;
+    drift[2 * e + 1] = exps[e].baseline_rate_m_per_s / kDriftRateScale;
+  }
+  BuildExtras x;
+  x.drift0 = &drift;
+  StageProblem sp = build(Stage::kOutputError, exps, params, fs, fs.to_z(params), o, {}, x);
+  double cost = 0;
+  ceres::Problem::EvaluateOptions eo;
+  eo.num_threads = std::max(1, o.num_threads);
+  ceres::CRSMatrix crs;
+  sp.problem->Evaluate(eo, &cost, nullptr, nullptr, with_jacobian ? &crs : nullptr);
+  return cost;
 }
 
 std::vector<double> output_error_gradient(const std::vector<PreparedExperiment>& exps,
@@ -550,10 +918,12 @@ std::vector<double> output_error_gradient(const std::vector<PreparedExperiment>&
     s.upper = std::numeric_limits<double>::infinity();
   }
   for (Param id : free_ids) specs[static_cast<std::size_t>(id)].free = true;
-  const FreeSet fs(specs, params);
+  const FreeSet fs(specs, params, /*admissible=*/false);
   const int n = fs.size();
   IdentifyOptions o;
   o.integrator = integrator;
+  o.fit_drift = false;
+  o.split_at_rest = false;
   std::vector<double> g(static_cast<std::size_t>(n), 0.0);
   if (exact) {
     StageProblem sp = build(Stage::kOutputError, exps, params, fs, fs.to_z(params), o, {});

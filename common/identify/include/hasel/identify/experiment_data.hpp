@@ -49,6 +49,12 @@ struct PrepareOptions {
   /// Leave out of the force fit the samples whose Savitzky-Golay window contains a kink or a
   /// jump of the voltage: there F_e is instantaneous while the smoothed qddot is not.
   bool mask_voltage_kinks = true;
+  /// Subtract the voltage monitor's reading at zero command (needs the v_cmd_V column).
+  bool subtract_voltage_offset = true;
+  /// Rest samples for the baseline: |v| below this fraction of the largest |v|, and at least
+  /// baseline_settle_s after the voltage last exceeded it.
+  double baseline_v_fraction = 0.02;
+  double baseline_settle_s = 0.5;
   std::size_t min_samples = 50;
   /// Minimum voltage variation for "excitation" [V].
   double min_voltage_range_V = 10.0;
@@ -66,6 +72,21 @@ struct PreparedExperiment {
   /// Charge from the integrated, offset-corrected current, detrended so that it vanishes at
   /// the low-voltage samples (used with ChargeSource::kCurrent) [C].
   std::vector<double> Q_int;
+  /// Baseline of q at the rest samples (voltage ~0 and settled): a line d0 + d1 (t - t[0])
+  /// fitted by least squares. Reported, and the output error's drift term starts from it; the
+  /// force fit uses q - baseline (the geometry sees the actuator's stroke, not the sensor's).
+  double baseline_offset_m = 0, baseline_rate_m_per_s = 0;
+  std::size_t baseline_samples = 0;
+  std::vector<double> q_force;  ///< q minus the baseline, for the force fit [m]
+  /// Voltage monitor offset: median v_V where the command v_cmd_V is 0 (when the column
+  /// exists), subtracted from v [V].
+  double voltage_offset_V = 0;
+  bool has_voltage_command = false;
+  /// Current monitor at its limit: largest |i| at the native rate and the fraction of working
+  /// samples within 10 % of it while the voltage slews (the amplifier is current-limited there;
+  /// the voltage monitor still measures what the actuator sees).
+  double current_peak_A = 0;
+  double current_limited_fraction = 0;
   double sigma_q_m = 0;        ///< noise of q (MAD of second differences)
   double sigma_i_A = 0;        ///< noise of i
   double current_offset_A = 0; ///< subtracted from i (median at quiet samples)

@@ -6,6 +6,7 @@
 // the Jacobian have comparable size (the raw values span 1e-3 m .. 1e3 N/m^2).
 #pragma once
 
+#include <Eigen/Dense>
 #include <array>
 #include <limits>
 #include <string>
@@ -64,6 +65,7 @@ struct ParamSpec {
   double lower = -std::numeric_limits<double>::infinity();  ///< SI, inclusive
   double upper = std::numeric_limits<double>::infinity();
   double typical = 1.0;  ///< scale used when the start value is (near) zero
+  bool user_bound = false;  ///< bounds set by the user (--bound), not the defaults
 };
 
 using ParamSpecs = std::array<ParamSpec, kNumParams>;
@@ -73,26 +75,76 @@ using ParamSpecs = std::array<ParamSpec, kNumParams>;
 /// 0 < A < L_p^2/4 (a diamond must exist, eq. 2), eps_r >= 1, r > 0.
 ParamSpecs default_specs(const model::ModelParams& p);
 
-/// The free parameters in order, with the scaling of the optimiser's unknowns.
+/// Smallest stiffness the admissible parametrisation allows at either end of the range [N/m].
+constexpr double kMinStiffness_N_per_m = 1e-3;
+
+/// The range over which a fitted model must be admissible: one pouch's stroke from the rest
+/// stop to full zip, and the diagonals l_v, l_h over that stroke (geometry.hpp).
+struct AdmissibleRange {
+  double qu_max = 0;              ///< full-zip stroke of one pouch [m]
+  double lv_min = 0, lv_max = 0;  ///< l_v over [0, qu_max] [m]
+  double lh_min = 0, lh_max = 0;  ///< l_h over [0, qu_max] [m]
+};
+AdmissibleRange admissible_range(const model::ModelParams& p);
+
+/// Where a parameter set is not admissible: k_j(q) <= 0 or b_j(l_j) < 0 somewhere on the
+/// range, or C(q) <= 0. Empty when admissible. Checks both ends (the coefficients are linear).
+std::vector<std::string> admissibility_violations(const model::ModelParams& p);
+
+/// The optimiser's unknowns and their map to the free parameters.
+///
+/// By default (admissible = true) a stiffness pair (theta1, theta0) whose members are both free
+/// is estimated as k_j at the two ends of the stroke range, k_j(0) and k_j(qu_max), each
+/// >= kMinStiffness_N_per_m, and a damping pair (lambda1, lambda0) as b_j at the two ends of
+/// the l_j range, each >= 0. k_j and b_j are linear (eq. 33), so the end values bound them on the
+/// whole range: an estimate with negative stiffness or damping cannot be represented. A pair with
+/// one member fixed gets the equivalent box bound on the free member. theta = A z, z scaled to
+/// O(1) (z = u / scale with u the physical unknown).
 class FreeSet {
  public:
-  FreeSet(const ParamSpecs& specs, const model::ModelParams& start);
+  /// Throws std::invalid_argument when a user bound is set on a member of a reparametrised
+  /// pair (it cannot be expressed as a box bound on the end values) or when a fixed member
+  /// makes the constraint infeasible.
+  FreeSet(const ParamSpecs& specs, const model::ModelParams& start, bool admissible = true);
 
   int size() const { return static_cast<int>(ids_.size()); }
+  /// Free parameters (same count as unknowns; the map between them is A).
   const std::vector<Param>& ids() const { return ids_; }
-  double scale(int k) const { return scale_[k]; }
+  /// Name of unknown k ("k_v(q=0) [N/m]", or the parameter name).
+  const std::string& unknown_name(int k) const { return names_[static_cast<std::size_t>(k)]; }
+  double scale(int k) const { return scale_[static_cast<std::size_t>(k)]; }
+  /// d theta_free / d z (n x n).
+  const Eigen::MatrixXd& A() const { return A_; }
   /// Scaled unknowns z of a parameter set.
   std::vector<double> to_z(const model::ModelParams& p) const;
   /// Writes z into a copy of `base`.
-  model::ModelParams from_z(const model::ModelParams& base, const double* z) const;
+  model::ModelParams from_z(const model::ModelParams& base, const double* z) const {
+    return from_z_t<double>(base, z);
+  }
+  /// Same for any scalar (Jets): theta_free = A z.
+  template <typename T>
+  model::ModelParamsT<T> from_z_t(const model::ModelParamsT<T>& base, const T* z) const {
+    model::ModelParamsT<T> p = base;
+    const int n = size();
+    for (int i = 0; i < n; ++i) {
+      T x = T(0);
+      for (int j = 0; j < n; ++j)
+        if (A_(i, j) != 0.0) x += T(A_(i, j)) * z[j];
+      param_ref(p, ids_[static_cast<std::size_t>(i)]) = x;
+    }
+    return p;
+  }
   /// Bounds of z (scaled).
-  double lower_z(int k) const;
-  double upper_z(int k) const;
+  double lower_z(int k) const { return lower_[static_cast<std::size_t>(k)] / scale(k); }
+  double upper_z(int k) const { return upper_[static_cast<std::size_t>(k)] / scale(k); }
+  /// Bound of unknown k as text ("k_v(q=23.8 mm) >= 0.001 N/m"), for active-constraint reports.
+  std::string bound_text(int k, bool lower) const;
 
  private:
   std::vector<Param> ids_;
-  std::vector<double> scale_;
-  std::vector<ParamSpec> spec_;
+  std::vector<std::string> names_;
+  std::vector<double> scale_, lower_, upper_;
+  Eigen::MatrixXd A_;
 };
 
 }  // namespace hasel::identify
