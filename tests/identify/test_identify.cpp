@@ -151,6 +151,9 @@ TEST(IdentifySynthetic, NineExperimentsRecoverTheTruthWithinThreeSigma) {
   hi::IdentifyOptions o;
   o.fit_current = true;
   o.starts = 4;
+  // The design's current is noise-limited (10 uA against a signal that is non-zero only during
+  // the ramps): eps_r stays at its value instead of being taken from the current (port fit).
+  o.port = hi::PortMode::kNone;
   const auto res = hi::identify(exps, start, o);
   std::printf("identification: %.1f s, chi2_red %.3f\n", res.total_time_s, res.chi2_reduced);
   int identifiable = 0;
@@ -208,10 +211,20 @@ TEST(IdentifyRealData, EthStepsThenSines) {
   std::printf("  steps.csv (identification): fit force %.2f %%  q %.2f %%  i %.2f %%\n", f.fit_force,
               f.fit_q, f.fit_i);
   EXPECT_TRUE(std::isfinite(f.fit_q));
+  // Admissible by construction: no negative stiffness or damping anywhere on the range.
+  const auto bad = hi::admissibility_violations(res.params);
+  EXPECT_TRUE(bad.empty()) << bad.front();
+  for (const auto& c : res.active_constraints) std::printf("  active constraint: %s\n", c.c_str());
+  if (res.port.fitted)
+    std::printf("  port: g eps_r %.4g +- %.2g, C_par %.4g nF, G_leak %.3g nS\n", res.port.g_eps_r,
+                res.port.g_eps_r_sigma, res.port.C_par_F * 1e9, res.port.G_leak_S * 1e9);
   for (const char* name : {"sine_1Hz.csv", "sine_3Hz.csv", "sine_5Hz.csv", "sine_7Hz.csv"}) {
     if (!fs::exists(dir / name)) continue;
     const auto e = hi::load_experiment((dir / name).string(), po);
-    const auto v = hi::evaluate_fit(res.params, e);
+    hi::DriftEstimate d;  // a held-out file's baseline: its own rest samples, not fitted
+    d.offset_m = e.baseline_offset_m;
+    d.rate_m_per_s = e.baseline_rate_m_per_s;
+    const auto v = hi::evaluate_fit(res.params, e, {}, hi::ChargeSource::kVoltage, &d, &res.port);
     std::printf("  %s (validation): fit force %.2f %%  q %.2f %%  i %.2f %%  (%zu laser samples masked)\n",
                 name, v.fit_force, v.fit_q, v.fit_i, e.native_masked);
     EXPECT_TRUE(std::isfinite(v.fit_q)) << name;

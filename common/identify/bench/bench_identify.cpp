@@ -1,7 +1,8 @@
 // bench_identify: wall time of the 9-experiment synthetic identification (paper design) and
 // exact (Jet) gradients against central finite differences: time per gradient and agreement.
 // Usage: bench_identify [--substeps N] [--starts N] [--seed S]
-//        bench_identify --eth [--rate HZ] [--baseline-full 1] [--dir DATA_DIR]
+//        bench_identify --eth [--rate HZ] [--baseline-full 1] [--dir DATA_DIR] [--reduce 1]
+//                       [--protocol-only 1]
 // --eth: the five measured ETH files (HASEL_SHARED_DIR/data/eth-peano-hasel-60g) at --rate
 // (default 200 Hz), identified together. Prints the time of one output-error Jacobian
 // evaluation with today's defaults (the previous configuration: 2 substeps, one piece per
@@ -27,7 +28,8 @@ static double since(Clock::time_point t) {
   return std::chrono::duration<double>(Clock::now() - t).count();
 }
 
-static int eth_benchmark(double rate, bool baseline_full, std::string dir) {
+static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool reduce,
+                         bool protocol_only) {
   if (dir.empty()) dir = std::string(HASEL_SHARED_DIR) + "/data/eth-peano-hasel-60g";
   dir += "/";
   const auto mf = model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
@@ -65,9 +67,11 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir) {
     }
     return best;
   };
+  if (!protocol_only) {
   const double tb = time_jac(before), tn = time_jac(now);
   std::printf("output-error cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
               "current %.3f s, ratio %.2fx\n", tb, tn, tb / tn);
+  }
   auto run = [&](identify::IdentifyOptions o, const char* name) {
     o.progress = [](const identify::Progress&) {};
     const auto t = Clock::now();
@@ -82,6 +86,55 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir) {
                   f.fit_q, f.fit_i);
     return w;
   };
+  // Protocol of the issue: fitted on steps.csv, held out the sines.
+  {
+    identify::IdentifyOptions o = now;
+    o.progress = [](const identify::Progress& p) {
+      if (p.iteration % 10 == 0)
+        std::printf("    [%6.1f s] %-24s start %d/%d iteration %3d cost %.6g\n", p.elapsed_s,
+                    p.stage.c_str(), p.start + 1, p.starts, p.iteration, p.cost);
+    };
+    o.reduce = reduce;
+    const auto t = Clock::now();
+    const auto res = identify::identify({exps[0]}, mf.params, o);
+    std::printf("fitted on steps.csv: %.1f s wall, chi2_red %.3g\n", since(t), res.chi2_reduced);
+    for (const auto& st : res.stages)
+      std::printf("  stage %-24s starts %d iterations %3d  %.2f s\n", st.name.c_str(), st.starts,
+                  st.iterations, st.time_s);
+    for (const auto& pe : res.estimates)
+      if (pe.free || !pe.fixed_reason.empty())
+        std::printf("  %-22s % .5e +- %.2e  %s%s\n", pe.name.c_str(), pe.value, pe.sigma,
+                    pe.note.c_str(), pe.fixed_reason.empty() ? "" : ("fixed: " + pe.fixed_reason).c_str());
+    for (const auto& c : res.active_constraints) std::printf("  active constraint: %s\n", c.c_str());
+    for (const auto& r : res.reductions) std::printf("  reduction: %s\n", r.c_str());
+    for (std::size_t k = 0; k < res.correlated.size(); ++k)
+      std::printf("  correlated: %s %s %.4f\n", res.correlated[k].first.c_str(),
+                  res.correlated[k].second.c_str(), res.correlated_rho[k]);
+    for (const auto& n : res.notes) std::printf("  note: %s\n", n.c_str());
+    const auto& pp = res.port;
+    std::printf("  port: fitted %d, g eps_r %.4g +- %.2g, C_par %.4g +- %.2g nF, G_leak %.3g +- %.2g nS, "
+                "offset %.3g uA, current fit (measured q) %.2f %%\n",
+                pp.fitted, pp.g_eps_r, pp.g_eps_r_sigma, pp.C_par_F * 1e9, pp.C_par_sigma * 1e9,
+                pp.G_leak_S * 1e9, pp.G_leak_sigma * 1e9, pp.fitted ? pp.offset_A[0] * 1e6 : 0.0,
+                pp.fitted ? pp.fit_i[0] : 0.0);
+    for (const auto& d : res.drifts)
+      std::printf("  drift: d0 %.4g +- %.2g mm, d1 %.4g +- %.2g um/s (rest samples %.4g mm, %.4g um/s)\n",
+                  d.offset_m * 1e3, d.offset_sigma * 1e3, d.rate_m_per_s * 1e6, d.rate_sigma * 1e6,
+                  d.rest_offset_m * 1e3, d.rest_rate_m_per_s * 1e6);
+    const auto& f = res.fits[0];
+    std::printf("  %-14s fitted    force %7.2f %%  q %7.2f %%  i %7.2f %%  rms q %.1f um\n", "steps.csv",
+                f.fit_force, f.fit_q, f.fit_i, f.rms_q_m * 1e6);
+    const char* names[] = {"steps.csv", "sine_1Hz.csv", "sine_3Hz.csv", "sine_5Hz.csv", "sine_7Hz.csv"};
+    for (std::size_t e = 1; e < exps.size(); ++e) {
+      identify::DriftEstimate d;
+      d.offset_m = exps[e].baseline_offset_m;
+      d.rate_m_per_s = exps[e].baseline_rate_m_per_s;
+      const auto v = identify::evaluate_fit(res.params, exps[e], o.integrator, o.charge, &d, &res.port);
+      std::printf("  %-14s held out  force %7.2f %%  q %7.2f %%  i %7.2f %%  rms q %.1f um\n", names[e],
+                  v.fit_force, v.fit_q, v.fit_i, v.rms_q_m * 1e6);
+    }
+    if (protocol_only) return 0;
+  }
   const double wn = run(now, "current");
   if (baseline_full) {
     const double wb = run(before, "previous");
@@ -100,12 +153,15 @@ int main(int argc, char** argv) {
       double rate = 200;
       bool full = false;
       std::string dir;
+      bool reduce = false, protocol_only = false;
       for (int b = 1; b + 1 < argc; ++b) {
         if (!std::strcmp(argv[b], "--rate")) rate = std::atof(argv[b + 1]);
         if (!std::strcmp(argv[b], "--baseline-full")) full = std::atoi(argv[b + 1]) != 0;
         if (!std::strcmp(argv[b], "--dir")) dir = argv[b + 1];
+        if (!std::strcmp(argv[b], "--reduce")) reduce = std::atoi(argv[b + 1]) != 0;
+        if (!std::strcmp(argv[b], "--protocol-only")) protocol_only = std::atoi(argv[b + 1]) != 0;
       }
-      return eth_benchmark(rate, full, dir);
+      return eth_benchmark(rate, full, dir, reduce, protocol_only);
     }
   for (int a = 1; a + 1 < argc; a += 2) {
     if (!std::strcmp(argv[a], "--substeps")) substeps = std::atoi(argv[a + 1]);
