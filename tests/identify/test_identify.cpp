@@ -139,7 +139,8 @@ TEST(IdentifyGradient, ExactMatchesCentralDifferences) {
 
 // The paper's design: m = 150, 200, 250 g x V = 4, 5, 6 kV; laser noise 1 um, current noise
 // 10 uA (0.5 % of a 2 mA monitor). Start: every coefficient perturbed by up to +-50 %.
-TEST(IdentifySynthetic, NineExperimentsRecoverTheTruthWithinThreeSigma) {
+namespace {
+void nine_experiments_round_trip(bool admissible) {
   const hm::ModelParams truth = hi::synthetic_truth();
   const auto raw = hi::paper_design(truth);
   std::vector<hi::PreparedExperiment> exps;
@@ -154,6 +155,8 @@ TEST(IdentifySynthetic, NineExperimentsRecoverTheTruthWithinThreeSigma) {
   // The design's current is noise-limited (10 uA against a signal that is non-zero only during
   // the ramps): eps_r stays at its value instead of being taken from the current (port fit).
   o.port = hi::PortMode::kNone;
+  o.fit_drift = false;  // the synthetic laser has no creeping baseline (IdentifyDrift covers it)
+  o.admissible = admissible;
   const auto res = hi::identify(exps, start, o);
   std::printf("identification: %.1f s, chi2_red %.3f\n", res.total_time_s, res.chi2_reduced);
   int identifiable = 0;
@@ -180,6 +183,15 @@ TEST(IdentifySynthetic, NineExperimentsRecoverTheTruthWithinThreeSigma) {
   hm::save_model_file(mf, path);
   EXPECT_NO_THROW(hm::load_model_file(path));
   fs::remove(path);
+}
+}  // namespace
+
+TEST(IdentifySynthetic, NineExperimentsRecoverTheTruthWithinThreeSigma) {
+  nine_experiments_round_trip(/*admissible=*/true);
+}
+
+TEST(IdentifySynthetic, NineExperimentsPlainCoefficients) {
+  nine_experiments_round_trip(/*admissible=*/false);
 }
 
 // Real data: identify on steps.csv, validate on the sine files. No threshold: the figures go to
