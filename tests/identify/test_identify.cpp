@@ -336,8 +336,10 @@ TEST(IdentifyPort, CurrentGivesCapacitanceScaleParallelCapacitanceAndLeakage) {
 TEST(IdentifyDrift, CreepingBaselineIsAnExplicitReportedTerm) {
   const double d0 = 50e-6, d1 = 100e-6;  // 0.05 mm + 0.1 mm/s
   const auto p = hi::prepare_experiment(port_and_drift_experiment(0, 0, 0, d0, d1));
-  EXPECT_NEAR(p.baseline_offset_m, d0 + d1 * p.t[0], 10e-6);
-  EXPECT_NEAR(p.baseline_rate_m_per_s, d1, 20e-6);
+  // The rest samples span only the first 0.1 s of the 2 s record: prepare estimates the
+  // offset alone (a rate from them would be noise extrapolated over the record).
+  EXPECT_NEAR(p.baseline_offset_m, d0, 10e-6);
+  EXPECT_EQ(p.baseline_rate_m_per_s, 0.0);
   hi::IdentifyOptions o;
   o.force_stage = false;
   o.starts = 1;

@@ -100,13 +100,6 @@ void run_identify(const IdentifyArgs& a) {
   po.load_mass_kg = a.mass_kg;
   po.t_begin_s = a.t_begin_s;
   po.t_end_s = a.t_end_s;
-  std::vector<identify::PreparedExperiment> exps;
-  for (const auto& path : a.data) {
-    exps.push_back(identify::load_experiment(path, po));
-    const auto& e = exps.back();
-    print_prepared(path, e);
-  }
-
   identify::IdentifyOptions o;
   identify::ParamSpecs specs = identify::default_specs(mf.params);
   for (const auto& n : split_list(a.free)) specs[static_cast<std::size_t>(identify::parse_param(n))].free = true;
@@ -123,6 +116,13 @@ void run_identify(const IdentifyArgs& a) {
     if (!(sp.lower < sp.upper))
       throw std::runtime_error("--bound '" + b + "': the lower bound must be below the upper bound");
   }
+  std::vector<identify::PreparedExperiment> exps;
+  for (const auto& path : a.data) {
+    exps.push_back(identify::load_experiment(path, po));
+    const auto& e = exps.back();
+    print_prepared(path, e);
+  }
+
   o.specs = specs;
   o.admissible = !a.no_admissible;
   o.fit_drift = !a.no_drift;

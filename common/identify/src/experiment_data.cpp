@@ -239,15 +239,21 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
     const double thr = opt.baseline_v_fraction * vabs;
     double last_high = -1e300;
     double s0 = 0, s1 = 0, s2 = 0, sy = 0, sty = 0;
+    double t_first = 1e300, t_last = -1e300;
     for (std::size_t j = 0; j < nb; ++j) {
       if (std::abs(o.v[j]) >= thr) { last_high = o.t[j]; continue; }
       if (o.t[j] - last_high < opt.baseline_settle_s || !o.q_valid[j]) continue;
       const double tt = o.t[j] - o.t[0];
+      t_first = std::min(t_first, tt);
+      t_last = std::max(t_last, tt);
       s0 += 1; s1 += tt; s2 += tt * tt; sy += o.q[j]; sty += tt * o.q[j];
     }
     const double det = s0 * s2 - s1 * s1;
     o.baseline_samples = static_cast<std::size_t>(s0);
-    if (s0 >= 10 && det > 1e-12 * s0 * s0) {
+    // A rate only when the rest samples span at least half the record (otherwise its noise,
+    // extrapolated over the record, would exceed what it corrects): else an offset only.
+    const double span = t_last - t_first, dur = o.t[nb - 1] - o.t[0];
+    if (s0 >= 10 && det > 1e-12 * s0 * s0 && span >= 0.5 * dur) {
       o.baseline_offset_m = (s2 * sy - s1 * sty) / det;
       o.baseline_rate_m_per_s = (s0 * sty - s1 * sy) / det;
     } else if (s0 >= 1) {

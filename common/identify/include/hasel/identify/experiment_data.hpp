@@ -73,7 +73,8 @@ struct PreparedExperiment {
   /// the low-voltage samples (used with ChargeSource::kCurrent) [C].
   std::vector<double> Q_int;
   /// Baseline of q at the rest samples (voltage ~0 and settled): a line d0 + d1 (t - t[0])
-  /// fitted by least squares. Reported, and the output error's drift term starts from it; the
+  /// fitted by least squares (the rate only when the rest samples span at least half the
+  /// record; else the offset alone). Reported, and the output error's drift term starts from it; the
   /// force fit uses q - baseline (the geometry sees the actuator's stroke, not the sensor's).
   double baseline_offset_m = 0, baseline_rate_m_per_s = 0;
   std::size_t baseline_samples = 0;
