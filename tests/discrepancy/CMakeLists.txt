@@ -26,3 +26,9 @@ hasel_add_gtest(test_stages
   SOURCES test_stages.cpp
   LIBS hasel_discrepancy hasel_identify hasel_model hasel_io
   LABELS discrepancy)
+# Practical significance, bounds, the remainder once named; effect-free records of the CVODE
+# simulator with an ADC's quantisation.
+hasel_add_gtest(test_significance
+  SOURCES test_significance.cpp
+  LIBS hasel_discrepancy hasel_identify hasel_sim hasel_model hasel_io
+  LABELS discrepancy)

@@ -63,6 +63,7 @@ hs::Baseline sizes_only(double chi2, double n) {
   B.excess_floor = std::sqrt(2 * n);
   B.score = chi2;
   B.fit.fit.nq = static_cast<std::size_t>(n);
+  B.fit.fit.q = chi2;
   return B;
 }
 
@@ -218,7 +219,7 @@ TEST(StageConclude, BelowTheNoiseIsNoDiscrepancyTooLittleIsUnexplained) {
   hd::Diagnosis D;
   auto B = sizes_only(10050, 10000);
   auto S = hs::initial_state(B);
-  hs::conclude(D, S, B, "", o, kQuiet);
+  hs::conclude(D, S, B, "", false, o, kQuiet);
   EXPECT_EQ(D.verdict, "no_discrepancy");
   // A named effect that removes only half of a large excess: unexplained, model reset.
   B = sizes_only(30000, 10000);
@@ -226,8 +227,9 @@ TEST(StageConclude, BelowTheNoiseIsNoDiscrepancyTooLittleIsUnexplained) {
   S.named = {Effect::kSensorDelay};
   S.e.enable(Effect::kSensorDelay);
   S.chi2 = 20000;
+  S.fit.q = 20000;
   hd::Diagnosis U;
-  hs::conclude(U, S, B, "best candidate explains too little", o, kQuiet);
+  hs::conclude(U, S, B, "best candidate explains too little", false, o, kQuiet);
   EXPECT_EQ(U.verdict, "unexplained");
   EXPECT_TRUE(U.effects.empty());
   EXPECT_FALSE(U.effect_params.on(Effect::kSensorDelay));

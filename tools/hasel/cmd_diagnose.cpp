@@ -24,6 +24,7 @@ struct DiagnoseArgs {
   std::vector<std::string> data, holdout, refit, candidates;
   double mass_kg = 0, rate_Hz = 0, fit_rate_Hz = 0, t_begin_s = 0, t_end_s = 0;
   bool no_current = false, quiet = false, no_plot = false;
+  double tolerance_q_m = 0, tolerance_i_A = 0, min_contribution_sigma = 0.5, max_rel_se = 0.3;
   int rounds = 2, max_iterations = 40, threads = 2, substeps = 2;
 };
 
@@ -76,6 +77,10 @@ void run_diagnose(const DiagnoseArgs& a) {
   o.max_iterations = a.max_iterations;
   o.num_threads = a.threads;
   o.integrator.substeps = a.substeps;
+  o.tolerance_q_m = a.tolerance_q_m;
+  o.tolerance_i_A = a.tolerance_i_A;
+  o.min_contribution_sigma = a.min_contribution_sigma;
+  o.max_rel_se = a.max_rel_se;
   if (!a.quiet)
     o.progress = [](const std::string& s) {
       std::printf("%s\n", s.c_str());
@@ -126,6 +131,15 @@ void register_diagnose(CLI::App& app) {
   sub->add_option("--max-iterations", a->max_iterations, "per candidate fit and start")->check(CLI::Range(1, 100000));
   sub->add_option("--substeps", a->substeps, "integrator steps per sample")->check(CLI::Range(1, 1000));
   sub->add_option("--threads", a->threads, "threads for Ceres")->check(CLI::Range(1, 256));
+  sub->add_option("--tolerance-q", a->tolerance_q_m,
+                  "an effect is named only if it changes the stroke prediction by more than this rms [m] "
+                  "(or the current by --tolerance-i)")->capture_default_str()->check(CLI::NonNegativeNumber);
+  sub->add_option("--tolerance-i", a->tolerance_i_A, "the same for the current [A]")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  sub->add_option("--min-contribution", a->min_contribution_sigma,
+                  "and by more than this many noise sigmas rms")->capture_default_str()->check(CLI::NonNegativeNumber);
+  sub->add_option("--max-rel-se", a->max_rel_se,
+                  "never named with a relative standard error above this")->capture_default_str()->check(CLI::PositiveNumber);
   sub->add_flag("--no-current", a->no_current, "fit and test the stroke only (untrusted current monitor)");
   sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
   sub->add_flag("--no-plot", a->no_plot, "do not draw the figures");

@@ -13,6 +13,8 @@ State initial_state(const Baseline& B) {
   S.e = B.effects;
   S.score = B.score;
   S.chi2 = B.chi2_total;
+  S.fit = B.fit.fit;
+  S.hold = B.fit.hold;
   return S;
 }
 
@@ -27,6 +29,10 @@ State add_effect(const State& S, const CandidateResult& c) {
   N.z = z_of(N.fp, N.p, N.e);
   N.score = c.score;
   N.chi2 = c.chi2_fit + c.chi2_holdout;
+  N.fit.q = c.chi2_q_fit; N.fit.i = c.chi2_i_fit;
+  N.hold.q = c.chi2_q_holdout; N.hold.i = c.chi2_i_holdout;
+  N.remainder_ok = true;
+  N.remainder_why.clear();
   N.sigma = EffectParams{};
   for (const auto& pv : c.params)
     for (const auto& f : N.fp)

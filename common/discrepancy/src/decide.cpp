@@ -19,7 +19,9 @@ CandidateResult evidence(const Job& j, int round, const State& S, const Baseline
   cr.bic = cr.chi2_fit + cr.k * B.lnn;
   cr.score = cr.bic + cr.chi2_holdout;
   cr.delta_score = S.score - cr.score;
-  cr.explained = (S.chi2 - (cr.chi2_fit + cr.chi2_holdout)) / std::max(S.chi2 - B.n_total, B.excess_floor);
+  cr.chi2_q_fit = j.fo.fit.q; cr.chi2_i_fit = j.fo.fit.i;
+  cr.chi2_q_holdout = j.fo.hold.q; cr.chi2_i_holdout = j.fo.hold.i;
+  cr.explained = explained_fraction(excess_of(S.fit, S.hold), excess_of(j.fo.fit, j.fo.hold), B.excess_floor);
   model::ModelParams p;
   apply(j.Q, j.fo.z.data(), p, cr.fitted);
   cr.nominal_params = p;
@@ -32,7 +34,8 @@ CandidateResult evidence(const Job& j, int round, const State& S, const Baseline
 }
 
 Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, const Baseline& B, int round,
-                         const DiagnoseOptions& opt) {
+                         const DiagnoseOptions& opt,
+                         const std::function<Significance(const CandidateResult&)>& check) {
   Decision d;
   std::sort(results.begin(), results.end(), [](const auto& a, const auto& b) {
     if (a.finalist != b.finalist) return a.finalist;
@@ -40,29 +43,49 @@ Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, c
   });
   d.results = std::move(results);
   if (d.results.empty()) return d;
-  const auto& c1 = d.results[0];
+  auto& c1 = d.results[0];
   d.decisive = c1.delta_score > opt.decisive;
   // Clear margin: the runner-up is worse by the absolute margin and by 10 % of what the best
   // candidate still leaves unexplained (its excess chi-square over the noise).
   const double c1_excess = std::max(0.0, c1.chi2_fit + c1.chi2_holdout - B.n_total);
   d.margin_ok = d.results.size() < 2 || d.results[1].score - c1.score > std::max(opt.margin, 0.1 * c1_excess);
-  d.total_explained = (B.chi2_total - (c1.chi2_fit + c1.chi2_holdout)) /
-                      std::max(B.chi2_total - B.n_total, B.excess_floor);
+  Chi2 f1{c1.chi2_q_fit, c1.chi2_i_fit, B.fit.fit.nq, B.fit.fit.ni};
+  Chi2 h1{c1.chi2_q_holdout, c1.chi2_i_holdout, B.fit.hold.nq, B.fit.hold.ni};
+  d.total_explained = explained_fraction(excess_of(B.fit.fit, B.fit.hold), excess_of(f1, h1), B.excess_floor);
   const bool can_continue = round < opt.max_rounds;
-  if (d.decisive && d.margin_ok && (c1.explained >= opt.explained || (can_continue && c1.explained >= 0.3))) {
+  const bool would_name =
+      d.decisive && d.margin_ok && (c1.explained >= opt.explained || (can_continue && c1.explained >= 0.3));
+  const bool would_tie = d.decisive && !d.margin_ok && c1.explained >= opt.explained && S.named.empty();
+  if ((would_name || would_tie) && check) {
+    const Significance sg = check(c1);
+    c1.checked = true;
+    c1.practical = sg.practical;
+    c1.identifiable = sg.identifiable;
+    c1.contribution_q_sigma = sg.contribution_q_sigma;
+    c1.contribution_i_sigma = sg.contribution_i_sigma;
+    c1.notes = sg.notes;
+    if (!sg.ok()) {
+      d.insignificant = !sg.practical;
+      d.unidentifiable = !sg.identifiable;
+      d.stop_reason = !sg.practical ? "the best candidate (" + c1.effect + ") does not matter: " + sg.notes.front()
+                                    : "the best candidate (" + c1.effect + ") is not determined: " + sg.notes.front();
+      return d;
+    }
+  }
+  if (would_name) {
     d.action = Decision::kName;
     return d;
   }
-  if (d.decisive && !d.margin_ok && c1.explained >= opt.explained && S.named.empty())
-    d.action = Decision::kAmbiguous;
+  if (would_tie) d.action = Decision::kAmbiguous;
   d.stop_reason = d.decisive ? (d.margin_ok ? "best candidate explains too little" : "no clear margin")
                              : "no candidate gives decisive evidence";
   return d;
 }
 
-void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason,
+void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason, bool insignificant,
               const DiagnoseOptions& opt, const Progress& say) {
-  const double final_explained = (B.chi2_total - S.chi2) / std::max(B.chi2_total - B.n_total, B.excess_floor);
+  const double final_explained =
+      explained_fraction(excess_of(B.fit.fit, B.fit.hold), excess_of(S.fit, S.hold), B.excess_floor);
   const std::size_t n = B.fit.fit.n() + B.fit.hold.n();
   // Structure below the noise: some residual test flagged the records, but the residuals
   // carry no excess over the noise (the chi-square test passes on all data) and no candidate
@@ -70,7 +93,19 @@ void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop
   // interpolates the measured V between samples; the true V kinks between them) leaves such
   // structure in effect-free records at a few per cent of the noise variance; it is not a
   // discrepancy the data can attribute.
-  const bool below_noise = S.named.empty() && noise_consistent(B.chi2_total, n, opt);
+  // Every channel on its own (a channel fitted below its noise must not hide another's excess).
+  const bool channels_consistent =
+      noise_consistent(B.fit.fit.q + B.fit.hold.q, B.fit.fit.nq + B.fit.hold.nq, opt) &&
+      noise_consistent(B.fit.fit.i + B.fit.hold.i, B.fit.fit.ni + B.fit.hold.ni, opt);
+  const bool below_noise = S.named.empty() && noise_consistent(B.chi2_total, n, opt) && channels_consistent;
+  // Below practical significance: the best candidate does not matter, and the baseline
+  // residual of every record and channel exceeds the noise by less than the practical threshold.
+  const bool below_practical = S.named.empty() && insignificant && practically_clean(D.experiments, opt);
+  if (D.verdict.empty() && !below_noise && below_practical) {
+    D.verdict = "no_discrepancy";
+    D.notes.push_back("residual below the practical threshold: " + stop_reason);
+    say("residual below the practical threshold, the best candidate does not matter: no discrepancy");
+  }
   if (D.verdict.empty() && below_noise) {
     D.verdict = "no_discrepancy";
     std::string flagged;
@@ -83,11 +118,13 @@ void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop
     say("residual structure below the noise level (chi2 consistent, no candidate named): no discrepancy");
   }
   if (D.verdict.empty()) {
-    if (!S.named.empty() && final_explained >= opt.explained) {
+    if (!S.named.empty() && final_explained >= opt.explained && S.remainder_ok) {
       D.verdict = "named";
     } else {
       D.verdict = "unexplained";
       if (!S.named.empty()) {
+        if (!S.remainder_ok)
+          D.notes.push_back("what is left once named is not noise (" + S.remainder_why + "): a further effect");
         D.notes.push_back("partially explained (" + std::to_string(100 * final_explained) + " % of the excess chi2) by:");
         for (auto e : S.named) D.notes.push_back("  " + effect_name(e));
         S.named.clear();

@@ -31,6 +31,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
 
   State S = initial_state(B);
   std::string stop_reason;
+  bool insignificant = false;
   for (int round = 1; round <= opt.max_rounds && !consistent; ++round) {
     auto jobs = candidate_jobs(B.P, S, B.candidates);
     if (jobs.empty()) break;
@@ -54,15 +55,24 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
     fit_finalists(R, opt, report);
     std::vector<CandidateResult> results;
     for (const auto& j : R.jobs) results.push_back(evidence(j, round, S, B));
-    const Decision d = rank_and_decide(std::move(results), S, B, round, opt);
+    auto check = [&](const CandidateResult& c) {
+      for (const auto& j : R.jobs)
+        if (effect_name(j.effect) == c.effect) return significance(j, opt);
+      return Significance{};
+    };
+    const Decision d = rank_and_decide(std::move(results), S, B, round, opt, check);
+    insignificant = d.insignificant;
+    for (const auto& n : d.results[0].notes) say("  " + n);
     for (const auto& r : d.results) D.candidates.push_back(r);
     if (d.action == Decision::kName) {
       const auto& c1 = d.results[0];
       S = add_effect(S, c1);
+      S.remainder_ok = remainder_consistent(S.fit, S.hold, opt, &S.remainder_why);
+      if (!S.remainder_ok) say("  what is left is not noise: " + S.remainder_why);
       say("  -> " + c1.effect + " (score gain " + std::to_string(c1.delta_score) + ", margin " +
           (d.results.size() > 1 ? std::to_string(d.results[1].score - c1.score) : std::string("-")) + ")");
       consistent = noise_consistent(S.chi2, B.fit.fit.n() + B.fit.hold.n(), opt);
-      if (d.total_explained >= opt.explained && consistent) break;
+      if (d.total_explained >= opt.explained && consistent && S.remainder_ok) break;
       continue;
     }
     if (d.action == Decision::kAmbiguous) {
@@ -73,7 +83,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
     stop_reason = d.stop_reason;
     break;
   }
-  conclude(D, S, B, stop_reason, opt, say);
+  conclude(D, S, B, stop_reason, insignificant, opt, say);
   augment_predictions(D, B, S, opt);
   D.seconds = say.seconds();
   say("verdict: " + D.verdict + (D.effects.empty() ? "" : " (" + D.effects.front() + (D.effects.size() > 1 ? " + " + D.effects[1] : "") + ")"));

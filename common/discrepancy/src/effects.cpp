@@ -26,10 +26,10 @@ const std::vector<Probe>& probes() {
   return k;
 }
 /// Name and bounds from the model's table (hasel/model/effects.hpp), fitting data from here.
-EffectParamInfo param(EffectParamId id, double scale, std::vector<double> starts) {
+EffectParamInfo param(EffectParamId id, double scale, std::vector<double> starts, double tolerance = 0) {
   for (const auto& es : model::effect_specs())
     for (const auto& ps : es.params)
-      if (ps.id == id) return {id, ps.key, ps.lower, ps.upper, scale, std::move(starts)};
+      if (ps.id == id) return {id, ps.key, ps.lower, ps.upper, scale, std::move(starts), tolerance};
   throw std::logic_error("effect parameter without a model spec");
 }
 }  // namespace
@@ -39,7 +39,7 @@ const std::vector<EffectInfo>& catalogue() {
       {Effect::kLoadMassError, "load_mass_error",
        "m -> s_m m in H (kinetic and gravity terms) and in the rest lengths xi(m)",
        "static offsets in every hold, proportional to the load's share of the force; transients slightly slower/faster",
-       {param(E::kMassScale, 1.0, {1.0, 1.3})}, 0},
+       {param(E::kMassScale, 1.0, {1.0, 1.3}, 0.01)}, 0},
       {Effect::kSensorDelay, "sensor_delay", "q_meas(t) = q(t - tau_d) (laser / acquisition latency)",
        "residual ~ -tau_d qdot: only in transients, odd in the direction of motion; none in holds",
        {param(E::kDelay, 0.005, {0.002, 0.01})}, 0},
@@ -90,6 +90,8 @@ Effect parse_effect(const std::string& name) {
   }
   throw std::invalid_argument("unknown effect '" + name + "'; valid:" + all);
 }
+
+const std::string& probe_experiment(Effect e) { return probes().at(static_cast<std::size_t>(e)).probe; }
 
 std::string discriminating_experiment(Effect a, Effect b) {
   const auto& pa = probes().at(static_cast<std::size_t>(a));

@@ -33,6 +33,37 @@ std::vector<FreeP> nominal_free_params(const model::ModelFile& nominal, const Di
   return out;
 }
 
+/// The quantisation step of a channel: the smallest gap between distinct values when (nearly)
+/// every gap is a whole multiple of it (an ADC's lattice); 0 when the values are not on one.
+double quantum(const std::vector<double>& x, const std::vector<std::uint8_t>* valid) {
+  std::vector<double> u;
+  for (std::size_t k = 0; k < x.size(); ++k)
+    if ((!valid || (*valid)[k]) && std::isfinite(x[k])) u.push_back(x[k]);
+  if (u.size() < 100) return 0.0;
+  std::sort(u.begin(), u.end());
+  u.erase(std::unique(u.begin(), u.end()), u.end());
+  if (u.size() < 3) return 0.0;
+  std::vector<double> gaps;
+  for (std::size_t k = 1; k < u.size(); ++k) gaps.push_back(u[k] - u[k - 1]);
+  std::vector<double> sorted = gaps;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 10), sorted.end());
+  const double step = sorted[sorted.size() / 10];
+  if (!(step > 0)) return 0.0;
+  std::size_t on = 0;
+  for (double g : gaps) {
+    const double m = g / step;
+    on += std::abs(m - std::round(m)) < 1e-3 * std::max(1.0, m) && std::round(m) >= 1;
+  }
+  return on >= 0.9 * static_cast<double>(gaps.size()) ? step : 0.0;
+}
+
+double span(const std::vector<double>& x, const std::vector<std::uint8_t>* valid) {
+  double lo = INFINITY, hi = -INFINITY;
+  for (std::size_t k = 0; k < x.size(); ++k)
+    if ((!valid || (*valid)[k]) && std::isfinite(x[k])) { lo = std::min(lo, x[k]); hi = std::max(hi, x[k]); }
+  return hi > lo ? hi - lo : 0.0;
+}
+
 }  // namespace
 
 /// Current with an offset taken only where the true current is zero in every catalogue effect:
@@ -78,6 +109,16 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
       recs[k] = make_fit_record(e, i, identify::noise_sigma(i), P.base_p, P.base_e, P.integ, P.use_current,
                                 opt.fit_rate, &logs[k],
                                 le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second);
+      // Resolution: the data's quantisation step (which also bounds the noise from below: a
+      // quantised record is never more precise than step / sqrt(12) per sample), at least a
+      // fraction of the channel's span.
+      auto& r = recs[k];
+      const double dq = quantum(e.q, &e.q_valid), di = quantum(i, nullptr);
+      const double f = std::max(1, r.factor);
+      r.sigma_q = std::max(r.sigma_q, dq / std::sqrt(12.0 * f));
+      if (di > 0) r.sigma_i = std::max(r.sigma_i, di / std::sqrt(12.0 * f));
+      r.resolution_q_m = std::max(dq, opt.min_relative_resolution * span(e.q, &e.q_valid));
+      r.resolution_i_A = std::max(di, opt.min_relative_resolution * span(i, nullptr));
     });
     for (std::size_t k = 0; k < all.size(); ++k) {
       say(logs[k]);

@@ -89,6 +89,8 @@ ExperimentReport locate_record(const Problem& P, const FitRecord& e, bool holdou
   R.holdout = holdout;
   R.sigma_q = e.sigma_q;
   R.sigma_i = e.sigma_i;
+  R.resolution_q = e.resolution_q_m;
+  R.resolution_i = e.resolution_i_A;
   R.native_rate_Hz = e.native_rate_Hz;
   R.fit_rate_Hz = 1.0 / e.dt_s;
   R.masked_fraction = e.masked_fraction;
@@ -151,7 +153,10 @@ Location locate(const Baseline& B, const DiagnoseOptions& opt, const Progress& s
                   R.consistent_with_noise ? "(consistent with noise)" : "not noise: ", fails.c_str());
     say(b);
   }
-  L.consistent = noise_consistent(B.chi2_total, B.fit.fit.n() + B.fit.hold.n(), opt);
+  // The total and every channel on its own.
+  const auto &f = B.fit.fit, &h = B.fit.hold;
+  L.consistent = noise_consistent(B.chi2_total, f.n() + h.n(), opt) && noise_consistent(f.q + h.q, f.nq + h.nq, opt) &&
+                 noise_consistent(f.i + h.i, f.ni + h.ni, opt);
   for (const auto& R : L.experiments) L.consistent = L.consistent && R.consistent_with_noise;
   return L;
 }

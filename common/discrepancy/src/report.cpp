@@ -51,7 +51,13 @@ nlohmann::json report_json(const Diagnosis& d) {
                   {"k", c.k}, {"chi2_fit", c.chi2_fit},
                   {"chi2_holdout", c.chi2_holdout}, {"aic", c.aic}, {"bic", c.bic}, {"score", c.score},
                   {"delta_score", c.delta_score}, {"explained", c.explained}, {"seconds", c.seconds},
+                  {"chi2_per_channel", {{"q_fit", c.chi2_q_fit}, {"i_fit", c.chi2_i_fit},
+                                        {"q_holdout", c.chi2_q_holdout}, {"i_holdout", c.chi2_i_holdout}}},
                   {"parameters", p}});
+    if (c.checked)
+      ev.back()["significance"] = {{"practical", c.practical}, {"identifiable", c.identifiable},
+                                   {"contribution_q_sigma", c.contribution_q_sigma},
+                                   {"contribution_i_sigma", c.contribution_i_sigma}, {"notes", c.notes}};
   }
   j["evidence"] = ev;
   json ex = json::array();
@@ -67,6 +73,7 @@ nlohmann::json report_json(const Diagnosis& d) {
                        {"rms_q_m", l.rms_q}, {"mean_q_m", l.mean_q}, {"rms_q_sigma", l.rms_q_sigma}});
     const auto& T = R.tests;
     ex.push_back({{"source", R.source}, {"holdout", R.holdout}, {"sigma_q_m", R.sigma_q}, {"sigma_i_A", R.sigma_i},
+                  {"resolution_q_m", R.resolution_q}, {"resolution_i_A", R.resolution_i},
                   {"fit_q_nominal", R.nominal.fit_q}, {"fit_q_augmented", R.augmented.fit_q},
                   {"fit_i_nominal", R.nominal.fit_i}, {"fit_i_augmented", R.augmented.fit_i},
                   {"ceiling_q", R.nominal.ceiling_q}, {"ceiling_i", R.nominal.ceiling_i},
@@ -145,6 +152,14 @@ std::string report_markdown(const Diagnosis& d) {
     for (const auto& p : c.params) o << p.name << " = " << fmt("%.4g", p.value) << " ± " << fmt("%.2g", p.sigma) << "; ";
     o << "|\n";
   }
+  for (const auto& c : d.candidates)
+    if (c.checked) {
+      o << "\nSignificance of `" << c.effect << "` (round " << c.round << "): contribution "
+        << fmt("%.3g", c.contribution_q_sigma) << " sigma rms on q, " << fmt("%.3g", c.contribution_i_sigma)
+        << " sigma on i; " << (c.practical ? "practical" : "below the practical threshold") << ", "
+        << (c.identifiable ? "identifiable" : "not identifiable") << "\n";
+      for (const auto& n : c.notes) o << "- " << n << "\n";
+    }
   o << "\n## Where the nominal residual sits\n\n"
        "| experiment | regime | n | rms q [um] | mean q [um] | rms q / sigma | rms i [uA] | mean i [uA] |\n"
        "|---|---|---|---|---|---|---|---|\n";

@@ -44,6 +44,23 @@ struct DiagnoseOptions {
   double corr_z = 4.5, corr_min = 0.1;
   double drift_z = 4.0, drift_min_sigma = 0.5;
   double loop_z = 4.0, loop_min = 0.02;
+  /// Practical significance: an effect is named only if its contribution to the prediction
+  /// (the fitted model with and without it) exceeds, on some channel of some record, in rms,
+  /// the largest of `min_contribution_sigma` noise sigmas, the sensor resolution (the
+  /// quantisation step found in the data) and the user's tolerance on that channel; and if no
+  /// parameter is within its engineering tolerance of the nominal value (EffectParamInfo).
+  double min_contribution_sigma = 0.5;
+  double tolerance_q_m = 0, tolerance_i_A = 0;
+  /// The resolution is never taken below this fraction of the channel's span in the record
+  /// (a 14-bit sensor; what makes noise-free simulator output diagnosable).
+  double min_relative_resolution = 1e-4;
+  /// Identifiability: never named with a parameter within `bound_sigmas` standard errors of a
+  /// bound (or at it), or with a relative standard error above `max_rel_se`.
+  double bound_sigmas = 2.0, max_rel_se = 0.3;
+  /// What is left once named must be consistent with the noise on every channel, fit and held
+  /// out: chi2/n <= 1 + max(remainder_tolerance, 5 sqrt(2/n)); otherwise a further round, or
+  /// `unexplained`.
+  double remainder_tolerance = 0.5;
   /// Load changes per experiment, keyed by PreparedExperiment::source (segmentation only: the
   /// quasi-static simulator runs each record with its one mass).
   std::map<std::string, std::vector<LoadEvent>> load_events;
@@ -96,6 +113,7 @@ struct ExperimentReport {
   double masked_fraction = 0;                  ///< samples masked by the rate validation
   std::vector<std::string> noise_failures;     ///< which noise-consistency tests failed
   double sigma_q = 0, sigma_i = 0;
+  double resolution_q = 0, resolution_i = 0;   ///< quantisation step found in the data (0: none)
   ChannelFit nominal, augmented;
   std::vector<RegimeStats> regimes;  ///< of the nominal residual
   std::vector<LoadSegment> load_segments;  ///< one per constant-load interval (with load events)
@@ -119,7 +137,13 @@ struct CandidateResult {
   double chi2_fit = 0, chi2_holdout = 0;
   double aic = 0, bic = 0, score = 0;  ///< score = BIC(fit) + chi2(holdout)
   double delta_score = 0;              ///< baseline score - score (positive: better)
-  double explained = 0;                ///< fraction of the baseline's excess chi2 removed
+  double explained = 0;                ///< fraction of the excess chi2 removed, in [0, 1]
+  double chi2_q_fit = 0, chi2_i_fit = 0, chi2_q_holdout = 0, chi2_i_holdout = 0;  ///< per channel
+  /// Significance of the best candidate of a round (checked only for it): its rms contribution
+  /// to the prediction (max over the records) in noise sigmas, and why it was not named.
+  bool checked = false, practical = true, identifiable = true, remainder_ok = true;
+  double contribution_q_sigma = 0, contribution_i_sigma = 0;
+  std::vector<std::string> notes;
   double seconds = 0;
   bool finalist = true;                ///< fully optimised (false: first pass only)
   int iterations = 0;

@@ -34,6 +34,9 @@ struct EffectParamInfo {
   double lower, upper;
   double scale;       ///< typical size (optimiser scaling)
   std::vector<double> starts;  ///< multi-start values
+  /// Engineering tolerance: a value within this of the nominal (neutral) value is not a
+  /// discrepancy a user can act on (0: none; the contribution threshold decides).
+  double tolerance = 0;
 };
 
 struct EffectInfo {
@@ -53,6 +56,8 @@ const std::string& effect_name(Effect e);
 
 /// The experiment that separates two effects (text for the "ambiguous" verdict).
 std::string discriminating_experiment(Effect a, Effect b);
+/// The experiment that isolates one effect.
+const std::string& probe_experiment(Effect e);
 
 /// Model-file representation: {"type": name, "parameters": {key: value}, "std_errors": {...}}.
 nlohmann::json effect_to_json(Effect e, const EffectParams& p, const EffectParams* sigma = nullptr);

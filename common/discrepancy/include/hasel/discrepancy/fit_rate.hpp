@@ -45,6 +45,7 @@ struct FitRecord {
   std::vector<double> t, v, q, i;
   std::vector<std::uint8_t> q_valid, i_valid;
   double sigma_q = 0, sigma_i = 0;   ///< noise at the fit rate
+  double resolution_q_m = 0, resolution_i_A = 0;  ///< quantisation step of the data (0: none found)
   double masked_fraction = 0;        ///< samples masked by the validation
   double err_rms_q = 0, err_rms_i = 0;  ///< validation error on the unmasked samples [sigmas]
   std::vector<LoadEvent> loads;      ///< load changes during the record (mass_kg at the start)

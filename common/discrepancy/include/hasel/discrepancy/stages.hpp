@@ -6,6 +6,7 @@
 //   screen  (screen.cpp)  every candidate's starts, first pass, the finalists     -> Round
 //   fit     (fit.cpp)     the finalists optimised to convergence                  -> Round
 //   decide  (decide.cpp)  rank the evidence, name / ambiguous / stop; the verdict -> Decision
+//           (significance.cpp) does the best candidate matter, is it determined     -> Significance
 //   augment (augment.cpp) add the named effect; augmented predictions and model  -> State
 //   report  (report.cpp)  report.json, report.md, SVGs
 //
@@ -145,10 +146,49 @@ struct State {
   model::ModelParams p;
   EffectParams e;
   double score = 0, chi2 = 0;  ///< of this model (fit + held out)
+  Chi2 fit, hold;              ///< per channel
+  bool remainder_ok = true;    ///< what is left is consistent with the noise on every channel
+  std::string remainder_why;   ///< the channels where it is not
   std::vector<Effect> named;
   EffectParams sigma;          ///< standard errors of the named effects' parameters
 };
 State initial_state(const Baseline& B);
+
+// ---- significance.cpp --------------------------------------------------------------------------
+
+/// Excess chi-square over the noise, summed over the channels (each channel's excess >= 0, so
+/// a channel fitted below its noise cannot hide another's excess).
+double excess_of(const Chi2& fit, const Chi2& hold);
+/// max(0, before - after) / max(before, floor): in [0, 1] by construction.
+double explained_fraction(double excess_before, double excess_after, double floor);
+/// The rms an effect's contribution must exceed on a channel: the largest of
+/// opt.min_contribution_sigma sigma, the resolution and the tolerance.
+double practical_threshold(double sigma, double resolution, double tolerance, const DiagnoseOptions& opt);
+/// The value at which an effect parameter has no effect (1 for the mass scale, else 0).
+double neutral_of(EffectParamId id);
+
+struct BoundHit {
+  std::string name;
+  double value = 0, bound = 0;
+  bool upper = false;
+};
+struct Significance {
+  bool practical = true;     ///< contribution above the threshold, parameters beyond tolerance
+  bool identifiable = true;  ///< no parameter at a bound, relative standard errors small
+  double contribution_q_sigma = 0, contribution_i_sigma = 0;  ///< max over records, rms / sigma
+  double contribution_q_m = 0, contribution_i_A = 0;
+  std::vector<BoundHit> bounds;
+  std::vector<std::string> notes;  ///< why not, in words (with what would decide)
+  bool ok() const { return practical && identifiable; }
+};
+struct Job;
+/// Significance of a fitted job's new effect.
+Significance significance(const Job& j, const DiagnoseOptions& opt);
+/// chi2/n of every channel, fit and held out, within 1 + max(opt.remainder_tolerance, 5 sqrt(2/n)).
+bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why);
+/// Every channel of every record: excess rms over the noise (sigma sqrt(chi2/n - 1)) below the
+/// practical threshold of that channel.
+bool practically_clean(const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt);
 
 // ---- screen.cpp --------------------------------------------------------------------------------
 
@@ -195,14 +235,20 @@ struct Decision {
   bool decisive = false, margin_ok = false;
   double total_explained = 0;            ///< of the best, against the baseline
   std::string stop_reason;
+  bool insignificant = false;            ///< the best was decisive but does not matter
+  bool unidentifiable = false;           ///< the best was decisive but not determined
 };
-/// Ranks a round's evidence and decides: name the best, call it ambiguous, or stop.
+/// Ranks a round's evidence and decides: name the best, call it ambiguous, or stop. The best
+/// candidate is named only if `check` (its significance, called for it alone when it would be
+/// named or called ambiguous) passes; its notes go into the best result.
 Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, const Baseline& B,
-                         int round, const DiagnoseOptions& opt);
+                         int round, const DiagnoseOptions& opt,
+                         const std::function<Significance(const CandidateResult&)>& check = nullptr);
 
 /// The verdict after the rounds (fills D.verdict, notes, suggestion; resets S to the baseline
 /// when the named effects explain too little).
-void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason,
+/// `insignificant`: the last round's best candidate was decisive but did not matter.
+void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason, bool insignificant,
               const DiagnoseOptions& opt, const Progress& say);
 
 // ---- augment.cpp -------------------------------------------------------------------------------

@@ -1,0 +1,148 @@
+// Stage "decide", part 2: whether the best candidate matters and is determined by the data.
+// Practical significance (its contribution to the prediction, against the noise, the sensor
+// resolution, the user's tolerance and the parameter's engineering tolerance), bounds and
+// relative standard errors, and whether what is left once it is added is consistent with the
+// noise on every channel.
+#include "hasel/discrepancy/stages.hpp"
+
+#include <algorithm>
+#include <cstdio>
+
+namespace hasel::discrepancy::stages {
+namespace {
+
+std::string num(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.4g", x);
+  return b;
+}
+
+}  // namespace
+
+double neutral_of(EffectParamId id) { return id == EffectParamId::kMassScale ? 1.0 : 0.0; }
+
+double excess_of(const Chi2& fit, const Chi2& hold) {
+  const double eq = fit.q + hold.q - static_cast<double>(fit.nq + hold.nq);
+  const double ei = fit.i + hold.i - static_cast<double>(fit.ni + hold.ni);
+  return std::max(0.0, eq) + std::max(0.0, ei);
+}
+
+double explained_fraction(double excess_before, double excess_after, double floor) {
+  return std::max(0.0, excess_before - excess_after) / std::max(excess_before, floor);
+}
+
+double practical_threshold(double sigma, double resolution, double tolerance, const DiagnoseOptions& opt) {
+  return std::max({opt.min_contribution_sigma * sigma, resolution, tolerance});
+}
+
+Significance significance(const Job& j, const DiagnoseOptions& opt) {
+  Significance s;
+  const auto& info = effect_info(j.effect);
+  // The problem without the new effect: the same fitted values, the effect off and neutral.
+  Problem off = j.Q;
+  off.base_e.active &= ~(1u << static_cast<int>(j.effect));
+  std::vector<FreeP> fp;
+  std::vector<double> z;
+  for (std::size_t k = 0; k < j.Q.fp.size(); ++k) {
+    const auto& f = j.Q.fp[k];
+    bool mine = false;
+    for (const auto& pi : info.params) mine = mine || (!f.nominal && f.eid == pi.id);
+    if (mine) {
+      off.base_e[f.eid] = EffectParams{}[f.eid];
+      continue;
+    }
+    fp.push_back(f);
+    z.push_back(j.fo.z[k]);
+  }
+  off.fp = fp;
+  auto contribution = [&](const FitRecord& d) {
+    const auto a = simulate(j.Q, d, j.fo.z.data());
+    const auto b = simulate(off, d, z.data());
+    double sq = 0, si = 0, nq = 0, ni = 0;
+    for (std::size_t k = 0; k < d.size(); ++k) {
+      if (d.q_valid[k]) { sq += (a.q[k] - b.q[k]) * (a.q[k] - b.q[k]); nq += 1; }
+      if (j.Q.use_current && d.i_valid[k]) { si += (a.i[k] - b.i[k]) * (a.i[k] - b.i[k]); ni += 1; }
+    }
+    const double rq = std::sqrt(sq / std::max(1.0, nq)), ri = std::sqrt(si / std::max(1.0, ni));
+    if (rq / d.sigma_q > s.contribution_q_sigma) { s.contribution_q_sigma = rq / d.sigma_q; s.contribution_q_m = rq; }
+    if (ni > 0 && ri / d.sigma_i > s.contribution_i_sigma) { s.contribution_i_sigma = ri / d.sigma_i; s.contribution_i_A = ri; }
+    const bool q_ok = rq > practical_threshold(d.sigma_q, d.resolution_q_m, opt.tolerance_q_m, opt);
+    const bool i_ok = ni > 0 && ri > practical_threshold(d.sigma_i, d.resolution_i_A, opt.tolerance_i_A, opt);
+    return q_ok || i_ok;
+  };
+  bool any = false;
+  for (const auto& d : j.Q.fit) any = contribution(d) || any;
+  for (const auto& d : j.Q.hold) any = contribution(d) || any;
+  if (!any) {
+    s.practical = false;
+    s.notes.push_back(info.name + " changes the prediction by at most " + num(s.contribution_q_sigma) +
+                      " sigma rms on q" + (j.Q.use_current ? " and " + num(s.contribution_i_sigma) + " sigma on i" : "") +
+                      ": below the practical threshold (the larger of " + num(opt.min_contribution_sigma) +
+                      " sigma, the sensor resolution and the tolerance)");
+  }
+  for (std::size_t k = 0; k < j.Q.fp.size(); ++k) {
+    const auto& f = j.Q.fp[k];
+    const EffectParamInfo* pi = nullptr;
+    for (const auto& p : info.params)
+      if (!f.nominal && f.eid == p.id) pi = &p;
+    if (!pi) continue;
+    const double v = j.fo.z[k] * f.scale, sd = j.fo.sigma[k];
+    const double range = f.hi - f.lo;
+    const double near = std::max(opt.bound_sigmas * sd, 1e-6 * range);
+    const bool at_lo = std::isfinite(f.lo) && v - f.lo <= near && f.lo != neutral_of(pi->id);
+    const bool at_hi = std::isfinite(f.hi) && f.hi - v <= near;
+    const double dev = std::abs(v - neutral_of(pi->id));
+    if (at_lo || at_hi) {
+      s.identifiable = false;
+      const double b = at_hi ? f.hi : f.lo;
+      s.bounds.push_back({f.name, v, b, at_hi});
+      s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) + " is at (within " + num(opt.bound_sigmas) +
+                        " sigma of) its " + (at_hi ? "upper" : "lower") + " bound " + num(b) +
+                        ": not named; a wider bound or " + probe_experiment(j.effect) + " would decide");
+    } else if (!(sd <= opt.max_rel_se * dev)) {
+      s.identifiable = false;
+      s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) + ": relative standard error " +
+                        num(dev > 0 ? sd / dev : INFINITY) + " above " + num(opt.max_rel_se) +
+                        ": not determined by these records; " + probe_experiment(j.effect) + " would decide");
+    }
+    if (pi->tolerance > 0 && dev <= pi->tolerance) {
+      s.practical = false;
+      s.notes.push_back(f.name + " = " + num(v) + " differs from its nominal " + num(neutral_of(pi->id)) + " by " +
+                        num(dev) + ", within its engineering tolerance " + num(pi->tolerance));
+    }
+  }
+  return s;
+}
+
+bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why) {
+  bool ok = true;
+  auto check = [&](double chi2, std::size_t n, const char* what) {
+    if (n == 0) return;
+    const double red = chi2 / static_cast<double>(n);
+    const double lim = 1.0 + std::max(opt.remainder_tolerance, 5.0 * std::sqrt(2.0 / static_cast<double>(n)));
+    if (red > lim) {
+      ok = false;
+      if (why) *why += std::string(why->empty() ? "" : ", ") + what + " chi2/n " + num(red);
+    }
+  };
+  check(fit.q, fit.nq, "fit q");
+  check(fit.i, fit.ni, "fit i");
+  check(hold.q, hold.nq, "held-out q");
+  check(hold.i, hold.ni, "held-out i");
+  return ok;
+}
+
+bool practically_clean(const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt) {
+  auto ok = [&](double chi2, std::size_t n, double sigma, double res, double tol) {
+    if (n == 0) return true;
+    const double excess_rms = sigma * std::sqrt(std::max(0.0, chi2 / static_cast<double>(n) - 1.0));
+    return excess_rms <= practical_threshold(sigma, res, tol, opt);
+  };
+  for (const auto& R : experiments) {
+    if (!ok(R.nominal.chi2_q, R.nominal.n_q, R.sigma_q, R.resolution_q, opt.tolerance_q_m)) return false;
+    if (!ok(R.nominal.chi2_i, R.nominal.n_i, R.sigma_i, R.resolution_i, opt.tolerance_i_A)) return false;
+  }
+  return true;
+}
+
+}  // namespace hasel::discrepancy::stages
