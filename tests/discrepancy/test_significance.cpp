@@ -152,3 +152,52 @@ TEST(SignificanceDiagnose, OutOfCatalogueSensorNonlinearityIsNotNamed) {
   EXPECT_NE(r.d.verdict, "named");
   EXPECT_NE(r.d.verdict, "no_discrepancy");
 }
+
+namespace {
+
+/// The suite's large-case records: random steps and ramps off the sample grid (fit) and a
+/// triangle (held out) at 400 Hz, 0.35 kg, 6 kV, 0.7 um / 2.5 uA of noise.
+hs::Baseline kinked_baseline(const hd::EffectParams& eff, unsigned seed) {
+  const auto truth = hi::synthetic_truth();
+  hi::PrepareOptions po;
+  po.target_rate_Hz = 0;
+  const auto a = hd::synthetic_record(truth, eff, 0.35, 6, 8, 400, 6000, 0.7e-6, 2.5e-6, seed);
+  const auto b = hd::synthetic_record(truth, eff, 0.35, 4, 5, 400, 6000, 0.7e-6, 2.5e-6, seed + 1);
+  hasel::model::ModelFile mf;
+  mf.params = truth;
+  hd::DiagnoseOptions o;
+  o.num_threads = 1;
+  return hs::load(mf, {hi::prepare_experiment(a, po)}, {hi::prepare_experiment(b, po)}, o, hs::Progress{nullptr});
+}
+
+void print_chi2(const char* what, const hs::Chi2& c) {
+  std::printf("%s: q %.4g (n %zu) i %.4g (n %zu)\n", what, c.nq ? c.q / c.nq : 0.0, c.nq, c.ni ? c.i / c.ni : 0.0, c.ni);
+}
+
+}  // namespace
+
+// The exact model on records whose voltage kinks between the samples: what is left is the
+// input's sampling (the model interpolates V linearly), not a further effect. The remainder
+// rule measures against the noise plus that floor; a 5 % mass error on top is still a remainder.
+TEST(SignificanceUnits, RemainderIsMeasuredAgainstTheInputSamplingFloor) {
+  hd::DiagnoseOptions o;
+  const auto B = kinked_baseline({}, 310);
+  print_chi2("exact model, fit", B.fit.fit);
+  print_chi2("exact model, held out", B.fit.hold);
+  print_chi2("input floor, fit", B.input_floor_fit);
+  print_chi2("input floor, held out", B.input_floor_hold);
+  std::string why;
+  const bool plain = hs::remainder_consistent(B.fit.fit, B.fit.hold, o, &why);
+  std::printf("without the floor: %s %s\n", plain ? "consistent" : "not consistent", why.c_str());
+  why.clear();
+  EXPECT_TRUE(hs::remainder_consistent(B.fit.fit, B.fit.hold, o, &why, B.input_floor_fit, B.input_floor_hold)) << why;
+
+  hd::EffectParams m;
+  m.enable(Effect::kLoadMassError);
+  m[EffectParamId::kMassScale] = 1.05;
+  const auto M = kinked_baseline(m, 312);
+  print_chi2("5 % mass error, fit", M.fit.fit);
+  print_chi2("5 % mass error, held out", M.fit.hold);
+  why.clear();
+  EXPECT_FALSE(hs::remainder_consistent(M.fit.fit, M.fit.hold, o, &why, M.input_floor_fit, M.input_floor_hold));
+}

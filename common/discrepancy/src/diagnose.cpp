@@ -67,7 +67,7 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
     if (d.action == Decision::kName) {
       const auto& c1 = d.results[0];
       S = add_effect(S, c1);
-      S.remainder_ok = remainder_consistent(S.fit, S.hold, opt, &S.remainder_why);
+      S.remainder_ok = remainder_consistent(S.fit, S.hold, opt, &S.remainder_why, B.input_floor_fit, B.input_floor_hold);
       if (!S.remainder_ok) say("  what is left is not noise: " + S.remainder_why);
       say("  -> " + c1.effect + " (score gain " + std::to_string(c1.delta_score) + ", margin " +
           (d.results.size() > 1 ? std::to_string(d.results[1].score - c1.score) : std::string("-")) + ")");

@@ -142,6 +142,8 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
     P.base_p = p;
   }
   B.params = P.base_p;
+  B.input_floor_fit = input_sampling_floor(P, P.fit, B.fit.z.data());
+  B.input_floor_hold = input_sampling_floor(P, P.hold, B.fit.z.data());
   const auto& base = B.fit;
   B.lnn = std::log(std::max<double>(2.0, static_cast<double>(base.fit.n())));
   B.score = base.fit.total() + static_cast<double>(B.nominal_fp.size()) * B.lnn + base.hold.total();
@@ -157,6 +159,11 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
     std::snprintf(b, sizeof b, "baseline chi2/n: fit %.4g (n %zu), held-out %.4g (n %zu)",
                   base.fit.total() / std::max<std::size_t>(1, base.fit.n()), base.fit.n(),
                   base.hold.n() ? base.hold.total() / base.hold.n() : 0.0, base.hold.n());
+    say(b);
+    const auto &ff = B.input_floor_fit, &fh = B.input_floor_hold;
+    auto red = [](double c, std::size_t n) { return n ? c / static_cast<double>(n) : 0.0; };
+    std::snprintf(b, sizeof b, "input sampling alone, chi2/n: fit q %.3g i %.3g, held-out q %.3g i %.3g",
+                  red(ff.q, ff.nq), red(ff.i, ff.ni), red(fh.q, fh.nq), red(fh.i, fh.ni));
     say(b);
   }
   return B;

@@ -6,6 +6,7 @@
 #include "hasel/discrepancy/stages.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 
 namespace hasel::discrepancy::stages {
@@ -114,22 +115,78 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
   return s;
 }
 
-bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why) {
+bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why,
+                          const Chi2& floor_fit, const Chi2& floor_hold) {
   bool ok = true;
-  auto check = [&](double chi2, std::size_t n, const char* what) {
+  auto check = [&](double chi2, double floor, std::size_t n, const char* what) {
     if (n == 0) return;
-    const double red = chi2 / static_cast<double>(n);
-    const double lim = 1.0 + std::max(opt.remainder_tolerance, 5.0 * std::sqrt(2.0 / static_cast<double>(n)));
+    const double nn = static_cast<double>(n);
+    const double red = (chi2 - std::max(0.0, floor)) / nn;
+    const double lim = 1.0 + std::max(opt.remainder_tolerance, 5.0 * std::sqrt(2.0 / nn));
     if (red > lim) {
       ok = false;
-      if (why) *why += std::string(why->empty() ? "" : ", ") + what + " chi2/n " + num(red);
+      if (why)
+        *why += std::string(why->empty() ? "" : ", ") + what + " chi2/n " + num(chi2 / nn) +
+                (floor > 0 ? " (input sampling alone " + num(floor / nn) + ")" : std::string());
     }
   };
-  check(fit.q, fit.nq, "fit q");
-  check(fit.i, fit.ni, "fit i");
-  check(hold.q, hold.nq, "held-out q");
-  check(hold.i, hold.ni, "held-out i");
+  check(fit.q, floor_fit.q, fit.nq, "fit q");
+  check(fit.i, floor_fit.i, fit.ni, "fit i");
+  check(hold.q, floor_hold.q, hold.nq, "held-out q");
+  check(hold.i, floor_hold.i, hold.ni, "held-out i");
   return ok;
+}
+
+namespace {
+
+/// V re-interpolated linearly (in t) from every `step`-th sample (the samples after the last
+/// anchor keep their values).
+FitRecord coarser_input(const FitRecord& R, std::size_t step) {
+  FitRecord H = R;
+  for (std::size_t a = 0; a + step < R.size(); a += step) {
+    const std::size_t b = a + step;
+    const double dt = R.t[b] - R.t[a];
+    for (std::size_t k = a + 1; k < b; ++k) {
+      const double w = dt > 0 ? (R.t[k] - R.t[a]) / dt : 0.5;
+      H.v[k] = R.v[a] + w * (R.v[b] - R.v[a]);
+    }
+  }
+  return H;
+}
+
+}  // namespace
+
+Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, const double* z) {
+  Chi2 c;
+  for (const auto& R : set) {
+    if (R.size() < 9) continue;
+    const auto h = simulate(P, R, z), h2 = simulate(P, coarser_input(R, 2), z), h4 = simulate(P, coarser_input(R, 4), z);
+    double d2q = 0, d4q = 0, d2i = 0, d4i = 0;
+    std::size_t nq = 0, ni = 0;
+    for (std::size_t k = 0; k < R.size(); ++k) {
+      if (R.q_valid[k]) {
+        d2q += std::pow((h2.q[k] - h.q[k]) / R.sigma_q, 2);
+        d4q += std::pow((h4.q[k] - h.q[k]) / R.sigma_q, 2);
+        ++nq;
+      }
+      if (P.use_current && R.i_valid[k]) {
+        d2i += std::pow((h2.i[k] - h.i[k]) / R.sigma_i, 2);
+        d4i += std::pow((h4.i[k] - h.i[k]) / R.sigma_i, 2);
+        ++ni;
+      }
+    }
+    // e_h^2 = d2 / (2^p - 1)^2, 2^p = sqrt(d4 / d2) - 1 in [2, 4].
+    auto floor_of = [](double d2, double d4) {
+      if (!(d2 > 0) || !std::isfinite(d2) || !std::isfinite(d4)) return 0.0;
+      const double r = std::clamp(std::sqrt(d4 / d2) - 1.0, 2.0, 4.0);
+      return d2 / ((r - 1.0) * (r - 1.0));
+    };
+    c.q += floor_of(d2q, d4q);
+    c.nq += nq;
+    c.i += floor_of(d2i, d4i);
+    c.ni += ni;
+  }
+  return c;
 }
 
 bool practically_clean(const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt) {

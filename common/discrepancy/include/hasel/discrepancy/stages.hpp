@@ -113,6 +113,10 @@ struct Baseline {
   double n_total = 0;               ///< samples, fit + held out
   double excess_floor = 0;          ///< sqrt(2 n_total): the least excess chi2 to explain
   double score = 0;                 ///< BIC(fit) + chi2(held out)
+  /// What the sampling of the input alone leaves with the baseline model, per channel, fit and
+  /// held out (input_sampling_floor): the remainder once named is measured against the noise
+  /// plus this.
+  Chi2 input_floor_fit, input_floor_hold;
 };
 
 /// Current with an offset taken from quiet samples at ~0 V only.
@@ -184,8 +188,16 @@ struct Significance {
 struct Job;
 /// Significance of a fitted job's new effect.
 Significance significance(const Job& j, const DiagnoseOptions& opt);
-/// chi2/n of every channel, fit and held out, within 1 + max(opt.remainder_tolerance, 5 sqrt(2/n)).
-bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why);
+/// Every channel, fit and held out: chi2 - floor <= n (1 + max(opt.remainder_tolerance, 5 sqrt(2/n))),
+/// floor: what the input's sampling alone leaves (input_sampling_floor; 0: none).
+bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why,
+                          const Chi2& floor_fit = {}, const Chi2& floor_hold = {});
+/// The chi-square the sampling of the input alone leaves, per channel, over a set of records:
+/// the model interpolates the measured V linearly between samples, the truth does not (its V
+/// kinks between the samples). Estimated from the same model driven by V re-interpolated from
+/// every 2nd and every 4th sample: with e_h ~ c h^p, e_h = (p_2h - p_h) / (2^p - 1) and
+/// 2^p = |p_4h - p_h| / |p_2h - p_h| - 1 (per record and channel, p in [1, 2]).
+Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, const double* z);
 /// Every channel of every record: excess rms over the noise (sigma sqrt(chi2/n - 1)) below the
 /// practical threshold of that channel.
 bool practically_clean(const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt);
