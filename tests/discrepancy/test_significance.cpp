@@ -122,7 +122,7 @@ TEST(SignificanceDiagnose, ADecisiveButNegligibleMassErrorIsNoDiscrepancy) {
   c.q_noise_m = 0.3e-6;
   const auto r = run_case(with(Effect::kLoadMassError, {{EffectParamId::kMassScale, 1.004}}), c);
   print(r.d);
-  EXPECT_NE(r.d.verdict, "named");
+  EXPECT_EQ(r.d.verdict, "no_discrepancy");
   bool noted = false;
   for (const auto& cr : r.d.candidates)
     noted = noted || (cr.checked && !cr.practical && cr.effect == "load_mass_error");

@@ -98,13 +98,14 @@ void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop
       noise_consistent(B.fit.fit.q + B.fit.hold.q, B.fit.fit.nq + B.fit.hold.nq, opt) &&
       noise_consistent(B.fit.fit.i + B.fit.hold.i, B.fit.fit.ni + B.fit.hold.ni, opt);
   const bool below_noise = S.named.empty() && noise_consistent(B.chi2_total, n, opt) && channels_consistent;
-  // Below practical significance: the best candidate does not matter, and the baseline
-  // residual of every record and channel exceeds the noise by less than the practical threshold.
-  const bool below_practical = S.named.empty() && insignificant && practically_clean(D.experiments, opt);
+  // Below practical significance (`insignificant`, decided by the caller): the best candidate
+  // does not matter, and it explains what is there or what is there is itself below the
+  // practical threshold.
+  const bool below_practical = S.named.empty() && insignificant;
   if (D.verdict.empty() && !below_noise && below_practical) {
     D.verdict = "no_discrepancy";
-    D.notes.push_back("residual below the practical threshold: " + stop_reason);
-    say("residual below the practical threshold, the best candidate does not matter: no discrepancy");
+    D.notes.push_back("below the practical threshold: " + stop_reason);
+    say("the best candidate does not matter: no discrepancy");
   }
   if (D.verdict.empty() && below_noise) {
     D.verdict = "no_discrepancy";

@@ -161,7 +161,7 @@ Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, c
   for (const auto& R : set) {
     if (R.size() < 9) continue;
     const auto h = simulate(P, R, z), h2 = simulate(P, coarser_input(R, 2), z), h4 = simulate(P, coarser_input(R, 4), z);
-    double d2q = 0, d4q = 0, d2i = 0, d4i = 0;
+    double d2q = 0, d4q = 0;
     std::size_t nq = 0, ni = 0;
     for (std::size_t k = 0; k < R.size(); ++k) {
       if (R.q_valid[k]) {
@@ -169,11 +169,7 @@ Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, c
         d4q += std::pow((h4.q[k] - h.q[k]) / R.sigma_q, 2);
         ++nq;
       }
-      if (P.use_current && R.i_valid[k]) {
-        d2i += std::pow((h2.i[k] - h.i[k]) / R.sigma_i, 2);
-        d4i += std::pow((h4.i[k] - h.i[k]) / R.sigma_i, 2);
-        ++ni;
-      }
+      if (P.use_current && R.i_valid[k]) ++ni;
     }
     // e_h^2 = d2 / (2^p - 1)^2, 2^p = sqrt(d4 / d2) - 1 in [2, 4].
     auto floor_of = [](double d2, double d4) {
@@ -183,7 +179,9 @@ Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, c
     };
     c.q += floor_of(d2q, d4q);
     c.nq += nq;
-    c.i += floor_of(d2i, d4i);
+    // The current is the mean over each sample interval: its capacitive part depends on V at
+    // the sample instants only (the charge is a function of V), not on V between them, so the
+    // coarser inputs say nothing about its error; no floor on the current.
     c.ni += ni;
   }
   return c;
