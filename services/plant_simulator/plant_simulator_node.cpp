@@ -6,9 +6,10 @@
 namespace hasel::services {
 
 namespace {
-sim::SimOptions options(const control::PlantConfig& p) {
+sim::SimOptions options(const control::PlantConfig& p, sim::Integrator integrator) {
   sim::SimOptions o;
-  o.rtol = p.rtol;
+  o.integrator = integrator;
+  o.rtol = p.rtol;  // CVODE's
   o.max_steps_per_call = 50000;
   o.max_order = 3;  // an input that kinks every period: as control::run_closed_loop
   return o;
@@ -18,7 +19,7 @@ sim::SimOptions options(const control::PlantConfig& p) {
 PlantSimulatorNode::PlantSimulatorNode(const PlantSimulatorConfig& cfg)
     : cfg_(cfg),
       sim_(control::scaled_plant_params(cfg.plant), cfg.plant.effects,
-           cfg.plant.load_mass_kg * cfg.plant.mass_scale, options(cfg.plant)),
+           cfg.plant.load_mass_kg * cfg.plant.mass_scale, options(cfg.plant, cfg.integrator)),
       sensors_(cfg.sensors),
       amp_(cfg.amplifier),
       loads_(cfg.plant.load_changes) {

@@ -1,5 +1,6 @@
 // Plant simulator node (no DDS): DacCommand (latched) -> amplifier model -> the port-Hamiltonian
-// model integrated by CVODE (sim::Simulator) -> sensor signals with seeded noise -> ADC
+// model integrated by sim::Simulator (Rodas4 by default: a few us per tick; CVODE on request,
+// PlantSimulatorConfig::integrator) -> sensor signals with seeded noise -> ADC
 // quantisation -> AdcFrame; plus SimTruth and the scenario's load changes (LoadEvent).
 //
 // Per step(k, t_k):  input over [t_{k-1}, t_k] = amplifier drive of the DAC command latched at
@@ -46,6 +47,10 @@ struct PlantSimulatorConfig {
   int64_t period_ns = 1000000;
   std::vector<LaserDropout> laser_dropouts;  ///< fault injection
   int dac_deadline_periods = 4;  ///< 0: off (the DAC holds its last value)
+  /// The plant's integrator: Rodas4 (one-step, no restart cost at the period's input kink;
+  /// within 0.3 um and 2 uA of the CVODE rtol 1e-8 reference, tests/sim test_sim_tick), or
+  /// CVODE at plant.rtol (BDF order <= 3), the reference.
+  sim::Integrator integrator = sim::Integrator::kRodas4;
 };
 
 class PlantSimulatorNode {

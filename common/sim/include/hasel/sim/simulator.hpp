@@ -39,8 +39,18 @@
 
 namespace hasel::sim {
 
+/// The time integrator. kCvode: SUNDIALS CVODE (BDF, Newton, root finding), the reference.
+/// kRodas4: the one-step Rosenbrock method Rodas4 on the tabulated stroke terms (see
+/// src/rosenbrock_stepper.cpp): no history to restart at the input's kinks, so a plant tick
+/// with a new input each period costs microseconds instead of CVODE's restart.
+enum class Integrator { kCvode = 0, kRodas4 = 1 };
+const char* to_string(Integrator i);
+/// "cvode" or "rodas4"; std::invalid_argument naming the value otherwise.
+Integrator parse_integrator(const std::string& name);
+
 struct SimOptions {
-  double rtol = 1e-8;
+  Integrator integrator = Integrator::kCvode;
+  double rtol = 1e-8;  ///< CVODE's relative tolerance
   double atol_q_m = 1e-11;
   double atol_p_kgmps = 1e-11;
   double atol_Q_C = 1e-16;
@@ -60,6 +70,15 @@ struct SimOptions {
   /// every control period restarts CVODE at order 1 each period and high-order steps fail
   /// their error test at the kinks, so the closed loop asks for 3 (control::run_closed_loop).
   int max_order = 5;
+  /// Rodas4's relative tolerance on the dynamic states (its own: the step control of a
+  /// one-step method is not CVODE's; the absolute tolerances atol_* are shared). 1e-5 keeps
+  /// the plant within 0.001 um and 0.002 uA of the rtol 1e-8 CVODE reference along Fig. 8 and
+  /// 7 Hz (tests/sim: test_sim_tick); 1e-3 takes 8 instead of 13 steps per tick, but the
+  /// energy balance (15) then closes only to ~1e-5 of int |V i| dt.
+  double rodas_rtol = 1e-5;
+  /// Rodas4's first step after a kink or jump of the input, a contact switch or a load
+  /// change, as a fraction of the electrical time constant 1/|dQdot/dQ| (= r C nominally).
+  double rodas_kink_factor = 0.5;
 };
 
 enum class Contact { kNone = 0, kRest = 1, kFullZip = 2 };
@@ -138,9 +157,11 @@ class Simulator {
   const EnergyAccount& energy() const;
   const std::vector<ContactEvent>& contact_events() const;
   const model::HaselModel& model() const;
-  /// CVODE steps since construction, over all restarts (each input, load change and contact
-  /// switch re-initialises CVODE, which zeroes its own counter).
+  /// Steps since construction: CVODE's over all restarts (each input, load change and contact
+  /// switch re-initialises CVODE, which zeroes its own counter), or Rodas4's accepted steps.
   long steps_taken() const;
+  /// Rodas4's steps rejected by the error test since construction (0 with CVODE).
+  long steps_rejected() const;
 
  private:
   struct Impl;

@@ -1,0 +1,103 @@
+// The plant tick (SimOptions::integrator = kRodas4) against the CVODE reference at rtol 1e-8:
+// the closed loop of a scenario in deploy/ is run with the reference plant (control::
+// run_closed_loop), and its command sequence is replayed tick by tick into a Rodas4 simulator
+// the way the plant simulator service drives its plant (a new amplifier ramp + hold each
+// period, its slew from the plant's own C(q)). At every tick: stroke within 0.3 um (the
+// laser's LSB), the terminal current at the tick and the period's mean current within 2 uA;
+// at the end the energy balance of eq. (15) closes.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "hasel/control/closed_loop.hpp"
+#include "hasel/control/config_files.hpp"
+#include "hasel/model/model_file.hpp"
+#include "hasel/sim/simulator.hpp"
+
+using namespace hasel;
+
+namespace {
+
+control::ClosedLoopConfig scenario(const std::string& name, const std::string& controller) {
+  const std::string d = std::string(HASEL_SOURCE_DIR) + "/deploy/";
+  const auto sf = control::load_scenario_file(d + "scenarios/" + name);
+  return control::with_controller(sf.config, control::load_controller_file(d + "controllers/" + controller));
+}
+
+struct Deviation {
+  double q_m = 0, i_A = 0, i_avg_A = 0;
+  double energy_rel = 0;  // |dH - predicted| / int |V i|
+  long steps = 0, rejected = 0;
+  std::size_t ticks = 0;
+};
+
+// Replays the commands of `ref` (a closed loop run with the reference plant) into a simulator
+// with `opt`, as run_closed_loop drives its plant, and compares with the reference's rows.
+Deviation replay(const control::ClosedLoopConfig& cfg, const control::ClosedLoopResult& ref,
+                 const sim::SimOptions& opt) {
+  const double T = cfg.period_s;
+  sim::Simulator sim(control::scaled_plant_params(cfg.plant), cfg.plant.effects,
+                     cfg.plant.load_mass_kg * cfg.plant.mass_scale, opt);
+  sim.reset({std::max(cfg.start_m, 0.0), 0.0, 0.0}, 0.0);
+  const double H0 = sim.sample().H_J;
+  control::AmplifierModel amp(cfg.amplifier);
+  Deviation d;
+  double Q_prev = 0;
+  for (std::size_t k = 0; k < ref.rows.size(); ++k) {
+    const double tk = static_cast<double>(k) * T;
+    sim.advance_to(tk);
+    const auto& r = ref.rows[k];
+    const sim::SimPoint now = sim.sample();
+    d.q_m = std::max(d.q_m, std::abs(now.q_m - r.q_m));
+    d.i_A = std::max(d.i_A, std::abs(now.i_A - r.i_A));
+    if (k > 0) {
+      const double i_avg = (sim.delivered_charge() - Q_prev) / T;
+      const double i_avg_ref = (r.Q_C - ref.rows[k - 1].Q_C) / T;
+      d.i_avg_A = std::max(d.i_avg_A, std::abs(i_avg - i_avg_ref));
+    }
+    Q_prev = sim.delivered_charge();
+    if (k + 1 == ref.rows.size()) break;
+    const double C_load = sim.model().capacitance(std::max(now.q_m, 0.0));
+    sim.set_input(amp.drive(tk, T, r.v_cmd_V, C_load));
+  }
+  const auto& e = sim.energy();
+  d.energy_rel = std::abs(sim.sample().H_J - H0 - e.predicted_change_J()) / e.abs_input_J;
+  d.steps = sim.steps_taken();
+  d.rejected = sim.steps_rejected();
+  d.ticks = ref.rows.size();
+  return d;
+}
+
+void expect_within_reference(const std::string& name, const std::string& controller) {
+  auto cfg = scenario(name, controller);
+  cfg.plant.rtol = 1e-8;  // the reference
+  const auto ref = control::run_closed_loop(cfg);
+  ASSERT_FALSE(ref.failed) << ref.error;
+  sim::SimOptions opt;
+  opt.integrator = sim::Integrator::kRodas4;
+  const Deviation d = replay(cfg, ref, opt);
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &b); double us = ((b.tv_sec - a.tv_sec) * 1e6 + (b.tv_nsec - a.tv_nsec) * 1e-3) / d.ticks;
+    std::printf("rtol %g kink %g: %.2f us/tick dq %.3g um di %.3g uA dia %.3g uA E %.2g steps/tick %.2f rej %ld\n", opt.rodas_rtol, opt.rodas_kink_factor, us, d.q_m*1e6, d.i_A*1e6, d.i_avg_A*1e6, d.energy_rel, double(d.steps)/d.ticks, d.rejected);
+  }
+  const Deviation d = replay(cfg, ref, opt);
+  std::printf("[%s] %zu ticks: max |dq| %.3g um, |di| %.3g uA, |di_avg| %.3g uA, energy %.2g; "
+              "%.2f steps/tick (%ld rejected)\n",
+              name.c_str(), d.ticks, d.q_m * 1e6, d.i_A * 1e6, d.i_avg_A * 1e6, d.energy_rel,
+              static_cast<double>(d.steps) / static_cast<double>(d.ticks), d.rejected);
+  EXPECT_LE(d.q_m, 0.3e-6) << name;
+  EXPECT_LE(d.i_A, 2e-6) << name;
+  EXPECT_LE(d.i_avg_A, 2e-6) << name;
+  EXPECT_LT(d.energy_rel, 1e-6) << name;
+}
+
+}  // namespace
+
+TEST(PlantTick, Rodas4FollowsTheReferenceAlongClosedLoopFig8) {
+  expect_within_reference("fig8_ramps.json", "ida_pbc_ia.json");
+}
+
+TEST(PlantTick, Rodas4FollowsTheReferenceAlongThe7HzScenario) {
+  expect_within_reference("fig10_sine_7hz.json", "ida_pbc_ia.json");
+}
