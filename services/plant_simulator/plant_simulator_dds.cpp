@@ -23,7 +23,7 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   const Config& s = c.section;
   s.allow_only({"scenario", "duration_s", "seed", "peers", "wait_for", "hardware", "adc_bits",
                 "adc_range_V", "laser_dropouts", "device", "shadow_of", "actuators", "actuator_count", "rtol",
-                "dac_deadline_periods"});
+                "dac_deadline_periods", "integrator"});
   const DeviceBackend device = device_backend(s, /*allow_shadow=*/true);
   const size_t na = c.actuators.size();
   if (device != DeviceBackend::kDds && na > 1) {
@@ -53,6 +53,15 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   if (s.has("rtol")) cfg.plant.rtol = s.number("rtol", 1e-6, 1e-12, 1e-3);
   // The DAC's deadline (0: it holds the last command, as a bare DAC does).
   cfg.dac_deadline_periods = static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 0, 100000));
+  // The plant's integrator: "rodas4" (default, a few us per tick) or "cvode" (the reference,
+  // at rtol above).
+  if (s.has("integrator")) {
+    try {
+      cfg.integrator = sim::parse_integrator(s.string("integrator"));
+    } catch (const std::invalid_argument& e) {
+      s.fail("integrator", e.what());
+    }
+  }
   cfg.sensors = sf.config.sensors;
   cfg.amplifier = sf.config.amplifier;
   cfg.start_m = sf.config.start_m;
@@ -183,7 +192,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   }
   sh.set_running();
   std::cerr << c.instance << ": " << to_string(c.mode) << " run of " << n + 1 << " ticks, seed "
-            << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), rtol " << cfg.plant.rtol
+            << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), integrator " << sim::to_string(cfg.integrator)
+            << (cfg.integrator == sim::Integrator::kCvode ? ", rtol " + std::to_string(cfg.plant.rtol) : std::string())
             << ", device " << to_string(device)
             << (device == DeviceBackend::kShadow ? " of partition " + shadow_of : std::string()) << "\n";
   LatencyStats cycle;   // lockstep: wall time per cycle; realtime: ADC -> DAC loop latency
@@ -379,7 +389,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
                       {"cycles_per_s", wall > 0 ? static_cast<double>(ticks) / wall : 0.0},
                       {"sim_s", static_cast<double>(ticks) * c.period_s},
                       {"load_events", load_events}, {"seed", cfg.sensors.seed},
-                      {"sim_steps", sim_steps}, {"rtol", cfg.plant.rtol}, {"actuators", na},
+                      {"sim_steps", sim_steps}, {"rtol", cfg.plant.rtol},
+                      {"integrator", sim::to_string(cfg.integrator)}, {"actuators", na},
                       {"step_compute", compute.summary()}};
   if (c.mode == Mode::kLockstep) {
     j["cycle_wall"] = cycle.summary();

@@ -42,7 +42,8 @@ struct Case {
   std::string what;
 };
 
-// A random signal over ~[0, 0.12] s: knots with gaps from 1 us to 5 ms; each knot either a
+// A random signal over ~[0, 0.12] s: knots with gaps from 1 us to 30 ms (a long hold, pinned
+// at rest or not, then a kink); each knot either a
 // jump (a staircase step) or a ramp end, to 0..8 kV (sometimes back to 0 V).
 Case random_case(Rng& rng, int index) {
   std::vector<double> t{0.0}, v{0.0};
@@ -62,7 +63,7 @@ Case random_case(Rng& rng, int index) {
       v.push_back(target);
       ++ramps;
     }
-    tk += rng.log_uniform(1e-6, 5e-3);
+    tk += rng.log_uniform(1e-6, 3e-2);
   }
   Case c{sim::PiecewiseLinear(t, v), rng.uniform(0.05, 0.5), ""};
   c.what = "case " + std::to_string(index) + " (" + std::to_string(jumps) + " jumps, " +

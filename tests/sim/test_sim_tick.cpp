@@ -78,10 +78,6 @@ void expect_within_reference(const std::string& name, const std::string& control
   sim::SimOptions opt;
   opt.integrator = sim::Integrator::kRodas4;
   const Deviation d = replay(cfg, ref, opt);
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &b); double us = ((b.tv_sec - a.tv_sec) * 1e6 + (b.tv_nsec - a.tv_nsec) * 1e-3) / d.ticks;
-    std::printf("rtol %g kink %g: %.2f us/tick dq %.3g um di %.3g uA dia %.3g uA E %.2g steps/tick %.2f rej %ld\n", opt.rodas_rtol, opt.rodas_kink_factor, us, d.q_m*1e6, d.i_A*1e6, d.i_avg_A*1e6, d.energy_rel, double(d.steps)/d.ticks, d.rejected);
-  }
-  const Deviation d = replay(cfg, ref, opt);
   std::printf("[%s] %zu ticks: max |dq| %.3g um, |di| %.3g uA, |di_avg| %.3g uA, energy %.2g; "
               "%.2f steps/tick (%ld rejected)\n",
               name.c_str(), d.ticks, d.q_m * 1e6, d.i_A * 1e6, d.i_avg_A * 1e6, d.energy_rel,

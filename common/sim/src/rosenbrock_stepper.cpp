@@ -57,6 +57,8 @@ constexpr double kC21 = -5.6688, kC31 = -2.430093356833875, kC32 = -0.2063599157
 
 // Step size control (Hairer's defaults): h_new / h in [1/5, 6], safety 0.9.
 constexpr double kSafety = 0.9, kMinFactor = 0.2, kMaxFactor = 6.0;
+// Relative tolerance of the energy integrals against a step's energy throughput.
+constexpr double kEnergyRtol = 1e-3;
 
 /// The stepper (Impl: Simulator::Impl) for a state of NS components of which ND are dynamic (the rest quadratures).
 /// W^{-1} of the dynamic block: the explicit inverse for 3 x 3 (Eigen's cofactor formula; W
@@ -256,21 +258,30 @@ class Rodas4 {
     return y1.allFinite();
   }
 
-  /// Weighted RMS of the error estimate of the dynamic states with CVODE's tolerances. The
-  /// quadratures are not tested: weighed against their accumulated value (as CVODE does) they
-  /// control nothing over a long run, and weighed against the step's energy throughput they
-  /// took 19 steps per tick instead of 13 for an energy balance that closes to ~1e-7 of
-  /// int |V i| dt either way (tests/sim: test_sim_tick).
+  /// Weighted RMS of the error estimate: the dynamic states with CVODE's tolerances and
+  /// rodas_rtol; the energy integrals against the step's energy throughput (the increment of
+  /// int |V i| dt) with kEnergyRtol, so that the errors of all steps add up to a fraction of
+  /// int |V i| dt, the scale of the energy balance (15). Without the energy test a voltage jump's
+  /// transient (i = dV/r for r C) was stepped over and (15) closed only to ~1e-4; weighed
+  /// against the accumulated value (as CVODE does) the test controls nothing over a long run.
+  /// int |V i| itself and the delivered charge (a copy of the current's integral) are not tested.
   double error_norm(const Vec& y0, const Vec& y1, const Vec& err) const {
+    const double throughput = std::abs(y1(6) - y0(6));
     double sum = 0;
-    for (int j = 0; j < ND; ++j) {
-      const int k = dyn_[static_cast<std::size_t>(j)];
-      const double sk = s_.atol[static_cast<std::size_t>(k)] +
-                        s_.options.rodas_rtol * std::max(std::abs(y0(k)), std::abs(y1(k)));
+    int count = 0;
+    for (int k = 0; k < NS; ++k) {
+      const bool energy = (k >= 3 && k <= 5) || k == kEEff || k == kEThr;
+      const bool dynamic = std::find(dyn_.begin(), dyn_.end(), k) != dyn_.end();
+      if (!energy && !dynamic) continue;
+      const double sk =
+          s_.atol[static_cast<std::size_t>(k)] +
+          (energy ? kEnergyRtol * throughput
+                  : s_.options.rodas_rtol * std::max(std::abs(y0(k)), std::abs(y1(k))));
       const double r = err(k) / sk;
       sum += r * r;
+      ++count;
     }
-    return std::sqrt(sum / ND);
+    return std::sqrt(sum / count);
   }
 
   /// The contact functions of the present mode (CVODE's f_root), with their directions.
