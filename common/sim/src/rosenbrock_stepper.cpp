@@ -28,6 +28,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "simulator_impl.hpp"
@@ -59,6 +60,13 @@ constexpr double kC21 = -5.6688, kC31 = -2.430093356833875, kC32 = -0.2063599157
 constexpr double kSafety = 0.9, kMinFactor = 0.2, kMaxFactor = 6.0;
 // Relative tolerance of the energy integrals against a step's energy throughput.
 constexpr double kEnergyRtol = 1e-3;
+// Relative tolerance of the step's energy balance (15) against its energy throughput: the
+// error estimate's change of H, grad H . err (eq. 15's co-energies), minus its change of the
+// balance's integrals. The errors of all steps then add up to ~kBalanceRtol of int |V i| dt.
+// The per-integral test above alone left (15) open by 1e-5..4e-5 of int |V i| dt on inputs
+// with voltage jumps (tests/sim test_sim_fuzz): the state's error in the jump's transient
+// moves H by V_C dQ, which no quadrature sees.
+constexpr double kBalanceRtol = 1e-6;
 
 /// The stepper (Impl: Simulator::Impl) for a state of NS components of which ND are dynamic (the rest quadratures).
 /// W^{-1} of the dynamic block: the explicit inverse for 3 x 3 (Eigen's cofactor formula; W
@@ -113,6 +121,7 @@ class Rodas4 {
       const double knot =
           s_.held ? std::numeric_limits<double>::infinity() : s_.input.next_knot_after(s_.t);
       const double tout = std::min(t_end, knot);
+      piece_end_ = tout;
       if (++steps_this_call > s_.options.max_steps_per_call)
         throw SimulatorError("Rodas4: more than " + std::to_string(s_.options.max_steps_per_call) +
                              " steps before t = " + std::to_string(t_end) +
@@ -180,7 +189,12 @@ class Rodas4 {
   }
 
  private:
-  double voltage(double t) const { return s_.voltage_at(t); }
+  /// The input inside the present piece [t0, piece_end_): at and past its end the left limit,
+  /// so that the stages at t0 + h of a step landing on a jump see the voltage before it
+  /// (operator() returns the right-hand value at a jump's knot).
+  double voltage(double t) const {
+    return s_.voltage_at(t < piece_end_ ? t : std::nextafter(piece_end_, -std::numeric_limits<double>::infinity()));
+  }
 
   template <typename T>
   void rhs(const T* x, const T& V, const model::EffectParamsT<T>& e, T* dx) {
@@ -265,6 +279,7 @@ class Rodas4 {
   /// transient (i = dV/r for r C) was stepped over and (15) closed only to ~1e-4; weighed
   /// against the accumulated value (as CVODE does) the test controls nothing over a long run.
   /// int |V i| itself and the delivered charge (a copy of the current's integral) are not tested.
+  /// One more component: the estimate's error of the step's energy balance (kBalanceRtol).
   double error_norm(const Vec& y0, const Vec& y1, const Vec& err) const {
     const double throughput = std::abs(y1(6) - y0(6));
     double sum = 0;
@@ -278,6 +293,15 @@ class Rodas4 {
           (energy ? kEnergyRtol * throughput
                   : s_.options.rodas_rtol * std::max(std::abs(y0(k)), std::abs(y1(k))));
       const double r = err(k) / sk;
+      sum += r * r;
+      ++count;
+    }
+    {  // the balance (15) of the nominal port; the effects' storage is left to the tests above
+      const auto terms = s_.table.eval(y1(0));
+      const model::StateT<double> x{y1(0), y1(1), y1(2)};
+      const auto g = co_energy<double>(terms, x, s_.model.mass(), s_.params.g_m_per_s2);
+      const double bal = g.q * err(0) + g.p * err(1) + g.Q * err(2) - (err(3) - err(4) - err(5));
+      const double r = bal / (s_.atol[3] + kBalanceRtol * throughput);
       sum += r * r;
       ++count;
     }
@@ -355,6 +379,7 @@ class Rodas4 {
   Eigen::Matrix<double, NS, ND> J_;
   Vec f0_, ft_;
   double jQQ_ = 0;
+  double piece_end_ = std::numeric_limits<double>::infinity();
 };
 
 }  // namespace
