@@ -1,7 +1,7 @@
 // Plant simulator node (no DDS): DacCommand (latched) -> amplifier model -> the port-Hamiltonian
-// model integrated by sim::Simulator (Rodas4 by default: a few us per tick; CVODE on request,
-// PlantSimulatorConfig::integrator) -> sensor signals with seeded noise -> ADC
-// quantisation -> AdcFrame; plus SimTruth and the scenario's load changes (LoadEvent).
+// model integrated by sim::Simulator (Rodas4 by default: ~30 us per tick, ~4x below CVODE at
+// rtol 1e-6; CVODE on request, PlantSimulatorConfig::integrator) -> sensor signals with seeded
+// noise -> ADC quantisation -> AdcFrame; plus SimTruth and the scenario's load changes (LoadEvent).
 //
 // Per step(k, t_k):  input over [t_{k-1}, t_k] = amplifier drive of the DAC command latched at
 // t_{k-1} (control::AmplifierModel: gain, [v_min, v_max], current limit i_max = slew i_max/C(q));
