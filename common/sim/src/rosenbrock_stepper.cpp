@@ -310,6 +310,7 @@ class Rodas4 {
 
   /// The contact functions of the present mode (CVODE's f_root), with their directions.
   void contact_functions(const Vec& y, double g[2]) const {
+    g[0] = g[1] = 0.0;  // every path writes both (GCC 12 cannot see it through the switch)
     switch (s_.mode) {
       case Contact::kNone:
         g[0] = y(0);
