@@ -130,6 +130,16 @@ TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
     }
     for (const char* role : {"run_config", "scenario", "controller"})
       EXPECT_NE(std::find(roles.begin(), roles.end(), role), roles.end()) << role;
+    // Each service published its effective configuration (RunConfig, transient-local).
+    std::vector<std::string> published;
+    for (const auto& c : rec.run_configs()) {
+      if (c.origin != "dds") continue;
+      published.push_back(c.service);
+      EXPECT_TRUE(nlohmann::json::parse(c.config_json).is_object()) << c.service;
+    }
+    for (const char* service : {"plant_simulator-0", "controller-0", "amplifier_output-0",
+                                "sensor_acquisition-0", "reference_generator-0"})
+      EXPECT_NE(std::find(published.begin(), published.end(), service), published.end()) << service;
   }
   // The figure (Fig. 8 layout) beside the CSV: reference black, stroke blue.
   ASSERT_TRUE(fs::exists(run + "/t.svg"));

@@ -247,3 +247,13 @@ TEST(ShellDispatch, AFirstStepThatThrowsLeavesNoListener) {
   EXPECT_EQ(calls, 1);
   EXPECT_EQ(reader.take().size(), 2u);  // both samples are still in the cache
 }
+
+TEST(RunConfigJson, FitsOrSaysWhyNot) {
+  const nlohmann::json cfg = {{"controller", {{"kp", 2.5}}}, {"tag", "t1"}};
+  EXPECT_EQ(hasel::service::run_config_json(cfg, 1000), cfg.dump());
+  const std::string note = hasel::service::run_config_json(cfg, 10);
+  EXPECT_LE(note.size(), 200u);
+  const auto j = nlohmann::json::parse(note);  // still JSON, not a cut-off text
+  EXPECT_EQ(j.at("bytes").get<std::size_t>(), cfg.dump().size());
+  EXPECT_NE(j.at("error").get<std::string>().find("exceeds"), std::string::npos);
+}

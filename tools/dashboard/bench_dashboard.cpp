@@ -4,9 +4,11 @@
 // alternating. "With": a `hasel dashboard` process on the rig's domain and tag, and an SSE
 // client in this process reading /api/events the whole time (as an open browser tab does).
 // CPU time = user + system of the `hasel rig` process tree (wait4: the rig reaps its six
-// children) and of the dashboard process. Prints per pair and the medians:
+// children) and of the dashboard process, over its whole life (start-up, discovery and the
+// idle tail included) and over the rig's run only (/proc/<pid>/stat before and after).
+// Prints per pair and the medians:
 //   overhead = (rig CPU with + dashboard CPU) / rig CPU without - 1
-//   dashboard share = dashboard CPU / rig CPU with
+//   dashboard share = dashboard CPU / rig CPU with (whole life; and during the run)
 //   wall ratio = rig wall with / rig wall without
 //
 //   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 229]
@@ -87,8 +89,26 @@ double median(std::vector<double> v) {
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
+// CPU (user + system) a live process has used so far, from /proc/<pid>/stat (fields 14, 15).
+double live_cpu_s(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  std::getline(in, line);
+  const auto close = line.rfind(')');  // the command name may hold spaces
+  if (close == std::string::npos) throw std::runtime_error("cannot read /proc/" + std::to_string(pid) + "/stat");
+  std::istringstream rest(line.substr(close + 2));
+  std::string field;
+  unsigned long long utime = 0, stime = 0;
+  for (int k = 3; k <= 15 && rest >> field; ++k) {
+    if (k == 14) utime = std::stoull(field);
+    if (k == 15) stime = std::stoull(field);
+  }
+  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
 struct RigRun {
   double cpu_s, wall_s, dash_cpu_s = 0;
+  double dash_cpu_during_s = 0;  // the dashboard's CPU while the rig ran (no start-up, no idle tail)
   long events = 0;
 };
 
@@ -121,6 +141,7 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
       });
     });
   }
+  const double dash_before = with_dashboard ? live_cpu_s(dash.pid) : 0.0;
   const auto t0 = Clock::now();
   const Proc rig = spawn(hasel, {"rig", "--domain", domain, "--tag", tag, "--duration",
                                  std::to_string(duration), "--run-dir", dir.string(), "--name",
@@ -128,6 +149,7 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
                          (dir / "rig.log").string());
   const Done r = reap(rig);
   RigRun out{r.cpu_s, std::chrono::duration<double>(Clock::now() - t0).count()};
+  if (with_dashboard) out.dash_cpu_during_s = live_cpu_s(dash.pid) - dash_before;
   if (r.status != 0) throw std::runtime_error("hasel rig failed:\n" + slurp((dir / "rig.log").string()));
   if (with_dashboard) {
     stop_client = true;
@@ -169,18 +191,19 @@ int main(int argc, char** argv) {
   const fs::path dir = fs::temp_directory_path() / ("hasel_bench_dashboard-" + std::to_string(getpid()));
   fs::create_directories(dir);
   const std::string tag = "bench-dash-" + std::to_string(getpid());
-  std::vector<double> overhead, share, wall;
+  std::vector<double> overhead, share, share_during, wall;
   std::printf("bench_dashboard: lockstep rig, %.1f s of the Fig. 8 scenario, %d pairs\n", duration, pairs);
-  std::printf("%5s %12s %12s %12s %10s %10s %8s\n", "pair", "rig CPU off", "rig CPU on", "dash CPU",
-              "wall off", "wall on", "events");
+  std::printf("%5s %12s %12s %12s %12s %10s %10s %8s\n", "pair", "rig CPU off", "rig CPU on",
+              "dash CPU", "dash in run", "wall off", "wall on", "events");
   try {
     for (int p = 0; p < pairs; ++p) {
       const RigRun off = run_rig(hasel, dir, domain, tag, duration, false);
       const RigRun on = run_rig(hasel, dir, domain, tag, duration, true);
-      std::printf("%5d %11.3fs %11.3fs %11.3fs %9.2fs %9.2fs %8ld\n", p, off.cpu_s, on.cpu_s,
-                  on.dash_cpu_s, off.wall_s, on.wall_s, on.events);
+      std::printf("%5d %11.3fs %11.3fs %11.3fs %11.3fs %9.2fs %9.2fs %8ld\n", p, off.cpu_s, on.cpu_s,
+                  on.dash_cpu_s, on.dash_cpu_during_s, off.wall_s, on.wall_s, on.events);
       overhead.push_back((on.cpu_s + on.dash_cpu_s) / off.cpu_s - 1);
       share.push_back(on.dash_cpu_s / on.cpu_s);
+      share_during.push_back(on.dash_cpu_during_s / on.cpu_s);
       wall.push_back(on.wall_s / off.wall_s);
     }
   } catch (const std::exception& e) {
@@ -190,6 +213,7 @@ int main(int argc, char** argv) {
   fs::remove_all(dir);
   std::printf("median CPU overhead (rig on + dashboard) / rig off - 1: %+.1f %%\n", 100 * median(overhead));
   std::printf("median dashboard CPU / rig CPU:                         %.1f %%\n", 100 * median(share));
+  std::printf("median dashboard CPU during the run / rig CPU:           %.1f %%\n", 100 * median(share_during));
   std::printf("median wall time ratio on / off:                        %.3f\n", median(wall));
   return 0;
 }

@@ -28,6 +28,7 @@ dds::DomainParticipant make_pp(const Common& c) {
 Shell::Shell(const Common& c, Signals& sig)
     : c_(c), sig_(sig), pp_(make_pp(c)),
       hb_(std::make_unique<HeartbeatPublisher>(pp_, c.instance)),
+      run_config_(std::make_unique<RunConfigPublisher>(pp_, c.instance, c.tag, c.root.raw())),
       peers_(std::make_unique<PeerMonitor>(pp_)), ws_(pp_), stop_(pp_), wake_(pp_),
       plant_(instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator))),
       created_(monotonic_ns()) {

@@ -16,6 +16,7 @@
 #include "hasel/service/latency_stats.hpp"
 #include "hasel/service/peer_monitor.hpp"
 #include "hasel/service/qos.hpp"
+#include "hasel/service/run_config.hpp"
 #include "hasel/service/run_main.hpp"
 #include "hasel/service/schedule.hpp"
 #include "hasel/service/shell.hpp"

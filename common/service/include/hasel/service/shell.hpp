@@ -17,6 +17,7 @@
 #include "hasel/service/clock.hpp"
 #include "hasel/service/heartbeat.hpp"
 #include "hasel/service/peer_monitor.hpp"
+#include "hasel/service/run_config.hpp"
 #include "hasel/service/run_main.hpp"
 #include "hasel/service/signals.hpp"
 
@@ -95,6 +96,7 @@ class Shell {
   Signals& sig_;
   dds::DomainParticipant pp_;
   std::unique_ptr<HeartbeatPublisher> hb_;
+  std::unique_ptr<RunConfigPublisher> run_config_;
   std::unique_ptr<PeerMonitor> peers_;
   dds::WaitSet ws_;
   dds::GuardCondition stop_;
