@@ -119,6 +119,7 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
   std::atomic<long> events{0};
   std::thread client;
   if (with_dashboard) {
+    fs::remove(dir / "dashboard.log");  // else the previous run's URL is read before the new one
     dash = spawn(hasel, {"dashboard", "--domain", domain, "--tag", tag, "--port", "0"},
                  (dir / "dashboard.log").string());
     const std::regex url(R"(http://127\.0\.0\.1:(\d+)/)");
@@ -145,20 +146,21 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
   const auto t0 = Clock::now();
   const Proc rig = spawn(hasel, {"rig", "--domain", domain, "--tag", tag, "--duration",
                                  std::to_string(duration), "--run-dir", dir.string(), "--name",
-                                 "bench", "--progress", "0"},
+                                 "bench", "--progress", "0", "--overwrite"},
                          (dir / "rig.log").string());
   const Done r = reap(rig);
   RigRun out{r.cpu_s, std::chrono::duration<double>(Clock::now() - t0).count()};
-  if (with_dashboard) out.dash_cpu_during_s = live_cpu_s(dash.pid) - dash_before;
-  if (r.status != 0) throw std::runtime_error("hasel rig failed:\n" + slurp((dir / "rig.log").string()));
   if (with_dashboard) {
+    out.dash_cpu_during_s = live_cpu_s(dash.pid) - dash_before;
     stop_client = true;
     kill(dash.pid, SIGTERM);
     const Done d = reap(dash);
     client.join();
     out.dash_cpu_s = d.cpu_s;
     out.events = events.load();
+    if (out.events == 0) throw std::runtime_error("the event-stream client received nothing: no measurement");
   }
+  if (r.status != 0) throw std::runtime_error("hasel rig failed:\n" + slurp((dir / "rig.log").string()));
   return out;
 }
 
