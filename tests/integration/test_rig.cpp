@@ -477,7 +477,10 @@ void check_estop_latches(const char* name, int domain, bool by_signal) {
   int64_t raised_at = 0;
   bool released = false;
   const auto st = rig.run_until_plant_exits(60, [&] {
-    if (raised_at == 0 && rig.rec.truth.size() > 1500) {
+    // By the plant's sample time, not by a count of received samples: under load the test's
+    // reader sees samples late or not at all, and a count reached late left < 0.5 s of the run.
+    if (raised_at == 0 && !rig.rec.truth.empty() &&
+        rig.rec.truth.back().sample_time_ns - rig.rec.truth.front().sample_time_ns > 1'200'000'000) {
       raised_at = service::realtime_ns();
       if (by_signal) rig.child("amplifier_output").signal(SIGUSR1);
       else rig.publish_estop(true, "integration test");
