@@ -1,6 +1,7 @@
 // The amplifier_output service on DDS (see main.cpp for what it does and services/README.md for its
 // configuration).
 #include <deque>
+#include <exception>
 #include <iostream>
 #include <map>
 #include <vector>
@@ -52,7 +53,10 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   }
 
   Shell sh(c, sig);
-  sh.end_with_plant = c.mode == Mode::kLockstep;  // realtime: keep guarding the output
+  // The run ends with the plant simulator in either mode: in real time it is the load of the
+  // DAC commands (the rig has none on hardware, where the service runs until stopped) and the
+  // exit below leaves the output at 0 V.
+  sh.end_with_plant = true;
   auto& pp = sh.participant();
   dds::Topic<msg::VoltageCommand> cmd_t(pp);
   dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition));
@@ -186,21 +190,31 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     status_out.clear();
   };
   auto dispatch = sh.dispatch(step);
-  for (;;) {
-    int64_t next_deadline = 0;
-    {
+  // A peer that died (the plant's heartbeat gone) or a failed step ends the loop too: the exit
+  // below still leaves the output at 0 V, then the error is rethrown after the summary.
+  std::exception_ptr ended_by;
+  try {
+    for (;;) {
+      int64_t next_deadline = 0;
+      {
+        auto lk = sh.lock();
+        next_deadline = sched.next_deadline();
+      }
+      const auto timeout = c.mode == Mode::kLockstep
+                               ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
+                               : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
+      if (!sh.wait(timeout)) break;
+      sh.step();
       auto lk = sh.lock();
-      next_deadline = sched.next_deadline();
+      if (c.mode == Mode::kLockstep) sh.check_inactivity("VoltageCommand");
     }
-    const auto timeout = c.mode == Mode::kLockstep
-                             ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
-                             : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
-    if (!sh.wait(timeout)) break;
-    sh.step();
-    auto lk = sh.lock();
-    if (c.mode == Mode::kLockstep) sh.check_inactivity("VoltageCommand");
+  } catch (...) {
+    ended_by = std::current_exception();
   }
   { auto stopped = std::move(dispatch); }  // listeners off: the exit path owns the nodes
+  // Watchdogs in force now tripped at the end of the commands (the run ended), not during it.
+  uint64_t watchdog_at_exit = 0;
+  for (const auto& node : nodes) watchdog_at_exit += node.state() == hasel_AMPLIFIER_WATCHDOG ? 1 : 0;
   // Leave the hardware at 0 V.
   // (Realtime only: in lockstep the clock has stopped and the plant is gone.)
   for (auto& node : nodes) node.deactivate();
@@ -233,11 +247,12 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     estopped = estopped || node.estopped();
   }
   std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-  print_summary(c.instance, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
+  print_summary(c, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
                              {"outputs", outputs}, {"rejected", rejected}, {"rejected_writer", rejected_writer},
                              {"rejected_time", rejected_time}, {"rejected_value", rejected_value},
-                             {"watchdog_trips", trips},
+                             {"watchdog_trips", trips}, {"watchdog_at_exit", watchdog_at_exit},
                              {"estop", estopped}, {"schedule_lateness", sched_stats.summary()}});
+  if (ended_by) std::rethrow_exception(ended_by);
   return 0;
 }
 

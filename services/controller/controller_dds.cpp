@@ -146,7 +146,7 @@ int run_controller(const Options& opt, Signals& sig) {
     resumes += n.resumes();
     outages += n.outages();
   }
-  print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps}, {"resumes", resumes}, {"amplifier_outages", outages},
+  print_summary(c, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps}, {"resumes", resumes}, {"amplifier_outages", outages},
                              {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
   return 0;
 }

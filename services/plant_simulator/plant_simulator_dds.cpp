@@ -403,7 +403,7 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   uint64_t dac_trips = 0;
   for (const auto& x : nodes) dac_trips += x.dac_deadline_trips();
   j["dac_deadline_trips"] = dac_trips;
-  print_summary(c.instance, j);
+  print_summary(c, j);
   return aborted ? 1 : 0;
 }
 

@@ -86,7 +86,7 @@ int run_reference_generator(const Options& opt, Signals& sig) {
     }
   }
   std::cerr << c.instance << ": exit (" << (sh.end_reason.empty() ? "done" : sh.end_reason) << ")\n";
-  print_summary(c.instance, {{"mode", to_string(c.mode)}, {"actuators", c.actuators.size()},
+  print_summary(c, {{"mode", to_string(c.mode)}, {"actuators", c.actuators.size()},
                              {"published", nodes.size() * nodes.front().published()},
                              {c.mode == Mode::kLockstep ? "compute" : "schedule_lateness", stats.summary()}});
   return 0;

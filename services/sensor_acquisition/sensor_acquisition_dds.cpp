@@ -201,7 +201,7 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
     saturations += node.saturations();
   }
   std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-  print_summary(c.instance, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
+  print_summary(c, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
                              {"frames", frames}, {"dropouts", dropouts}, {"outliers", outliers},
                              {"saturations", saturations},
                              {c.mode == Mode::kLockstep ? "compute" : "adc_to_measurement", stats.summary()}});

@@ -24,3 +24,11 @@ foreach(t device_integration_tests safe_state_tests)
   target_compile_definitions(${t} PRIVATE HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
   add_dependencies(${t} recorder)
 endforeach()
+# The run health verdict of `hasel rig` / `hasel launch` (domain ids 234-236).
+hasel_add_gtest(health_integration_tests SERIAL
+  SOURCES test_health.cpp
+  LIBS nlohmann_json::nlohmann_json
+  LABELS integration)
+target_compile_definitions(health_integration_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
+add_dependencies(health_integration_tests hasel recorder reference_generator sensor_acquisition
+  controller amplifier_output plant_simulator)

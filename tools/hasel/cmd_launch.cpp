@@ -21,6 +21,7 @@
 #include <signal.h>
 
 #include <algorithm>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -41,6 +42,9 @@
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/deployment.hpp"
 #include "hasel/deploy/process.hpp"
+#include "hasel/recording/export.hpp"
+#include "hasel/recording/reader.hpp"
+#include "plot_figures.hpp"
 #include "run_dir.hpp"
 
 namespace hasel::cli {
@@ -346,6 +350,38 @@ class Launcher {
   std::string failure_;
 };
 
+/// The run's health verdict (hasel/deploy/health.hpp) against the deployment's `health`: the
+/// summary of every service process in its log, the losses of the recording a recorder wrote
+/// (its -o), and the tracking error of that recording where it has a reference.
+deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
+  static const std::set<std::string> kServices = {"reference_generator", "sensor_acquisition", "controller",
+                                                  "amplifier_output", "plant_simulator"};
+  deploy::Verdict v;
+  for (const auto& p : plan.processes) {
+    if (kServices.count(p.program)) {
+      v.add_summary(p.name, deploy::summary_in_log((run_abs / "logs" / (p.name + ".log")).string()), plan.health);
+      continue;
+    }
+    if (p.program != "recorder") continue;
+    const auto o = std::find_if(p.args.begin(), p.args.end(), [](const std::string& x) { return x == "-o" || x == "--output"; });
+    if (o == p.args.end() || o + 1 == p.args.end()) continue;
+    const fs::path db = fs::path(*(o + 1)).is_absolute() ? fs::path(*(o + 1)) : fs::path(plan.root) / *(o + 1);
+    try {
+      uint64_t lost = 0;
+      for (const auto& st : recording::RecordingReader(db.string()).losses()) lost += st.lost;
+      v.add_recorder_lost(lost, plan.health);
+      const recording::ExportResult r = recording::export_experiment(db.string());
+      if (r.experiment.has("q_ref_m")) {
+        const CsvMetrics m = csv_metrics(r.experiment, "");
+        v.add_tracking_rms(m.metrics.finite ? m.metrics.rms_error_m : NAN, plan.health);
+      }
+    } catch (const std::exception& e) {
+      v.add_missing(p.name + "'s recording " + db.string() + " (" + e.what() + ")");
+    }
+  }
+  return v;
+}
+
 int run_launch(const LaunchArgs& a) {
   const std::string root = fs::absolute(a.root).lexically_normal().string();
   const std::string file = deploy::find_deployment(a.deployment, root);
@@ -411,7 +447,20 @@ int run_launch(const LaunchArgs& a) {
                                        a.dashboard_port, {{"CYCLONEDDS_URI", uri}}});
   }
   Launcher l(plan, exes, run_abs, a.duration_s);
-  return l.run();
+  const int rc = l.run();
+  if (rc != 0 || plan.only) return rc;
+  const deploy::Verdict v = judge_run(plan, run_abs);
+  for (const auto& line : v.lines("[launch] run")) std::printf("%s\n", line.c_str());
+  std::fflush(stdout);
+  if (!v.pass()) {
+    if (!plan.health.enforce) {
+      std::printf("[launch] health.enforce is false: exit status 0 regardless\n");
+    } else {
+      throw UnhealthyRun("launch: the run's health verdict failed (thresholds: the 'health' section of " +
+                         plan.file + "; the figures above)");
+    }
+  }
+  return 0;
 }
 
 }  // namespace

@@ -56,7 +56,7 @@ void print_table(const control::Metrics& m) {
 
 }  // namespace
 
-void print_csv_metrics(const std::string& csv_path, const std::string& scenario_arg) {
+control::Metrics print_csv_metrics(const std::string& csv_path, const std::string& scenario_arg) {
   const io::Experiment e = io::read_experiment(csv_path);
   const CsvMetrics r = csv_metrics(e, scenario_arg);
   if (!r.note.empty()) std::printf("   (%s)\n", r.note.c_str());
@@ -64,6 +64,7 @@ void print_csv_metrics(const std::string& csv_path, const std::string& scenario_
               csv_path.c_str(), e.rows(), r.t.empty() ? 0.0 : r.t.back() - r.t.front(),
               r.q_name.c_str(), r.v_name.c_str(), r.scenario.empty() ? "q_ref_m" : r.scenario.c_str());
   print_table(r.metrics);
+  return r.metrics;
 }
 
 void register_metrics(CLI::App& app) {
@@ -78,7 +79,7 @@ void register_metrics(CLI::App& app) {
                   "scenario file for the reference segments and metrics settings (default: the "
                   "sidecar's \"scenario\", else segments rebuilt from q_ref_m)")
       ->check(CLI::ExistingFile);
-  sub->callback([a] { print_csv_metrics(a->csv, a->scenario); });
+  sub->callback([a] { (void)print_csv_metrics(a->csv, a->scenario); });
 }
 
 }  // namespace hasel::cli

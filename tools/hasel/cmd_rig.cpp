@@ -54,6 +54,7 @@
 #include "commands.hpp"
 #include "hasel/dds/domain_participant.hpp"
 #include "hasel/deploy/data_dir.hpp"
+#include "hasel/deploy/health.hpp"
 #include "option_checks.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/io/experiment_csv.hpp"
@@ -238,6 +239,12 @@ void run_rig(const RigArgs& a) {
   }
   if (hardware && !(duration > 0))
     throw std::runtime_error(a.config + ": hardware run without a duration (give --duration or a scenario with one)");
+  deploy::HealthThresholds health;
+  try {
+    health = deploy::health_of(cfg);
+  } catch (const deploy::HealthConfigError& e) {
+    throw std::runtime_error(a.config + ": " + e.what());
+  }
   const double period = cfg.value("period_s", 1e-3);
   const double peer_timeout = cfg.value("peer_timeout_s", 5.0);
 
@@ -436,8 +443,30 @@ void run_rig(const RigArgs& a) {
     std::printf("rig: warning: %zu exported rows, %zu ticks expected\n", r.experiment.rows(),
                 expected);
   std::fflush(stdout);
-  print_csv_metrics(csv, scenario);
+  const control::Metrics m = print_csv_metrics(csv, scenario);
   if (!a.no_plot) plot_inputs({csv});
+
+  // The run's health verdict: every service summary, the recording's losses, the tracking.
+  deploy::Verdict verdict;
+  for (const auto& k : kinds) {
+    if (k == "recorder") continue;
+    verdict.add_summary(k, summary_of(ch[k]->log_file()), health);
+  }
+  uint64_t lost = 0;
+  for (const auto& s : recording::RecordingReader(db).losses()) lost += s.lost;
+  verdict.add_recorder_lost(lost, health);
+  verdict.add_tracking_rms(m.finite ? m.rms_error_m : NAN, health);
+  for (const auto& line : verdict.lines("rig")) std::printf("%s\n", line.c_str());
+  std::fflush(stdout);
+  if (!verdict.pass()) {
+    if (!health.enforce) {
+      std::printf("rig: health.enforce is false: exit status 0 regardless\n");
+    } else {
+      std::fflush(stdout);
+      throw UnhealthyRun("rig: the run's health verdict failed (thresholds: the 'health' section of " +
+                         a.config + "; the figures above)");
+    }
+  }
 }
 
 }  // namespace

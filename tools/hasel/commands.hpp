@@ -5,12 +5,22 @@
 #include <CLI/CLI.hpp>
 #include <map>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "hasel/control/metrics.hpp"
+#include "hasel/deploy/health.hpp"
 #include "hasel/deploy/process.hpp"
 
 namespace hasel::cli {
+
+/// A run (rig, launch) that completed but failed its health verdict: main() prints it and exits
+/// with hasel::deploy::kUnhealthyExit (4).
+class UnhealthyRun : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
 
 void register_simulate(CLI::App& app);
 void register_open_loop_demo(CLI::App& app);
@@ -41,8 +51,9 @@ std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild
 void register_plot(CLI::App& app);     // cmd_plot.cpp: figures
 void register_security(CLI::App& app);  // cmd_security.cpp: hasel security init DIR
 void register_estop(CLI::App& app);     // cmd_estop.cpp: the operator's e-stop
-// cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV.
-void print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
+// cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV
+// and returns it.
+control::Metrics print_csv_metrics(const std::string& csv_path, const std::string& scenario_path);
 // cmd_plot.cpp (also used by rig, experiment): figures of recordings, CSVs and folders (see
 // there); returns the PNGs written.
 std::vector<std::string> plot_inputs(const std::vector<std::string>& inputs,

@@ -276,7 +276,7 @@ Deployment load_deployment(const std::string& path) {
   if (!j.is_object()) throw DeploymentError(path, "(file)", "expected a JSON object");
   const Obj r(j, path, "");
   r.allow_only({"schema", "description", "domain_id", "tag", "partition", "network", "run_dir",
-                "startup_timeout_s", "end_grace_s", "stop_grace_s", "env", "services"});
+                "startup_timeout_s", "end_grace_s", "stop_grace_s", "env", "health", "services"});
   if (r.str("schema") != kSchema)
     r.fail("schema", "expected \"" + std::string(kSchema) + "\", got \"" + r.str("schema") + "\"");
 
@@ -316,6 +316,11 @@ Deployment load_deployment(const std::string& path) {
   d.startup_timeout_s = r.number("startup_timeout_s", 60, 0.1, 3600);
   d.end_grace_s = r.number("end_grace_s", 20, 0, 3600);
   d.stop_grace_s = r.number("stop_grace_s", 5, 0, 600);
+  try {
+    d.health = health_of(j);
+  } catch (const HealthConfigError& e) {
+    throw DeploymentError(path, "health" + (e.key().empty() ? "" : "." + e.key()), e.problem());
+  }
   d.env = r.string_map("env");
   for (const auto& [k, v] : d.env) {
     if (!is_env_name(k)) r.fail("env." + k, "not an environment variable name");
@@ -427,6 +432,7 @@ Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides&
   p.startup_timeout_s = d.startup_timeout_s;
   p.end_grace_s = d.end_grace_s;
   p.stop_grace_s = d.stop_grace_s;
+  p.health = d.health;
 
   std::map<std::string, std::string> vars = {
       {"deployment", d.name}, {"domain", std::to_string(p.domain_id)},

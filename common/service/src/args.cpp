@@ -145,7 +145,7 @@ Common load_common(const Options& o, const std::string& kind) {
   Config root = Config::load(o.config_path);
   if (o.actuator_count) root = with_actuator_count(root, *o.actuator_count, o.config_path);
   Common c{kind, "", 0, "", 0, {}, std::nullopt, Mode::kLockstep, "sim", 1e-3, 1000000, 20, 5, true,
-           std::move(root), Config(json::object(), o.config_path, kind, ".")};
+           std::move(root), Config(json::object(), o.config_path, kind, "."), deploy::HealthThresholds{}};
   const Config& r = c.root;
   c.section = r.section(kind);
   c.domain = static_cast<int>(r.integer("domain_id", 0, 0, 232));
@@ -175,6 +175,11 @@ Common load_common(const Options& o, const std::string& kind) {
   c.listener_dispatch = dispatch == "listener" || (dispatch == "auto" && c.mode == Mode::kLockstep);
   c.period_ns = static_cast<int64_t>(std::llround(c.period_s * 1e9));
   c.instance = instance_name(kind, c.actuators);
+  try {
+    c.health = deploy::health_of(r.raw());
+  } catch (const deploy::HealthConfigError& e) {
+    r.fail("health" + (e.key().empty() ? "" : "." + e.key()), e.problem());
+  }
   for (char ch : c.tag) {
     if (!(std::isalnum(static_cast<unsigned char>(ch)) || ch == '_' || ch == '.' || ch == '-')) {
       r.fail("tag", "only [A-Za-z0-9_.-] allowed");

@@ -13,6 +13,15 @@ void print_summary(const std::string& instance, const json& j) {
   std::cerr << instance << " summary " << j.dump() << std::endl;
 }
 
+void print_summary(const Common& c, json j) {
+  deploy::Verdict v;
+  v.add_summary(c.instance, j, c.health);
+  j["health"] = v.to_json();
+  print_summary(c.instance, j);
+  for (const auto& line : v.lines(c.instance)) std::cerr << line << "\n";
+  std::cerr << std::flush;
+}
+
 int run_main(const std::string& service, const std::function<int()>& body) {
   try {
     return body();

@@ -16,6 +16,8 @@
 #include <string>
 #include <vector>
 
+#include "hasel/deploy/health.hpp"
+
 namespace hasel::deploy {
 
 class DeploymentError : public std::runtime_error {
@@ -81,6 +83,7 @@ struct Deployment {
   double end_grace_s = 20;
   double stop_grace_s = 5;
   std::map<std::string, std::string> env;
+  HealthThresholds health;  ///< the run's health verdict (hasel/deploy/health.hpp)
   std::vector<ServiceSpec> services;
 };
 
@@ -127,6 +130,7 @@ struct Plan {
   std::string cyclone_xml;  ///< the generated Cyclone configuration (cyclone_xml())
   double startup_timeout_s = 60, end_grace_s = 20, stop_grace_s = 5;
   bool only = false;                   ///< built with Overrides::only
+  HealthThresholds health;             ///< the deployment's `health` section
   std::vector<ProcessPlan> processes;  ///< in a start order that respects `after`
 };
 

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "hasel/deploy/health.hpp"
 #include "hasel/service/config.hpp"
 
 namespace hasel::service {
@@ -55,6 +56,8 @@ struct Common {
   bool listener_dispatch = true;
   Config root;
   Config section;  ///< the service's own section (root[kind])
+  /// The file's `health` section (hasel/deploy/health.hpp): the verdict of print_summary.
+  deploy::HealthThresholds health;
 };
 
 Common load_common(const Options& o, const std::string& kind);

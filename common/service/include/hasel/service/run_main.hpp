@@ -13,6 +13,11 @@ namespace hasel::service {
 
 /// Prints one JSON line "<instance> summary {...}" to stderr (what the services report at exit).
 void print_summary(const std::string& instance, const nlohmann::json& j);
+/// The same, ending with the service's health verdict against the configuration's `health`
+/// thresholds: the summary's "health" member ({"pass", "exceeded", ...}) and the lines
+/// "<instance>: health: PASS|FAIL ...". The exit status stays the service's: the run
+/// (hasel rig, hasel launch) judges every summary and fails on an unhealthy one.
+void print_summary(const Common& c, nlohmann::json j);
 
 /// Wraps a service main: catches ConfigError / other errors, prints them, returns the status
 /// (0 ok, 2 bad config, 1 runtime error, 3 peer timeout or a peer that died).

@@ -1,0 +1,94 @@
+// Run health: the figures of a run (the services' summaries, the recording's losses, the
+// tracking error) against thresholds, and the verdict every run ends with (docs/rig.md, "Run
+// health verdict").
+//
+// The thresholds are the `health` section of a deployment file (hasel launch) or of a rig
+// configuration (hasel rig, and each service's own summary):
+//   max_deadline_miss_fraction  deadline misses / samples of any real-time statistic of a
+//                               service summary (schedule lateness, ADC -> DAC, ...)  0.01
+//   max_watchdog_trips          amplifier watchdog trips while the run was on (a trip still
+//                               in force when the amplifier exits, after the run's end, is
+//                               the end of the commands, not a fault)                    0
+//   max_stale_commands          commands the amplifier rejected as stale / future      0
+//   max_recorder_lost           samples missing from the recording (gaps, head, tail)  0
+//   max_tracking_rms_m          RMS tracking error where a reference exists [m]    0.0002
+//                               (Fig. 8 with IDA-PBC + IA: 0.031 mm, docs/controller.md)
+//   enforce                     false: the verdict is printed but the run's exit status
+//                               does not depend on it                               true
+// No DDS: JSON in, JSON out.
+#pragma once
+
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace hasel::deploy {
+
+struct HealthThresholds {
+  double max_deadline_miss_fraction = 0.01;
+  uint64_t max_watchdog_trips = 0;
+  uint64_t max_stale_commands = 0;
+  uint64_t max_recorder_lost = 0;
+  double max_tracking_rms_m = 0.2e-3;
+  bool enforce = true;
+};
+
+/// A bad `health` section: `key` is the member ("max_watchdog_trips"), `what` the problem.
+class HealthConfigError : public std::runtime_error {
+ public:
+  HealthConfigError(std::string key, const std::string& what)
+      : std::runtime_error("key 'health" + (key.empty() ? "" : "." + key) + "': " + what),
+        key_(std::move(key)), what_(what) {}
+  const std::string& key() const { return key_; }
+  const std::string& problem() const { return what_; }
+
+ private:
+  std::string key_, what_;
+};
+
+/// The thresholds of a `health` object (absent keys: the defaults above). Unknown keys, wrong
+/// types, negative or non-finite values throw HealthConfigError.
+HealthThresholds parse_health(const nlohmann::json& section);
+
+/// The `health` section of a whole configuration object, or the defaults when it has none.
+HealthThresholds health_of(const nlohmann::json& config);
+
+/// One figure against its threshold.
+struct HealthCheck {
+  std::string what;   ///< "controller-0 adc_to_command deadline misses"
+  double value = 0;   ///< the measured figure
+  double limit = 0;   ///< the threshold it may not exceed
+  std::string unit;   ///< "" (counts), "fraction", "m"
+  bool ok() const { return value <= limit; }
+};
+
+class Verdict {
+ public:
+  void add(HealthCheck c) { checks_.push_back(std::move(c)); }
+  /// The figures of one service summary (the JSON a service prints as "<instance> summary").
+  void add_summary(const std::string& instance, const nlohmann::json& summary, const HealthThresholds& t);
+  void add_recorder_lost(uint64_t lost, const HealthThresholds& t);
+  void add_tracking_rms(double rms_m, const HealthThresholds& t);
+  /// A figure that could not be had (a summary missing from a log, say): a failure.
+  void add_missing(const std::string& what) { missing_.push_back(what); }
+
+  bool pass() const;
+  const std::vector<HealthCheck>& checks() const { return checks_; }
+  /// {"pass":..,"exceeded":[..],"missing":[..],"checks":N}
+  nlohmann::json to_json() const;
+  /// Lines "<who>: health: PASS (N checks)" / "<who>: health: FAIL: <figure> = v > limit ...".
+  std::vector<std::string> lines(const std::string& who) const;
+
+ private:
+  std::vector<HealthCheck> checks_;
+  std::vector<std::string> missing_;
+};
+
+/// Exit status of a run whose verdict failed (hasel rig, hasel launch).
+constexpr int kUnhealthyExit = 4;
+
+}  // namespace hasel::deploy

@@ -1,0 +1,143 @@
+#include "hasel/deploy/health.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <set>
+
+namespace hasel::deploy {
+
+using nlohmann::json;
+
+namespace {
+
+double finite_number(const json& s, const std::string& k, double def, double max) {
+  if (!s.contains(k)) return def;
+  const json& v = s[k];
+  if (!v.is_number()) throw HealthConfigError(k, "expected a number, got " + v.dump());
+  const double x = v.get<double>();
+  if (!std::isfinite(x) || x < 0 || x > max) {
+    char b[96];
+    std::snprintf(b, sizeof b, "expected a finite number in [0, %g], got ", max);
+    throw HealthConfigError(k, b + v.dump());
+  }
+  return x;
+}
+
+uint64_t count(const json& s, const std::string& k, uint64_t def) {
+  if (!s.contains(k)) return def;
+  const json& v = s[k];
+  if (!v.is_number_integer() || v.get<int64_t>() < 0)
+    throw HealthConfigError(k, "expected a count (an integer >= 0), got " + v.dump());
+  return v.get<uint64_t>();
+}
+
+std::string fmt(double v) {
+  char b[48];
+  std::snprintf(b, sizeof b, "%.6g", v);
+  return b;
+}
+
+}  // namespace
+
+HealthThresholds parse_health(const json& s) {
+  if (!s.is_object()) throw HealthConfigError("", "expected an object, got " + s.dump());
+  static const std::set<std::string> kKeys = {"max_deadline_miss_fraction", "max_watchdog_trips",
+                                              "max_stale_commands", "max_recorder_lost",
+                                              "max_tracking_rms_m", "enforce"};
+  for (const auto& [k, v] : s.items()) {
+    if (!kKeys.count(k)) {
+      std::string list;
+      for (const auto& a : kKeys) list += (list.empty() ? "" : ", ") + a;
+      throw HealthConfigError(k, "unknown key (allowed: " + list + ")");
+    }
+  }
+  HealthThresholds t;
+  t.max_deadline_miss_fraction = finite_number(s, "max_deadline_miss_fraction", t.max_deadline_miss_fraction, 1);
+  t.max_watchdog_trips = count(s, "max_watchdog_trips", t.max_watchdog_trips);
+  t.max_stale_commands = count(s, "max_stale_commands", t.max_stale_commands);
+  t.max_recorder_lost = count(s, "max_recorder_lost", t.max_recorder_lost);
+  t.max_tracking_rms_m = finite_number(s, "max_tracking_rms_m", t.max_tracking_rms_m, 1);
+  if (s.contains("enforce")) {
+    if (!s["enforce"].is_boolean()) throw HealthConfigError("enforce", "expected true or false, got " + s["enforce"].dump());
+    t.enforce = s["enforce"].get<bool>();
+  }
+  return t;
+}
+
+HealthThresholds health_of(const json& config) {
+  if (!config.is_object() || !config.contains("health")) return {};
+  return parse_health(config["health"]);
+}
+
+void Verdict::add_summary(const std::string& instance, const json& summary, const HealthThresholds& t) {
+  if (!summary.is_object()) {
+    add_missing(instance + " summary");
+    return;
+  }
+  const bool realtime = summary.value("mode", std::string()) == "realtime";
+  for (const auto& [k, v] : summary.items()) {
+    // Real-time statistics (LatencyStats::summary): misses against their samples. Lockstep
+    // statistics have no deadline (the sample clock waits).
+    if (realtime && v.is_object() && v.contains("deadline_misses") && v.contains("count") &&
+        v["count"].is_number() && v["count"].get<double>() > 0) {
+      add({instance + " " + k + " deadline misses",
+           v["deadline_misses"].get<double>() / v["count"].get<double>(), t.max_deadline_miss_fraction,
+           "fraction"});
+    }
+  }
+  if (summary.contains("watchdog_trips") && summary["watchdog_trips"].is_number()) {
+    double trips = summary["watchdog_trips"].get<double>();
+    // Trips still in force at the amplifier's exit: the commands ended with the run.
+    if (summary.contains("watchdog_at_exit") && summary["watchdog_at_exit"].is_number())
+      trips -= std::min(trips, summary["watchdog_at_exit"].get<double>());
+    add({instance + " watchdog trips", trips, static_cast<double>(t.max_watchdog_trips), ""});
+  }
+  if (summary.contains("rejected_time") && summary["rejected_time"].is_number()) {
+    add({instance + " stale commands", summary["rejected_time"].get<double>(),
+         static_cast<double>(t.max_stale_commands), ""});
+  }
+}
+
+void Verdict::add_recorder_lost(uint64_t lost, const HealthThresholds& t) {
+  add({"recorder lost samples", static_cast<double>(lost), static_cast<double>(t.max_recorder_lost), ""});
+}
+
+void Verdict::add_tracking_rms(double rms_m, const HealthThresholds& t) {
+  // A non-finite trace (NaN) fails: it is taken as infinite.
+  add({"tracking RMS error", std::isfinite(rms_m) ? rms_m : INFINITY, t.max_tracking_rms_m, "m"});
+}
+
+bool Verdict::pass() const {
+  if (!missing_.empty()) return false;
+  for (const auto& c : checks_) {
+    if (!c.ok()) return false;
+  }
+  return true;
+}
+
+json Verdict::to_json() const {
+  json ex = json::array();
+  for (const auto& c : checks_) {
+    if (!c.ok()) ex.push_back({{"what", c.what}, {"value", c.value}, {"limit", c.limit}, {"unit", c.unit}});
+  }
+  return {{"pass", pass()}, {"exceeded", ex}, {"missing", missing_}, {"checks", checks_.size()}};
+}
+
+std::vector<std::string> Verdict::lines(const std::string& who) const {
+  std::vector<std::string> out;
+  if (pass()) {
+    out.push_back(who + ": health: PASS (" + std::to_string(checks_.size()) + " checks within the thresholds)");
+    return out;
+  }
+  out.push_back(who + ": health: FAIL");
+  for (const auto& c : checks_) {
+    if (!c.ok())
+      out.push_back(who + ":   " + c.what + " = " + fmt(c.value) + (c.unit.empty() || c.unit == "fraction" ? "" : " " + c.unit) +
+                    " > " + fmt(c.limit) + (c.unit == "fraction" ? " (fraction)" : ""));
+  }
+  for (const auto& m : missing_) out.push_back(who + ":   " + m + ": not found (cannot judge)");
+  return out;
+}
+
+}  // namespace hasel::deploy

@@ -1,0 +1,156 @@
+// The run health verdict end to end: `hasel rig` and `hasel launch` on short lockstep runs of
+// Fig. 8 end with "health: PASS" and status 0 against the default thresholds, and with
+// "health: FAIL" naming the figure and status 4 when the configuration's `health` section
+// sets a threshold the run exceeds; a bad `health` key is refused before anything starts.
+// Loopback DDS, domain ids 234-236, a discovery tag per test.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+const std::string kSrc = HASEL_SOURCE_DIR;
+
+struct Run {
+  int status = -1;
+  std::string output;
+};
+
+// Runs hasel with `args` (no shell), stdout and stderr into `log`; the exit status.
+Run hasel(const std::vector<std::string>& args, const std::string& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    FILE* f = fopen(log.c_str(), "w");
+    if (f) {
+      dup2(fileno(f), 1);
+      dup2(fileno(f), 2);
+    }
+    std::vector<char*> argv{const_cast<char*>(HASEL_CLI_EXE)};
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(HASEL_CLI_EXE, argv.data());
+    _exit(127);
+  }
+  int st = 0;
+  waitpid(pid, &st, 0);
+  Run r;
+  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+  std::ifstream in(log);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  r.output = ss.str();
+  return r;
+}
+
+class HealthRun : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("hasel_health-" + std::to_string(getpid()) + "-" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override {
+    if (!HasFailure()) fs::remove_all(dir_);
+  }
+  // deploy/services/rig_lockstep.json with absolute paths, 0.5 s of Fig. 8, and `health`.
+  std::string rig_config(const json& health) const {
+    json cfg = json::parse(std::ifstream(kSrc + "/deploy/services/rig_lockstep.json"));
+    for (const char* k : {"scenario", "controller_file"})
+      cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>()).lexically_normal().string();
+    cfg["plant_simulator"]["duration_s"] = 0.5;
+    if (!health.is_null()) cfg["health"] = health;
+    const std::string p = (dir_ / "rig.json").string();
+    std::ofstream(p) << cfg.dump(2);
+    return p;
+  }
+  Run rig(const std::string& config, int domain, const std::string& name) const {
+    return hasel({"rig", "--config", config, "--domain", std::to_string(domain), "--tag",
+                  "health-" + name + "-" + std::to_string(getpid()), "--run-dir", (dir_ / name).string(),
+                  "--name", "h", "--no-plot", "--progress", "0", "--timeout", "120"},
+                 (dir_ / (name + ".log")).string());
+  }
+  fs::path dir_;
+};
+
+TEST_F(HealthRun, RigPassesWithinTheDefaultThresholds) {
+  const Run r = rig(rig_config(nullptr), 234, "pass");
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("rig: health: PASS"), std::string::npos) << r.output;
+  // Each service's own summary carries its verdict too.
+  const std::string amp = (dir_ / "pass" / "logs" / "amplifier_output.log").string();
+  std::ifstream in(amp);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  EXPECT_NE(ss.str().find("amplifier_output-0: health: PASS"), std::string::npos) << ss.str();
+  EXPECT_NE(ss.str().find("\"health\":{"), std::string::npos) << ss.str();
+}
+
+TEST_F(HealthRun, RigFailsWithStatus4NamingTheExceededFigure) {
+  // Fig. 8's first 0.5 s tracks to tens of um RMS: a 1 nm threshold is exceeded.
+  const Run r = rig(rig_config(json{{"max_tracking_rms_m", 1e-9}}), 235, "fail");
+  EXPECT_EQ(r.status, 4) << r.output;
+  EXPECT_NE(r.output.find("rig: health: FAIL"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("tracking RMS error"), std::string::npos) << r.output;
+  // The run itself completed: its recording and export are there.
+  EXPECT_TRUE(fs::exists(dir_ / "fail" / "h.db"));
+  EXPECT_TRUE(fs::exists(dir_ / "fail" / "h.csv"));
+
+  // enforce false: the same verdict, printed, exit status 0.
+  const Run r2 = rig(rig_config(json{{"max_tracking_rms_m", 1e-9}, {"enforce", false}}), 235, "report");
+  EXPECT_EQ(r2.status, 0) << r2.output;
+  EXPECT_NE(r2.output.find("rig: health: FAIL"), std::string::npos) << r2.output;
+}
+
+TEST_F(HealthRun, BadHealthKeyIsRefusedBeforeTheRun) {
+  const Run r = rig(rig_config(json{{"max_watchdog_trip", 0}}), 235, "badkey");
+  EXPECT_EQ(r.status, 1) << r.output;
+  EXPECT_NE(r.output.find("key 'health.max_watchdog_trip': unknown key"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir_ / "badkey" / "h.db"));
+}
+
+TEST_F(HealthRun, LaunchJudgesTheDeploymentsThresholds) {
+  // deploy/deployments/sim.json on a 0.5 s services file, once as it is, once with a
+  // threshold the run exceeds.
+  const std::string cfg = rig_config(nullptr);
+  for (const bool fail : {false, true}) {
+    json d = json::parse(std::ifstream(kSrc + "/deploy/deployments/sim.json"));
+    for (auto& s : d["services"]) {
+      if (s.contains("config")) s["config"] = cfg;
+      if (s.contains("args")) {
+        for (auto& a : s["args"]) {
+          if (a == "deploy/services/rig_lockstep.json") a = cfg;
+        }
+      }
+    }
+    if (fail) d["health"] = {{"max_tracking_rms_m", 1e-9}};
+    const std::string name = fail ? "launch_fail" : "launch_pass";
+    const std::string file = (dir_ / (name + ".json")).string();
+    std::ofstream(file) << d.dump(2);
+    const Run r = hasel({"launch", file, "--domain", "236", "--tag", name + "-" + std::to_string(getpid()),
+                         "--run-dir", (dir_ / name).string(), "--root", kSrc},
+                        (dir_ / (name + ".log")).string());
+    if (fail) {
+      EXPECT_EQ(r.status, 4) << r.output;
+      EXPECT_NE(r.output.find("[launch] run: health: FAIL"), std::string::npos) << r.output;
+      EXPECT_NE(r.output.find("tracking RMS error"), std::string::npos) << r.output;
+    } else {
+      EXPECT_EQ(r.status, 0) << r.output;
+      EXPECT_NE(r.output.find("[launch] run: health: PASS"), std::string::npos) << r.output;
+    }
+  }
+}
+
+}  // namespace

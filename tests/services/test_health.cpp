@@ -1,0 +1,172 @@
+// The run health verdict (hasel/deploy/health.hpp): thresholds parsed and validated from a
+// `health` section, and the checks of service summaries, recorder losses and tracking error.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <unistd.h>
+
+#include "hasel/deploy/health.hpp"
+#include "hasel/service/args.hpp"
+#include "hasel/service/config.hpp"
+
+namespace {
+
+using hasel::deploy::HealthConfigError;
+using hasel::deploy::HealthThresholds;
+using hasel::deploy::parse_health;
+using hasel::deploy::Verdict;
+using nlohmann::json;
+
+// A real-time amplifier summary as amplifier_output prints it.
+json amp_summary(int misses, int count, int trips, int at_exit, int stale) {
+  return {{"mode", "realtime"}, {"watchdog_trips", trips}, {"watchdog_at_exit", at_exit},
+          {"rejected_time", stale},
+          {"schedule_lateness", {{"count", count}, {"deadline_misses", misses}, {"p50_us", 3.0}}}};
+}
+
+TEST(Health, DefaultsWhenAbsent) {
+  const HealthThresholds t = hasel::deploy::health_of(json{{"mode", "lockstep"}});
+  EXPECT_DOUBLE_EQ(t.max_deadline_miss_fraction, 0.01);
+  EXPECT_EQ(t.max_watchdog_trips, 0u);
+  EXPECT_EQ(t.max_stale_commands, 0u);
+  EXPECT_EQ(t.max_recorder_lost, 0u);
+  EXPECT_DOUBLE_EQ(t.max_tracking_rms_m, 0.2e-3);
+  EXPECT_TRUE(t.enforce);
+}
+
+TEST(Health, ParsesEveryKey) {
+  const HealthThresholds t = parse_health(json{{"max_deadline_miss_fraction", 0.05}, {"max_watchdog_trips", 3},
+                                               {"max_stale_commands", 2}, {"max_recorder_lost", 10},
+                                               {"max_tracking_rms_m", 1e-3}, {"enforce", false}});
+  EXPECT_DOUBLE_EQ(t.max_deadline_miss_fraction, 0.05);
+  EXPECT_EQ(t.max_watchdog_trips, 3u);
+  EXPECT_EQ(t.max_stale_commands, 2u);
+  EXPECT_EQ(t.max_recorder_lost, 10u);
+  EXPECT_DOUBLE_EQ(t.max_tracking_rms_m, 1e-3);
+  EXPECT_FALSE(t.enforce);
+}
+
+TEST(Health, RejectsBadKeysNamingThem) {
+  const auto key_of = [](const json& j) {
+    try {
+      parse_health(j);
+    } catch (const HealthConfigError& e) {
+      return e.key();
+    }
+    return std::string("(accepted)");
+  };
+  EXPECT_EQ(key_of(json{{"max_watchdog_trip", 1}}), "max_watchdog_trip");  // typo
+  EXPECT_EQ(key_of(json{{"max_watchdog_trips", -1}}), "max_watchdog_trips");
+  EXPECT_EQ(key_of(json{{"max_watchdog_trips", 1.5}}), "max_watchdog_trips");
+  EXPECT_EQ(key_of(json{{"max_recorder_lost", "0"}}), "max_recorder_lost");
+  EXPECT_EQ(key_of(json{{"max_deadline_miss_fraction", 1.5}}), "max_deadline_miss_fraction");
+  EXPECT_EQ(key_of(json{{"max_deadline_miss_fraction", -0.1}}), "max_deadline_miss_fraction");
+  EXPECT_EQ(key_of(json{{"max_tracking_rms_m", 1e300}}), "max_tracking_rms_m");
+  EXPECT_EQ(key_of(json{{"enforce", 1}}), "enforce");
+  EXPECT_EQ(key_of(json::array()), "");
+  try {
+    parse_health(json{{"max_stale", 0}});
+    FAIL() << "accepted";
+  } catch (const HealthConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("key 'health.max_stale': unknown key"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Health, HealthySummaryPasses) {
+  const HealthThresholds t;
+  Verdict v;
+  v.add_summary("amplifier_output-0", amp_summary(5, 1000, 0, 0, 0), t);  // 0.5 % misses
+  v.add_recorder_lost(0, t);
+  v.add_tracking_rms(31e-6, t);
+  EXPECT_TRUE(v.pass());
+  EXPECT_EQ(v.checks().size(), 5u);  // misses, trips, stale, lost, tracking
+  EXPECT_EQ(v.lines("rig").size(), 1u);
+  EXPECT_NE(v.lines("rig")[0].find("health: PASS"), std::string::npos);
+  EXPECT_TRUE(v.to_json()["pass"].get<bool>());
+}
+
+TEST(Health, EachExceededFigureFailsAndIsNamed) {
+  const HealthThresholds t;
+  struct Case {
+    const char* name;
+    json summary;
+    uint64_t lost;
+    double rms;
+    const char* named;
+  } cases[] = {
+      {"deadline", amp_summary(20, 1000, 0, 0, 0), 0, 1e-5, "schedule_lateness deadline misses"},
+      {"watchdog", amp_summary(0, 1000, 2, 1, 0), 0, 1e-5, "watchdog trips"},
+      {"stale", amp_summary(0, 1000, 0, 0, 1), 0, 1e-5, "stale commands"},
+      {"recorder", amp_summary(0, 1000, 0, 0, 0), 1, 1e-5, "recorder lost samples"},
+      {"tracking", amp_summary(0, 1000, 0, 0, 0), 0, 4e-3, "tracking RMS error"},
+      {"tracking NaN", amp_summary(0, 1000, 0, 0, 0), 0, NAN, "tracking RMS error"},
+  };
+  for (const auto& c : cases) {
+    Verdict v;
+    v.add_summary("amplifier_output-0", c.summary, t);
+    v.add_recorder_lost(c.lost, t);
+    v.add_tracking_rms(c.rms, t);
+    EXPECT_FALSE(v.pass()) << c.name;
+    const auto lines = v.lines("rig");
+    ASSERT_EQ(lines.size(), 2u) << c.name;  // FAIL + the one figure
+    EXPECT_NE(lines[0].find("health: FAIL"), std::string::npos) << c.name;
+    EXPECT_NE(lines[1].find(c.named), std::string::npos) << c.name << ": " << lines[1];
+    EXPECT_EQ(v.to_json()["exceeded"].size(), 1u) << c.name;
+  }
+}
+
+TEST(Health, TripInForceAtExitIsTheEndNotAFault) {
+  const HealthThresholds t;
+  Verdict v;
+  v.add_summary("amplifier_output-0", amp_summary(0, 1000, 1, 1, 0), t);
+  EXPECT_TRUE(v.pass());
+}
+
+TEST(Health, LockstepStatisticsHaveNoDeadline) {
+  // A lockstep compute statistic records no deadline: never a miss fraction.
+  const json s = {{"mode", "lockstep"}, {"compute", {{"count", 10}, {"deadline_misses", 10}}}};
+  Verdict v;
+  v.add_summary("controller-0", s, HealthThresholds{});
+  EXPECT_TRUE(v.pass());
+  EXPECT_TRUE(v.checks().empty());
+}
+
+TEST(Health, ThresholdsAreThoseOfTheFile) {
+  HealthThresholds t;
+  t.max_watchdog_trips = 5;
+  t.max_deadline_miss_fraction = 0.05;
+  Verdict v;
+  v.add_summary("amplifier_output-0", amp_summary(40, 1000, 5, 0, 0), t);
+  EXPECT_TRUE(v.pass());
+}
+
+TEST(Health, MissingSummaryFails) {
+  Verdict v;
+  v.add_summary("controller-0", nullptr, HealthThresholds{});
+  EXPECT_FALSE(v.pass());
+  EXPECT_NE(v.lines("rig").back().find("controller-0 summary: not found"), std::string::npos);
+}
+
+TEST(Health, ServiceConfigErrorNamesFileAndKey) {
+  const std::string path = (std::filesystem::temp_directory_path() /
+                            ("hasel_health_" + std::to_string(getpid()) + ".json")).string();
+  std::ofstream(path) << R"({"mode": "lockstep", "health": {"max_watchdog_trips": -2}})";
+  hasel::service::Options o;
+  o.config_path = path;
+  try {
+    (void)hasel::service::load_common(o, "controller");
+    FAIL() << "accepted";
+  } catch (const hasel::service::ConfigError& e) {
+    EXPECT_EQ(e.key(), "health.max_watchdog_trips");
+    EXPECT_EQ(e.file(), path);
+  }
+  std::ofstream(path) << R"({"mode": "lockstep", "health": {"max_watchdog_trips": 7}})";
+  EXPECT_EQ(hasel::service::load_common(o, "controller").health.max_watchdog_trips, 7u);
+  std::filesystem::remove(path);
+}
+
+}  // namespace
