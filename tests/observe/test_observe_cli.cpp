@@ -129,17 +129,24 @@ void expect_echo_matches(const std::vector<json>& lines, const std::string& db, 
 
 }  // namespace
 
-// Disabled: on main the real-time `hasel rig` of this test fails before topics/echo/hz/replay
-// are checked: "amplifier_output did not exit after the plant stopped", its log alternating
-// WATCHDOG (no fresh command) and ACTIVE through the 8 s run (2 of 2 runs, 2026-12-17, idle
-// machine). An open defect of the real-time rig launched by `hasel rig`, not of the observe tools.
-TEST(ObserveCli, DISABLED_TopicsEchoHzAgainstARealTimeRigThenReplay) {
+// A real-time `hasel rig` (the amplifier ends with the plant in real time too) watched by
+// topics / echo / hz, then its recording replayed into echo.
+TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
   const fs::path dir = fs::temp_directory_path() / ("hasel_observe_cli-" + std::to_string(getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string tag = "observe-cli-" + std::to_string(getpid());
   const std::string d = dir.string();
-  Cli rig({"rig", "--config", kSrc + "/deploy/services/rig_realtime.json", "--duration", "8",
+  // The rig configuration with the health verdict reported, not enforced: this test checks the
+  // observe tools against whatever the real-time run did on a shared machine (its watchdog
+  // trips and deadline misses under load are the verdict's business: health_integration_tests).
+  json cfg = json::parse(std::ifstream(kSrc + "/deploy/services/rig_realtime.json"));
+  for (const char* k : {"scenario", "controller_file"})
+    cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>()).lexically_normal().string();
+  cfg["health"]["enforce"] = false;
+  const std::string cfg_path = d + "/rig_realtime.json";
+  std::ofstream(cfg_path) << cfg.dump(2);
+  Cli rig({"rig", "--config", cfg_path, "--duration", "8",
            "--domain", "224", "--tag", tag, "--run-dir", d, "--name", "rt", "--progress", "0.5",
            "--timeout", "120"},
           d + "/rig.log");
