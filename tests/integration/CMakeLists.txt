@@ -24,7 +24,7 @@ foreach(t device_integration_tests safe_state_tests)
   target_compile_definitions(${t} PRIVATE HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
   add_dependencies(${t} recorder)
 endforeach()
-# The run health verdict of `hasel rig` / `hasel launch` (domain ids 234-236).
+# The run health verdict of `hasel rig` / `hasel launch` (domain ids 187-189).
 hasel_add_gtest(health_integration_tests SERIAL
   SOURCES test_health.cpp
   LIBS nlohmann_json::nlohmann_json

@@ -2,7 +2,7 @@
 // Fig. 8 end with "health: PASS" and status 0 against the default thresholds, and with
 // "health: FAIL" naming the figure and status 4 when the configuration's `health` section
 // sets a threshold the run exceeds; a bad `health` key is refused before anything starts.
-// Loopback DDS, domain ids 234-236, a discovery tag per test.
+// Loopback DDS, domain ids 187-189, a discovery tag per test.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -22,13 +22,13 @@ using nlohmann::json;
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-struct Run {
+struct CliRun {
   int status = -1;
   std::string output;
 };
 
 // Runs hasel with `args` (no shell), stdout and stderr into `log`; the exit status.
-Run hasel(const std::vector<std::string>& args, const std::string& log) {
+CliRun hasel(const std::vector<std::string>& args, const std::string& log) {
   const pid_t pid = fork();
   if (pid == 0) {
     FILE* f = fopen(log.c_str(), "w");
@@ -44,7 +44,7 @@ Run hasel(const std::vector<std::string>& args, const std::string& log) {
   }
   int st = 0;
   waitpid(pid, &st, 0);
-  Run r;
+  CliRun r;
   r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
   std::ifstream in(log);
   std::stringstream ss;
@@ -76,7 +76,7 @@ class HealthRun : public ::testing::Test {
     std::ofstream(p) << cfg.dump(2);
     return p;
   }
-  Run rig(const std::string& config, int domain, const std::string& name) const {
+  CliRun rig(const std::string& config, int domain, const std::string& name) const {
     return hasel({"rig", "--config", config, "--domain", std::to_string(domain), "--tag",
                   "health-" + name + "-" + std::to_string(getpid()), "--run-dir", (dir_ / name).string(),
                   "--name", "h", "--no-plot", "--progress", "0", "--timeout", "120"},
@@ -86,7 +86,7 @@ class HealthRun : public ::testing::Test {
 };
 
 TEST_F(HealthRun, RigPassesWithinTheDefaultThresholds) {
-  const Run r = rig(rig_config(nullptr), 234, "pass");
+  const CliRun r = rig(rig_config(nullptr), 187, "pass");
   EXPECT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("rig: health: PASS"), std::string::npos) << r.output;
   // Each service's own summary carries its verdict too.
@@ -100,7 +100,7 @@ TEST_F(HealthRun, RigPassesWithinTheDefaultThresholds) {
 
 TEST_F(HealthRun, RigFailsWithStatus4NamingTheExceededFigure) {
   // Fig. 8's first 0.5 s tracks to tens of um RMS: a 1 nm threshold is exceeded.
-  const Run r = rig(rig_config(json{{"max_tracking_rms_m", 1e-9}}), 235, "fail");
+  const CliRun r = rig(rig_config(json{{"max_tracking_rms_m", 1e-9}}), 188, "fail");
   EXPECT_EQ(r.status, 4) << r.output;
   EXPECT_NE(r.output.find("rig: health: FAIL"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("tracking RMS error"), std::string::npos) << r.output;
@@ -109,13 +109,13 @@ TEST_F(HealthRun, RigFailsWithStatus4NamingTheExceededFigure) {
   EXPECT_TRUE(fs::exists(dir_ / "fail" / "h.csv"));
 
   // enforce false: the same verdict, printed, exit status 0.
-  const Run r2 = rig(rig_config(json{{"max_tracking_rms_m", 1e-9}, {"enforce", false}}), 235, "report");
+  const CliRun r2 = rig(rig_config(json{{"max_tracking_rms_m", 1e-9}, {"enforce", false}}), 188, "report");
   EXPECT_EQ(r2.status, 0) << r2.output;
   EXPECT_NE(r2.output.find("rig: health: FAIL"), std::string::npos) << r2.output;
 }
 
 TEST_F(HealthRun, BadHealthKeyIsRefusedBeforeTheRun) {
-  const Run r = rig(rig_config(json{{"max_watchdog_trip", 0}}), 235, "badkey");
+  const CliRun r = rig(rig_config(json{{"max_watchdog_trip", 0}}), 188, "badkey");
   EXPECT_EQ(r.status, 1) << r.output;
   EXPECT_NE(r.output.find("key 'health.max_watchdog_trip': unknown key"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(dir_ / "badkey" / "h.db"));
@@ -139,7 +139,7 @@ TEST_F(HealthRun, LaunchJudgesTheDeploymentsThresholds) {
     const std::string name = fail ? "launch_fail" : "launch_pass";
     const std::string file = (dir_ / (name + ".json")).string();
     std::ofstream(file) << d.dump(2);
-    const Run r = hasel({"launch", file, "--domain", "236", "--tag", name + "-" + std::to_string(getpid()),
+    const CliRun r = hasel({"launch", file, "--domain", "189", "--tag", name + "-" + std::to_string(getpid()),
                          "--run-dir", (dir_ / name).string(), "--root", kSrc},
                         (dir_ / (name + ".log")).string());
     if (fail) {
