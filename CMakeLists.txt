@@ -14,6 +14,13 @@ option(HASEL_WERROR "treat compiler warnings in the project's targets as errors"
 if(HASEL_WERROR)
   add_compile_options(-Werror)
 endif()
+# Sanitizers for every target (.ci/sanitize, preset asan): e.g. -DHASEL_SANITIZE=address,undefined.
+# UBSan findings abort (-fno-sanitize-recover), so a report fails the test that caused it.
+set(HASEL_SANITIZE "" CACHE STRING "comma-separated -fsanitize= list for every target (empty: none)")
+if(HASEL_SANITIZE)
+  add_compile_options(-fsanitize=${HASEL_SANITIZE} -fno-sanitize-recover=all -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${HASEL_SANITIZE})
+endif()
 
 # Every dependency is a Debian bookworm package (see test.sh for the list).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -86,6 +86,8 @@ json read_json(const std::string& path) {
     return json::parse(in);
   } catch (const json::parse_error& e) {
     throw ConfigFileError(path + ": not valid JSON: " + e.what());
+  } catch (const json::out_of_range& e) {  // a number beyond double, e.g. 1e309
+    throw ConfigFileError(path + ": not valid JSON: " + e.what());
   }
 }
 

@@ -116,6 +116,8 @@ Experiment read_csv(const std::string& path, const std::vector<std::string>& req
       e.meta = nlohmann::json::parse(mi);
     } catch (const nlohmann::json::parse_error& ex) {
       throw CsvError(mp + ": invalid JSON: " + ex.what());
+    } catch (const nlohmann::json::out_of_range& ex) {  // a number beyond double, e.g. 1e309
+      throw CsvError(mp + ": invalid JSON: " + ex.what());
     }
   }
   return e;
