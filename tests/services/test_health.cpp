@@ -33,19 +33,19 @@ TEST(Health, DefaultsWhenAbsent) {
   EXPECT_DOUBLE_EQ(t.max_deadline_miss_fraction, 0.01);
   EXPECT_EQ(t.max_watchdog_trips, 0u);
   EXPECT_EQ(t.max_stale_commands, 0u);
-  EXPECT_EQ(t.max_recorder_lost, 0u);
+  EXPECT_DOUBLE_EQ(t.max_recorder_lost_fraction, 0.01);
   EXPECT_DOUBLE_EQ(t.max_tracking_rms_m, 0.2e-3);
   EXPECT_TRUE(t.enforce);
 }
 
 TEST(Health, ParsesEveryKey) {
   const HealthThresholds t = parse_health(json{{"max_deadline_miss_fraction", 0.05}, {"max_watchdog_trips", 3},
-                                               {"max_stale_commands", 2}, {"max_recorder_lost", 10},
+                                               {"max_stale_commands", 2}, {"max_recorder_lost_fraction", 0.1},
                                                {"max_tracking_rms_m", 1e-3}, {"enforce", false}});
   EXPECT_DOUBLE_EQ(t.max_deadline_miss_fraction, 0.05);
   EXPECT_EQ(t.max_watchdog_trips, 3u);
   EXPECT_EQ(t.max_stale_commands, 2u);
-  EXPECT_EQ(t.max_recorder_lost, 10u);
+  EXPECT_DOUBLE_EQ(t.max_recorder_lost_fraction, 0.1);
   EXPECT_DOUBLE_EQ(t.max_tracking_rms_m, 1e-3);
   EXPECT_FALSE(t.enforce);
 }
@@ -62,7 +62,9 @@ TEST(Health, RejectsBadKeysNamingThem) {
   EXPECT_EQ(key_of(json{{"max_watchdog_trip", 1}}), "max_watchdog_trip");  // typo
   EXPECT_EQ(key_of(json{{"max_watchdog_trips", -1}}), "max_watchdog_trips");
   EXPECT_EQ(key_of(json{{"max_watchdog_trips", 1.5}}), "max_watchdog_trips");
-  EXPECT_EQ(key_of(json{{"max_recorder_lost", "0"}}), "max_recorder_lost");
+  EXPECT_EQ(key_of(json{{"max_recorder_lost_fraction", "0"}}), "max_recorder_lost_fraction");
+  EXPECT_EQ(key_of(json{{"max_recorder_lost_fraction", 2}}), "max_recorder_lost_fraction");
+  EXPECT_EQ(key_of(json{{"max_recorder_lost", 0}}), "max_recorder_lost");  // not a key
   EXPECT_EQ(key_of(json{{"max_deadline_miss_fraction", 1.5}}), "max_deadline_miss_fraction");
   EXPECT_EQ(key_of(json{{"max_deadline_miss_fraction", -0.1}}), "max_deadline_miss_fraction");
   EXPECT_EQ(key_of(json{{"max_tracking_rms_m", 1e300}}), "max_tracking_rms_m");
@@ -80,7 +82,7 @@ TEST(Health, HealthySummaryPasses) {
   const HealthThresholds t;
   Verdict v;
   v.add_summary("amplifier_output-0", amp_summary(5, 1000, 0, 0, 0), t);  // 0.5 % misses
-  v.add_recorder_lost(0, t);
+  v.add_recorder_lost(5, 995, t);  // 0.5 % of the rows lost: within 1 %
   v.add_tracking_rms(31e-6, t);
   EXPECT_TRUE(v.pass());
   EXPECT_EQ(v.checks().size(), 5u);  // misses, trips, stale, lost, tracking
@@ -101,14 +103,14 @@ TEST(Health, EachExceededFigureFailsAndIsNamed) {
       {"deadline", amp_summary(20, 1000, 0, 0, 0), 0, 1e-5, "schedule_lateness deadline misses"},
       {"watchdog", amp_summary(0, 1000, 2, 1, 0), 0, 1e-5, "watchdog trips"},
       {"stale", amp_summary(0, 1000, 0, 0, 1), 0, 1e-5, "stale commands"},
-      {"recorder", amp_summary(0, 1000, 0, 0, 0), 1, 1e-5, "recorder lost samples"},
+      {"recorder", amp_summary(0, 1000, 0, 0, 0), 11, 1e-5, "recorder lost samples"},
       {"tracking", amp_summary(0, 1000, 0, 0, 0), 0, 4e-3, "tracking RMS error"},
       {"tracking NaN", amp_summary(0, 1000, 0, 0, 0), 0, NAN, "tracking RMS error"},
   };
   for (const auto& c : cases) {
     Verdict v;
     v.add_summary("amplifier_output-0", c.summary, t);
-    v.add_recorder_lost(c.lost, t);
+    v.add_recorder_lost(c.lost, 1000 - c.lost, t);  // 11 of 1000 > 1 %
     v.add_tracking_rms(c.rms, t);
     EXPECT_FALSE(v.pass()) << c.name;
     const auto lines = v.lines("rig");

@@ -367,9 +367,12 @@ deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
     if (o == p.args.end() || o + 1 == p.args.end()) continue;
     const fs::path db = fs::path(*(o + 1)).is_absolute() ? fs::path(*(o + 1)) : fs::path(plan.root) / *(o + 1);
     try {
-      uint64_t lost = 0;
-      for (const auto& st : recording::RecordingReader(db.string()).losses()) lost += st.lost;
-      v.add_recorder_lost(lost, plan.health);
+      uint64_t lost = 0, received = 0;
+      for (const auto& st : recording::RecordingReader(db.string()).losses()) {
+        lost += st.lost;
+        received += st.received;
+      }
+      v.add_recorder_lost(lost, received, plan.health);
       const recording::ExportResult r = recording::export_experiment(db.string());
       if (r.experiment.has("q_ref_m")) {
         const CsvMetrics m = csv_metrics(r.experiment, "");

@@ -452,9 +452,12 @@ void run_rig(const RigArgs& a) {
     if (k == "recorder") continue;
     verdict.add_summary(k, summary_of(ch[k]->log_file()), health);
   }
-  uint64_t lost = 0;
-  for (const auto& s : recording::RecordingReader(db).losses()) lost += s.lost;
-  verdict.add_recorder_lost(lost, health);
+  uint64_t lost = 0, received = 0;
+  for (const auto& s : recording::RecordingReader(db).losses()) {
+    lost += s.lost;
+    received += s.received;
+  }
+  verdict.add_recorder_lost(lost, received, health);
   verdict.add_tracking_rms(m.finite ? m.rms_error_m : NAN, health);
   for (const auto& line : verdict.lines("rig")) std::printf("%s\n", line.c_str());
   std::fflush(stdout);

@@ -43,7 +43,7 @@ std::string fmt(double v) {
 HealthThresholds parse_health(const json& s) {
   if (!s.is_object()) throw HealthConfigError("", "expected an object, got " + s.dump());
   static const std::set<std::string> kKeys = {"max_deadline_miss_fraction", "max_watchdog_trips",
-                                              "max_stale_commands", "max_recorder_lost",
+                                              "max_stale_commands", "max_recorder_lost_fraction",
                                               "max_tracking_rms_m", "enforce"};
   for (const auto& [k, v] : s.items()) {
     if (!kKeys.count(k)) {
@@ -56,7 +56,8 @@ HealthThresholds parse_health(const json& s) {
   t.max_deadline_miss_fraction = finite_number(s, "max_deadline_miss_fraction", t.max_deadline_miss_fraction, 1);
   t.max_watchdog_trips = count(s, "max_watchdog_trips", t.max_watchdog_trips);
   t.max_stale_commands = count(s, "max_stale_commands", t.max_stale_commands);
-  t.max_recorder_lost = count(s, "max_recorder_lost", t.max_recorder_lost);
+  t.max_recorder_lost_fraction =
+      finite_number(s, "max_recorder_lost_fraction", t.max_recorder_lost_fraction, 1);
   t.max_tracking_rms_m = finite_number(s, "max_tracking_rms_m", t.max_tracking_rms_m, 1);
   if (s.contains("enforce")) {
     if (!s["enforce"].is_boolean()) throw HealthConfigError("enforce", "expected true or false, got " + s["enforce"].dump());
@@ -99,8 +100,11 @@ void Verdict::add_summary(const std::string& instance, const json& summary, cons
   }
 }
 
-void Verdict::add_recorder_lost(uint64_t lost, const HealthThresholds& t) {
-  add({"recorder lost samples", static_cast<double>(lost), static_cast<double>(t.max_recorder_lost), ""});
+void Verdict::add_recorder_lost(uint64_t lost, uint64_t received, const HealthThresholds& t) {
+  const double expected = static_cast<double>(lost) + static_cast<double>(received);
+  add({"recorder lost samples (" + std::to_string(lost) + " of " + fmt(expected) + ")",
+       expected > 0 ? static_cast<double>(lost) / expected : 0.0, t.max_recorder_lost_fraction,
+       "fraction"});
 }
 
 void Verdict::add_tracking_rms(double rms_m, const HealthThresholds& t) {

@@ -10,7 +10,10 @@
 //                               in force when the amplifier exits, after the run's end, is
 //                               the end of the commands, not a fault)                    0
 //   max_stale_commands          commands the amplifier rejected as stale / future      0
-//   max_recorder_lost           samples missing from the recording (gaps, head, tail)  0
+//   max_recorder_lost_fraction  samples missing from the recording (gaps, head, tail)
+//                               over the samples it should hold (received + lost): the
+//                               observation path is best-effort, so a loaded machine costs
+//                               rows (counted), never the run                         0.01
 //   max_tracking_rms_m          RMS tracking error where a reference exists [m]    0.0002
 //                               (Fig. 8 with IDA-PBC + IA: 0.031 mm, docs/controller.md)
 //   enforce                     false: the verdict is printed but the run's exit status
@@ -32,7 +35,7 @@ struct HealthThresholds {
   double max_deadline_miss_fraction = 0.01;
   uint64_t max_watchdog_trips = 0;
   uint64_t max_stale_commands = 0;
-  uint64_t max_recorder_lost = 0;
+  double max_recorder_lost_fraction = 0.01;
   double max_tracking_rms_m = 0.2e-3;
   bool enforce = true;
 };
@@ -71,7 +74,8 @@ class Verdict {
   void add(HealthCheck c) { checks_.push_back(std::move(c)); }
   /// The figures of one service summary (the JSON a service prints as "<instance> summary").
   void add_summary(const std::string& instance, const nlohmann::json& summary, const HealthThresholds& t);
-  void add_recorder_lost(uint64_t lost, const HealthThresholds& t);
+  /// `lost` of `lost + received` samples the recording should hold.
+  void add_recorder_lost(uint64_t lost, uint64_t received, const HealthThresholds& t);
   void add_tracking_rms(double rms_m, const HealthThresholds& t);
   /// A figure that could not be had (a summary missing from a log, say): a failure.
   void add_missing(const std::string& what) { missing_.push_back(what); }
