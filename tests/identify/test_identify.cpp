@@ -377,3 +377,62 @@ TEST(IdentifyData, VoltageMonitorOffsetAtZeroCommandIsSubtracted) {
   EXPECT_NEAR(p.voltage_offset_V, 12.0, 1e-9);
   EXPECT_NEAR(p.v.front(), 0.0, 1e-9);
 }
+
+// The geometry solved in double and lifted (fixed_geometry.hpp) gives the model's stroke terms
+// in value and in every derivative: with respect to the coefficients, eps_r and the stroke.
+TEST(IdentifyFixedGeometry, StrokeTermsEqualTheModelsInValueAndDerivative) {
+  using J = ceres::Jet<double, 8>;
+  const hm::ModelParams p = hi::synthetic_truth();
+  hm::ModelParamsT<J> pj = p.cast<J>();
+  pj.v.theta1_N_per_m2.v[0] = 1;
+  pj.v.phi0_m.v[1] = 1;
+  pj.h.theta0_N_per_m.v[2] = 1;
+  pj.h.lambda1_Ns_per_m2.v[3] = 1;
+  pj.v.lambda0_Ns_per_m.v[4] = 1;
+  pj.eps_r.v[5] = 1;
+  pj.h.phi0_m.v[6] = 1;
+  const hm::HaselModelT<J> mdl(pj, J(0.2));
+  const double qmax = hm::HaselModel(p, 0.2).full_zip_stroke();
+  for (double f : {0.0, 0.01, 0.3, 0.7, 0.99}) {
+    J q(f * qmax);
+    q.v[7] = 1;  // the stroke itself (as in the integrator's Newton step)
+    const auto a = mdl.stroke_terms(q);
+    const auto b = hi::stroke_terms_fixed_geometry(mdl, p, q);
+    const J* xa[] = {&a.C, &a.dC_dq, &a.H_s, &a.dHs_dq, &a.b, &a.pouch.l_v, &a.pouch.dlh_dq};
+    const J* xb[] = {&b.C, &b.dC_dq, &b.H_s, &b.dHs_dq, &b.b, &b.pouch.l_v, &b.pouch.dlh_dq};
+    for (int k = 0; k < 7; ++k) {
+      EXPECT_NEAR(xb[k]->a, xa[k]->a, 1e-12 * std::abs(xa[k]->a) + 1e-30) << "field " << k << " f " << f;
+      for (int c = 0; c < 8; ++c)
+        EXPECT_NEAR(xb[k]->v[c], xa[k]->v[c], 1e-9 * std::abs(xa[k]->v[c]) + 1e-12 * std::abs(xa[k]->a) + 1e-30)
+            << "field " << k << " lane " << c << " f " << f;
+    }
+  }
+}
+
+// The output-error simulation with the lifted geometry: same trajectory and same parameter
+// derivatives as with the geometry in the Jet type.
+TEST(IdentifyFixedGeometry, SimulationAndItsGradientAreUnchanged) {
+  using J = ceres::Jet<double, 4>;
+  const auto e = hi::prepare_experiment(small_experiment(8, 0.2, 5000));
+  const hm::ModelParams p = hi::synthetic_truth();
+  hm::ModelParamsT<J> pj = p.cast<J>();
+  pj.v.theta0_N_per_m.v[0] = 1;
+  pj.h.phi0_m.v[1] = 1;
+  pj.v.lambda1_Ns_per_m2.v[2] = 1;
+  pj.eps_r.v[3] = 1;
+  hi::QuasiStaticOptions direct, lifted;
+  lifted.fixed_geometry = true;
+  const auto a = hi::simulate_quasi_static(pj, e.mass_kg, e.t, e.v, direct);
+  const auto b = hi::simulate_quasi_static(pj, e.mass_kg, e.t, e.v, lifted);
+  ASSERT_EQ(a.q.size(), b.q.size());
+  double qmax = 0, dmax[4] = {0, 0, 0, 0};
+  for (std::size_t k = 0; k < a.q.size(); ++k) {
+    qmax = std::max(qmax, std::abs(a.q[k].a));
+    for (int c = 0; c < 4; ++c) dmax[c] = std::max(dmax[c], std::abs(a.q[k].v[c]));
+  }
+  for (std::size_t k = 0; k < a.q.size(); ++k) {
+    EXPECT_NEAR(b.q[k].a, a.q[k].a, 1e-10 * qmax) << k;
+    for (int c = 0; c < 4; ++c) EXPECT_NEAR(b.q[k].v[c], a.q[k].v[c], 1e-8 * dmax[c]) << k << " lane " << c;
+    EXPECT_NEAR(b.i[k].a, a.i[k].a, 1e-9 * std::abs(a.i[k].a) + 1e-15) << k;
+  }
+}

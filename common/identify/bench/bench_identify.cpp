@@ -2,13 +2,15 @@
 // exact (Jet) gradients against central finite differences: time per gradient and agreement.
 // Usage: bench_identify [--substeps N] [--starts N] [--seed S]
 //        bench_identify --eth [--rate HZ] [--baseline-full 1] [--dir DATA_DIR] [--reduce 1]
-//                       [--protocol-only 1]
+//                       [--protocol-only 1] [--kind diamond|arc]
 // --eth: the five measured ETH files (HASEL_SHARED_DIR/data/eth-peano-hasel-60g) at --rate
-// (default 200 Hz), identified together. Prints the time of one output-error Jacobian
-// evaluation with today's defaults (the previous configuration: 2 substeps, one piece per
-// record, plain coefficients, no drift) and with the current ones, their ratio, and the wall
-// time of a full identification with the current defaults; --baseline-full 1 also runs the
-// full identification with the previous configuration and prints the wall-time ratio.
+// (default 200 Hz). Prints the time of one force-fit and one output-error cost + Jacobian
+// evaluation with the previous configuration (geometry in the Jet type at every residual,
+// cubic line search: IdentifyOptions::reuse_geometry and cost_only_line_search off) and with
+// the current one, their ratios, then the protocol (fitted on steps.csv, the sines
+// held out) and the wall time of the identification of all five files together with the
+// current defaults; --baseline-full 1 also runs that with the previous configuration and
+// prints the wall-time ratio. --kind arc: the circular-arc cross-section (geometry.hpp).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -29,10 +31,23 @@ static double since(Clock::time_point t) {
 }
 
 static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool reduce,
-                         bool protocol_only) {
+                         bool protocol_only, const std::string& kind) {
   if (dir.empty()) dir = std::string(HASEL_SHARED_DIR) + "/data/eth-peano-hasel-60g";
   dir += "/";
-  const auto mf = model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
+  auto mf = model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
+  if (kind == "arc") {
+    // The circular-arc cross-section with the same film, area and springs; the rest lengths
+    // start, as the file's do for the diamond, at the pouch's own l_v and l_h at rest.
+    mf.params.kind = model::GeometryKind::kArc;
+    mf.params.v.phi0_m = model::rest_length_lv(mf.params);
+    mf.params.h.phi0_m = model::pouch_geometry(mf.params, 0.0).l_h;
+    model::validate(mf.params, "eth_peano_60g.json with geometry.kind arc");
+  } else if (kind != "diamond") {
+    std::fprintf(stderr, "bench_identify: --kind must be diamond or arc, got '%s'\n", kind.c_str());
+    return 2;
+  }
+  std::printf("geometry.kind %s, full-zip stroke %.2f mm\n", kind.c_str(),
+              1e3 * model::HaselModel(mf.params, 0.06).full_zip_stroke());
   identify::PrepareOptions po;
   po.target_rate_Hz = rate;
   po.load_mass_kg = 0.060;
@@ -46,31 +61,35 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool 
   identify::ParamSpecs specs = identify::default_specs(mf.params);
   specs[static_cast<std::size_t>(identify::Param::kVPhi1)].free = false;  // one load mass
   specs[static_cast<std::size_t>(identify::Param::kHPhi1)].free = false;
-  identify::IdentifyOptions before;  // the previous configuration
-  before.specs = specs;
-  before.admissible = false;
-  before.port = identify::PortMode::kNone;
-  before.fit_drift = false;
-  before.split_at_rest = false;
-  before.integrator.substeps = 2;
-  before.num_threads = 2;
   identify::IdentifyOptions now;  // the current defaults (as hasel identify)
   now.specs = specs;
   now.integrator.substeps = 1;
   now.num_threads = 2;
-  auto time_jac = [&](const identify::IdentifyOptions& o) {
+  // The previous configuration: the same identification with the geometry (eq. 5 inverse,
+  // C(q)) evaluated in the Jet type at every residual instead of solved in double and lifted
+  // (and tabulated for the integrator's Newton iterations), and Ceres' cubic line search.
+  identify::IdentifyOptions before = now;
+  before.reuse_geometry = false;
+  before.cost_only_line_search = false;  // and Jacobians at the line-search trials
+  auto time_eval = [&](const identify::IdentifyOptions& o, bool force) {
     double best = 1e300;
-    for (int r = 0; r < 2; ++r) {
+    for (int r = 0; r < 3; ++r) {
       const auto t = Clock::now();
-      identify::output_error_cost(exps, mf.params, o, true);
+      if (force)
+        identify::force_fit_cost(exps, mf.params, o, true);
+      else
+        identify::output_error_cost(exps, mf.params, o, true);
       best = std::min(best, since(t));
     }
     return best;
   };
   if (!protocol_only) {
-  const double tb = time_jac(before), tn = time_jac(now);
-  std::printf("output-error cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
-              "current %.3f s, ratio %.2fx\n", tb, tn, tb / tn);
+    const double fb = time_eval(before, true), fn = time_eval(now, true);
+    std::printf("force-fit cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
+                "current %.3f s, ratio %.2fx\n", fb, fn, fb / fn);
+    const double tb = time_eval(before, false), tn = time_eval(now, false);
+    std::printf("output-error cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
+                "current %.3f s, ratio %.2fx\n", tb, tn, tb / tn);
   }
   auto run = [&](identify::IdentifyOptions o, const char* name) {
     o.progress = [](const identify::Progress&) {};
@@ -154,14 +173,16 @@ int main(int argc, char** argv) {
       bool full = false;
       std::string dir;
       bool reduce = false, protocol_only = false;
+      std::string kind = "diamond";
       for (int b = 1; b + 1 < argc; ++b) {
         if (!std::strcmp(argv[b], "--rate")) rate = std::atof(argv[b + 1]);
         if (!std::strcmp(argv[b], "--baseline-full")) full = std::atoi(argv[b + 1]) != 0;
         if (!std::strcmp(argv[b], "--dir")) dir = argv[b + 1];
         if (!std::strcmp(argv[b], "--reduce")) reduce = std::atoi(argv[b + 1]) != 0;
         if (!std::strcmp(argv[b], "--protocol-only")) protocol_only = std::atoi(argv[b + 1]) != 0;
+        if (!std::strcmp(argv[b], "--kind")) kind = argv[b + 1];
       }
-      return eth_benchmark(rate, full, dir, reduce, protocol_only);
+      return eth_benchmark(rate, full, dir, reduce, protocol_only, kind);
     }
   for (int a = 1; a + 1 < argc; a += 2) {
     if (!std::strcmp(argv[a], "--substeps")) substeps = std::atoi(argv[a + 1]);

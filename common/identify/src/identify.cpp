@@ -32,9 +32,8 @@ model::ModelParamsT<JetN<N>> jet_params(const model::ModelParams& base, const Fr
 
 /// F_m - F_e at one sample (see identify.hpp): dH_s/dq + b qdot + m qddot + dH_c/dq + m g.
 template <typename T>
-T force_residual(const model::HaselModelT<T>& mdl, const PreparedExperiment& e, std::size_t k,
-                 ChargeSource cs) {
-  const auto s = mdl.stroke_terms(T(e.q_force[k]));
+T force_residual(const model::HaselModelT<T>& mdl, const model::StrokeTerms<T>& s,
+                 const PreparedExperiment& e, std::size_t k, ChargeSource cs) {
   T dHc_dq;
   if (cs == ChargeSource::kVoltage) {
     // Q/C = V - r i with i = d(C V)/dt (quasi-static, first order in r C; quasi_static.hpp),
@@ -56,11 +55,18 @@ T force_residual(const model::HaselModelT<T>& mdl, const PreparedExperiment& e, 
 template <int N>
 class ForceCost final : public ceres::CostFunction {
  public:
+  /// `fixed_geometry`: the geometry parameters are not unknowns, so the geometry at each
+  /// measured stroke is solved once here (fixed_geometry.hpp) instead of at every evaluation.
   ForceCost(const PreparedExperiment& e, const model::ModelParams& base, const FreeSet& fs,
-            ChargeSource cs, double weight)
+            ChargeSource cs, double weight, bool fixed_geometry)
       : e_(e), base_(base), fs_(fs), cs_(cs), w_(weight) {
     for (std::size_t k = 0; k < e.size(); ++k)
       if (e.force_valid[k]) idx_.push_back(k);
+    if (fixed_geometry) {
+      double hint = std::numeric_limits<double>::quiet_NaN();
+      pts_.reserve(idx_.size());
+      for (std::size_t k : idx_) pts_.push_back(geometry_point(base, e.q_force[k] / base.n_pouches, &hint));
+    }
     set_num_residuals(static_cast<int>(idx_.size()));
     mutable_parameter_block_sizes()->push_back(fs.size());
   }
@@ -70,14 +76,14 @@ class ForceCost final : public ceres::CostFunction {
     if (!jac || !jac[0]) {
       const model::HaselModel mdl(fs_.from_z(base_, par[0]), e_.mass_kg);
       for (std::size_t r = 0; r < idx_.size(); ++r) {
-        res[r] = w_ * force_residual(mdl, e_, idx_[r], cs_);
+        res[r] = w_ * force_residual(mdl, terms(mdl, r), e_, idx_[r], cs_);
         if (!std::isfinite(res[r])) return false;
       }
       return true;
     }
     const model::HaselModelT<JetN<N>> mdl(jet_params<N>(base_, fs_, par[0]), JetN<N>(e_.mass_kg));
     for (std::size_t r = 0; r < idx_.size(); ++r) {
-      const JetN<N> x = force_residual(mdl, e_, idx_[r], cs_);
+      const JetN<N> x = force_residual(mdl, terms(mdl, r), e_, idx_[r], cs_);
       res[r] = w_ * x.a;
       if (!std::isfinite(res[r])) return false;
       for (int k = 0; k < n; ++k) jac[0][r * n + k] = w_ * x.v[k];
@@ -88,12 +94,19 @@ class ForceCost final : public ceres::CostFunction {
   std::size_t count() const { return idx_.size(); }
 
  private:
+  template <typename T>
+  model::StrokeTerms<T> terms(const model::HaselModelT<T>& mdl, std::size_t r) const {
+    const T q(e_.q_force[idx_[r]]);
+    return pts_.empty() ? mdl.stroke_terms(q) : stroke_terms_at(mdl, q, pts_[r]);
+  }
+
   const PreparedExperiment& e_;
   model::ModelParams base_;
   FreeSet fs_;
   ChargeSource cs_;
   double w_;
   std::vector<std::size_t> idx_;
+  std::vector<GeometryPoint> pts_;  ///< per residual, when the geometry is fixed
 };
 
 /// Scales of the drift unknowns (offset [m], rate [m/s]) so that they are O(1).
@@ -254,6 +267,8 @@ enum class Stage { kForce, kOutputError };
 
 /// A built problem for one stage and one start.
 struct StageProblem {
+  /// Geometry table of the output error's integrator (fixed geometry); outlives `problem`.
+  std::shared_ptr<const GeometryTable> table;
   std::unique_ptr<ceres::Problem> problem;
   std::vector<double> z;
   std::vector<double> drift;  ///< 2 per experiment (output error with drift), scaled
@@ -281,6 +296,16 @@ StageProblem build(Stage stage, const std::vector<PreparedExperiment>& exps,
                    const IdentifyOptions& o, const std::vector<double>& force_weights,
                    const BuildExtras& x = {}) {
   StageProblem sp;
+  // The geometry is fixed unless A is an unknown (the other geometry numbers never are).
+  const bool fixed_geometry =
+      o.reuse_geometry &&
+      std::find(fs.ids().begin(), fs.ids().end(), Param::kAreaM2) == fs.ids().end();
+  QuasiStaticOptions qs = o.integrator;
+  qs.fixed_geometry = fixed_geometry;
+  if (fixed_geometry && stage == Stage::kOutputError) {
+    sp.table = std::make_shared<const GeometryTable>(base);
+    qs.table = sp.table.get();
+  }
   ceres::Problem::Options po;
   sp.problem = std::make_unique<ceres::Problem>(po);
   sp.z = std::move(z0);
@@ -298,9 +323,10 @@ StageProblem build(Stage stage, const std::vector<PreparedExperiment>& exps,
       const double port_offset = x.port && x.port->fitted && e < x.port->offset_A.size() ? x.port->offset_A[e] : 0.0;
       ceres::CostFunction* cf =
           stage == Stage::kForce
-              ? make_cost<ForceCost>(fs.size(), exps[e], base, fs, o.charge, force_weights[e])
+              ? make_cost<ForceCost>(fs.size(), exps[e], base, fs, o.charge, force_weights[e],
+                                     fixed_geometry)
               : make_cost<OutputErrorCost>(fs.size(), exps[e], base, fs, o.fit_current,
-                                           o.integrator, cuts[c], cuts[c + 1], sp.has_drift,
+                                           qs, cuts[c], cuts[c + 1], sp.has_drift,
                                            x.port, port_offset);
       if (cf->num_residuals() == 0) {
         delete cf;
@@ -345,6 +371,10 @@ ceres::Solver::Summary solve(StageProblem& sp, const IdentifyOptions& o, const s
   so.parameter_tolerance = 1e-8;
   so.gradient_tolerance = 1e-14;
   so.logging_type = ceres::SILENT;
+  // With bounds, a step that leaves the box is followed by a line search along the projected
+  // step (Ceres). Its default cubic interpolation evaluates the full Jacobian at every trial;
+  // quadratic interpolation needs only the cost.
+  so.line_search_interpolation_type = o.cost_only_line_search ? ceres::QUADRATIC : ceres::CUBIC;
   ProgressCallback cb(o, name, start, starts, t0);
   so.callbacks.push_back(&cb);
   ceres::Solver::Summary summary;
@@ -899,6 +929,22 @@ double output_error_cost(const std::vector<PreparedExperiment>& exps,
   BuildExtras x;
   x.drift0 = &drift;
   StageProblem sp = build(Stage::kOutputError, exps, params, fs, fs.to_z(params), o, {}, x);
+  double cost = 0;
+  ceres::Problem::EvaluateOptions eo;
+  eo.num_threads = std::max(1, o.num_threads);
+  ceres::CRSMatrix crs;
+  sp.problem->Evaluate(eo, &cost, nullptr, nullptr, with_jacobian ? &crs : nullptr);
+  return cost;
+}
+
+double force_fit_cost(const std::vector<PreparedExperiment>& exps, const model::ModelParams& params,
+                      const IdentifyOptions& o, bool with_jacobian) {
+  const ParamSpecs specs = o.specs ? *o.specs : default_specs(params);
+  const FreeSet fs(specs, params, o.admissible);
+  std::vector<double> w(exps.size());
+  for (std::size_t e = 0; e < exps.size(); ++e)
+    w[e] = 1.0 / (0.01 * exps[e].mass_kg * params.g_m_per_s2);
+  StageProblem sp = build(Stage::kForce, exps, params, fs, fs.to_z(params), o, w);
   double cost = 0;
   ceres::Problem::EvaluateOptions eo;
   eo.num_threads = std::max(1, o.num_threads);

@@ -54,7 +54,9 @@ ParamSpecs default_specs(const model::ModelParams& p) {
     s[o + 5] = {true, 0.0, inf, 1.0};           // lambda0 [N s/m]
   }
   s[static_cast<int>(Param::kROhm)] = {false, 1e-3, inf, 1e4};
-  s[static_cast<int>(Param::kAreaM2)] = {false, 1e-12, 0.999 * p.L_p_m * p.L_p_m / 4.0, 1e-5};
+  const double area_max = p.kind == model::GeometryKind::kArc ? p.L_p_m * p.L_p_m / 3.14159265358979323846
+                                                              : p.L_p_m * p.L_p_m / 4.0;
+  s[static_cast<int>(Param::kAreaM2)] = {false, 1e-12, 0.999 * area_max, 1e-5};
   s[static_cast<int>(Param::kEpsR)] = {false, 1.0, inf, 2.0};
   return s;
 }

@@ -80,12 +80,17 @@ void validate(const ModelParams& p, const std::string& source) {
   positive(p.g_m_per_s2, "environment.g_m_per_s2");
   if (std::floor(p.n_pouches) != p.n_pouches)
     fail(source, "geometry.n_pouches", "must be a whole number");
-  if (4.0 * p.A_m2 > p.L_p_m * p.L_p_m)
+  const bool arc = p.kind == GeometryKind::kArc;
+  if (arc && 3.14159265358979323846 * p.A_m2 >= p.L_p_m * p.L_p_m)
+    fail(source, "geometry.A_m2",
+         "a lens of area A cannot be made from arcs of length L_p (geometry.kind \"arc\" needs "
+         "pi A < L_p^2)");
+  if (!arc && 4.0 * p.A_m2 > p.L_p_m * p.L_p_m)
     fail(source, "geometry.A_m2",
          "a diamond of area A cannot be made from a pouch of length L_p (needs 4A <= L_p^2)");
   if (p.L_e_m > p.L_p_m)
     fail(source, "geometry.L_e_m", "electrode longer than the pouch (needs L_e <= L_p)");
-  if (4.0 * p.A_m2 == p.L_p_m * p.L_p_m)
+  if (!arc && 4.0 * p.A_m2 == p.L_p_m * p.L_p_m)
     fail(source, "geometry.A_m2", "the pouch is a square at rest: no stroke is possible");
   if (p.n_pouches > kMaxPouches) {
     fail(source, "geometry.n_pouches",
@@ -136,7 +141,7 @@ namespace {
 const std::vector<std::pair<std::string, std::vector<std::string>>>& known_keys() {
   static const std::vector<std::pair<std::string, std::vector<std::string>>> k = {
       {"", {"schema", "description", "geometry", "electrical", "environment", "springs", "effects"}},
-      {"geometry", {"L_p_m", "L_e_m", "w_m", "t_m", "A_m2", "n_pouches"}},
+      {"geometry", {"kind", "L_p_m", "L_e_m", "w_m", "t_m", "A_m2", "n_pouches"}},
       {"electrical", {"eps_r", "eps_0_F_per_m", "r_ohm"}},
       {"environment", {"g_m_per_s2"}},
       {"springs", {"v", "h"}},
@@ -186,6 +191,18 @@ ModelFile parse_model(const json& j, const std::string& source) {
   const json& g = object_at(j, "geometry", source, "");
   const json& e = object_at(j, "electrical", source, "");
   ModelParams& p = m.params;
+  if (g.contains("kind")) {
+    const json& k = g.at("kind");
+    if (!k.is_string()) fail(source, "geometry.kind", std::string("expected a string, got ") + k.type_name());
+    const std::string kind = k.get<std::string>();
+    if (kind == "diamond") {
+      p.kind = GeometryKind::kDiamond;
+    } else if (kind == "arc") {
+      p.kind = GeometryKind::kArc;
+    } else {
+      fail(source, "geometry.kind", "unknown kind \"" + kind + "\" (expected \"diamond\" or \"arc\")");
+    }
+  }
   p.L_p_m = number_at(g, "L_p_m", source, "geometry");
   p.L_e_m = number_at(g, "L_e_m", source, "geometry");
   p.w_m = number_at(g, "w_m", source, "geometry");
@@ -236,6 +253,7 @@ json to_json(const ModelFile& m) {
   j["description"] = m.description;
   j["geometry"] = {{"L_p_m", p.L_p_m}, {"L_e_m", p.L_e_m}, {"w_m", p.w_m},
                    {"t_m", p.t_m},     {"A_m2", p.A_m2},   {"n_pouches", p.n_pouches}};
+  if (p.kind == GeometryKind::kArc) j["geometry"]["kind"] = "arc";  // default "diamond" implied
   j["electrical"] = {{"eps_r", p.eps_r}, {"eps_0_F_per_m", p.eps_0_F_per_m}, {"r_ohm", p.r_ohm}};
   j["environment"] = {{"g_m_per_s2", p.g_m_per_s2}};
   j["springs"] = {{"v", spring_json(p.v)}, {"h", spring_json(p.h)}};

@@ -107,6 +107,15 @@ struct IdentifyOptions {
   int max_iterations = 100;
   int num_threads = 2;
   QuasiStaticOptions integrator;
+  /// When A is not an unknown, the geometry (eq. 5 inverse, C(q)) is solved in double and
+  /// lifted to the Jets (fixed_geometry.hpp): once per measured sample in the force fit, at
+  /// each simulated stroke in the output error. Same values and exact derivatives; false
+  /// evaluates it in the Jet type at every call (the reference for bench_identify).
+  bool reuse_geometry = true;
+  /// With bounds, Ceres follows a step that leaves the box by a line search along the
+  /// projected step; quadratic interpolation there needs only costs, the cubic one (false) a
+  /// full Jacobian at every trial point.
+  bool cost_only_line_search = true;
   std::function<void(const Progress&)> progress;  ///< called every iteration
 };
 
@@ -203,6 +212,11 @@ PortEstimate fit_port(const std::vector<PreparedExperiment>& experiments,
 double output_error_cost(const std::vector<PreparedExperiment>& experiments,
                          const model::ModelParams& params, const IdentifyOptions& o,
                          bool with_jacobian);
+
+/// The same for the force fit (first-guess weights 1 / (1 % of m g) per experiment).
+double force_fit_cost(const std::vector<PreparedExperiment>& experiments,
+                      const model::ModelParams& params, const IdentifyOptions& o,
+                      bool with_jacobian);
 
 /// Gradient of the output-error cost (1/2 sum r^2, q channel weighted by 1/sigma_q) with
 /// respect to the free parameters (SI), exact (Jets) or by central finite differences with

@@ -31,10 +31,12 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <type_traits>
 #include <vector>
 
+#include "hasel/identify/fixed_geometry.hpp"
 #include "hasel/model/hasel_model.hpp"
 
 namespace hasel::identify {
@@ -43,6 +45,14 @@ struct QuasiStaticOptions {
   int substeps = 2;          ///< SDIRK steps per sample interval (2: ~0.01 um at 500 Hz)
   int max_newton = 12;       ///< Newton iterations per stage (double precision)
   bool compute_current = true;  ///< false: leave i at 0 (saves one model evaluation a sample)
+  /// The geometry parameters (A, L_p, L_e, w, t, N) carry no derivative: solve the geometry in
+  /// double and lift it (fixed_geometry.hpp). Same values and derivatives, less Jet arithmetic.
+  /// Must be false when A is an unknown.
+  bool fixed_geometry = false;
+  /// With fixed_geometry: a table of the geometry (built once for the parameters' geometry)
+  /// for the Newton iterations; the converged stage is then corrected and differentiated with
+  /// the exact geometry. Null: the exact geometry in every iteration.
+  const GeometryTable* table = nullptr;
 };
 
 template <typename T>
@@ -61,10 +71,18 @@ struct Mech {
 };
 
 /// Right-hand side of the quasi-static mechanics for one scalar type (V and its slope Vdot).
+/// Stroke terms, directly or from the geometry solved in double (`geom` non-null: the fixed
+/// geometry parameters; `hint` the warm start of its solve).
 template <typename T>
-Mech<T> qs_rhs(const model::HaselModelT<T>& mdl, const T& q, const T& p, const T& V,
-               const T& Vdot) {
-  const auto s = mdl.stroke_terms(q);
+model::StrokeTerms<T> qs_terms(const model::HaselModelT<T>& mdl, const T& q,
+                               const model::ModelParams* geom, double* hint) {
+  if (geom) return stroke_terms_fixed_geometry(mdl, *geom, q, hint);
+  return mdl.stroke_terms(q);
+}
+
+template <typename T>
+Mech<T> qs_rhs_terms(const model::HaselModelT<T>& mdl, const model::StrokeTerms<T>& s,
+                     const T& p, const T& V, const T& Vdot) {
   const T m = mdl.mass();
   Mech<T> o;
   o.qdot = p / m;
@@ -73,6 +91,12 @@ Mech<T> qs_rhs(const model::HaselModelT<T>& mdl, const T& q, const T& p, const T
   const T force = s.dHs_dq - Vc * Vc * s.dC_dq / T(2) + m * mdl.params().g_m_per_s2;  // dH/dq
   o.pdot = -force - s.b * o.qdot;
   return o;
+}
+
+template <typename T>
+Mech<T> qs_rhs(const model::HaselModelT<T>& mdl, const T& q, const T& p, const T& V,
+               const T& Vdot, const model::ModelParams* geom = nullptr, double* hint = nullptr) {
+  return qs_rhs_terms(mdl, qs_terms(mdl, q, geom, hint), p, V, Vdot);
 }
 
 /// dH/dq at p = 0 (net downward force), quasi-static.
@@ -121,6 +145,10 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
   const T q_max_T = mT.full_zip_stroke();
   const double q_max = detail::value_of(q_max_T);
   const std::size_t n = t.size();
+  const model::ModelParams* geom = opt.fixed_geometry ? &pd : nullptr;
+  // For T = double the direct evaluation is the cheaper one (no Jet at all).
+  const model::ModelParams* geom_t = std::is_same_v<T, double> ? nullptr : geom;
+  double hint_j = std::numeric_limits<double>::quiet_NaN(), hint_t = hint_j;
 
   QsTrajectory<T> out;
   out.q.resize(n);
@@ -158,7 +186,7 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
   auto current = [&](std::size_t k, const T& qq, const T& qd) {
     if (!opt.compute_current) return T(0);
     const double vdot = k == 0 ? 0.0 : (v[k] - v[k - 1]) / (t[k] - t[k - 1]);
-    const auto s = mT.stroke_terms(qq);
+    const auto s = detail::qs_terms(mT, qq, geom_t, &hint_t);
     return s.dC_dq * qd * T(v[k]) + s.C * T(vdot);
   };
   out.q[0] = q;
@@ -186,8 +214,15 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
         }
         // Newton on G(z) = z - b - h gamma f(z) = 0 (predictor: the previous stage's z).
         double Jm[2][2] = {{1, 0}, {0, 1}};
+        bool tabulated = false;  // an iteration used the table: correct with the exact point
         for (int it = 0; it <= opt.max_newton; ++it) {
-          const auto fj = detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope));
+          GeometryPoint gp_tab;
+          const bool use_table = opt.table && geom && opt.table->lookup(zq / pd.n_pouches, &gp_tab);
+          tabulated = tabulated || use_table;
+          const auto fj = use_table
+                              ? detail::qs_rhs_terms(mj, stroke_terms_at(mj, J2(zq, 0), gp_tab),
+                                                     J2(zp, 1), J2(Vs), J2(slope))
+                              : detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope), geom, &hint_j);
           const double gq = zq - bq - h * kGamma * fj.qdot.a;
           const double gp = zp - bp - h * kGamma * fj.pdot.a;
           Jm[0][0] = 1.0 - h * kGamma * fj.qdot.v[0];
@@ -206,11 +241,22 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
           if (std::abs(dq) <= 1e-15 + 1e-13 * std::abs(zq) &&
               std::abs(dp) <= 1e-15 * m + 1e-13 * std::abs(zp)) {
             // Refresh the Jacobian at the converged point: the T step below needs it exact.
-            const auto fe = detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope));
+            const auto fe = detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope), geom, &hint_j);
             Jm[0][0] = 1.0 - h * kGamma * fe.qdot.v[0];
             Jm[0][1] = -h * kGamma * fe.qdot.v[1];
             Jm[1][0] = -h * kGamma * fe.pdot.v[0];
             Jm[1][1] = 1.0 - h * kGamma * fe.pdot.v[1];
+            if (tabulated) {
+              // One exact Newton step: the root of the exact stage equation (the table's root
+              // is ~1e-10 relative from it). The T step below does the same with derivatives.
+              if constexpr (std::is_same_v<T, double>) {
+                const double ge_q = zq - bq - h * kGamma * fe.qdot.a;
+                const double ge_p = zp - bp - h * kGamma * fe.pdot.a;
+                const double dete = Jm[0][0] * Jm[1][1] - Jm[0][1] * Jm[1][0];
+                zq -= (Jm[1][1] * ge_q - Jm[0][1] * ge_p) / dete;
+                zp -= (-Jm[1][0] * ge_q + Jm[0][0] * ge_p) / dete;
+              }
+            }
             break;
           }
         }
@@ -230,7 +276,7 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
             bqT += T(h * kA[st][j]) * Kq[j];
             bpT += T(h * kA[st][j]) * Kp[j];
           }
-          const auto fT = detail::qs_rhs(mT, T(zq), T(zp), T(Vs), T(slope));
+          const auto fT = detail::qs_rhs(mT, T(zq), T(zp), T(Vs), T(slope), geom_t, &hint_t);
           const T gq = T(zq) - bqT - T(h * kGamma) * fT.qdot;
           const T gp = T(zp) - bpT - T(h * kGamma) * fT.pdot;
           const double det = Jm[0][0] * Jm[1][1] - Jm[0][1] * Jm[1][0];

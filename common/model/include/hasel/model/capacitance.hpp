@@ -5,9 +5,11 @@
 //        = (eps_r eps_0 w / 2) ln(1 + (L_e - l_e) sin(alpha) / t)      (closed form of (10))
 //   C    = C_z + C_uz                                                             (11)
 //
-// The paper does not define alpha. We take the half-angle of the diamond at the zipping
-// front, tan(alpha) = l_h / l_v, so sin(alpha) = l_h / s with s = L_p - l_e (because
-// l_v^2 + l_h^2 = s^2). Units: F.
+// The paper does not define alpha. We take the angle between a film and the pouch's axis at
+// the zipping front: for the diamond its half-angle, tan(alpha) = l_h / l_v, so
+// sin(alpha) = l_h / s with s = L_p - l_e (because l_v^2 + l_h^2 = s^2); for the circular-arc
+// cross-section the arc's half-angle (the films leave the front at that angle to the chord).
+// Both come from the geometry (PouchGeometry::sin_a). Units: F.
 #pragma once
 
 #include <cmath>
@@ -45,9 +47,8 @@ PouchCapacitance<T> pouch_capacitance(const ModelParamsT<T>& p, const PouchGeome
   const T k_z = eps * p.w_m / (T(2) * p.t_m);
   PouchCapacitance<T> o;
   o.C_z = k_z * g.l_e;
-  const T sin_a = g.l_h / g.s;
-  const T ds_dq = -g.dle_dq;
-  const T dsin_dq = (g.dlh_dq * g.s - g.l_h * ds_dq) / (g.s * g.s);
+  const T& sin_a = g.sin_a;
+  const T& dsin_dq = g.dsina_dq;
   const T free_len = p.L_e_m - g.l_e;
   const T x = free_len * sin_a / p.t_m;
   const T dx_dq = (-g.dle_dq * sin_a + free_len * dsin_dq) / p.t_m;

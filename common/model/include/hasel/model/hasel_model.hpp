@@ -65,14 +65,20 @@ class HaselModelT {
   T full_zip_stroke() const { return p_.n_pouches * model::full_zip_stroke(p_); }
 
   StrokeTerms<T> stroke_terms(const T& q) const {
+    const T qu = q / p_.n_pouches;
+    const PouchGeometry<T> g = pouch_geometry(p_, qu, &w_hint_);
+    return stroke_terms_from(qu, g, pouch_capacitance(p_, g));
+  }
+
+  /// The same terms from one pouch's geometry and capacitance at the pouch stroke qu = q/N,
+  /// computed elsewhere (e.g. once per measured sample when the geometry is not estimated).
+  StrokeTerms<T> stroke_terms_from(const T& qu, const PouchGeometry<T>& g,
+                                   const PouchCapacitance<T>& c) const {
     const T N = p_.n_pouches;
-    const T qu = q / N;
     StrokeTerms<T> o;
-    o.pouch = pouch_geometry(p_, qu, &w_hint_);
-    const auto c = pouch_capacitance(p_, o.pouch);
+    o.pouch = g;
     o.C = N * c.C;
     o.dC_dq = c.dC_dq;
-    const auto& g = o.pouch;
     const T xi_v = p_.v.phi1_m_per_kg * m_ + p_.v.phi0_m;
     const T xi_h = p_.h.phi1_m_per_kg * m_ + p_.h.phi0_m;
     const T dv = g.l_v - xi_v;

@@ -3,7 +3,8 @@
 //   {
 //     "schema": "hasel-model/1",
 //     "description": "...",
-//     "geometry":   {"L_p_m":..., "L_e_m":..., "w_m":..., "t_m":..., "A_m2":..., "n_pouches":...},
+//     "geometry":   {"kind": "diamond" | "arc" (optional, default "diamond"; geometry.hpp),
+//                    "L_p_m":..., "L_e_m":..., "w_m":..., "t_m":..., "A_m2":..., "n_pouches":...},
 //     "electrical": {"eps_r":..., "eps_0_F_per_m":..., "r_ohm":...},
 //     "environment":{"g_m_per_s2":...},                                       (optional)
 //     "springs": {"v": {"phi1_m_per_kg":..., "phi0_m":..., "theta1_N_per_m2":...,

@@ -30,6 +30,12 @@ struct SpringDamperT {
   }
 };
 
+/// Cross-section of the fluid-filled part of a pouch (geometry.hpp).
+enum class GeometryKind {
+  kDiamond,  ///< the paper's diamond (eqs. 1-5), model file "diamond" (default)
+  kArc,      ///< two circular arcs (Kellaris et al. 2018/2019, Peano-HASEL), model file "arc"
+};
+
 /// One pouch (Fig. 2a) and the stack it is part of.
 ///
 /// The rig is a stack of `n_pouches` identical pouches, mechanically in series (strokes add,
@@ -38,6 +44,7 @@ struct SpringDamperT {
 template <typename T>
 struct ModelParamsT {
   // Geometry (Table I; A is not published, see README "Parameter choices").
+  GeometryKind kind{GeometryKind::kDiamond};  ///< cross-section (not a number: no scalar)
   T L_p_m{0.012};        ///< pouch length
   T L_e_m{0.006};        ///< electrode length (Table I's 0.06 m cannot fit a 0.012 m pouch)
   T w_m{0.05};           ///< pouch and electrode width
@@ -58,6 +65,7 @@ struct ModelParamsT {
   template <typename U, typename F>
   ModelParamsT<U> map(F f) const {
     ModelParamsT<U> o;
+    o.kind = kind;
     o.L_p_m = f(L_p_m);
     o.L_e_m = f(L_e_m);
     o.w_m = f(w_m);
