@@ -65,6 +65,7 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool 
   now.specs = specs;
   now.integrator.substeps = 1;
   now.num_threads = 2;
+  now.cost_only_line_search = true;  // not the library default (identify.hpp)
   // The previous configuration: the same identification with the geometry (eq. 5 inverse,
   // C(q)) evaluated in the Jet type at every residual instead of solved in double and lifted
   // (and tabulated for the integrator's Newton iterations), and Ceres' cubic line search.

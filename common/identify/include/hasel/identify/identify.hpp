@@ -114,8 +114,9 @@ struct IdentifyOptions {
   bool reuse_geometry = true;
   /// With bounds, Ceres follows a step that leaves the box by a line search along the
   /// projected step; quadratic interpolation there needs only costs, the cubic one (false) a
-  /// full Jacobian at every trial point.
-  bool cost_only_line_search = true;
+  /// full Jacobian at every trial point. Off by default: with it on, the synthetic round trip
+  /// (IdentifySynthetic) stopped with its damping coefficients 10 standard errors off.
+  bool cost_only_line_search = false;
   std::function<void(const Progress&)> progress;  ///< called every iteration
 };
 
