@@ -26,6 +26,12 @@ hasel_add_gtest(test_stages
   SOURCES test_stages.cpp
   LIBS hasel_discrepancy hasel_identify hasel_model hasel_io
   LABELS discrepancy)
+# Every channel votes; the output effects (baseline drift, current offset, dielectric
+# absorption) hidden in other forms; retention from the CVODE simulator not named as creep.
+hasel_add_gtest(test_channels
+  SOURCES test_channels.cpp
+  LIBS hasel_discrepancy hasel_identify hasel_sim hasel_model hasel_io
+  LABELS discrepancy)
 # Practical significance, bounds, the remainder once named; effect-free records of the CVODE
 # simulator with an ADC's quantisation.
 hasel_add_gtest(test_significance

@@ -25,6 +25,8 @@ struct DiagnoseArgs {
   double mass_kg = 0, rate_Hz = 0, fit_rate_Hz = 0, t_begin_s = 0, t_end_s = 0;
   bool no_current = false, quiet = false, no_plot = false;
   double tolerance_q_m = 0, tolerance_i_A = 0, min_contribution_sigma = 0.5, max_rel_se = 0.3;
+  double vote_share = 0.3;
+  bool no_channel_vote = false;
   int rounds = 2, max_iterations = 40, threads = 2, substeps = 2;
 };
 
@@ -81,6 +83,8 @@ void run_diagnose(const DiagnoseArgs& a) {
   o.tolerance_i_A = a.tolerance_i_A;
   o.min_contribution_sigma = a.min_contribution_sigma;
   o.max_rel_se = a.max_rel_se;
+  o.vote_share = a.vote_share;
+  o.channel_vote = !a.no_channel_vote;
   if (!a.quiet)
     o.progress = [](const std::string& s) {
       std::printf("%s\n", s.c_str());
@@ -140,6 +144,10 @@ void register_diagnose(CLI::App& app) {
                   "and by more than this many noise sigmas rms")->capture_default_str()->check(CLI::NonNegativeNumber);
   sub->add_option("--max-rel-se", a->max_rel_se,
                   "never named with a relative standard error above this")->capture_default_str()->check(CLI::PositiveNumber);
+  sub->add_option("--vote-share", a->vote_share,
+                  "share of a channel's excess chi2 a candidate must remove to count as explaining it (channel vote)")
+      ->check(CLI::Range(0.01, 1.0));
+  sub->add_flag("--no-channel-vote", a->no_channel_vote, "rank by the joint score only (no per-channel vote)");
   sub->add_flag("--no-current", a->no_current, "fit and test the stroke only (untrusted current monitor)");
   sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
   sub->add_flag("--no-plot", a->no_plot, "do not draw the figures");

@@ -40,6 +40,11 @@ std::map<Effect, std::vector<std::vector<std::pair<EffectParamId, double>>>> siz
       {Effect::kCoulombFriction, {{{E::kCoulombF, 0.04}}, {{E::kCoulombF, 0.25}}}},
       {Effect::kAmplifierCurrentLimit, {{{E::kIMax, 0.6 * i_peak}}, {{E::kIMax, 0.3 * i_peak}}}},
       {Effect::kHysteresis, {{{E::kHystF, 0.03}, {E::kHystX, 5e-5}}, {{E::kHystF, 0.15}, {E::kHystX, 2e-4}}}},
+      {Effect::kSensorBaselineDrift, {{{E::kDriftRate, 1e-6}}, {{E::kDriftRate, 3e-6}, {E::kDriftCurv, -1.5e-7}}}},
+      {Effect::kCurrentOffset, {{{E::kCurrentOffset, 4e-6}}, {{E::kCurrentOffset, -8e-6}}}},
+      {Effect::kDielectricAbsorption,
+       {{{E::kAbsKappa1, 20.0}, {E::kAbsTau1, 0.3}, {E::kAbsKappa2, 100.0}, {E::kAbsTau2, 5.0}},
+        {{E::kAbsKappa1, 40.0}, {E::kAbsTau1, 0.15}, {E::kAbsKappa2, 200.0}, {E::kAbsTau2, 10.0}}}},
   };
 }
 

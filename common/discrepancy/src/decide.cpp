@@ -33,6 +33,54 @@ CandidateResult evidence(const Job& j, int round, const State& S, const Baseline
   return cr;
 }
 
+int channel_vote(const CandidateResult& a, const CandidateResult& b, const State& S, const DiagnoseOptions& opt,
+                 std::string* why) {
+  struct Ch {
+    const char* name;
+    double before, after_a, after_b, n;
+  };
+  const double nq = static_cast<double>(S.fit.nq + S.hold.nq), ni = static_cast<double>(S.fit.ni + S.hold.ni);
+  const Ch ch[2] = {{"q", S.fit.q + S.hold.q - nq, a.chi2_q_fit + a.chi2_q_holdout - nq,
+                     b.chi2_q_fit + b.chi2_q_holdout - nq, nq},
+                    {"i", S.fit.i + S.hold.i - ni, a.chi2_i_fit + a.chi2_i_holdout - ni,
+                     b.chi2_i_fit + b.chi2_i_holdout - ni, ni}};
+  // A channel where both explain at least vote_share of the excess: their signatures coincide
+  // there. A channel that decides: a decisive, material difference where the loser's signature
+  // is absent (it explains less than vote_share, or adds an excess that is not there).
+  int coincide = -1, prefers_a = -1, prefers_b = -1;
+  double share_a[2] = {0, 0}, share_b[2] = {0, 0};
+  for (int c = 0; c < 2; ++c) {
+    if (ch[c].n <= 0) continue;
+    // Gains measured against what the channel carries (never less than its noise fluctuation).
+    const double scale = std::max(std::max(0.0, ch[c].before), std::sqrt(2.0 * ch[c].n));
+    const double ga = std::max(0.0, ch[c].before) - std::max(0.0, ch[c].after_a);
+    const double gb = std::max(0.0, ch[c].before) - std::max(0.0, ch[c].after_b);
+    share_a[c] = ga / scale;
+    share_b[c] = gb / scale;
+    // A difference decides when it is decisive in chi-square and a material share of the channel;
+    // a candidate that adds an excess where there is none loses the channel too (gain < 0).
+    const double diff = ga - gb;
+    const bool material = std::abs(diff) > std::max(opt.margin, opt.vote_share * scale);
+    const bool both = share_a[c] >= opt.vote_share && share_b[c] >= opt.vote_share;
+    if (both) coincide = c;
+    else if (material && diff > 0) prefers_a = c;
+    else if (material && diff < 0) prefers_b = c;
+  }
+  if (coincide < 0 || (prefers_a >= 0 && prefers_b >= 0) || (prefers_a < 0 && prefers_b < 0)) return 0;
+  const int c = prefers_a >= 0 ? prefers_a : prefers_b;
+  if (why) {
+    char buf[400];
+    std::snprintf(buf, sizeof buf,
+                  "every channel votes: %s and %s both explain %s (%.0f %% and %.0f %% of its excess); %s decides for %s "
+                  "(%.0f %% against %.0f %%)",
+                  a.effect.c_str(), b.effect.c_str(), ch[coincide].name, 100 * share_a[coincide],
+                  100 * share_b[coincide], ch[c].name, prefers_a >= 0 ? a.effect.c_str() : b.effect.c_str(),
+                  100 * (prefers_a >= 0 ? share_a[c] : share_b[c]), 100 * (prefers_a >= 0 ? share_b[c] : share_a[c]));
+    *why = buf;
+  }
+  return prefers_a >= 0 ? +1 : -1;
+}
+
 Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, const Baseline& B, int round,
                          const DiagnoseOptions& opt,
                          const std::function<Significance(const CandidateResult&)>& check) {
@@ -43,12 +91,33 @@ Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, c
   });
   d.results = std::move(results);
   if (d.results.empty()) return d;
+  // Every channel votes: of two finalists that explain the same channel, the one the other
+  // channel prefers (decisively) ranks first, whatever the joint score says; that channel's
+  // verdict is also the margin between them.
+  bool vote_margin = false;
+  if (opt.channel_vote)
+    for (std::size_t k = 1; k < d.results.size() && d.results[k].finalist; ++k) {
+      std::string why;
+      const int v = channel_vote(d.results[0], d.results[k], S, opt, &why);
+      if (v < 0) {
+        std::swap(d.results[0], d.results[k]);
+        std::swap(d.results[1], d.results[k]);  // the outvoted one is the runner-up
+        d.vote = why;
+        vote_margin = true;
+      } else if (v > 0 && k == 1) {
+        d.vote = why;
+        vote_margin = true;
+      }
+    }
   auto& c1 = d.results[0];
+  if (!d.vote.empty()) c1.notes.push_back(d.vote);
   d.decisive = c1.delta_score > opt.decisive;
   // Clear margin: the runner-up is worse by the absolute margin and by 10 % of what the best
-  // candidate still leaves unexplained (its excess chi-square over the noise).
+  // candidate still leaves unexplained (its excess chi-square over the noise), or the channel
+  // vote separated them.
   const double c1_excess = std::max(0.0, c1.chi2_fit + c1.chi2_holdout - B.n_total);
-  d.margin_ok = d.results.size() < 2 || d.results[1].score - c1.score > std::max(opt.margin, 0.1 * c1_excess);
+  d.margin_ok = d.results.size() < 2 || vote_margin ||
+                d.results[1].score - c1.score > std::max(opt.margin, 0.1 * c1_excess);
   Chi2 f1{c1.chi2_q_fit, c1.chi2_i_fit, B.fit.fit.nq, B.fit.fit.ni};
   Chi2 h1{c1.chi2_q_holdout, c1.chi2_i_holdout, B.fit.hold.nq, B.fit.hold.ni};
   d.total_explained = explained_fraction(excess_of(B.fit.fit, B.fit.hold), excess_of(f1, h1), B.excess_floor);
@@ -63,7 +132,7 @@ Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, c
     c1.identifiable = sg.identifiable;
     c1.contribution_q_sigma = sg.contribution_q_sigma;
     c1.contribution_i_sigma = sg.contribution_i_sigma;
-    c1.notes = sg.notes;
+    c1.notes.insert(c1.notes.end(), sg.notes.begin(), sg.notes.end());
     if (!sg.ok()) {
       d.insignificant = !sg.practical;
       d.unidentifiable = !sg.identifiable;

@@ -72,6 +72,10 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
       insignificant = (S.named.empty() && c.explained >= opt.explained &&
                        remainder_consistent(f, h, opt, nullptr, B.input_floor_fit, B.input_floor_hold)) ||
                       practically_clean(D.experiments, opt);
+    } else if (d.action == Decision::kStop && S.named.empty() && practically_clean(D.experiments, opt)) {
+      // Nothing named and nothing explains enough, but what is there is itself below the
+      // practical threshold on every record and channel: not a discrepancy a user can act on.
+      insignificant = true;
     }
     for (const auto& n : d.results[0].notes) say("  " + n);
     for (const auto& r : d.results) D.candidates.push_back(r);

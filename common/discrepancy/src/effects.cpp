@@ -22,14 +22,19 @@ const std::vector<Probe>& probes() {
       {Effect::kCoulombFriction, "a very slow triangle wave (friction: stick-slip and a stroke-vs-voltage loop whose width does not shrink with frequency)"},
       {Effect::kAmplifierCurrentLimit, "fast voltage steps and ramps of several slopes with the command as v_V and the current recorded (a current limit clips |i| at I_max and delays the stroke only while it clips; slow signals show nothing)"},
       {Effect::kHysteresis, "a slow triangle wave with a partial reversal, then long holds (hysteresis: a rate-independent loop and offsets that persist in holds, where smoothed friction and creep relax)"},
+      {Effect::kSensorBaselineDrift, "a long record at 0 V (and one long hold) with the position sensor on (a baseline drift moves the reading with no voltage and no current)"},
+      {Effect::kCurrentOffset, "DC holds at two or more voltage levels with the current recorded (an offset is the same at every level; leakage grows with V)"},
+      {Effect::kDielectricAbsorption, "a long DC hold then V -> 0 with the current recorded and the stroke watched (absorption: a current decaying with two time constants after each step, no stroke drift; retention drifts the stroke too)"},
   };
   return k;
 }
 /// Name and bounds from the model's table (hasel/model/effects.hpp), fitting data from here.
-EffectParamInfo param(EffectParamId id, double scale, std::vector<double> starts, double tolerance = 0) {
+EffectParamInfo param(EffectParamId id, double scale, std::vector<double> starts, double tolerance = 0,
+                      bool may_vanish = false, int companion = -1) {
   for (const auto& es : model::effect_specs())
     for (const auto& ps : es.params)
-      if (ps.id == id) return {id, ps.key, ps.lower, ps.upper, scale, std::move(starts), tolerance};
+      if (ps.id == id)
+        return {id, ps.key, ps.lower, ps.upper, scale, std::move(starts), tolerance, may_vanish, companion};
   throw std::logic_error("effect parameter without a model spec");
 }
 }  // namespace
@@ -75,6 +80,22 @@ const std::vector<EffectInfo>& catalogue() {
        "storage F_h x_h w^2/2, dissipation F_h |qdot|_e w^2",
        "stroke short of nominal on the side it came from, persisting through holds (no relaxation); a stroke-vs-voltage loop that does not shrink at low frequency; no current signature",
        {param(E::kHystF, 0.1, {0.02, 0.1, 0.3}), param(E::kHystX, 1e-4, {2e-5, 2e-4})}, 1},
+      {Effect::kSensorBaselineDrift, "sensor_baseline_drift",
+       "the position sensor's baseline drifts: q_meas += r_d s + c_d s^2, s = time since the record's first sample (each experiment drifts from its own start)",
+       "a slowly growing stroke offset in every record, also at 0 V and in rest (where the model is pinned at q = 0); no current signature",
+       {param(E::kDriftRate, 1e-6, {0.0}, 0, true), param(E::kDriftCurv, 1e-7, {0.0}, 0, true)}, 0},
+      {Effect::kCurrentOffset, "current_offset",
+       "the current monitor reads an offset while the amplifier drives: i_meas += I_0 V^2/(V^2 + V_s^2), V_s = 50 V fixed "
+       "(the zero-voltage calibration removes what it reads at 0 V; without quiet samples at 0 V this is the monitor's whole offset)",
+       "a constant current residual at every non-zero voltage, the same at every level (leakage grows with V); no stroke signature",
+       {param(E::kCurrentOffset, 1e-6, {1e-6, -1e-6})}, 0},
+      {Effect::kDielectricAbsorption, "dielectric_absorption",
+       "two Debye branches in the film's bulk across the electrodes, capacitance kappa_k C(0) in series with r_k (tau_k = r_k kappa_k C(0)), "
+       "independent of the zipping: tau_k u_k dot = V - u_k, i += sum_k kappa_k C(0) (V - u_k)/tau_k; tau_1 in [0.01, 1] s, tau_2 in [1, 300] s "
+       "(C(0), the unzipped capacitance, is small: kappa_k of tens to hundreds are the film's bulk)",
+       "after every voltage step a current decaying with two time constants (fast and slow), the same sign as the step; no stroke signature (charge_retention moves the stroke too)",
+       {param(E::kAbsKappa1, 30.0, {30.0}), param(E::kAbsTau1, 0.3, {0.1, 0.5}, 0, false, 0),
+        param(E::kAbsKappa2, 30.0, {30.0}, 0, true), param(E::kAbsTau2, 10.0, {3.0, 20.0}, 0, false, 2)}, 0},
   };
   return k;
 }

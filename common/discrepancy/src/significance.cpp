@@ -81,13 +81,31 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
                       ": below the practical threshold (the larger of " + num(opt.min_contribution_sigma) +
                       " sigma, the sensor resolution and the tolerance)");
   }
+  // Which of the effect's shape parameters vanish (within the bound rule's sigmas of their
+  // neutral value): that member of the family, reported, not a reason to call it undetermined.
+  std::vector<bool> vanished(info.params.size(), false);
+  for (std::size_t k = 0; k < j.Q.fp.size(); ++k)
+    for (std::size_t a = 0; a < info.params.size(); ++a)
+      if (!j.Q.fp[k].nominal && j.Q.fp[k].eid == info.params[a].id && info.params[a].may_vanish) {
+        const double v = j.fo.z[k] * j.Q.fp[k].scale;
+        vanished[a] = std::abs(v - neutral_of(info.params[a].id)) <= opt.bound_sigmas * j.fo.sigma[k];
+      }
+  std::size_t determined = 0, own = 0;
   for (std::size_t k = 0; k < j.Q.fp.size(); ++k) {
     const auto& f = j.Q.fp[k];
     const EffectParamInfo* pi = nullptr;
-    for (const auto& p : info.params)
-      if (!f.nominal && f.eid == p.id) pi = &p;
+    std::size_t a = 0;
+    for (std::size_t b = 0; b < info.params.size(); ++b)
+      if (!f.nominal && f.eid == info.params[b].id) { pi = &info.params[b]; a = b; }
     if (!pi) continue;
+    ++own;
     const double v = j.fo.z[k] * f.scale, sd = j.fo.sigma[k];
+    if (vanished[a] || (pi->companion >= 0 && vanished[static_cast<std::size_t>(pi->companion)])) {
+      s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) + (vanished[a] ? " is consistent with " + num(neutral_of(pi->id)) + ": that term is absent (a member of the family without it)"
+                                     : ": its term's strength is consistent with 0, so it is not determined and not needed"));
+      continue;
+    }
+    ++determined;
     const double range = f.hi - f.lo;
     const double near = std::max(opt.bound_sigmas * sd, 1e-6 * range);
     const bool at_lo = std::isfinite(f.lo) && v - f.lo <= near && f.lo != neutral_of(pi->id);
@@ -111,6 +129,11 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
       s.notes.push_back(f.name + " = " + num(v) + " differs from its nominal " + num(neutral_of(pi->id)) + " by " +
                         num(dev) + ", within its engineering tolerance " + num(pi->tolerance));
     }
+  }
+  if (own > 0 && determined == 0) {
+    s.identifiable = false;
+    s.notes.push_back(info.name + ": every parameter is consistent with its neutral value; " + probe_experiment(j.effect) +
+                      " would decide");
   }
   return s;
 }

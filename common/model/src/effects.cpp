@@ -22,6 +22,12 @@ const std::vector<EffectSpec>& effect_specs() {
        {{E::kIMax, "I_max_A", 1e-7, 1.0}}, 0},
       {Effect::kHysteresis, "hysteresis",
        {{E::kHystF, "F_h_N", 0.0, 10.0}, {E::kHystX, "x_h_m", 1e-6, 1e-2}}, 1},
+      {Effect::kSensorBaselineDrift, "sensor_baseline_drift",
+       {{E::kDriftRate, "r_d_m_per_s", -1e-4, 1e-4}, {E::kDriftCurv, "c_d_m_per_s2", -1e-5, 1e-5}}, 0},
+      {Effect::kCurrentOffset, "current_offset", {{E::kCurrentOffset, "I_0_A", -1e-3, 1e-3}}, 0},
+      {Effect::kDielectricAbsorption, "dielectric_absorption",
+       {{E::kAbsKappa1, "kappa_1", 0.0, 2000.0}, {E::kAbsTau1, "tau_1_s", 0.01, 1.0},
+        {E::kAbsKappa2, "kappa_2", 0.0, 2000.0}, {E::kAbsTau2, "tau_2_s", 1.0, 300.0}}, 0},
   };
   return k;
 }
@@ -80,6 +86,7 @@ nlohmann::json effect_json(Effect e, const EffectParams& p) {
   for (const auto& ps : spec.params) par[ps.key] = p[ps.id];
   if (e == Effect::kCoulombFriction) par["v_eps_m_per_s"] = kCoulombVelocity;
   if (e == Effect::kHysteresis) par["v_h_m_per_s"] = kHysteresisVelocity;
+  if (e == Effect::kCurrentOffset) par["V_s_V"] = kOffsetVoltage;
   j["parameters"] = par;
   return j;
 }

@@ -37,9 +37,26 @@ Integrator parse_integrator(const std::string& name) {
   throw std::invalid_argument("integrator '" + name + "': must be cvode or rodas4");
 }
 
+namespace {
+/// The output effects (sensor_baseline_drift, current_offset, dielectric_absorption) are fitted
+/// by the discrepancy workflow on its outputs; this simulator does not produce them, and a
+/// model file that carries one is refused rather than simulated without it.
+const model::EffectParams& simulated_effects(const model::EffectParams& e) {
+  if (model::any_output_effect(e)) {
+    std::string names;
+    for (auto x : {model::Effect::kSensorBaselineDrift, model::Effect::kCurrentOffset, model::Effect::kDielectricAbsorption})
+      if (e.on(x)) names += std::string(names.empty() ? "" : ", ") + model::effect_spec(x).name;
+    throw std::invalid_argument("Simulator: effect(s) " + names +
+                                " act on the measured outputs only and are not simulated here (remove them from the model "
+                                "file's effects, or use hasel diagnose / the quasi-static integrator)");
+  }
+  return e;
+}
+}  // namespace
+
 Simulator::Impl::Impl(model::ModelParams p, model::EffectParams e, double m, SimOptions o)
     : params(p),
-      effects(e),
+      effects(simulated_effects(e)),
       with_effects(e.any()),
       n(e.any() ? kNE : kN),
       C0(model::HaselModel(p, 0.1).capacitance(0.0)),

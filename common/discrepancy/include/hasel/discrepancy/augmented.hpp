@@ -331,6 +331,7 @@ AugTrajectory<T> simulate_augmented_n(const model::ModelParamsT<T>& params,
   } else {
     out.q = out.q_true;
   }
+  model::add_output_effects(effects, C0, t, v, out.q, out.i);
   return out;
 }
 

@@ -33,6 +33,10 @@ struct DiagnoseOptions {
   int num_threads = 2;          ///< candidates fitted in parallel
   double decisive = 10.0;       ///< score improvement over the baseline to call evidence decisive
   double margin = 10.0;         ///< and over the runner-up (also >= 10 % of the best's excess chi2)
+  /// Every channel votes (stages::channel_vote): of two finalists that explain the same channel,
+  /// the channel where one's signature is absent decides between them.
+  bool channel_vote = true;
+  double vote_share = 0.3;      ///< share of a channel's excess that counts as explaining it
   double explained = 0.8;       ///< fraction of the excess chi-square the effect must remove
   double noise_tolerance = 0.1; ///< chi2_red <= 1 + max(this, 5 sqrt(2/n)): consistent with noise
   double ljung_box_z = 4.0;     ///< and the Ljung-Box statistic below this many sigmas

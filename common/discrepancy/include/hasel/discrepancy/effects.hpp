@@ -37,6 +37,14 @@ struct EffectParamInfo {
   /// Engineering tolerance: a value within this of the nominal (neutral) value is not a
   /// discrepancy a user can act on (0: none; the contribution threshold decides).
   double tolerance = 0;
+  /// A shape parameter of the family that may vanish (a second relaxation branch, a drift's
+  /// curvature): when its estimate is within the bound rule's sigmas of its neutral value it
+  /// is reported as absent (this member of the family) rather than making the effect
+  /// undetermined.
+  bool may_vanish = false;
+  /// Index (within the effect) of the parameter whose vanishing makes this one meaningless
+  /// (a branch's time constant when its strength vanishes); -1: none.
+  int companion = -1;
 };
 
 struct EffectInfo {

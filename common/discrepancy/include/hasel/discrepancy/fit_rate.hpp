@@ -102,8 +102,17 @@ AugTrajectory<T> simulate_record(const model::ModelParamsT<T>& p, EffectParamsT<
   const bool delay = e.on(Effect::kSensorDelay);
   const T tau = e[EffectParamId::kDelay];
   e.active &= ~(1u << static_cast<int>(Effect::kSensorDelay));
+  // The baseline drift is added to the measured stroke here (simulate_augmented's q is
+  // replaced); the current's output effects stay in the simulation (mapped below).
+  EffectParamsT<T> drift = e;
+  drift.active &= 1u << static_cast<int>(Effect::kSensorBaselineDrift);
+  e.active &= ~(1u << static_cast<int>(Effect::kSensorBaselineDrift));
   auto tr = simulate_augmented<T>(p, e, mass_kg, t, v, integ, loads);
   tr.q = measured_stroke(tr.q_true, delay, tau, dt, w);
+  if (drift.any()) {
+    std::vector<T> none;
+    model::add_output_effects(drift, 0.0, t, v, tr.q, none);
+  }
   if (interval_current && tr.i.size() > 1) {
     const std::size_t n = tr.i.size();
     std::vector<T> cap(n, T(0));

@@ -249,7 +249,16 @@ struct Decision {
   std::string stop_reason;
   bool insignificant = false;            ///< the best was decisive but does not matter
   bool unidentifiable = false;           ///< the best was decisive but not determined
+  std::string vote;                      ///< the channel vote that ranked the top two, if any
 };
+/// The channel vote between two candidates fitted on the same state S: per channel (q, i) the
+/// excess chi-square over the noise each removes. When both explain one channel (each at least
+/// opt.vote_share of its excess) and the other channel decisively prefers one (a difference
+/// above opt.margin and opt.vote_share of that channel's excess), +1 (a) or -1 (b); 0 when no
+/// channel decides (or they are complementary: each preferred on its own channel). `why`: the
+/// sentence for the report.
+int channel_vote(const CandidateResult& a, const CandidateResult& b, const State& S, const DiagnoseOptions& opt,
+                 std::string* why = nullptr);
 /// Ranks a round's evidence and decides: name the best, call it ambiguous, or stop. The best
 /// candidate is named only if `check` (its significance, called for it alone when it would be
 /// named or called ambiguous) passes; its notes go into the best result.

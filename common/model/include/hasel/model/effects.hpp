@@ -27,6 +27,17 @@
 //                        x_h wdot = qdot - |qdot|_e w,  |qdot|_e = sqrt(qdot^2 + v_h^2) - v_h,
 //                        storage F_h x_h w^2/2 (the pre-sliding spring k_h = F_h/x_h),
 //                        dissipation F_h |qdot|_e w^2 (rate-independent for |qdot| >> v_h)
+// Output effects (what the instruments add; no energy, no state of the actuator), with s = t - t_0
+// the time since the record's first sample:
+//   sensor_baseline_drift  q_meas += r_d s + c_d s^2                    (position sensor)
+//   current_offset       i_meas += I_0 V^2 / (V^2 + V_s^2), V_s = 50 V fixed (current monitor
+//                        offset while the amplifier drives; the zero-voltage calibration does
+//                        not see it)
+//   dielectric_absorption  two Debye branches in the film's bulk, capacitance kappa_k C(0) in
+//                        series with r_k across the electrodes, independent of the zipping (no
+//                        force on the front, unlike charge_retention): tau_k u_k dot = V - u_k,
+//                        i_meas += sum_k kappa_k C(0) (V - u_k) / tau_k (tau_1 <= 1 s <= tau_2);
+//                        storage kappa_k C(0) u_k^2 / 2, dissipation kappa_k C(0) (V - u_k)^2 / tau_k
 #pragma once
 
 #include <cmath>
@@ -47,8 +58,11 @@ enum class Effect : int {
   kCoulombFriction,        ///< smoothed Coulomb friction F_c tanh(qdot / v_eps)
   kAmplifierCurrentLimit,  ///< amplifier output current saturates at I_max
   kHysteresis,             ///< Dahl element (F_h, x_h), one internal state
+  kSensorBaselineDrift,    ///< q measured += r_d s + c_d s^2 (s: time since the record's start)
+  kCurrentOffset,          ///< i measured += I_0 V^2 / (V^2 + V_s^2)
+  kDielectricAbsorption,   ///< two bulk Debye branches (kappa_k C(0), tau_k): current only
 };
-constexpr int kNumEffects = 9;
+constexpr int kNumEffects = 12;
 
 /// Effect parameters (one slot each).
 enum class EffectParamId : int {
@@ -64,20 +78,30 @@ enum class EffectParamId : int {
   kIMax,           ///< I_max [A]
   kHystF,          ///< F_h [N]
   kHystX,          ///< x_h = F_h / k_h [m]
+  kDriftRate,      ///< r_d [m/s]
+  kDriftCurv,      ///< c_d [m/s^2]
+  kCurrentOffset,  ///< I_0 [A]
+  kAbsKappa1,      ///< kappa_1 [-]
+  kAbsTau1,        ///< tau_1 [s]
+  kAbsKappa2,      ///< kappa_2 [-]
+  kAbsTau2,        ///< tau_2 [s]
 };
-constexpr int kNumEffectParams = 12;
+constexpr int kNumEffectParams = 19;
 
 /// Smoothing velocity of the Coulomb friction [m/s] (fixed, not identified).
 constexpr double kCoulombVelocity = 1e-3;
 /// Smoothing velocity of |qdot| in the hysteresis element [m/s] (fixed, not identified).
 constexpr double kHysteresisVelocity = 1e-5;
+/// Voltage above which the current_offset is on (V_s in V^2 / (V^2 + V_s^2)) [V] (fixed).
+constexpr double kOffsetVoltage = 50.0;
 
 /// All effect parameters; `active` says which effects are on. The neutral values (effect off
 /// or at these values) give the nominal model.
 template <typename T>
 struct EffectParamsT {
-  T v[kNumEffectParams] = {T(1), T(0), T(0), T(0),   T(1), T(0),
-                           T(0), T(1), T(0), T(1.0), T(0), T(1e-4)};
+  T v[kNumEffectParams] = {T(1), T(0), T(0), T(0),   T(1), T(0),   T(0),
+                           T(1), T(0), T(1.0), T(0), T(1e-4), T(0), T(0),
+                           T(0), T(0), T(0.3), T(0), T(10.0)};
   T& operator[](EffectParamId id) { return v[static_cast<int>(id)]; }
   const T& operator[](EffectParamId id) const { return v[static_cast<int>(id)]; }
   unsigned active = 0;
@@ -213,6 +237,54 @@ EffectRates<T> effect_rates(const EffectParamsT<T>& e, double C0, const T& q, co
     o.dissipated += F * s * w * w;
   }
   return o;
+}
+
+/// Whether e carries an output effect (sensor_baseline_drift, current_offset,
+/// dielectric_absorption): the fitting integrator applies them to its outputs
+/// (add_output_effects); the CVODE simulator does not simulate them.
+template <typename T>
+bool any_output_effect(const EffectParamsT<T>& e) {
+  return e.on(Effect::kSensorBaselineDrift) || e.on(Effect::kCurrentOffset) ||
+         e.on(Effect::kDielectricAbsorption);
+}
+
+/// Adds the output effects to a record's predicted stroke q and current i, sampled at t with
+/// the applied voltage v (linear between samples; the absorption branches start at equilibrium
+/// u_k = v[0] and are integrated exactly for the piecewise-linear v). i is the point current
+/// at t_k (callers that need the interval mean map it afterwards).
+template <typename T>
+void add_output_effects(const EffectParamsT<T>& e, double C0, const std::vector<double>& t,
+                        const std::vector<double>& v, std::vector<T>& q, std::vector<T>& i) {
+  using E = EffectParamId;
+  const std::size_t n = t.size();
+  if (n == 0) return;
+  if (e.on(Effect::kSensorBaselineDrift))
+    for (std::size_t k = 0; k < n && k < q.size(); ++k) {
+      const T s(t[k] - t[0]);
+      q[k] += e[E::kDriftRate] * s + e[E::kDriftCurv] * s * s;
+    }
+  if (e.on(Effect::kCurrentOffset))
+    for (std::size_t k = 0; k < n && k < i.size(); ++k) {
+      const double v2 = v[k] * v[k];
+      i[k] += e[E::kCurrentOffset] * T(v2 / (v2 + kOffsetVoltage * kOffsetVoltage));
+    }
+  if (e.on(Effect::kDielectricAbsorption) && i.size() >= n) {
+    using std::exp;
+    const T kap[2] = {e[E::kAbsKappa1], e[E::kAbsKappa2]};
+    const T tau[2] = {e[E::kAbsTau1], e[E::kAbsTau2]};
+    for (int b = 0; b < 2; ++b) {
+      T u(v[0]);
+      for (std::size_t k = 0; k < n; ++k) {
+        if (k > 0) {
+          const double h = t[k] - t[k - 1];
+          const double slope = h > 0 ? (v[k] - v[k - 1]) / h : 0.0;
+          const T a = exp(-T(h) / tau[b]);
+          u = T(v[k]) - tau[b] * T(slope) + (u - T(v[k - 1]) + tau[b] * T(slope)) * a;
+        }
+        i[k] += kap[b] * T(C0) * (T(v[k]) - u) / tau[b];
+      }
+    }
+  }
 }
 
 }  // namespace hasel::model
