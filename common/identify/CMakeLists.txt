@@ -1,6 +1,6 @@
 # hasel_identify: fit the model's coefficients to experiments (paper Section IV-B), Ceres.
 add_library(hasel_identify src/parameters.cpp src/experiment_data.cpp src/identify.cpp
-  src/synthetic.cpp)
+  src/electrical_port.cpp src/synthetic.cpp)
 target_include_directories(hasel_identify PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hasel_identify PUBLIC hasel_model hasel_io Ceres::ceres Eigen3::Eigen
   PRIVATE hasel_sim)
