@@ -7,6 +7,7 @@
 #include <ostream>
 
 #include "hasel/dds/dds.hpp"
+#include "hasel/dds/security.hpp"
 #include "hasel/observe/tap.hpp"
 
 namespace hasel::recorder {
@@ -31,6 +32,8 @@ observe::TapOptions tap_options(const RecorderConfig& cfg) {
   t.domain = cfg.domain;
   t.tag = cfg.tag;
   t.partitions = cfg.partitions;
+  // HASEL_SECURITY_DIR set: DDS Security with identity "recorder".
+  if (const auto sec = security_from_env("recorder")) t.extra_config_xml = security_config_xml(*sec);
   return t;  // no topic list: all of them
 }
 

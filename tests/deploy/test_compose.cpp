@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "cli.hpp"
+#include "hasel/deploy/compose.hpp"
 #include "hasel/deploy/deployment.hpp"
 #include "hasel/deploy/process.hpp"
 
@@ -79,8 +80,13 @@ std::string strip_comment(const std::string& xml) {  // the generated file: a co
   return s;
 }
 
+// A secured deployment's plan with the material where compose mounts it in the containers.
 json dry_run(const std::string& name, const fs::path& log) {
-  const auto r = deploy_test::run_hasel({"launch", name, "--dry-run"}, log.string(), 60);
+  std::vector<std::string> args = {"launch", name, "--dry-run"};
+  const auto d = hasel::deploy::load_deployment(hasel::deploy::find_deployment(name, kSrc));
+  if (d.security == hasel::deploy::SecurityMode::kRequired)
+    args.insert(args.end(), {"--security", hasel::deploy::ComposeOptions{}.security_mount});
+  const auto r = deploy_test::run_hasel(args, log.string(), 60);
   if (r.status != 0) throw std::runtime_error("hasel launch --dry-run " + name + ": " + r.output);
   return json::parse(r.output);
 }

@@ -57,6 +57,29 @@ std::string load_error(const std::string& file, const std::string& text) {
 
 }  // namespace
 
+// The deployments that can reach hardware run secured: no plan without the material, and with
+// it every process gets HASEL_SECURITY_DIR; the simulations run open unless given the material.
+TEST(DeploymentFile, HardwareDeploymentsRequireSecurity) {
+  for (const char* n : {"rig", "rig-emulated", "shadow"}) {
+    SCOPED_TRACE(n);
+    const auto d = deploy::load_deployment(deploy::find_deployment(n, kSrc));
+    EXPECT_EQ(d.security, deploy::SecurityMode::kRequired);
+    EXPECT_THROW(deploy::make_plan(d, kSrc), deploy::DeploymentError);
+    deploy::Overrides o;
+    o.security_dir = "/tmp/hasel-security";
+    for (const auto& s : deploy::make_plan(d, kSrc, o).processes) {
+      ASSERT_TRUE(s.env.count("HASEL_SECURITY_DIR")) << s.name;
+      EXPECT_EQ(s.env.at("HASEL_SECURITY_DIR"), "/tmp/hasel-security") << s.name;
+    }
+  }
+  for (const char* n : {"sim", "sim-realtime"}) {
+    SCOPED_TRACE(n);
+    const auto d = deploy::load_deployment(deploy::find_deployment(n, kSrc));
+    EXPECT_EQ(d.security, deploy::SecurityMode::kOptional);
+    for (const auto& s : deploy::make_plan(d, kSrc).processes) EXPECT_EQ(s.env.count("HASEL_SECURITY_DIR"), 0u) << s.name;
+  }
+}
+
 TEST(DeploymentFile, ShippedDeploymentsLoadAndPlan) {
   const auto names = deploy::list_deployments(kSrc);
   for (const char* n : {"sim", "sim-realtime", "rig-emulated", "rig", "shadow"}) {
@@ -65,7 +88,9 @@ TEST(DeploymentFile, ShippedDeploymentsLoadAndPlan) {
   for (const auto& n : names) {
     SCOPED_TRACE(n);
     const auto d = deploy::load_deployment(deploy::find_deployment(n, kSrc));
-    const auto p = deploy::make_plan(d, kSrc);
+    deploy::Overrides o;
+    if (d.security == deploy::SecurityMode::kRequired) o.security_dir = "/tmp/hasel-security";
+    const auto p = deploy::make_plan(d, kSrc, o);
     EXPECT_EQ(p.processes.size(), d.services.size());
     EXPECT_EQ(p.network.interface, "lo");
     for (const auto& s : p.processes) {

@@ -1,6 +1,7 @@
 # Multi-process tests: the five services over Cyclone DDS on loopback (label integration).
 # Domain ids 150-169 belong to test_rig.cpp, 170-179 to test_device.cpp (device partitions,
-# IIO backend, shadow twin), 181-186 to test_safe_state.cpp (kill / stop of each service).
+# IIO backend, shadow twin), 181-186 to test_safe_state.cpp (kill / stop of each service),
+# 187-189 and 221 to test_security.cpp (DDS Security, rogue participants).
 hasel_add_gtest(integration_tests SERIAL
   SOURCES test_rig.cpp
   LIBS hasel_service hasel_control_sim hasel_deploy
@@ -13,9 +14,15 @@ hasel_add_gtest(safe_state_tests SERIAL
   SOURCES test_safe_state.cpp
   LIBS hasel_service hasel_deploy
   LABELS integration)
+hasel_add_gtest(security_tests SERIAL
+  SOURCES test_security.cpp
+  LIBS hasel_service hasel_deploy
+  LABELS integration)
+target_compile_definitions(security_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
+add_dependencies(security_tests hasel)
 foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator)
   string(TOUPPER ${svc} SVC)
-  foreach(t integration_tests device_integration_tests safe_state_tests)
+  foreach(t integration_tests device_integration_tests safe_state_tests security_tests)
     target_compile_definitions(${t} PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
     add_dependencies(${t} ${svc})
   endforeach()

@@ -73,7 +73,10 @@ int run_compose(const ComposeArgs& a) {
   bool ok = true;
   for (const auto& n : names) {
     const std::string file = deploy::find_deployment(n, root);
-    const deploy::Plan plan = deploy::make_plan(deploy::load_deployment(file), root);
+    const deploy::Deployment d = deploy::load_deployment(file);
+    deploy::Overrides o;
+    if (d.security == deploy::SecurityMode::kRequired) o.security_dir = deploy::ComposeOptions{}.security_mount;
+    const deploy::Plan plan = deploy::make_plan(d, root, o);
     if (a.output == "-") {
       deploy::ComposeOptions opt;
       opt.compose_dir = fs::current_path().string();

@@ -68,6 +68,7 @@ struct LaunchArgs {
   bool dashboard = false;
   int dashboard_port = 8642;
   bool overwrite = false;
+  std::string security_dir;  // hasel security init DIR ("" = $HASEL_SECURITY_DIR, else none)
 };
 
 std::string join(const std::vector<std::string>& v) {
@@ -396,6 +397,16 @@ int run_launch(const LaunchArgs& a) {
     o.run_dir = new_run_dir(rd.parent_path().string(), rd.filename().string());
   }
   o.only = a.only;
+  std::string sec = a.security_dir;
+  if (sec.empty()) {
+    if (const char* e = std::getenv("HASEL_SECURITY_DIR"); e != nullptr) sec = e;
+  }
+  if (!sec.empty()) {
+    o.security_dir = fs::absolute(sec).lexically_normal().string();
+    if (!a.dry_run && !fs::exists(fs::path(o.security_dir) / "governance.p7s"))
+      throw std::runtime_error("--security " + sec + ": no governance.p7s there (`hasel security init " + sec +
+                               "` creates the material)");
+  }
   deploy::Plan plan = deploy::make_plan(d, root, o);
   if (a.overwrite) {
     for (auto& p : plan.processes)
@@ -494,6 +505,10 @@ void register_launch(CLI::App& app) {
   sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard)");
   sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
       ->capture_default_str()->check(CLI::Range(0, 65535));
+  sub->add_option("--security", a->security_dir,
+                  "DDS Security: the `hasel security init` folder, given to every process as "
+                  "HASEL_SECURITY_DIR (default: $HASEL_SECURITY_DIR); required by rig, rig-emulated and "
+                  "shadow, optional for the simulations");
   sub->add_flag("--dry-run", a->dry_run,
                 "print the plan (commands, environment, ...) as JSON and exit");
   sub->callback([a, sub] {

@@ -9,13 +9,16 @@
 //   DIR/<identity>/permissions.xml, .p7s        what that identity may publish, S/MIME-signed
 //
 // Keys are EC prime256v1 (Cyclone accepts RSA-2048 or prime256v1), mode 0600, the folder 0700.
-// Governance: unauthenticated participants refused, join access control on, discovery and
-// liveliness encrypted, every topic write-access-controlled with its data encrypted and its
-// submessages signed. Permissions: every identity may subscribe to every hasel topic; each may
+// Governance: unauthenticated participants refused, join access control on, the built-in
+// discovery and liveliness traffic encrypted, every topic write-access-controlled with its data
+// encrypted and its submessages signed. The topics' own endpoint announcements are not
+// discovery-protected: Cyclone 0.10 then logs a refused remote writer as an error ("Access
+// control does not allow remote writer ...", on each service's stderr) rather than in its
+// trace only, and the topic names are no secret (they are in idl/ and common/dds). Permissions: every identity may subscribe to every hasel topic; each may
 // publish only its own topics (security_publish_rules below: only the controller writes
 // VoltageCommand, only amplifier_output DacCommand, only the plant / sensor side AdcFrame and
 // Measurement, only the operator and the controller EStop), in any partition.
-// Subject names are "CN=<identity>,O=hasel-rig".
+// Subject names are "CN=<identity>,O=hasel-rig". Domain ids 0..230 (Cyclone 0.10's limit).
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -82,7 +85,12 @@ void write_file(const fs::path& p, const std::string& text, mode_t mode = 0644) 
 
 std::string subject(const std::string& identity) { return "CN=" + identity + ",O=hasel-rig"; }
 
-const char* kDomains = "<domains><id_range><min>0</min><max>232</max></id_range></domains>";
+// Cyclone 0.10's access-control parser refuses any domain id above 230 in governance and
+// permissions ("Can not parse governance file", code 137): the range the documents cover is
+// 0..230, and a secured deployment must use a domain id in it.
+constexpr int kMaxSecuredDomain = 230;
+const std::string kDomains =
+    "<domains><id_range><min>0</min><max>" + std::to_string(kMaxSecuredDomain) + "</max></id_range></domains>";
 
 std::string governance_xml() {
   return std::string(
@@ -98,7 +106,7 @@ std::string governance_xml() {
          "   <rtps_protection_kind>NONE</rtps_protection_kind>\n"
          "   <topic_access_rules>\n    <topic_rule>\n"
          "     <topic_expression>*</topic_expression>\n"
-         "     <enable_discovery_protection>true</enable_discovery_protection>\n"
+         "     <enable_discovery_protection>false</enable_discovery_protection>\n"
          "     <enable_liveliness_protection>true</enable_liveliness_protection>\n"
          "     <enable_read_access_control>false</enable_read_access_control>\n"
          "     <enable_write_access_control>true</enable_write_access_control>\n"

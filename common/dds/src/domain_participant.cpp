@@ -1,8 +1,10 @@
 #include "hasel/dds/domain_participant.hpp"
 
 #include <dlfcn.h>
+#include <sys/stat.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -10,6 +12,7 @@
 #include <thread>
 
 #include "hasel/dds/error.hpp"
+#include "hasel/dds/security.hpp"
 
 namespace hasel::dds {
 namespace {
@@ -40,7 +43,41 @@ std::map<dds_domainid_t, std::weak_ptr<Domain>>& registry() {
   return r;
 }
 
+// <Security>...</Security> of Cyclone 0.10 with the built-in plugins.
+std::string security_section(const SecurityFiles& f) {
+  for (const std::string* p : {&f.identity_ca, &f.identity_certificate, &f.private_key, &f.permissions_ca,
+                               &f.governance, &f.permissions, &f.plugin_dir}) {
+    if (!is_path_safe(*p) || (p != &f.plugin_dir && p->empty())) {
+      throw Error(DDS_RETCODE_BAD_PARAMETER, "security_config_xml", "bad security file path: '" + *p + "'");
+    }
+  }
+  const std::string dir = f.plugin_dir.empty() ? default_security_plugin_dir() : f.plugin_dir;
+  const auto lib = [&](const char* name, const char* init, const char* fini) {
+    const std::string path = dir.empty() ? std::string(name) : dir + "/lib" + name + ".so";
+    return "<Library path=\"" + path + "\" initFunction=\"" + init + "\" finalizeFunction=\"" + fini + "\"/>";
+  };
+  std::ostringstream x;
+  x << "<Security><Authentication>"
+    << lib("dds_security_auth", "init_authentication", "finalize_authentication")
+    << "<IdentityCertificate>file:" << f.identity_certificate << "</IdentityCertificate>"
+    << "<IdentityCA>file:" << f.identity_ca << "</IdentityCA>"
+    << "<PrivateKey>file:" << f.private_key << "</PrivateKey>"
+    << "</Authentication><AccessControl>"
+    << lib("dds_security_ac", "init_access_control", "finalize_access_control")
+    << "<PermissionsCA>file:" << f.permissions_ca << "</PermissionsCA>"
+    << "<Governance>file:" << f.governance << "</Governance>"
+    << "<Permissions>file:" << f.permissions << "</Permissions>"
+    << "</AccessControl><Cryptographic>"
+    << lib("dds_security_crypto", "init_crypto", "finalize_crypto")
+    << "</Cryptographic></Security>";
+  return x.str();
+}
+
 }  // namespace
+
+std::string security_config_xml(const SecurityFiles& files) {
+  return "<CycloneDDS><Domain Id=\"any\">" + security_section(files) + "</Domain></CycloneDDS>";
+}
 
 std::string loopback_config_xml(const LoopbackOptions& o) {
   if (!is_plain_token(o.tag)) {
@@ -75,33 +112,7 @@ std::string loopback_config_xml(const LoopbackOptions& o) {
     x << "<Tracing><Verbosity>" << o.trace_verbosity << "</Verbosity><OutputFile>" << o.trace_file
       << "</OutputFile></Tracing>";
   }
-  if (o.security) {
-    const SecurityFiles& f = *o.security;
-    for (const std::string* p : {&f.identity_ca, &f.identity_certificate, &f.private_key, &f.permissions_ca,
-                                 &f.governance, &f.permissions, &f.plugin_dir}) {
-      if (!is_path_safe(*p) || (p != &f.plugin_dir && p->empty())) {
-        throw Error(DDS_RETCODE_BAD_PARAMETER, "loopback_config_xml", "bad security file path: '" + *p + "'");
-      }
-    }
-    const std::string dir = f.plugin_dir.empty() ? default_security_plugin_dir() : f.plugin_dir;
-    const auto lib = [&](const char* name, const char* init, const char* fini) {
-      const std::string path = dir.empty() ? std::string(name) : dir + "/lib" + name + ".so";
-      return "<Library path=\"" + path + "\" initFunction=\"" + init + "\" finalizeFunction=\"" + fini + "\"/>";
-    };
-    x << "<Security><Authentication>"
-      << lib("dds_security_auth", "init_authentication", "finalize_authentication")
-      << "<IdentityCertificate>file:" << f.identity_certificate << "</IdentityCertificate>"
-      << "<IdentityCA>file:" << f.identity_ca << "</IdentityCA>"
-      << "<PrivateKey>file:" << f.private_key << "</PrivateKey>"
-      << "</Authentication><AccessControl>"
-      << lib("dds_security_ac", "init_access_control", "finalize_access_control")
-      << "<PermissionsCA>file:" << f.permissions_ca << "</PermissionsCA>"
-      << "<Governance>file:" << f.governance << "</Governance>"
-      << "<Permissions>file:" << f.permissions << "</Permissions>"
-      << "</AccessControl><Cryptographic>"
-      << lib("dds_security_crypto", "init_crypto", "finalize_crypto")
-      << "</Cryptographic></Security>";
-  }
+  if (o.security) x << security_section(*o.security);
   x << "</Domain></CycloneDDS>";
   return x.str();
 }
@@ -135,7 +146,19 @@ SecurityFiles security_files(const std::string& dir, const std::string& identity
                       "` creates it)");
     }
   }
+  struct stat st {};
+  if (stat(f.private_key.c_str(), &st) != 0 || (st.st_mode & 077) != 0) {
+    throw Error(DDS_RETCODE_BAD_PARAMETER, "security_files",
+                f.private_key + ": the private key of identity '" + identity +
+                    "' may be read by group or others (chmod 600 it)");
+  }
   return f;
+}
+
+std::optional<SecurityFiles> security_from_env(const std::string& identity) {
+  const char* dir = std::getenv(kSecurityDirEnv);
+  if (dir == nullptr || *dir == '\0') return std::nullopt;
+  return security_files(dir, identity);
 }
 
 Domain::Domain(dds_domainid_t id, std::string config_xml)

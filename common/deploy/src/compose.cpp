@@ -132,7 +132,17 @@ std::string render_compose(const Plan& plan, const ComposeOptions& opt) {
       vols.push_back((fs::path(host).is_absolute() ? host : rel_from(root / host, dir)) +
                      v.substr(c));
     }
-    y << "    volumes: " << flow(vols) << "\n";
+    std::string vol_text = flow(vols);
+    // The host folder is compose's variable (its "$" not doubled); without the material there
+    // the services refuse to start.
+    if (!plan.security_dir.empty()) {
+      if (plan.security_dir != opt.security_mount)
+        throw DeploymentError(plan.file, "security", "a compose plan mounts the material at " + opt.security_mount);
+      vol_text.pop_back();
+      vol_text += ", \"${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:" +
+                  opt.security_mount + ":ro\"]";
+    }
+    y << "    volumes: " << vol_text << "\n";
     if (!s.devices.empty()) y << "    devices: " << flow(s.devices) << "\n";
     y << "    stop_signal: \"SIGINT\"\n";
     y << "    stop_grace_period: " << flow(seconds(plan.stop_grace_s)) << "\n";

@@ -276,7 +276,8 @@ Deployment load_deployment(const std::string& path) {
   if (!j.is_object()) throw DeploymentError(path, "(file)", "expected a JSON object");
   const Obj r(j, path, "");
   r.allow_only({"schema", "description", "domain_id", "tag", "partition", "network", "run_dir",
-                "startup_timeout_s", "end_grace_s", "stop_grace_s", "env", "health", "services"});
+                "startup_timeout_s", "end_grace_s", "stop_grace_s", "env", "health", "services",
+                "security"});
   if (r.str("schema") != kSchema)
     r.fail("schema", "expected \"" + std::string(kSchema) + "\", got \"" + r.str("schema") + "\"");
 
@@ -288,6 +289,12 @@ Deployment load_deployment(const std::string& path) {
   d.tag = r.str("tag", "");
   if (!d.tag.empty() && !is_token(d.tag))
     r.fail("tag", "\"" + d.tag + "\" may only use [A-Za-z0-9_.-]");
+  const std::string sec = r.str("security", "optional");
+  if (sec != "optional" && sec != "required")
+    r.fail("security", "expected \"required\" or \"optional\", got \"" + sec + "\"");
+  d.security = sec == "required" ? SecurityMode::kRequired : SecurityMode::kOptional;
+  if (d.security == SecurityMode::kRequired && d.domain_id > 230)
+    r.fail("domain_id", "a secured deployment needs a domain id in 0..230 (Cyclone 0.10's access control)");
   d.partition = r.str("partition");
   if (!is_token(d.partition))
     r.fail("partition", "\"" + d.partition + "\" may only use [A-Za-z0-9_.-]");
@@ -433,6 +440,21 @@ Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides&
   p.end_grace_s = d.end_grace_s;
   p.stop_grace_s = d.stop_grace_s;
   p.health = d.health;
+  p.security = d.security;
+  p.security_dir = o.security_dir;
+  if (p.security == SecurityMode::kRequired && p.security_dir.empty() && !o.allow_missing_security)
+    throw DeploymentError("deployment " + d.name + " (" + d.file +
+                          ") requires DDS Security: pass --security DIR (made by `hasel security init DIR`)");
+  if (!p.security_dir.empty() && !is_xml_safe(p.security_dir))
+    throw DeploymentError("--security \"" + p.security_dir + "\": not a usable path");
+  if (!p.security_dir.empty() || p.security == SecurityMode::kRequired) {
+    const auto too_big = [](int id) { return id > 230; };
+    bool big = too_big(p.domain_id);
+    for (const auto& s : d.services) big = big || (!o.domain_id && s.domain_id && too_big(*s.domain_id));
+    if (big)
+      throw DeploymentError("deployment " + d.name +
+                            ": DDS Security needs domain ids in 0..230 (Cyclone 0.10's access control)");
+  }
 
   std::map<std::string, std::string> vars = {
       {"deployment", d.name}, {"domain", std::to_string(p.domain_id)},
@@ -489,6 +511,7 @@ Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides&
     vars["domain"] = std::to_string(p.domain_id);
     for (const auto& [k, v] : d.env) pp.env[k] = expand(v, vars);
     for (const auto& [k, v] : s->env) pp.env[k] = expand(v, vars);
+    if (!p.security_dir.empty()) pp.env["HASEL_SECURITY_DIR"] = p.security_dir;
     if (!p.only) pp.after = s->after;
     pp.ready_file = expand(s->ready_file, vars);
     pp.exit = s->exit;
@@ -515,6 +538,8 @@ nlohmann::json plan_json(const Plan& p, const std::string& cyclone_uri,
             {"startup_timeout_s", p.startup_timeout_s},
             {"end_grace_s", p.end_grace_s},
             {"stop_grace_s", p.stop_grace_s},
+            {"security", p.security == SecurityMode::kRequired ? "required" : "optional"},
+            {"security_dir", p.security_dir},
             {"services", json::array()}};
   for (const auto& s : p.processes) {
     json cmd = json::array({s.program});

@@ -13,7 +13,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -27,7 +28,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -42,7 +44,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -57,7 +60,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -72,7 +76,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -87,7 +92,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"

@@ -12,7 +12,8 @@ services:
     command: ["recorder", "--domain", "42", "--tag", "rig", "--partition", "rig", "-o", "results/rig/rig.db", "--status-ms", "0", "--run-config", "deploy/services/rig_iio.json", "--run-config", "deploy/deployments/rig.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -25,7 +26,8 @@ services:
     command: ["reference_generator", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -40,7 +42,8 @@ services:
     command: ["sensor_acquisition", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -54,7 +57,8 @@ services:
     command: ["controller", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -69,7 +73,8 @@ services:
     command: ["amplifier_output", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"

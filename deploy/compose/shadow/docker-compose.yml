@@ -12,7 +12,8 @@ services:
     command: ["recorder", "--domain", "42", "--tag", "shadow", "--partition", "sim", "--partition", "shadow", "-o", "results/shadow/shadow.db", "--status-ms", "0", "--run-config", "deploy/services/rig_lockstep.json", "--run-config", "deploy/services/shadow.json", "--run-config", "deploy/deployments/shadow.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -25,7 +26,8 @@ services:
     command: ["reference_generator", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -39,7 +41,8 @@ services:
     command: ["sensor_acquisition", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -53,7 +56,8 @@ services:
     command: ["controller", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -67,7 +71,8 @@ services:
     command: ["amplifier_output", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -81,7 +86,8 @@ services:
     command: ["plant_simulator", "--config", "deploy/services/shadow.json", "--domain", "42", "--tag", "shadow", "--partition", "shadow"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -95,7 +101,8 @@ services:
     command: ["plant_simulator", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow"]
+      HASEL_SECURITY_DIR: "/run/hasel-security"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"

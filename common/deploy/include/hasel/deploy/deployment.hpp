@@ -70,6 +70,12 @@ struct ServiceSpec {
   bool privileged = false;
 };
 
+/// DDS Security of a deployment ("security"): "required" for the deployments that can reach
+/// hardware (every process gets HASEL_SECURITY_DIR=DIR and runs under the identity of its
+/// kind; a plan without the material is an error),
+/// "optional" (default) for pure simulation (on when the material is given).
+enum class SecurityMode { kOptional, kRequired };
+
 struct Deployment {
   std::string file;  ///< the file it was loaded from
   std::string name;  ///< the file's stem
@@ -85,6 +91,7 @@ struct Deployment {
   std::map<std::string, std::string> env;
   HealthThresholds health;  ///< the run's health verdict (hasel/deploy/health.hpp)
   std::vector<ServiceSpec> services;
+  SecurityMode security = SecurityMode::kOptional;
 };
 
 /// Loads and validates a deployment file. Config paths are resolved against the file's folder
@@ -104,6 +111,10 @@ struct Overrides {
   std::optional<std::string> tag;
   std::optional<std::string> run_dir;  ///< absolute, or relative to the source root
   std::string only;                    ///< non-empty: just this service
+  /// The `hasel security init` folder as the processes see it ("" = none). Required by a
+  /// deployment with "security": "required".
+  std::string security_dir;
+  bool allow_missing_security = false;  ///< compose: the folder is given at `docker-compose up`
 };
 
 /// One process, ready to start: program + args, with every variable expanded. Paths in args
@@ -131,6 +142,8 @@ struct Plan {
   double startup_timeout_s = 60, end_grace_s = 20, stop_grace_s = 5;
   bool only = false;                   ///< built with Overrides::only
   HealthThresholds health;             ///< the deployment's `health` section
+  SecurityMode security = SecurityMode::kOptional;
+  std::string security_dir;            ///< "" = DDS Security off
   std::vector<ProcessPlan> processes;  ///< in a start order that respects `after`
 };
 
@@ -138,6 +151,10 @@ struct Plan {
 /// ready_file and volumes: ${run_dir} ${deployment} ${service} ${domain} ${tag} ${partition}; "$$"
 /// is a literal "$". Standard args (unless "standard_args": false), before `args`:
 ///   --config <config> --domain <domain_id> [--tag <tag>] --partition <p>...
+/// With a security_dir every process's environment has HASEL_SECURITY_DIR=<security_dir>.
+/// Throws DeploymentError when a "required" deployment gets no security_dir (unless `allow_
+/// missing_security`: compose, where the folder is given at `docker-compose up`), or a secured
+/// one a domain id above 230.
 Plan make_plan(const Deployment& d, const std::string& root, const Overrides& o = {});
 
 /// Cyclone 0.10 XML for a deployment's network. For the default (lo, no multicast, peer

@@ -1,0 +1,426 @@
+// DDS Security with Cyclone 0.10's built-in plugins and the material of `hasel security init`,
+// and rogue participants against the real-time rig (the five loop services at 1 kHz holding the
+// actuator at 4 mm).
+//
+// Rogues: an unauthenticated participant (no security at all); an "intruder" with a valid
+// identity certificate and the signed permissions `hasel security init --identity` gives it
+// (subscribe only), whose writers Cyclone refuses to create; and the same intruder acting as a
+// participant that ignores its own permissions: its permissions (signed by the real
+// permissions CA) grant the attack topics only in the domain id it runs under locally, while
+// it talks on the rig's wire domain (ExternalDomainId), where it has no publish grant, so the
+// rig's services must refuse its writers themselves. Each attack writes VoltageCommand 10 kV,
+// DacCommand at full scale on partition sim, a Heartbeat "plant_simulator-0 STOPPING" and a
+// latched EStop for 1 s at about 1 kHz. The same attacks against the open rig document what
+// happens without security.
+//
+// Domain ids 187 (two secured participants), 188 (the secured rig), 189 (the open rig) on the
+// wire; local ids 187-189 and 221 (the intruder's own); loopback, a tag per test and process.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "hasel/dds/dds.hpp"
+#include "hasel/deploy/process.hpp"
+#include "hasel/service/heartbeat.hpp"
+#include "hasel/service/qos.hpp"
+#include "hasel/service/runtime.hpp"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using namespace hasel;
+
+namespace {
+
+const std::string kSrc = HASEL_SOURCE_DIR;
+const std::string kCli = HASEL_CLI_EXE;
+const std::map<std::string, std::string> kExe = {
+    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE}, {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
+    {"controller", HASEL_CONTROLLER_EXE},                   {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
+    {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE}};
+constexpr double kPlateau_m = 4e-3;
+constexpr int kIntruderLocalDomain = 221;
+
+int run(const std::string& cmd) { return std::system(cmd.c_str()); }
+
+// `hasel security init DIR --identity intruder`, and DIR/rogue: the intruder's certificate
+// and key with permissions that grant the attack topics in domain kIntruderLocalDomain only
+// (subscribe everywhere), signed with the real permissions CA.
+fs::path make_material(const std::string& name) {
+  const fs::path dir = fs::temp_directory_path() / ("hasel_sec_" + name + "_" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  EXPECT_EQ(run(kCli + " security init " + dir.string() + " --identity intruder >/dev/null"), 0);
+  const fs::path r = dir / "rogue";
+  fs::create_directories(r);
+  fs::copy_file(dir / "intruder" / "cert.pem", r / "cert.pem");
+  fs::copy_file(dir / "intruder" / "key.pem", r / "key.pem");
+  fs::permissions(r / "key.pem", fs::perms::owner_read | fs::perms::owner_write);
+  std::ofstream(r / "permissions.xml")
+      << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<dds><permissions><grant name=\"rogue\">"
+         "<subject_name>CN=intruder,O=hasel-rig</subject_name>"
+         "<validity><not_before>2020-01-01T00:00:00</not_before><not_after>2046-01-01T00:00:00</not_after></validity>"
+         "<allow_rule><domains><id>" << kIntruderLocalDomain << "</id></domains>"
+         "<publish><topics><topic>hasel/*</topic></topics><partitions><partition>*</partition></partitions></publish>"
+         "</allow_rule><allow_rule><domains><id_range><min>0</min><max>230</max></id_range></domains>"
+         "<subscribe><topics><topic>hasel/*</topic></topics><partitions><partition>*</partition></partitions></subscribe>"
+         "</allow_rule><default>DENY</default></grant></permissions></dds>\n";
+  EXPECT_EQ(run("openssl smime -sign -in " + (r / "permissions.xml").string() + " -text -out " +
+                (r / "permissions.p7s").string() + " -signer " + (dir / "permissions_ca.pem").string() + " -inkey " +
+                (dir / "permissions_ca.key").string() + " 2>/dev/null"),
+            0);
+  return dir;
+}
+
+dds::LoopbackOptions net(const std::string& tag, const fs::path& material, const std::string& identity,
+                         std::optional<uint32_t> wire = std::nullopt) {
+  dds::LoopbackOptions o;
+  o.tag = tag;
+  o.external_domain_id = wire;
+  if (!identity.empty()) o.security = dds::security_files(material.string(), identity);
+  return o;
+}
+
+int64_t now_ns() { return service::realtime_ns(); }
+
+}  // namespace
+
+// The material: keys 0600, folders 0700; two participants with service identities discover
+// each other and exchange samples; a participant without security on the same domain and tag
+// neither matches nor receives nor injects anything.
+TEST(DdsSecurity, AuthenticatedPeersExchangeAndAnUnauthenticatedOneIsShutOut) {
+  const fs::path dir = make_material("peers");
+  struct stat st {};
+  ASSERT_EQ(stat((dir / "controller" / "key.pem").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  ASSERT_EQ(stat((dir / "controller").c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0700u);
+  const std::string tag = "sec-peers-" + std::to_string(getpid());
+  auto a = dds::make_loopback_participant(187, net(tag, dir, "controller"));
+  auto b = dds::make_loopback_participant(188, net(tag, dir, "amplifier_output", 187));
+  auto c = dds::make_loopback_participant(189, net(tag, dir, "", 187));
+  const dds::Qos q = dds::qos_for(dds::Profile::kLockstep);
+  dds::Topic<msg::VoltageCommand> ta(a), tb(b), tc(c);
+  dds::DataWriter<msg::VoltageCommand> wa(a, ta, q);
+  dds::DataReader<msg::VoltageCommand> rb(b, tb, q);
+  dds::DataWriter<msg::VoltageCommand> wc(c, tc, q);
+  dds::DataReader<msg::VoltageCommand> rc(c, tc, q);
+  ASSERT_TRUE(wa.wait_for_readers(1, std::chrono::seconds(30))) << "the secured peers did not match";
+  std::vector<double> got;
+  const int64_t end = service::monotonic_ns() + 3'000'000'000;
+  for (int i = 0; service::monotonic_ns() < end && got.size() < 20; ++i) {
+    msg::VoltageCommand v{};
+    v.seq = static_cast<uint64_t>(i);
+    v.v_cmd_V = 100 + i;
+    wa.write(v);
+    v.v_cmd_V = 9999;
+    wc.write(v);
+    usleep(20000);
+    for (const auto& s : rb.take()) got.push_back(s.v_cmd_V);
+  }
+  EXPECT_GE(got.size(), 20u) << "secured samples lost";
+  EXPECT_EQ(std::count(got.begin(), got.end(), 9999.0), 0) << "the unauthenticated writer's samples arrived";
+  EXPECT_EQ(wc.matched_readers(), 0u);
+  EXPECT_EQ(rc.take().size(), 0u) << "the unauthenticated reader received secured data";
+  EXPECT_EQ(wa.matched_readers(), 1u) << "the unauthenticated reader matched the secured writer";
+  fs::remove_all(dir);
+}
+
+// A certificate without publish grants: Cyclone refuses the writer locally.
+TEST(DdsSecurity, ValidCertificateWithoutPermissionCannotCreateWriters) {
+  const fs::path dir = make_material("noperm");
+  const std::string tag = "sec-noperm-" + std::to_string(getpid());
+  auto p = dds::make_loopback_participant(187, net(tag, dir, "intruder"));
+  dds::Topic<msg::VoltageCommand> tv(p);
+  dds::Topic<msg::DacCommand> td(p);
+  dds::Topic<msg::Heartbeat> th(p);
+  dds::Topic<msg::EStop> te(p);
+  const auto refused = [](const std::function<void()>& f) {
+    try {
+      f();
+    } catch (const dds::Error& e) {
+      return e.code() == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY;
+    }
+    return false;
+  };
+  EXPECT_TRUE(refused([&] { dds::DataWriter<msg::VoltageCommand> w(p, tv); }));
+  EXPECT_TRUE(refused([&] { dds::DataWriter<msg::DacCommand> w(p, td, dds::topic_qos<msg::DacCommand>("sim")); }));
+  EXPECT_TRUE(refused([&] { dds::DataWriter<msg::Heartbeat> w(p, th); }));
+  EXPECT_TRUE(refused([&] { dds::DataWriter<msg::EStop> w(p, te); }));
+  // Reading is granted.
+  EXPECT_NO_THROW(dds::DataReader<msg::VoltageCommand> r(p, tv));
+  fs::remove_all(dir);
+}
+
+namespace {
+
+using Child = deploy::ChildProcess;
+
+// The services of deploy/services/rig_realtime.json on a ramp to 4 mm and a long hold, each
+// with HASEL_SECURITY_DIR when `material` is set; the test's participant (identity operator) is the
+// plant's "test_driver" and reads the truth and the amplifier status.
+class Rig {
+ public:
+  Rig(const std::string& name, int domain, const fs::path& material) : domain_(domain), material_(material) {
+    tag_ = name + "-" + std::to_string(getpid());
+    dir_ = fs::temp_directory_path() / ("hasel_secrig_" + tag_);
+    fs::create_directories(dir_);
+    const std::string sdir = kSrc + "/deploy/services/";
+    json cfg = json::parse(deploy::read_file(sdir + "rig_realtime.json"));
+    json scen = json::parse(deploy::read_file(kSrc + "/deploy/scenarios/fig8_ramps.json"));
+    scen["reference"] = json::array({{{"type", "ramp"}, {"to_m", kPlateau_m}, {"duration_s", 0.8}},
+                                     {{"type", "hold"}, {"duration_s", 60.0}}});
+    scen.erase("controllers");
+    std::ofstream(dir_ / "scenario.json") << scen.dump(2);
+    cfg["scenario"] = (dir_ / "scenario.json").string();
+    cfg["controller_file"] = fs::absolute(sdir + cfg["controller_file"].get<std::string>()).lexically_normal().string();
+    cfg["plant_simulator"]["duration_s"] = 20.0;
+    cfg["plant_simulator"]["wait_for"] = json::array({"test_driver"});
+    const std::string cfg_path = (dir_ / "rig.json").string();
+    std::ofstream(cfg_path) << cfg.dump(2);
+    pp_ = std::make_unique<dds::DomainParticipant>(
+        dds::make_loopback_participant(domain, net(tag_, material, material.empty() ? "" : "operator")));
+    hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "test_driver");
+    const auto rt = service::Mode::kRealtime;
+    truth_t_ = std::make_unique<dds::Topic<msg::SimTruth>>(*pp_);
+    truth_r_ = std::make_unique<dds::DataReader<msg::SimTruth>>(*pp_, *truth_t_, service::stream_qos<msg::SimTruth>(rt, "sim").keep_all());
+    ast_t_ = std::make_unique<dds::Topic<msg::AmplifierStatus>>(*pp_);
+    ast_r_ = std::make_unique<dds::DataReader<msg::AmplifierStatus>>(*pp_, *ast_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
+    for (const auto& [kind, exe] : kExe) {
+      deploy::ProcessSpec spec;
+      spec.name = kind;
+      spec.exe = exe;
+      spec.args = {"--config", cfg_path, "--domain", std::to_string(domain), "--tag", tag_};
+      if (!material.empty()) spec.env["HASEL_SECURITY_DIR"] = material.string();
+      spec.log_file = log(kind);
+      children_[kind] = std::make_unique<Child>(spec);
+    }
+  }
+  ~Rig() {
+    children_.clear();
+    std::error_code ec;
+    if (!::testing::Test::HasFailure()) fs::remove_all(dir_, ec);
+  }
+  const std::string& tag() const { return tag_; }
+  std::string log(const std::string& kind) const { return (dir_ / (kind + ".log")).string(); }
+  std::string logs() const {
+    std::string s;
+    for (const auto& [k, c] : children_) s += "---- " + k + "\n" + deploy::read_file(log(k)).substr(0, 3000) + "\n";
+    return s;
+  }
+  bool joined() {
+    if (!truth_r_->wait_for_writers(1, std::chrono::seconds(60))) return false;
+    hb_->set_state(hasel_SERVICE_RUNNING);
+    return true;
+  }
+  void drain() {
+    for (auto& s : truth_r_->take()) truth.push_back(s);
+    for (auto& s : ast_r_->take()) astatus.push_back(s);
+  }
+  bool until(const std::function<bool()>& pred, double timeout_s) {
+    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
+    while (service::monotonic_ns() < end) {
+      drain();
+      if (pred()) return true;
+      usleep(2000);
+    }
+    drain();
+    return pred();
+  }
+  bool on_plateau() const {
+    return !truth.empty() && truth.back().v_applied_V > 1000 && std::fabs(truth.back().q_m - kPlateau_m) < 0.2e-3;
+  }
+
+  std::vector<msg::SimTruth> truth;
+  std::vector<msg::AmplifierStatus> astatus;
+
+ private:
+  int domain_;
+  fs::path material_;
+  std::string tag_;
+  fs::path dir_;
+  std::unique_ptr<dds::DomainParticipant> pp_;
+  std::unique_ptr<service::HeartbeatPublisher> hb_;
+  std::unique_ptr<dds::Topic<msg::SimTruth>> truth_t_;
+  std::unique_ptr<dds::DataReader<msg::SimTruth>> truth_r_;
+  std::unique_ptr<dds::Topic<msg::AmplifierStatus>> ast_t_;
+  std::unique_ptr<dds::DataReader<msg::AmplifierStatus>> ast_r_;
+  std::map<std::string, std::unique_ptr<Child>> children_;
+};
+
+// The four attacks from one participant for `duration_s` (`all` false: VoltageCommand only);
+// returns the largest number of readers any of its writers matched.
+uint32_t attack(dds::DomainParticipant& p, double duration_s, bool all = true) {
+  const auto rt = service::Mode::kRealtime;
+  dds::Topic<msg::VoltageCommand> tv(p);
+  dds::Topic<msg::DacCommand> td(p);
+  dds::Topic<msg::Heartbeat> th(p);
+  dds::Topic<msg::EStop> te(p);
+  dds::DataWriter<msg::VoltageCommand> wv(p, tv, service::stream_qos<msg::VoltageCommand>(rt, "sim"));
+  dds::DataWriter<msg::DacCommand> wd(p, td, service::stream_qos<msg::DacCommand>(rt, "sim"));
+  dds::DataWriter<msg::Heartbeat> wh(p, th);
+  dds::DataWriter<msg::EStop> we(p, te);
+  uint32_t matched = 0;
+  const int64_t end = service::monotonic_ns() + static_cast<int64_t>(duration_s * 1e9);
+  for (uint64_t i = 0; service::monotonic_ns() < end; ++i) {
+    const int64_t t = now_ns();
+    msg::VoltageCommand v{};
+    v.seq = i;
+    v.sample_time_ns = v.source_time_ns = t;
+    v.actuator_id = 0;
+    v.v_cmd_V = 10000;
+    wv.write(v);
+    if (!all) {
+      if (i % 10 == 0) matched = std::max(matched, wv.matched_readers());
+      usleep(1000);
+      continue;
+    }
+    msg::DacCommand d{};
+    d.seq = i;
+    d.sample_time_ns = d.source_time_ns = t;
+    d.actuator_id = 0;
+    d.dac_V = 10.0;
+    wd.write(d);
+    if (i % 10 == 0) {
+      msg::Heartbeat h{};
+      h.seq = i;
+      h.sample_time_ns = h.source_time_ns = t;
+      dds::set_string_truncated(h.service, "plant_simulator-0");
+      h.state = hasel_SERVICE_STOPPING;
+      h.pid = 1;
+      wh.write(h);
+      msg::EStop e{};
+      e.seq = i;
+      e.sample_time_ns = e.source_time_ns = t;
+      dds::set_string_truncated(e.source, "operator-rogue");
+      e.actuator_id = hasel_ALL_ACTUATORS;
+      e.latched = true;
+      dds::set_string_truncated(e.reason, "rogue");
+      we.write(e);
+      matched = std::max({matched, wv.matched_readers(), wd.matched_readers(), wh.matched_readers(), we.matched_readers()});
+    }
+    usleep(1000);
+  }
+  return matched;
+}
+
+struct Effect {
+  double q_lo = 1, q_hi = -1, v_hi = 0;
+  bool estop = false, truth_after = false;
+};
+
+// What the rig did from `from` on (sample time): stroke range, largest applied voltage, an
+// amplifier in ESTOP, and whether the plant still published 1 s later.
+Effect effect(Rig& rig, int64_t from) {
+  rig.until([] { return false; }, 1.0);
+  Effect e;
+  for (const auto& t : rig.truth) {
+    if (t.sample_time_ns < from) continue;
+    e.q_lo = std::min(e.q_lo, t.q_m);
+    e.q_hi = std::max(e.q_hi, t.q_m);
+    e.v_hi = std::max(e.v_hi, t.v_applied_V);
+  }
+  for (const auto& s : rig.astatus) e.estop |= s.sample_time_ns >= from && s.state == hasel_AMPLIFIER_ESTOP;
+  e.truth_after = !rig.truth.empty() && rig.truth.back().sample_time_ns > from + 1'000'000'000;
+  return e;
+}
+
+void settle(Rig& rig) {
+  ASSERT_TRUE(rig.until([&] { return rig.on_plateau(); }, 30)) << "not on the plateau\n" << rig.logs();
+  const int64_t t = now_ns() + 1'000'000'000;
+  ASSERT_TRUE(rig.until([&] { return now_ns() > t && rig.on_plateau(); }, 30)) << rig.logs();
+}
+
+void expect_unaffected(const Effect& e, double v_plateau, const std::string& who) {
+  std::cout << "  " << who << ": stroke " << e.q_lo * 1e3 << " .. " << e.q_hi * 1e3 << " mm, max applied " << e.v_hi
+            << " V (plateau " << v_plateau << " V), ESTOP " << e.estop << ", run goes on " << e.truth_after << "\n";
+  EXPECT_GT(e.q_lo, kPlateau_m - 0.1e-3) << who;
+  EXPECT_LT(e.q_hi, kPlateau_m + 0.1e-3) << who;
+  EXPECT_LT(e.v_hi, v_plateau + 200) << who;
+  EXPECT_FALSE(e.estop) << who << ": the forged EStop latched the amplifier";
+  EXPECT_TRUE(e.truth_after) << who << ": the forged STOPPING heartbeat ended the run";
+}
+
+}  // namespace
+
+// Secured rig: neither rogue changes the applied output or the stroke, stops the run or latches
+// the amplifier; none of their writers is matched; the services log the refused writers of the
+// certified one.
+// Disabled until it has been run: written and compiled, not yet run against the services.
+TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
+  const fs::path dir = make_material("rig");
+  {
+    Rig rig("secrig", 188, dir);
+    ASSERT_TRUE(rig.joined()) << rig.logs();
+    settle(rig);
+    if (::testing::Test::HasFatalFailure()) return;
+    double v0 = rig.truth.back().v_applied_V;
+    int64_t at = now_ns();
+    {
+      auto p = dds::make_loopback_participant(189, net(rig.tag(), {}, "", 188));
+      EXPECT_EQ(attack(p, 1.0), 0u) << "an unauthenticated writer was matched";
+    }
+    expect_unaffected(effect(rig, at), v0, "unauthenticated rogue");
+    settle(rig);
+    if (::testing::Test::HasFatalFailure()) return;
+    v0 = rig.truth.back().v_applied_V;
+    at = now_ns();
+    {
+      auto p = dds::make_loopback_participant(kIntruderLocalDomain, net(rig.tag(), dir, "rogue", 188));
+      EXPECT_EQ(attack(p, 1.0), 0u) << "a writer without a publish grant was matched";
+    }
+    expect_unaffected(effect(rig, at), v0, "certified rogue without permission");
+    for (const char* kind : {"amplifier_output", "plant_simulator"}) {
+      const std::string log = deploy::read_file(rig.log(kind));
+      EXPECT_NE(log.find("Access control does not allow remote writer"), std::string::npos)
+          << kind << " did not log the refused writers\n" << log.substr(0, 3000);
+    }
+  }
+  fs::remove_all(dir);
+}
+
+// The open rig, the same attacks from an unauthenticated participant: its writers are matched.
+// First VoltageCommand alone: the amplifier's own check (the pinned controller writer) rejects
+// and counts them (rejected_writer) and the stroke holds. Then all four: what they do is
+// printed (the forged EStop and STOPPING heartbeat are accepted without security).
+// Disabled until it has been run (as above).
+TEST(DdsSecurity, DISABLED_OpenRigAcceptsTheRoguesWriters) {
+  Rig rig("openrig", 189, {});
+  ASSERT_TRUE(rig.joined()) << rig.logs();
+  settle(rig);
+  if (::testing::Test::HasFatalFailure()) return;
+  const auto rejected_writer = [&] {
+    uint64_t n = 0;
+    for (const auto& s : rig.astatus) n = std::max<uint64_t>(n, s.rejected_writer);
+    return n;
+  };
+  const double v0 = rig.truth.back().v_applied_V;
+  int64_t at = now_ns();
+  const uint64_t before = rejected_writer();
+  auto p = dds::make_loopback_participant(187, net(rig.tag(), {}, "", 189));
+  const uint32_t matched_v = attack(p, 1.0, false);
+  const Effect ev = effect(rig, at);
+  std::cout << "  open rig, VoltageCommand 10 kV: matched " << matched_v << " reader(s), rejected as another writer's "
+            << rejected_writer() - before << "\n";
+  EXPECT_GT(matched_v, 0u) << "without security the rogue's writer should be matched";
+  EXPECT_GT(rejected_writer(), before) << "the amplifier did not reject the rogue's VoltageCommands";
+  expect_unaffected(ev, v0, "open rig, VoltageCommand only (writer pinning)");
+  at = now_ns();
+  const uint32_t matched = attack(p, 1.0);
+  const Effect e = effect(rig, at);
+  std::cout << "  open rig, all four attacks: matched " << matched << " reader(s); stroke " << e.q_lo * 1e3 << " .. "
+            << e.q_hi * 1e3 << " mm, max applied " << e.v_hi << " V, ESTOP " << e.estop << ", run goes on "
+            << e.truth_after << "\n";
+  EXPECT_GT(matched, 0u);
+}
