@@ -13,8 +13,8 @@
 // latched EStop for 1 s at about 1 kHz. The same attacks against the open rig document what
 // happens without security.
 //
-// Domain ids 187 (two secured participants), 188 (the secured rig), 189 (the open rig) on the
-// wire; local ids 187-189 and 221 (the intruder's own); loopback, a tag per test and process.
+// Domain ids 80 (two secured participants), 81 (the secured rig), 82 (the open rig) on the
+// wire; local ids 80-82 and 221 (the intruder's own); loopback, a tag per test and process.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -107,9 +107,9 @@ TEST(DdsSecurity, AuthenticatedPeersExchangeAndAnUnauthenticatedOneIsShutOut) {
   ASSERT_EQ(stat((dir / "controller").c_str(), &st), 0);
   EXPECT_EQ(st.st_mode & 0777, 0700u);
   const std::string tag = "sec-peers-" + std::to_string(getpid());
-  auto a = dds::make_loopback_participant(187, net(tag, dir, "controller"));
-  auto b = dds::make_loopback_participant(188, net(tag, dir, "amplifier_output", 187));
-  auto c = dds::make_loopback_participant(189, net(tag, dir, "", 187));
+  auto a = dds::make_loopback_participant(80, net(tag, dir, "controller"));
+  auto b = dds::make_loopback_participant(81, net(tag, dir, "amplifier_output", 80));
+  auto c = dds::make_loopback_participant(82, net(tag, dir, "", 80));
   const dds::Qos q = dds::qos_for(dds::Profile::kLockstep);
   dds::Topic<msg::VoltageCommand> ta(a), tb(b), tc(c);
   dds::DataWriter<msg::VoltageCommand> wa(a, ta, q);
@@ -141,7 +141,7 @@ TEST(DdsSecurity, AuthenticatedPeersExchangeAndAnUnauthenticatedOneIsShutOut) {
 TEST(DdsSecurity, ValidCertificateWithoutPermissionCannotCreateWriters) {
   const fs::path dir = make_material("noperm");
   const std::string tag = "sec-noperm-" + std::to_string(getpid());
-  auto p = dds::make_loopback_participant(187, net(tag, dir, "intruder"));
+  auto p = dds::make_loopback_participant(80, net(tag, dir, "intruder"));
   dds::Topic<msg::VoltageCommand> tv(p);
   dds::Topic<msg::DacCommand> td(p);
   dds::Topic<msg::Heartbeat> th(p);
@@ -361,14 +361,14 @@ void expect_unaffected(const Effect& e, double v_plateau, const std::string& who
 TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
   const fs::path dir = make_material("rig");
   {
-    Rig rig("secrig", 188, dir);
+    Rig rig("secrig", 81, dir);
     ASSERT_TRUE(rig.joined()) << rig.logs();
     settle(rig);
     if (::testing::Test::HasFatalFailure()) return;
     double v0 = rig.truth.back().v_applied_V;
     int64_t at = now_ns();
     {
-      auto p = dds::make_loopback_participant(189, net(rig.tag(), {}, "", 188));
+      auto p = dds::make_loopback_participant(82, net(rig.tag(), {}, "", 81));
       EXPECT_EQ(attack(p, 1.0), 0u) << "an unauthenticated writer was matched";
     }
     expect_unaffected(effect(rig, at), v0, "unauthenticated rogue");
@@ -377,7 +377,7 @@ TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
     v0 = rig.truth.back().v_applied_V;
     at = now_ns();
     {
-      auto p = dds::make_loopback_participant(kIntruderLocalDomain, net(rig.tag(), dir, "rogue", 188));
+      auto p = dds::make_loopback_participant(kIntruderLocalDomain, net(rig.tag(), dir, "rogue", 81));
       EXPECT_EQ(attack(p, 1.0), 0u) << "a writer without a publish grant was matched";
     }
     expect_unaffected(effect(rig, at), v0, "certified rogue without permission");
@@ -396,7 +396,7 @@ TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
 // printed (the forged EStop and STOPPING heartbeat are accepted without security).
 // Disabled until it has been run (as above).
 TEST(DdsSecurity, DISABLED_OpenRigAcceptsTheRoguesWriters) {
-  Rig rig("openrig", 189, {});
+  Rig rig("openrig", 82, {});
   ASSERT_TRUE(rig.joined()) << rig.logs();
   settle(rig);
   if (::testing::Test::HasFatalFailure()) return;
@@ -408,7 +408,7 @@ TEST(DdsSecurity, DISABLED_OpenRigAcceptsTheRoguesWriters) {
   const double v0 = rig.truth.back().v_applied_V;
   int64_t at = now_ns();
   const uint64_t before = rejected_writer();
-  auto p = dds::make_loopback_participant(187, net(rig.tag(), {}, "", 189));
+  auto p = dds::make_loopback_participant(80, net(rig.tag(), {}, "", 82));
   const uint32_t matched_v = attack(p, 1.0, false);
   const Effect ev = effect(rig, at);
   std::cout << "  open rig, VoltageCommand 10 kV: matched " << matched_v << " reader(s), rejected as another writer's "
