@@ -1,15 +1,16 @@
 // The amplifier_output service on DDS (see main.cpp for what it does and services/README.md for its
 // configuration).
+#include "amplifier_output_dds.hpp"
+
 #include <deque>
 #include <exception>
 #include <iostream>
 #include <map>
 #include <vector>
 
-#include "amplifier_output_dds.hpp"
 #include "amplifier_output_node.hpp"
-#include "hasel/service/iio_config.hpp"
 #include "hasel/service/cycle_done.hpp"
+#include "hasel/service/iio_config.hpp"
 #include "hasel/service/runtime.hpp"
 
 namespace hasel::services {
@@ -37,13 +38,16 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   cfg.dac_max_V = s.number("dac_max_V", cfg.dac_max_V, 0, 10);
   cfg.slew_V_per_s = s.number("slew_V_per_s", cfg.slew_V_per_s, 1, 1e12);
   cfg.ramp_down_V_per_s = s.number("ramp_down_V_per_s", cfg.ramp_down_V_per_s, 1, 1e12);
-  cfg.watchdog_periods = static_cast<int>(s.integer("watchdog_periods", cfg.watchdog_periods, 1, 100000));
+  cfg.watchdog_periods =
+      static_cast<int>(s.integer("watchdog_periods", cfg.watchdog_periods, 1, 100000));
   cfg.stale_periods = static_cast<int>(s.integer("stale_periods", cfg.stale_periods, 1, 100000));
   cfg.future_periods = static_cast<int>(s.integer("future_periods", cfg.future_periods, 0, 100000));
-  cfg.dac_deadline_periods = static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 1, 100000));
+  cfg.dac_deadline_periods =
+      static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 1, 100000));
   // The USER_DATA the authorised VoltageCommand writer carries (the controller's); "" accepts
   // any writer (still pinned to one at a time).
-  const std::string authorised_writer = s.string("authorised_writer", std::string(kControllerWriterRole));
+  const std::string authorised_writer =
+      s.string("authorised_writer", std::string(kControllerWriterRole));
   const bool auto_activate = s.boolean("auto_activate", true);
   const double status_rate = s.number("status_rate_Hz", 50, 0.1, 10000);
   std::deque<services::AmplifierOutputNode> nodes;
@@ -59,11 +63,13 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   sh.end_with_plant = true;
   auto& pp = sh.participant();
   dds::Topic<msg::VoltageCommand> cmd_t(pp);
-  dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition));
+  dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t,
+                                             stream_qos<msg::VoltageCommand>(c.mode, c.partition));
   dds::Topic<msg::EStop> es_t(pp);
   dds::DataReader<msg::EStop> es_r(pp, es_t);
   dds::Topic<msg::DacCommand> dac_t(pp);
-  dds::DataWriter<msg::DacCommand> dac_w(pp, dac_t, stream_qos<msg::DacCommand>(c.mode, c.partition));
+  dds::DataWriter<msg::DacCommand> dac_w(pp, dac_t,
+                                         stream_qos<msg::DacCommand>(c.mode, c.partition));
   dds::Topic<msg::AmplifierStatus> st_t(pp);
   dds::DataWriter<msg::AmplifierStatus> st_w(pp, st_t);
   dds::Topic<msg::CycleDone> done_t(pp);
@@ -124,10 +130,11 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
       status_out.push_back(o.status);
       last_status[i] = now_m;
       if (o.status.state != last_state[i]) {
-        std::cerr << instance_name(c.kind, c.actuators[i]) << ": " << (o.status.state == hasel_AMPLIFIER_ACTIVE ? "ACTIVE"
-                                            : o.status.state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG"
-                                            : o.status.state == hasel_AMPLIFIER_ESTOP ? "ESTOP"
-                                                                                      : "INACTIVE")
+        std::cerr << instance_name(c.kind, c.actuators[i]) << ": "
+                  << (o.status.state == hasel_AMPLIFIER_ACTIVE     ? "ACTIVE"
+                      : o.status.state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG"
+                      : o.status.state == hasel_AMPLIFIER_ESTOP    ? "ESTOP"
+                                                                   : "INACTIVE")
                   << ": " << dds::get_string(o.status.reason) << "\n";
       }
       last_state[i] = o.status.state;
@@ -157,8 +164,9 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
         const bool ok = authorised_writer.empty() || (ud && *ud == authorised_writer);
         known = writer_ok.emplace(ph, ok).first;
         if (!ok) {
-          std::cerr << c.instance << ": VoltageCommand writer " << ph << " is not the controller (user data '"
-                    << (ud ? *ud : std::string("?")) << "'): its commands are rejected\n";
+          std::cerr << c.instance << ": VoltageCommand writer " << ph
+                    << " is not the controller (user data '" << (ud ? *ud : std::string("?"))
+                    << "'): its commands are rejected\n";
         }
       }
       const auto idx = index_of(c.actuators, cmd.actuator_id);
@@ -200,9 +208,10 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
         auto lk = sh.lock();
         next_deadline = sched.next_deadline();
       }
-      const auto timeout = c.mode == Mode::kLockstep
-                               ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
-                               : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
+      const auto timeout =
+          c.mode == Mode::kLockstep
+              ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
+              : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
       if (!sh.wait(timeout)) break;
       sh.step();
       auto lk = sh.lock();
@@ -214,7 +223,8 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   { auto stopped = std::move(dispatch); }  // listeners off: the exit path owns the nodes
   // Watchdogs in force now tripped at the end of the commands (the run ended), not during it.
   uint64_t watchdog_at_exit = 0;
-  for (const auto& node : nodes) watchdog_at_exit += node.state() == hasel_AMPLIFIER_WATCHDOG ? 1 : 0;
+  for (const auto& node : nodes)
+    watchdog_at_exit += node.state() == hasel_AMPLIFIER_WATCHDOG ? 1 : 0;
   // Leave the hardware at 0 V.
   // (Realtime only: in lockstep the clock has stopped and the plant is gone.)
   for (auto& node : nodes) node.deactivate();
@@ -247,11 +257,18 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     estopped = estopped || node.estopped();
   }
   std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-  print_summary(c, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
-                             {"outputs", outputs}, {"rejected", rejected}, {"rejected_writer", rejected_writer},
-                             {"rejected_time", rejected_time}, {"rejected_value", rejected_value},
-                             {"watchdog_trips", trips}, {"watchdog_at_exit", watchdog_at_exit},
-                             {"estop", estopped}, {"schedule_lateness", sched_stats.summary()}});
+  print_summary(c, {{"mode", to_string(c.mode)},
+                    {"device", to_string(device)},
+                    {"actuators", na},
+                    {"outputs", outputs},
+                    {"rejected", rejected},
+                    {"rejected_writer", rejected_writer},
+                    {"rejected_time", rejected_time},
+                    {"rejected_value", rejected_value},
+                    {"watchdog_trips", trips},
+                    {"watchdog_at_exit", watchdog_at_exit},
+                    {"estop", estopped},
+                    {"schedule_lateness", sched_stats.summary()}});
   if (ended_by) std::rethrow_exception(ended_by);
   return 0;
 }

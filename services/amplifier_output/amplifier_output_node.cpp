@@ -22,7 +22,8 @@ bool AmplifierOutputNode::reject(uint64_t& counter, const char* why) {
   return false;
 }
 
-bool AmplifierOutputNode::on_command(const msg::VoltageCommand& c, int64_t now_ns, CommandWriter writer) {
+bool AmplifierOutputNode::on_command(const msg::VoltageCommand& c, int64_t now_ns,
+                                     CommandWriter writer) {
   if (c.actuator_id != cfg_.actuator_id) return false;
   if (writer.handle != 0 && !writer.authorised) {
     return reject(rejected_writer_, "rejected command from an unauthorised writer");
@@ -38,7 +39,8 @@ bool AmplifierOutputNode::on_command(const msg::VoltageCommand& c, int64_t now_n
   const __int128 age = static_cast<__int128>(now_ns) - c.source_time_ns;
   const __int128 T = cfg_.period_ns;
   if (age > T * cfg_.stale_periods) return reject(rejected_time_, "rejected stale command");
-  if (-age > T * cfg_.future_periods) return reject(rejected_time_, "rejected command from the future");
+  if (-age > T * cfg_.future_periods)
+    return reject(rejected_time_, "rejected command from the future");
   target_V_ = c.v_cmd_V;
   last_cmd_rx_ns_ = now_ns;
   last_cmd_src_ns_ = c.source_time_ns;

@@ -43,11 +43,11 @@ struct AmplifierOutputConfig {
   /// into the stack's capacitance (0.4 nF when unzipped; more when zipped, so the amplifier's
   /// own current limit binds first and this bound changes nothing in normal operation).
   double slew_V_per_s = 5e6;
-  double ramp_down_V_per_s = 2e6;   ///< v_max -> 0 in 5 ms
+  double ramp_down_V_per_s = 2e6;  ///< v_max -> 0 in 5 ms
   int watchdog_periods = 3;
   int stale_periods = 20;
-  int future_periods = 2;           ///< a source time this far ahead of now is accepted
-  int dac_deadline_periods = 4;     ///< the DAC side's deadline (plant_simulator's default)
+  int future_periods = 2;        ///< a source time this far ahead of now is accepted
+  int dac_deadline_periods = 4;  ///< the DAC side's deadline (plant_simulator's default)
   int64_t period_ns = 1000000;
 };
 
@@ -80,7 +80,7 @@ class AmplifierOutputNode {
 
   hasel_AmplifierState state() const { return state_; }
   double output_V() const { return out_V_; }
-  uint64_t rejected() const { return rejected_; }              ///< all rejected commands
+  uint64_t rejected() const { return rejected_; }                ///< all rejected commands
   uint64_t rejected_writer() const { return rejected_writer_; }  ///< of those: wrong writer
   uint64_t rejected_time() const { return rejected_time_; }      ///< stale or in the future
   uint64_t rejected_value() const { return rejected_value_; }    ///< non-finite or out of range

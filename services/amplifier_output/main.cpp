@@ -13,8 +13,8 @@
 // (own limits state, watchdog, lifecycle), commands routed by actuator_id; an EStop for one
 // actuator stops that node, ALL_ACTUATORS or SIGUSR1 stops every node; lockstep: one
 // CycleDone k per process once every actuator's DacCommand k is out.
-#include "hasel/service/run_main.hpp"
 #include "amplifier_output_dds.hpp"
+#include "hasel/service/run_main.hpp"
 
 int main(int argc, char** argv) {
   return hasel::service::serve(argc, argv, "amplifier_output",

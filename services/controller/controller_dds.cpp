@@ -1,11 +1,12 @@
 // The controller service on DDS (see main.cpp for what it does and services/README.md for its
 // configuration).
+#include "controller_dds.hpp"
+
 #include <deque>
 #include <iostream>
 #include <map>
 #include <vector>
 
-#include "controller_dds.hpp"
 #include "controller_node.hpp"
 #include "hasel/control/config_files.hpp"
 #include "hasel/service/calibration_config.hpp"
@@ -20,9 +21,10 @@ int run_controller(const Options& opt, Signals& sig) {
   const Common c = load_common(opt, "controller");
   c.section.allow_only({"controller_file", "status_every", "actuators", "actuator_count",
                         "resume_gap_periods", "resume_rate_mps", "resume_slew_V_per_s",
-                        "resume_reanchor_m", "resume_outage_periods", "bumpless_start", "reference_timeout_s"});
-  const std::string ctl_path =
-      c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
+                        "resume_reanchor_m", "resume_outage_periods", "bumpless_start",
+                        "reference_timeout_s"});
+  const std::string ctl_path = c.section.has("controller_file") ? c.section.path("controller_file")
+                                                                : c.root.path("controller_file");
   const auto cf = control::load_controller_file(ctl_path);
   services::ControllerServiceConfig cfg;
   cfg.model = service::controller_model(c.root);
@@ -30,11 +32,14 @@ int run_controller(const Options& opt, Signals& sig) {
   cfg.controller.period_s = c.period_s;
   cfg.resume_gap_periods = c.section.number("resume_gap_periods", cfg.resume_gap_periods, 0, 1e6);
   cfg.resume_rate_mps = c.section.number("resume_rate_mps", cfg.resume_rate_mps, 1e-6, 10);
-  cfg.resume_slew_V_per_s = c.section.number("resume_slew_V_per_s", cfg.resume_slew_V_per_s, 1.0, 1e9);
+  cfg.resume_slew_V_per_s =
+      c.section.number("resume_slew_V_per_s", cfg.resume_slew_V_per_s, 1.0, 1e9);
   cfg.resume_reanchor_m = c.section.number("resume_reanchor_m", cfg.resume_reanchor_m, 1e-9, 1.0);
-  cfg.resume_outage_periods = c.section.number("resume_outage_periods", cfg.resume_outage_periods, 0, 1e6);
+  cfg.resume_outage_periods =
+      c.section.number("resume_outage_periods", cfg.resume_outage_periods, 0, 1e6);
   cfg.bumpless_start = c.section.boolean("bumpless_start", cfg.bumpless_start);
-  cfg.reference_timeout_s = c.section.number("reference_timeout_s", cfg.reference_timeout_s, 0, 1e6);
+  cfg.reference_timeout_s =
+      c.section.number("reference_timeout_s", cfg.reference_timeout_s, 0, 1e6);
   const auto status_every = c.section.integer("status_every", 1, 1, 1000000);
   const size_t na = c.actuators.size();
   std::deque<services::ControllerServiceNode> nodes;  // deque: nodes are not moved
@@ -48,10 +53,12 @@ int run_controller(const Options& opt, Signals& sig) {
   dds::Topic<msg::Reference> ref_t(pp);
   dds::DataReader<msg::Reference> ref_r(pp, ref_t, stream_qos<msg::Reference>(c.mode, c.partition));
   dds::Topic<msg::Measurement> meas_t(pp);
-  dds::DataReader<msg::Measurement> meas_r(pp, meas_t, stream_qos<msg::Measurement>(c.mode, c.partition));
+  dds::DataReader<msg::Measurement> meas_r(pp, meas_t,
+                                           stream_qos<msg::Measurement>(c.mode, c.partition));
   dds::Topic<msg::VoltageCommand> cmd_t(pp);
-  dds::DataWriter<msg::VoltageCommand> cmd_w(
-      pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition).user_data(std::string(kControllerWriterRole)));
+  dds::DataWriter<msg::VoltageCommand> cmd_w(pp, cmd_t,
+                                             stream_qos<msg::VoltageCommand>(c.mode, c.partition)
+                                                 .user_data(std::string(kControllerWriterRole)));
   dds::Topic<msg::ControllerStatus> st_t(pp);
   dds::DataWriter<msg::ControllerStatus> st_w(pp, st_t);
   dds::Topic<msg::CycleDone> done_t(pp);
@@ -71,7 +78,7 @@ int run_controller(const Options& opt, Signals& sig) {
   // Per actuator (index into c.actuators).
   std::vector<std::deque<msg::Measurement>> pending(na);
   std::vector<std::map<int64_t, msg::Reference>> refs(na);  // lockstep: by sample time
-  CycleDoneTally done_tally(c.instance, c.actuator, na);      // lockstep
+  CycleDoneTally done_tally(c.instance, c.actuator, na);    // lockstep
   std::vector<uint64_t> steps_of(na, 0), status_seq(na, 0);
   uint64_t steps = 0;
   bool waiting_for_reference = false;
@@ -80,8 +87,10 @@ int run_controller(const Options& opt, Signals& sig) {
     for (const auto& r : ref_r.take()) {
       const auto i = index_of(c.actuators, r.actuator_id);
       if (!i) continue;
-      if (c.mode == Mode::kLockstep) refs[*i][r.sample_time_ns] = r;
-      else nodes[*i].on_reference(r);
+      if (c.mode == Mode::kLockstep)
+        refs[*i][r.sample_time_ns] = r;
+      else
+        nodes[*i].on_reference(r);
     }
     const auto ms = meas_r.take();
     for (const auto& m : ms) {
@@ -120,7 +129,8 @@ int run_controller(const Options& opt, Signals& sig) {
             out.status.latency_p50_ns = stats.p50();
             out.status.latency_p99_ns = stats.p99();
             out.status.latency_max_ns = stats.max();
-            out.status.seq = status_seq[i]++;  // published samples: the recorder counts gaps as loss
+            out.status.seq =
+                status_seq[i]++;  // published samples: the recorder counts gaps as loss
             st_w.write(out.status);
           }
         }
@@ -137,7 +147,8 @@ int run_controller(const Options& opt, Signals& sig) {
   while (sh.wait(std::chrono::milliseconds(50))) {
     sh.step();
     auto lk = sh.lock();
-    if (c.mode == Mode::kLockstep) sh.check_inactivity(waiting_for_reference ? "Reference" : "Measurement");
+    if (c.mode == Mode::kLockstep)
+      sh.check_inactivity(waiting_for_reference ? "Reference" : "Measurement");
   }
   { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
   std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
@@ -146,8 +157,12 @@ int run_controller(const Options& opt, Signals& sig) {
     resumes += n.resumes();
     outages += n.outages();
   }
-  print_summary(c, {{"mode", to_string(c.mode)}, {"actuators", na}, {"steps", steps}, {"resumes", resumes}, {"amplifier_outages", outages},
-                             {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
+  print_summary(c, {{"mode", to_string(c.mode)},
+                    {"actuators", na},
+                    {"steps", steps},
+                    {"resumes", resumes},
+                    {"amplifier_outages", outages},
+                    {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
   return 0;
 }
 

@@ -7,12 +7,13 @@ namespace hasel::services {
 ControllerServiceNode::ControllerServiceNode(const ControllerServiceConfig& cfg)
     : cfg_(cfg), ctl_(cfg.model, cfg.controller) {}
 
-ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement& m, int64_t wall_ns) {
+ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement& m,
+                                                          int64_t wall_ns) {
   const double gap_s = cfg_.resume_gap_periods * cfg_.controller.period_s;
-  const bool stalled =
-      started_ && cfg_.resume_gap_periods > 0 &&
-      (static_cast<double>(m.sample_time_ns - last_ns_) * 1e-9 > gap_s ||
-       (wall_ns != 0 && last_wall_ns_ != 0 && static_cast<double>(wall_ns - last_wall_ns_) * 1e-9 > gap_s));
+  const bool stalled = started_ && cfg_.resume_gap_periods > 0 &&
+                       (static_cast<double>(m.sample_time_ns - last_ns_) * 1e-9 > gap_s ||
+                        (wall_ns != 0 && last_wall_ns_ != 0 &&
+                         static_cast<double>(wall_ns - last_wall_ns_) * 1e-9 > gap_s));
   last_wall_ns_ = wall_ns;
   if (!started_) {
     started_ = true;
@@ -34,7 +35,8 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   // The reference in force: the latest one, or while it is lost the last stroke held still.
   const bool was_lost = ref_lost_;
   ref_lost_ = cfg_.reference_timeout_s > 0 &&
-              static_cast<double>(m.sample_time_ns - ref_->sample_time_ns) * 1e-9 > cfg_.reference_timeout_s;
+              static_cast<double>(m.sample_time_ns - ref_->sample_time_ns) * 1e-9 >
+                  cfg_.reference_timeout_s;
   if (ref_lost_ && !was_lost) ++reference_losses_;
   msg::Reference ref = *ref_;
   if (ref_lost_) ref.dq_ref_mps = ref.ddq_ref_mps2 = 0.0;
@@ -48,13 +50,15 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   in.ref.ddq_mps2 = ref.ddq_ref_mps2;
   auto start_resume = [&](double v_from) {
     const double d0 = m.q_est_m - ref.q_ref_m;
-    resume_ = Resume{in.t_s, d0, std::max(0.05, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps), v_from};
+    resume_ = Resume{in.t_s, d0, std::max(0.05, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps),
+                     v_from};
   };
   const double v_measured = std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0;
   // First sample with a reference on a loaded actuator: start from the measured state.
   const bool first = !initialised_;
   initialised_ = true;
-  const bool loaded = std::isfinite(m.q_est_m) && (v_measured > kLoaded_V || m.q_est_m > cfg_.resume_reanchor_m);
+  const bool loaded =
+      std::isfinite(m.q_est_m) && (v_measured > kLoaded_V || m.q_est_m > cfg_.resume_reanchor_m);
   if (first && cfg_.bumpless_start && loaded) {
     bumpless_ = true;
     start_resume(v_measured);
@@ -70,7 +74,8 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   const bool amp_out = cfg_.resume_outage_periods > 0 && std::isfinite(m.v_monitor_V) &&
                        last_cmd_V_ > kOutageMinCommand_V && v_measured < 0.5 * last_cmd_V_;
   amp_out_samples_ = amp_out ? amp_out_samples_ + 1 : 0;
-  const bool outage = amp_out_samples_ > 0 && static_cast<double>(amp_out_samples_) >= cfg_.resume_outage_periods;
+  const bool outage =
+      amp_out_samples_ > 0 && static_cast<double>(amp_out_samples_) >= cfg_.resume_outage_periods;
   if (outage) {
     amp_out_samples_ = 0;
     ++outages_;
@@ -84,7 +89,8 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     const double u = std::min(1.0, (in.t_s - resume_->t0_s) / resume_->duration_s);
     const double d0 = resume_->offset_m, d_r = d0 * 0.5 * (1.0 + std::cos(M_PI * u));
     const double e = m.q_est_m - ref.q_ref_m, tol = cfg_.resume_reanchor_m;
-    const bool outside = u < 1.0 ? e < std::min(d0, d_r) - tol || e > std::max(d0, d_r) + tol : std::abs(e) > tol;
+    const bool outside =
+        u < 1.0 ? e < std::min(d0, d_r) - tol || e > std::max(d0, d_r) + tol : std::abs(e) > tol;
     if (outside) start_resume(std::min(resume_->v_last_V, v_measured));
   }
   if (resume_) {
@@ -107,7 +113,8 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   const control::ControlOutput out = ctl_.step(in);
   c.v_cmd_V = out.v_cmd_V;
   if (resume_) {
-    c.v_cmd_V = std::min(c.v_cmd_V, resume_->v_last_V + cfg_.resume_slew_V_per_s * cfg_.controller.period_s);
+    c.v_cmd_V = std::min(c.v_cmd_V,
+                         resume_->v_last_V + cfg_.resume_slew_V_per_s * cfg_.controller.period_s);
     resume_->v_last_V = c.v_cmd_V;
   }
   last_cmd_V_ = c.v_cmd_V;

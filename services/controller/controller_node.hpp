@@ -53,8 +53,8 @@
 #include <optional>
 
 #include "hasel/control/controller.hpp"
-#include "hasel/model/model_file.hpp"
 #include "hasel/dds/topics.hpp"
+#include "hasel/model/model_file.hpp"
 
 namespace hasel::services {
 
@@ -62,13 +62,13 @@ struct ControllerServiceConfig {
   uint32_t actuator_id = 0;
   model::ModelParams model = model::default_rig_params();
   control::ControllerConfig controller;
-  double resume_gap_periods = 10;  ///< a larger gap between measurements is a stall; 0: off
-  double resume_rate_mps = 5e-3;   ///< peak speed of the re-approach after a stall [m/s]
-  double resume_slew_V_per_s = 5e4;  ///< and the largest rise of the command meanwhile [V/s]
-  double resume_reanchor_m = 5e-5;   ///< deviation from the re-approach that restarts it [m]
-  double resume_outage_periods = 10; ///< amplifier not following this long: re-approach; 0: off
-  bool bumpless_start = true;        ///< a loaded first sample: start from the measured state
-  double reference_timeout_s = 0.1;  ///< an older reference is lost: hold position; 0: off
+  double resume_gap_periods = 10;     ///< a larger gap between measurements is a stall; 0: off
+  double resume_rate_mps = 5e-3;      ///< peak speed of the re-approach after a stall [m/s]
+  double resume_slew_V_per_s = 5e4;   ///< and the largest rise of the command meanwhile [V/s]
+  double resume_reanchor_m = 5e-5;    ///< deviation from the re-approach that restarts it [m]
+  double resume_outage_periods = 10;  ///< amplifier not following this long: re-approach; 0: off
+  bool bumpless_start = true;         ///< a loaded first sample: start from the measured state
+  double reference_timeout_s = 0.1;   ///< an older reference is lost: hold position; 0: off
 };
 
 class ControllerServiceNode {

@@ -5,11 +5,12 @@
 // Many actuators (`actuators` / `actuator_count`): one ControllerServiceNode per actuator,
 // samples routed by actuator_id; lockstep: one CycleDone k per process once every actuator's
 // command k is out.
-#include "hasel/service/run_main.hpp"
 #include "controller_dds.hpp"
+#include "hasel/service/run_main.hpp"
 
 int main(int argc, char** argv) {
-  return hasel::service::serve(argc, argv, "controller",
-                               "Reference + Measurement -> VoltageCommand, ControllerStatus (IDA-PBC).",
-                               hasel::services::run_controller);
+  return hasel::service::serve(
+      argc, argv, "controller",
+      "Reference + Measurement -> VoltageCommand, ControllerStatus (IDA-PBC).",
+      hasel::services::run_controller);
 }

@@ -1,17 +1,19 @@
 // The plant_simulator service on DDS (see main.cpp for what it does and services/README.md for its
 // configuration).
+#include "plant_simulator_dds.hpp"
+
+#include <time.h>
+
 #include <algorithm>
 #include <cmath>
 #include <deque>
 #include <iostream>
 #include <set>
-#include <time.h>
 
 #include "hasel/control/config_files.hpp"
 #include "hasel/service/calibration_config.hpp"
 #include "hasel/service/iio_config.hpp"
 #include "hasel/service/runtime.hpp"
-#include "plant_simulator_dds.hpp"
 #include "plant_simulator_node.hpp"
 
 namespace hasel::services {
@@ -22,8 +24,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   Common c = load_common(opt, "plant_simulator");
   const Config& s = c.section;
   s.allow_only({"scenario", "duration_s", "seed", "peers", "wait_for", "hardware", "adc_bits",
-                "adc_range_V", "laser_dropouts", "device", "shadow_of", "actuators", "actuator_count", "rtol",
-                "dac_deadline_periods", "integrator"});
+                "adc_range_V", "laser_dropouts", "device", "shadow_of", "actuators",
+                "actuator_count", "rtol", "dac_deadline_periods", "integrator"});
   const DeviceBackend device = device_backend(s, /*allow_shadow=*/true);
   const size_t na = c.actuators.size();
   if (device != DeviceBackend::kDds && na > 1) {
@@ -36,8 +38,9 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   if (device == DeviceBackend::kShadow) {
     shadow_of = s.string("shadow_of", "sim");
     if (shadow_of == c.partition) {
-      s.fail("shadow_of", "the rig's partition \"" + shadow_of + "\" is this deployment's partition too: a "
-             "shadow must publish elsewhere (set partition, e.g. \"shadow\")");
+      s.fail("shadow_of", "the rig's partition \"" + shadow_of +
+                              "\" is this deployment's partition too: a "
+                              "shadow must publish elsewhere (set partition, e.g. \"shadow\")");
     }
     c.instance = "plant_simulator-shadow-" + std::to_string(c.actuator);
   } else if (s.has("shadow_of")) {
@@ -52,7 +55,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   // section says otherwise; the deploy/services files ask for 1e-4 (see services/README.md).
   if (s.has("rtol")) cfg.plant.rtol = s.number("rtol", 1e-6, 1e-12, 1e-3);
   // The DAC's deadline (0: it holds the last command, as a bare DAC does).
-  cfg.dac_deadline_periods = static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 0, 100000));
+  cfg.dac_deadline_periods =
+      static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 0, 100000));
   // The plant's integrator: "rodas4" (default, ~4x cheaper per tick than CVODE at rtol 1e-6:
   // docs/simulator.md) or "cvode" (the reference, at rtol above).
   if (s.has("integrator")) {
@@ -66,10 +70,11 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   cfg.amplifier = sf.config.amplifier;
   cfg.start_m = sf.config.start_m;
   cfg.period_ns = c.period_ns;
-  if (s.has("seed")) cfg.sensors.seed = static_cast<unsigned>(s.integer("seed", 1, 0, 4294967295LL));
+  if (s.has("seed"))
+    cfg.sensors.seed = static_cast<unsigned>(s.integer("seed", 1, 0, 4294967295LL));
   if (opt.seed) cfg.sensors.seed = static_cast<unsigned>(*opt.seed);
   cfg.hardware = service::parse_calibration(s.has("hardware") ? s.section("hardware")
-                                                                : c.root.section("calibration"));
+                                                              : c.root.section("calibration"));
   cfg.adc_bits = static_cast<int>(s.integer("adc_bits", 16, 8, 24));
   cfg.adc_range_V = s.number("adc_range_V", 10.0, 1.0, 100.0);
   if (s.has("laser_dropouts")) {
@@ -77,21 +82,24 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
     if (!arr.is_array()) s.fail("laser_dropouts", "expected an array");
     for (size_t i = 0; i < arr.size(); ++i) {
       Config e(arr[i], c.root.file(), s.key_name("laser_dropouts[" + std::to_string(i) + "]"), ".");
-      cfg.laser_dropouts.push_back({e.number("t_s", std::nullopt, 0, 1e6), e.number("duration_s", std::nullopt, 0, 1e6)});
+      cfg.laser_dropouts.push_back(
+          {e.number("t_s", std::nullopt, 0, 1e6), e.number("duration_s", std::nullopt, 0, 1e6)});
     }
   }
-  double duration = sf.config.duration_s > 0 ? sf.config.duration_s : sf.config.reference.duration_s();
+  double duration =
+      sf.config.duration_s > 0 ? sf.config.duration_s : sf.config.reference.duration_s();
   if (c.root.has("duration_s")) duration = c.root.number("duration_s", 0.0, 0.0, 1e6);
   if (s.has("duration_s")) duration = s.number("duration_s", 0.0, 0.0, 1e6);
   const uint64_t n = static_cast<uint64_t>(std::floor(duration / c.period_s + 1e-9));
   std::vector<std::string> peers;
-  for (const auto& k : s.strings("peers", std::vector<std::string>{"reference_generator", "sensor_acquisition",
-                                                                    "controller", "amplifier_output"})) {
+  for (const auto& k :
+       s.strings("peers", std::vector<std::string>{"reference_generator", "sensor_acquisition",
+                                                   "controller", "amplifier_output"})) {
     // Each peer kind's actuators from the same file (its section, the top level, --actuator).
     const auto theirs = actuators_of(c.root, k, c.cli_actuator);
     if (c.mode == Mode::kLockstep && device != DeviceBackend::kShadow && theirs != c.actuators) {
-      s.fail("peers", k + " serves " + instance_name("actuators", theirs) + " but the plant serves " +
-                          instance_name("actuators", c.actuators) +
+      s.fail("peers", k + " serves " + instance_name("actuators", theirs) +
+                          " but the plant serves " + instance_name("actuators", c.actuators) +
                           ": in lockstep every peer process serves the plant's actuators");
     }
     peers.push_back(instance_name(k, theirs));
@@ -99,7 +107,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   std::vector<std::string> wait_for = peers;
   for (const auto& w : s.strings("wait_for", std::vector<std::string>{})) wait_for.push_back(w);
   if (device == DeviceBackend::kShadow) peers.clear();  // it follows; nobody answers it
-  if (device == DeviceBackend::kShadow) wait_for = s.strings("wait_for", std::vector<std::string>{});
+  if (device == DeviceBackend::kShadow)
+    wait_for = s.strings("wait_for", std::vector<std::string>{});
   std::deque<services::PlantSimulatorNode> nodes;  // deque: nodes are not moved
   const unsigned seed0 = cfg.sensors.seed;
   for (size_t i = 0; i < na; ++i) {
@@ -118,10 +127,13 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
     const double adc_scale_mV = 2.0 * cfg.adc_range_V * 1e3 / std::ldexp(1.0, cfg.adc_bits);
     fake_adc = std::make_unique<iio::FakeAdc>(
         iio_cfg->adc.device,
-        std::vector<int>{iio_cfg->adc.laser.channel, iio_cfg->adc.current.channel, iio_cfg->adc.voltage.channel},
+        std::vector<int>{iio_cfg->adc.laser.channel, iio_cfg->adc.current.channel,
+                         iio_cfg->adc.voltage.channel},
         adc_scale_mV);
-    const double dac_scale_mV = iio_cfg->dac.channel.scale_mV.value_or(1e4 / static_cast<double>(iio_cfg->dac.max_raw + 1));
-    fake_dac = std::make_unique<iio::FakeDac>(iio_cfg->dac.device, iio_cfg->dac.channel.channel, dac_scale_mV);
+    const double dac_scale_mV =
+        iio_cfg->dac.channel.scale_mV.value_or(1e4 / static_cast<double>(iio_cfg->dac.max_raw + 1));
+    fake_dac = std::make_unique<iio::FakeDac>(iio_cfg->dac.device, iio_cfg->dac.channel.channel,
+                                              dac_scale_mV);
     std::cerr << c.instance << ": emulating IIO ADC " << iio_cfg->adc.device.string() << " and DAC "
               << iio_cfg->dac.device.string() << " (root from " << iio_cfg->root_source << ")\n";
   }
@@ -141,32 +153,40 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   dds::Topic<msg::AdcFrame> adc_t(pp);
   std::unique_ptr<dds::DataWriter<msg::AdcFrame>> adc_w;
   if (device != DeviceBackend::kIio) {
-    adc_w = std::make_unique<dds::DataWriter<msg::AdcFrame>>(pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
+    adc_w = std::make_unique<dds::DataWriter<msg::AdcFrame>>(
+        pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
   }
   dds::Topic<msg::SimTruth> truth_t(pp);
-  dds::DataWriter<msg::SimTruth> truth_w(pp, truth_t, stream_qos<msg::SimTruth>(c.mode, c.partition));
+  dds::DataWriter<msg::SimTruth> truth_w(pp, truth_t,
+                                         stream_qos<msg::SimTruth>(c.mode, c.partition));
   dds::Topic<msg::LoadEvent> load_t(pp);
   dds::DataWriter<msg::LoadEvent> load_w(pp, load_t);
   dds::Topic<msg::DacCommand> dac_t(pp);
   std::unique_ptr<dds::DataReader<msg::DacCommand>> dac_r;
   if (device != DeviceBackend::kIio) {
     const std::string& in_part = device == DeviceBackend::kShadow ? shadow_of : c.partition;
-    dac_r = std::make_unique<dds::DataReader<msg::DacCommand>>(pp, dac_t, stream_qos<msg::DacCommand>(c.mode, in_part));
-    if (device == DeviceBackend::kShadow || c.mode == Mode::kRealtime) sh.attach(*dac_r);  // lockstep: listen(), below
+    dac_r = std::make_unique<dds::DataReader<msg::DacCommand>>(
+        pp, dac_t, stream_qos<msg::DacCommand>(c.mode, in_part));
+    if (device == DeviceBackend::kShadow || c.mode == Mode::kRealtime)
+      sh.attach(*dac_r);  // lockstep: listen(), below
   }
   dds::Topic<msg::ClockTick> tick_t(pp);
   dds::Topic<msg::CycleDone> done_t(pp);
   std::unique_ptr<dds::DataWriter<msg::ClockTick>> tick_w;
   std::unique_ptr<dds::DataReader<msg::CycleDone>> done_r;
   if (c.mode == Mode::kLockstep && device != DeviceBackend::kShadow) {
-    tick_w = std::make_unique<dds::DataWriter<msg::ClockTick>>(pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
-    done_r = std::make_unique<dds::DataReader<msg::CycleDone>>(pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
+    tick_w = std::make_unique<dds::DataWriter<msg::ClockTick>>(
+        pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
+    done_r = std::make_unique<dds::DataReader<msg::CycleDone>>(
+        pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
     require_matched(*tick_w, "ClockTick output", c.startup_timeout_s, sig);
     require_matched(*done_r, "CycleDone input", c.startup_timeout_s, sig);
     if (dac_r) require_matched(*dac_r, "DacCommand input", c.startup_timeout_s, sig);
   }
-  if (device == DeviceBackend::kShadow) require_matched(*dac_r, "DacCommand input (rig)", c.startup_timeout_s, sig);
-  if (adc_w && device == DeviceBackend::kDds) require_matched(*adc_w, "AdcFrame output", c.startup_timeout_s, sig);
+  if (device == DeviceBackend::kShadow)
+    require_matched(*dac_r, "DacCommand input (rig)", c.startup_timeout_s, sig);
+  if (adc_w && device == DeviceBackend::kDds)
+    require_matched(*adc_w, "AdcFrame output", c.startup_timeout_s, sig);
   // Every peer RUNNING (its endpoints matched) before the clock starts.
   const int64_t t_wait = monotonic_ns();
   for (;;) {
@@ -192,11 +212,15 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   }
   sh.set_running();
   std::cerr << c.instance << ": " << to_string(c.mode) << " run of " << n + 1 << " ticks, seed "
-            << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), integrator " << sim::to_string(cfg.integrator)
-            << (cfg.integrator == sim::Integrator::kCvode ? ", rtol " + std::to_string(cfg.plant.rtol) : std::string())
+            << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), integrator "
+            << sim::to_string(cfg.integrator)
+            << (cfg.integrator == sim::Integrator::kCvode
+                    ? ", rtol " + std::to_string(cfg.plant.rtol)
+                    : std::string())
             << ", device " << to_string(device)
-            << (device == DeviceBackend::kShadow ? " of partition " + shadow_of : std::string()) << "\n";
-  LatencyStats cycle;   // lockstep: wall time per cycle; realtime: ADC -> DAC loop latency
+            << (device == DeviceBackend::kShadow ? " of partition " + shadow_of : std::string())
+            << "\n";
+  LatencyStats cycle;  // lockstep: wall time per cycle; realtime: ADC -> DAC loop latency
   LatencyStats sched_stats;
   uint64_t ticks = 0, load_events = 0;
   // Tick k of every actuator: load events per actuator, one ClockTick, the AdcFrames, then
@@ -278,7 +302,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
       tk = static_cast<int64_t>(k) * c.period_ns;
       c0 = last_progress = monotonic_ns();
       done.clear();
-      std::fill(have.begin(), have.end(), device == DeviceBackend::kIio);  // iio: the file, read at the end
+      std::fill(have.begin(), have.end(),
+                device == DeviceBackend::kIio);  // iio: the file, read at the end
       n_have = device == DeviceBackend::kIio ? na : 0;
       publish(step_all(k, tk), k, tk);
     };
@@ -334,8 +359,9 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
         for (const auto& p : peers) {
           if (!done.count(p)) m += " " + p;
         }
-        throw PeerTimeout("tick " + std::to_string(k) + ": nothing from" + m + " for peer_timeout_s = " +
-                          std::to_string(c.peer_timeout_s) + " s (peer dead?)");
+        throw PeerTimeout("tick " + std::to_string(k) + ": nothing from" + m +
+                          " for peer_timeout_s = " + std::to_string(c.peer_timeout_s) +
+                          " s (peer dead?)");
       }
     }
   } else {
@@ -369,7 +395,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
         if (!i) continue;
         nodes[*i].on_dac(d);
         // ADC frame -> DAC output (amplifier's clock): must fit in one period.
-        if (device == DeviceBackend::kDds) cycle.add(d.sample_time_ns - d.source_time_ns, c.period_ns);
+        if (device == DeviceBackend::kDds)
+          cycle.add(d.sample_time_ns - d.source_time_ns, c.period_ns);
       }
       if (device == DeviceBackend::kShadow) {
         sh.peers().poll();
@@ -385,12 +412,18 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // let the peers see it
   uint64_t sim_steps = 0;
   for (const auto& x : nodes) sim_steps += x.simulator().steps_taken();
-  nlohmann::json j = {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"ticks", ticks}, {"wall_s", wall},
+  nlohmann::json j = {{"mode", to_string(c.mode)},
+                      {"device", to_string(device)},
+                      {"ticks", ticks},
+                      {"wall_s", wall},
                       {"cycles_per_s", wall > 0 ? static_cast<double>(ticks) / wall : 0.0},
                       {"sim_s", static_cast<double>(ticks) * c.period_s},
-                      {"load_events", load_events}, {"seed", cfg.sensors.seed},
-                      {"sim_steps", sim_steps}, {"rtol", cfg.plant.rtol},
-                      {"integrator", sim::to_string(cfg.integrator)}, {"actuators", na},
+                      {"load_events", load_events},
+                      {"seed", cfg.sensors.seed},
+                      {"sim_steps", sim_steps},
+                      {"rtol", cfg.plant.rtol},
+                      {"integrator", sim::to_string(cfg.integrator)},
+                      {"actuators", na},
                       {"step_compute", compute.summary()}};
   if (c.mode == Mode::kLockstep) {
     j["cycle_wall"] = cycle.summary();

@@ -23,8 +23,9 @@ PlantSimulatorNode::PlantSimulatorNode(const PlantSimulatorConfig& cfg)
       sensors_(cfg.sensors),
       amp_(cfg.amplifier),
       loads_(cfg.plant.load_changes) {
-  std::stable_sort(loads_.begin(), loads_.end(),
-                   [](const sim::LoadChange& a, const sim::LoadChange& b) { return a.t_s < b.t_s; });
+  std::stable_sort(
+      loads_.begin(), loads_.end(),
+      [](const sim::LoadChange& a, const sim::LoadChange& b) { return a.t_s < b.t_s; });
   sim_.reset({std::max(cfg.start_m, 0.0), 0.0, 0.0}, 0.0);
 }
 
@@ -37,10 +38,9 @@ void PlantSimulatorNode::on_dac(const msg::DacCommand& d) {
 
 void PlantSimulatorNode::add_load_change(double t_s, double mass_kg) {
   sim::LoadChange c{t_s, mass_kg};
-  auto it = std::upper_bound(loads_.begin() + static_cast<std::ptrdiff_t>(next_load_), loads_.end(),
-                             c, [](const sim::LoadChange& a, const sim::LoadChange& b) {
-                               return a.t_s < b.t_s;
-                             });
+  auto it = std::upper_bound(
+      loads_.begin() + static_cast<std::ptrdiff_t>(next_load_), loads_.end(), c,
+      [](const sim::LoadChange& a, const sim::LoadChange& b) { return a.t_s < b.t_s; });
   loads_.insert(it, c);
 }
 

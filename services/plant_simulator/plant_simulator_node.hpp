@@ -15,9 +15,10 @@
 // The amplifier's bandwidth is represented by its current limit (the slew of a capacitive
 // load): the same model as run_closed_loop, so both runners can be compared.
 // DAC deadline (the rig's hardware watchdog, see docs/safety.md): when no DacCommand was
-// latched during the last dac_deadline_periods steps, the DAC input falls back to 0 V (counted in dac_deadline_trips()) until a DacCommand comes again. The
-// amplifier service publishes one DacCommand per period in real time, so its death or stall
-// reaches 0 V here however it happens; in lockstep every tick carries one.
+// latched during the last dac_deadline_periods steps, the DAC input falls back to 0 V (counted in
+// dac_deadline_trips()) until a DacCommand comes again. The amplifier service publishes one
+// DacCommand per period in real time, so its death or stall reaches 0 V here however it happens; in
+// lockstep every tick carries one.
 #pragma once
 
 #include <cstdint>
@@ -46,7 +47,7 @@ struct PlantSimulatorConfig {
   double start_m = 0.0;
   int64_t period_ns = 1000000;
   std::vector<LaserDropout> laser_dropouts;  ///< fault injection
-  int dac_deadline_periods = 4;  ///< 0: off (the DAC holds its last value)
+  int dac_deadline_periods = 4;              ///< 0: off (the DAC holds its last value)
   /// The plant's integrator: Rodas4 (one-step, no restart cost at the period's input kink;
   /// within 0.3 um and 2 uA of the CVODE rtol 1e-8 reference, tests/sim test_sim_tick), or
   /// CVODE at plant.rtol (BDF order <= 3), the reference.

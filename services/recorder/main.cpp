@@ -37,7 +37,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 60000));
   app.add_option("--status-ms", status_ms, "status line period, 0 = none (default 1000)")
       ->check(CLI::Range(0, 3600000));
-  app.add_option("--duration", duration_s, "stop after this many seconds (default: at SIGINT/SIGTERM)")
+  app.add_option("--duration", duration_s,
+                 "stop after this many seconds (default: at SIGINT/SIGTERM)")
       ->check(CLI::Validator(
           [](std::string& v) {
             double x = 0;

@@ -33,7 +33,8 @@ observe::TapOptions tap_options(const RecorderConfig& cfg) {
   t.tag = cfg.tag;
   t.partitions = cfg.partitions;
   // HASEL_SECURITY_DIR set: DDS Security with identity "recorder".
-  if (const auto sec = security_from_env("recorder")) t.extra_config_xml = security_config_xml(*sec);
+  if (const auto sec = security_from_env("recorder"))
+    t.extra_config_xml = security_config_xml(*sec);
   return t;  // no topic list: all of them
 }
 
@@ -61,14 +62,14 @@ int run_recorder(const RecorderConfig& cfg, const std::atomic<bool>& stop, std::
   auto beat = [&](hasel_ServiceState state) {
     hb.state = state;
     hb.sample_time_ns = hb.source_time_ns = realtime_ns();
-    hb.uptime_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
+    hb.uptime_ns =
+        std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count();
     hb_writer.write(hb);
     ++hb.seq;
   };
 
-  out << "recorder: recording " << std::size(kAllTopics)
-      << " topics on domain " << cfg.domain << (cfg.tag.empty() ? "" : " tag " + cfg.tag)
-      << " (partitions";
+  out << "recorder: recording " << std::size(kAllTopics) << " topics on domain " << cfg.domain
+      << (cfg.tag.empty() ? "" : " tag " + cfg.tag) << " (partitions";
   for (const auto& p : cfg.partitions) out << " " << p;
   out << ") into " << cfg.output << std::endl;
 

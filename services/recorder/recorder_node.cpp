@@ -44,8 +44,9 @@ void apply_config_json(RecorderConfig& c, const json& j, const std::string& sour
       if (!v.is_number_integer()) throw ConfigError(key_error(source, k, "expected an integer"));
       const long long x = v.get<long long>();
       if (x < lo || x > hi) {
-        throw ConfigError(key_error(source, k, "must be in " + std::to_string(lo) + ".." +
-                                                   std::to_string(hi) + ", got " + std::to_string(x)));
+        throw ConfigError(key_error(source, k,
+                                    "must be in " + std::to_string(lo) + ".." + std::to_string(hi) +
+                                        ", got " + std::to_string(x)));
       }
       dst = static_cast<std::remove_reference_t<decltype(dst)>>(x);
     };
@@ -57,27 +58,40 @@ void apply_config_json(RecorderConfig& c, const json& j, const std::string& sour
         dst.push_back(e.get<std::string>());
       }
     };
-    if (k == "output") str(c.output);
+    if (k == "output")
+      str(c.output);
     else if (k == "overwrite") {
       if (!v.is_boolean()) throw ConfigError(key_error(source, k, "expected true or false"));
       c.overwrite = v.get<bool>();
-    } else if (k == "domain") integer(c.domain, 0, 232);
-    else if (k == "tag") str(c.tag);
-    else if (k == "partitions") strings(c.partitions);
-    else if (k == "service_name") str(c.service_name);
-    else if (k == "batch_ms") integer(c.batch_ms, 1, 60000);
-    else if (k == "batch_rows") integer(c.batch_rows, 1, 10000000);
-    else if (k == "heartbeat_ms") integer(c.heartbeat_ms, 1, 3600000);
-    else if (k == "status_ms") integer(c.status_ms, 0, 3600000);
+    } else if (k == "domain")
+      integer(c.domain, 0, 232);
+    else if (k == "tag")
+      str(c.tag);
+    else if (k == "partitions")
+      strings(c.partitions);
+    else if (k == "service_name")
+      str(c.service_name);
+    else if (k == "batch_ms")
+      integer(c.batch_ms, 1, 60000);
+    else if (k == "batch_rows")
+      integer(c.batch_rows, 1, 10000000);
+    else if (k == "heartbeat_ms")
+      integer(c.heartbeat_ms, 1, 3600000);
+    else if (k == "status_ms")
+      integer(c.status_ms, 0, 3600000);
     else if (k == "duration_s") {
       if (!v.is_number() || v.get<double>() < 0) {
         throw ConfigError(key_error(source, k, "expected a number >= 0"));
       }
       c.duration_s = v.get<double>();
-    } else if (k == "run_config_files") strings(c.run_config_files);
-    else if (k == "attach_files") strings(c.attach_files);
-    else if (k == "description" || k == "comment") continue;  // free text
-    else throw ConfigError(key_error(source, k, "unknown key"));
+    } else if (k == "run_config_files")
+      strings(c.run_config_files);
+    else if (k == "attach_files")
+      strings(c.attach_files);
+    else if (k == "description" || k == "comment")
+      continue;  // free text
+    else
+      throw ConfigError(key_error(source, k, "unknown key"));
   }
 }
 
@@ -100,11 +114,13 @@ void validate(const RecorderConfig& c, const std::string& source) {
   if (c.domain > 232) throw ConfigError(key_error(source, "domain", "must be in 0..232"));
   auto ok_tag = [](const std::string& t) {
     for (char ch : t) {
-      if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '_' && ch != '.' && ch != '-') return false;
+      if (!std::isalnum(static_cast<unsigned char>(ch)) && ch != '_' && ch != '.' && ch != '-')
+        return false;
     }
     return true;
   };
-  if (!ok_tag(c.tag)) throw ConfigError(key_error(source, "tag", "allowed characters: [A-Za-z0-9_.-]"));
+  if (!ok_tag(c.tag))
+    throw ConfigError(key_error(source, "tag", "allowed characters: [A-Za-z0-9_.-]"));
   if (c.service_name.empty() || c.service_name.size() > 63) {
     throw ConfigError(key_error(source, "service_name", "1..63 characters"));
   }
@@ -130,7 +146,8 @@ RecorderNode::RecorderNode(const RecorderConfig& cfg, Clock::time_point now)
   writer_.set_meta("recorder.host", host);
   writer_.set_meta("recorder.batch_ms", std::to_string(cfg.batch_ms));
   writer_.set_meta("recorder.batch_rows", std::to_string(cfg.batch_rows));
-  writer_.set_meta("sample_layout", "one table per topic (topics.sample_table), one column per field");
+  writer_.set_meta("sample_layout",
+                   "one table per topic (topics.sample_table), one column per field");
   run_config_topic_ = recording::rig_topic_index("hasel/sys/run_config");
   if (run_config_topic_) {
     const auto& s = recording::rig_topic_schemas()[*run_config_topic_];
@@ -149,7 +166,8 @@ RecorderNode::RecorderNode(const RecorderConfig& cfg, Clock::time_point now)
     row.rx_time_ns = realtime_ns();
     try {
       const json j = json::parse(row.config_json);
-      if (j.is_object() && j.contains("run_id") && j["run_id"].is_string()) row.run_id = j["run_id"];
+      if (j.is_object() && j.contains("run_id") && j["run_id"].is_string())
+        row.run_id = j["run_id"];
     } catch (const json::parse_error& e) {
       throw ConfigError(f + ": run-config file is not valid JSON: " + e.what());
     }

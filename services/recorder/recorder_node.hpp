@@ -31,8 +31,8 @@ struct RecorderConfig {
   int batch_ms = 50;
   int batch_rows = 2000;
   int heartbeat_ms = 1000;
-  int status_ms = 1000;   // 0: no periodic status line
-  double duration_s = 0;  // 0: until SIGINT/SIGTERM
+  int status_ms = 1000;                       // 0: no periodic status line
+  double duration_s = 0;                      // 0: until SIGINT/SIGTERM
   std::vector<std::string> run_config_files;  // stored in run_configs (origin "file:<path>")
   // Stored in the table `files` with the files they name (scenario, controller, model); the
   // run-config files are stored there too.

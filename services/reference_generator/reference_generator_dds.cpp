@@ -1,5 +1,7 @@
-// The reference_generator service on DDS (see main.cpp for what it does and services/README.md for its
-// configuration).
+// The reference_generator service on DDS (see main.cpp for what it does and services/README.md for
+// its configuration).
+#include "reference_generator_dds.hpp"
+
 #include <deque>
 #include <iostream>
 #include <vector>
@@ -7,7 +9,6 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/service/cycle_done.hpp"
 #include "hasel/service/runtime.hpp"
-#include "reference_generator_dds.hpp"
 #include "reference_generator_node.hpp"
 
 namespace hasel::services {
@@ -18,7 +19,8 @@ int run_reference_generator(const Options& opt, Signals& sig) {
   const Common c = load_common(opt, "reference_generator");
   c.section.allow_only({"scenario", "rate_Hz", "start_with_plant", "actuators", "actuator_count"});
   const bool start_with_plant = c.section.boolean("start_with_plant", true);
-  const std::string scen = c.section.has("scenario") ? c.section.path("scenario") : c.root.path("scenario");
+  const std::string scen =
+      c.section.has("scenario") ? c.section.path("scenario") : c.root.path("scenario");
   const auto sf = control::load_scenario_file(scen);
   const double rate = c.section.number("rate_Hz", 1.0 / c.period_s, 1.0, 100000.0);
   std::deque<services::ReferenceGeneratorNode> nodes;  // one per actuator, same trajectory
@@ -31,9 +33,11 @@ int run_reference_generator(const Options& opt, Signals& sig) {
   LatencyStats stats;
   if (c.mode == Mode::kLockstep) {
     dds::Topic<msg::ClockTick> tick_t(pp);
-    dds::DataReader<msg::ClockTick> tick_r(pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
+    dds::DataReader<msg::ClockTick> tick_r(pp, tick_t,
+                                           stream_qos<msg::ClockTick>(c.mode, c.partition));
     dds::Topic<msg::CycleDone> done_t(pp);
-    dds::DataWriter<msg::CycleDone> done_w(pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
+    dds::DataWriter<msg::CycleDone> done_w(pp, done_t,
+                                           stream_qos<msg::CycleDone>(c.mode, c.partition));
     sh.listen(tick_r);
     require_matched(tick_r, "ClockTick input", c.startup_timeout_s, sig);
     require_matched(ref_w, "Reference output", c.startup_timeout_s, sig);
@@ -82,13 +86,17 @@ int run_reference_generator(const Options& opt, Signals& sig) {
       }
       sched.tick(now_m, &stats);
       const int64_t now = realtime_ns();
-      for (auto& node : nodes) ref_w.write(node.step(static_cast<double>(now - t0) * 1e-9, now, now));
+      for (auto& node : nodes)
+        ref_w.write(node.step(static_cast<double>(now - t0) * 1e-9, now, now));
     }
   }
-  std::cerr << c.instance << ": exit (" << (sh.end_reason.empty() ? "done" : sh.end_reason) << ")\n";
-  print_summary(c, {{"mode", to_string(c.mode)}, {"actuators", c.actuators.size()},
-                             {"published", nodes.size() * nodes.front().published()},
-                             {c.mode == Mode::kLockstep ? "compute" : "schedule_lateness", stats.summary()}});
+  std::cerr << c.instance << ": exit (" << (sh.end_reason.empty() ? "done" : sh.end_reason)
+            << ")\n";
+  print_summary(c,
+                {{"mode", to_string(c.mode)},
+                 {"actuators", c.actuators.size()},
+                 {"published", nodes.size() * nodes.front().published()},
+                 {c.mode == Mode::kLockstep ? "compute" : "schedule_lateness", stats.summary()}});
   return 0;
 }
 

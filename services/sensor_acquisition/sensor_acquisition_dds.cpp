@@ -1,5 +1,7 @@
-// The sensor_acquisition service on DDS (see main.cpp for what it does and services/README.md for its
-// configuration).
+// The sensor_acquisition service on DDS (see main.cpp for what it does and services/README.md for
+// its configuration).
+#include "sensor_acquisition_dds.hpp"
+
 #include <deque>
 #include <iostream>
 #include <vector>
@@ -7,10 +9,9 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/model/model_file.hpp"
 #include "hasel/service/calibration_config.hpp"
-#include "hasel/service/iio_config.hpp"
 #include "hasel/service/cycle_done.hpp"
+#include "hasel/service/iio_config.hpp"
 #include "hasel/service/runtime.hpp"
-#include "sensor_acquisition_dds.hpp"
 #include "sensor_acquisition_node.hpp"
 
 namespace hasel::services {
@@ -23,7 +24,8 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
   const DeviceBackend device = device_backend(c.section);
   const size_t na = c.actuators.size();
   if (device == DeviceBackend::kIio && na > 1) {
-    c.section.fail("device", "iio serves one actuator (this process has " + std::to_string(na) + ")");
+    c.section.fail("device",
+                   "iio serves one actuator (this process has " + std::to_string(na) + ")");
   }
   std::optional<IioSettings> iio_cfg;
   if (device == DeviceBackend::kIio) iio_cfg = parse_iio(c.root);
@@ -31,20 +33,22 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
   cfg.actuator_id = c.actuator;
   cfg.calibration = service::parse_calibration(c.root.section("calibration"));
   const Config d = c.section.section("detection");
-  d.allow_only({"laser_min_V", "laser_max_V", "adc_rail_V", "outlier_jump_m", "outlier_accept_after"});
+  d.allow_only(
+      {"laser_min_V", "laser_max_V", "adc_rail_V", "outlier_jump_m", "outlier_accept_after"});
   cfg.detection.laser_min_V = d.number("laser_min_V", cfg.detection.laser_min_V, -10, 10);
   cfg.detection.laser_max_V = d.number("laser_max_V", cfg.detection.laser_max_V, -10, 10);
   cfg.detection.adc_rail_V = d.number("adc_rail_V", cfg.detection.adc_rail_V, 0.1, 100);
   cfg.detection.outlier_jump_m = d.number("outlier_jump_m", cfg.detection.outlier_jump_m, 1e-9, 1);
-  cfg.detection.outlier_accept_after =
-      static_cast<int>(d.integer("outlier_accept_after", cfg.detection.outlier_accept_after, 0, 100000));
-  const std::string ctl_path =
-      c.section.has("controller_file") ? c.section.path("controller_file") : c.root.path("controller_file");
+  cfg.detection.outlier_accept_after = static_cast<int>(
+      d.integer("outlier_accept_after", cfg.detection.outlier_accept_after, 0, 100000));
+  const std::string ctl_path = c.section.has("controller_file") ? c.section.path("controller_file")
+                                                                : c.root.path("controller_file");
   const auto cf = control::load_controller_file(ctl_path);
   cfg.estimator = cf.estimator;
   cfg.nominal_mass_kg = cf.controller.nominal_mass_kg;
   cfg.model = service::controller_model(c.root);
-  if (c.root.has("scenario")) cfg.start_m = control::load_scenario_file(c.root.path("scenario")).config.start_m;
+  if (c.root.has("scenario"))
+    cfg.start_m = control::load_scenario_file(c.root.path("scenario")).config.start_m;
   std::deque<services::SensorAcquisitionNode> nodes;  // deque: nodes are not moved
   for (uint32_t a : c.actuators) {
     cfg.actuator_id = a;
@@ -55,9 +59,11 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
   auto& pp = sh.participant();
   dds::Topic<msg::AdcFrame> adc_t(pp);
   dds::Topic<msg::VoltageCommand> cmd_t(pp);
-  dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t, stream_qos<msg::VoltageCommand>(c.mode, c.partition));
+  dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t,
+                                             stream_qos<msg::VoltageCommand>(c.mode, c.partition));
   dds::Topic<msg::Measurement> meas_t(pp);
-  dds::DataWriter<msg::Measurement> meas_w(pp, meas_t, stream_qos<msg::Measurement>(c.mode, c.partition));
+  dds::DataWriter<msg::Measurement> meas_w(pp, meas_t,
+                                           stream_qos<msg::Measurement>(c.mode, c.partition));
   dds::Topic<msg::CycleDone> done_t(pp);
   dds::Topic<msg::ClockTick> tick_t(pp);
   std::unique_ptr<dds::DataWriter<msg::CycleDone>> done_w;
@@ -66,18 +72,21 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
   std::unique_ptr<dds::DataReader<msg::ClockTick>> tick_r;  // iio backend, lockstep
   std::unique_ptr<iio::SysfsAdc> adc_port;
   if (device == DeviceBackend::kDds) {
-    adc_r = std::make_unique<dds::DataReader<msg::AdcFrame>>(pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
+    adc_r = std::make_unique<dds::DataReader<msg::AdcFrame>>(
+        pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
     sh.listen(*adc_r);
   } else {
-    adc_w = std::make_unique<dds::DataWriter<msg::AdcFrame>>(pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
+    adc_w = std::make_unique<dds::DataWriter<msg::AdcFrame>>(
+        pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
     if (!wait_for_device(iio_cfg->adc, c.instance, c.startup_timeout_s, sig)) return 0;
     adc_port = std::make_unique<iio::SysfsAdc>(iio_cfg->adc);
     std::cerr << c.instance << ": iio ADC " << iio_cfg->adc.device.string() << " (root from "
-              << iio_cfg->root_source << "): laser in_voltage" << adc_port->laser().channel() << " scale "
-              << adc_port->laser().calibration().scale_mV << " mV ("
+              << iio_cfg->root_source << "): laser in_voltage" << adc_port->laser().channel()
+              << " scale " << adc_port->laser().calibration().scale_mV << " mV ("
               << adc_port->laser().calibration().scale_source << ")\n";
     if (c.mode == Mode::kLockstep) {
-      tick_r = std::make_unique<dds::DataReader<msg::ClockTick>>(pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
+      tick_r = std::make_unique<dds::DataReader<msg::ClockTick>>(
+          pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));
       sh.listen(*tick_r);
     }
   }
@@ -155,7 +164,8 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
       while (!pending[i].empty()) {
         msg::AdcFrame& f = pending[i].front();
         if (c.mode == Mode::kLockstep && !first[i] &&
-            !(node.last_command_time_ns() && *node.last_command_time_ns() >= f.sample_time_ns - c.period_ns)) {
+            !(node.last_command_time_ns() &&
+              *node.last_command_time_ns() >= f.sample_time_ns - c.period_ns)) {
           waiting_for_command = true;
           break;  // the command of the previous tick is not in yet
         }
@@ -186,12 +196,15 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
       auto lk = sh.lock();
       next_deadline = sched.next_deadline();
     }
-    const auto timeout = timer ? std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()))
-                               : std::chrono::nanoseconds(std::chrono::milliseconds(50));
+    const auto timeout =
+        timer ? std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()))
+              : std::chrono::nanoseconds(std::chrono::milliseconds(50));
     if (!sh.wait(timeout)) break;
     sh.step();
     auto lk = sh.lock();
-    if (c.mode == Mode::kLockstep) sh.check_inactivity(!waiting_for_command ? (tick_r ? "ClockTick" : "AdcFrame") : "VoltageCommand");
+    if (c.mode == Mode::kLockstep)
+      sh.check_inactivity(!waiting_for_command ? (tick_r ? "ClockTick" : "AdcFrame")
+                                               : "VoltageCommand");
   }
   { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
   uint64_t dropouts = 0, outliers = 0, saturations = 0;
@@ -201,10 +214,15 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
     saturations += node.saturations();
   }
   std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-  print_summary(c, {{"mode", to_string(c.mode)}, {"device", to_string(device)}, {"actuators", na},
-                             {"frames", frames}, {"dropouts", dropouts}, {"outliers", outliers},
-                             {"saturations", saturations},
-                             {c.mode == Mode::kLockstep ? "compute" : "adc_to_measurement", stats.summary()}});
+  print_summary(c,
+                {{"mode", to_string(c.mode)},
+                 {"device", to_string(device)},
+                 {"actuators", na},
+                 {"frames", frames},
+                 {"dropouts", dropouts},
+                 {"outliers", outliers},
+                 {"saturations", saturations},
+                 {c.mode == Mode::kLockstep ? "compute" : "adc_to_measurement", stats.summary()}});
   return 0;
 }
 

@@ -14,8 +14,8 @@ SensorAcquisitionNode::SensorAcquisitionNode(const SensorAcquisitionConfig& cfg)
 
 void SensorAcquisitionNode::on_command(const msg::VoltageCommand& c) {
   last_cmd_t_ = c.sample_time_ns;
-  const double qc = std::clamp(std::isfinite(q_est_) ? q_est_ : 0.0, 0.0,
-                               0.98 * model_.full_zip_stroke());
+  const double qc =
+      std::clamp(std::isfinite(q_est_) ? q_est_ : 0.0, 0.0, 0.98 * model_.full_zip_stroke());
   Q_drive_ = std::isfinite(c.v_cmd_V) ? model_.capacitance(qc) * c.v_cmd_V : Q_drive_;
 }
 

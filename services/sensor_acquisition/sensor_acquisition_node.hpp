@@ -32,8 +32,8 @@ using Calibration = service::Calibration;
 
 struct Detection {
   double laser_min_V = -0.5, laser_max_V = 9.99;  ///< valid laser output
-  double adc_rail_V = 9.999;                       ///< |monitor| at/above: saturated
-  double outlier_jump_m = 5e-4;                    ///< per sample
+  double adc_rail_V = 9.999;                      ///< |monitor| at/above: saturated
+  double outlier_jump_m = 5e-4;                   ///< per sample
   int outlier_accept_after = 5;
 };
 

@@ -1,10 +1,9 @@
 // Test helpers: run `hasel ...` as a child (output into a file) and read files.
 #pragma once
 
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <chrono>
 #include <filesystem>

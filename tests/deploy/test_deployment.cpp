@@ -76,7 +76,8 @@ TEST(DeploymentFile, HardwareDeploymentsRequireSecurity) {
     SCOPED_TRACE(n);
     const auto d = deploy::load_deployment(deploy::find_deployment(n, kSrc));
     EXPECT_EQ(d.security, deploy::SecurityMode::kOptional);
-    for (const auto& s : deploy::make_plan(d, kSrc).processes) EXPECT_EQ(s.env.count("HASEL_SECURITY_DIR"), 0u) << s.name;
+    for (const auto& s : deploy::make_plan(d, kSrc).processes)
+      EXPECT_EQ(s.env.count("HASEL_SECURITY_DIR"), 0u) << s.name;
   }
 }
 

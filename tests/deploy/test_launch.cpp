@@ -36,7 +36,8 @@ std::string tag(const char* what) { return std::string(what) + "-" + std::to_str
 
 /// A copy of a deployment (default sim) on a config whose scenario lasts `duration_s` (0 = as
 /// is), with absolute paths so it runs from `dir`. Returns the deployment file.
-std::string short_sim(const fs::path& dir, double duration_s, const std::string& deployment = "sim") {
+std::string short_sim(const fs::path& dir, double duration_s,
+                      const std::string& deployment = "sim") {
   json cfg = json::parse(deploy_test::slurp(kSrc + "/deploy/services/rig_lockstep.json"));
   for (const char* k : {"scenario", "controller_file", "model"}) {
     if (cfg.contains(k))
@@ -232,15 +233,18 @@ TEST(Launch, FleetDeploymentRecordsEveryActuator) {
   // One process per service, each serving the four actuators.
   EXPECT_EQ(l.pids().size(), 6u);
   for (const char* s : {"sensor_acquisition", "controller", "amplifier_output", "plant_simulator"})
-    EXPECT_NE(out.find(std::string(s) + "-0..3 summary {\"actuators\":4"), std::string::npos) << s << "\n" << out;
+    EXPECT_NE(out.find(std::string(s) + "-0..3 summary {\"actuators\":4"), std::string::npos)
+        << s << "\n"
+        << out;
   EXPECT_NE(out.find("0 lost (0.0000 %)"), std::string::npos) << out;
   // Every actuator's loop is in the recording, 501 ticks each.
   for (int a : {0, 3}) {
     const auto csv = t.path / ("a" + std::to_string(a) + ".csv");
-    const auto r = deploy_test::run_hasel({"export", (t.path / "run/sim-fleet.db").string(), "-o", csv.string(),
-                                           "--actuator", std::to_string(a)},
+    const auto r = deploy_test::run_hasel({"export", (t.path / "run/sim-fleet.db").string(), "-o",
+                                           csv.string(), "--actuator", std::to_string(a)},
                                           (t.path / "export.log").string(), 60);
     ASSERT_EQ(r.status, 0) << r.output;
-    EXPECT_EQ(deploy_test::lines_of(deploy_test::slurp(csv.string())).size(), 502u) << a;  // header + 501
+    EXPECT_EQ(deploy_test::lines_of(deploy_test::slurp(csv.string())).size(), 502u)
+        << a;  // header + 501
   }
 }

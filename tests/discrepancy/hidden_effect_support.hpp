@@ -73,13 +73,15 @@ inline void expect_named(const Run& r, hd::Effect e,
   EXPECT_EQ(r.d.effects[0], hd::effect_name(e));
   for (auto [id, v] : truth) {
     const double est = r.d.effect_params[id], sig = r.d.effect_sigma[id];
-    std::printf("parameter %d: truth %.6g estimate %.6g +- %.3g\n", static_cast<int>(id), v, est, sig);
+    std::printf("parameter %d: truth %.6g estimate %.6g +- %.3g\n", static_cast<int>(id), v, est,
+                sig);
     EXPECT_NEAR(est, v, std::max(4 * sig, 0.1 * std::abs(v)));
   }
   for (const auto& R : r.d.experiments) {
-    std::printf("%s%s: fit q %.2f -> %.2f (ceiling %.2f), i %.2f -> %.2f (ceiling %.2f)\n", R.source.c_str(),
-                R.holdout ? " [held out]" : "", R.nominal.fit_q, R.augmented.fit_q, R.nominal.ceiling_q,
-                R.nominal.fit_i, R.augmented.fit_i, R.nominal.ceiling_i);
+    std::printf("%s%s: fit q %.2f -> %.2f (ceiling %.2f), i %.2f -> %.2f (ceiling %.2f)\n",
+                R.source.c_str(), R.holdout ? " [held out]" : "", R.nominal.fit_q,
+                R.augmented.fit_q, R.nominal.ceiling_q, R.nominal.fit_i, R.augmented.fit_i,
+                R.nominal.ceiling_i);
     EXPECT_GT(R.augmented.fit_q, R.nominal.ceiling_q - 3.0) << R.source;
     EXPECT_GE(R.augmented.fit_q, R.nominal.fit_q - 0.05) << R.source;
   }

@@ -42,7 +42,8 @@ hs::State state_with(double excess_q, double excess_i, std::size_t n = 4000) {
 }
 
 /// A fitted candidate leaving the given excess per channel (split evenly, fit / held out).
-hd::CandidateResult leaving(const std::string& name, double left_q, double left_i, std::size_t n = 4000) {
+hd::CandidateResult leaving(const std::string& name, double left_q, double left_i,
+                            std::size_t n = 4000) {
   hd::CandidateResult c;
   c.effect = name;
   c.finalist = true;
@@ -61,8 +62,10 @@ void print(const hd::Diagnosis& d) {
   for (const auto& n : d.notes) std::printf("note: %s\n", n.c_str());
   for (const auto& c : d.candidates)
     if (c.finalist) {
-      std::printf("  round %d %-26s score %.6g explained %.3f", c.round, c.effect.c_str(), c.score, c.explained);
-      for (const auto& p : c.params) std::printf(" %s=%.4g+-%.2g", p.name.c_str(), p.value, p.sigma);
+      std::printf("  round %d %-26s score %.6g explained %.3f", c.round, c.effect.c_str(), c.score,
+                  c.explained);
+      for (const auto& p : c.params)
+        std::printf(" %s=%.4g+-%.2g", p.name.c_str(), p.value, p.sigma);
       std::printf("\n");
       for (const auto& n : c.notes) std::printf("    %s\n", n.c_str());
     }
@@ -102,7 +105,9 @@ TEST(ChannelVote, ComplementaryEffectsAndAbsentChannelsDoNotVote) {
   const auto S = state_with(20000, 4000);
   // Creep explains the stroke only, leakage the current only: nothing coincides, no vote (the
   // two are found in two rounds).
-  EXPECT_EQ(hs::channel_vote(leaving("viscoelastic_creep", 500, 4000), leaving("leakage", 20000, 200), S, quiet()), 0);
+  EXPECT_EQ(hs::channel_vote(leaving("viscoelastic_creep", 500, 4000),
+                             leaving("leakage", 20000, 200), S, quiet()),
+            0);
   // Both explain both channels alike: no channel decides (the score and margin rules do).
   EXPECT_EQ(hs::channel_vote(leaving("a", 1000, 300), leaving("b", 1100, 320), S, quiet()), 0);
   // Without the current channel nothing can decide.
@@ -176,7 +181,8 @@ TEST(OutputEffects, DriftAndOffsetAreWhatTheyAddAndTheFullSimulatorRefusesThem) 
   EXPECT_NEAR(i[2], 5e-6, 1e-8);
   // Model-file round trip, and the CVODE simulator refuses what it does not produce.
   nlohmann::json arr = nlohmann::json::array();
-  for (auto x : {Effect::kSensorBaselineDrift, Effect::kCurrentOffset}) arr.push_back(hd::effect_to_json(x, e));
+  for (auto x : {Effect::kSensorBaselineDrift, Effect::kCurrentOffset})
+    arr.push_back(hd::effect_to_json(x, e));
   const auto back = hd::effects_from_json(arr);
   EXPECT_TRUE(back.on(Effect::kSensorBaselineDrift) && back.on(Effect::kCurrentOffset));
   EXPECT_DOUBLE_EQ(back[EffectParamId::kDriftCurv], -1e-7);
@@ -190,7 +196,8 @@ TEST(OutputEffects, DriftAndOffsetAreWhatTheyAddAndTheFullSimulatorRefusesThem) 
   EXPECT_THROW(hd::effects_from_json(arr), std::invalid_argument);
 }
 
-// ---- Hidden output effects in other forms --------------------------------------------------------
+// ---- Hidden output effects in other forms
+// --------------------------------------------------------
 
 TEST(HiddenOutputEffects, AnExponentialBaselineCreepIsNamedAsSensorBaselineDrift) {
   // q_meas += a (1 - e^{-t/tau}), a = 25 um, tau = 12 s: in every record from its own start
@@ -199,14 +206,16 @@ TEST(HiddenOutputEffects, AnExponentialBaselineCreepIsNamedAsSensorBaselineDrift
   c.tamper = [](hasel::io::Experiment& e) {
     auto& t = e.values[0];
     auto& q = e.values[2];
-    for (std::size_t k = 0; k < q.size(); ++k) q[k] += 25e-6 * (1 - std::exp(-(t[k] - t[0]) / 12.0));
+    for (std::size_t k = 0; k < q.size(); ++k)
+      q[k] += 25e-6 * (1 - std::exp(-(t[k] - t[0]) / 12.0));
   };
   const auto r = run_case({}, c);
   print(r.d);
   expect_named(r, Effect::kSensorBaselineDrift, {});
   // The fitted drift at the end of the fit record (10 s) against the truth there.
   const double s = 10.0, truth = 25e-6 * (1 - std::exp(-s / 12.0));
-  const double est = r.d.effect_params[EffectParamId::kDriftRate] * s + r.d.effect_params[EffectParamId::kDriftCurv] * s * s;
+  const double est = r.d.effect_params[EffectParamId::kDriftRate] * s +
+                     r.d.effect_params[EffectParamId::kDriftCurv] * s * s;
   EXPECT_NEAR(est, truth, 0.1 * truth);
 }
 
@@ -247,7 +256,8 @@ TEST(HiddenOutputEffects, TwoBranchAbsorptionByConvolutionLeadsAndIsNeverMisname
         const double dv = v[j] - v[j - 1];
         if (dv == 0) continue;
         const double age = t[k] - 0.5 * (t[j] + t[j - 1]);
-        add += dv * (k1 * C0 / tau1 * std::exp(-age / tau1) + k2 * C0 / tau2 * std::exp(-age / tau2));
+        add +=
+            dv * (k1 * C0 / tau1 * std::exp(-age / tau1) + k2 * C0 / tau2 * std::exp(-age / tau2));
       }
       i[k] += add;
     }
@@ -262,7 +272,8 @@ TEST(HiddenOutputEffects, TwoBranchAbsorptionByConvolutionLeadsAndIsNeverMisname
   } else {
     EXPECT_TRUE(r.d.effects.empty());
   }
-  EXPECT_FALSE(names(r.d, "leakage") || names(r.d, "current_offset") || names(r.d, "charge_retention"));
+  EXPECT_FALSE(names(r.d, "leakage") || names(r.d, "current_offset") ||
+               names(r.d, "charge_retention"));
 }
 
 // ---- An electrical relaxation that moves the stroke is not named as creep ----------------------
@@ -272,7 +283,8 @@ TEST(HiddenElectricalRelaxation, RetentionFromTheFullSimulatorIsNotNamedAsCreep)
   // simulator with the full electrical port: its stroke creeps in every hold as a viscoelastic
   // branch would; the current (a decaying current after each step) tells them apart.
   const auto truth = hi::synthetic_truth();
-  hd::EffectParams eff = with(Effect::kChargeRetention, {{EffectParamId::kRetKappa, 0.3}, {EffectParamId::kRetTau, 2.5}});
+  hd::EffectParams eff = with(Effect::kChargeRetention,
+                              {{EffectParamId::kRetKappa, 0.3}, {EffectParamId::kRetTau, 2.5}});
   auto record = [&](int profile, double seconds, unsigned seed) {
     const double rate = 200;
     std::vector<double> t, v;
@@ -299,11 +311,13 @@ TEST(HiddenElectricalRelaxation, RetentionFromTheFullSimulatorIsNotNamedAsCreep)
   };
   hi::PrepareOptions po;
   po.target_rate_Hz = 0;
-  const auto fit = hi::prepare_experiment(record(0, 10, 5), po), hold = hi::prepare_experiment(record(1, 6, 6), po);
+  const auto fit = hi::prepare_experiment(record(0, 10, 5), po),
+             hold = hi::prepare_experiment(record(1, 6, 6), po);
   hasel::model::ModelFile mf;
   mf.params = truth;
   auto o = quiet();
-  o.candidates = {Effect::kViscoelasticCreep, Effect::kChargeRetention, Effect::kDielectricAbsorption, Effect::kLeakage};
+  o.candidates = {Effect::kViscoelasticCreep, Effect::kChargeRetention,
+                  Effect::kDielectricAbsorption, Effect::kLeakage};
   o.progress = [](const std::string& s) { std::printf("%s\n", s.c_str()); };
   const auto d = hd::diagnose(mf, {fit}, {hold}, o);
   print(d);

@@ -77,7 +77,11 @@ TEST(DiagnoseResidualTests, WhiteNoisePassesStructuredResidualsFail) {
     t[k] = k * dt;
     const double x = t[k];
     // Two holds and ramps between them.
-    v[k] = x < 2 ? 0 : x < 2.5 ? 8000 * (x - 2) : x < 9 ? 4000 : x < 9.5 ? 4000 - 8000 * (x - 9) : 0;
+    v[k] = x < 2     ? 0
+           : x < 2.5 ? 8000 * (x - 2)
+           : x < 9   ? 4000
+           : x < 9.5 ? 4000 - 8000 * (x - 9)
+                     : 0;
     noise[k] = N(rng);
   }
   const auto reg = hd::segment_regimes(t, v);
@@ -89,7 +93,8 @@ TEST(DiagnoseResidualTests, WhiteNoisePassesStructuredResidualsFail) {
   EXPECT_LT(white.loop_area_z, 4);
   // Drift in the hold.
   auto drift = noise;
-  for (std::size_t k = 0; k < n; ++k) if (reg[k] == 3) drift[k] += 2e-6 * (t[k] - 2.5);
+  for (std::size_t k = 0; k < n; ++k)
+    if (reg[k] == 3) drift[k] += 2e-6 * (t[k] - 2.5);
   EXPECT_GT(hd::residual_tests(t, v, drift, {}, ones(n), sigma, reg).hold_drift_z, 10);
   // Proportional to dV/dt (a delay-like residual).
   auto rate = noise;
@@ -115,15 +120,17 @@ TEST(DiagnoseRegimes, FrequencyBandsSeparateSlowAndFastExcitation) {
   for (int k = 0; k <= 13 * 500; ++k) {
     const double x = k / 500.0;
     t.push_back(x);
-    v.push_back(x < 3 ? 3000 : x < 7 ? 3000 + 1500 * std::sin(2 * M_PI * 1.0 * (x - 3))
-                : x < 11 ? 3000 + 1500 * std::sin(2 * M_PI * 5.0 * (x - 7)) : 0.0);
+    v.push_back(x < 3    ? 3000
+                : x < 7  ? 3000 + 1500 * std::sin(2 * M_PI * 1.0 * (x - 3))
+                : x < 11 ? 3000 + 1500 * std::sin(2 * M_PI * 5.0 * (x - 7))
+                         : 0.0);
   }
   const auto b = hd::frequency_bands(t, v);
   auto at = [&](double x) { return b[static_cast<std::size_t>(std::lround(x * 500))]; };
-  EXPECT_EQ(at(1.0), 0);   // hold
-  EXPECT_EQ(at(5.0), 1);   // 1 Hz
-  EXPECT_EQ(at(9.0), 2);   // 5 Hz
-  EXPECT_EQ(at(12.8), 0);  // rest at 0 V
+  EXPECT_EQ(at(1.0), 0);                               // hold
+  EXPECT_EQ(at(5.0), 1);                               // 1 Hz
+  EXPECT_EQ(at(9.0), 2);                               // 5 Hz
+  EXPECT_EQ(at(12.8), 0);                              // rest at 0 V
   EXPECT_EQ(hd::frequency_bands(t, v, 0.5)[2500], 2);  // 1 Hz is high against a 0.5 Hz split
   // The diagnosis reports both bands beside the voltage regimes.
   const auto truth = hi::synthetic_truth();
@@ -147,7 +154,8 @@ TEST(DiagnoseLoadEvents, FromColumnOrSidecarAndSegmented) {
   const auto truth = hi::synthetic_truth();
   auto e = hd::synthetic_record(truth, {}, 0.2, 3, 7.0, 200, 5000, 1e-6, 2e-6, 4);
   // Sidecar form (the scenario files' "load_changes").
-  e.meta["load_changes"] = {{{"t_s", 3.0}, {"load_mass_kg", 0.3}}, {{"t_s", 5.0}, {"load_mass_kg", 0.2}}};
+  e.meta["load_changes"] = {{{"t_s", 3.0}, {"load_mass_kg", 0.3}},
+                            {{"t_s", 5.0}, {"load_mass_kg", 0.2}}};
   auto ev = hd::load_events(e);
   ASSERT_EQ(ev.size(), 2u);
   EXPECT_DOUBLE_EQ(ev[0].t_s, 3.0);
@@ -182,7 +190,8 @@ TEST(DiagnoseLoadEvents, FromColumnOrSidecarAndSegmented) {
   ASSERT_EQ(d.experiments[0].load_segments.size(), 2u);
   EXPECT_DOUBLE_EQ(d.experiments[0].load_segments[1].mass_kg, 0.25);
   bool has_regime = false;
-  for (const auto& s : d.experiments[0].regimes) has_regime = has_regime || s.regime == "load_change";
+  for (const auto& s : d.experiments[0].regimes)
+    has_regime = has_regime || s.regime == "load_change";
   EXPECT_TRUE(has_regime);
 }
 
@@ -205,7 +214,8 @@ TEST(DiagnoseLoadEvents, AKnownLoadChangeIsSimulatedNotReportedAsADiscrepancy) {
   ASSERT_EQ(o.load_events[pa.source].size(), 1u);
   const auto known = hd::diagnose(mf, {pa}, {pb}, o);
   EXPECT_EQ(known.verdict, "no_discrepancy");
-  for (const auto& R : known.experiments) EXPECT_GT(R.nominal.fit_q, R.nominal.ceiling_q - 0.05) << R.source;
+  for (const auto& R : known.experiments)
+    EXPECT_GT(R.nominal.fit_q, R.nominal.ceiling_q - 0.05) << R.source;
   o.load_events.clear();
   const auto withheld = hd::diagnose(mf, {pa}, {pb}, o);
   EXPECT_NE(withheld.verdict, "no_discrepancy");
@@ -220,8 +230,10 @@ TEST(DiagnoseVerdict, AmbiguousWhenTheExcitationCannotSeparateTwoEffects) {
   hd::EffectParams eff;
   eff.enable(Effect::kZippingThreshold);
   eff[EffectParamId::kVOn] = 400;
-  const auto a = prepared(hd::synthetic_record(truth, eff, 0.2, 2, 8.0, 100, 5000, 18e-6, 2e-6, 21));
-  const auto b = prepared(hd::synthetic_record(truth, eff, 0.2, 2, 6.0, 100, 5000, 18e-6, 2e-6, 22));
+  const auto a =
+      prepared(hd::synthetic_record(truth, eff, 0.2, 2, 8.0, 100, 5000, 18e-6, 2e-6, 21));
+  const auto b =
+      prepared(hd::synthetic_record(truth, eff, 0.2, 2, 6.0, 100, 5000, 18e-6, 2e-6, 22));
   hasel::model::ModelFile mf;
   mf.params = truth;
   hd::DiagnoseOptions o;
@@ -247,25 +259,29 @@ TEST(DiagnoseVerdict, AmbiguousWhenTheExcitationCannotSeparateTwoEffects) {
 // output file, a report.json that parses with the verdict.
 TEST(DiagnoseCli, WritesEveryOutputAndPrintsProgress) {
   if (!fs::exists(HASEL_CLI)) GTEST_SKIP() << HASEL_CLI << " not built";
-  const fs::path dir = fs::temp_directory_path() / ("hasel_diagnose_cli_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("hasel_diagnose_cli_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const auto truth = hi::synthetic_truth();
   hd::EffectParams eff;
   eff.enable(Effect::kLeakage);
   eff[EffectParamId::kLeakG] = 5e-9;
-  hasel::io::write_experiment(hd::synthetic_record(truth, eff, 0.2, 0, 6.0, 200, 5000, 1e-6, 2e-6, 31),
-                              (dir / "fit.csv").string());
-  hasel::io::write_experiment(hd::synthetic_record(truth, eff, 0.2, 1, 4.0, 200, 5000, 1e-6, 2e-6, 32),
-                              (dir / "hold.csv").string());
+  hasel::io::write_experiment(
+      hd::synthetic_record(truth, eff, 0.2, 0, 6.0, 200, 5000, 1e-6, 2e-6, 31),
+      (dir / "fit.csv").string());
+  hasel::io::write_experiment(
+      hd::synthetic_record(truth, eff, 0.2, 1, 4.0, 200, 5000, 1e-6, 2e-6, 32),
+      (dir / "hold.csv").string());
   hasel::model::ModelFile mf;
   mf.params = truth;
   mf.description = "synthetic truth";
   hasel::model::save_model_file(mf, (dir / "model.json").string());
   const std::string out = (dir / "out").string();
-  const std::string cmd = std::string(HASEL_CLI) + " diagnose --model " + (dir / "model.json").string() +
-                          " --data " + (dir / "fit.csv").string() + " --holdout " + (dir / "hold.csv").string() +
-                          " --out " + out + " --candidates leakage,sensor_delay --rounds 1 --threads 1 2>&1";
+  const std::string cmd = std::string(HASEL_CLI) + " diagnose --model " +
+                          (dir / "model.json").string() + " --data " + (dir / "fit.csv").string() +
+                          " --holdout " + (dir / "hold.csv").string() + " --out " + out +
+                          " --candidates leakage,sensor_delay --rounds 1 --threads 1 2>&1";
   FILE* p = ::popen(cmd.c_str(), "r");
   ASSERT_NE(p, nullptr);
   std::string text;

@@ -91,7 +91,8 @@ TEST(DiscrepancyDiagnose, NoEffectWithVoltageKinksOffTheSampleGridIsNoDiscrepanc
   for (const auto& R : r.d.experiments) flagged = flagged || !R.noise_failures.empty();
   EXPECT_TRUE(flagged) << "the case no longer exercises structure below the noise";
   bool noted = false;
-  for (const auto& n : r.d.notes) noted = noted || n.find("below the noise level") != std::string::npos;
+  for (const auto& n : r.d.notes)
+    noted = noted || n.find("below the noise level") != std::string::npos;
   EXPECT_TRUE(noted);
 }
 

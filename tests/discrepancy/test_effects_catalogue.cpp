@@ -35,7 +35,8 @@ TEST(EffectsCatalogue, NamesAndBoundsAreTheModelSpecs) {
         EXPECT_LE(x, s.params[k].upper);
       }
     }
-    EXPECT_NE(hd::discriminating_experiment(c.effect, Effect::kLeakage).find(c.name), std::string::npos);
+    EXPECT_NE(hd::discriminating_experiment(c.effect, Effect::kLeakage).find(c.name),
+              std::string::npos);
   }
 }
 
@@ -66,7 +67,8 @@ TEST(EffectsCatalogue, ModelFileRoundTripAndBoundsChecks) {
 
 TEST(EffectsDiagnose, AmplifierCurrentLimit) {
   const std::vector<std::pair<EffectParamId, double>> v{{EffectParamId::kIMax, 40e-6}};
-  expect_named(run_case(with(Effect::kAmplifierCurrentLimit, v)), Effect::kAmplifierCurrentLimit, v);
+  expect_named(run_case(with(Effect::kAmplifierCurrentLimit, v)), Effect::kAmplifierCurrentLimit,
+               v);
 }
 
 TEST(EffectsDiagnose, Hysteresis) {

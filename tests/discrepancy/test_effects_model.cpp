@@ -65,8 +65,8 @@ TEST(EffectsModel, LargeCurrentLimitAndZeroHysteresisForceAreNominal) {
     worst_i = std::max(worst_i, std::abs(aug.i[k] - ref.i[k]));
     imax = std::max(imax, std::abs(ref.i[k]));
   }
-  std::printf("electrode-voltage state vs first-order r C: |dq| %.3g m, |di| %.3g A of %.3g A\n", worst_q,
-              worst_i, imax);
+  std::printf("electrode-voltage state vs first-order r C: |dq| %.3g m, |di| %.3g A of %.3g A\n",
+              worst_q, worst_i, imax);
   EXPECT_LT(worst_q, 1e-9);
   // The limit's electrode-voltage state carries the r C lag that the first-order V_c = V - r i
   // leaves out; at the kinks of the input that moves a sample's current by a fraction of the
@@ -88,14 +88,17 @@ TEST(EffectsModel, CurrentLimitClipsTheCurrentAndDelaysTheStroke) {
     i_lim = std::max(i_lim, std::abs(lim.i[k]));
     dq = std::max(dq, std::abs(lim.q[k] - ref.q[k]));
   }
-  dq_end = std::abs(lim.q[static_cast<std::size_t>(3.0 * kRate)] - ref.q[static_cast<std::size_t>(3.0 * kRate)]);
-  std::printf("peak |i| nominal %.3g A, limited %.3g A; max |dq| %.3g m, in the hold %.3g m; newton failures %ld\n",
-              i_ref, i_lim, dq, dq_end, lim.newton_failures);
+  dq_end = std::abs(lim.q[static_cast<std::size_t>(3.0 * kRate)] -
+                    ref.q[static_cast<std::size_t>(3.0 * kRate)]);
+  std::printf(
+      "peak |i| nominal %.3g A, limited %.3g A; max |dq| %.3g m, in the hold %.3g m; newton "
+      "failures %ld\n",
+      i_ref, i_lim, dq, dq_end, lim.newton_failures);
   EXPECT_GT(i_ref, 1.5 * I);
   EXPECT_LE(i_lim, I * (1 + 1e-12));
   EXPECT_GT(i_lim, 0.8 * I);
-  EXPECT_GT(dq, 20e-6);      // the stroke lags on the ramps
-  EXPECT_LT(dq_end, 1e-7);   // and catches up in the hold
+  EXPECT_GT(dq, 20e-6);     // the stroke lags on the ramps
+  EXPECT_LT(dq_end, 1e-7);  // and catches up in the hold
   EXPECT_EQ(lim.newton_failures, 0);
 }
 
@@ -104,18 +107,22 @@ TEST(EffectsModel, HysteresisKeepsAnOffsetThroughTheHold) {
   const auto [t, v] = steps(10.0);
   const auto ref = hd::simulate_augmented<double>(truth, {}, kMass, t, v);
   const auto hy = hd::simulate_augmented<double>(
-      truth, with(Effect::kHysteresis, {{EffectParamId::kHystF, 0.05}, {EffectParamId::kHystX, 5e-5}}),
+      truth,
+      with(Effect::kHysteresis, {{EffectParamId::kHystF, 0.05}, {EffectParamId::kHystX, 5e-5}}),
       kMass, t, v);
   hd::EffectParams fr = with(Effect::kCoulombFriction, {{EffectParamId::kCoulombF, 0.05}});
   const auto cf = hd::simulate_augmented<double>(truth, fr, kMass, t, v);
   // Late in the first hold (the 5 kV level spans 0.5 .. 3.5 s) and in the second (3 kV). The
   // sign of the offset is set by the last reversal of the (under-damped) settling.
-  const std::size_t k1 = static_cast<std::size_t>(3.4 * kRate), k2 = static_cast<std::size_t>(7.4 * kRate);
-  std::printf("hold offsets: hysteresis %.3g / %.3g m, friction %.3g / %.3g m\n", hy.q[k1] - ref.q[k1],
-              hy.q[k2] - ref.q[k2], cf.q[k1] - ref.q[k1], cf.q[k2] - ref.q[k2]);
+  const std::size_t k1 = static_cast<std::size_t>(3.4 * kRate),
+                    k2 = static_cast<std::size_t>(7.4 * kRate);
+  std::printf("hold offsets: hysteresis %.3g / %.3g m, friction %.3g / %.3g m\n",
+              hy.q[k1] - ref.q[k1], hy.q[k2] - ref.q[k2], cf.q[k1] - ref.q[k1],
+              cf.q[k2] - ref.q[k2]);
   EXPECT_GT(std::abs(hy.q[k1] - ref.q[k1]), 5e-6);  // the offset persists through the hold
   EXPECT_GT(std::abs(hy.q[k2] - ref.q[k2]), 5e-6);
-  EXPECT_LT(std::abs(cf.q[k1] - ref.q[k1]), 0.2 * std::abs(hy.q[k1] - ref.q[k1]));  // friction relaxed
+  EXPECT_LT(std::abs(cf.q[k1] - ref.q[k1]),
+            0.2 * std::abs(hy.q[k1] - ref.q[k1]));  // friction relaxed
   EXPECT_EQ(hy.newton_failures, 0);
 }
 
@@ -154,8 +161,8 @@ TEST(EffectsModel, JetGradientsMatchFiniteDifferences) {
       scale_q = std::max(scale_q, std::abs(fq));
       scale_i = std::max(scale_i, std::abs(fi));
     }
-    std::printf("parameter %d: dq scale %.3g err %.3g; di scale %.3g err %.3g\n", c, scale_q, worst_q, scale_i,
-                worst_i);
+    std::printf("parameter %d: dq scale %.3g err %.3g; di scale %.3g err %.3g\n", c, scale_q,
+                worst_q, scale_i, worst_i);
     EXPECT_GT(scale_q, 0.0);
     EXPECT_LT(worst_q, 1e-3 * scale_q) << c;
     EXPECT_LT(worst_i, 1e-3 * scale_i) << c;
@@ -183,9 +190,11 @@ TEST(EffectsModel, CvodeSimulatorAgreesWithTheAugmentedSimulation) {
       {"load_mass_error", with(Effect::kLoadMassError, {{E::kMassScale, 1.2}})},
       {"sensor_delay", with(Effect::kSensorDelay, {{E::kDelay, 0.004}})},
       {"leakage", with(Effect::kLeakage, {{E::kLeakG, 4e-9}})},
-      {"charge_retention", with(Effect::kChargeRetention, {{E::kRetKappa, 0.3}, {E::kRetTau, 1.0}})},
+      {"charge_retention",
+       with(Effect::kChargeRetention, {{E::kRetKappa, 0.3}, {E::kRetTau, 1.0}})},
       {"zipping_threshold", with(Effect::kZippingThreshold, {{E::kVOn, 1200}})},
-      {"viscoelastic_creep", with(Effect::kViscoelasticCreep, {{E::kCreepK, 200}, {E::kCreepTau, 1.0}})},
+      {"viscoelastic_creep",
+       with(Effect::kViscoelasticCreep, {{E::kCreepK, 200}, {E::kCreepTau, 1.0}})},
       {"coulomb_friction", with(Effect::kCoulombFriction, {{E::kCoulombF, 0.1}})},
       {"amplifier_current_limit", with(Effect::kAmplifierCurrentLimit, {{E::kIMax, 4e-5}})},
       {"hysteresis", with(Effect::kHysteresis, {{E::kHystF, 0.05}, {E::kHystX, 5e-5}})},
@@ -205,8 +214,10 @@ TEST(EffectsModel, CvodeSimulatorAgreesWithTheAugmentedSimulation) {
       q_range = std::max(q_range, aug.q[k]);
       effect = std::max(effect, std::abs(aug.q[k] - nom.q[k]));
     }
-    std::printf("%-24s CVODE vs quasi-static: max |dq| %.3g m (effect on q %.3g m, stroke %.3g m), max |di| %.3g A\n",
-                c.name, dq, effect, q_range, di);
+    std::printf(
+        "%-24s CVODE vs quasi-static: max |dq| %.3g m (effect on q %.3g m, stroke %.3g m), max "
+        "|di| %.3g A\n",
+        c.name, dq, effect, q_range, di);
     EXPECT_LT(dq, 0.5e-6) << c.name;  // half the laser noise of the suite
     EXPECT_LT(di, 1e-6) << c.name;    // half its current noise
   }

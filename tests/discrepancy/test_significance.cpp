@@ -25,7 +25,8 @@ namespace {
 /// An effect-free record as the rig writes it: the CVODE simulator (not the quasi-static model
 /// the diagnosis simulates), sampled at `rate`, q and i with small noise and quantised by a
 /// 16-bit ADC over 10 V (laser 1 mm/V, current monitor 0.2 mA/V, as deploy/services).
-hasel::io::Experiment adc_record(int profile, double seconds, double rate, unsigned seed, double mass = 0.2) {
+hasel::io::Experiment adc_record(int profile, double seconds, double rate, unsigned seed,
+                                 double mass = 0.2) {
   const auto truth = hi::synthetic_truth();
   std::vector<double> t, v;
   for (std::size_t k = 0; k <= static_cast<std::size_t>(std::lround(seconds * rate)); ++k) {
@@ -78,7 +79,8 @@ void print(const hd::Diagnosis& d) {
 TEST(SignificanceUnits, ExplainedFractionIsInZeroOneAndPerChannel) {
   // A current channel fitted below its noise (chi2 << n, an over-estimated sigma) does not
   // hide the stroke's excess, and no candidate explains more than all of it.
-  hs::Chi2 before{1300, 200, 1000, 1000}, after{1000, 200, 1000, 1000}, worse{2000, 900, 1000, 1000};
+  hs::Chi2 before{1300, 200, 1000, 1000}, after{1000, 200, 1000, 1000},
+      worse{2000, 900, 1000, 1000};
   const double e0 = hs::excess_of(before, {}), e1 = hs::excess_of(after, {});
   EXPECT_DOUBLE_EQ(e0, 300);
   EXPECT_DOUBLE_EQ(e1, 0);
@@ -97,7 +99,8 @@ TEST(SignificanceUnits, ExplainedFractionIsInZeroOneAndPerChannel) {
 TEST(SignificanceUnits, RemainderMustBeNoiseOnEveryChannel) {
   hd::DiagnoseOptions o;
   std::string why;
-  EXPECT_TRUE(hs::remainder_consistent({1050, 980, 1000, 1000}, {2100, 0, 2000, 0}, o, &why)) << why;
+  EXPECT_TRUE(hs::remainder_consistent({1050, 980, 1000, 1000}, {2100, 0, 2000, 0}, o, &why))
+      << why;
   EXPECT_FALSE(hs::remainder_consistent({1050, 2400, 1000, 1000}, {2100, 0, 2000, 0}, o, &why));
   EXPECT_NE(why.find("fit i"), std::string::npos) << why;
 }
@@ -167,11 +170,13 @@ hs::Baseline kinked_baseline(const hd::EffectParams& eff, unsigned seed) {
   mf.params = truth;
   hd::DiagnoseOptions o;
   o.num_threads = 1;
-  return hs::load(mf, {hi::prepare_experiment(a, po)}, {hi::prepare_experiment(b, po)}, o, hs::Progress{nullptr});
+  return hs::load(mf, {hi::prepare_experiment(a, po)}, {hi::prepare_experiment(b, po)}, o,
+                  hs::Progress{nullptr});
 }
 
 void print_chi2(const char* what, const hs::Chi2& c) {
-  std::printf("%s: q %.4g (n %zu) i %.4g (n %zu)\n", what, c.nq ? c.q / c.nq : 0.0, c.nq, c.ni ? c.i / c.ni : 0.0, c.ni);
+  std::printf("%s: q %.4g (n %zu) i %.4g (n %zu)\n", what, c.nq ? c.q / c.nq : 0.0, c.nq,
+              c.ni ? c.i / c.ni : 0.0, c.ni);
 }
 
 }  // namespace
@@ -190,7 +195,9 @@ TEST(SignificanceUnits, RemainderIsMeasuredAgainstTheInputSamplingFloor) {
   const bool plain = hs::remainder_consistent(B.fit.fit, B.fit.hold, o, &why);
   std::printf("without the floor: %s %s\n", plain ? "consistent" : "not consistent", why.c_str());
   why.clear();
-  EXPECT_TRUE(hs::remainder_consistent(B.fit.fit, B.fit.hold, o, &why, B.input_floor_fit, B.input_floor_hold)) << why;
+  EXPECT_TRUE(hs::remainder_consistent(B.fit.fit, B.fit.hold, o, &why, B.input_floor_fit,
+                                       B.input_floor_hold))
+      << why;
 
   hd::EffectParams m;
   m.enable(Effect::kLoadMassError);
@@ -199,5 +206,6 @@ TEST(SignificanceUnits, RemainderIsMeasuredAgainstTheInputSamplingFloor) {
   print_chi2("5 % mass error, fit", M.fit.fit);
   print_chi2("5 % mass error, held out", M.fit.hold);
   why.clear();
-  EXPECT_FALSE(hs::remainder_consistent(M.fit.fit, M.fit.hold, o, &why, M.input_floor_fit, M.input_floor_hold));
+  EXPECT_FALSE(hs::remainder_consistent(M.fit.fit, M.fit.hold, o, &why, M.input_floor_fit,
+                                        M.input_floor_hold));
 }

@@ -15,8 +15,10 @@ using hd::EffectParamId;
 
 namespace {
 
-hi::PreparedExperiment record(const hd::EffectParams& eff, int profile, double seconds, unsigned seed) {
-  const auto a = hd::synthetic_record(hi::synthetic_truth(), eff, 0.2, profile, seconds, 200, 5000, 1e-6, 2e-6, seed);
+hi::PreparedExperiment record(const hd::EffectParams& eff, int profile, double seconds,
+                              unsigned seed) {
+  const auto a = hd::synthetic_record(hi::synthetic_truth(), eff, 0.2, profile, seconds, 200, 5000,
+                                      1e-6, 2e-6, seed);
   hi::PrepareOptions po;
   po.target_rate_Hz = 0;
   return hi::prepare_experiment(a, po);
@@ -44,7 +46,8 @@ hd::EffectParams mass_error(double s) {
 const hs::Progress kQuiet{nullptr};
 
 /// A candidate's evidence with the given score and chi-square (fit + held out = chi2).
-hd::CandidateResult result(const std::string& effect, double score, double chi2, double explained, double delta) {
+hd::CandidateResult result(const std::string& effect, double score, double chi2, double explained,
+                           double delta) {
   hd::CandidateResult c;
   c.effect = effect;
   c.score = score;
@@ -90,7 +93,8 @@ TEST(StageLoad, RefitParametersAreFreeFromTheNominalValue) {
   const auto B = hs::load(nominal_file(), {record({}, 0, 4, 1)}, {}, o, kQuiet);
   ASSERT_EQ(B.nominal_fp.size(), 1u);
   EXPECT_TRUE(B.nominal_fp[0].nominal);
-  EXPECT_NEAR(B.fit.z[0] * B.nominal_fp[0].scale, hi::param_ref(hi::synthetic_truth(), hi::Param::kVTheta0),
+  EXPECT_NEAR(B.fit.z[0] * B.nominal_fp[0].scale,
+              hi::param_ref(hi::synthetic_truth(), hi::Param::kVTheta0),
               0.02 * std::abs(hi::param_ref(hi::synthetic_truth(), hi::Param::kVTheta0)));
 }
 
@@ -102,14 +106,18 @@ TEST(StageLocate, NoiseFailuresNameEachFailedTest) {
   hd::ResidualTests T;
   EXPECT_TRUE(hs::noise_failures(f, T, o).empty());
   f.chi2_q = 3000;
-  T.ljung_box_z = 10; T.ljung_box_rho_rms = 0.2;
-  T.corr_V_z = 10; T.corr_V_max = 0.5;
-  T.hold_drift_z = 10; T.hold_drift_sigma = 2;
+  T.ljung_box_z = 10;
+  T.ljung_box_rho_rms = 0.2;
+  T.corr_V_z = 10;
+  T.corr_V_max = 0.5;
+  T.hold_drift_z = 10;
+  T.hold_drift_sigma = 2;
   const auto fails = hs::noise_failures(f, T, o);
   EXPECT_EQ(fails, (std::vector<std::string>{"chi2", "ljung_box", "corr_V", "hold_drift"}));
   // Statistically but not practically significant: not a failure.
   T = {};
-  T.corr_dVdt_z = 10; T.corr_dVdt_max = 0.05;
+  T.corr_dVdt_z = 10;
+  T.corr_dVdt_max = 0.05;
   f.chi2_q = 1000;
   EXPECT_TRUE(hs::noise_failures(f, T, o).empty());
 }
@@ -133,7 +141,8 @@ TEST(StageScreen, JobsSkipEffectsInTheModelAndSpanTheStartGrid) {
   const auto B = hs::load(nominal_file(), {record(mass_error(1.2), 0, 4, 1)}, {}, o, kQuiet);
   auto S = hs::initial_state(B);
   S.e.enable(Effect::kSensorDelay);
-  const auto jobs = hs::candidate_jobs(B.P, S, {Effect::kSensorDelay, Effect::kLoadMassError, Effect::kChargeRetention});
+  const auto jobs = hs::candidate_jobs(
+      B.P, S, {Effect::kSensorDelay, Effect::kLoadMassError, Effect::kChargeRetention});
   ASSERT_EQ(jobs.size(), 2u);
   EXPECT_EQ(jobs[0].effect, Effect::kLoadMassError);
   EXPECT_EQ(jobs[0].starts.size(), hd::effect_info(Effect::kLoadMassError).params[0].starts.size());
@@ -154,7 +163,8 @@ TEST(StageFit, FinalistsConvergeToTheHiddenValue) {
   o.screen_iterations = 1;
   const auto B = hs::load(nominal_file(), {record(mass_error(1.2), 0, 4, 1)}, {}, o, kQuiet);
   const auto S = hs::initial_state(B);
-  auto R = hs::screen(1, hs::candidate_jobs(B.P, S, {Effect::kLoadMassError, Effect::kSensorDelay}), B.lnn, o, nullptr);
+  auto R = hs::screen(1, hs::candidate_jobs(B.P, S, {Effect::kLoadMassError, Effect::kSensorDelay}),
+                      B.lnn, o, nullptr);
   const double first = R.jobs[0].fo.fit.total();
   hs::fit_finalists(R, o, nullptr);
   EXPECT_LE(R.jobs[0].fo.fit.total(), first);
@@ -170,8 +180,8 @@ TEST(StageDecide, NamesAClearDecisiveExplainingCandidate) {
   const auto B = sizes_only(20000, 10000);
   const auto S = hs::initial_state(B);
   const auto o = quiet_options();
-  const auto d = hs::rank_and_decide({result("b", 10500, 10500, 0.5, 9500), result("a", 10050, 10040, 0.99, 9950)},
-                                     S, B, 2, o);
+  const auto d = hs::rank_and_decide(
+      {result("b", 10500, 10500, 0.5, 9500), result("a", 10050, 10040, 0.99, 9950)}, S, B, 2, o);
   EXPECT_EQ(d.action, hs::Decision::kName);
   EXPECT_EQ(d.results[0].effect, "a");  // ranked by score
   EXPECT_TRUE(d.decisive && d.margin_ok);
@@ -181,8 +191,8 @@ TEST(StageDecide, AmbiguousWithoutMarginStopWithoutDecisiveEvidence) {
   const auto B = sizes_only(20000, 10000);
   const auto S = hs::initial_state(B);
   const auto o = quiet_options();
-  auto d = hs::rank_and_decide({result("a", 10050, 10040, 0.99, 9950), result("b", 10055, 10045, 0.99, 9945)},
-                               S, B, 1, o);
+  auto d = hs::rank_and_decide(
+      {result("a", 10050, 10040, 0.99, 9950), result("b", 10055, 10045, 0.99, 9945)}, S, B, 1, o);
   EXPECT_EQ(d.action, hs::Decision::kAmbiguous);
   EXPECT_EQ(d.stop_reason, "no clear margin");
   d = hs::rank_and_decide({result("a", 19995, 19990, 0.001, 5)}, S, B, 1, o);

@@ -1,7 +1,6 @@
 // The actuator set of a service (actuators / actuator_count / actuator_id / --actuator), the
 // process instance names built from it, and the routing index used by every service main.
 #include <gtest/gtest.h>
-
 #include <unistd.h>
 
 #include <algorithm>
@@ -31,8 +30,10 @@ TEST(Actuators, SingleActuatorConfigsAreUnchanged) {
 }
 
 TEST(Actuators, TopLevelListOrCount) {
-  EXPECT_EQ(actuators_of(cfg({{"actuator_count", 4}}), "controller", std::nullopt), (Ids{0, 1, 2, 3}));
-  EXPECT_EQ(actuators_of(cfg({{"actuators", {7, 2, 5}}}), "controller", std::nullopt), (Ids{2, 5, 7}));
+  EXPECT_EQ(actuators_of(cfg({{"actuator_count", 4}}), "controller", std::nullopt),
+            (Ids{0, 1, 2, 3}));
+  EXPECT_EQ(actuators_of(cfg({{"actuators", {7, 2, 5}}}), "controller", std::nullopt),
+            (Ids{2, 5, 7}));
 }
 
 TEST(Actuators, SectionOverridesTopLevelAndCommandLineOverridesBoth) {
@@ -55,16 +56,24 @@ TEST(Actuators, BadSetsNameTheKey) {
     return std::string("no error");
   };
   EXPECT_EQ(msg({{"actuators", {1, 1}}}), "rig.json: actuators: duplicate actuator id");
-  EXPECT_NE(msg({{"actuators", json::array()}}).find("rig.json: actuators: expected a non-empty array"),
+  EXPECT_NE(
+      msg({{"actuators", json::array()}}).find("rig.json: actuators: expected a non-empty array"),
+      std::string::npos);
+  EXPECT_NE(
+      msg({{"actuators", json::array({-1})}}).find("rig.json: actuators: expected actuator ids"),
+      std::string::npos);
+  EXPECT_NE(msg({{"actuators", json::array({4294967295LL})}}).find("expected actuator ids"),
+            std::string::npos);  // ALL_ACTUATORS
+  EXPECT_NE(msg({{"actuator_count", 0}}).find("rig.json: actuator_count: value 0 outside"),
             std::string::npos);
-  EXPECT_NE(msg({{"actuators", json::array({-1})}}).find("rig.json: actuators: expected actuator ids"), std::string::npos);
-  EXPECT_NE(msg({{"actuators", json::array({4294967295LL})}}).find("expected actuator ids"), std::string::npos);  // ALL_ACTUATORS
-  EXPECT_NE(msg({{"actuator_count", 0}}).find("rig.json: actuator_count: value 0 outside"), std::string::npos);
-  EXPECT_NE(msg({{"actuator_count", 2}, {"actuators", json::array({0})}}).find("either actuators or actuator_count"),
+  EXPECT_NE(msg({{"actuator_count", 2}, {"actuators", json::array({0})}})
+                .find("either actuators or actuator_count"),
             std::string::npos);
-  EXPECT_NE(msg({{"actuator_count", 2}, {"actuator_id", 0}}).find("rig.json: actuator_id: give either"),
-            std::string::npos);
-  EXPECT_NE(msg({{"controller", {{"actuators", {0, 0}}}}}).find("rig.json: controller.actuators: duplicate"),
+  EXPECT_NE(
+      msg({{"actuator_count", 2}, {"actuator_id", 0}}).find("rig.json: actuator_id: give either"),
+      std::string::npos);
+  EXPECT_NE(msg({{"controller", {{"actuators", {0, 0}}}}})
+                .find("rig.json: controller.actuators: duplicate"),
             std::string::npos);
 }
 
@@ -79,14 +88,16 @@ TEST(Actuators, ActuatorCountOnTheCommandLineReplacesTheFileKeys) {
   std::vector<std::string> args{"controller", "--config", path, "--actuator-count", "4"};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
-  const auto o = hasel::service::parse_args(static_cast<int>(argv.size()), argv.data(), "controller", "test");
+  const auto o =
+      hasel::service::parse_args(static_cast<int>(argv.size()), argv.data(), "controller", "test");
   ASSERT_TRUE(o && o->actuator_count);
   const auto c = hasel::service::load_common(*o, "controller");
   EXPECT_EQ(c.actuators, (Ids{0, 1, 2, 3}));
   EXPECT_EQ(c.instance, "controller-0..3");
   for (const char* peer : {"plant_simulator", "sensor_acquisition", "amplifier_output"})
     EXPECT_EQ(actuators_of(c.root, peer, c.cli_actuator), (Ids{0, 1, 2, 3})) << peer;
-  EXPECT_DOUBLE_EQ(c.root.section("plant_simulator").number("duration_s"), 1.0);  // the rest is kept
+  EXPECT_DOUBLE_EQ(c.root.section("plant_simulator").number("duration_s"),
+                   1.0);  // the rest is kept
   std::remove(path.c_str());
 }
 
@@ -110,7 +121,7 @@ TEST(Actuators, RoutingIndex) {
   const Ids ids{2, 5, 7};
   EXPECT_EQ(index_of(ids, 2), 0u);
   EXPECT_EQ(index_of(ids, 7), 2u);
-  EXPECT_FALSE(index_of(ids, 3).has_value());    // someone else's actuator: dropped
+  EXPECT_FALSE(index_of(ids, 3).has_value());  // someone else's actuator: dropped
   EXPECT_FALSE(index_of(ids, 0xFFFFFFFFu).has_value());
   EXPECT_FALSE(index_of(Ids{}, 0).has_value());
 }

@@ -22,8 +22,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE, HASEL_SENSOR_ACQUISITION_EXE, HASEL_CONTROLLER_EXE,
-                              HASEL_AMPLIFIER_OUTPUT_EXE,    HASEL_PLANT_SIMULATOR_EXE,    HASEL_RECORDER_EXE};
+const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE, HASEL_SENSOR_ACQUISITION_EXE,
+                              HASEL_CONTROLLER_EXE,          HASEL_AMPLIFIER_OUTPUT_EXE,
+                              HASEL_PLANT_SIMULATOR_EXE,     HASEL_RECORDER_EXE};
 
 json config(const std::string& file, double duration_s, int actuators) {
   json j = fleet::rig_config(HASEL_SOURCE_DIR, file);
@@ -44,14 +45,17 @@ control::Metrics metrics_of(const fleet::Trace& tr, const json& cfg, double dura
 }
 
 void print_summaries(const FleetRun& run) {
-  for (const char* k : {"plant_simulator", "controller", "sensor_acquisition", "amplifier_output"}) {
+  for (const char* k :
+       {"plant_simulator", "controller", "sensor_acquisition", "amplifier_output"}) {
     std::cout << "  " << k << ": " << run.summary(k).dump() << "\n";
   }
 }
 
 // The config error a service exits with (status 2), without DDS.
-std::pair<int, std::string> config_error(const std::string& exe, const json& cfg, const std::string& name) {
-  const auto dir = fs::temp_directory_path() / ("hasel_fleet_cfg_" + name + "-" + std::to_string(getpid()));
+std::pair<int, std::string> config_error(const std::string& exe, const json& cfg,
+                                         const std::string& name) {
+  const auto dir =
+      fs::temp_directory_path() / ("hasel_fleet_cfg_" + name + "-" + std::to_string(getpid()));
   fs::create_directories(dir);
   const std::string path = (dir / "rig.json").string(), log = (dir / "log").string();
   std::ofstream(path) << cfg.dump(2);
@@ -91,16 +95,17 @@ TEST(Fleet, LockstepFourActuatorsTrackLikeOne) {
   EXPECT_EQ(loss.total, 0u) << "recorder loss in lockstep (reliable keep-all)";
   EXPECT_EQ(r.actuators("hasel/dev/adc_frame"), (std::vector<uint32_t>{0, 1, 2, 3}));
   const auto mb = metrics_of(base, cfg, D);
-  std::cout << "  single actuator: rms " << mb.rms_error_m * 1e6 << " um, max " << mb.max_abs_error_m * 1e6
-            << " um\n";
+  std::cout << "  single actuator: rms " << mb.rms_error_m * 1e6 << " um, max "
+            << mb.max_abs_error_m * 1e6 << " um\n";
   for (uint32_t a = 0; a < 4; ++a) {
     const fleet::Trace tr = fleet::trace_of(r, a);
     ASSERT_EQ(static_cast<int64_t>(tr.t.size()), ticks) << "actuator " << a;
     const auto m = metrics_of(tr, cfg, D);
     double max_dq = 0;
-    for (size_t i = 0; i < tr.q.size(); ++i) max_dq = std::max(max_dq, std::fabs(tr.q[i] - base.q[i]));
-    std::cout << "  actuator " << a << ": rms " << m.rms_error_m * 1e6 << " um, max " << m.max_abs_error_m * 1e6
-              << " um, max |q - q_single| " << max_dq * 1e6 << " um\n";
+    for (size_t i = 0; i < tr.q.size(); ++i)
+      max_dq = std::max(max_dq, std::fabs(tr.q[i] - base.q[i]));
+    std::cout << "  actuator " << a << ": rms " << m.rms_error_m * 1e6 << " um, max "
+              << m.max_abs_error_m * 1e6 << " um, max |q - q_single| " << max_dq * 1e6 << " um\n";
     if (a == 0) {
       for (size_t i = 0; i < tr.q.size(); ++i) {
         ASSERT_EQ(tr.q[i], base.q[i]) << "actuator 0, tick " << i;
@@ -137,19 +142,22 @@ TEST(Fleet, RealtimeFourActuatorsTrackAndReportDeadlines) {
   std::cout << "  plant: " << ticks << " ticks, deadline misses " << ps["deadline_misses"]
             << " (schedule " << ps["schedule_lateness"]["deadline_misses"] << ", ADC->DAC "
             << ps["adc_to_dac"]["deadline_misses"] << " of " << ps["adc_to_dac"]["count"]
-            << "), ADC->DAC p99 " << ps["adc_to_dac"]["p99_us"] << " us; controller ADC->command p99 "
-            << cs["adc_to_command"]["p99_us"] << " us, misses " << cs["adc_to_command"]["deadline_misses"]
-            << " of " << cs["adc_to_command"]["count"] << "\n";
+            << "), ADC->DAC p99 " << ps["adc_to_dac"]["p99_us"]
+            << " us; controller ADC->command p99 " << cs["adc_to_command"]["p99_us"]
+            << " us, misses " << cs["adc_to_command"]["deadline_misses"] << " of "
+            << cs["adc_to_command"]["count"] << "\n";
   recording::RecordingReader r(run.db());
   auto loss = fleet::losses_of(r);
-  std::cout << "  recorder: " << loss.received << " samples, " << loss.total << " lost by sequence gaps\n";
+  std::cout << "  recorder: " << loss.received << " samples, " << loss.total
+            << " lost by sequence gaps\n";
   for (uint32_t a = 0; a < 4; ++a) {
     EXPECT_GT(r.count("hasel/sim/truth", a), 500) << "actuator " << a;
     // Loss accounting is per instance: each actuator's stream is counted on its own.
     EXPECT_TRUE(loss.by_key.count("actuator_id=" + std::to_string(a))) << "actuator " << a;
     const auto e = fleet::realtime_plateau_er(r, a);
-    std::cout << "  actuator " << a << ": e_r on the 0.5 mm plateau mean " << e.mean << ", median " << e.median
-              << " (" << e.n << " samples), lost " << loss.by_key["actuator_id=" + std::to_string(a)] << "\n";
+    std::cout << "  actuator " << a << ": e_r on the 0.5 mm plateau mean " << e.mean << ", median "
+              << e.median << " (" << e.n << " samples), lost "
+              << loss.by_key["actuator_id=" + std::to_string(a)] << "\n";
     EXPECT_GT(e.n, 100) << "actuator " << a;
     EXPECT_LT(e.median, 0.1) << "actuator " << a;
   }
@@ -163,7 +171,8 @@ TEST(Fleet, ConfigErrorsNameTheKey) {
   cfg["controller"]["actuators"] = json::array({0, 1});
   auto [st, out] = config_error(HASEL_PLANT_SIMULATOR_EXE, cfg, "peers");
   EXPECT_EQ(st, 2) << out;
-  EXPECT_NE(out.find("plant_simulator.peers: controller serves actuators-0..1 but the plant serves actuators-0..3"),
+  EXPECT_NE(out.find("plant_simulator.peers: controller serves actuators-0..1 but the plant serves "
+                     "actuators-0..3"),
             std::string::npos)
       << out;
   // The IIO backend drives one actuator.
@@ -171,7 +180,8 @@ TEST(Fleet, ConfigErrorsNameTheKey) {
   iio["sensor_acquisition"]["device"] = "iio";
   std::tie(st, out) = config_error(HASEL_SENSOR_ACQUISITION_EXE, iio, "iio");
   EXPECT_EQ(st, 2) << out;
-  EXPECT_NE(out.find("sensor_acquisition.device: iio serves one actuator"), std::string::npos) << out;
+  EXPECT_NE(out.find("sensor_acquisition.device: iio serves one actuator"), std::string::npos)
+      << out;
   json bad = config("rig_lockstep.json", 0.1, 1);
   bad["actuators"] = json::array({0, 0});
   std::tie(st, out) = config_error(HASEL_CONTROLLER_EXE, bad, "dup");

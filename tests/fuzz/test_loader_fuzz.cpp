@@ -66,10 +66,26 @@ std::string slurp(const std::string& path) {
 
 // Tokens a file's numbers and structure are replaced by: the values that broke loaders before
 // (non-finite, huge, negative, zero, denormal) and the syntax around them.
-const std::vector<std::string> kTokens = {
-    "nan", "NaN", "inf", "-inf", "1e308", "-1e308", "1e309", "1e-320", "0", "-0", "-1", "1e9", "1e18",
-    "18446744073709551616", "\"\"", "\"x\"", "null", "true", "[]", "{}", ",", ":", "\"", "{", "}", "[",
-    "]", "\n", "\r\n", ",,", " ", "e", "-", ".", "0x10", "1,5", "\t", "\"geometry\"", "\"foo\": 1,"};
+const std::vector<std::string> kTokens = {"nan",        "NaN",
+                                          "inf",        "-inf",
+                                          "1e308",      "-1e308",
+                                          "1e309",      "1e-320",
+                                          "0",          "-0",
+                                          "-1",         "1e9",
+                                          "1e18",       "18446744073709551616",
+                                          "\"\"",       "\"x\"",
+                                          "null",       "true",
+                                          "[]",         "{}",
+                                          ",",          ":",
+                                          "\"",         "{",
+                                          "}",          "[",
+                                          "]",          "\n",
+                                          "\r\n",       ",,",
+                                          " ",          "e",
+                                          "-",          ".",
+                                          "0x10",       "1,5",
+                                          "\t",         "\"geometry\"",
+                                          "\"foo\": 1,"};
 
 // One mutation of `s`: replace a number, insert a token, delete or duplicate a span, flip a
 // byte, or truncate; one per case, two or three in a quarter of the cases.
@@ -81,22 +97,31 @@ std::string mutate(std::string s, Rng& rng) {
       case 0: {  // replace the number (or word) around `at` by a token
         size_t a = at, b = at;
         const auto numch = [](char c) {
-          return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '+' || c == '_';
+          return std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '-' || c == '+' ||
+                 c == '_';
         };
         while (a > 0 && numch(s[a - 1])) --a;
         while (b < s.size() && numch(s[b])) ++b;
         s.replace(a, b - a, kTokens[rng.below(kTokens.size())]);
         break;
       }
-      case 1: s.insert(at, kTokens[rng.below(kTokens.size())]); break;
-      case 2: s.erase(at, 1 + rng.below(16)); break;
+      case 1:
+        s.insert(at, kTokens[rng.below(kTokens.size())]);
+        break;
+      case 2:
+        s.erase(at, 1 + rng.below(16));
+        break;
       case 3: {
         const size_t len = 1 + rng.below(std::min<size_t>(64, s.size() - at));
         s.insert(at, s.substr(at, len));
         break;
       }
-      case 4: s[at] = static_cast<char>(rng.next() & 0xff); break;
-      case 5: s.resize(at); break;
+      case 4:
+        s[at] = static_cast<char>(rng.next() & 0xff);
+        break;
+      case 5:
+        s.resize(at);
+        break;
     }
   }
   return s;
@@ -146,11 +171,13 @@ void fuzz(const std::string& what, const std::string& base, const std::string& f
     if (!bad.empty()) {
       const std::string keep = testing::TempDir() + "fuzz_" + what + "_" + std::to_string(k);
       std::ofstream(keep, std::ios::binary) << m;
-      ADD_FAILURE() << what << " case " << k << " (seed " << seed << "): " << bad << "\n  the file: " << keep;
+      ADD_FAILURE() << what << " case " << k << " (seed " << seed << "): " << bad
+                    << "\n  the file: " << keep;
     }
   }
-  std::cout << "  " << what << ": " << count << " mutations, " << loaded << " loaded and ran with finite output, "
-            << refused << " refused with the loader's or the run's error\n";
+  std::cout << "  " << what << ": " << count << " mutations, " << loaded
+            << " loaded and ran with finite output, " << refused
+            << " refused with the loader's or the run's error\n";
 }
 
 std::string tmp(const std::string& name) { return testing::TempDir() + "loader_fuzz_" + name; }
@@ -159,8 +186,8 @@ std::string tmp(const std::string& name) { return testing::TempDir() + "loader_f
 
 TEST(LoaderFuzz, ExperimentCsvAsASimulationInput) {
   // A valid experiment CSV as hasel simulate writes it: 0.03 s of a 1 ms ramp to 5 kV.
-  const auto pts = sim::simulate(model::default_rig_params(), 0.2, sim::ramp_input(0.0, 5000.0, 0.01, 0.001, 0.03),
-                                 0.03, 1000);
+  const auto pts = sim::simulate(model::default_rig_params(), 0.2,
+                                 sim::ramp_input(0.0, 5000.0, 0.01, 0.001, 0.03), 0.03, 1000);
   const std::string path = tmp("base.csv");
   io::write_experiment(sim::to_experiment(pts), path);
   fs::remove(io::meta_path_for(path));
@@ -198,9 +225,11 @@ TEST(LoaderFuzz, ModelJsonInASimulatedStep) {
 TEST(LoaderFuzz, ScenarioJsonInAClosedLoopRun) {
   const std::string base = slurp(kSrc + "/deploy/scenarios/fig8_ramps.json");
   ASSERT_FALSE(base.empty());
-  const control::ControllerFile ctl = control::load_controller_file(kSrc + "/deploy/controllers/ida_pbc_ia.json");
+  const control::ControllerFile ctl =
+      control::load_controller_file(kSrc + "/deploy/controllers/ida_pbc_ia.json");
   fuzz("scenario", base, tmp("scenario.json"), [&](const std::string& p) -> std::string {
-    control::ClosedLoopConfig cfg = control::with_controller(control::load_scenario_file(p).config, ctl);
+    control::ClosedLoopConfig cfg =
+        control::with_controller(control::load_scenario_file(p).config, ctl);
     // The first 30 ms (the whole run is the scenario's; its size is checked by the run).
     cfg.duration_s = 0.03;
     const control::ClosedLoopResult r = control::run_closed_loop(cfg);

@@ -97,7 +97,10 @@ TEST(IdentifyData, LaserDropoutsAreMaskedNotFitted) {
   std::vector<double> raw(q.size());
   for (std::size_t k = 0; k < q.size(); ++k) raw[k] = 4.0 + q[k] / 4e-3;  // volts, as the rig
   // A burst pinned at the upper rail and an isolated spike.
-  for (std::size_t k = 120; k < 130; ++k) { raw[k] = 9.97; q[k] = 0.0237; }
+  for (std::size_t k = 120; k < 130; ++k) {
+    raw[k] = 9.97;
+    q[k] = 0.0237;
+  }
   q[700] += 3e-3;
   e.set_column("laser_raw_V", raw);
   const auto p = hi::prepare_experiment(e);
@@ -112,7 +115,8 @@ TEST(IdentifyQuasiStatic, MatchesTheFullCvodeModel) {
   hi::SyntheticOptions clean;
   clean.q_noise_m = clean.i_noise_A = 0;
   std::mt19937 rng(1);
-  const auto e = hi::prepare_experiment(hi::synthetic_experiment(hi::synthetic_truth(), 0.15, 6000, clean, rng));
+  const auto e = hi::prepare_experiment(
+      hi::synthetic_experiment(hi::synthetic_truth(), 0.15, 6000, clean, rng));
   const auto tr = hi::simulate_quasi_static(hi::synthetic_truth(), e.mass_kg, e.t, e.v);
   double worst = 0;
   for (std::size_t k = 0; k < e.size(); ++k) worst = std::max(worst, std::abs(tr.q[k] - e.q[k]));
@@ -148,7 +152,8 @@ void nine_experiments_round_trip(bool admissible) {
   hm::ModelParams start = truth;
   std::mt19937 rng(2024);
   std::uniform_real_distribution<double> u(0.5, 1.5);
-  for (int k = 0; k < hi::kNumCoefficients; ++k) hi::param_ref(start, static_cast<hi::Param>(k)) *= u(rng);
+  for (int k = 0; k < hi::kNumCoefficients; ++k)
+    hi::param_ref(start, static_cast<hi::Param>(k)) *= u(rng);
   hi::IdentifyOptions o;
   o.fit_current = true;
   o.starts = 4;
@@ -199,7 +204,8 @@ TEST(IdentifySynthetic, NineExperimentsPlainCoefficients) {
 TEST(IdentifyRealData, EthStepsThenSines) {
   const fs::path dir = fs::path(HASEL_SHARED_DIR) / "data" / "eth-peano-hasel-60g";
   if (!fs::exists(dir / "steps.csv")) GTEST_SKIP() << "no real data at " << dir;
-  const auto mf = hm::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
+  const auto mf =
+      hm::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
   hi::PrepareOptions po;
   po.target_rate_Hz = 100;  // 2 kHz -> 100 Hz keeps the test short (README: 200 Hz figures)
   po.load_mass_kg = 0.060;
@@ -218,10 +224,11 @@ TEST(IdentifyRealData, EthStepsThenSines) {
               res.total_time_s, steps.native_masked, steps.native_samples);
   for (const auto& pe : res.estimates)
     if (pe.free)
-      std::printf("  %-20s % .5e +- %.2e %s\n", pe.name.c_str(), pe.value, pe.sigma, pe.note.c_str());
+      std::printf("  %-20s % .5e +- %.2e %s\n", pe.name.c_str(), pe.value, pe.sigma,
+                  pe.note.c_str());
   const auto& f = res.fits.front();
-  std::printf("  steps.csv (identification): fit force %.2f %%  q %.2f %%  i %.2f %%\n", f.fit_force,
-              f.fit_q, f.fit_i);
+  std::printf("  steps.csv (identification): fit force %.2f %%  q %.2f %%  i %.2f %%\n",
+              f.fit_force, f.fit_q, f.fit_i);
   EXPECT_TRUE(std::isfinite(f.fit_q));
   // Admissible by construction: no negative stiffness or damping anywhere on the range.
   const auto bad = hi::admissibility_violations(res.params);
@@ -237,8 +244,9 @@ TEST(IdentifyRealData, EthStepsThenSines) {
     d.offset_m = e.baseline_offset_m;
     d.rate_m_per_s = e.baseline_rate_m_per_s;
     const auto v = hi::evaluate_fit(res.params, e, {}, hi::ChargeSource::kVoltage, &d, &res.port);
-    std::printf("  %s (validation): fit force %.2f %%  q %.2f %%  i %.2f %%  (%zu laser samples masked)\n",
-                name, v.fit_force, v.fit_q, v.fit_i, e.native_masked);
+    std::printf(
+        "  %s (validation): fit force %.2f %%  q %.2f %%  i %.2f %%  (%zu laser samples masked)\n",
+        name, v.fit_force, v.fit_q, v.fit_i, e.native_masked);
     EXPECT_TRUE(std::isfinite(v.fit_q)) << name;
   }
 }
@@ -253,7 +261,8 @@ TEST(IdentifyAdmissible, EveryPointInsideTheBoundsIsPassive) {
   const hm::ModelParams back = fs.from_z(p, z0.data());
   for (int k = 0; k < hi::kNumCoefficients; ++k) {
     const auto id = static_cast<hi::Param>(k);
-    EXPECT_NEAR(hi::param_ref(back, id), hi::param_ref(p, id), 1e-9 * std::abs(hi::param_ref(p, id)) + 1e-15)
+    EXPECT_NEAR(hi::param_ref(back, id), hi::param_ref(p, id),
+                1e-9 * std::abs(hi::param_ref(p, id)) + 1e-15)
         << hi::param_name(id);
   }
   std::mt19937 rng(11);
@@ -262,8 +271,10 @@ TEST(IdentifyAdmissible, EveryPointInsideTheBoundsIsPassive) {
   for (int trial = 0; trial < 2000; ++trial) {
     std::vector<double> z(static_cast<std::size_t>(fs.size()));
     for (int k = 0; k < fs.size(); ++k) {
-      const double lo = std::isfinite(fs.lower_z(k)) ? fs.lower_z(k) : z0[k] - 3 * std::abs(z0[k]) - 3;
-      const double hi_ = std::isfinite(fs.upper_z(k)) ? fs.upper_z(k) : z0[k] + 3 * std::abs(z0[k]) + 3;
+      const double lo =
+          std::isfinite(fs.lower_z(k)) ? fs.lower_z(k) : z0[k] - 3 * std::abs(z0[k]) - 3;
+      const double hi_ =
+          std::isfinite(fs.upper_z(k)) ? fs.upper_z(k) : z0[k] + 3 * std::abs(z0[k]) + 3;
       // A quarter of the draws put the unknown exactly on a bound (the worst case).
       const double r = u(rng);
       z[static_cast<std::size_t>(k)] = r < 0.25 ? lo : lo + (hi_ - lo) * u(rng);
@@ -321,9 +332,10 @@ TEST(IdentifyPort, CurrentGivesCapacitanceScaleParallelCapacitanceAndLeakage) {
   start.eps_r *= 1.3;  // the port fit returns g eps_r, whatever eps_r the model starts from
   const auto pe = hi::fit_port({p}, start);
   ASSERT_TRUE(pe.fitted);
-  std::printf("g eps_r %.4f +- %.4f (truth %.4f), C_par %.4g +- %.2g F, G %.3g +- %.2g S, fit i %.2f %%\n",
-              pe.g_eps_r, pe.g_eps_r_sigma, truth.eps_r, pe.C_par_F, pe.C_par_sigma, pe.G_leak_S,
-              pe.G_leak_sigma, pe.fit_i.front());
+  std::printf(
+      "g eps_r %.4f +- %.4f (truth %.4f), C_par %.4g +- %.2g F, G %.3g +- %.2g S, fit i %.2f %%\n",
+      pe.g_eps_r, pe.g_eps_r_sigma, truth.eps_r, pe.C_par_F, pe.C_par_sigma, pe.G_leak_S,
+      pe.G_leak_sigma, pe.fit_i.front());
   EXPECT_NEAR(pe.g_eps_r, truth.eps_r, 3 * pe.g_eps_r_sigma);
   EXPECT_LT(pe.g_eps_r_sigma, 0.05 * truth.eps_r);
   EXPECT_NEAR(pe.C_par_F, C_par, 0.05 * C_par);
@@ -353,9 +365,10 @@ TEST(IdentifyDrift, CreepingBaselineIsAnExplicitReportedTerm) {
   ASSERT_EQ(res.drifts.size(), 1u);
   const auto& d = res.drifts.front();
   EXPECT_TRUE(d.fitted);
-  std::printf("drift: d0 %.3g +- %.2g um (truth %.3g), d1 %.3g +- %.2g um/s (truth %.3g), fit q %.2f %%\n",
-              d.offset_m * 1e6, d.offset_sigma * 1e6, (d0 + d1 * p.t[0]) * 1e6, d.rate_m_per_s * 1e6,
-              d.rate_sigma * 1e6, d1 * 1e6, res.fits.front().fit_q);
+  std::printf(
+      "drift: d0 %.3g +- %.2g um (truth %.3g), d1 %.3g +- %.2g um/s (truth %.3g), fit q %.2f %%\n",
+      d.offset_m * 1e6, d.offset_sigma * 1e6, (d0 + d1 * p.t[0]) * 1e6, d.rate_m_per_s * 1e6,
+      d.rate_sigma * 1e6, d1 * 1e6, res.fits.front().fit_q);
   EXPECT_NEAR(d.offset_m, d0 + d1 * p.t[0], 3e-6);
   EXPECT_NEAR(d.rate_m_per_s, d1, 3e-6);
   EXPECT_GT(res.fits.front().fit_q, 98.0);
@@ -401,9 +414,11 @@ TEST(IdentifyFixedGeometry, StrokeTermsEqualTheModelsInValueAndDerivative) {
     const J* xa[] = {&a.C, &a.dC_dq, &a.H_s, &a.dHs_dq, &a.b, &a.pouch.l_v, &a.pouch.dlh_dq};
     const J* xb[] = {&b.C, &b.dC_dq, &b.H_s, &b.dHs_dq, &b.b, &b.pouch.l_v, &b.pouch.dlh_dq};
     for (int k = 0; k < 7; ++k) {
-      EXPECT_NEAR(xb[k]->a, xa[k]->a, 1e-12 * std::abs(xa[k]->a) + 1e-30) << "field " << k << " f " << f;
+      EXPECT_NEAR(xb[k]->a, xa[k]->a, 1e-12 * std::abs(xa[k]->a) + 1e-30)
+          << "field " << k << " f " << f;
       for (int c = 0; c < 8; ++c)
-        EXPECT_NEAR(xb[k]->v[c], xa[k]->v[c], 1e-9 * std::abs(xa[k]->v[c]) + 1e-12 * std::abs(xa[k]->a) + 1e-30)
+        EXPECT_NEAR(xb[k]->v[c], xa[k]->v[c],
+                    1e-9 * std::abs(xa[k]->v[c]) + 1e-12 * std::abs(xa[k]->a) + 1e-30)
             << "field " << k << " lane " << c << " f " << f;
     }
   }
@@ -432,7 +447,8 @@ TEST(IdentifyFixedGeometry, SimulationAndItsGradientAreUnchanged) {
   }
   for (std::size_t k = 0; k < a.q.size(); ++k) {
     EXPECT_NEAR(b.q[k].a, a.q[k].a, 1e-10 * qmax) << k;
-    for (int c = 0; c < 4; ++c) EXPECT_NEAR(b.q[k].v[c], a.q[k].v[c], 1e-8 * dmax[c]) << k << " lane " << c;
+    for (int c = 0; c < 4; ++c)
+      EXPECT_NEAR(b.q[k].v[c], a.q[k].v[c], 1e-8 * dmax[c]) << k << " lane " << c;
     EXPECT_NEAR(b.i[k].a, a.i[k].a, 1e-9 * std::abs(a.i[k].a) + 1e-15) << k;
   }
 }

@@ -16,7 +16,8 @@ struct Run {
 Run run(const std::string& args) {
   const std::string cmd = std::string(HASEL_CLI_EXE) + " identify --model " + HASEL_SOURCE_DIR +
                           "/deploy/models/eth_peano_60g.json --data /nonexistent.csv --out "
-                          "/tmp/hasel_identify_cli_never_written.json " + args + " 2>&1";
+                          "/tmp/hasel_identify_cli_never_written.json " +
+                          args + " 2>&1";
   Run r;
   FILE* p = popen(cmd.c_str(), "r");
   if (!p) return {-1, "popen failed"};

@@ -1,6 +1,8 @@
 // common/iio against fake sysfs trees made in a temp dir: the IIO ABI's value = (raw + offset)
 // * scale, per-channel and shared attributes, calibration from the configuration, errors that
 // name the file, the atomic writes, and the round trip FakeDac <- SysfsDac / SysfsAdc <- FakeAdc.
+#include "hasel/iio/iio.hpp"
+
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -8,8 +10,6 @@
 #include <cmath>
 #include <fstream>
 #include <thread>
-
-#include "hasel/iio/iio.hpp"
 
 using namespace hasel::iio;
 
@@ -21,7 +21,8 @@ class TempTree {
     static int n = 0;
     // tmpfs when there is one: a rename on ext4 costs ~1 ms (journal), on tmpfs ~60 us.
     std::error_code ec;
-    const fs::path base = fs::is_directory("/dev/shm", ec) ? fs::path("/dev/shm") : fs::temp_directory_path();
+    const fs::path base =
+        fs::is_directory("/dev/shm", ec) ? fs::path("/dev/shm") : fs::temp_directory_path();
     dir_ = base / ("hasel_iio_test_" + std::to_string(getpid()) + "_" + std::to_string(n++));
     fs::create_directories(dir_);
   }
@@ -113,7 +114,8 @@ TEST(Iio, ErrorsNameTheFile) {
 
   TempTree::put(d / "in_voltage_scale", "abc");
   e = what_of([&] { InputChannel(d, {0, {}, {}}); });
-  EXPECT_NE(e.find((d / "in_voltage_scale").string() + ": not a number: 'abc'"), std::string::npos) << e;
+  EXPECT_NE(e.find((d / "in_voltage_scale").string() + ": not a number: 'abc'"), std::string::npos)
+      << e;
 
   TempTree::put(d / "in_voltage_scale", "0");
   e = what_of([&] { InputChannel(d, {0, {}, {}}); });
@@ -122,7 +124,8 @@ TEST(Iio, ErrorsNameTheFile) {
   TempTree::put(d / "in_voltage_scale", "1");
   TempTree::put(d / "in_voltage0_raw", "12x");
   e = what_of([&] { InputChannel(d, {0, {}, {}}); });
-  EXPECT_NE(e.find((d / "in_voltage0_raw").string() + ": not an integer: '12x'"), std::string::npos) << e;
+  EXPECT_NE(e.find((d / "in_voltage0_raw").string() + ": not an integer: '12x'"), std::string::npos)
+      << e;
 
   e = what_of([&] { OutputChannel(d, {0, {}, {}}, 0, 10); });
   EXPECT_NE(e.find((d / "out_voltage0_raw").string() + ": missing"), std::string::npos) << e;

@@ -29,7 +29,8 @@ Result run(const std::string& cmd) {
   FILE* p = ::popen((cmd + " 2>&1").c_str(), "r");
   if (!p) return r;
   std::array<char, 4096> buf{};
-  while (const std::size_t n = std::fread(buf.data(), 1, buf.size(), p)) r.out.append(buf.data(), n);
+  while (const std::size_t n = std::fread(buf.data(), 1, buf.size(), p))
+    r.out.append(buf.data(), n);
   const int st = ::pclose(p);
   r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
   return r;
@@ -66,17 +67,17 @@ TEST(InstalledTree, RunsTheRigFromItsOwnFilesAfterBeingMoved) {
   const Result inst = run(std::string(HASEL_CMAKE_COMMAND) + " --install " + q(HASEL_BINARY_DIR) +
                           " --prefix " + q(first));
   ASSERT_EQ(inst.status, 0) << inst.out;
-  for (const char* f : {"bin/hasel", "libexec/hasel-rig/plant_simulator", "libexec/hasel-rig/recorder",
-                        "share/hasel-rig/deploy/services/rig_lockstep.json",
-                        "share/doc/hasel-rig/README.md"})
+  for (const char* f :
+       {"bin/hasel", "libexec/hasel-rig/plant_simulator", "libexec/hasel-rig/recorder",
+        "share/hasel-rig/deploy/services/rig_lockstep.json", "share/doc/hasel-rig/README.md"})
     EXPECT_TRUE(fs::exists(first / f)) << f;
   // Moved: the first prefix no longer exists, so nothing can be read from it (or the build).
   fs::rename(first, moved);
   const fs::path elsewhere = tmp.path / "elsewhere";
   fs::create_directories(elsewhere);
-  const Result rig = run("cd " + q(elsewhere) + " && env -u HASEL_DATA_DIR " +
-                         q(moved / "bin" / "hasel") +
-                         " rig --duration 1 --domain 220 --progress 0 --run-dir out --name moved");
+  const Result rig =
+      run("cd " + q(elsewhere) + " && env -u HASEL_DATA_DIR " + q(moved / "bin" / "hasel") +
+          " rig --duration 1 --domain 220 --progress 0 --run-dir out --name moved");
   ASSERT_EQ(rig.status, 0) << rig.out;
   const fs::path out = elsewhere / "out";
   EXPECT_TRUE(fs::exists(out / "moved.csv")) << rig.out;
@@ -102,9 +103,9 @@ TEST(HaselCli, BuildTreeFindsTheSourceDeployFolderBesideItself) {
   const Result r = run("env -u HASEL_DATA_DIR " + kHasel + " rig --help");
   EXPECT_EQ(r.status, 0) << r.out;
   // The build tree's share/hasel-rig is a link to the source folder; the tool names the source.
-  const std::string source = fs::canonical(fs::path(HASEL_BINARY_DIR) / "share" / "hasel-rig").string();
-  EXPECT_NE(r.out.find(source + "/deploy/services/rig_lockstep.json"), std::string::npos)
-      << r.out;
+  const std::string source =
+      fs::canonical(fs::path(HASEL_BINARY_DIR) / "share" / "hasel-rig").string();
+  EXPECT_NE(r.out.find(source + "/deploy/services/rig_lockstep.json"), std::string::npos) << r.out;
 }
 
 TEST(HaselCli, VersionIsTheGitDescribeOfTheSource) {

@@ -18,20 +18,20 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
-#include <tuple>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "hasel/control/config_files.hpp"
 #include "hasel/control/metrics.hpp"
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/process.hpp"
-#include "lockstep_trace.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/reader.hpp"
 #include "hasel/recording/schema.hpp"
 #include "hasel/service/runtime.hpp"
+#include "lockstep_trace.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -47,8 +47,8 @@ const std::map<std::string, std::string> kExe = {
     {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
     {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE},
     {"recorder", HASEL_RECORDER_EXE}};
-const std::vector<std::string> kRigServices = {"reference_generator", "sensor_acquisition", "controller",
-                                               "amplifier_output", "plant_simulator"};
+const std::vector<std::string> kRigServices = {"reference_generator", "sensor_acquisition",
+                                               "controller", "amplifier_output", "plant_simulator"};
 
 std::string slurp(const std::string& path) { return deploy::read_file(path); }
 
@@ -62,7 +62,8 @@ json rig_config(const std::string& file) {
   const std::string dir = kSrc + "/deploy/services/";
   json j = json::parse(slurp(dir + file));
   for (const char* k : {"scenario", "controller_file"}) {
-    if (j.contains(k)) j[k] = fs::absolute(dir + j[k].get<std::string>()).lexically_normal().string();
+    if (j.contains(k))
+      j[k] = fs::absolute(dir + j[k].get<std::string>()).lexically_normal().string();
   }
   return j;
 }
@@ -70,7 +71,8 @@ json rig_config(const std::string& file) {
 /// A tmpfs folder when there is one (a rename on ext4 costs ~1 ms, on tmpfs ~60 us).
 fs::path scratch_dir(const std::string& name) {
   std::error_code ec;
-  const fs::path base = fs::is_directory("/dev/shm", ec) ? fs::path("/dev/shm") : fs::temp_directory_path();
+  const fs::path base =
+      fs::is_directory("/dev/shm", ec) ? fs::path("/dev/shm") : fs::temp_directory_path();
   const fs::path d = base / ("hasel_dev_it_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(d, ec);
   fs::create_directories(d);
@@ -88,7 +90,8 @@ struct Bus {
 /// simulation readers in any number of partitions.
 class Driver {
  public:
-  Driver(int domain, const std::string& tag, service::Mode mode, const std::vector<std::string>& partitions)
+  Driver(int domain, const std::string& tag, service::Mode mode,
+         const std::vector<std::string>& partitions)
       : mode_(mode) {
     dds::LoopbackOptions net;
     net.tag = tag;
@@ -99,13 +102,18 @@ class Driver {
     dac_t_ = std::make_unique<dds::Topic<msg::DacCommand>>(*pp_);
     ref_t_ = std::make_unique<dds::Topic<msg::Reference>>(*pp_);
     cmd_t_ = std::make_unique<dds::Topic<msg::VoltageCommand>>(*pp_);
-    ref_r_ = std::make_unique<dds::DataReader<msg::Reference>>(*pp_, *ref_t_, service::stream_qos<msg::Reference>(mode, "").keep_all());
-    cmd_r_ = std::make_unique<dds::DataReader<msg::VoltageCommand>>(*pp_, *cmd_t_, service::stream_qos<msg::VoltageCommand>(mode, "").keep_all());
+    ref_r_ = std::make_unique<dds::DataReader<msg::Reference>>(
+        *pp_, *ref_t_, service::stream_qos<msg::Reference>(mode, "").keep_all());
+    cmd_r_ = std::make_unique<dds::DataReader<msg::VoltageCommand>>(
+        *pp_, *cmd_t_, service::stream_qos<msg::VoltageCommand>(mode, "").keep_all());
     for (const auto& p : partitions) {
       auto& e = parts_[p];
-      e.truth = std::make_unique<dds::DataReader<msg::SimTruth>>(*pp_, *truth_t_, service::stream_qos<msg::SimTruth>(mode, p).keep_all());
-      e.adc = std::make_unique<dds::DataReader<msg::AdcFrame>>(*pp_, *adc_t_, service::stream_qos<msg::AdcFrame>(mode, p).keep_all());
-      e.dac = std::make_unique<dds::DataReader<msg::DacCommand>>(*pp_, *dac_t_, service::stream_qos<msg::DacCommand>(mode, p).keep_all());
+      e.truth = std::make_unique<dds::DataReader<msg::SimTruth>>(
+          *pp_, *truth_t_, service::stream_qos<msg::SimTruth>(mode, p).keep_all());
+      e.adc = std::make_unique<dds::DataReader<msg::AdcFrame>>(
+          *pp_, *adc_t_, service::stream_qos<msg::AdcFrame>(mode, p).keep_all());
+      e.dac = std::make_unique<dds::DataReader<msg::DacCommand>>(
+          *pp_, *dac_t_, service::stream_qos<msg::DacCommand>(mode, p).keep_all());
     }
   }
   dds::DataReader<msg::SimTruth>& truth_reader(const std::string& p) { return *parts_.at(p).truth; }
@@ -145,17 +153,20 @@ class Driver {
 /// A set of service processes sharing one config file, domain and tag.
 class Procs {
  public:
-  Procs(const fs::path& dir, int domain, const std::string& tag) : dir_(dir), domain_(domain), tag_(tag) {}
+  Procs(const fs::path& dir, int domain, const std::string& tag)
+      : dir_(dir), domain_(domain), tag_(tag) {}
   std::string write_config(const std::string& name, const json& cfg) const {
     const std::string p = (dir_ / (name + ".json")).string();
     std::ofstream(p) << cfg.dump(2);
     return p;
   }
   void spawn(const std::string& name, const std::string& kind, const std::string& cfg_path,
-             std::vector<std::string> extra = {}, const std::vector<std::pair<std::string, std::string>>& env = {}) {
+             std::vector<std::string> extra = {},
+             const std::vector<std::pair<std::string, std::string>>& env = {}) {
     std::vector<std::string> args;
     if (kind == "recorder") {
-      args = {"--domain", std::to_string(domain_), "--tag", tag_, "--status-ms", "0", "--overwrite"};
+      args = {"--domain",   std::to_string(domain_), "--tag", tag_, "--status-ms", "0",
+              "--overwrite"};
     } else {
       args = {"--config", cfg_path, "--domain", std::to_string(domain_), "--tag", tag_};
     }
@@ -174,7 +185,8 @@ class Procs {
   void stop_all() { children_.clear(); }
   std::string logs() const {
     std::string s;
-    for (const auto& [n, c] : children_) s += "---- " + n + "\n" + slurp(log(n)).substr(0, 3000) + "\n";
+    for (const auto& [n, c] : children_)
+      s += "---- " + n + "\n" + slurp(log(n)).substr(0, 3000) + "\n";
     return s;
   }
 
@@ -208,7 +220,8 @@ struct Lockstep {
 };
 
 /// One lockstep rig run of D seconds on `cfg` (dds or iio), metrics from the bus.
-Lockstep run_lockstep(const std::string& name, int domain, json cfg, double D, const std::string& part,
+Lockstep run_lockstep(const std::string& name, int domain, json cfg, double D,
+                      const std::string& part,
                       const std::vector<std::pair<std::string, std::string>>& env = {}) {
   const std::string tag = name + "-" + std::to_string(getpid());
   const fs::path dir = scratch_dir(name);
@@ -225,12 +238,14 @@ Lockstep run_lockstep(const std::string& name, int domain, json cfg, double D, c
   Lockstep out;
   EXPECT_TRUE(st && *st == 0) << procs.logs();
   out.plant_summary = summary_of(procs.log("plant_simulator"));
-  for (const auto& s : kRigServices) std::cout << "  " << name << " " << s << ": " << summary_of(procs.log(s)).dump() << "\n";
+  for (const auto& s : kRigServices)
+    std::cout << "  " << name << " " << s << ": " << summary_of(procs.log(s)).dump() << "\n";
   out.trace = lockstep_trace(drv.bus[part].truth, drv.ref, drv.cmd);
   const auto sf = control::load_scenario_file(cfg["scenario"].get<std::string>());
   control::MetricsConfig mc = sf.config.metrics;
-  out.metrics = control::compute_metrics({out.trace.t, out.trace.q, out.trace.qr, out.trace.v, out.trace.v},
-                                         sf.config.reference, {}, mc);
+  out.metrics =
+      control::compute_metrics({out.trace.t, out.trace.q, out.trace.qr, out.trace.v, out.trace.v},
+                               sf.config.reference, {}, mc);
   if (!::testing::Test::HasFailure()) {
     std::error_code ec;
     procs.stop_all();
@@ -254,20 +269,24 @@ TEST(DeviceBackends, DdsAndIioGiveTheSameTrackingMetrics) {
   json iio_cfg = rig_config("rig_emulated.json");
   iio_cfg["iio"]["root"] = "/nonexistent/overridden-by-env";
   const Lockstep dds = run_lockstep("dds170", 170, rig_config("rig_lockstep.json"), D, "sim");
-  const Lockstep iio = run_lockstep("iio170", 170, iio_cfg, D, "rig", {{"HASEL_IIO_ROOT", tree.string()}});
+  const Lockstep iio =
+      run_lockstep("iio170", 170, iio_cfg, D, "rig", {{"HASEL_IIO_ROOT", tree.string()}});
   ASSERT_EQ(dds.trace.t.size(), static_cast<size_t>(std::llround(D / 1e-3)) + 1);
   ASSERT_EQ(iio.trace.t.size(), dds.trace.t.size());
   double max_dq = 0;
-  for (size_t i = 0; i < dds.trace.t.size(); ++i) max_dq = std::max(max_dq, std::fabs(dds.trace.q[i] - iio.trace.q[i]));
-  std::cout << "  dds: rms " << dds.metrics.rms_error_m * 1e6 << " um, max " << dds.metrics.max_abs_error_m * 1e6
-            << " um, plateau e_r " << dds.metrics.max_er_plateau << ", " << dds.plant_summary.value("cycles_per_s", 0.0)
+  for (size_t i = 0; i < dds.trace.t.size(); ++i)
+    max_dq = std::max(max_dq, std::fabs(dds.trace.q[i] - iio.trace.q[i]));
+  std::cout << "  dds: rms " << dds.metrics.rms_error_m * 1e6 << " um, max "
+            << dds.metrics.max_abs_error_m * 1e6 << " um, plateau e_r "
+            << dds.metrics.max_er_plateau << ", " << dds.plant_summary.value("cycles_per_s", 0.0)
             << " cycles/s\n  iio: rms " << iio.metrics.rms_error_m * 1e6 << " um, max "
-            << iio.metrics.max_abs_error_m * 1e6 << " um, plateau e_r " << iio.metrics.max_er_plateau << ", "
-            << iio.plant_summary.value("cycles_per_s", 0.0) << " cycles/s\n  max |q_dds - q_iio| " << max_dq * 1e6
-            << " um\n";
+            << iio.metrics.max_abs_error_m * 1e6 << " um, plateau e_r "
+            << iio.metrics.max_er_plateau << ", " << iio.plant_summary.value("cycles_per_s", 0.0)
+            << " cycles/s\n  max |q_dds - q_iio| " << max_dq * 1e6 << " um\n";
   EXPECT_EQ(iio.plant_summary.value("device", ""), "iio");
   EXPECT_NEAR(iio.metrics.rms_error_m, dds.metrics.rms_error_m, 0.02 * dds.metrics.rms_error_m);
-  EXPECT_NEAR(iio.metrics.max_abs_error_m, dds.metrics.max_abs_error_m, 0.02 * dds.metrics.max_abs_error_m);
+  EXPECT_NEAR(iio.metrics.max_abs_error_m, dds.metrics.max_abs_error_m,
+              0.02 * dds.metrics.max_abs_error_m);
   EXPECT_NEAR(iio.metrics.max_er_plateau, dds.metrics.max_er_plateau, 0.002);
   EXPECT_LT(max_dq, 2e-6);
   EXPECT_GT(max_dq, 0.0);  // the DAC quantisation is really there
@@ -292,11 +311,13 @@ TEST(DeviceBackends, IioRealtimeTracks) {
   Procs procs(dir, 171, tag);
   const std::string cp = procs.write_config("rig", cfg);
   for (const auto& s : kRigServices) procs.spawn(s, s, cp);
-  ASSERT_TRUE(drv.truth_reader("rig").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
+  ASSERT_TRUE(drv.truth_reader("rig").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
   drv.running();
   const auto st = run_until_exit(drv, procs.child("plant_simulator"), 60);
   ASSERT_TRUE(st && *st == 0) << procs.logs();
-  for (const auto& s : kRigServices) std::cout << "  " << s << ": " << summary_of(procs.log(s)).dump() << "\n";
+  for (const auto& s : kRigServices)
+    std::cout << "  " << s << ": " << summary_of(procs.log(s)).dump() << "\n";
   const auto& truth = drv.bus["rig"].truth;
   ASSERT_GT(truth.size(), 2400u);
   ASSERT_FALSE(drv.ref.empty());
@@ -316,8 +337,9 @@ TEST(DeviceBackends, IioRealtimeTracks) {
   // re-bases after 20 late periods, so fewer.
   ASSERT_GT(n, 150);
   const double mean_er = err / n / 0.5e-3;
-  std::cout << "  iio realtime: mean e_r on the 0.5 mm plateau " << mean_er << "; mirrored AdcFrames "
-            << drv.bus["rig"].adc.size() << ", DacCommands " << drv.bus["rig"].dac.size() << "\n";
+  std::cout << "  iio realtime: mean e_r on the 0.5 mm plateau " << mean_er
+            << "; mirrored AdcFrames " << drv.bus["rig"].adc.size() << ", DacCommands "
+            << drv.bus["rig"].dac.size() << "\n";
   EXPECT_GT(drv.bus["rig"].adc.size(), 2000u);  // sensor_acquisition mirrors what it read
   EXPECT_GT(drv.bus["rig"].dac.size(), 2000u);  // amplifier_output mirrors what it wrote
   // Tracking needs the schedule: with more than 10 % of the plant's ticks late (other jobs on
@@ -326,7 +348,8 @@ TEST(DeviceBackends, IioRealtimeTracks) {
   const json ps = summary_of(procs.log("plant_simulator"));
   const double late = ps.value("deadline_misses", 0.0) / std::max(1.0, ps.value("ticks", 1.0));
   if (late > 0.10 && mean_er >= 0.1) {
-    GTEST_SKIP() << "machine overloaded: " << late * 100 << " % of the plant's ticks late, mean e_r " << mean_er;
+    GTEST_SKIP() << "machine overloaded: " << late * 100
+                 << " % of the plant's ticks late, mean e_r " << mean_er;
   }
   EXPECT_LT(mean_er, 0.1);
   std::error_code ec;
@@ -352,8 +375,10 @@ TEST(DevicePartitions, TwoRigsOnOneDomainDoNotSeeEachOther) {
     const std::string cp = procs.write_config(r == 0 ? "a" : "b", cfg);
     for (const auto& s : kRigServices) procs.spawn(s + (r == 0 ? "_a" : "_b"), s, cp);
   }
-  ASSERT_TRUE(drv.truth_reader("rig_a").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
-  ASSERT_TRUE(drv.truth_reader("rig_b").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
+  ASSERT_TRUE(drv.truth_reader("rig_a").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
+  ASSERT_TRUE(drv.truth_reader("rig_b").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
   drv.running();
   auto st = run_until_exit(drv, procs.child("plant_simulator_a"), 120);
   ASSERT_TRUE(st && *st == 0) << procs.logs();
@@ -373,7 +398,8 @@ TEST(DevicePartitions, TwoRigsOnOneDomainDoNotSeeEachOther) {
   EXPECT_TRUE(drv.bus["sim"].truth.empty());
   EXPECT_TRUE(drv.bus["sim"].adc.empty());
   EXPECT_TRUE(drv.bus["sim"].dac.empty());
-  std::cout << "  rig_a: " << drv.bus["rig_a"].adc.size() << " frames, rig_b: " << drv.bus["rig_b"].adc.size()
+  std::cout << "  rig_a: " << drv.bus["rig_a"].adc.size()
+            << " frames, rig_b: " << drv.bus["rig_b"].adc.size()
             << " frames, default partition: " << drv.bus["sim"].adc.size() << "\n";
   std::error_code ec;
   procs.stop_all();
@@ -402,7 +428,8 @@ TEST(ShadowTwin, RecordedBesideTheRigAndExportedSideBySide) {
 
   json rig = rig_config("rig_lockstep.json");
   rig["plant_simulator"]["duration_s"] = D;
-  rig["plant_simulator"]["wait_for"] = json::array({"test_driver", "plant_simulator-shadow-0", "recorder"});
+  rig["plant_simulator"]["wait_for"] =
+      json::array({"test_driver", "plant_simulator-shadow-0", "recorder"});
   json sh = rig_config("shadow.json");
   sh["scenario"] = (dir / "scenario_shadow.json").string();
   sh["plant_simulator"]["duration_s"] = D;
@@ -410,12 +437,15 @@ TEST(ShadowTwin, RecordedBesideTheRigAndExportedSideBySide) {
   Driver drv(173, tag, service::Mode::kLockstep, {"sim", "shadow"});
   Procs procs(dir, 173, tag);
   const std::string db = (dir / "rec.db").string();
-  procs.spawn("recorder", "recorder", "", {"-o", db, "--partition", "sim", "--partition", "shadow"});
+  procs.spawn("recorder", "recorder", "",
+              {"-o", db, "--partition", "sim", "--partition", "shadow"});
   procs.spawn("shadow", "plant_simulator", procs.write_config("shadow", sh));
   const std::string cp = procs.write_config("rig", rig);
   for (const auto& s : kRigServices) procs.spawn(s, s, cp);
-  ASSERT_TRUE(drv.truth_reader("sim").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
-  ASSERT_TRUE(drv.truth_reader("shadow").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
+  ASSERT_TRUE(drv.truth_reader("sim").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
+  ASSERT_TRUE(drv.truth_reader("shadow").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
   drv.running();
   auto st = run_until_exit(drv, procs.child("plant_simulator"), 180);
   ASSERT_TRUE(st && *st == 0) << procs.logs();
@@ -471,12 +501,13 @@ TEST(ShadowTwin, RecordedBesideTheRigAndExportedSideBySide) {
   }
   ASSERT_GT(plateau, 400);
   const double mean_q = sum_q / plateau, mean_qs = sum_qs / plateau;
-  std::cout << "  side by side on the 0.5 mm plateau: rig q " << mean_q * 1e6 << " um, shadow q_sim "
-            << mean_qs * 1e6 << " um (ratio " << mean_qs / mean_q << "); max |v_V - v_sim_V| " << max_dv
-            << " V; charge ratio Q_sim/Q " << sum_Qs / sum_Q << "; rows " << e.rows() << "\n";
-  EXPECT_NEAR(mean_q, 0.5e-3, 0.05e-3);          // the rig tracks (not disturbed by the shadow)
-  EXPECT_LT(mean_qs, mean_q - 20e-6);             // less force: less stroke
-  EXPECT_LT(sum_Qs / sum_Q, 0.9);                 // less capacitance: less charge
+  std::cout << "  side by side on the 0.5 mm plateau: rig q " << mean_q * 1e6
+            << " um, shadow q_sim " << mean_qs * 1e6 << " um (ratio " << mean_qs / mean_q
+            << "); max |v_V - v_sim_V| " << max_dv << " V; charge ratio Q_sim/Q " << sum_Qs / sum_Q
+            << "; rows " << e.rows() << "\n";
+  EXPECT_NEAR(mean_q, 0.5e-3, 0.05e-3);  // the rig tracks (not disturbed by the shadow)
+  EXPECT_LT(mean_qs, mean_q - 20e-6);    // less force: less stroke
+  EXPECT_LT(sum_Qs / sum_Q, 0.9);        // less capacitance: less charge
   EXPECT_GT(sum_Qs / sum_Q, 0.5);
   EXPECT_LT(max_dv, 100.0);
   // Write it as the CSV the discrepancy workflow reads.
@@ -509,10 +540,13 @@ TEST(DeviceBackends, IioStartupErrorsNameFileAndKey) {
   EXPECT_EQ(procs.child("sensor").wait(20).value_or(-1), 1);
   EXPECT_EQ(procs.child("amp").wait(20).value_or(-1), 2);
   EXPECT_EQ(procs.child("amp2").wait(20).value_or(-1), 2);
-  const std::string s = slurp(procs.log("sensor")), a = slurp(procs.log("amp")), a2 = slurp(procs.log("amp2"));
+  const std::string s = slurp(procs.log("sensor")), a = slurp(procs.log("amp")),
+                    a2 = slurp(procs.log("amp2"));
   EXPECT_NE(s.find((dir / "no_tree" / "iio:device0").string()), std::string::npos) << s;
   EXPECT_NE(s.find("not ready"), std::string::npos) << s;
-  EXPECT_NE(a.find("bad.json: amplifier_output.device: expected \"dds\" or \"iio\""), std::string::npos) << a;
+  EXPECT_NE(a.find("bad.json: amplifier_output.device: expected \"dds\" or \"iio\""),
+            std::string::npos)
+      << a;
   EXPECT_NE(a2.find("bad2.json: iio.dac.chanel: unknown key"), std::string::npos) << a2;
   // Not the IIO backend's, but the same start-up path: the plant model's tolerance.
   json bad3 = rig_config("rig_lockstep.json");
@@ -543,8 +577,10 @@ TEST(ShadowTwin, FollowsARealtimeRig) {
   procs.spawn("shadow", "plant_simulator", procs.write_config("shadow", sh));
   const std::string cp = procs.write_config("rig", rig);
   for (const auto& s : kRigServices) procs.spawn(s, s, cp);
-  ASSERT_TRUE(drv.truth_reader("sim").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
-  ASSERT_TRUE(drv.truth_reader("shadow").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
+  ASSERT_TRUE(drv.truth_reader("sim").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
+  ASSERT_TRUE(drv.truth_reader("shadow").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
   drv.running();
   auto st = run_until_exit(drv, procs.child("plant_simulator"), 60);
   ASSERT_TRUE(st && *st == 0) << procs.logs();
@@ -570,15 +606,17 @@ TEST(ShadowTwin, FollowsARealtimeRig) {
   for (const auto& x : rt) {
     while (j + 1 < tw.size() && tw[j + 1].sample_time_ns <= x.sample_time_ns) ++j;
     const int64_t dt = x.sample_time_ns - t0;
-    if (dt < 1'000'000'000 || dt >= 1'500'000'000 || tw[j].sample_time_ns > x.sample_time_ns) continue;
+    if (dt < 1'000'000'000 || dt >= 1'500'000'000 || tw[j].sample_time_ns > x.sample_time_ns)
+      continue;
     sum_dq += std::fabs(x.q_m - tw[j].q_m);
     dq.push_back(std::fabs(x.q_m - tw[j].q_m));
     max_dq = std::max(max_dq, std::fabs(x.q_m - tw[j].q_m));
     ++n;
   }
-  std::cout << "  realtime shadow: " << tw.size() << " twin samples; on the 0.5 mm plateau mean |q_rig - q_twin| "
-            << (n ? sum_dq / n : 0) * 1e6 << " um, median " << rig_test::median(dq) * 1e6 << " um, max "
-            << max_dq * 1e6 << " um over " << n << " samples\n";
+  std::cout << "  realtime shadow: " << tw.size()
+            << " twin samples; on the 0.5 mm plateau mean |q_rig - q_twin| "
+            << (n ? sum_dq / n : 0) * 1e6 << " um, median " << rig_test::median(dq) * 1e6
+            << " um, max " << max_dq * 1e6 << " um over " << n << " samples\n";
   ASSERT_GT(n, 150);
   EXPECT_LT(rig_test::median(dq), 25e-6);
   std::error_code ec;
@@ -592,8 +630,8 @@ TEST(ShadowTwin, FollowsARealtimeRig) {
 // never wait for it: the run completes, its trajectory is bit-identical to the unstalled run,
 // and the recording misses a stretch of every stream that it counts exactly: for each stream,
 // recorded rows + lost (seq gaps) + head (before the first recorded seq) = what the writer
-// wrote (the last seq seen by this test's own reliable readers + 1), and the last recorded seq is the
-// writer's last (the recorder is resumed before the run ends, so its tail is on the bus).
+// wrote (the last seq seen by this test's own reliable readers + 1), and the last recorded seq is
+// the writer's last (the recorder is resumed before the run ends, so its tail is on the bus).
 namespace {
 
 struct Observed {
@@ -617,7 +655,8 @@ Observed run_observed(const std::string& name, int domain, double D, double stal
   const std::string cp = procs.write_config("rig", cfg);
   for (const auto& s : kRigServices) procs.spawn(s, s, cp);
   Observed out;
-  EXPECT_TRUE(drv.truth_reader("sim").wait_for_writers(1, std::chrono::seconds(30))) << procs.logs();
+  EXPECT_TRUE(drv.truth_reader("sim").wait_for_writers(1, std::chrono::seconds(30)))
+      << procs.logs();
   drv.running();
   Child& plant = procs.child("plant_simulator");
   Child& rec = procs.child("recorder");
@@ -656,7 +695,8 @@ Observed run_observed(const std::string& name, int domain, double D, double stal
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   EXPECT_EQ(rec.stop(), 0) << slurp(procs.log("recorder"));
-  std::cout << "  " << name << " plant: " << summary_of(procs.log("plant_simulator")).dump() << "\n";
+  std::cout << "  " << name << " plant: " << summary_of(procs.log("plant_simulator")).dump()
+            << "\n";
   out.trace = lockstep_trace(drv.bus["sim"].truth, drv.ref, drv.cmd);
   // What each writer wrote: seq counts from 0, so the last seq on this test's reliable bus + 1
   // (the amplifier's first DacCommand, seq 0, is written before any reader has matched it).
@@ -715,11 +755,12 @@ TEST(Observer, StalledRecorderNeverStopsTheLockstepLoop) {
   expect_exact_losses(ref, false);
   const size_t n = static_cast<size_t>(std::llround(D / 1e-3)) + 1;
   ASSERT_EQ(ref.trace.t.size(), n);
-  for (const auto& [name, domain, stall] : {std::tuple{"observer176", 176, 5.0}, std::tuple{"observer177", 177, 8.0}}) {
+  for (const auto& [name, domain, stall] :
+       {std::tuple{"observer176", 176, 5.0}, std::tuple{"observer177", 177, 8.0}}) {
     SCOPED_TRACE(name);
     const Observed o = run_observed(name, domain, D, stall);
     ASSERT_EQ(o.trace.t.size(), n);
-    EXPECT_EQ(o.trace.q, ref.trace.q);    // bit-identical trajectory: the loop never waited
+    EXPECT_EQ(o.trace.q, ref.trace.q);  // bit-identical trajectory: the loop never waited
     EXPECT_EQ(o.trace.v, ref.trace.v);
     expect_exact_losses(o, true);
   }

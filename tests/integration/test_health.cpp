@@ -69,7 +69,9 @@ class HealthRun : public ::testing::Test {
   std::string rig_config(const json& health) const {
     json cfg = json::parse(std::ifstream(kSrc + "/deploy/services/rig_lockstep.json"));
     for (const char* k : {"scenario", "controller_file"})
-      cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>()).lexically_normal().string();
+      cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>())
+                   .lexically_normal()
+                   .string();
     cfg["plant_simulator"]["duration_s"] = 0.5;
     if (!health.is_null()) cfg["health"] = health;
     const std::string p = (dir_ / "rig.json").string();
@@ -77,10 +79,11 @@ class HealthRun : public ::testing::Test {
     return p;
   }
   CliRun rig(const std::string& config, int domain, const std::string& name) const {
-    return hasel({"rig", "--config", config, "--domain", std::to_string(domain), "--tag",
-                  "health-" + name + "-" + std::to_string(getpid()), "--run-dir", (dir_ / name).string(),
-                  "--name", "h", "--no-plot", "--progress", "0", "--timeout", "120"},
-                 (dir_ / (name + ".log")).string());
+    return hasel(
+        {"rig", "--config", config, "--domain", std::to_string(domain), "--tag",
+         "health-" + name + "-" + std::to_string(getpid()), "--run-dir", (dir_ / name).string(),
+         "--name", "h", "--no-plot", "--progress", "0", "--timeout", "120"},
+        (dir_ / (name + ".log")).string());
   }
   fs::path dir_;
 };
@@ -109,7 +112,8 @@ TEST_F(HealthRun, RigFailsWithStatus4NamingTheExceededFigure) {
   EXPECT_TRUE(fs::exists(dir_ / "fail" / "h.csv"));
 
   // enforce false: the same verdict, printed, exit status 0.
-  const CliRun r2 = rig(rig_config(json{{"max_tracking_rms_m", 1e-9}, {"enforce", false}}), 188, "report");
+  const CliRun r2 =
+      rig(rig_config(json{{"max_tracking_rms_m", 1e-9}, {"enforce", false}}), 188, "report");
   EXPECT_EQ(r2.status, 0) << r2.output;
   EXPECT_NE(r2.output.find("rig: health: FAIL"), std::string::npos) << r2.output;
 }
@@ -117,7 +121,8 @@ TEST_F(HealthRun, RigFailsWithStatus4NamingTheExceededFigure) {
 TEST_F(HealthRun, BadHealthKeyIsRefusedBeforeTheRun) {
   const CliRun r = rig(rig_config(json{{"max_watchdog_trip", 0}}), 188, "badkey");
   EXPECT_EQ(r.status, 1) << r.output;
-  EXPECT_NE(r.output.find("key 'health.max_watchdog_trip': unknown key"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("key 'health.max_watchdog_trip': unknown key"), std::string::npos)
+      << r.output;
   EXPECT_FALSE(fs::exists(dir_ / "badkey" / "h.db"));
 }
 
@@ -139,9 +144,10 @@ TEST_F(HealthRun, LaunchJudgesTheDeploymentsThresholds) {
     const std::string name = fail ? "launch_fail" : "launch_pass";
     const std::string file = (dir_ / (name + ".json")).string();
     std::ofstream(file) << d.dump(2);
-    const CliRun r = hasel({"launch", file, "--domain", "189", "--tag", name + "-" + std::to_string(getpid()),
-                         "--run-dir", (dir_ / name).string(), "--root", kSrc},
-                        (dir_ / (name + ".log")).string());
+    const CliRun r =
+        hasel({"launch", file, "--domain", "189", "--tag", name + "-" + std::to_string(getpid()),
+               "--run-dir", (dir_ / name).string(), "--root", kSrc},
+              (dir_ / (name + ".log")).string());
     if (fail) {
       EXPECT_EQ(r.status, 4) << r.output;
       EXPECT_NE(r.output.find("[launch] run: health: FAIL"), std::string::npos) << r.output;

@@ -24,8 +24,8 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/process.hpp"
-#include "lockstep_trace.hpp"
 #include "hasel/service/runtime.hpp"
+#include "lockstep_trace.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -86,9 +86,11 @@ class Rig {
     make_reader(dac_r_, "sim");
     make_reader(meas_r_, "sim");
     cst_t_ = std::make_unique<dds::Topic<msg::ControllerStatus>>(*pp_);
-    cst_r_ = std::make_unique<dds::DataReader<msg::ControllerStatus>>(*pp_, *cst_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
+    cst_r_ = std::make_unique<dds::DataReader<msg::ControllerStatus>>(
+        *pp_, *cst_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
     ast_t_ = std::make_unique<dds::Topic<msg::AmplifierStatus>>(*pp_);
-    ast_r_ = std::make_unique<dds::DataReader<msg::AmplifierStatus>>(*pp_, *ast_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
+    ast_r_ = std::make_unique<dds::DataReader<msg::AmplifierStatus>>(
+        *pp_, *ast_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
     load_t_ = std::make_unique<dds::Topic<msg::LoadEvent>>(*pp_);
     load_r_ = std::make_unique<dds::DataReader<msg::LoadEvent>>(*pp_, *load_t_);
     for (const auto& p : kPeers) children_[p.kind] = spawn(p.kind, p.path);
@@ -183,8 +185,9 @@ class Rig {
     for (auto& s : r.reader->take()) out.push_back(s);
   }
   std::unique_ptr<Child> spawn(const std::string& kind, const char* exe) {
-    return std::make_unique<Child>(exe, std::vector<std::string>{"--config", cfg_path_, "--domain",
-                                                                 std::to_string(domain_), "--tag", tag_},
+    return std::make_unique<Child>(exe,
+                                   std::vector<std::string>{"--config", cfg_path_, "--domain",
+                                                            std::to_string(domain_), "--tag", tag_},
                                    log(kind));
   }
 
@@ -213,7 +216,8 @@ json rig_config(const std::string& file) {
   const std::string dir = kSrc + "/deploy/services/";
   json j = json::parse(slurp(dir + file));
   j["scenario"] = fs::absolute(dir + j["scenario"].get<std::string>()).lexically_normal().string();
-  j["controller_file"] = fs::absolute(dir + j["controller_file"].get<std::string>()).lexically_normal().string();
+  j["controller_file"] =
+      fs::absolute(dir + j["controller_file"].get<std::string>()).lexically_normal().string();
   return j;
 }
 
@@ -251,7 +255,8 @@ TEST(Rig, LockstepFig8MatchesInProcessRunner) {
   print_figures(rig);
   // The rig's plant integrates at its section's rtol (1e-4), the in-process runner at the
   // scenario's (1e-6): the comparison below bounds what the looser tolerance costs.
-  EXPECT_EQ(summary_of(rig.log("plant_simulator")).value("rtol", 0.0), cfg["plant_simulator"]["rtol"].get<double>());
+  EXPECT_EQ(summary_of(rig.log("plant_simulator")).value("rtol", 0.0),
+            cfg["plant_simulator"]["rtol"].get<double>());
   const Trace tr = lockstep_trace(rig.rec);
   const auto ref_cfg = in_process(cfg, D);
   ASSERT_EQ(tr.t.size(), static_cast<size_t>(std::llround(D / 1e-3)) + 1);
@@ -295,8 +300,11 @@ TEST(Rig, LockstepSameSeedIsDeterministic) {
   // catches up (under load the test saw SimTruth ticks 0 2 3 1 ..), so sort by sample time.
   int out_of_order = 0;
   const auto by_time = [&](auto& v) {
-    for (size_t i = 1; i < v.size(); ++i) out_of_order += v[i].sample_time_ns < v[i - 1].sample_time_ns;
-    std::stable_sort(v.begin(), v.end(), [](const auto& a, const auto& b) { return a.sample_time_ns < b.sample_time_ns; });
+    for (size_t i = 1; i < v.size(); ++i)
+      out_of_order += v[i].sample_time_ns < v[i - 1].sample_time_ns;
+    std::stable_sort(v.begin(), v.end(), [](const auto& a, const auto& b) {
+      return a.sample_time_ns < b.sample_time_ns;
+    });
   };
   for (auto& r : runs) {
     by_time(r.truth);
@@ -404,7 +412,8 @@ TEST(Rig, KilledControllerDrivesAmplifierToZero) {
   std::cout << "  kill -9 -> DAC 0 V after " << ms << " ms (from " << before * 1000 << " V)\n";
   EXPECT_LT(ms, 10.0);
   bool watchdog = false;
-  for (const auto& a : rig.rec.astatus) watchdog |= a.state == hasel_AMPLIFIER_WATCHDOG && a.watchdog_trips > 0;
+  for (const auto& a : rig.rec.astatus)
+    watchdog |= a.state == hasel_AMPLIFIER_WATCHDOG && a.watchdog_trips > 0;
   EXPECT_TRUE(watchdog) << "AmplifierStatus never reported WATCHDOG";
 }
 
@@ -447,11 +456,12 @@ TEST(Rig, StalledControllerRecoversWithoutRunaway) {
       ++n_late;
     }
   }
-  std::cout << "  stall " << (resumed_at - stopped_at) * 1e-6 << " ms at t = " << (stopped_at - r0) * 1e-9
-            << " s on the 0.5 mm plateau: q between "
-            << q_min * 1e3 << " and " << q_max * 1e3 << " mm until the ramp; mean |e| from 0.3 s after the resume "
-            << (n_late ? err_late / n_late * 1e6 : -1) << " um, median " << median(e_late) * 1e6 << " um ("
-            << n_late << " samples); controller "
+  std::cout << "  stall " << (resumed_at - stopped_at) * 1e-6
+            << " ms at t = " << (stopped_at - r0) * 1e-9 << " s on the 0.5 mm plateau: q between "
+            << q_min * 1e3 << " and " << q_max * 1e3
+            << " mm until the ramp; mean |e| from 0.3 s after the resume "
+            << (n_late ? err_late / n_late * 1e6 : -1) << " um, median " << median(e_late) * 1e6
+            << " um (" << n_late << " samples); controller "
             << summary_of(rig.log("controller")).dump() << "\n";
   bool watchdog = false;
   for (const auto& a : R.astatus) watchdog |= a.watchdog_trips > 0;
@@ -480,12 +490,16 @@ void check_estop_latches(const char* name, int domain, bool by_signal) {
     // By the plant's sample time, not by a count of received samples: under load the test's
     // reader sees samples late or not at all, and a count reached late left < 0.5 s of the run.
     if (raised_at == 0 && !rig.rec.truth.empty() &&
-        rig.rec.truth.back().sample_time_ns - rig.rec.truth.front().sample_time_ns > 1'200'000'000) {
+        rig.rec.truth.back().sample_time_ns - rig.rec.truth.front().sample_time_ns >
+            1'200'000'000) {
       raised_at = service::realtime_ns();
-      if (by_signal) rig.child("amplifier_output").signal(SIGUSR1);
-      else rig.publish_estop(true, "integration test");
+      if (by_signal)
+        rig.child("amplifier_output").signal(SIGUSR1);
+      else
+        rig.publish_estop(true, "integration test");
     }
-    if (!by_signal && raised_at != 0 && !released && service::realtime_ns() - raised_at > 500'000'000) {
+    if (!by_signal && raised_at != 0 && !released &&
+        service::realtime_ns() - raised_at > 500'000'000) {
       rig.publish_estop(false, "integration test releases");  // must not re-arm the output
       released = true;
     }
@@ -515,8 +529,10 @@ void check_estop_latches(const char* name, int domain, bool by_signal) {
   EXPECT_GT(after, 500u) << "the run should go on for > 0.5 s after the e-stop";
   EXPECT_EQ(nonzero_after, 0u) << "the e-stop did not stay latched";
   size_t commands_after = 0;
-  for (const auto& c : rig.rec.cmd) commands_after += c.sample_time_ns > zero_at && c.v_cmd_V > 50.0;
-  EXPECT_GT(commands_after, 100u) << "the controller should still be commanding (the latch, not it, holds 0 V)";
+  for (const auto& c : rig.rec.cmd)
+    commands_after += c.sample_time_ns > zero_at && c.v_cmd_V > 50.0;
+  EXPECT_GT(commands_after, 100u)
+      << "the controller should still be commanding (the latch, not it, holds 0 V)";
   bool estop_status = false;
   for (const auto& a : rig.rec.astatus) estop_status |= a.state == hasel_AMPLIFIER_ESTOP;
   EXPECT_TRUE(estop_status) << "AmplifierStatus never reported ESTOP";

@@ -34,9 +34,12 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 const std::map<std::string, std::string> kExe = {
-    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE}, {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
-    {"controller", HASEL_CONTROLLER_EXE},                   {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
-    {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE},         {"recorder", HASEL_RECORDER_EXE}};
+    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
+    {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
+    {"controller", HASEL_CONTROLLER_EXE},
+    {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
+    {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE},
+    {"recorder", HASEL_RECORDER_EXE}};
 constexpr int64_t kPeriod = 1'000'000;  // 1 ms
 constexpr double kPlateau_m = 4e-3;
 
@@ -58,7 +61,8 @@ class SafeRig {
     scen.erase("controllers");
     std::ofstream(dir_ / "scenario.json") << scen.dump(2);
     cfg["scenario"] = (dir_ / "scenario.json").string();
-    cfg["controller_file"] = fs::absolute(sdir + cfg["controller_file"].get<std::string>()).lexically_normal().string();
+    cfg["controller_file"] =
+        fs::absolute(sdir + cfg["controller_file"].get<std::string>()).lexically_normal().string();
     cfg["plant_simulator"]["duration_s"] = duration_s;
     cfg["plant_simulator"]["wait_for"] = json::array({"test_driver", "recorder"});
     const std::string cfg_path = (dir_ / "rig.json").string();
@@ -69,16 +73,20 @@ class SafeRig {
     hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "test_driver");
     const auto rt = service::Mode::kRealtime;
     truth_t_ = std::make_unique<dds::Topic<msg::SimTruth>>(*pp_);
-    truth_r_ = std::make_unique<dds::DataReader<msg::SimTruth>>(*pp_, *truth_t_, service::stream_qos<msg::SimTruth>(rt, "sim").keep_all());
+    truth_r_ = std::make_unique<dds::DataReader<msg::SimTruth>>(
+        *pp_, *truth_t_, service::stream_qos<msg::SimTruth>(rt, "sim").keep_all());
     dac_t_ = std::make_unique<dds::Topic<msg::DacCommand>>(*pp_);
-    dac_r_ = std::make_unique<dds::DataReader<msg::DacCommand>>(*pp_, *dac_t_, service::stream_qos<msg::DacCommand>(rt, "sim").keep_all());
+    dac_r_ = std::make_unique<dds::DataReader<msg::DacCommand>>(
+        *pp_, *dac_t_, service::stream_qos<msg::DacCommand>(rt, "sim").keep_all());
     cst_t_ = std::make_unique<dds::Topic<msg::ControllerStatus>>(*pp_);
-    cst_r_ = std::make_unique<dds::DataReader<msg::ControllerStatus>>(*pp_, *cst_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
+    cst_r_ = std::make_unique<dds::DataReader<msg::ControllerStatus>>(
+        *pp_, *cst_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
     for (const auto& [kind, exe] : kExe) {
       std::vector<std::string> args = {"--domain", std::to_string(domain), "--tag", tag_};
       if (kind == "recorder") {
-        const std::vector<std::string> more = {"--status-ms", "0",  "--overwrite", "-o", (dir_ / "run.db").string(),
-                                               "--partition", "sim"};
+        const std::vector<std::string> more = {
+            "--status-ms", "0",  "--overwrite", "-o", (dir_ / "run.db").string(),
+            "--partition", "sim"};
         args.insert(args.end(), more.begin(), more.end());
       } else {
         args.insert(args.begin(), {"--config", cfg_path});
@@ -95,7 +103,8 @@ class SafeRig {
   Child& child(const std::string& kind) { return *children_.at(kind); }
   std::string logs() const {
     std::string s;
-    for (const auto& [k, c] : children_) s += "---- " + k + "\n" + deploy::read_file(log(k)).substr(0, 4000) + "\n";
+    for (const auto& [k, c] : children_)
+      s += "---- " + k + "\n" + deploy::read_file(log(k)).substr(0, 4000) + "\n";
     return s;
   }
 
@@ -141,7 +150,8 @@ class SafeRig {
 
 // The actuator held on the plateau: the last truth near 4 mm with more than 1 kV applied.
 bool on_plateau(const SafeRig& r) {
-  return !r.truth.empty() && r.truth.back().v_applied_V > 1000 && std::fabs(r.truth.back().q_m - kPlateau_m) < 0.2e-3;
+  return !r.truth.empty() && r.truth.back().v_applied_V > 1000 &&
+         std::fabs(r.truth.back().q_m - kPlateau_m) < 0.2e-3;
 }
 
 // Wall time (CLOCK_REALTIME, as the samples are stamped) from `at` to the first sample after it
@@ -149,11 +159,13 @@ bool on_plateau(const SafeRig& r) {
 double ms_to_zero(const SafeRig& r, int64_t at, bool use_dac) {
   if (use_dac) {
     for (const auto& d : r.dac) {
-      if (d.sample_time_ns > at && d.dac_V == 0.0) return static_cast<double>(d.sample_time_ns - at) * 1e-6;
+      if (d.sample_time_ns > at && d.dac_V == 0.0)
+        return static_cast<double>(d.sample_time_ns - at) * 1e-6;
     }
   } else {
     for (const auto& t : r.truth) {
-      if (t.sample_time_ns > at && t.v_applied_V <= 1.0) return static_cast<double>(t.sample_time_ns - at) * 1e-6;
+      if (t.sample_time_ns > at && t.v_applied_V <= 1.0)
+        return static_cast<double>(t.sample_time_ns - at) * 1e-6;
     }
   }
   return -1;
@@ -185,12 +197,16 @@ void check_service(const std::string& kind, int domain, Expect expect) {
     int sig;
     double stop_s;
   };
-  const Event events[] = {{"SIGSTOP 0.2 s", SIGSTOP, 0.2}, {"SIGSTOP 2 s", SIGSTOP, 2.0}, {"kill -9", SIGKILL, 0}};
+  const Event events[] = {
+      {"SIGSTOP 0.2 s", SIGSTOP, 0.2}, {"SIGSTOP 2 s", SIGSTOP, 2.0}, {"kill -9", SIGKILL, 0}};
   for (const auto& ev : events) {
-    ASSERT_TRUE(rig.until([&] { return on_plateau(rig); }, 30)) << kind << " " << ev.what << ": not on the plateau\n" << rig.logs();
+    ASSERT_TRUE(rig.until([&] { return on_plateau(rig); }, 30))
+        << kind << " " << ev.what << ": not on the plateau\n"
+        << rig.logs();
     // Settled: one more second on the plateau (after a recovery the loop re-approaches first).
     const int64_t settle = service::realtime_ns() + 1'000'000'000;
-    ASSERT_TRUE(rig.until([&] { return service::realtime_ns() > settle && on_plateau(rig); }, 30)) << rig.logs();
+    ASSERT_TRUE(rig.until([&] { return service::realtime_ns() > settle && on_plateau(rig); }, 30))
+        << rig.logs();
     const double v_before = rig.truth.back().v_applied_V;
     const int64_t at = service::realtime_ns();
     rig.child(kind).signal(ev.sig);
@@ -204,16 +220,18 @@ void check_service(const std::string& kind, int domain, Expect expect) {
     }
     if (expect == Expect::kZero || expect == Expect::kZeroDac) {
       const double ms = ms_to_zero(rig, at, use_dac);
-      std::cout << "  " << kind << " " << ev.what << " from " << v_before << " V: " << (use_dac ? "DAC" : "applied voltage")
-                << " at 0 V after " << ms << " ms\n";
+      std::cout << "  " << kind << " " << ev.what << " from " << v_before
+                << " V: " << (use_dac ? "DAC" : "applied voltage") << " at 0 V after " << ms
+                << " ms\n";
       ASSERT_GE(ms, 0) << kind << " " << ev.what << ": never reached 0 V\n" << rig.logs();
       EXPECT_LE(ms, bound_ms) << kind << " " << ev.what << ": not at 0 V within 10 periods";
     } else {
       const auto [lo, hi] = stroke_range(rig, at);
       bool hold = false;
-      for (const auto& s : rig.cstatus) hold |= s.sample_time_ns > at && s.mode == hasel_CONTROLLER_HOLD;
-      std::cout << "  " << kind << " " << ev.what << ": stroke between " << lo * 1e3 << " and " << hi * 1e3
-                << " mm, controller HOLD reported: " << hold << "\n";
+      for (const auto& s : rig.cstatus)
+        hold |= s.sample_time_ns > at && s.mode == hasel_CONTROLLER_HOLD;
+      std::cout << "  " << kind << " " << ev.what << ": stroke between " << lo * 1e3 << " and "
+                << hi * 1e3 << " mm, controller HOLD reported: " << hold << "\n";
       EXPECT_GT(lo, kPlateau_m - 0.1e-3) << kind << " " << ev.what << ": lost position";
       EXPECT_LT(hi, kPlateau_m + 0.1e-3) << kind << " " << ev.what << ": lost position";
       if (expect == Expect::kHold && ev.stop_s != 0.2) {
@@ -226,17 +244,29 @@ void check_service(const std::string& kind, int domain, Expect expect) {
 
 }  // namespace
 
-TEST(SafeState, ControllerStopOrDeathReachesZeroVolts) { check_service("controller", 181, Expect::kZero); }
+TEST(SafeState, ControllerStopOrDeathReachesZeroVolts) {
+  check_service("controller", 181, Expect::kZero);
+}
 // Measured at load average 20 on 2 cores: 10.3 ms after SIGSTOP 0.2 s (5.3 and 6.7 ms for the
 // other two): the watchdog's 3 periods plus the 2e6 V/s ramp from 5.4 kV leave no margin when the
 // amplifier itself is scheduled late. Disabled until the ramp-down is made steeper or the bound
 // is met with margin.
-TEST(SafeState, DISABLED_SensorAcquisitionStopOrDeathReachesZeroVolts) { check_service("sensor_acquisition", 182, Expect::kZero); }
-TEST(SafeState, AmplifierOutputStopOrDeathReachesZeroVolts) { check_service("amplifier_output", 183, Expect::kZero); }
-TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) { check_service("plant_simulator", 184, Expect::kZeroDac); }
+TEST(SafeState, DISABLED_SensorAcquisitionStopOrDeathReachesZeroVolts) {
+  check_service("sensor_acquisition", 182, Expect::kZero);
+}
+TEST(SafeState, AmplifierOutputStopOrDeathReachesZeroVolts) {
+  check_service("amplifier_output", 183, Expect::kZero);
+}
+TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) {
+  check_service("plant_simulator", 184, Expect::kZeroDac);
+}
 // Measured: HOLD is reported each time, but the stroke dipped to 3.80 mm (SIGSTOP 0.2 s) and to
 // 0 mm (SIGSTOP 2 s, SIGKILL); the recorder's SIGSTOP 2 s and SIGKILL also took the stroke to
 // 0 mm. A stalled reliable reader (the recorder's status readers) blocking the services' status
 // writers is the first suspect; not yet investigated. Disabled until fixed.
-TEST(SafeState, DISABLED_ReferenceGeneratorLossHoldsPosition) { check_service("reference_generator", 185, Expect::kHold); }
-TEST(SafeState, DISABLED_RecorderLossLeavesTheLoopAlone) { check_service("recorder", 186, Expect::kUnaffected); }
+TEST(SafeState, DISABLED_ReferenceGeneratorLossHoldsPosition) {
+  check_service("reference_generator", 185, Expect::kHold);
+}
+TEST(SafeState, DISABLED_RecorderLossLeavesTheLoopAlone) {
+  check_service("recorder", 186, Expect::kUnaffected);
+}

@@ -47,8 +47,10 @@ namespace {
 const std::string kSrc = HASEL_SOURCE_DIR;
 const std::string kCli = HASEL_CLI_EXE;
 const std::map<std::string, std::string> kExe = {
-    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE}, {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
-    {"controller", HASEL_CONTROLLER_EXE},                   {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
+    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
+    {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
+    {"controller", HASEL_CONTROLLER_EXE},
+    {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
     {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE}};
 constexpr double kPlateau_m = 4e-3;
 constexpr int kIntruderLocalDomain = 221;
@@ -59,7 +61,8 @@ int run(const std::string& cmd) { return std::system(cmd.c_str()); }
 // and key with permissions that grant the attack topics in domain kIntruderLocalDomain only
 // (subscribe everywhere), signed with the real permissions CA.
 fs::path make_material(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("hasel_sec_" + name + "_" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("hasel_sec_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(dir);
   EXPECT_EQ(run(kCli + " security init " + dir.string() + " --identity intruder >/dev/null"), 0);
   const fs::path r = dir / "rogue";
@@ -70,21 +73,28 @@ fs::path make_material(const std::string& name) {
   std::ofstream(r / "permissions.xml")
       << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<dds><permissions><grant name=\"rogue\">"
          "<subject_name>CN=intruder,O=hasel-rig</subject_name>"
-         "<validity><not_before>2020-01-01T00:00:00</not_before><not_after>2046-01-01T00:00:00</not_after></validity>"
-         "<allow_rule><domains><id>" << kIntruderLocalDomain << "</id></domains>"
-         "<publish><topics><topic>hasel/*</topic></topics><partitions><partition>*</partition></partitions></publish>"
-         "</allow_rule><allow_rule><domains><id_range><min>0</min><max>230</max></id_range></domains>"
-         "<subscribe><topics><topic>hasel/*</topic></topics><partitions><partition>*</partition></partitions></subscribe>"
+         "<validity><not_before>2020-01-01T00:00:00</not_before><not_after>2046-01-01T00:00:00</"
+         "not_after></validity>"
+         "<allow_rule><domains><id>"
+      << kIntruderLocalDomain
+      << "</id></domains>"
+         "<publish><topics><topic>hasel/*</topic></topics><partitions><partition>*</partition></"
+         "partitions></publish>"
+         "</allow_rule><allow_rule><domains><id_range><min>0</min><max>230</max></id_range></"
+         "domains>"
+         "<subscribe><topics><topic>hasel/*</topic></topics><partitions><partition>*</partition></"
+         "partitions></subscribe>"
          "</allow_rule><default>DENY</default></grant></permissions></dds>\n";
-  EXPECT_EQ(run("openssl smime -sign -in " + (r / "permissions.xml").string() + " -text -out " +
-                (r / "permissions.p7s").string() + " -signer " + (dir / "permissions_ca.pem").string() + " -inkey " +
-                (dir / "permissions_ca.key").string() + " 2>/dev/null"),
-            0);
+  EXPECT_EQ(
+      run("openssl smime -sign -in " + (r / "permissions.xml").string() + " -text -out " +
+          (r / "permissions.p7s").string() + " -signer " + (dir / "permissions_ca.pem").string() +
+          " -inkey " + (dir / "permissions_ca.key").string() + " 2>/dev/null"),
+      0);
   return dir;
 }
 
-dds::LoopbackOptions net(const std::string& tag, const fs::path& material, const std::string& identity,
-                         std::optional<uint32_t> wire = std::nullopt) {
+dds::LoopbackOptions net(const std::string& tag, const fs::path& material,
+                         const std::string& identity, std::optional<uint32_t> wire = std::nullopt) {
   dds::LoopbackOptions o;
   o.tag = tag;
   o.external_domain_id = wire;
@@ -116,7 +126,8 @@ TEST(DdsSecurity, AuthenticatedPeersExchangeAndAnUnauthenticatedOneIsShutOut) {
   dds::DataReader<msg::VoltageCommand> rb(b, tb, q);
   dds::DataWriter<msg::VoltageCommand> wc(c, tc, q);
   dds::DataReader<msg::VoltageCommand> rc(c, tc, q);
-  ASSERT_TRUE(wa.wait_for_readers(1, std::chrono::seconds(30))) << "the secured peers did not match";
+  ASSERT_TRUE(wa.wait_for_readers(1, std::chrono::seconds(30)))
+      << "the secured peers did not match";
   std::vector<double> got;
   const int64_t end = service::monotonic_ns() + 3'000'000'000;
   for (int i = 0; service::monotonic_ns() < end && got.size() < 20; ++i) {
@@ -130,7 +141,8 @@ TEST(DdsSecurity, AuthenticatedPeersExchangeAndAnUnauthenticatedOneIsShutOut) {
     for (const auto& s : rb.take()) got.push_back(s.v_cmd_V);
   }
   EXPECT_GE(got.size(), 20u) << "secured samples lost";
-  EXPECT_EQ(std::count(got.begin(), got.end(), 9999.0), 0) << "the unauthenticated writer's samples arrived";
+  EXPECT_EQ(std::count(got.begin(), got.end(), 9999.0), 0)
+      << "the unauthenticated writer's samples arrived";
   EXPECT_EQ(wc.matched_readers(), 0u);
   EXPECT_EQ(rc.take().size(), 0u) << "the unauthenticated reader received secured data";
   EXPECT_EQ(wa.matched_readers(), 1u) << "the unauthenticated reader matched the secured writer";
@@ -155,7 +167,8 @@ TEST(DdsSecurity, ValidCertificateWithoutPermissionCannotCreateWriters) {
     return false;
   };
   EXPECT_TRUE(refused([&] { dds::DataWriter<msg::VoltageCommand> w(p, tv); }));
-  EXPECT_TRUE(refused([&] { dds::DataWriter<msg::DacCommand> w(p, td, dds::topic_qos<msg::DacCommand>("sim")); }));
+  EXPECT_TRUE(refused(
+      [&] { dds::DataWriter<msg::DacCommand> w(p, td, dds::topic_qos<msg::DacCommand>("sim")); }));
   EXPECT_TRUE(refused([&] { dds::DataWriter<msg::Heartbeat> w(p, th); }));
   EXPECT_TRUE(refused([&] { dds::DataWriter<msg::EStop> w(p, te); }));
   // Reading is granted.
@@ -172,7 +185,8 @@ using Child = deploy::ChildProcess;
 // plant's "test_driver" and reads the truth and the amplifier status.
 class Rig {
  public:
-  Rig(const std::string& name, int domain, const fs::path& material) : domain_(domain), material_(material) {
+  Rig(const std::string& name, int domain, const fs::path& material)
+      : domain_(domain), material_(material) {
     tag_ = name + "-" + std::to_string(getpid());
     dir_ = fs::temp_directory_path() / ("hasel_secrig_" + tag_);
     fs::create_directories(dir_);
@@ -184,19 +198,22 @@ class Rig {
     scen.erase("controllers");
     std::ofstream(dir_ / "scenario.json") << scen.dump(2);
     cfg["scenario"] = (dir_ / "scenario.json").string();
-    cfg["controller_file"] = fs::absolute(sdir + cfg["controller_file"].get<std::string>()).lexically_normal().string();
+    cfg["controller_file"] =
+        fs::absolute(sdir + cfg["controller_file"].get<std::string>()).lexically_normal().string();
     cfg["plant_simulator"]["duration_s"] = 20.0;
     cfg["plant_simulator"]["wait_for"] = json::array({"test_driver"});
     const std::string cfg_path = (dir_ / "rig.json").string();
     std::ofstream(cfg_path) << cfg.dump(2);
-    pp_ = std::make_unique<dds::DomainParticipant>(
-        dds::make_loopback_participant(domain, net(tag_, material, material.empty() ? "" : "operator")));
+    pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(
+        domain, net(tag_, material, material.empty() ? "" : "operator")));
     hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "test_driver");
     const auto rt = service::Mode::kRealtime;
     truth_t_ = std::make_unique<dds::Topic<msg::SimTruth>>(*pp_);
-    truth_r_ = std::make_unique<dds::DataReader<msg::SimTruth>>(*pp_, *truth_t_, service::stream_qos<msg::SimTruth>(rt, "sim").keep_all());
+    truth_r_ = std::make_unique<dds::DataReader<msg::SimTruth>>(
+        *pp_, *truth_t_, service::stream_qos<msg::SimTruth>(rt, "sim").keep_all());
     ast_t_ = std::make_unique<dds::Topic<msg::AmplifierStatus>>(*pp_);
-    ast_r_ = std::make_unique<dds::DataReader<msg::AmplifierStatus>>(*pp_, *ast_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
+    ast_r_ = std::make_unique<dds::DataReader<msg::AmplifierStatus>>(
+        *pp_, *ast_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
     for (const auto& [kind, exe] : kExe) {
       deploy::ProcessSpec spec;
       spec.name = kind;
@@ -216,7 +233,8 @@ class Rig {
   std::string log(const std::string& kind) const { return (dir_ / (kind + ".log")).string(); }
   std::string logs() const {
     std::string s;
-    for (const auto& [k, c] : children_) s += "---- " + k + "\n" + deploy::read_file(log(k)).substr(0, 3000) + "\n";
+    for (const auto& [k, c] : children_)
+      s += "---- " + k + "\n" + deploy::read_file(log(k)).substr(0, 3000) + "\n";
     return s;
   }
   bool joined() {
@@ -239,7 +257,8 @@ class Rig {
     return pred();
   }
   bool on_plateau() const {
-    return !truth.empty() && truth.back().v_applied_V > 1000 && std::fabs(truth.back().q_m - kPlateau_m) < 0.2e-3;
+    return !truth.empty() && truth.back().v_applied_V > 1000 &&
+           std::fabs(truth.back().q_m - kPlateau_m) < 0.2e-3;
   }
 
   std::vector<msg::SimTruth> truth;
@@ -267,7 +286,8 @@ uint32_t attack(dds::DomainParticipant& p, double duration_s, bool all = true) {
   dds::Topic<msg::DacCommand> td(p);
   dds::Topic<msg::Heartbeat> th(p);
   dds::Topic<msg::EStop> te(p);
-  dds::DataWriter<msg::VoltageCommand> wv(p, tv, service::stream_qos<msg::VoltageCommand>(rt, "sim"));
+  dds::DataWriter<msg::VoltageCommand> wv(p, tv,
+                                          service::stream_qos<msg::VoltageCommand>(rt, "sim"));
   dds::DataWriter<msg::DacCommand> wd(p, td, service::stream_qos<msg::DacCommand>(rt, "sim"));
   dds::DataWriter<msg::Heartbeat> wh(p, th);
   dds::DataWriter<msg::EStop> we(p, te);
@@ -308,7 +328,8 @@ uint32_t attack(dds::DomainParticipant& p, double duration_s, bool all = true) {
       e.latched = true;
       dds::set_string_truncated(e.reason, "rogue");
       we.write(e);
-      matched = std::max({matched, wv.matched_readers(), wd.matched_readers(), wh.matched_readers(), we.matched_readers()});
+      matched = std::max({matched, wv.matched_readers(), wd.matched_readers(), wh.matched_readers(),
+                          we.matched_readers()});
     }
     usleep(1000);
   }
@@ -331,20 +352,23 @@ Effect effect(Rig& rig, int64_t from) {
     e.q_hi = std::max(e.q_hi, t.q_m);
     e.v_hi = std::max(e.v_hi, t.v_applied_V);
   }
-  for (const auto& s : rig.astatus) e.estop |= s.sample_time_ns >= from && s.state == hasel_AMPLIFIER_ESTOP;
+  for (const auto& s : rig.astatus)
+    e.estop |= s.sample_time_ns >= from && s.state == hasel_AMPLIFIER_ESTOP;
   e.truth_after = !rig.truth.empty() && rig.truth.back().sample_time_ns > from + 1'000'000'000;
   return e;
 }
 
 void settle(Rig& rig) {
-  ASSERT_TRUE(rig.until([&] { return rig.on_plateau(); }, 30)) << "not on the plateau\n" << rig.logs();
+  ASSERT_TRUE(rig.until([&] { return rig.on_plateau(); }, 30)) << "not on the plateau\n"
+                                                               << rig.logs();
   const int64_t t = now_ns() + 1'000'000'000;
   ASSERT_TRUE(rig.until([&] { return now_ns() > t && rig.on_plateau(); }, 30)) << rig.logs();
 }
 
 void expect_unaffected(const Effect& e, double v_plateau, const std::string& who) {
-  std::cout << "  " << who << ": stroke " << e.q_lo * 1e3 << " .. " << e.q_hi * 1e3 << " mm, max applied " << e.v_hi
-            << " V (plateau " << v_plateau << " V), ESTOP " << e.estop << ", run goes on " << e.truth_after << "\n";
+  std::cout << "  " << who << ": stroke " << e.q_lo * 1e3 << " .. " << e.q_hi * 1e3
+            << " mm, max applied " << e.v_hi << " V (plateau " << v_plateau << " V), ESTOP "
+            << e.estop << ", run goes on " << e.truth_after << "\n";
   EXPECT_GT(e.q_lo, kPlateau_m - 0.1e-3) << who;
   EXPECT_LT(e.q_hi, kPlateau_m + 0.1e-3) << who;
   EXPECT_LT(e.v_hi, v_plateau + 200) << who;
@@ -377,14 +401,16 @@ TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
     v0 = rig.truth.back().v_applied_V;
     at = now_ns();
     {
-      auto p = dds::make_loopback_participant(kIntruderLocalDomain, net(rig.tag(), dir, "rogue", 81));
+      auto p =
+          dds::make_loopback_participant(kIntruderLocalDomain, net(rig.tag(), dir, "rogue", 81));
       EXPECT_EQ(attack(p, 1.0), 0u) << "a writer without a publish grant was matched";
     }
     expect_unaffected(effect(rig, at), v0, "certified rogue without permission");
     for (const char* kind : {"amplifier_output", "plant_simulator"}) {
       const std::string log = deploy::read_file(rig.log(kind));
       EXPECT_NE(log.find("Access control does not allow remote writer"), std::string::npos)
-          << kind << " did not log the refused writers\n" << log.substr(0, 3000);
+          << kind << " did not log the refused writers\n"
+          << log.substr(0, 3000);
     }
   }
   fs::remove_all(dir);
@@ -411,16 +437,17 @@ TEST(DdsSecurity, DISABLED_OpenRigAcceptsTheRoguesWriters) {
   auto p = dds::make_loopback_participant(80, net(rig.tag(), {}, "", 82));
   const uint32_t matched_v = attack(p, 1.0, false);
   const Effect ev = effect(rig, at);
-  std::cout << "  open rig, VoltageCommand 10 kV: matched " << matched_v << " reader(s), rejected as another writer's "
-            << rejected_writer() - before << "\n";
+  std::cout << "  open rig, VoltageCommand 10 kV: matched " << matched_v
+            << " reader(s), rejected as another writer's " << rejected_writer() - before << "\n";
   EXPECT_GT(matched_v, 0u) << "without security the rogue's writer should be matched";
-  EXPECT_GT(rejected_writer(), before) << "the amplifier did not reject the rogue's VoltageCommands";
+  EXPECT_GT(rejected_writer(), before)
+      << "the amplifier did not reject the rogue's VoltageCommands";
   expect_unaffected(ev, v0, "open rig, VoltageCommand only (writer pinning)");
   at = now_ns();
   const uint32_t matched = attack(p, 1.0);
   const Effect e = effect(rig, at);
-  std::cout << "  open rig, all four attacks: matched " << matched << " reader(s); stroke " << e.q_lo * 1e3 << " .. "
-            << e.q_hi * 1e3 << " mm, max applied " << e.v_hi << " V, ESTOP " << e.estop << ", run goes on "
-            << e.truth_after << "\n";
+  std::cout << "  open rig, all four attacks: matched " << matched << " reader(s); stroke "
+            << e.q_lo * 1e3 << " .. " << e.q_hi * 1e3 << " mm, max applied " << e.v_hi
+            << " V, ESTOP " << e.estop << ", run goes on " << e.truth_after << "\n";
   EXPECT_GT(matched, 0u);
 }

@@ -86,7 +86,8 @@ CliRun run_hasel(const std::vector<std::string>& args, const std::string& log, d
 class TempDir {
  public:
   explicit TempDir(const std::string& name) {
-    path = (fs::temp_directory_path() / ("hasel_main_" + name + "-" + std::to_string(getpid()))).string();
+    path = (fs::temp_directory_path() / ("hasel_main_" + name + "-" + std::to_string(getpid())))
+               .string();
     fs::remove_all(path);
     fs::create_directories(path);
   }
@@ -103,9 +104,9 @@ TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
   const double D = 2.0;  // approach, 0.5 mm plateau, half of the ramp to 3 mm
   TempDir dir("fig8");
   const std::string tag = "mainjob-" + std::to_string(getpid());
-  const CliRun r = run_hasel({"rig", "--duration", "2", "--domain", "190", "--tag", tag, "--out-dir",
-                           dir.path, "--name", "t", "--progress", "1"},
-                          dir.path + "/hasel.log", 240);
+  const CliRun r = run_hasel({"rig", "--duration", "2", "--domain", "190", "--tag", tag,
+                              "--out-dir", dir.path, "--name", "t", "--progress", "1"},
+                             dir.path + "/hasel.log", 240);
   std::cout << r.output;
   ASSERT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("max e_r on plateaus"), std::string::npos);
@@ -113,7 +114,8 @@ TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
   ASSERT_TRUE(fs::is_symlink(dir.path + "/latest"));
   const std::string run = fs::canonical(dir.path + "/latest").string();
   EXPECT_EQ(fs::path(run).filename().string().rfind("t-", 0), 0u) << run;
-  EXPECT_EQ(fs::path(run).filename().string().size(), std::string("t-YYYYMMDD-HHMMSS").size()) << run;
+  EXPECT_EQ(fs::path(run).filename().string().size(), std::string("t-YYYYMMDD-HHMMSS").size())
+      << run;
   ASSERT_TRUE(fs::exists(run + "/t.db"));
   EXPECT_FALSE(fs::exists(run + "/t.db-wal"));
   EXPECT_FALSE(fs::exists(run + "/t.db-shm"));
@@ -178,7 +180,8 @@ TEST(MainJob, RigFig8ExportMatchesInProcessRunner) {
             << " um\n";
   EXPECT_LT(max_dq, 10e-6);  // ADC quantisation is the only modelled difference
   EXPECT_NEAR(m.rms_error_m, ip.metrics.rms_error_m, 0.1 * ip.metrics.rms_error_m + 1e-6);
-  EXPECT_NEAR(m.max_abs_error_m, ip.metrics.max_abs_error_m, 0.1 * ip.metrics.max_abs_error_m + 2e-6);
+  EXPECT_NEAR(m.max_abs_error_m, ip.metrics.max_abs_error_m,
+              0.1 * ip.metrics.max_abs_error_m + 2e-6);
   EXPECT_NEAR(m.max_er_plateau, ip.metrics.max_er_plateau, 0.01);
   ASSERT_EQ(m.plateaus.size(), ip.metrics.plateaus.size());
   ASSERT_FALSE(m.plateaus.empty());
@@ -199,10 +202,10 @@ TEST(MainJob, FailingServiceGivesNonZeroExitNamingIt) {
   cfg["amplifier_output"]["watchdog_periods"] = 0;  // configuration error: exit status 2
   const std::string path = dir.path + "/bad.json";
   std::ofstream(path) << cfg.dump(2);
-  const CliRun r = run_hasel({"rig", "--config", path, "--duration", "0.2", "--domain", "191",
-                           "--tag", "mainfail-" + std::to_string(getpid()), "--out-dir", dir.path,
-                           "--progress", "0"},
-                          dir.path + "/hasel.log", 120);
+  const CliRun r =
+      run_hasel({"rig", "--config", path, "--duration", "0.2", "--domain", "191", "--tag",
+                 "mainfail-" + std::to_string(getpid()), "--out-dir", dir.path, "--progress", "0"},
+                dir.path + "/hasel.log", 120);
   std::cout << r.output;
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.status, -1) << "timed out";
@@ -214,8 +217,8 @@ TEST(MainJob, ExistingRunDirIsNotOverwritten) {
   fs::create_directories(dir.path + "/run");
   std::ofstream(dir.path + "/run/t.db") << "an earlier recording";
   const CliRun r = run_hasel({"rig", "--duration", "0.1", "--domain", "191", "--tag",
-                              "mainkeep-" + std::to_string(getpid()), "--run-dir", dir.path + "/run",
-                              "--name", "t", "--progress", "0"},
+                              "mainkeep-" + std::to_string(getpid()), "--run-dir",
+                              dir.path + "/run", "--name", "t", "--progress", "0"},
                              dir.path + "/hasel.log", 60);
   EXPECT_NE(r.status, 0);
   EXPECT_NE(r.output.find("t.db: exists"), std::string::npos) << r.output;
@@ -224,11 +227,13 @@ TEST(MainJob, ExistingRunDirIsNotOverwritten) {
 
 TEST(MainJob, HardwareConfigWithoutDevicesIsRefusedNamingWhy) {
   TempDir dir("hw");
-  const CliRun r = run_hasel({"rig", "--config", kSrc + "/deploy/services/rig_iio.json", "--duration", "1",
-                              "--domain", "193", "--out-dir", dir.path, "--progress", "0"},
-                             dir.path + "/hasel.log", 30);
+  const CliRun r =
+      run_hasel({"rig", "--config", kSrc + "/deploy/services/rig_iio.json", "--duration", "1",
+                 "--domain", "193", "--out-dir", dir.path, "--progress", "0"},
+                dir.path + "/hasel.log", 30);
   EXPECT_NE(r.status, 0);
-  EXPECT_NE(r.output.find("runs on hardware (no plant_simulator section)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("runs on hardware (no plant_simulator section)"), std::string::npos)
+      << r.output;
   EXPECT_NE(r.output.find("does not exist"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(dir.path + "/latest")) << "refused before any run folder";
 }
@@ -236,9 +241,9 @@ TEST(MainJob, HardwareConfigWithoutDevicesIsRefusedNamingWhy) {
 TEST(MainJob, EmulatedIioRigRecordsItsPartitionAndRemovesTheTree) {
   TempDir dir("iio");
   const std::string tag = "mainiio-" + std::to_string(getpid());
-  const CliRun r = run_hasel({"rig", "--config", kSrc + "/deploy/services/rig_emulated.json", "--duration", "0.5",
-                              "--domain", "192", "--tag", tag, "--out-dir", dir.path, "--name", "emu",
-                              "--progress", "0", "--no-plot"},
+  const CliRun r = run_hasel({"rig", "--config", kSrc + "/deploy/services/rig_emulated.json",
+                              "--duration", "0.5", "--domain", "192", "--tag", tag, "--out-dir",
+                              dir.path, "--name", "emu", "--progress", "0", "--no-plot"},
                              dir.path + "/hasel.log", 240);
   std::cout << r.output;
   ASSERT_EQ(r.status, 0) << r.output;

@@ -1,10 +1,10 @@
+#include "hasel/io/experiment_csv.hpp"
+
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <fstream>
-#include <unistd.h>
-
-#include "hasel/io/experiment_csv.hpp"
 
 namespace hasel::io {
 namespace {

@@ -1,9 +1,10 @@
 // Capacitance, eqs. (9)-(11): closed form of (10) against quadrature, dC/dq against FD.
+#include "hasel/model/capacitance.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "hasel/model/capacitance.hpp"
 #include "hasel/model/model_file.hpp"
 
 namespace hasel::model {
@@ -32,7 +33,7 @@ TEST(Capacitance, ClosedFormOfEq10MatchesQuadrature) {
     const auto c = pouch_capacitance(p, g);
     const double quad = c_uz_quadrature(p, g);
     EXPECT_NEAR(c.C_uz, quad, 1e-9 * quad) << "k=" << k;
-    EXPECT_NEAR(c.C, c.C_z + c.C_uz, 1e-20);  // eq. (11)
+    EXPECT_NEAR(c.C, c.C_z + c.C_uz, 1e-20);                                    // eq. (11)
     const double cz = p.eps_r * p.eps_0_F_per_m * p.w_m * g.l_e / (2 * p.t_m);  // eq. (9)
     EXPECT_NEAR(c.C_z, cz, 1e-12 * (cz + 1e-30));
   }
@@ -46,7 +47,8 @@ TEST(Capacitance, DerivativeMatchesFiniteDifferencesAndIsPositive) {
     const double q = qmax * k / 50.0;
     const auto c = pouch_capacitance(p, pouch_geometry(p, q));
     const double fd = (pouch_capacitance(p, pouch_geometry(p, q + h)).C -
-                       pouch_capacitance(p, pouch_geometry(p, q - h)).C) / (2 * h);
+                       pouch_capacitance(p, pouch_geometry(p, q - h)).C) /
+                      (2 * h);
     EXPECT_NEAR(c.dC_dq, fd, 1e-5 * std::abs(fd));
     EXPECT_GT(c.dC_dq, 0.0);  // zipping raises C: the electrostatic force contracts
   }

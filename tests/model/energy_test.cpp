@@ -1,7 +1,7 @@
 // Energy function and dynamics, eqs. (12)-(15): gradients against finite differences, the
 // AD Jacobian against finite differences, and the pointwise power balance.
-#include <gtest/gtest.h>
 #include <ceres/jet.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 
@@ -25,9 +25,12 @@ TEST(Energy, GradientOfHMatchesFiniteDifferences) {
   for (const auto& x : sample_states(m)) {
     const auto e = m.gradient(x);
     const double hq = 1e-9, hp = 1e-9, hQ = 1e-13;
-    const double dq = (m.hamiltonian({x.q + hq, x.p, x.Q}) - m.hamiltonian({x.q - hq, x.p, x.Q})) / (2 * hq);
-    const double dp = (m.hamiltonian({x.q, x.p + hp, x.Q}) - m.hamiltonian({x.q, x.p - hp, x.Q})) / (2 * hp);
-    const double dQ = (m.hamiltonian({x.q, x.p, x.Q + hQ}) - m.hamiltonian({x.q, x.p, x.Q - hQ})) / (2 * hQ);
+    const double dq =
+        (m.hamiltonian({x.q + hq, x.p, x.Q}) - m.hamiltonian({x.q - hq, x.p, x.Q})) / (2 * hq);
+    const double dp =
+        (m.hamiltonian({x.q, x.p + hp, x.Q}) - m.hamiltonian({x.q, x.p - hp, x.Q})) / (2 * hp);
+    const double dQ =
+        (m.hamiltonian({x.q, x.p, x.Q + hQ}) - m.hamiltonian({x.q, x.p, x.Q - hQ})) / (2 * hQ);
     EXPECT_NEAR(e.q, dq, 1e-5 * (std::abs(dq) + 1e-3));
     EXPECT_NEAR(e.p, dp, 1e-6 * (std::abs(dp) + 1e-6));
     EXPECT_NEAR(e.Q, dQ, 1e-5 * (std::abs(dQ) + 1.0));

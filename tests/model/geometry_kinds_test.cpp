@@ -2,8 +2,8 @@
 // Peano-HASEL lens) must satisfy: its own geometry identities, a monotone stroke, exact
 // derivatives, C(q) > 0 with dC/dq > 0, the energy balance (15) and passivity, and a monotone
 // static curve. The diamond's eqs. (3)-(4) have their own tests in geometry_test.cpp.
-#include <gtest/gtest.h>
 #include <ceres/jet.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <string>
@@ -126,7 +126,8 @@ TEST_P(GeometryKinds, CapacitanceIsPositiveAndRisesWithStroke) {
     EXPECT_GT(c.dC_dq, 0.0);  // zipping raises C: the electrostatic force contracts
     if (k > 0 && k < 50) {
       const double fd = (pouch_capacitance(p, pouch_geometry(p, q + h)).C -
-                         pouch_capacitance(p, pouch_geometry(p, q - h)).C) / (2 * h);
+                         pouch_capacitance(p, pouch_geometry(p, q - h)).C) /
+                        (2 * h);
       EXPECT_NEAR(c.dC_dq, fd, 1e-5 * std::abs(fd));
     }
   }
@@ -151,7 +152,9 @@ TEST_P(GeometryKinds, PowerBalanceOfEq15AndPassivity) {
             EXPECT_NEAR(dH, rhs, 1e-9 * (std::abs(V * i) + std::abs(rhs) + 1e-9));
             // Gradient of H against central differences in q.
             const double hq = 1e-9;
-            const double fd = (m.hamiltonian({x.q + hq, x.p, x.Q}) - m.hamiltonian({x.q - hq, x.p, x.Q})) / (2 * hq);
+            const double fd =
+                (m.hamiltonian({x.q + hq, x.p, x.Q}) - m.hamiltonian({x.q - hq, x.p, x.Q})) /
+                (2 * hq);
             EXPECT_NEAR(e.q, fd, 1e-5 * (std::abs(fd) + 1e-3));
           }
     for (int k = 0; k <= 20; ++k) EXPECT_GE(m.stroke_terms(qmax * k / 20.0).b, 0.0);
@@ -193,7 +196,8 @@ TEST(GeometryArc, CircleIsTheZipLimitWithFiniteDerivatives) {
 }
 
 TEST(GeometryArc, ModelFileSelectsTheKindAndNamesAnUnknownOne) {
-  nlohmann::json j = to_json(ModelFile{rig(GeometryKind::kArc), "arc", nlohmann::json::array(), ""});
+  nlohmann::json j =
+      to_json(ModelFile{rig(GeometryKind::kArc), "arc", nlohmann::json::array(), ""});
   EXPECT_EQ(j["geometry"]["kind"], "arc");
   EXPECT_EQ(parse_model(j, "a.json").params.kind, GeometryKind::kArc);
   j["geometry"]["kind"] = "diamond";
@@ -212,7 +216,8 @@ TEST(GeometryArc, ModelFileSelectsTheKindAndNamesAnUnknownOne) {
   EXPECT_THROW(parse_model(j, "a.json"), ModelFileError);
   // A lens needs pi A < L_p^2.
   j["geometry"]["kind"] = "arc";
-  j["geometry"]["A_m2"] = j["geometry"]["L_p_m"].get<double>() * j["geometry"]["L_p_m"].get<double>() / 3.0;
+  j["geometry"]["A_m2"] =
+      j["geometry"]["L_p_m"].get<double>() * j["geometry"]["L_p_m"].get<double>() / 3.0;
   try {
     parse_model(j, "a.json");
     ADD_FAILURE() << "too large an area accepted";

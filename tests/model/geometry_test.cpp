@@ -1,10 +1,11 @@
 // Geometry identities of eqs. (1)-(5) over the whole physical range, including both ends.
-#include <gtest/gtest.h>
+#include "hasel/model/geometry.hpp"
+
 #include <ceres/jet.h>
+#include <gtest/gtest.h>
 
 #include <cmath>
 
-#include "hasel/model/geometry.hpp"
 #include "hasel/model/model_file.hpp"
 
 namespace hasel::model {

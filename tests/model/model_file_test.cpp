@@ -1,13 +1,13 @@
 // Model files: the shipped default matches the built-in one, round trips, and every bad case
 // gives a message naming the file and the key.
+#include "hasel/model/model_file.hpp"
+
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <fstream>
-#include <unistd.h>
 #include <limits>
-
-#include "hasel/model/model_file.hpp"
 
 namespace hasel::model {
 namespace {
@@ -19,7 +19,8 @@ std::string write_temp(const std::string& text) {
   static int n = 0;
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
   std::string name = std::string(info->test_suite_name()) + "_" + info->name();
-  for (char& c : name) if (c == '/') c = '_';
+  for (char& c : name)
+    if (c == '/') c = '_';
   const std::string path = ::testing::TempDir() + "hasel_model_" + name + "_" +
                            std::to_string(getpid()) + "_" + std::to_string(n++) + ".json";
   std::ofstream(path) << text;
@@ -53,7 +54,8 @@ TEST(ModelFile, ShippedDefaultEqualsBuiltIn) {
 
 TEST(ModelFile, RoundTrips) {
   ModelFile m = load_model_file(kDefault);
-  const std::string path = ::testing::TempDir() + "hasel_roundtrip_" + std::to_string(getpid()) + ".json";
+  const std::string path =
+      ::testing::TempDir() + "hasel_roundtrip_" + std::to_string(getpid()) + ".json";
   save_model_file(m, path);
   const auto back = load_model_file(path);
   EXPECT_EQ(to_json(back), to_json(m));

@@ -107,7 +107,8 @@ TEST(LiveState, LatestSamplesPerActuatorWithExactSampleTimeText) {
   EXPECT_EQ(l2["hasel/eng/measurement"]["q_m"].get<double>(), 4.25e-3);
   EXPECT_EQ(l2["hasel/eng/measurement"]["sample_time_ns_text"], "1765432109876543211");
   EXPECT_DOUBLE_EQ(l2["hasel/eng/reference"]["q_ref_m"].get<double>(), 8e-3);
-  EXPECT_DOUBLE_EQ(u["actuators"]["0"]["latest"]["hasel/eng/voltage_command"]["v_cmd_V"].get<double>(), 33.0);
+  EXPECT_DOUBLE_EQ(
+      u["actuators"]["0"]["latest"]["hasel/eng/voltage_command"]["v_cmd_V"].get<double>(), 33.0);
 }
 
 TEST(LiveState, HeartbeatsShowStateAndGoStale) {

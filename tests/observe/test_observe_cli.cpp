@@ -132,7 +132,8 @@ void expect_echo_matches(const std::vector<json>& lines, const std::string& db, 
 // A real-time `hasel rig` (the amplifier ends with the plant in real time too) watched by
 // topics / echo / hz, then its recording replayed into echo.
 TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
-  const fs::path dir = fs::temp_directory_path() / ("hasel_observe_cli-" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("hasel_observe_cli-" + std::to_string(getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string tag = "observe-cli-" + std::to_string(getpid());
@@ -142,13 +143,14 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
   // trips and deadline misses under load are the verdict's business: health_integration_tests).
   json cfg = json::parse(std::ifstream(kSrc + "/deploy/services/rig_realtime.json"));
   for (const char* k : {"scenario", "controller_file"})
-    cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>()).lexically_normal().string();
+    cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>())
+                 .lexically_normal()
+                 .string();
   cfg["health"]["enforce"] = false;
   const std::string cfg_path = d + "/rig_realtime.json";
   std::ofstream(cfg_path) << cfg.dump(2);
-  Cli rig({"rig", "--config", cfg_path, "--duration", "8",
-           "--domain", "224", "--tag", tag, "--run-dir", d, "--name", "rt", "--progress", "0.5",
-           "--timeout", "120"},
+  Cli rig({"rig", "--config", cfg_path, "--duration", "8", "--domain", "224", "--tag", tag,
+           "--run-dir", d, "--name", "rt", "--progress", "0.5", "--timeout", "120"},
           d + "/rig.log");
   // Wait until the plant runs (the rig's progress line shows recorded cycles).
   const auto t0 = Clock::now();
@@ -163,7 +165,8 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
     return a;
   };
   Cli topics(with({"topics", "--json", "--wait", "1.5"}), d + "/topics.log");
-  Cli echo(with({"echo", "measurement", "--actuator", "0", "-n", "20", "--duration", "20"}), d + "/echo.log");
+  Cli echo(with({"echo", "measurement", "--actuator", "0", "-n", "20", "--duration", "20"}),
+           d + "/echo.log");
   Cli hz(with({"hz", "eng/measurement", "--window", "1", "--duration", "3.2"}), d + "/hz.log");
   ASSERT_EQ(topics.wait(30), 0) << topics.output();
   ASSERT_EQ(echo.wait(30), 0) << echo.output();
@@ -181,7 +184,8 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
       if (e["kind"] == "writer") ++writers_of[e["topic"].get<std::string>()];
       if (p["process"].get<std::string>().find("recorder") != std::string::npos &&
           e["kind"] == "reader" && e["topic"] == "hasel/dev/adc_frame") {
-        for (const auto& part : e["partitions"]) recorder_reads_sim = recorder_reads_sim || part == "sim";
+        for (const auto& part : e["partitions"])
+          recorder_reads_sim = recorder_reads_sim || part == "sim";
       }
     }
   }
@@ -199,7 +203,8 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
 
   // hz: each window's count is what the rig published in that window's sample-time range
   // (the recording's rows there; a best-effort reader may miss a few under load, never more).
-  const std::regex re(R"(\(([0-9]+) samples in [0-9.]+ s\) +[0-9.]+ /s of sample time  \(sample_time_ns ([0-9]+) \.\. ([0-9]+)\))");
+  const std::regex re(
+      R"(\(([0-9]+) samples in [0-9.]+ s\) +[0-9.]+ /s of sample time  \(sample_time_ns ([0-9]+) \.\. ([0-9]+)\))");
   hasel::recording::RecordingReader rr(db);
   const auto times = rr.columns("hasel/eng/measurement", {"sample_time_ns"}, 0u)[0];
   int windows = 0;
@@ -207,7 +212,8 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
   for (std::sregex_iterator it(hz_out.begin(), hz_out.end(), re), end; it != end; ++it) {
     const long n = std::stol((*it)[1]);
     const double a = std::stod((*it)[2]), b = std::stod((*it)[3]);
-    const long recorded = std::count_if(times.begin(), times.end(), [&](double t) { return t >= a && t <= b; });
+    const long recorded =
+        std::count_if(times.begin(), times.end(), [&](double t) { return t >= a && t <= b; });
     EXPECT_LE(n, recorded) << hz_out;
     EXPECT_GE(n, 0.9 * static_cast<double>(recorded)) << hz_out;
     ++windows;
@@ -219,8 +225,9 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
              "225", "--tag", tag},
             d + "/echo2.log");
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  Cli replay({"replay", db, "--domain", "225", "--tag", tag, "--mode", "original", "--settle", "1.5"},
-             d + "/replay.log");
+  Cli replay(
+      {"replay", db, "--domain", "225", "--tag", tag, "--mode", "original", "--settle", "1.5"},
+      d + "/replay.log");
   ASSERT_EQ(replay.wait(60), 0) << replay.output();
   ASSERT_EQ(echo2.wait(30), 0) << echo2.output() << replay.output();
   expect_echo_matches(json_lines(echo2.output()), db, 50);
@@ -235,7 +242,8 @@ TEST(ObserveCli, BadTopicAndRefusedCommandReplayNameTheProblem) {
   Cli bad({"echo", "nosuchtopic", "--domain", "226", "--duration", "1"}, d + "/observe_bad.log");
   EXPECT_EQ(bad.wait(30), 1);
   EXPECT_NE(bad.output().find("unknown topic 'nosuchtopic'"), std::string::npos) << bad.output();
-  Cli nohz({"hz", "clock_tick", "--actuator", "0", "--domain", "226", "--duration", "1"}, d + "/observe_bad2.log");
+  Cli nohz({"hz", "clock_tick", "--actuator", "0", "--domain", "226", "--duration", "1"},
+           d + "/observe_bad2.log");
   EXPECT_EQ(nohz.wait(30), 1);
   EXPECT_NE(nohz.output().find("not per actuator"), std::string::npos) << nohz.output();
 }

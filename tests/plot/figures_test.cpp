@@ -24,8 +24,8 @@ namespace {
 const std::string kSrc = HASEL_SOURCE_DIR;
 
 // Runs a scenario's first `duration` seconds in process with one controller; writes the CSV.
-std::string run_scenario(const std::string& scenario, const std::string& controller, double duration,
-                         const std::string& csv) {
+std::string run_scenario(const std::string& scenario, const std::string& controller,
+                         double duration, const std::string& csv) {
   const auto sf = control::load_scenario_file(kSrc + "/deploy/scenarios/" + scenario);
   const auto cf = control::load_controller_file(kSrc + "/deploy/controllers/" + controller);
   auto cfg = control::with_controller(sf.config, cf);
@@ -51,7 +51,8 @@ std::string hasel_plot(const std::string& args, const std::string& log) {
 
 TEST(PlotFigures, Fig8LayoutReferenceStrokeErrorVoltage) {
   TempDir dir("fig8");
-  const std::string csv = run_scenario("fig8_ramps.json", "ida_pbc_ia.json", 2.0, dir.path + "/fig8.csv");
+  const std::string csv =
+      run_scenario("fig8_ramps.json", "ida_pbc_ia.json", 2.0, dir.path + "/fig8.csv");
   const std::string out = hasel_plot(csv, dir.path + "/plot.log");
   EXPECT_NE(out.find("fig8.png"), std::string::npos) << out;
   // reference (black), stroke (blue), error (vermillion), command voltage (orange).
@@ -83,7 +84,8 @@ TEST(PlotFigures, SineLayoutsAndBodeSummaryOverAFolder) {
 
 TEST(PlotFigures, LoadStepLayoutShowsTheLoadAndItsRecovery) {
   TempDir dir("fig11");
-  const std::string csv = run_scenario("fig11_disturbance.json", "ida_pbc_ia.json", 3.5, dir.path + "/fig11.csv");
+  const std::string csv =
+      run_scenario("fig11_disturbance.json", "ida_pbc_ia.json", 3.5, dir.path + "/fig11.csv");
   hasel_plot(csv + " --out-dir " + dir.path + "/figs", dir.path + "/plot.log");
   expect_figure(dir.path + "/figs/fig11", 1200, {"#000000", "#0072B2", "#D55E00", "#CC79A7"});
   const std::string svg = plot::testing::slurp(dir.path + "/figs/fig11.svg");
@@ -93,7 +95,8 @@ TEST(PlotFigures, LoadStepLayoutShowsTheLoadAndItsRecovery) {
 
 TEST(PlotFigures, IdentificationMeasuredVsInitialAndIdentifiedModel) {
   TempDir dir("ident");
-  const std::string csv = run_scenario("fig8_ramps.json", "ida_pbc_ia.json", 2.0, dir.path + "/id.csv");
+  const std::string csv =
+      run_scenario("fig8_ramps.json", "ida_pbc_ia.json", 2.0, dir.path + "/id.csv");
   identify::PrepareOptions po;
   po.target_rate_Hz = 500;
   const auto e = identify::load_experiment(csv, po);

@@ -37,15 +37,18 @@ inline void expect_figure(const std::string& base, std::size_t width,
   EXPECT_EQ(img.width, width) << base;
   EXPECT_GT(img.height, 300u) << base;
   for (const auto& c : colors)
-    EXPECT_GE(img.count_near(c, 40), min_pixels) << base << ": colour " << c << " (a curve) not drawn";
+    EXPECT_GE(img.count_near(c, 40), min_pixels)
+        << base << ": colour " << c << " (a curve) not drawn";
   const std::string svg = slurp(base + ".svg");
   EXPECT_NE(svg.find("<svg"), std::string::npos);
   EXPECT_NE(svg.find("gnuplot"), std::string::npos) << "the SVG is gnuplot's";
   for (const auto& c : colors) {  // gnuplot's svg writes colours as rgb(  0, 114, 178)
     const long v = std::strtol(c.c_str() + 1, nullptr, 16);
     char rgb[40];
-    std::snprintf(rgb, sizeof rgb, "rgb(%3ld, %3ld, %3ld)", (v >> 16) & 255, (v >> 8) & 255, v & 255);
-    EXPECT_NE(svg.find(rgb), std::string::npos) << base << ".svg: colour " << c << " (" << rgb << ")";
+    std::snprintf(rgb, sizeof rgb, "rgb(%3ld, %3ld, %3ld)", (v >> 16) & 255, (v >> 8) & 255,
+                  v & 255);
+    EXPECT_NE(svg.find(rgb), std::string::npos)
+        << base << ".svg: colour " << c << " (" << rgb << ")";
   }
 }
 

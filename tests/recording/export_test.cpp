@@ -1,13 +1,14 @@
 // Recording -> experiment CSV, read back with hasel::io::read_experiment.
+#include "hasel/recording/export.hpp"
+
+#include <sqlite3.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <tuple>
 
-#include <sqlite3.h>
-
 #include "hasel/io/experiment_csv.hpp"
-#include "hasel/recording/export.hpp"
 #include "hasel/recording/reader.hpp"
 #include "hasel/recording/rig_topics.hpp"
 #include "hasel/recording/writer.hpp"
@@ -57,7 +58,8 @@ std::string make_recording(const std::filesystem::path& dir, bool with_truth) {
   rc.origin = "dds";
   rc.run_id = "run-7";
   rc.service = "plant_simulator";
-  rc.config_json = R"({"plant": {"load_mass_kg": 0.2}, "model_file": "deploy/models/default_rig.json"})";
+  rc.config_json =
+      R"({"plant": {"load_mass_kg": 0.2}, "model_file": "deploy/models/default_rig.json"})";
   w.add_run_config(rc);
   w.close();
   return db;
@@ -80,15 +82,15 @@ TEST(Export, SimTruthVoltageAlignedOnMeasurement) {
   EXPECT_EQ(first4, io::required_columns());
   EXPECT_DOUBLE_EQ(e.column("t_s")[0], 0.0);
   EXPECT_NEAR(e.column("t_s")[1], 1e-3, 1e-12);
-  EXPECT_DOUBLE_EQ(e.column("v_V")[0], 20.0);   // truth at k = 2
+  EXPECT_DOUBLE_EQ(e.column("v_V")[0], 20.0);  // truth at k = 2
   EXPECT_DOUBLE_EQ(e.column("v_V")[10], 120.0);
   EXPECT_NEAR(e.column("q_m")[0], 1e-4 * 2 + 1, 1e-12);
   EXPECT_NEAR(e.column("i_A")[0], (1e-4 * 2 + 1) * 1e-3, 1e-12);
   ASSERT_TRUE(e.has("q_ref_m"));
-  EXPECT_NEAR(e.column("q_ref_m")[0], 0.0, 1e-12);   // Reference at k = 0 (nearest previous)
-  EXPECT_NEAR(e.column("q_ref_m")[4], 0.005, 1e-12); // k = 6 -> Reference at k = 5
+  EXPECT_NEAR(e.column("q_ref_m")[0], 0.0, 1e-12);    // Reference at k = 0 (nearest previous)
+  EXPECT_NEAR(e.column("q_ref_m")[4], 0.005, 1e-12);  // k = 6 -> Reference at k = 5
   ASSERT_TRUE(e.has("q_true_m"));
-  EXPECT_FALSE(e.has("v_cmd_V"));  // no VoltageCommand recorded
+  EXPECT_FALSE(e.has("v_cmd_V"));                                   // no VoltageCommand recorded
   EXPECT_DOUBLE_EQ(e.meta.at("load_mass_kg").get<double>(), 0.06);  // from SimTruth
   EXPECT_EQ(e.meta.at("model_file"), "deploy/models/default_rig.json");
   EXPECT_EQ(e.meta.at("actuator_id"), 1);
@@ -199,12 +201,13 @@ TEST(Export, BadCellsVersionAndPartitionAreErrors) {
   one.actuator = 1;
   const std::string table = table_name_for(hasel::dds::topic_names::kMeasurement);
   // A text cell in a real column, a NULL in an integer one (a NULL real is a recorded NaN).
-  for (const auto& [column, cell, what] :
-       {std::tuple{"q_m", "'abc'", "text cell"}, std::tuple{"sample_time_ns", "NULL", "NULL cell"}}) {
+  for (const auto& [column, cell, what] : {std::tuple{"q_m", "'abc'", "text cell"},
+                                           std::tuple{"sample_time_ns", "NULL", "NULL cell"}}) {
     SCOPED_TRACE(column);
     const auto db = make_recording(dir, true);
     ASSERT_NO_THROW(export_experiment(db, one));
-    exec_sql(db, "UPDATE " + table + " SET " + column + "=" + cell + " WHERE seq=3 AND actuator_id=1");
+    exec_sql(db,
+             "UPDATE " + table + " SET " + column + "=" + cell + " WHERE seq=3 AND actuator_id=1");
     const std::string e = export_error(db, one);
     EXPECT_NE(e.find(db), std::string::npos) << e;
     EXPECT_NE(e.find(std::string("column ") + column), std::string::npos) << e;
@@ -274,7 +277,8 @@ TEST(Export, ShadowTwinSideBySide) {
   EXPECT_EQ(r.partitions(truth), (std::vector<std::string>{"shadow", "sim"}));
   EXPECT_EQ(r.count(truth), 100);
   EXPECT_EQ(r.count(truth, 0u, std::string("shadow")), 50);
-  EXPECT_EQ(r.partitions(std::string(hasel::dds::topic_names::kMeasurement)), std::vector<std::string>{""});
+  EXPECT_EQ(r.partitions(std::string(hasel::dds::topic_names::kMeasurement)),
+            std::vector<std::string>{""});
   // Ambiguous without naming the twin (or the rig's partition).
   try {
     export_experiment(db);

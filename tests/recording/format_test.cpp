@@ -2,13 +2,12 @@
 // recording that survives kill -9 of its writer.
 #include <signal.h>
 #include <sqlite3.h>
-
-#include <fstream>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
+#include <fstream>
 
 #include "hasel/recording/loss.hpp"
 #include "hasel/recording/reader.hpp"
@@ -38,7 +37,9 @@ TopicSchema small_schema() {
   return t;
 }
 
-void write_file(const std::filesystem::path& p, const std::string& text) { std::ofstream(p) << text; }
+void write_file(const std::filesystem::path& p, const std::string& text) {
+  std::ofstream(p) << text;
+}
 
 int64_t sql_count(const std::string& db, const std::string& sql) {
   sqlite3* h = nullptr;
@@ -119,8 +120,9 @@ TEST(Writer, RoundTripWithoutDds) {
     RecordingWriter w(db, {small_schema()});
     w.set_meta("description", "round trip");
     for (int i = 0; i < 250; ++i) {
-      w.append(0, Row{int64_t{i}, int64_t{1000 * i}, int64_t{i % 2}, 0.001 * i, int64_t{i % 2},
-                      std::string("n") + std::to_string(i)},
+      w.append(0,
+               Row{int64_t{i}, int64_t{1000 * i}, int64_t{i % 2}, 0.001 * i, int64_t{i % 2},
+                   std::string("n") + std::to_string(i)},
                77, 5);
       if (i % 100 == 99) {
         EXPECT_EQ(w.flush(), 100u);
@@ -180,7 +182,10 @@ TEST(Writer, ClosedRecordingHasIndexVersionFilesAndNoWal) {
     RecordingWriter w(db, {small_schema()});
     w.add_file(read_attachment((dir / "scenario.json").string()));
     for (int i = 0; i < 10; ++i)
-      w.append(0, Row{int64_t{i}, int64_t{1000 * i}, int64_t{i % 2}, 0.001 * i, int64_t{0}, std::string("x")}, 1, 0);
+      w.append(0,
+               Row{int64_t{i}, int64_t{1000 * i}, int64_t{i % 2}, 0.001 * i, int64_t{0},
+                   std::string("x")},
+               1, 0);
     w.flush();
     EXPECT_TRUE(fs::exists(db + "-wal")) << "WAL mode while recording";
     w.close();
@@ -200,8 +205,10 @@ TEST(Writer, ClosedRecordingHasIndexVersionFilesAndNoWal) {
   }
   EXPECT_FALSE(fs::exists(db + "-wal")) << "a reader leaves nothing either";
   EXPECT_FALSE(fs::exists(db + "-shm"));
-  EXPECT_EQ(sql_count(db, "SELECT COUNT(*) FROM sqlite_master WHERE type='index' AND "
-                          "name='test_stream_by_time' AND sql LIKE '%(actuator_id, sample_time_ns)%'"), 1);
+  EXPECT_EQ(sql_count(db,
+                      "SELECT COUNT(*) FROM sqlite_master WHERE type='index' AND "
+                      "name='test_stream_by_time' AND sql LIKE '%(actuator_id, sample_time_ns)%'"),
+            1);
 }
 
 TEST(Writer, RefusesExistingFileAndNamesIt) {
@@ -337,8 +344,9 @@ TEST(Writer, SurvivesKill9OfTheWriter) {
       RecordingWriter w(db, {small_schema()});
       for (int64_t b = 0;; ++b) {
         for (int64_t i = 0; i < kBatch; ++i) {
-          w.append(0, Row{b * kBatch + i, int64_t{0}, int64_t{0}, 1.0, int64_t{0},
-                          std::string(40, 'x')}, 1, 0);
+          w.append(
+              0, Row{b * kBatch + i, int64_t{0}, int64_t{0}, 1.0, int64_t{0}, std::string(40, 'x')},
+              1, 0);
         }
         w.flush();
         const char c = 'b';
@@ -363,8 +371,8 @@ TEST(Writer, SurvivesKill9OfTheWriter) {
   RecordingReader r(db);
   EXPECT_EQ(r.meta().count("clean_shutdown"), 0u);
   const int64_t rows = r.count("test/stream");
-  EXPECT_GE(rows, int64_t{got} * kBatch);        // every reported commit is there
-  EXPECT_LE(rows, int64_t{got + 1} * kBatch);    // at most the one being reported
+  EXPECT_GE(rows, int64_t{got} * kBatch);      // every reported commit is there
+  EXPECT_LE(rows, int64_t{got + 1} * kBatch);  // at most the one being reported
   EXPECT_EQ(rows % kBatch, 0) << "partial batch visible";
   EXPECT_EQ(sql_count(db, "SELECT samples FROM topics"), rows);
   EXPECT_EQ(sql_count(db, "SELECT MAX(seq) + 1 FROM test_stream"), rows);

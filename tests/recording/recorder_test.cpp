@@ -1,15 +1,14 @@
 // The recorder: configuration errors, the node without DDS, and the recorder executable
 // subscribed to this test's own DDS writers (loopback, domain ids 200-219).
+#include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <fcntl.h>
-
 #include <chrono>
-#include <set>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -121,8 +120,8 @@ TEST(RecorderExe, HelpAndBadConfigExitCodes) {
   }
   const auto bad = dir / "bad.json";
   write_file(bad, R"({"heartbeat_ms": -5})");
-  Child c = spawn_recorder({"--config", bad.string(), "-o", (dir / "r.db").string()},
-                           dir / "bad.txt");
+  Child c =
+      spawn_recorder({"--config", bad.string(), "-o", (dir / "r.db").string()}, dir / "bad.txt");
   EXPECT_EQ(c.wait(), 2);
   const std::string err = slurp(dir / "bad.txt");
   EXPECT_NE(err.find(bad.string()), std::string::npos) << err;
@@ -208,7 +207,8 @@ TEST(RecorderNode, StoresTheRunConfigAndTheFilesItNames) {
     recorder::RecorderNode node(cfg);
     FAIL() << "no error";
   } catch (const recorder::ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("bad.json: key 'scenario'"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad.json: key 'scenario'"), std::string::npos)
+        << e.what();
   }
 }
 
@@ -220,10 +220,10 @@ TEST(RecorderExe, EndToEndCountsZeroLossThenGaps) {
   const auto db = dir / "e2e.db";
   const std::string tag = "hasel-rec-e2e-" + std::to_string(getpid());
   write_file(dir / "run.json", R"({"run_id": "e2e", "description": "recorder test"})");
-  Child rec = spawn_recorder({"--domain", std::to_string(test::kRecorderEndToEnd), "--tag", tag,
-                              "-o", db.string(), "--status-ms", "200", "--run-config",
-                              (dir / "run.json").string()},
-                             dir / "recorder.txt");
+  Child rec = spawn_recorder(
+      {"--domain", std::to_string(test::kRecorderEndToEnd), "--tag", tag, "-o", db.string(),
+       "--status-ms", "200", "--run-config", (dir / "run.json").string()},
+      dir / "recorder.txt");
 
   LoopbackOptions net;
   net.tag = tag;
@@ -271,7 +271,8 @@ TEST(RecorderExe, EndToEndCountsZeroLossThenGaps) {
     }
     if (k % 20 == 19) std::this_thread::sleep_for(1ms);  // ~20 samples per ms: a 1 kHz rig x 20
   }
-  const double write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double write_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const uint64_t written = kN + (kN - dropped.size()) + kN + kN / 10;
   std::printf("e2e: wrote %llu samples in %.3f s (%.0f/s)\n",
               static_cast<unsigned long long>(written), write_s, written / write_s);
@@ -293,9 +294,12 @@ TEST(RecorderExe, EndToEndCountsZeroLossThenGaps) {
   EXPECT_GE(r.count("hasel/sys/heartbeat"), 1);  // its own
   uint64_t lost_1 = 0, lost_2 = 0, lost_other = 0;
   for (const auto& s : r.losses()) {
-    if (s.topic == "hasel/eng/measurement" && s.key == "actuator_id=1") lost_1 += s.lost;
-    else if (s.topic == "hasel/eng/measurement" && s.key == "actuator_id=2") lost_2 += s.lost;
-    else lost_other += s.lost;
+    if (s.topic == "hasel/eng/measurement" && s.key == "actuator_id=1")
+      lost_1 += s.lost;
+    else if (s.topic == "hasel/eng/measurement" && s.key == "actuator_id=2")
+      lost_2 += s.lost;
+    else
+      lost_other += s.lost;
   }
   EXPECT_EQ(lost_1, 0u);
   EXPECT_EQ(lost_other, 0u);

@@ -18,9 +18,9 @@ enum DomainIds : uint32_t { kRecorderEndToEnd = 200, kRecorderLateJoin = 201, kL
 // A fresh directory per test and process.
 inline std::filesystem::path temp_dir() {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  auto dir = std::filesystem::temp_directory_path() /
-             ("hasel-rec-" + std::to_string(::getpid()) + "-" + info->test_suite_name() + "-" +
-              info->name());
+  auto dir =
+      std::filesystem::temp_directory_path() / ("hasel-rec-" + std::to_string(::getpid()) + "-" +
+                                                info->test_suite_name() + "-" + info->name());
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;

@@ -1,13 +1,13 @@
 // The run health verdict (hasel/deploy/health.hpp): thresholds parsed and validated from a
 // `health` section, and the checks of service summaries, recorder losses and tracking error.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
-#include <unistd.h>
 
 #include "hasel/deploy/health.hpp"
 #include "hasel/service/args.hpp"
@@ -23,7 +23,9 @@ using nlohmann::json;
 
 // A real-time amplifier summary as amplifier_output prints it.
 json amp_summary(int misses, int count, int trips, int at_exit, int stale) {
-  return {{"mode", "realtime"}, {"watchdog_trips", trips}, {"watchdog_at_exit", at_exit},
+  return {{"mode", "realtime"},
+          {"watchdog_trips", trips},
+          {"watchdog_at_exit", at_exit},
           {"rejected_time", stale},
           {"schedule_lateness", {{"count", count}, {"deadline_misses", misses}, {"p50_us", 3.0}}}};
 }
@@ -39,9 +41,12 @@ TEST(Health, DefaultsWhenAbsent) {
 }
 
 TEST(Health, ParsesEveryKey) {
-  const HealthThresholds t = parse_health(json{{"max_deadline_miss_fraction", 0.05}, {"max_watchdog_trips", 3},
-                                               {"max_stale_commands", 2}, {"max_recorder_lost_fraction", 0.1},
-                                               {"max_tracking_rms_m", 1e-3}, {"enforce", false}});
+  const HealthThresholds t = parse_health(json{{"max_deadline_miss_fraction", 0.05},
+                                               {"max_watchdog_trips", 3},
+                                               {"max_stale_commands", 2},
+                                               {"max_recorder_lost_fraction", 0.1},
+                                               {"max_tracking_rms_m", 1e-3},
+                                               {"enforce", false}});
   EXPECT_DOUBLE_EQ(t.max_deadline_miss_fraction, 0.05);
   EXPECT_EQ(t.max_watchdog_trips, 3u);
   EXPECT_EQ(t.max_stale_commands, 2u);
@@ -74,7 +79,8 @@ TEST(Health, RejectsBadKeysNamingThem) {
     parse_health(json{{"max_stale", 0}});
     FAIL() << "accepted";
   } catch (const HealthConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("key 'health.max_stale': unknown key"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("key 'health.max_stale': unknown key"), std::string::npos)
+        << e.what();
   }
 }
 
@@ -155,7 +161,8 @@ TEST(Health, MissingSummaryFails) {
 
 TEST(Health, ServiceConfigErrorNamesFileAndKey) {
   const std::string path = (std::filesystem::temp_directory_path() /
-                            ("hasel_health_" + std::to_string(getpid()) + ".json")).string();
+                            ("hasel_health_" + std::to_string(getpid()) + ".json"))
+                               .string();
   std::ofstream(path) << R"({"mode": "lockstep", "health": {"max_watchdog_trips": -2}})";
   hasel::service::Options o;
   o.config_path = path;

@@ -73,8 +73,10 @@ TEST(IioConfig, ErrorsNameFileAndKey) {
     "c": {"iio": {"dac": {"min_raw": 10, "max_raw": 10}}},
     "d": {"iio": {"adc": {"laser": {"channel": 0, "scale_mV": 0}}}}})");
   std::string e = error_of([&] { device_backend(bad.section("sensor_acquisition")); });
-  EXPECT_NE(e.find("iio_bad.json: sensor_acquisition.device: expected \"dds\" or \"iio\", got \"usb\""),
-            std::string::npos) << e;
+  EXPECT_NE(
+      e.find("iio_bad.json: sensor_acquisition.device: expected \"dds\" or \"iio\", got \"usb\""),
+      std::string::npos)
+      << e;
   e = error_of([&] { device_backend(bad.section("plant_simulator")); });
   EXPECT_NE(e.find("plant_simulator.device"), std::string::npos) << e;  // shadow only where allowed
   EXPECT_EQ(device_backend(bad.section("plant_simulator"), true), DeviceBackend::kShadow);

@@ -198,7 +198,8 @@ TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
       const double u = std::clamp((t - lag) / T, 0.0, 1.0), u_r = std::min(1.0, t / T);
       m.sample_time_ns = m.source_time_ns = k * kT;
       m.q_est_m = 0.5e-3 + d0 * 0.5 * (1 + std::cos(M_PI * u));
-      worst = std::max(worst, std::abs(m.q_est_m - (0.5e-3 + d0 * 0.5 * (1 + std::cos(M_PI * u_r)))));
+      worst =
+          std::max(worst, std::abs(m.q_est_m - (0.5e-3 + d0 * 0.5 * (1 + std::cos(M_PI * u_r)))));
       n.step(m);
     }
     EXPECT_GT(worst, 2 * cfg.resume_reanchor_m) << "the test does not lag";
@@ -209,7 +210,8 @@ TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
     ControllerServiceNode n(cfg);
     msg::Measurement m = stalled_node(n, 0.2e-3);  // re-approach from 0.2 mm: 94 ms
     // The stroke falls back to 0.1 mm after 10 ms. A restart begins the command's rise again
-    // from the measured voltage (the monitor reads 0 V here), so the command drops to one slew step.
+    // from the measured voltage (the monitor reads 0 V here), so the command drops to one slew
+    // step.
     const double step_V = cfg.resume_slew_V_per_s * 1e-3;
     double v_before = 0, v_at_fall = 0;
     for (int k = 71; k <= 80; ++k) {
@@ -218,7 +220,8 @@ TEST(ControllerServiceNode, AStrokeLaggingTheReapproachDoesNotRestartIt) {
       (k < 80 ? v_before : v_at_fall) = n.step(m).command.v_cmd_V;
     }
     EXPECT_GT(v_before, 3 * step_V) << "the test needs a command that has risen";
-    EXPECT_LE(v_at_fall, step_V + 1e-9) << "a stroke below where the re-approach began must restart it";
+    EXPECT_LE(v_at_fall, step_V + 1e-9)
+        << "a stroke below where the re-approach began must restart it";
     EXPECT_TRUE(n.resuming());
     EXPECT_EQ(n.resumes(), 1u);  // restarted, not a second stall
   }
@@ -241,7 +244,8 @@ TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
     m.v_monitor_V = k <= 3 ? 0.0 : v;
     v = n.step(m).command.v_cmd_V;
   }
-  ASSERT_GT(v, ControllerServiceNode::kOutageMinCommand_V) << "the test needs a command above the outage floor";
+  ASSERT_GT(v, ControllerServiceNode::kOutageMinCommand_V)
+      << "the test needs a command above the outage floor";
   EXPECT_EQ(n.resumes(), 0u);
   EXPECT_FALSE(n.resuming());
   // The amplifier's output falls to 0 V and stays there; the stroke falls meanwhile.
@@ -280,7 +284,7 @@ TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
     m.sample_time_ns = m.source_time_ns = k * kT;
     n.step(m, wall += kT);
   }
-  wall += 60 * kT;  // stopped for 60 ms
+  wall += 60 * kT;                                // stopped for 60 ms
   m.sample_time_ns = m.source_time_ns = 11 * kT;  // the first queued sample: not fallen yet
   n.step(m, wall);
   EXPECT_EQ(n.resumes(), 1u);
@@ -292,7 +296,8 @@ TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
     v_max = std::max(v_max, n.step(m, wall += 10'000).command.v_cmd_V);
   }
   EXPECT_TRUE(n.resuming());
-  EXPECT_LE(v_max, 21 * cfg.resume_slew_V_per_s * 1e-3 + 1e-9) << "the command must stay slew-limited";
+  EXPECT_LE(v_max, 21 * cfg.resume_slew_V_per_s * 1e-3 + 1e-9)
+      << "the command must stay slew-limited";
   EXPECT_EQ(n.resumes(), 1u);  // one stall, re-anchored, not a second one
 }
 
@@ -319,9 +324,11 @@ TEST(ControllerServiceNode, ABumplessStartCommandsThePresentOutput) {
   const double v_plain = plain.step(m).command.v_cmd_V;
   EXPECT_TRUE(on.bumpless_started());
   EXPECT_TRUE(on.resuming());
-  EXPECT_NEAR(v_on, 4000.0, cfg.resume_slew_V_per_s * 1e-3 + 1.0) << "the first command is the present output";
+  EXPECT_NEAR(v_on, 4000.0, cfg.resume_slew_V_per_s * 1e-3 + 1.0)
+      << "the first command is the present output";
   EXPECT_FALSE(plain.bumpless_started());
-  EXPECT_GT(std::fabs(v_plain - 4000.0), 100.0) << "without the rule the first command jumps (test premise)";
+  EXPECT_GT(std::fabs(v_plain - 4000.0), 100.0)
+      << "without the rule the first command jumps (test premise)";
   // From rest nothing changes: the same command as without the rule.
   ControllerServiceNode rest_on(cfg), rest_off(off);
   msg::Measurement z{};
@@ -375,7 +382,8 @@ TEST(ControllerServiceNode, ALostReferenceHoldsPositionAndIsReported) {
   for (; k < 250; ++k) {
     m.sample_time_ns = m.source_time_ns = k * kT;
     st = n.step(m).status;
-    const bool lost = m.sample_time_ns - last_ref > static_cast<int64_t>(cfg.reference_timeout_s * 1e9);
+    const bool lost =
+        m.sample_time_ns - last_ref > static_cast<int64_t>(cfg.reference_timeout_s * 1e9);
     ASSERT_EQ(n.reference_lost(), lost) << "k = " << k;
   }
   EXPECT_EQ(st.mode, hasel_CONTROLLER_HOLD);
@@ -532,7 +540,13 @@ TEST(AmplifierOutputNode, EStopIsLatched) {
   cfg.actuator_id = 2;
   AmplifierOutputNode a(cfg);
   a.activate(0);
-  a.on_command([] { auto c = cmd(4000, 0); c.actuator_id = 2; return c; }(), 0);
+  a.on_command(
+      [] {
+        auto c = cmd(4000, 0);
+        c.actuator_id = 2;
+        return c;
+      }(),
+      0);
   a.step(0);
   msg::EStop e{};
   e.actuator_id = 7;  // another actuator: ignored

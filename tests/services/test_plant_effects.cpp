@@ -24,7 +24,8 @@ PlantSimulatorConfig quiet() {
 }
 
 /// Runs a DAC step to `dac_V` for n ticks and returns every output.
-std::vector<PlantSimulatorNode::Output> run(const PlantSimulatorConfig& cfg, double dac_V, uint64_t n) {
+std::vector<PlantSimulatorNode::Output> run(const PlantSimulatorConfig& cfg, double dac_V,
+                                            uint64_t n) {
   PlantSimulatorNode p(cfg);
   std::vector<PlantSimulatorNode::Output> out;
   out.push_back(p.step(0, 0));
@@ -54,8 +55,8 @@ TEST(PlantSimulatorNodeEffects, AmplifierCurrentLimitSlowsTheRiseAndClipsTheCurr
     if (!k_nom && nom[k].truth.q_m > half) k_nom = k;
     if (!k_lim && lim[k].truth.q_m > half) k_lim = k;
   }
-  std::printf("peak current %.3g A nominal, %.3g A limited; half stroke after %zu / %zu ms\n", i_nom, i_lim, k_nom,
-              k_lim);
+  std::printf("peak current %.3g A nominal, %.3g A limited; half stroke after %zu / %zu ms\n",
+              i_nom, i_lim, k_nom, k_lim);
   EXPECT_LE(i_lim, I * (1 + 1e-9));
   EXPECT_GT(i_nom, 3 * I);      // the nominal amplifier (2 mA limit) charges faster
   EXPECT_GT(k_lim, k_nom + 5);  // the stroke lags while the current clips
@@ -73,8 +74,8 @@ TEST(PlantSimulatorNodeEffects, LeakageShowsOnTheCurrentMonitorInAHold) {
   // At 1 s the stack is static: the nominal current is ~0, the leaky one G V.
   EXPECT_NEAR(lk.back().truth.i_A, G * 5000, 1e-3 * G * 5000);
   EXPECT_NEAR(nom.back().truth.i_A, 0.0, 1e-8);
-  EXPECT_NEAR((lk.back().adc.current_monitor_V - nom.back().adc.current_monitor_V) * A_per_V, G * 5000,
-              2 * lsb * A_per_V);
+  EXPECT_NEAR((lk.back().adc.current_monitor_V - nom.back().adc.current_monitor_V) * A_per_V,
+              G * 5000, 2 * lsb * A_per_V);
   // No stroke signature beyond the r G V drop across the series resistance (0.16 V here).
   EXPECT_NEAR(lk.back().truth.q_m, nom.back().truth.q_m, 1e-6);
 }

@@ -1,12 +1,12 @@
-#include <cmath>
-#include <algorithm>
-#include <vector>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <thread>
-#include <unistd.h>
+#include <vector>
 
 #include "hasel/service/runtime.hpp"
 
@@ -21,7 +21,8 @@ std::string write_tmp(const std::string& name, const std::string& text) {
 }  // namespace
 
 TEST(ServiceConfig, ErrorsNameFileAndKey) {
-  const auto p = write_tmp("svc_bad.json", R"({"period_s": "fast", "amplifier_output": {"watchdog_periods": 0}})");
+  const auto p = write_tmp("svc_bad.json",
+                           R"({"period_s": "fast", "amplifier_output": {"watchdog_periods": 0}})");
   Options o;
   o.config_path = p;
   try {
@@ -52,7 +53,8 @@ TEST(ServiceConfig, MissingFileAndBadJson) {
 
 TEST(ServiceConfig, CommandLineOverridesFile) {
   Options o;
-  o.config_path = write_tmp("svc_ok.json", R"({"domain_id": 3, "mode": "realtime", "actuator_id": 2})");
+  o.config_path =
+      write_tmp("svc_ok.json", R"({"domain_id": 3, "mode": "realtime", "actuator_id": 2})");
   o.domain = 7;
   o.mode = Mode::kLockstep;
   const Common c = load_common(o, "controller");
@@ -89,7 +91,8 @@ TEST(LatencyStats, HistogramPercentilesMatchOrderStatistics) {
   for (double p : {0.0, 0.01, 0.5, 0.9, 0.99, 0.999, 1.0}) {
     const auto exact = v[static_cast<size_t>(p * static_cast<double>(v.size() - 1))];
     EXPECT_NEAR(static_cast<double>(s.percentile(p)), static_cast<double>(exact),
-                std::max(1.0, 0.002 * static_cast<double>(exact))) << "p = " << p;
+                std::max(1.0, 0.002 * static_cast<double>(exact)))
+        << "p = " << p;
   }
   EXPECT_EQ(s.max(), v.back());
   s.add(-5);  // clock skew: counted as 0, not a crash
@@ -100,8 +103,8 @@ TEST(PeriodicSchedule, CountsLateTicks) {
   PeriodicSchedule p(1000);
   LatencyStats s;
   p.start(0);
-  p.tick(10, &s);     // on time
-  p.tick(3500, &s);   // 2.5 periods late
+  p.tick(10, &s);    // on time
+  p.tick(3500, &s);  // 2.5 periods late
   EXPECT_EQ(s.deadline_misses(), 1u);
   EXPECT_EQ(p.next_deadline(), 2000);  // one period per tick (no catch-up burst below 20 periods)
 }
@@ -158,7 +161,8 @@ TEST(ShellDispatch, StepRunsInListenersAndItsErrorsComeOutOfWait) {
   {
     Options rt = o;
     rt.mode = Mode::kRealtime;
-    EXPECT_FALSE(load_common(rt, "controller").listener_dispatch);  // auto: the WaitSet in real time
+    EXPECT_FALSE(
+        load_common(rt, "controller").listener_dispatch);  // auto: the WaitSet in real time
   }
   ShellWithReader t(o, sig);
   Shell& sh = t.sh;

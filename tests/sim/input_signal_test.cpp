@@ -1,8 +1,8 @@
+#include "hasel/sim/input_signal.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
-
-#include "hasel/sim/input_signal.hpp"
 
 namespace hasel::sim {
 namespace {

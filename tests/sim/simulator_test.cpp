@@ -1,11 +1,12 @@
 // The CVODE simulator: energy balance (eq. 15), rest, contacts, agreement with an independent
 // fixed-step integrator, resumable use, load changes.
+#include "hasel/sim/simulator.hpp"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
 #include "hasel/model/model_file.hpp"
-#include "hasel/sim/simulator.hpp"
 
 namespace hasel::sim {
 namespace {
@@ -50,7 +51,7 @@ TEST(Simulator, StaticEquilibriumSatisfiesForceBalanceAndQEqualsCV) {
     const auto& m = sim.model();
     EXPECT_EQ(sim.contact(), Contact::kNone);
     const double scale = m.mass() * p.g_m_per_s2;
-    EXPECT_LT(std::abs(m.gradient(x).q), 1e-6 * scale) << V;  // dH/dq = 0
+    EXPECT_LT(std::abs(m.gradient(x).q), 1e-6 * scale) << V;    // dH/dq = 0
     EXPECT_NEAR(x.Q, m.capacitance(x.q) * V, 1e-7 * x.Q) << V;  // Q = C(q) V
     EXPECT_LT(std::abs(x.p), 1e-8);
   }
@@ -142,8 +143,7 @@ TEST(Simulator, EnergyBalanceStaysClosedThroughImpactsAndLoadChanges) {
   PiecewiseLinear v = step_input(6000, 0.05, 0.6);
   v.append_shifted(step_input(0, 0.0, 0.8));  // released: falls back onto the rest stop
   EnergyAccount e;
-  const auto pts = simulate(default_rig_params(), 0.2, v, v.end_time(), 1000,
-                            {{0.3, 0.3}}, {}, &e);
+  const auto pts = simulate(default_rig_params(), 0.2, v, v.end_time(), 1000, {{0.3, 0.3}}, {}, &e);
   EXPECT_GT(e.impact_J, 0.0);
   EXPECT_NE(e.load_change_J, 0.0);
   const double dH = pts.back().H_J - pts.front().H_J;
@@ -175,8 +175,8 @@ namespace {
 TEST(Simulator, InputKinkAfterRestingPinnedDoesNotFail) {
   // Regression: resting pinned on the stop let steps grow until the ramp's kink failed CVODE's
   // error test at hmin (found by the identification work).
-  const auto pts = simulate(model::default_rig_params(), 0.2, ramp_input(0, 5000, 0.1, 1.0, 2.0),
-                            2.0, 1000);
+  const auto pts =
+      simulate(model::default_rig_params(), 0.2, ramp_input(0, 5000, 0.1, 1.0, 2.0), 2.0, 1000);
   EXPECT_GT(pts.back().q_m, 1e-3);
 }
 }  // namespace

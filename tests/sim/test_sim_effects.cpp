@@ -14,10 +14,10 @@
 namespace hasel::sim {
 namespace {
 
+using model::default_rig_params;
 using model::Effect;
 using model::EffectParamId;
 using model::EffectParams;
-using model::default_rig_params;
 
 EffectParams with(Effect e, std::vector<std::pair<EffectParamId, double>> v) {
   EffectParams p;
@@ -58,9 +58,11 @@ std::vector<Case> cases() {
   all[E::kHystX] = 5e-5;
   return {
       {"leakage", with(Effect::kLeakage, {{E::kLeakG, 4e-9}}), true},
-      {"charge_retention", with(Effect::kChargeRetention, {{E::kRetKappa, 0.3}, {E::kRetTau, 0.2}}), true},
+      {"charge_retention", with(Effect::kChargeRetention, {{E::kRetKappa, 0.3}, {E::kRetTau, 0.2}}),
+       true},
       {"zipping_threshold", with(Effect::kZippingThreshold, {{E::kVOn, 1200}}), false},
-      {"viscoelastic_creep", with(Effect::kViscoelasticCreep, {{E::kCreepK, 200}, {E::kCreepTau, 0.5}}), true},
+      {"viscoelastic_creep",
+       with(Effect::kViscoelasticCreep, {{E::kCreepK, 200}, {E::kCreepTau, 0.5}}), true},
       {"coulomb_friction", with(Effect::kCoulombFriction, {{E::kCoulombF, 0.05}}), true},
       {"amplifier_current_limit", with(Effect::kAmplifierCurrentLimit, {{E::kIMax, 5e-5}}), false},
       {"hysteresis", with(Effect::kHysteresis, {{E::kHystF, 0.05}, {E::kHystX, 5e-5}}), true},
@@ -101,10 +103,11 @@ TEST(SimulatorEffects, EnergyBalanceOfEq15ClosesWithEveryEffect) {
     const auto pts = simulate(default_rig_params(), c.e, 0.2, v, v.end_time(), 1000, {}, {}, &e);
     const double dH = pts.back().H_J - pts.front().H_J;
     const double err = std::abs(dH - e.predicted_change_J());
-    std::printf("%-24s dH %.6g J, in %.6g, damping %.4g, resistive %.4g, effects %.4g, threshold %.4g, "
-                "impact %.4g: error %.2g of |Vi| %.4g\n",
-                c.name, dH, e.input_J, e.damping_J, e.resistive_J, e.effect_dissipation_J,
-                e.threshold_work_J, e.impact_J, err / e.abs_input_J, e.abs_input_J);
+    std::printf(
+        "%-24s dH %.6g J, in %.6g, damping %.4g, resistive %.4g, effects %.4g, threshold %.4g, "
+        "impact %.4g: error %.2g of |Vi| %.4g\n",
+        c.name, dH, e.input_J, e.damping_J, e.resistive_J, e.effect_dissipation_J,
+        e.threshold_work_J, e.impact_J, err / e.abs_input_J, e.abs_input_J);
     EXPECT_LT(err, 1e-6 * e.abs_input_J) << c.name;
     if (c.dissipative) {
       EXPECT_GT(e.effect_dissipation_J, 1e-4 * e.abs_input_J) << c.name;
@@ -117,14 +120,15 @@ TEST(SimulatorEffects, CurrentLimitBoundsTheTerminalCurrentOfAVoltageJump) {
   const double I = 5e-5;
   const auto v = step_input(5000, 0.05, 2.0);
   EnergyAccount e;
-  const auto pts = simulate(default_rig_params(), with(Effect::kAmplifierCurrentLimit, {{EffectParamId::kIMax, I}}),
-                            0.2, v, v.end_time(), 2000, {}, {}, &e);
+  const auto pts = simulate(default_rig_params(),
+                            with(Effect::kAmplifierCurrentLimit, {{EffectParamId::kIMax, I}}), 0.2,
+                            v, v.end_time(), 2000, {}, {}, &e);
   const auto nom = simulate(default_rig_params(), 0.2, v, v.end_time(), 2000);
   double imax = 0, inom = 0;
   for (const auto& p : pts) imax = std::max(imax, std::abs(p.i_A));
   for (const auto& p : nom) inom = std::max(inom, std::abs(p.i_A));
   EXPECT_LE(imax, I * (1 + 1e-9));
-  EXPECT_GT(inom, 100 * I);  // the nominal port sees V / r at the jump
+  EXPECT_GT(inom, 100 * I);                           // the nominal port sees V / r at the jump
   EXPECT_NEAR(pts.back().q_m, nom.back().q_m, 1e-7);  // the same final stroke
   // The series element dissipates (V - V_c) i: far more than r i^2 at the limit.
   EXPECT_GT(e.resistive_J, 10 * default_rig_params().r_ohm * I * I * 0.05);
@@ -134,8 +138,9 @@ TEST(SimulatorEffects, SensorDelayShiftsOnlyTheMeasuredStroke) {
   const double tau = 0.004;
   const auto v = ramp_input(0, 5000, 0.05, 0.1, 0.5);
   const auto nom = simulate(default_rig_params(), 0.2, v, v.end_time(), 1000);
-  const auto d = simulate(default_rig_params(), with(Effect::kSensorDelay, {{EffectParamId::kDelay, tau}}), 0.2, v,
-                          v.end_time(), 1000);
+  const auto d =
+      simulate(default_rig_params(), with(Effect::kSensorDelay, {{EffectParamId::kDelay, tau}}),
+               0.2, v, v.end_time(), 1000);
   for (std::size_t k = 10; k < nom.size(); ++k) {
     EXPECT_NEAR(d[k].q_m, nom[k].q_m, 1e-9);
     EXPECT_NEAR(d[k].q_meas_m, d[k - 4].q_m, 1e-12) << k;
@@ -146,7 +151,8 @@ TEST(SimulatorEffects, SensorDelayShiftsOnlyTheMeasuredStroke) {
 }
 
 TEST(SimulatorEffects, LoadMassErrorScalesTheModelMass) {
-  Simulator s(default_rig_params(), with(Effect::kLoadMassError, {{EffectParamId::kMassScale, 1.5}}), 0.2);
+  Simulator s(default_rig_params(),
+              with(Effect::kLoadMassError, {{EffectParamId::kMassScale, 1.5}}), 0.2);
   EXPECT_DOUBLE_EQ(s.load_mass(), 0.3);
   s.set_load_mass(0.1);
   EXPECT_DOUBLE_EQ(s.load_mass(), 0.15);
@@ -172,11 +178,12 @@ TEST(SimulatorEffects, LeakageCurrentIsDeliveredButNotStored) {
 }
 
 TEST(SimulatorEffects, ModelFileEffectsParse) {
-  auto mf = model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/default_rig.json");
+  auto mf =
+      model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/default_rig.json");
   mf.effects = nlohmann::json::array();
-  mf.effects.push_back(model::effect_json(Effect::kHysteresis,
-                                          with(Effect::kHysteresis, {{EffectParamId::kHystF, 0.05},
-                                                                      {EffectParamId::kHystX, 5e-5}})));
+  mf.effects.push_back(model::effect_json(
+      Effect::kHysteresis,
+      with(Effect::kHysteresis, {{EffectParamId::kHystF, 0.05}, {EffectParamId::kHystX, 5e-5}})));
   const auto back = model::parse_model(model::to_json(mf), "x.json");
   const auto e = model::parse_effects(back.effects, back.source);
   EXPECT_TRUE(e.on(Effect::kHysteresis));

@@ -74,8 +74,8 @@ Case random_case(Rng& rng, int index) {
 void expect_integrates(const Case& c, const sim::SimOptions& opt) {
   sim::EnergyAccount e;
   std::vector<sim::SimPoint> pts;
-  ASSERT_NO_THROW(pts = sim::simulate(model::default_rig_params(), c.mass_kg, c.input, 0.12, 1000,
-                                      {}, opt, &e))
+  ASSERT_NO_THROW(
+      pts = sim::simulate(model::default_rig_params(), c.mass_kg, c.input, 0.12, 1000, {}, opt, &e))
       << c.what << " with " << sim::to_string(opt.integrator);
   ASSERT_EQ(pts.size(), 121u);
   for (const auto& p : pts) {
@@ -109,7 +109,8 @@ TEST(SimulatorFuzz, OneMillisecondRampTo5kVIntegrates) {
     sim::SimOptions opt;
     opt.integrator = integrator;
     std::vector<sim::SimPoint> pts;
-    ASSERT_NO_THROW(pts = sim::simulate(model::default_rig_params(), 0.2, input, 2.0, 1000, {}, opt))
+    ASSERT_NO_THROW(pts =
+                        sim::simulate(model::default_rig_params(), 0.2, input, 2.0, 1000, {}, opt))
         << sim::to_string(integrator);
     EXPECT_GT(pts.back().q_m, 1e-3) << "5 kV lifts the default rig by millimetres";
   }

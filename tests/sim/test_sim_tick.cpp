@@ -23,7 +23,8 @@ namespace {
 control::ClosedLoopConfig scenario(const std::string& name, const std::string& controller) {
   const std::string d = std::string(HASEL_SOURCE_DIR) + "/deploy/";
   const auto sf = control::load_scenario_file(d + "scenarios/" + name);
-  return control::with_controller(sf.config, control::load_controller_file(d + "controllers/" + controller));
+  return control::with_controller(sf.config,
+                                  control::load_controller_file(d + "controllers/" + controller));
 }
 
 struct Deviation {
@@ -78,10 +79,11 @@ void expect_within_reference(const std::string& name, const std::string& control
   sim::SimOptions opt;
   opt.integrator = sim::Integrator::kRodas4;
   const Deviation d = replay(cfg, ref, opt);
-  std::printf("[%s] %zu ticks: max |dq| %.3g um, |di| %.3g uA, |di_avg| %.3g uA, energy %.2g; "
-              "%.2f steps/tick (%ld rejected)\n",
-              name.c_str(), d.ticks, d.q_m * 1e6, d.i_A * 1e6, d.i_avg_A * 1e6, d.energy_rel,
-              static_cast<double>(d.steps) / static_cast<double>(d.ticks), d.rejected);
+  std::printf(
+      "[%s] %zu ticks: max |dq| %.3g um, |di| %.3g uA, |di_avg| %.3g uA, energy %.2g; "
+      "%.2f steps/tick (%ld rejected)\n",
+      name.c_str(), d.ticks, d.q_m * 1e6, d.i_A * 1e6, d.i_avg_A * 1e6, d.energy_rel,
+      static_cast<double>(d.steps) / static_cast<double>(d.ticks), d.rejected);
   EXPECT_LE(d.q_m, 0.3e-6) << name;
   EXPECT_LE(d.i_A, 2e-6) << name;
   EXPECT_LE(d.i_avg_A, 2e-6) << name;

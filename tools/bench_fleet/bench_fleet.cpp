@@ -24,8 +24,9 @@ using nlohmann::json;
 
 namespace {
 
-const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE, HASEL_SENSOR_ACQUISITION_EXE, HASEL_CONTROLLER_EXE,
-                              HASEL_AMPLIFIER_OUTPUT_EXE,    HASEL_PLANT_SIMULATOR_EXE,    HASEL_RECORDER_EXE};
+const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE, HASEL_SENSOR_ACQUISITION_EXE,
+                              HASEL_CONTROLLER_EXE,          HASEL_AMPLIFIER_OUTPUT_EXE,
+                              HASEL_PLANT_SIMULATOR_EXE,     HASEL_RECORDER_EXE};
 
 std::string loadavg() {
   std::string s = fleet::slurp("/proc/loadavg");
@@ -57,7 +58,8 @@ double num(const json& j, const char* a, const char* b = nullptr) {
 struct RtRow {
   int n = 0;
   bool ok = false;
-  double ticks = 0, loop_p99_us = 0, loop_miss_pct = 0, sched_miss_pct = 0, ctl_p99_us = 0, ctl_miss_pct = 0;
+  double ticks = 0, loop_p99_us = 0, loop_miss_pct = 0, sched_miss_pct = 0, ctl_p99_us = 0,
+         ctl_miss_pct = 0;
   uint64_t lost = 0, received = 0;
   double worst_miss_pct() const { return std::max({loop_miss_pct, sched_miss_pct, ctl_miss_pct}); }
 };
@@ -65,7 +67,8 @@ struct RtRow {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app("Many actuators: lockstep and 1 kHz real time for N actuators per deployment.", "bench_fleet");
+  CLI::App app("Many actuators: lockstep and 1 kHz real time for N actuators per deployment.",
+               "bench_fleet");
   std::vector<int> ns{1, 4, 16};
   double lockstep_s = 1.0, realtime_s = 3.0;
   int domain = 232;
@@ -73,49 +76,54 @@ int main(int argc, char** argv) {
   app.add_option("--n", ns, "actuator counts")->delimiter(',');
   app.add_option("--lockstep-s", lockstep_s, "simulated seconds per lockstep run (0: skip)");
   app.add_option("--realtime-s", realtime_s, "wall seconds per real-time run (0: skip)");
-  app.add_option("--domain", domain, "DDS domain id (each run has its own discovery tag)")->check(CLI::Range(0, 232));
+  app.add_option("--domain", domain, "DDS domain id (each run has its own discovery tag)")
+      ->check(CLI::Range(0, 232));
   app.add_flag("--keep", keep, "keep each run's folder (logs, recording) under /tmp");
   CLI11_PARSE(app, argc, argv);
 
-  std::printf("bench_fleet: load average at start %s (2 shared cores; figures are noisy)\n", loadavg().c_str());
+  std::printf("bench_fleet: load average at start %s (2 shared cores; figures are noisy)\n",
+              loadavg().c_str());
   if (lockstep_s > 0) {
     std::printf("\nlockstep, Fig. 8 first %.1f s, with the recorder\n", lockstep_s);
-    std::printf("  %4s  %10s  %12s  %12s  %14s  %8s\n", "N", "cycles/s", "cycle p50 ms", "cycle p99 ms",
-                "actuator-steps/s", "lost");
+    std::printf("  %4s  %10s  %12s  %12s  %14s  %8s\n", "N", "cycles/s", "cycle p50 ms",
+                "cycle p99 ms", "actuator-steps/s", "lost");
     for (int n : ns) {
-      fleet::FleetRun run(kExe, "bfl" + std::to_string(n), domain, config("rig_lockstep.json", lockstep_s, n));
+      fleet::FleetRun run(kExe, "bfl" + std::to_string(n), domain,
+                          config("rig_lockstep.json", lockstep_s, n));
       run.keep = keep;
       const auto st = run.finish(600);
       const json ps = run.summary("plant_simulator");
       if (!st || *st != 0 || !ps.is_object()) {
-        std::printf("  %4d  FAILED (plant status %d), logs in %s\n%s\n", n, st.value_or(-1), run.dir().c_str(),
-                    run.logs(800).c_str());
+        std::printf("  %4d  FAILED (plant status %d), logs in %s\n%s\n", n, st.value_or(-1),
+                    run.dir().c_str(), run.logs(800).c_str());
         run.keep = true;
         continue;
       }
       recording::RecordingReader r(run.db());
       const auto loss = fleet::losses_of(r);
       const double cps = num(ps, "cycles_per_s");
-      std::printf("  %4d  %10.1f  %12.3f  %12.3f  %14.0f  %8llu\n", n, cps, num(ps, "cycle_wall", "p50_us") / 1e3,
-                  num(ps, "cycle_wall", "p99_us") / 1e3, cps * n, static_cast<unsigned long long>(loss.total));
+      std::printf("  %4d  %10.1f  %12.3f  %12.3f  %14.0f  %8llu\n", n, cps,
+                  num(ps, "cycle_wall", "p50_us") / 1e3, num(ps, "cycle_wall", "p99_us") / 1e3,
+                  cps * n, static_cast<unsigned long long>(loss.total));
     }
   }
   std::vector<RtRow> rows;
   if (realtime_s > 0) {
-    std::printf("\nrealtime 1 kHz, Fig. 8 first %.1f s, with the recorder (load average now %s)\n", realtime_s,
-                loadavg().c_str());
-    std::printf("  %4s  %7s  %12s  %10s  %11s  %11s  %10s  %14s\n", "N", "ticks", "loop p99 ms", "loop miss",
-                "sched miss", "ctl p99 ms", "ctl miss", "recorder lost");
+    std::printf("\nrealtime 1 kHz, Fig. 8 first %.1f s, with the recorder (load average now %s)\n",
+                realtime_s, loadavg().c_str());
+    std::printf("  %4s  %7s  %12s  %10s  %11s  %11s  %10s  %14s\n", "N", "ticks", "loop p99 ms",
+                "loop miss", "sched miss", "ctl p99 ms", "ctl miss", "recorder lost");
     for (int n : ns) {
-      fleet::FleetRun run(kExe, "brt" + std::to_string(n), domain, config("rig_realtime.json", realtime_s, n));
+      fleet::FleetRun run(kExe, "brt" + std::to_string(n), domain,
+                          config("rig_realtime.json", realtime_s, n));
       run.keep = keep;
       const auto st = run.finish(120 + realtime_s);
       const json ps = run.summary("plant_simulator"), cs = run.summary("controller");
       RtRow row;
       row.n = n;
       if (!st || *st != 0 || !ps.is_object() || !cs.is_object()) {
-        std::printf("  %4d  FAILED (plant status %d), logs in %s\n%s\n", n, st.value_or(-1), run.dir().c_str(),
-                    run.logs(800).c_str());
+        std::printf("  %4d  FAILED (plant status %d), logs in %s\n%s\n", n, st.value_or(-1),
+                    run.dir().c_str(), run.logs(800).c_str());
         run.keep = true;
         rows.push_back(row);
         continue;
@@ -125,29 +133,36 @@ int main(int argc, char** argv) {
       row.ok = true;
       row.ticks = num(ps, "ticks");
       row.loop_p99_us = num(ps, "adc_to_dac", "p99_us");
-      row.loop_miss_pct = pct(num(ps, "adc_to_dac", "deadline_misses"), num(ps, "adc_to_dac", "count"));
+      row.loop_miss_pct =
+          pct(num(ps, "adc_to_dac", "deadline_misses"), num(ps, "adc_to_dac", "count"));
       row.sched_miss_pct = pct(num(ps, "schedule_lateness", "deadline_misses"), row.ticks);
       row.ctl_p99_us = num(cs, "adc_to_command", "p99_us");
-      row.ctl_miss_pct = pct(num(cs, "adc_to_command", "deadline_misses"), num(cs, "adc_to_command", "count"));
+      row.ctl_miss_pct =
+          pct(num(cs, "adc_to_command", "deadline_misses"), num(cs, "adc_to_command", "count"));
       row.lost = loss.total;
       row.received = loss.received;
       rows.push_back(row);
-      std::printf("  %4d  %7.0f  %12.3f  %9.3f%%  %10.3f%%  %11.3f  %9.3f%%  %7llu (%.3f%%)\n", n, row.ticks,
-                  row.loop_p99_us / 1e3, row.loop_miss_pct, row.sched_miss_pct, row.ctl_p99_us / 1e3,
-                  row.ctl_miss_pct, static_cast<unsigned long long>(row.lost),
+      std::printf("  %4d  %7.0f  %12.3f  %9.3f%%  %10.3f%%  %11.3f  %9.3f%%  %7llu (%.3f%%)\n", n,
+                  row.ticks, row.loop_p99_us / 1e3, row.loop_miss_pct, row.sched_miss_pct,
+                  row.ctl_p99_us / 1e3, row.ctl_miss_pct, static_cast<unsigned long long>(row.lost),
                   pct(static_cast<double>(row.lost), static_cast<double>(row.lost + row.received)));
     }
   }
-  std::printf("\n(loop = AdcFrame sample time -> DacCommand write per actuator sample, miss > 1 ms; sched = plant\n"
-              " ticks started > 1 period late; ctl = controller AdcFrame -> VoltageCommand, miss > 1 ms; lost =\n"
-              " samples missing by sequence gaps in the recording, all topics)\n");
+  std::printf(
+      "\n(loop = AdcFrame sample time -> DacCommand write per actuator sample, miss > 1 ms; sched "
+      "= plant\n"
+      " ticks started > 1 period late; ctl = controller AdcFrame -> VoltageCommand, miss > 1 ms; "
+      "lost =\n"
+      " samples missing by sequence gaps in the recording, all topics)\n");
   for (const auto& row : rows) {
     if (row.n != 16) continue;
     const bool met = row.ok && row.lost == 0 && row.worst_miss_pct() < 0.1;
-    std::printf("\ntarget: 16 actuators at 1 kHz real time, no recorder loss, < 0.1 %% deadline misses: %s\n"
-                "  (recorder lost %llu, worst deadline-miss rate %.3f %%; load average at end %s)\n",
-                met ? "MET" : "NOT MET", static_cast<unsigned long long>(row.lost), row.worst_miss_pct(),
-                loadavg().c_str());
+    std::printf(
+        "\ntarget: 16 actuators at 1 kHz real time, no recorder loss, < 0.1 %% deadline misses: "
+        "%s\n"
+        "  (recorder lost %llu, worst deadline-miss rate %.3f %%; load average at end %s)\n",
+        met ? "MET" : "NOT MET", static_cast<unsigned long long>(row.lost), row.worst_miss_pct(),
+        loadavg().c_str());
   }
   return 0;
 }

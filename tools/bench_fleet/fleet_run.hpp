@@ -46,7 +46,8 @@ inline json summary_of(const std::string& log) {
   const auto p = s.rfind(" summary {");
   if (p == std::string::npos) return nullptr;
   const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
+  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
+                     nullptr, false);
 }
 
 /// A service process of a run: stdout + stderr into `log`; stop() and the destructor send
@@ -57,8 +58,8 @@ struct Child : deploy::ChildProcess {
 };
 
 struct Executables {
-  std::string reference_generator, sensor_acquisition, controller, amplifier_output, plant_simulator,
-      recorder;
+  std::string reference_generator, sensor_acquisition, controller, amplifier_output,
+      plant_simulator, recorder;
 };
 
 inline const std::vector<std::string>& service_kinds() {
@@ -81,8 +82,12 @@ class FleetRun {
  public:
   /// cfg: the rig configuration (actuator_count etc. already set). record: run the recorder
   /// (the plant then waits for it).
-  FleetRun(const Executables& exe, const std::string& name, int domain, json cfg, bool record = true)
-      : exe_(exe), domain_(domain), tag_(name + "-" + std::to_string(getpid())), cfg_(std::move(cfg)) {
+  FleetRun(const Executables& exe, const std::string& name, int domain, json cfg,
+           bool record = true)
+      : exe_(exe),
+        domain_(domain),
+        tag_(name + "-" + std::to_string(getpid())),
+        cfg_(std::move(cfg)) {
     dir_ = (fs::temp_directory_path() / ("hasel_fleet_" + tag_)).string();
     fs::remove_all(dir_);
     fs::create_directories(dir_);
@@ -92,14 +97,16 @@ class FleetRun {
     const std::vector<std::string> common{"--domain", std::to_string(domain_), "--tag", tag_};
     if (record) {
       auto args = common;
-      for (const char* a : {"-o", "", "--partition", "sim", "--status-ms", "0", "--overwrite"}) args.push_back(a);
+      for (const char* a : {"-o", "", "--partition", "sim", "--status-ms", "0", "--overwrite"})
+        args.push_back(a);
       args[5] = db();
       recorder_ = std::make_unique<Child>(exe_.recorder, args, log("recorder"));
     }
-    const std::map<std::string, std::string> paths{{"reference_generator", exe_.reference_generator},
-                                                   {"sensor_acquisition", exe_.sensor_acquisition},
-                                                   {"controller", exe_.controller},
-                                                   {"amplifier_output", exe_.amplifier_output}};
+    const std::map<std::string, std::string> paths{
+        {"reference_generator", exe_.reference_generator},
+        {"sensor_acquisition", exe_.sensor_acquisition},
+        {"controller", exe_.controller},
+        {"amplifier_output", exe_.amplifier_output}};
     for (const auto& k : service_kinds()) children_[k] = spawn(paths.at(k), k);
     plant_ = spawn(exe_.plant_simulator, "plant_simulator");
   }
@@ -135,8 +142,8 @@ class FleetRun {
   const json& config() const { return cfg_; }
   std::string logs(size_t max_chars = 2000) const {
     std::string s;
-    for (const char* k : {"plant_simulator", "reference_generator", "sensor_acquisition", "controller",
-                          "amplifier_output", "recorder"}) {
+    for (const char* k : {"plant_simulator", "reference_generator", "sensor_acquisition",
+                          "controller", "amplifier_output", "recorder"}) {
       s += std::string("---- ") + k + "\n" + slurp(log(k)).substr(0, max_chars) + "\n";
     }
     return s;
@@ -145,9 +152,10 @@ class FleetRun {
 
  private:
   std::unique_ptr<Child> spawn(const std::string& exe, const std::string& kind) {
-    return std::make_unique<Child>(
-        exe, std::vector<std::string>{"--config", cfg_path_, "--domain", std::to_string(domain_), "--tag", tag_},
-        log(kind));
+    return std::make_unique<Child>(exe,
+                                   std::vector<std::string>{"--config", cfg_path_, "--domain",
+                                                            std::to_string(domain_), "--tag", tag_},
+                                   log(kind));
   }
   Executables exe_;
   int domain_;
@@ -164,7 +172,8 @@ struct Trace {
 };
 
 inline Trace trace_of(const recording::RecordingReader& r, uint32_t actuator) {
-  const auto truth = r.columns("hasel/sim/truth", {"sample_time_ns", "q_m"}, actuator, std::string("sim"));
+  const auto truth =
+      r.columns("hasel/sim/truth", {"sample_time_ns", "q_m"}, actuator, std::string("sim"));
   const auto ref = r.columns("hasel/eng/reference", {"sample_time_ns", "q_ref_m"}, actuator);
   const auto cmd = r.columns("hasel/eng/voltage_command", {"sample_time_ns", "v_cmd_V"}, actuator);
   std::map<int64_t, double> rm, cm;
@@ -189,9 +198,10 @@ struct PlateauError {
   double mean = NAN, median = NAN;
   int n = 0;
 };
-inline PlateauError realtime_plateau_er(const recording::RecordingReader& r, uint32_t actuator, double t0 = 1.0,
-                                        double t1 = 1.5) {
-  const auto truth = r.columns("hasel/sim/truth", {"sample_time_ns", "q_m"}, actuator, std::string("sim"));
+inline PlateauError realtime_plateau_er(const recording::RecordingReader& r, uint32_t actuator,
+                                        double t0 = 1.0, double t1 = 1.5) {
+  const auto truth =
+      r.columns("hasel/sim/truth", {"sample_time_ns", "q_m"}, actuator, std::string("sim"));
   const auto ref = r.columns("hasel/eng/reference", {"sample_time_ns", "q_ref_m"}, actuator);
   PlateauError out;
   if (ref[0].empty()) return out;

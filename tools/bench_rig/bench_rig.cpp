@@ -29,8 +29,8 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <cstdio>
 #include <condition_variable>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -81,7 +81,9 @@ Stats stats_of(std::vector<double> v) {
   s.n = v.size();
   if (v.empty()) return s;
   std::sort(v.begin(), v.end());
-  auto q = [&](double p) { return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5))]; };
+  auto q = [&](double p) {
+    return v[std::min(v.size() - 1, static_cast<size_t>(p * (v.size() - 1) + 0.5))];
+  };
   s.p50 = q(0.5);
   s.p99 = q(0.99);
   s.max = v.back();
@@ -93,7 +95,8 @@ json summary_of(const std::string& log) {
   const auto p = s.rfind(" summary {");
   if (p == std::string::npos) return nullptr;
   const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
+  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
+                     nullptr, false);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -104,13 +107,15 @@ struct DdsperfResult {
   bool ok = false;
 };
 
-DdsperfResult run_ddsperf(int domain, const std::string& xml_path, double secs, const std::string& dir) {
+DdsperfResult run_ddsperf(int domain, const std::string& xml_path, double secs,
+                          const std::string& dir) {
   setenv("CYCLONEDDS_URI", ("file://" + xml_path).c_str(), 1);
   const std::string d = std::to_string(domain);
   const std::string dur = std::to_string(static_cast<int>(std::ceil(secs)));
   DdsperfResult r;
   {
-    Child pong(ddsperf_exe(), {"-i", d, "-D", std::to_string(static_cast<int>(secs) + 15), "pong"}, dir + "/pong.log");
+    Child pong(ddsperf_exe(), {"-i", d, "-D", std::to_string(static_cast<int>(secs) + 15), "pong"},
+               dir + "/pong.log");
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     Child ping(ddsperf_exe(), {"-i", d, "-D", dur, "ping"}, dir + "/ping.log");
     const auto st = ping.wait(secs + 30);
@@ -119,11 +124,14 @@ DdsperfResult run_ddsperf(int domain, const std::string& xml_path, double secs, 
       std::printf("  ddsperf ping did not finish\n");
       return r;
     }
-    if (*st != 0) std::printf("  ddsperf ping exit status %d (log %s/ping.log)\n", *st, dir.c_str());
+    if (*st != 0)
+      std::printf("  ddsperf ping exit status %d (log %s/ping.log)\n", *st, dir.c_str());
   }
   unsetenv("CYCLONEDDS_URI");
-  // "[pid] 2.000  host:pid size 12 mean 16.6us min 10.3us 50% 11.4us 90% 16.2us 99% 27.0us max 12126.6us cnt 29501"
-  const std::regex re(R"(size \d+ mean ([0-9.]+)us min ([0-9.]+)us 50% ([0-9.]+)us 90% ([0-9.]+)us 99% ([0-9.]+)us max ([0-9.]+)us cnt (\d+))");
+  // "[pid] 2.000  host:pid size 12 mean 16.6us min 10.3us 50% 11.4us 90% 16.2us 99% 27.0us max
+  // 12126.6us cnt 29501"
+  const std::regex re(
+      R"(size \d+ mean ([0-9.]+)us min ([0-9.]+)us 50% ([0-9.]+)us 90% ([0-9.]+)us 99% ([0-9.]+)us max ([0-9.]+)us cnt (\d+))");
   std::vector<double> p50, p99;
   std::istringstream in(slurp(dir + "/ping.log"));
   std::string line;
@@ -166,7 +174,8 @@ class RigRun {
     cfg["plant_simulator"]["wait_for"] = json::array({"bench_driver"});
     cfg["dispatch"] = dispatch;
     if (plant_rtol > 0) cfg["plant_simulator"]["rtol"] = plant_rtol;  // the model's CVODE tolerance
-    mode_ = cfg.value("mode", "lockstep") == "realtime" ? service::Mode::kRealtime : service::Mode::kLockstep;
+    mode_ = cfg.value("mode", "lockstep") == "realtime" ? service::Mode::kRealtime
+                                                        : service::Mode::kLockstep;
     const std::string cfg_path = dir + "/rig.json";
     std::ofstream(cfg_path) << cfg.dump(2);
     dds::LoopbackOptions net;
@@ -177,7 +186,8 @@ class RigRun {
     meas_ = std::make_unique<R<msg::Measurement>>(*pp_);
     cmd_ = std::make_unique<R<msg::VoltageCommand>>(*pp_);
     dac_ = std::make_unique<R<msg::DacCommand>>(*pp_);
-    const std::vector<std::string> args{"--config", cfg_path, "--domain", std::to_string(domain), "--tag", tag};
+    const std::vector<std::string> args{"--config", cfg_path, "--domain", std::to_string(domain),
+                                        "--tag",    tag};
     const std::pair<const char*, const char*> exes[] = {
         {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
         {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
@@ -217,7 +227,9 @@ class RigRun {
   template <typename T>
   struct R {
     explicit R(dds::DomainParticipant& pp)
-        : topic(pp), reader(pp, topic, dds::topic_qos<T>("sim").best_effort().keep_all().volatile_durability()) {}
+        : topic(pp),
+          reader(pp, topic,
+                 dds::topic_qos<T>("sim").best_effort().keep_all().volatile_durability()) {}
     dds::Topic<T> topic;
     dds::DataReader<T> reader;
   };
@@ -267,7 +279,8 @@ dds::Qos pingpong_qos(const std::string& profile) {
   return q;
 }
 
-int run_pong(int domain, const std::string& tag, const std::string& profile, const std::string& trigger) {
+int run_pong(int domain, const std::string& tag, const std::string& profile,
+             const std::string& trigger) {
   dds::LoopbackOptions net;
   net.tag = tag;
   auto pp = dds::make_loopback_participant(domain, net);
@@ -330,7 +343,8 @@ PingResult run_ping(int domain, const std::string& tag, const std::string& profi
   dds::ReadCondition rc(in);
   ws.attach(rc);
   if (!in.wait_for_writers(1, std::chrono::seconds(30))) {
-    std::printf("  hasel pong did not come up (log %s/hasel_pong_%s.log)\n", dir.c_str(), trigger.c_str());
+    std::printf("  hasel pong did not come up (log %s/hasel_pong_%s.log)\n", dir.c_str(),
+                trigger.c_str());
     return r;
   }
   while (out.matched_readers() < 1) std::this_thread::sleep_for(std::chrono::milliseconds(2));
@@ -354,7 +368,8 @@ PingResult run_ping(int domain, const std::string& tag, const std::string& profi
       for (const auto& m : in.take()) {
         if (m.seq != k) continue;
         const int64_t now = service::monotonic_ns();
-        if (k >= 100) half_rtt.push_back(static_cast<double>(now - m.source_time_ns) * 1e-3 / 2);  // warm-up
+        if (k >= 100)
+          half_rtt.push_back(static_cast<double>(now - m.source_time_ns) * 1e-3 / 2);  // warm-up
         if (now >= end) {
           std::lock_guard<std::mutex> lk(mu);
           finished = true;
@@ -366,7 +381,8 @@ PingResult run_ping(int domain, const std::string& tag, const std::string& profi
     });
     ping(0);
     std::unique_lock<std::mutex> lk(mu);
-    if (!cv.wait_until(lk, std::chrono::steady_clock::now() + std::chrono::duration<double>(secs + 5),
+    if (!cv.wait_until(lk,
+                       std::chrono::steady_clock::now() + std::chrono::duration<double>(secs + 5),
                        [&] { return finished; })) {
       lk.unlock();
       in.remove_listener();
@@ -388,7 +404,9 @@ PingResult run_ping(int domain, const std::string& tag, const std::string& profi
           return r;
         }
       }
-      if (k >= 100) half_rtt.push_back(static_cast<double>(service::monotonic_ns() - t0) * 1e-3 / 2);  // warm-up
+      if (k >= 100)
+        half_rtt.push_back(static_cast<double>(service::monotonic_ns() - t0) * 1e-3 /
+                           2);  // warm-up
     }
   }
   pong.stop();
@@ -403,11 +421,12 @@ struct LockstepResult {
 
 // The lockstep rig (rig_lockstep.json) with `dispatch` ("listener" or "waitset"): cycles per
 // second from the plant's summary and the per-hop latencies from the DDS source timestamps.
-LockstepResult run_lockstep(const char* label, const std::string& dispatch, int domain, const std::string& tag,
-                            double lockstep_s, const std::string& dir, double plant_rtol = 0) {
+LockstepResult run_lockstep(const char* label, const std::string& dispatch, int domain,
+                            const std::string& tag, double lockstep_s, const std::string& dir,
+                            double plant_rtol = 0) {
   LockstepResult r;
-  std::printf("\n[%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), dispatch %s", label, lockstep_s,
-              std::lround(lockstep_s / 1e-3) + 1, dispatch.c_str());
+  std::printf("\n[%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), dispatch %s",
+              label, lockstep_s, std::lround(lockstep_s / 1e-3) + 1, dispatch.c_str());
   if (plant_rtol > 0) std::printf(", plant rtol %g (informative)", plant_rtol);
   std::printf("\n");
   fs::create_directories(dir);
@@ -420,13 +439,17 @@ LockstepResult run_lockstep(const char* label, const std::string& dispatch, int 
   const json ps = summary_of(rig.log("plant_simulator"));
   if (ps.is_object()) {
     r.cps = ps.value("cycles_per_s", NAN);
-    std::printf("  plant: %s ticks in %.2f s wall: %.0f cycles/s (%.2fx real time at 1 kHz); cycle wall %s\n",
-                ps.value("ticks", json()).dump().c_str(), ps.value("wall_s", NAN), r.cps, r.cps / 1000,
-                ps.value("cycle_wall", json()).dump().c_str());
+    std::printf(
+        "  plant: %s ticks in %.2f s wall: %.0f cycles/s (%.2fx real time at 1 kHz); cycle wall "
+        "%s\n",
+        ps.value("ticks", json()).dump().c_str(), ps.value("wall_s", NAN), r.cps, r.cps / 1000,
+        ps.value("cycle_wall", json()).dump().c_str());
     std::printf("  plant model compute per tick (CVODE + sensors): %s, %s CVODE steps in all\n",
-                ps.value("step_compute", json()).dump().c_str(), ps.value("sim_steps", json()).dump().c_str());
+                ps.value("step_compute", json()).dump().c_str(),
+                ps.value("sim_steps", json()).dump().c_str());
   }
-  const auto adc = by_sample(rig.adc), meas = by_sample(rig.meas), cmd = by_sample(rig.cmd), dac = by_sample(rig.dac);
+  const auto adc = by_sample(rig.adc), meas = by_sample(rig.meas), cmd = by_sample(rig.cmd),
+             dac = by_sample(rig.dac);
   std::vector<double> h1, h2, h3, h4, cyc, all;
   for (auto it = adc.begin(); it != adc.end(); ++it) {
     const int64_t k = it->first;
@@ -442,9 +465,13 @@ LockstepResult run_lockstep(const char* label, const std::string& dispatch, int 
   }
   for (auto* v : {&h1, &h2, &h3, &h4})
     for (double x : *v) all.push_back(x);
-  std::printf("  received: AdcFrame %zu, Measurement %zu, VoltageCommand %zu, DacCommand %zu (best-effort reader)\n",
-              rig.adc.size(), rig.meas.size(), rig.cmd.size(), rig.dac.size());
-  std::printf("  per hop, DDS source timestamp of the output - of the input (DDS + the service's work) [us]:\n");
+  std::printf(
+      "  received: AdcFrame %zu, Measurement %zu, VoltageCommand %zu, DacCommand %zu (best-effort "
+      "reader)\n",
+      rig.adc.size(), rig.meas.size(), rig.cmd.size(), rig.dac.size());
+  std::printf(
+      "  per hop, DDS source timestamp of the output - of the input (DDS + the service's work) "
+      "[us]:\n");
   print_stats("AdcFrame -> Measurement (sensor)", stats_of(h1), 1, "us");
   print_stats("Measurement -> VoltageCommand (ctl)", stats_of(h2), 1, "us");
   print_stats("VoltageCommand -> DacCommand (amp)", stats_of(h3), 1, "us");
@@ -459,22 +486,31 @@ LockstepResult run_lockstep(const char* label, const std::string& dispatch, int 
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc == 6 && std::string(argv[1]) == "--pong") return run_pong(std::atoi(argv[2]), argv[3], argv[4], argv[5]);
+  if (argc == 6 && std::string(argv[1]) == "--pong")
+    return run_pong(std::atoi(argv[2]), argv[3], argv[4], argv[5]);
   double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
   int domain = 60;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
-    if (a == "--ddsperf-s") ddsperf_s = std::atof(argv[i + 1]);
-    else if (a == "--lockstep-s") lockstep_s = std::atof(argv[i + 1]);
-    else if (a == "--realtime-s") realtime_s = std::atof(argv[i + 1]);
-    else if (a == "--domain") domain = std::atoi(argv[i + 1]);
+    if (a == "--ddsperf-s")
+      ddsperf_s = std::atof(argv[i + 1]);
+    else if (a == "--lockstep-s")
+      lockstep_s = std::atof(argv[i + 1]);
+    else if (a == "--realtime-s")
+      realtime_s = std::atof(argv[i + 1]);
+    else if (a == "--domain")
+      domain = std::atoi(argv[i + 1]);
     else {
-      std::fprintf(stderr, "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
+      std::fprintf(
+          stderr,
+          "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
       return 2;
     }
   }
   if (argc % 2 == 0) {
-    std::fprintf(stderr, "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
+    std::fprintf(
+        stderr,
+        "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
     return 2;
   }
   const std::string tag = "benchrig-" + std::to_string(getpid());
@@ -484,50 +520,72 @@ int main(int argc, char** argv) {
   net.tag = tag;
   const std::string xml_path = dir + "/cyclonedds.xml";
   std::ofstream(xml_path) << dds::loopback_config_xml(net);
-  std::printf("bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d (realtime), %d-%d (hasel ping/pong); logs in %s\n",
-              xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, domain + 3, domain + 6, dir.c_str());
-  std::printf("  (domains %d, %d: the lockstep baseline with waitset dispatch, the plant at rtol 1e-6)\n", domain + 7, domain + 8);
+  std::printf(
+      "bench_rig: loopback Cyclone config %s (tag %s), domains %d (ddsperf), %d (lockstep), %d "
+      "(realtime), %d-%d (hasel ping/pong); logs in %s\n",
+      xml_path.c_str(), tag.c_str(), domain, domain + 1, domain + 2, domain + 3, domain + 6,
+      dir.c_str());
+  std::printf(
+      "  (domains %d, %d: the lockstep baseline with waitset dispatch, the plant at rtol 1e-6)\n",
+      domain + 7, domain + 8);
 
   // 1. ddsperf
-  std::printf("\n[1] ddsperf ping/pong, %.0f s, one-way latency (half round trip), reliable, KS 12 B\n", ddsperf_s);
+  std::printf(
+      "\n[1] ddsperf ping/pong, %.0f s, one-way latency (half round trip), reliable, KS 12 B\n",
+      ddsperf_s);
   fs::create_directories(dir + "/ddsperf");
   const DdsperfResult dp = run_ddsperf(domain, xml_path, ddsperf_s, dir + "/ddsperf");
   if (dp.ok)
-    std::printf("  one-way latency: median %.1f us, p99 %.1f us (medians over %d 1-s intervals), max %.1f us, %ld round trips\n",
-                dp.p50_us, dp.p99_us, dp.intervals, dp.max_us, dp.count);
+    std::printf(
+        "  one-way latency: median %.1f us, p99 %.1f us (medians over %d 1-s intervals), max %.1f "
+        "us, %ld round trips\n",
+        dp.p50_us, dp.p99_us, dp.intervals, dp.max_us, dp.count);
 
   // 1b. the project's DDS layer, same config: the lockstep streams' QoS and the real-time one
-  std::printf("\n[1b] hasel::dds ping/pong (AdcFrame -> Measurement: take + write in a WaitSet thread or in the listener), %.0f s per case, one-way latency (half round trip)\n", ddsperf_s);
+  std::printf(
+      "\n[1b] hasel::dds ping/pong (AdcFrame -> Measurement: take + write in a WaitSet thread or "
+      "in the listener), %.0f s per case, one-way latency (half round trip)\n",
+      ddsperf_s);
   PingResult hp, hp_listener;
   int ping_domain = domain + 3;
   for (const char* trigger : {"waitset", "listener"}) {
     for (const char* profile : {"lockstep", "control_stream"}) {
-      const PingResult r = run_ping(ping_domain++, tag, profile, trigger, ddsperf_s, dir + "/ddsperf");
+      const PingResult r =
+          run_ping(ping_domain++, tag, profile, trigger, ddsperf_s, dir + "/ddsperf");
       if (!r.ok) continue;
-      std::printf("  %-8s %-15s one-way median %.1f us, p99 %.1f us, max %.1f us, %zu round trips", trigger, profile,
-                  r.one_way_us.p50, r.one_way_us.p99, r.one_way_us.max, r.one_way_us.n);
+      std::printf("  %-8s %-15s one-way median %.1f us, p99 %.1f us, max %.1f us, %zu round trips",
+                  trigger, profile, r.one_way_us.p50, r.one_way_us.p99, r.one_way_us.max,
+                  r.one_way_us.n);
       if (dp.ok) std::printf(" (%.2fx ddsperf's median)", r.one_way_us.p50 / dp.p50_us);
       std::printf("\n");
-      if (std::string(profile) == "lockstep") (std::string(trigger) == "listener" ? hp_listener : hp) = r;
+      if (std::string(profile) == "lockstep")
+        (std::string(trigger) == "listener" ? hp_listener : hp) = r;
     }
   }
 
   // 2. lockstep: the services as they run (listener dispatch), then the old way (a WaitSet
   // thread woken per input) as the baseline of the same invocation.
-  const int kHops = 4;  // ADC, Measurement, VoltageCommand, DacCommand: sequential DDS hops per cycle
-  const LockstepResult ls = run_lockstep("2", "listener", domain + 1, tag, lockstep_s, dir + "/lockstep");
-  const LockstepResult ls_base = run_lockstep("2b", "waitset", domain + 7, tag, lockstep_s, dir + "/lockstep_waitset");
+  const int kHops =
+      4;  // ADC, Measurement, VoltageCommand, DacCommand: sequential DDS hops per cycle
+  const LockstepResult ls =
+      run_lockstep("2", "listener", domain + 1, tag, lockstep_s, dir + "/lockstep");
+  const LockstepResult ls_base =
+      run_lockstep("2b", "waitset", domain + 7, tag, lockstep_s, dir + "/lockstep_waitset");
   // Informative: the same loop with the plant model at the scenario's rtol 1e-6 instead of the
   // services files' 1e-4 (closed-loop Fig. 8 in process against rtol 1e-8: stroke within
   // 0.13 um at 1e-4, 4.5 nm at 1e-6; the laser's noise is 1 um), what the fidelity costs.
   // The targets are judged on [2], the rig as deployed.
-  const LockstepResult ls_rtol = run_lockstep("2c", "listener", domain + 8, tag, lockstep_s, dir + "/lockstep_rtol", 1e-6);
+  const LockstepResult ls_rtol =
+      run_lockstep("2c", "listener", domain + 8, tag, lockstep_s, dir + "/lockstep_rtol", 1e-6);
   const double cps = ls.cps, cycle_p50_us = ls.cycle_p50_us, hop_p50_us = ls.hop_p50_us;
   if (!std::isnan(ls.cps) && !std::isnan(ls_base.cps))
-    std::printf("\n  listener vs waitset dispatch: %.0f / %.0f cycles/s = %.2fx; per-hop median %.1f / %.1f us\n",
-                ls.cps, ls_base.cps, ls.cps / ls_base.cps, ls.hop_p50_us, ls_base.hop_p50_us);
+    std::printf(
+        "\n  listener vs waitset dispatch: %.0f / %.0f cycles/s = %.2fx; per-hop median %.1f / "
+        "%.1f us\n",
+        ls.cps, ls_base.cps, ls.cps / ls_base.cps, ls.hop_p50_us, ls_base.hop_p50_us);
   if (!std::isnan(ls_rtol.cps))
-    std::printf("  plant at rtol 1e-6 (informative): %.0f cycles/s, cycle median %.1f us\n", ls_rtol.cps, ls_rtol.cycle_p50_us);
+    std::printf("  plant at rtol 1e-6 (informative): %.0f cycles/s, cycle median %.1f us\n",
+                ls_rtol.cps, ls_rtol.cycle_p50_us);
 
   // 3. realtime
   std::printf("\n[3] real-time rig at 1 kHz, %.1f s\n", realtime_s);
@@ -552,9 +610,12 @@ int main(int argc, char** argv) {
       print_stats("sensor -> DAC (AdcFrame -> DacCommand write)", rt, 1, "ms");
       const json ps = summary_of(rig.log("plant_simulator"));
       if (ps.is_object())
-        std::printf("  plant: %.1f ticks/s; adc_to_dac (at the plant) %s; deadline misses %s; schedule lateness %s\n",
-                    ps.value("cycles_per_s", NAN), ps.value("adc_to_dac", json()).dump().c_str(),
-                    ps.value("deadline_misses", json()).dump().c_str(), ps.value("schedule_lateness", json()).dump().c_str());
+        std::printf(
+            "  plant: %.1f ticks/s; adc_to_dac (at the plant) %s; deadline misses %s; schedule "
+            "lateness %s\n",
+            ps.value("cycles_per_s", NAN), ps.value("adc_to_dac", json()).dump().c_str(),
+            ps.value("deadline_misses", json()).dump().c_str(),
+            ps.value("schedule_lateness", json()).dump().c_str());
       const json cs = summary_of(rig.log("controller"));
       if (cs.is_object()) std::printf("  controller: %s\n", cs.dump().c_str());
     }
@@ -563,8 +624,14 @@ int main(int argc, char** argv) {
   // Summary against the targets.
   std::printf("\n== summary (figures only, nothing asserted)\n");
   if (dp.ok) std::printf("  ddsperf one-way median %.1f us, p99 %.1f us\n", dp.p50_us, dp.p99_us);
-  if (hp.ok) std::printf("  hasel::dds ping/pong (lockstep QoS, waitset) one-way median %.1f us, p99 %.1f us\n", hp.one_way_us.p50, hp.one_way_us.p99);
-  if (hp_listener.ok) std::printf("  hasel::dds ping/pong (lockstep QoS, listener) one-way median %.1f us, p99 %.1f us\n", hp_listener.one_way_us.p50, hp_listener.one_way_us.p99);
+  if (hp.ok)
+    std::printf(
+        "  hasel::dds ping/pong (lockstep QoS, waitset) one-way median %.1f us, p99 %.1f us\n",
+        hp.one_way_us.p50, hp.one_way_us.p99);
+  if (hp_listener.ok)
+    std::printf(
+        "  hasel::dds ping/pong (lockstep QoS, listener) one-way median %.1f us, p99 %.1f us\n",
+        hp_listener.one_way_us.p50, hp_listener.one_way_us.p99);
   if (!std::isnan(hop_p50_us)) {
     std::printf("  lockstep per-hop median %.1f us", hop_p50_us);
     if (dp.ok) std::printf(" = %.2fx the ddsperf median", hop_p50_us / dp.p50_us);
@@ -574,13 +641,16 @@ int main(int argc, char** argv) {
     std::printf("  lockstep cycle median %.1f us (%.0f cycles/s overall)\n", cycle_p50_us, cps);
     if (dp.ok) {
       const double target = 1.5 * kHops * dp.p50_us;
-      std::printf("  target 1: cycle <= 1.5 x %d hops x %.1f us = %.1f us: %s (%.2fx the target)\n", kHops, dp.p50_us,
-                  target, cycle_p50_us <= target ? "MET" : "NOT MET", cycle_p50_us / target);
+      std::printf("  target 1: cycle <= 1.5 x %d hops x %.1f us = %.1f us: %s (%.2fx the target)\n",
+                  kHops, dp.p50_us, target, cycle_p50_us <= target ? "MET" : "NOT MET",
+                  cycle_p50_us / target);
     }
   }
   if (!std::isnan(cps))
-    std::printf("  target 2: >= 5x real time at 1 kHz (5000 cycles/s): %.0f cycles/s = %.2fx: %s\n", cps, cps / 1000,
-                cps >= 5000 ? "MET" : "NOT MET");
-  if (rt.n) std::printf("  real time 1 kHz sensor -> DAC: p50 %.3f ms, p99 %.3f ms, max %.3f ms\n", rt.p50, rt.p99, rt.max);
+    std::printf("  target 2: >= 5x real time at 1 kHz (5000 cycles/s): %.0f cycles/s = %.2fx: %s\n",
+                cps, cps / 1000, cps >= 5000 ? "MET" : "NOT MET");
+  if (rt.n)
+    std::printf("  real time 1 kHz sensor -> DAC: p50 %.3f ms, p99 %.3f ms, max %.3f ms\n", rt.p50,
+                rt.p99, rt.max);
   return 0;
 }

@@ -12,6 +12,7 @@
 //   wall ratio = rig wall with / rig wall without
 //
 //   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 229]
+#include <httplib.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
@@ -25,7 +26,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <httplib.h>
 #include <regex>
 #include <sstream>
 #include <stdexcept>
@@ -95,7 +95,8 @@ double live_cpu_s(pid_t pid) {
   std::string line;
   std::getline(in, line);
   const auto close = line.rfind(')');  // the command name may hold spaces
-  if (close == std::string::npos) throw std::runtime_error("cannot read /proc/" + std::to_string(pid) + "/stat");
+  if (close == std::string::npos)
+    throw std::runtime_error("cannot read /proc/" + std::to_string(pid) + "/stat");
   std::istringstream rest(line.substr(close + 2));
   std::string field;
   unsigned long long utime = 0, stime = 0;
@@ -108,7 +109,8 @@ double live_cpu_s(pid_t pid) {
 
 struct RigRun {
   double cpu_s, wall_s, dash_cpu_s = 0;
-  double dash_cpu_during_s = 0;  // the dashboard's CPU while the rig ran (no start-up, no idle tail)
+  double dash_cpu_during_s =
+      0;  // the dashboard's CPU while the rig ran (no start-up, no idle tail)
   long events = 0;
 };
 
@@ -127,7 +129,8 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
     const auto t0 = Clock::now();
     std::string out;
     while (!std::regex_search(out = slurp(dash.log), m, url)) {
-      if (Clock::now() - t0 > std::chrono::seconds(30)) throw std::runtime_error("dashboard did not start: " + out);
+      if (Clock::now() - t0 > std::chrono::seconds(30))
+        throw std::runtime_error("dashboard did not start: " + out);
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     const int port = std::stoi(m[1]);
@@ -144,10 +147,11 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
   }
   const double dash_before = with_dashboard ? live_cpu_s(dash.pid) : 0.0;
   const auto t0 = Clock::now();
-  const Proc rig = spawn(hasel, {"rig", "--domain", domain, "--tag", tag, "--duration",
-                                 std::to_string(duration), "--run-dir", dir.string(), "--name",
-                                 "bench", "--progress", "0", "--overwrite"},
-                         (dir / "rig.log").string());
+  const Proc rig =
+      spawn(hasel,
+            {"rig", "--domain", domain, "--tag", tag, "--duration", std::to_string(duration),
+             "--run-dir", dir.string(), "--name", "bench", "--progress", "0", "--overwrite"},
+            (dir / "rig.log").string());
   const Done r = reap(rig);
   RigRun out{r.cpu_s, std::chrono::duration<double>(Clock::now() - t0).count()};
   if (with_dashboard) {
@@ -158,9 +162,11 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
     client.join();
     out.dash_cpu_s = d.cpu_s;
     out.events = events.load();
-    if (out.events == 0) throw std::runtime_error("the event-stream client received nothing: no measurement");
+    if (out.events == 0)
+      throw std::runtime_error("the event-stream client received nothing: no measurement");
   }
-  if (r.status != 0) throw std::runtime_error("hasel rig failed:\n" + slurp((dir / "rig.log").string()));
+  if (r.status != 0)
+    throw std::runtime_error("hasel rig failed:\n" + slurp((dir / "rig.log").string()));
   return out;
 }
 
@@ -177,32 +183,39 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
       return argv[++i];
     };
-    if (a == "--hasel") hasel = next();
-    else if (a == "--duration") duration = std::stod(next());
-    else if (a == "--pairs") pairs = std::stoi(next());
-    else if (a == "--domain") domain = next();
+    if (a == "--hasel")
+      hasel = next();
+    else if (a == "--duration")
+      duration = std::stod(next());
+    else if (a == "--pairs")
+      pairs = std::stoi(next());
+    else if (a == "--domain")
+      domain = next();
     else {
       std::fprintf(stderr, "bench_dashboard: unknown option %s\n", a.c_str());
       return 2;
     }
   }
   if (hasel.empty()) {
-    std::fprintf(stderr, "usage: bench_dashboard --hasel PATH [--duration S] [--pairs N] [--domain ID]\n");
+    std::fprintf(stderr,
+                 "usage: bench_dashboard --hasel PATH [--duration S] [--pairs N] [--domain ID]\n");
     return 2;
   }
-  const fs::path dir = fs::temp_directory_path() / ("hasel_bench_dashboard-" + std::to_string(getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("hasel_bench_dashboard-" + std::to_string(getpid()));
   fs::create_directories(dir);
   const std::string tag = "bench-dash-" + std::to_string(getpid());
   std::vector<double> overhead, share, share_during, wall;
-  std::printf("bench_dashboard: lockstep rig, %.1f s of the Fig. 8 scenario, %d pairs\n", duration, pairs);
+  std::printf("bench_dashboard: lockstep rig, %.1f s of the Fig. 8 scenario, %d pairs\n", duration,
+              pairs);
   std::printf("%5s %12s %12s %12s %12s %10s %10s %8s\n", "pair", "rig CPU off", "rig CPU on",
               "dash CPU", "dash in run", "wall off", "wall on", "events");
   try {
     for (int p = 0; p < pairs; ++p) {
       const RigRun off = run_rig(hasel, dir, domain, tag, duration, false);
       const RigRun on = run_rig(hasel, dir, domain, tag, duration, true);
-      std::printf("%5d %11.3fs %11.3fs %11.3fs %11.3fs %9.2fs %9.2fs %8ld\n", p, off.cpu_s, on.cpu_s,
-                  on.dash_cpu_s, on.dash_cpu_during_s, off.wall_s, on.wall_s, on.events);
+      std::printf("%5d %11.3fs %11.3fs %11.3fs %11.3fs %9.2fs %9.2fs %8ld\n", p, off.cpu_s,
+                  on.cpu_s, on.dash_cpu_s, on.dash_cpu_during_s, off.wall_s, on.wall_s, on.events);
       overhead.push_back((on.cpu_s + on.dash_cpu_s) / off.cpu_s - 1);
       share.push_back(on.dash_cpu_s / on.cpu_s);
       share_during.push_back(on.dash_cpu_during_s / on.cpu_s);
@@ -213,9 +226,12 @@ int main(int argc, char** argv) {
     return 1;
   }
   fs::remove_all(dir);
-  std::printf("median CPU overhead (rig on + dashboard) / rig off - 1: %+.1f %%\n", 100 * median(overhead));
-  std::printf("median dashboard CPU / rig CPU:                         %.1f %%\n", 100 * median(share));
-  std::printf("median dashboard CPU during the run / rig CPU:           %.1f %%\n", 100 * median(share_during));
+  std::printf("median CPU overhead (rig on + dashboard) / rig off - 1: %+.1f %%\n",
+              100 * median(overhead));
+  std::printf("median dashboard CPU / rig CPU:                         %.1f %%\n",
+              100 * median(share));
+  std::printf("median dashboard CPU during the run / rig CPU:           %.1f %%\n",
+              100 * median(share_during));
   std::printf("median wall time ratio on / off:                        %.3f\n", median(wall));
   return 0;
 }

@@ -1,10 +1,10 @@
 #include "dashboard.hpp"
 
+#include <httplib.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
-#include <httplib.h>
 #include <mutex>
 #include <stdexcept>
 #include <thread>
@@ -23,7 +23,8 @@ namespace {
 constexpr const char* kHost = "127.0.0.1";  // never any other address
 
 int64_t mono_ns() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
+      .count();
 }
 
 }  // namespace
@@ -68,10 +69,14 @@ struct Dashboard::Impl {
       });
     }
     server.Get("/api/info", [this](const httplib::Request&, httplib::Response& res) {
-      const json j = {{"domain", opts.tap.domain},          {"tag", opts.tap.tag},
-                      {"partitions", opts.tap.partitions},  {"update_hz", opts.update_hz},
-                      {"decimation_s", opts.live.decimation_s}, {"capacity", opts.live.capacity},
-                      {"recording", opts.recording},        {"pid", static_cast<long>(getpid())}};
+      const json j = {{"domain", opts.tap.domain},
+                      {"tag", opts.tap.tag},
+                      {"partitions", opts.tap.partitions},
+                      {"update_hz", opts.update_hz},
+                      {"decimation_s", opts.live.decimation_s},
+                      {"capacity", opts.live.capacity},
+                      {"recording", opts.recording},
+                      {"pid", static_cast<long>(getpid())}};
       res.set_content(j.dump(), "application/json");
     });
     server.Get("/api/state", [this](const httplib::Request&, httplib::Response& res) {

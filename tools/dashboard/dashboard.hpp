@@ -26,10 +26,10 @@ struct DashboardOptions {
   observe::TapOptions tap;
   observe::LiveConfig live;
   int port = 0;
-  std::string web_dir;       // "" = default_web_dir()
-  double update_hz = 30;     // SSE events per second per client
-  double poll_ms = 20;       // how often the tap is drained
-  std::string recording;     // a recording being written: its losses are shown (optional)
+  std::string web_dir;    // "" = default_web_dir()
+  double update_hz = 30;  // SSE events per second per client
+  double poll_ms = 20;    // how often the tap is drained
+  std::string recording;  // a recording being written: its losses are shown (optional)
 };
 
 // <directory of the running executable>/web, where the build puts the bundled page.

@@ -51,10 +51,13 @@ struct FoxgloveBridge::Impl {
       clients.erase(h);
     });
     server.set_message_handler([this](Hdl h, Server::message_ptr m) { on_message(h, m); });
-    asio::ip::tcp::endpoint ep(asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(o.port));
+    asio::ip::tcp::endpoint ep(asio::ip::make_address("127.0.0.1"),
+                               static_cast<unsigned short>(o.port));
     websocketpp::lib::error_code ec;
     server.listen(ep, ec);
-    if (ec) throw std::runtime_error("foxglove: cannot listen on 127.0.0.1:" + std::to_string(o.port) + ": " + ec.message());
+    if (ec)
+      throw std::runtime_error("foxglove: cannot listen on 127.0.0.1:" + std::to_string(o.port) +
+                               ": " + ec.message());
     server.start_accept(ec);
     if (ec) throw std::runtime_error("foxglove: accept: " + ec.message());
     asio::error_code aec;
@@ -63,7 +66,8 @@ struct FoxgloveBridge::Impl {
     json chans = json::array();
     const auto& schemas = recording::rig_topic_schemas();
     for (std::size_t t = 0; t < schemas.size(); ++t) {
-      if (!o.tap.topics.empty() && std::find(o.tap.topics.begin(), o.tap.topics.end(), t) == o.tap.topics.end())
+      if (!o.tap.topics.empty() &&
+          std::find(o.tap.topics.begin(), o.tap.topics.end(), t) == o.tap.topics.end())
         continue;
       chans.push_back({{"id", channel_id(t)},
                        {"topic", schemas[t].topic},
@@ -98,7 +102,8 @@ struct FoxgloveBridge::Impl {
     auto& subs = clients[h];
     const std::string op = j.value("op", "");
     if (op == "subscribe" && j.contains("subscriptions")) {
-      for (const auto& s : j["subscriptions"]) subs[s.value("channelId", 0u)].insert(s.value("id", 0u));
+      for (const auto& s : j["subscriptions"])
+        subs[s.value("channelId", 0u)].insert(s.value("id", 0u));
     } else if (op == "unsubscribe" && j.contains("subscriptionIds")) {
       for (const auto& id : j["subscriptionIds"]) {
         for (auto& [ch, ids] : subs) ids.erase(id.get<uint32_t>());
@@ -146,7 +151,8 @@ struct FoxgloveBridge::Impl {
   std::atomic<uint64_t> sent{0};
 };
 
-FoxgloveBridge::FoxgloveBridge(const FoxgloveOptions& options) : impl_(std::make_unique<Impl>(options)) {}
+FoxgloveBridge::FoxgloveBridge(const FoxgloveOptions& options)
+    : impl_(std::make_unique<Impl>(options)) {}
 FoxgloveBridge::~FoxgloveBridge() = default;
 int FoxgloveBridge::port() const { return impl_->bound_port; }
 std::string FoxgloveBridge::url() const { return "ws://127.0.0.1:" + std::to_string(port()); }
@@ -165,7 +171,8 @@ void FoxgloveBridge::run(const std::atomic<bool>& stop) {
     websocketpp::lib::error_code ec;
     d.server.stop_listening(ec);
     std::lock_guard<std::mutex> lock(d.mutex);
-    for (auto& [h, subs] : d.clients) d.server.close(h, websocketpp::close::status::going_away, "stopping", ec);
+    for (auto& [h, subs] : d.clients)
+      d.server.close(h, websocketpp::close::status::going_away, "stopping", ec);
   });
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   d.server.stop();

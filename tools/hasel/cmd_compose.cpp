@@ -75,7 +75,8 @@ int run_compose(const ComposeArgs& a) {
     const std::string file = deploy::find_deployment(n, root);
     const deploy::Deployment d = deploy::load_deployment(file);
     deploy::Overrides o;
-    if (d.security == deploy::SecurityMode::kRequired) o.security_dir = deploy::ComposeOptions{}.security_mount;
+    if (d.security == deploy::SecurityMode::kRequired)
+      o.security_dir = deploy::ComposeOptions{}.security_mount;
     const deploy::Plan plan = deploy::make_plan(d, root, o);
     if (a.output == "-") {
       deploy::ComposeOptions opt;
@@ -126,7 +127,9 @@ void register_compose(CLI::App& app) {
                 "write nothing; exit 1 if a committed file is stale or missing");
   sub->add_option("-o,--output", a->output,
                   "compose file to write ('-' = stdout); cyclonedds.xml goes beside it");
-  sub->add_option("--root", a->root, "data root holding deploy/ ($HASEL_DATA_DIR, else beside hasel)")->capture_default_str();
+  sub->add_option("--root", a->root,
+                  "data root holding deploy/ ($HASEL_DATA_DIR, else beside hasel)")
+      ->capture_default_str();
   sub->callback([a] {
     const int rc = run_compose(*a);
     if (rc != 0) {

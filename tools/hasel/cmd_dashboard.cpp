@@ -6,8 +6,8 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <stdexcept>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <thread>
 #include <vector>
@@ -67,22 +67,31 @@ void run_dashboard(const DashboardArgs& a) {
 void register_dashboard(CLI::App& app) {
   auto a = std::make_shared<DashboardArgs>();
   auto* sub = app.add_subcommand(
-      "dashboard", "live view of a running rig in the browser (read-only DDS participant, serves "
-                   "http://127.0.0.1:PORT/)");
-  sub->add_option("--domain", a->domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+      "dashboard",
+      "live view of a running rig in the browser (read-only DDS participant, serves "
+      "http://127.0.0.1:PORT/)");
+  sub->add_option("--domain", a->domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
   sub->add_option("--tag", a->tag, "discovery tag of the rig (hasel rig prints it)");
   sub->add_option("--partition", a->partitions,
                   "deployment partition(s) of device/simulation topics (sim, rig, shadow)")
       ->capture_default_str();
   sub->add_option("--port", a->port, "TCP port on 127.0.0.1 (0 = any free one)")
-      ->capture_default_str()->check(CLI::Range(0, 65535));
-  sub->add_option("--web-dir", a->web_dir, "folder of the bundled page (default: web/ beside hasel)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 65535));
+  sub->add_option("--web-dir", a->web_dir,
+                  "folder of the bundled page (default: web/ beside hasel)")
       ->check(CLI::ExistingDirectory);
-  sub->add_option("--recording", a->recording, "recording being written (shows the recorder's losses)");
+  sub->add_option("--recording", a->recording,
+                  "recording being written (shows the recorder's losses)");
   sub->add_option("--rate", a->update_hz, "updates per second pushed to the page")
-      ->capture_default_str()->check(CLI::Range(1.0, 200.0));
-  sub->add_option("--decimation-ms", a->decimation_ms, "one plotted point per this much sample time [ms]")
-      ->capture_default_str()->check(CLI::Range(0.0, 10000.0));
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 200.0));
+  sub->add_option("--decimation-ms", a->decimation_ms,
+                  "one plotted point per this much sample time [ms]")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 10000.0));
   sub->add_option("--duration", a->duration_s, "stop after this many seconds (0 = until Ctrl-C)")
       ->check(CLI::NonNegativeNumber);
   sub->callback([a] { run_dashboard(*a); });
@@ -139,14 +148,19 @@ void register_foxglove(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   auto* sub = app.add_subcommand(
-      "foxglove", "Foxglove WebSocket server (ws://127.0.0.1:PORT) of a running rig for Foxglove "
-                  "Studio / PlotJuggler (read-only DDS participant)");
-  sub->add_option("--domain", a->domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+      "foxglove",
+      "Foxglove WebSocket server (ws://127.0.0.1:PORT) of a running rig for Foxglove "
+      "Studio / PlotJuggler (read-only DDS participant)");
+  sub->add_option("--domain", a->domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
   sub->add_option("--tag", a->tag, "discovery tag of the rig (hasel rig prints it)");
-  sub->add_option("--partition", a->partitions, "deployment partition(s) of device/simulation topics")
+  sub->add_option("--partition", a->partitions,
+                  "deployment partition(s) of device/simulation topics")
       ->capture_default_str();
   sub->add_option("--port", a->port, "TCP port on 127.0.0.1 (0 = any free one)")
-      ->capture_default_str()->check(CLI::Range(0, 65535));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 65535));
   sub->add_option("--duration", a->duration_s, "stop after this many seconds (0 = until Ctrl-C)")
       ->check(CLI::NonNegativeNumber);
   sub->callback([a] {
@@ -157,8 +171,8 @@ void register_foxglove(CLI::App& app) {
     o.port = a->port;
     const deploy::StopSignals signals;
     dashboard::FoxgloveBridge b(o);
-    std::printf("foxglove: %s  (domain %d%s, read-only; Ctrl-C stops)\n", b.url().c_str(), a->domain,
-                a->tag.empty() ? "" : (", tag " + a->tag).c_str());
+    std::printf("foxglove: %s  (domain %d%s, read-only; Ctrl-C stops)\n", b.url().c_str(),
+                a->domain, a->tag.empty() ? "" : (", tag " + a->tag).c_str());
     std::fflush(stdout);
     std::atomic<bool> stop{false};
     std::thread watch([&] {
@@ -171,7 +185,8 @@ void register_foxglove(CLI::App& app) {
     });
     b.run(stop);
     watch.join();
-    std::printf("foxglove: stopped after %llu messages sent\n", static_cast<unsigned long long>(b.sent()));
+    std::printf("foxglove: stopped after %llu messages sent\n",
+                static_cast<unsigned long long>(b.sent()));
   });
 }
 

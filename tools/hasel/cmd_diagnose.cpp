@@ -1,6 +1,7 @@
 // hasel diagnose: simulate the model with each experiment's measured voltage, locate where the
 // residuals sit, name the catalogue effect that explains them, write the augmented model file and
-// a report (report.json, report.md, one figure per experiment: PNG + SVG; --no-plot: none). Method: common/discrepancy/README.md.
+// a report (report.json, report.md, one figure per experiment: PNG + SVG; --no-plot: none). Method:
+// common/discrepancy/README.md.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -11,10 +12,10 @@
 #include <stdexcept>
 
 #include "commands.hpp"
-#include "option_checks.hpp"
 #include "hasel/discrepancy/diagnose.hpp"
 #include "hasel/identify/experiment_data.hpp"
 #include "hasel/model/model_file.hpp"
+#include "option_checks.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -50,7 +51,8 @@ void run_diagnose(const DiagnoseArgs& a) {
   po.t_end_s = a.t_end_s;
   std::vector<identify::PreparedExperiment> fit, hold;
   std::map<std::string, std::vector<discrepancy::LoadEvent>> loads;
-  auto load = [&](const std::string& path, std::vector<identify::PreparedExperiment>& into, const char* role) {
+  auto load = [&](const std::string& path, std::vector<identify::PreparedExperiment>& into,
+                  const char* role) {
     io::Experiment raw;
     try {
       raw = io::read_experiment(path);
@@ -61,10 +63,11 @@ void run_diagnose(const DiagnoseArgs& a) {
     const auto& e = into.back();
     const auto ev = discrepancy::load_events(raw);
     if (!ev.empty()) loads[e.source] = ev;
-    std::printf("%s (%s): %zu samples at %.0f Hz, m = %.3f kg, %zu native laser samples masked, "
-                "noise q %.2g m, i %.2g A, %zu load changes\n",
-                path.c_str(), role, e.size(), 1.0 / e.dt_s, e.mass_kg, e.native_masked, e.sigma_q_m,
-                e.sigma_i_A, ev.size());
+    std::printf(
+        "%s (%s): %zu samples at %.0f Hz, m = %.3f kg, %zu native laser samples masked, "
+        "noise q %.2g m, i %.2g A, %zu load changes\n",
+        path.c_str(), role, e.size(), 1.0 / e.dt_s, e.mass_kg, e.native_masked, e.sigma_q_m,
+        e.sigma_i_A, ev.size());
     std::fflush(stdout);
   };
   for (const auto& p : a.data) load(p, fit, "fit");
@@ -72,7 +75,8 @@ void run_diagnose(const DiagnoseArgs& a) {
   discrepancy::DiagnoseOptions o;
   o.use_current = !a.no_current;
   for (const auto& n : split_items(a.refit)) o.refit_nominal.push_back(identify::parse_param(n));
-  for (const auto& n : split_items(a.candidates)) o.candidates.push_back(discrepancy::parse_effect(n));
+  for (const auto& n : split_items(a.candidates))
+    o.candidates.push_back(discrepancy::parse_effect(n));
   o.load_events = loads;
   o.fit_rate.rate_Hz = a.fit_rate_Hz;
   o.max_rounds = a.rounds;
@@ -117,38 +121,60 @@ void run_diagnose(const DiagnoseArgs& a) {
 void register_diagnose(CLI::App& app) {
   auto a = std::make_shared<DiagnoseArgs>();
   auto* sub = app.add_subcommand("diagnose", "locate, name and add a model discrepancy");
-  sub->add_option("--model,-m", a->model_path, "model file (its effects are the baseline)")->required()->check(CLI::ExistingFile);
+  sub->add_option("--model,-m", a->model_path, "model file (its effects are the baseline)")
+      ->required()
+      ->check(CLI::ExistingFile);
   sub->add_option("--data,-d", a->data, "experiment CSV to fit (repeat)")->required();
   sub->add_option("--holdout", a->holdout, "held-out experiment CSV for validation (repeat)");
   sub->add_option("--out,-o", a->out, "output directory")->required();
-  sub->add_option("--mass", a->mass_kg, "load mass [kg] (default: .meta.json)")->check(checks::kPositive);
-  sub->add_option("--rate", a->rate_Hz, "load: block-average to at most this rate [Hz] (0: native, default)")->check(checks::kNonNegative);
-  sub->add_option("--fit-rate", a->fit_rate_Hz,
-                  "fit at most this rate [Hz] (0: chosen per record and validated on the nominal model; "
-                  "-1: the loaded rate)")
+  sub->add_option("--mass", a->mass_kg, "load mass [kg] (default: .meta.json)")
+      ->check(checks::kPositive);
+  sub->add_option("--rate", a->rate_Hz,
+                  "load: block-average to at most this rate [Hz] (0: native, default)")
+      ->check(checks::kNonNegative);
+  sub->add_option(
+         "--fit-rate", a->fit_rate_Hz,
+         "fit at most this rate [Hz] (0: chosen per record and validated on the nominal model; "
+         "-1: the loaded rate)")
       ->check(checks::kFitRate);
-  sub->add_option("--t-begin", a->t_begin_s, "use samples from this time [s]")->check(checks::kNonNegative);
-  sub->add_option("--t-end", a->t_end_s, "use samples before this time [s]")->check(checks::kPositive);
+  sub->add_option("--t-begin", a->t_begin_s, "use samples from this time [s]")
+      ->check(checks::kNonNegative);
+  sub->add_option("--t-end", a->t_end_s, "use samples before this time [s]")
+      ->check(checks::kPositive);
   sub->add_option("--refit", a->refit, "nominal parameters refitted with each effect (comma list)");
   sub->add_option("--candidates", a->candidates, "effects to try (comma list; default: all)");
-  sub->add_option("--rounds", a->rounds, "rounds (a second round looks for a second effect)")->check(CLI::Range(1, 10));
-  sub->add_option("--max-iterations", a->max_iterations, "per candidate fit and start")->check(CLI::Range(1, 100000));
-  sub->add_option("--substeps", a->substeps, "integrator steps per sample")->check(CLI::Range(1, 1000));
+  sub->add_option("--rounds", a->rounds, "rounds (a second round looks for a second effect)")
+      ->check(CLI::Range(1, 10));
+  sub->add_option("--max-iterations", a->max_iterations, "per candidate fit and start")
+      ->check(CLI::Range(1, 100000));
+  sub->add_option("--substeps", a->substeps, "integrator steps per sample")
+      ->check(CLI::Range(1, 1000));
   sub->add_option("--threads", a->threads, "threads for Ceres")->check(CLI::Range(1, 256));
-  sub->add_option("--tolerance-q", a->tolerance_q_m,
-                  "an effect is named only if it changes the stroke prediction by more than this rms [m] "
-                  "(or the current by --tolerance-i)")->capture_default_str()->check(CLI::NonNegativeNumber);
+  sub->add_option(
+         "--tolerance-q", a->tolerance_q_m,
+         "an effect is named only if it changes the stroke prediction by more than this rms [m] "
+         "(or the current by --tolerance-i)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--tolerance-i", a->tolerance_i_A, "the same for the current [A]")
-      ->capture_default_str()->check(CLI::NonNegativeNumber);
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--min-contribution", a->min_contribution_sigma,
-                  "and by more than this many noise sigmas rms")->capture_default_str()->check(CLI::NonNegativeNumber);
+                  "and by more than this many noise sigmas rms")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   sub->add_option("--max-rel-se", a->max_rel_se,
-                  "never named with a relative standard error above this")->capture_default_str()->check(CLI::PositiveNumber);
+                  "never named with a relative standard error above this")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   sub->add_option("--vote-share", a->vote_share,
-                  "share of a channel's excess chi2 a candidate must remove to count as explaining it (channel vote)")
+                  "share of a channel's excess chi2 a candidate must remove to count as explaining "
+                  "it (channel vote)")
       ->check(CLI::Range(0.01, 1.0));
-  sub->add_flag("--no-channel-vote", a->no_channel_vote, "rank by the joint score only (no per-channel vote)");
-  sub->add_flag("--no-current", a->no_current, "fit and test the stroke only (untrusted current monitor)");
+  sub->add_flag("--no-channel-vote", a->no_channel_vote,
+                "rank by the joint score only (no per-channel vote)");
+  sub->add_flag("--no-current", a->no_current,
+                "fit and test the stroke only (untrusted current monitor)");
   sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
   sub->add_flag("--no-plot", a->no_plot, "do not draw the figures");
   sub->callback([a] { run_diagnose(*a); });

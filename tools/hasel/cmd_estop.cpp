@@ -49,17 +49,20 @@ void run_estop(const EStopArgs& a) {
   dds::Topic<msg::EStop> es_t(pp);
   dds::DataWriter<msg::EStop> es_w(pp, es_t);
   dds::Topic<msg::AmplifierStatus> st_t(pp);
-  dds::DataReader<msg::AmplifierStatus> st_r(pp, st_t, dds::recorder_reader_qos(dds::Profile::kStatus));
+  dds::DataReader<msg::AmplifierStatus> st_r(pp, st_t,
+                                             dds::recorder_reader_qos(dds::Profile::kStatus));
   const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(a.timeout_s * 1000));
   if (!es_w.wait_for_readers(1, timeout)) {
-    throw std::runtime_error("no EStop reader (amplifier_output) on domain " + std::to_string(a.domain) +
-                             (a.tag.empty() ? "" : " tag " + a.tag) + " within --timeout " +
-                             std::to_string(a.timeout_s) + " s: nothing was stopped");
+    throw std::runtime_error("no EStop reader (amplifier_output) on domain " +
+                             std::to_string(a.domain) + (a.tag.empty() ? "" : " tag " + a.tag) +
+                             " within --timeout " + std::to_string(a.timeout_s) +
+                             " s: nothing was stopped");
   }
   msg::EStop e{};
   e.seq = 0;
   const int64_t now = std::chrono::duration_cast<std::chrono::nanoseconds>(
-                          std::chrono::system_clock::now().time_since_epoch()).count();
+                          std::chrono::system_clock::now().time_since_epoch())
+                          .count();
   e.sample_time_ns = e.source_time_ns = now;
   const std::string source = "operator-" + user_name();
   dds::set_string_truncated(e.source, source);
@@ -67,13 +70,15 @@ void run_estop(const EStopArgs& a) {
   e.latched = !a.release;
   dds::set_string_truncated(e.reason, a.reason);
   es_w.write(e);
-  const dds_return_t rc = dds_wait_for_acks(es_w.handle(), DDS_SECS(static_cast<int64_t>(a.timeout_s)));
+  const dds_return_t rc =
+      dds_wait_for_acks(es_w.handle(), DDS_SECS(static_cast<int64_t>(a.timeout_s)));
   if (rc != DDS_RETCODE_OK) {
     throw std::runtime_error("the EStop sample was not acknowledged by every amplifier within " +
                              std::to_string(a.timeout_s) + " s (" + dds_strretcode(rc) + ")");
   }
   std::cout << (a.release ? "released" : "e-stop") << " from " << source << " for "
-            << (a.actuator < 0 ? std::string("all actuators") : "actuator " + std::to_string(a.actuator))
+            << (a.actuator < 0 ? std::string("all actuators")
+                               : "actuator " + std::to_string(a.actuator))
             << ": acknowledged by " << es_w.matched_readers() << " reader(s)\n";
   if (a.release) return;
   // What the amplifiers say (their status is decimated: give them a moment).
@@ -85,8 +90,10 @@ void run_estop(const EStopArgs& a) {
   }
   for (const auto& [id, s] : last) {
     std::cout << "  actuator " << id << ": "
-              << (s.state == hasel_AMPLIFIER_ESTOP ? "ESTOP" : s.state == hasel_AMPLIFIER_ACTIVE ? "ACTIVE"
-                  : s.state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG" : "INACTIVE")
+              << (s.state == hasel_AMPLIFIER_ESTOP      ? "ESTOP"
+                  : s.state == hasel_AMPLIFIER_ACTIVE   ? "ACTIVE"
+                  : s.state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG"
+                                                        : "INACTIVE")
               << ", output " << s.output_V << " V (" << dds::get_string(s.reason) << ")\n";
   }
 }
@@ -95,14 +102,19 @@ void run_estop(const EStopArgs& a) {
 
 void register_estop(CLI::App& app) {
   auto a = std::make_shared<EStopArgs>();
-  auto* sub = app.add_subcommand("estop", "Operator e-stop: latch every (or one) amplifier output at 0 V.");
+  auto* sub =
+      app.add_subcommand("estop", "Operator e-stop: latch every (or one) amplifier output at 0 V.");
   sub->add_option("--domain", a->domain, "DDS domain id of the deployment")->default_val(0);
   sub->add_option("--tag", a->tag, "discovery tag of the deployment [A-Za-z0-9_.-]");
-  sub->add_option("--actuator", a->actuator, "only this actuator (default: all)")->check(CLI::NonNegativeNumber);
-  sub->add_flag("--release", a->release, "clear this operator's latch on the topic (does not re-arm)");
+  sub->add_option("--actuator", a->actuator, "only this actuator (default: all)")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_flag("--release", a->release,
+                "clear this operator's latch on the topic (does not re-arm)");
   sub->add_option("--reason", a->reason, "reason in the EStop sample");
-  sub->add_option("--timeout", a->timeout_s, "seconds to wait for the amplifiers")->check(CLI::PositiveNumber);
-  sub->add_option("--security", a->security_dir, "security folder of `hasel security init` (operator identity)");
+  sub->add_option("--timeout", a->timeout_s, "seconds to wait for the amplifiers")
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--security", a->security_dir,
+                  "security folder of `hasel security init` (operator identity)");
   sub->callback([a] { run_estop(*a); });
 }
 

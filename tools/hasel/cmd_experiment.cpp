@@ -10,10 +10,10 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "option_checks.hpp"
 #include "hasel/control/config_files.hpp"
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "option_checks.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -125,8 +125,10 @@ void register_experiment(CLI::App& app) {
   sub->add_option("--controller,-c", a->controllers,
                   "controller file(s) (default: the scenario's list)");
   sub->add_option("--out-dir,-o", a->out_dir, "folder for the CSVs");
-  sub->add_option("--mass-scale", a->mass_scale, "plant load mass x this (robustness)")->check(checks::kPositive);
-  sub->add_option("--stiffness-scale", a->stiffness_scale, "plant spring stiffness x this")->check(checks::kPositive);
+  sub->add_option("--mass-scale", a->mass_scale, "plant load mass x this (robustness)")
+      ->check(checks::kPositive);
+  sub->add_option("--stiffness-scale", a->stiffness_scale, "plant spring stiffness x this")
+      ->check(checks::kPositive);
   sub->add_option("--q-noise", a->q_noise_m, "laser noise sigma [m]")->check(checks::kNonNegative);
   sub->add_flag("--no-csv", a->no_csv, "do not write CSVs (nor figures)");
   sub->add_flag("--no-plot", a->no_plot, "do not draw the figures");

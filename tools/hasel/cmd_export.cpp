@@ -8,10 +8,10 @@
 #include <string>
 
 #include "commands.hpp"
-#include "option_checks.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/observe/mcap.hpp"
 #include "hasel/recording/export.hpp"
+#include "option_checks.hpp"
 
 namespace hasel::cli {
 
@@ -41,15 +41,17 @@ void register_export(CLI::App& app) {
                   "partition of a shadow twin (plant_simulator device \"shadow\"): adds q_sim_m, "
                   "i_sim_A, v_sim_V, Q_sim_C beside the measured q_m, i_A");
   sub->add_option("--format", args->format, "csv (experiment CSV) or mcap (every topic)")
-      ->capture_default_str()->check(CLI::IsMember({"csv", "mcap"}));
+      ->capture_default_str()
+      ->check(CLI::IsMember({"csv", "mcap"}));
   sub->add_option("--compression", args->compression, "MCAP chunk compression: zstd, lz4, none")
-      ->capture_default_str()->check(CLI::IsMember({"zstd", "lz4", "none"}));
+      ->capture_default_str()
+      ->check(CLI::IsMember({"zstd", "lz4", "none"}));
   sub->callback([args] {
     if (args->format == "mcap") {
       const auto r = observe::export_mcap(args->recording, args->out,
                                           observe::mcap_compression_from_name(args->compression));
-      std::printf("%s: %zu messages on %zu channels in %zu %s chunks\n", args->out.c_str(), r.messages,
-                  r.channels, r.chunks, args->compression.c_str());
+      std::printf("%s: %zu messages on %zu channels in %zu %s chunks\n", args->out.c_str(),
+                  r.messages, r.channels, r.chunks, args->compression.c_str());
       return;
     }
     recording::ExportOptions o;
@@ -60,9 +62,10 @@ void register_export(CLI::App& app) {
     const recording::ExportResult r = recording::export_experiment(args->recording, o);
     for (const std::string& w : r.warnings) std::fprintf(stderr, "warning: %s\n", w.c_str());
     io::write_experiment(r.experiment, args->out);
-    std::printf("%s: %zu rows of actuator %u (v_V from %s", args->out.c_str(),
-                r.experiment.rows(), r.actuator, r.v_source.c_str());
-    if (r.dropped_leading) std::printf("; %zu leading rows before the first voltage skipped", r.dropped_leading);
+    std::printf("%s: %zu rows of actuator %u (v_V from %s", args->out.c_str(), r.experiment.rows(),
+                r.actuator, r.v_source.c_str());
+    if (r.dropped_leading)
+      std::printf("; %zu leading rows before the first voltage skipped", r.dropped_leading);
     if (!args->shadow.empty()) std::printf("; shadow twin from partition %s", args->shadow.c_str());
     std::printf(")\n");
   });

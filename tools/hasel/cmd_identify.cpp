@@ -5,8 +5,8 @@
 // Method: common/identify/README.md.
 #include <chrono>
 #include <cmath>
-#include <filesystem>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -14,9 +14,9 @@
 #include <stdexcept>
 
 #include "commands.hpp"
-#include "plot_figures.hpp"
 #include "hasel/identify/identify.hpp"
 #include "hasel/model/model_file.hpp"
+#include "plot_figures.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -82,15 +82,17 @@ const CLI::Validator kFinite(
     "FINITE");
 
 void print_prepared(const std::string& path, const identify::PreparedExperiment& e) {
-  std::printf("%s: %zu samples at %.0f Hz (decimated x%d), m = %.3f kg, %zu native laser samples "
-              "masked, noise q %.2g m, i %.2g A, current offset %.3g A\n",
-              path.c_str(), e.size(), 1.0 / e.dt_s, e.decimation, e.mass_kg, e.native_masked,
-              e.sigma_q_m, e.sigma_i_A, e.current_offset_A);
-  std::printf("  voltage monitor offset %.3g V%s; q baseline at rest (%zu samples) %.4g mm + "
-              "%.4g um/s (t - t0); current peak %.3g mA\n",
-              e.voltage_offset_V, e.has_voltage_command ? " (subtracted)" : " (no v_cmd_V column)",
-              e.baseline_samples, e.baseline_offset_m * 1e3, e.baseline_rate_m_per_s * 1e6,
-              e.current_peak_A * 1e3);
+  std::printf(
+      "%s: %zu samples at %.0f Hz (decimated x%d), m = %.3f kg, %zu native laser samples "
+      "masked, noise q %.2g m, i %.2g A, current offset %.3g A\n",
+      path.c_str(), e.size(), 1.0 / e.dt_s, e.decimation, e.mass_kg, e.native_masked, e.sigma_q_m,
+      e.sigma_i_A, e.current_offset_A);
+  std::printf(
+      "  voltage monitor offset %.3g V%s; q baseline at rest (%zu samples) %.4g mm + "
+      "%.4g um/s (t - t0); current peak %.3g mA\n",
+      e.voltage_offset_V, e.has_voltage_command ? " (subtracted)" : " (no v_cmd_V column)",
+      e.baseline_samples, e.baseline_offset_m * 1e3, e.baseline_rate_m_per_s * 1e6,
+      e.current_peak_A * 1e3);
 }
 
 void run_identify(const IdentifyArgs& a) {
@@ -102,8 +104,10 @@ void run_identify(const IdentifyArgs& a) {
   po.t_end_s = a.t_end_s;
   identify::IdentifyOptions o;
   identify::ParamSpecs specs = identify::default_specs(mf.params);
-  for (const auto& n : split_list(a.free)) specs[static_cast<std::size_t>(identify::parse_param(n))].free = true;
-  for (const auto& n : split_list(a.fix)) specs[static_cast<std::size_t>(identify::parse_param(n))].free = false;
+  for (const auto& n : split_list(a.free))
+    specs[static_cast<std::size_t>(identify::parse_param(n))].free = true;
+  for (const auto& n : split_list(a.fix))
+    specs[static_cast<std::size_t>(identify::parse_param(n))].free = false;
   for (const auto& b : a.bounds) {
     const auto eq = b.find('='), colon = b.find(':');
     if (eq == std::string::npos || colon == std::string::npos || colon < eq)
@@ -114,7 +118,8 @@ void run_identify(const IdentifyArgs& a) {
     sp.lower = lo.empty() ? -INFINITY : bound_number(b, lo);
     sp.upper = hi.empty() ? INFINITY : bound_number(b, hi);
     if (!(sp.lower < sp.upper))
-      throw std::runtime_error("--bound '" + b + "': the lower bound must be below the upper bound");
+      throw std::runtime_error("--bound '" + b +
+                               "': the lower bound must be below the upper bound");
   }
   std::vector<identify::PreparedExperiment> exps;
   for (const auto& path : a.data) {
@@ -135,8 +140,10 @@ void run_identify(const IdentifyArgs& a) {
   o.force_stage = !a.no_force;
   o.output_error_stage = !a.no_output_error;
   o.fit_current = a.fit_current;
-  if (a.charge == "current") o.charge = identify::ChargeSource::kCurrent;
-  else if (a.charge != "voltage") throw std::runtime_error("--charge must be voltage or current");
+  if (a.charge == "current")
+    o.charge = identify::ChargeSource::kCurrent;
+  else if (a.charge != "voltage")
+    throw std::runtime_error("--charge must be voltage or current");
   o.starts = a.starts;
   o.seed = a.seed;
   o.max_iterations = a.max_iterations;
@@ -162,10 +169,12 @@ void run_identify(const IdentifyArgs& a) {
   for (const auto& st : res.stages)
     std::printf("  %-20s starts %d  iterations %3d  cost %.6g -> %.6g  %.2f s\n", st.name.c_str(),
                 st.starts, st.iterations, st.initial_cost, st.final_cost, st.time_s);
-  std::printf("\nestimates (standard errors scaled by max(1, chi2_red = %.3g) x autocorrelation "
-              "time %.3g):\n",
-              res.chi2_reduced, res.autocorrelation_time);
-  std::printf("  %-20s %14s %14s %12s  %s\n", "parameter", "start", "estimate", "+- std err", "note");
+  std::printf(
+      "\nestimates (standard errors scaled by max(1, chi2_red = %.3g) x autocorrelation "
+      "time %.3g):\n",
+      res.chi2_reduced, res.autocorrelation_time);
+  std::printf("  %-20s %14s %14s %12s  %s\n", "parameter", "start", "estimate", "+- std err",
+              "note");
   for (const auto& pe : res.estimates) {
     if (!pe.free) continue;
     std::printf("  %-20s % 14.6g % 14.6g %12.3g  %s\n", pe.name.c_str(), pe.start, pe.value,
@@ -176,7 +185,8 @@ void run_identify(const IdentifyArgs& a) {
                 100 * a.max_relative_sigma);
     for (const auto& r : res.reductions) std::printf("  %s\n", r.c_str());
   }
-  std::printf("\nactive constraints at the optimum:%s\n", res.active_constraints.empty() ? " none" : "");
+  std::printf("\nactive constraints at the optimum:%s\n",
+              res.active_constraints.empty() ? " none" : "");
   for (const auto& c : res.active_constraints) std::printf("  %s\n", c.c_str());
   if (!res.correlated.empty()) {
     std::printf("\nstrongly correlated pairs (|rho| > 0.9):\n");
@@ -186,18 +196,20 @@ void run_identify(const IdentifyArgs& a) {
   }
   if (res.port.fitted) {
     const auto& p = res.port;
-    std::printf("\nelectrical port from the current (%zu samples): g eps_r %.4g +- %.2g, eps_r %.4g, "
-                "monitor gain %.4g%s, C_par %.4g +- %.2g nF, G_leak %.3g +- %.2g nS\n",
-                p.samples, p.g_eps_r, p.g_eps_r_sigma, p.eps_r, p.gain,
-                p.gain_assumed ? " (assumed)" : " (from eps_r of the mechanics)", p.C_par_F * 1e9,
-                p.C_par_sigma * 1e9, p.G_leak_S * 1e9, p.G_leak_sigma * 1e9);
+    std::printf(
+        "\nelectrical port from the current (%zu samples): g eps_r %.4g +- %.2g, eps_r %.4g, "
+        "monitor gain %.4g%s, C_par %.4g +- %.2g nF, G_leak %.3g +- %.2g nS\n",
+        p.samples, p.g_eps_r, p.g_eps_r_sigma, p.eps_r, p.gain,
+        p.gain_assumed ? " (assumed)" : " (from eps_r of the mechanics)", p.C_par_F * 1e9,
+        p.C_par_sigma * 1e9, p.G_leak_S * 1e9, p.G_leak_sigma * 1e9);
   }
   std::printf("\nbaseline drift (output error: q_meas = q_model + d0 + d1 (t - t0)):\n");
   for (std::size_t e = 0; e < res.drifts.size(); ++e) {
     const auto& d = res.drifts[e];
-    std::printf("  %-48s d0 %.4g +- %.2g mm, d1 %.4g +- %.2g um/s (rest samples: %.4g mm, %.4g um/s)\n",
-                exps[e].source.c_str(), d.offset_m * 1e3, d.offset_sigma * 1e3, d.rate_m_per_s * 1e6,
-                d.rate_sigma * 1e6, d.rest_offset_m * 1e3, d.rest_rate_m_per_s * 1e6);
+    std::printf(
+        "  %-48s d0 %.4g +- %.2g mm, d1 %.4g +- %.2g um/s (rest samples: %.4g mm, %.4g um/s)\n",
+        exps[e].source.c_str(), d.offset_m * 1e3, d.offset_sigma * 1e3, d.rate_m_per_s * 1e6,
+        d.rate_sigma * 1e6, d.rest_offset_m * 1e3, d.rest_rate_m_per_s * 1e6);
   }
   std::printf("\nfit %% = 100 (1 - ||y - yhat|| / ||y - mean y||):\n");
   std::printf("  %-48s %-10s %8s %8s %8s %8s %10s\n", "experiment", "role", "m [kg]", "force", "q",
@@ -213,7 +225,8 @@ void run_identify(const IdentifyArgs& a) {
     identify::DriftEstimate d;
     d.offset_m = e.baseline_offset_m;
     d.rate_m_per_s = e.baseline_rate_m_per_s;
-    const auto f = identify::evaluate_fit(res.params, e, o.integrator, o.charge, &d, &res.port, 0.0);
+    const auto f =
+        identify::evaluate_fit(res.params, e, o.integrator, o.charge, &d, &res.port, 0.0);
     held_out.push_back(f);
     std::printf("  %-48s %-10s %8.3f %8.2f %8.2f %8.2f %10.1f\n", f.source.c_str(), "held out",
                 f.mass_kg, f.fit_force, f.fit_q, f.fit_i, f.rms_q_m * 1e6);
@@ -259,30 +272,45 @@ void run_identify(const IdentifyArgs& a) {
   id["parameters"] = params;
   nlohmann::json corr = nlohmann::json::array();
   for (std::size_t k = 0; k < res.correlated.size(); ++k)
-    corr.push_back({{"a", res.correlated[k].first}, {"b", res.correlated[k].second},
+    corr.push_back({{"a", res.correlated[k].first},
+                    {"b", res.correlated[k].second},
                     {"rho", res.correlated_rho[k]}});
   id["correlated_pairs"] = corr;
   if (res.port.fitted) {
     const auto& p = res.port;
-    id["port"] = {{"g_eps_r", p.g_eps_r}, {"g_eps_r_std_error", p.g_eps_r_sigma}, {"eps_r", p.eps_r},
-                  {"monitor_gain", p.gain}, {"monitor_gain_assumed", p.gain_assumed},
-                  {"C_par_F", p.C_par_F}, {"C_par_std_error_F", p.C_par_sigma},
-                  {"G_leak_S", p.G_leak_S}, {"G_leak_std_error_S", p.G_leak_sigma},
+    id["port"] = {{"g_eps_r", p.g_eps_r},
+                  {"g_eps_r_std_error", p.g_eps_r_sigma},
+                  {"eps_r", p.eps_r},
+                  {"monitor_gain", p.gain},
+                  {"monitor_gain_assumed", p.gain_assumed},
+                  {"C_par_F", p.C_par_F},
+                  {"C_par_std_error_F", p.C_par_sigma},
+                  {"G_leak_S", p.G_leak_S},
+                  {"G_leak_std_error_S", p.G_leak_sigma},
                   {"current_offset_A", p.offset_A}};
   }
   nlohmann::json fits = nlohmann::json::array();
   for (std::size_t e = 0; e < res.fits.size(); ++e) {
     const auto& f = res.fits[e];
     const auto& dr = res.drifts[e];
-    fits.push_back({{"file", f.source}, {"role", "fitted"}, {"fit_force_pct", f.fit_force},
-                    {"fit_q_pct", f.fit_q}, {"fit_i_pct", f.fit_i}, {"rms_q_m", f.rms_q_m},
-                    {"drift_offset_m", dr.offset_m}, {"drift_rate_m_per_s", dr.rate_m_per_s},
+    fits.push_back({{"file", f.source},
+                    {"role", "fitted"},
+                    {"fit_force_pct", f.fit_force},
+                    {"fit_q_pct", f.fit_q},
+                    {"fit_i_pct", f.fit_i},
+                    {"rms_q_m", f.rms_q_m},
+                    {"drift_offset_m", dr.offset_m},
+                    {"drift_rate_m_per_s", dr.rate_m_per_s},
                     {"drift_offset_std_error_m", dr.offset_sigma},
                     {"drift_rate_std_error_m_per_s", dr.rate_sigma}});
   }
   for (const auto& f : held_out)
-    fits.push_back({{"file", f.source}, {"role", "held out"}, {"fit_force_pct", f.fit_force},
-                    {"fit_q_pct", f.fit_q}, {"fit_i_pct", f.fit_i}, {"rms_q_m", f.rms_q_m}});
+    fits.push_back({{"file", f.source},
+                    {"role", "held out"},
+                    {"fit_force_pct", f.fit_force},
+                    {"fit_q_pct", f.fit_q},
+                    {"fit_i_pct", f.fit_i},
+                    {"rms_q_m", f.rms_q_m}});
   id["fits"] = fits;
 
   model::validate(out.params, a.out);
@@ -299,9 +327,10 @@ void run_identify(const IdentifyArgs& a) {
   model::load_model_file(a.out);  // round trip: what was written is a valid model file
   std::printf("\nwrote %s (%.1f s)\n", a.out.c_str(), res.total_time_s);
   if (!a.no_plot) {
-    const std::string stem = (std::filesystem::path(a.out).parent_path() /
-                              std::filesystem::path(a.out).stem()).string();
-    for (const auto& png : write_identification_figures(exps, mf.params, res.params, stem + ".fit_"))
+    const std::string stem =
+        (std::filesystem::path(a.out).parent_path() / std::filesystem::path(a.out).stem()).string();
+    for (const auto& png :
+         write_identification_figures(exps, mf.params, res.params, stem + ".fit_"))
       std::printf("wrote %s (+ .svg, .csv)\n", png.c_str());
   }
 }
@@ -311,7 +340,9 @@ void run_identify(const IdentifyArgs& a) {
 void register_identify(CLI::App& app) {
   auto a = std::make_shared<IdentifyArgs>();
   auto* sub = app.add_subcommand("identify", "fit the model's coefficients to experiments");
-  sub->add_option("--model,-m", a->model_path, "initial model file")->required()->check(CLI::ExistingFile);
+  sub->add_option("--model,-m", a->model_path, "initial model file")
+      ->required()
+      ->check(CLI::ExistingFile);
   sub->add_option("--data,-d", a->data, "experiment CSV (repeat for several)")->required();
   sub->add_option("--out,-o", a->out, "fitted model file to write")->required();
   sub->add_option("--mass", a->mass_kg, "load mass [kg] for every file (default: .meta.json)")
@@ -338,21 +369,25 @@ void register_identify(CLI::App& app) {
   sub->add_flag("--fit-current", a->fit_current, "output error also fits the current i");
   sub->add_flag("--quiet,-q", a->quiet, "no progress lines");
   sub->add_flag("--no-plot", a->no_plot, "do not draw the measured-vs-model figures");
-  sub->add_option("--validate", a->validate, "held-out experiment CSV: fit printed, not fitted (repeatable)");
+  sub->add_option("--validate", a->validate,
+                  "held-out experiment CSV: fit printed, not fitted (repeatable)");
   sub->add_option("--port", a->port,
                   "electrical port from the current: current (eps_r from i, monitor gain 1) | "
                   "joint (eps_r free in the mechanics, gain reported) | none")
       ->check(CLI::IsMember({"current", "joint", "none"}));
-  sub->add_flag("--no-admissible", a->no_admissible,
-                "plain coefficients instead of the end-of-range parametrisation (may be non-passive)");
+  sub->add_flag(
+      "--no-admissible", a->no_admissible,
+      "plain coefficients instead of the end-of-range parametrisation (may be non-passive)");
   sub->add_flag("--no-drift", a->no_drift, "no baseline drift term in the output error");
   sub->add_flag("--no-split", a->no_split, "simulate each record in one piece (no rest splits)");
   sub->add_flag("--reduce", a->reduce,
                 "fix, one at a time, the parameter with the largest relative standard error until "
                 "all are below --max-rel-se");
-  sub->add_option("--max-rel-se", a->max_relative_sigma, "relative standard error limit of --reduce")
+  sub->add_option("--max-rel-se", a->max_relative_sigma,
+                  "relative standard error limit of --reduce")
       ->check(CLI::PositiveNumber & kFinite);
-  sub->add_option("--charge", a->charge, "force fit charge: voltage (Q = C v) | current (integrated i)")
+  sub->add_option("--charge", a->charge,
+                  "force fit charge: voltage (Q = C v) | current (integrated i)")
       ->check(CLI::IsMember({"voltage", "current"}));
   sub->callback([a, tb, te] {
     if (tb->count() > 0 && te->count() > 0 && !(a->t_end_s > a->t_begin_s))

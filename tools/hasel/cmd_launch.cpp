@@ -21,8 +21,8 @@
 #include <signal.h>
 
 #include <algorithm>
-#include <cmath>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -37,13 +37,13 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "option_checks.hpp"
 #include "hasel/deploy/compose.hpp"
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/deployment.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/reader.hpp"
+#include "option_checks.hpp"
 #include "plot_figures.hpp"
 #include "run_dir.hpp"
 
@@ -355,18 +355,22 @@ class Launcher {
 /// summary of every service process in its log, the losses of the recording a recorder wrote
 /// (its -o), and the tracking error of that recording where it has a reference.
 deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
-  static const std::set<std::string> kServices = {"reference_generator", "sensor_acquisition", "controller",
-                                                  "amplifier_output", "plant_simulator"};
+  static const std::set<std::string> kServices = {"reference_generator", "sensor_acquisition",
+                                                  "controller", "amplifier_output",
+                                                  "plant_simulator"};
   deploy::Verdict v;
   for (const auto& p : plan.processes) {
     if (kServices.count(p.program)) {
-      v.add_summary(p.name, deploy::summary_in_log((run_abs / "logs" / (p.name + ".log")).string()), plan.health);
+      v.add_summary(p.name, deploy::summary_in_log((run_abs / "logs" / (p.name + ".log")).string()),
+                    plan.health);
       continue;
     }
     if (p.program != "recorder") continue;
-    const auto o = std::find_if(p.args.begin(), p.args.end(), [](const std::string& x) { return x == "-o" || x == "--output"; });
+    const auto o = std::find_if(p.args.begin(), p.args.end(),
+                                [](const std::string& x) { return x == "-o" || x == "--output"; });
     if (o == p.args.end() || o + 1 == p.args.end()) continue;
-    const fs::path db = fs::path(*(o + 1)).is_absolute() ? fs::path(*(o + 1)) : fs::path(plan.root) / *(o + 1);
+    const fs::path db =
+        fs::path(*(o + 1)).is_absolute() ? fs::path(*(o + 1)) : fs::path(plan.root) / *(o + 1);
     try {
       uint64_t lost = 0, received = 0;
       for (const auto& st : recording::RecordingReader(db.string()).losses()) {
@@ -396,7 +400,8 @@ int run_launch(const LaunchArgs& a) {
   if (!a.run_dir.empty()) {
     o.run_dir = fs::absolute(a.run_dir).lexically_normal().string();
   } else if (!a.dry_run) {
-    const fs::path rd = fs::path(d.run_dir).is_absolute() ? fs::path(d.run_dir) : fs::path(root) / d.run_dir;
+    const fs::path rd =
+        fs::path(d.run_dir).is_absolute() ? fs::path(d.run_dir) : fs::path(root) / d.run_dir;
     o.run_dir = new_run_dir(rd.parent_path().string(), rd.filename().string());
   }
   o.only = a.only;
@@ -407,7 +412,8 @@ int run_launch(const LaunchArgs& a) {
   if (!sec.empty()) {
     o.security_dir = fs::absolute(sec).lexically_normal().string();
     if (!a.dry_run && !fs::exists(fs::path(o.security_dir) / "governance.p7s"))
-      throw std::runtime_error("--security " + sec + ": no governance.p7s there (`hasel security init " + sec +
+      throw std::runtime_error("--security " + sec +
+                               ": no governance.p7s there (`hasel security init " + sec +
                                "` creates the material)");
   }
   deploy::Plan plan = deploy::make_plan(d, root, o);
@@ -439,7 +445,8 @@ int run_launch(const LaunchArgs& a) {
   std::ofstream(run_abs / "launch_plan.json") << deploy::plan_json(plan, uri, exes).dump(2) << "\n";
   for (const auto& p : plan.processes) {
     std::error_code ec;
-    const fs::path ready = fs::path(p.ready_file).is_absolute() ? fs::path(p.ready_file) : fs::path(root) / p.ready_file;
+    const fs::path ready = fs::path(p.ready_file).is_absolute() ? fs::path(p.ready_file)
+                                                                : fs::path(root) / p.ready_file;
     if (!p.ready_file.empty() && fs::exists(ready, ec) && !a.overwrite)
       throw std::runtime_error(ready.string() + ": exists (" + p.name +
                                "'s output; a recording is never replaced without --overwrite)");
@@ -456,9 +463,14 @@ int run_launch(const LaunchArgs& a) {
   }
   std::unique_ptr<deploy::ChildProcess> dashboard;  // read-only: not part of the plan
   if (a.dashboard) {
-    dashboard = start_dashboard_child({"launch", plan.domain_id, plan.tag, plan.partition, "",
+    dashboard = start_dashboard_child({"launch",
+                                       plan.domain_id,
+                                       plan.tag,
+                                       plan.partition,
+                                       "",
                                        (run_abs / "logs" / "dashboard.log").string(),
-                                       a.dashboard_port, {{"CYCLONEDDS_URI", uri}}});
+                                       a.dashboard_port,
+                                       {{"CYCLONEDDS_URI", uri}}});
   }
   Launcher l(plan, exes, run_abs, a.duration_s);
   const int rc = l.run();
@@ -470,8 +482,9 @@ int run_launch(const LaunchArgs& a) {
     if (!plan.health.enforce) {
       std::printf("[launch] health.enforce is false: exit status 0 regardless\n");
     } else {
-      throw UnhealthyRun("launch: the run's health verdict failed (thresholds: the 'health' section of " +
-                         plan.file + "; the figures above)");
+      throw UnhealthyRun(
+          "launch: the run's health verdict failed (thresholds: the 'health' section of " +
+          plan.file + "; the figures above)");
     }
   }
   return 0;
@@ -500,18 +513,24 @@ void register_launch(CLI::App& app) {
   sub->add_option("--run-dir", a->run_dir,
                   "folder for logs and outputs (${run_dir}; default: a new <deployment's run_dir>-"
                   "YYYYMMDD-HHMMSS, results/latest -> it)");
-  sub->add_flag("--overwrite", a->overwrite, "let the recorder replace an existing recording (with --run-dir)");
+  sub->add_flag("--overwrite", a->overwrite,
+                "let the recorder replace an existing recording (with --run-dir)");
   sub->add_option("--bin-dir", a->bin_dir,
-                  "folder of the service executables (default: <prefix>/libexec/hasel-rig, or <build>/services, beside hasel)");
-  sub->add_option("--root", a->root, "data root holding deploy/ ($HASEL_DATA_DIR, else beside hasel): working directory of the processes")
+                  "folder of the service executables (default: <prefix>/libexec/hasel-rig, or "
+                  "<build>/services, beside hasel)");
+  sub->add_option("--root", a->root,
+                  "data root holding deploy/ ($HASEL_DATA_DIR, else beside hasel): working "
+                  "directory of the processes")
       ->capture_default_str();
   sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard)");
   sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
-      ->capture_default_str()->check(CLI::Range(0, 65535));
-  sub->add_option("--security", a->security_dir,
-                  "DDS Security: the `hasel security init` folder, given to every process as "
-                  "HASEL_SECURITY_DIR (default: $HASEL_SECURITY_DIR); required by rig, rig-emulated and "
-                  "shadow, optional for the simulations");
+      ->capture_default_str()
+      ->check(CLI::Range(0, 65535));
+  sub->add_option(
+      "--security", a->security_dir,
+      "DDS Security: the `hasel security init` folder, given to every process as "
+      "HASEL_SECURITY_DIR (default: $HASEL_SECURITY_DIR); required by rig, rig-emulated and "
+      "shadow, optional for the simulations");
   sub->add_flag("--dry-run", a->dry_run,
                 "print the plan (commands, environment, ...) as JSON and exit");
   sub->callback([a, sub] {

@@ -17,10 +17,10 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "plot_figures.hpp"
 #include "hasel/control/config_files.hpp"
 #include "hasel/control/metrics.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "plot_figures.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -62,7 +62,8 @@ control::Metrics print_csv_metrics(const std::string& csv_path, const std::strin
   if (!r.note.empty()) std::printf("   (%s)\n", r.note.c_str());
   std::printf("\n== metrics of %s (%zu rows, %.3f s; q from %s, v from %s; segments from %s)\n",
               csv_path.c_str(), e.rows(), r.t.empty() ? 0.0 : r.t.back() - r.t.front(),
-              r.q_name.c_str(), r.v_name.c_str(), r.scenario.empty() ? "q_ref_m" : r.scenario.c_str());
+              r.q_name.c_str(), r.v_name.c_str(),
+              r.scenario.empty() ? "q_ref_m" : r.scenario.c_str());
   print_table(r.metrics);
   return r.metrics;
 }

@@ -8,10 +8,10 @@
 //   hasel hz TOPIC                       samples per second (wall clock) per window, and per
 //                                        second of sample time (lockstep: per simulated second)
 #include <algorithm>
-#include <cstddef>
-#include <cstring>
 #include <chrono>
+#include <cstddef>
 #include <cstdio>
+#include <cstring>
 #include <map>
 #include <memory>
 #include <optional>
@@ -20,8 +20,8 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "hasel/deploy/process.hpp"
 #include "hasel/dds/topics.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/observe/discovery.hpp"
 #include "hasel/observe/sample_json.hpp"
 #include "hasel/observe/tap.hpp"
@@ -38,7 +38,9 @@ struct DomainArgs {
 };
 
 void add_domain_options(CLI::App* sub, DomainArgs& d) {
-  sub->add_option("--domain", d.domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  sub->add_option("--domain", d.domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
   sub->add_option("--tag", d.tag, "discovery tag of the rig (hasel rig prints it)");
   sub->add_option("--partition", d.partitions,
                   "deployment partition(s) of device/simulation topics (sim, rig, shadow)")
@@ -56,7 +58,8 @@ observe::TapOptions tap_options(const DomainArgs& d, std::vector<std::size_t> to
 
 uint32_t actuator_of(const void* sample) {
   uint32_t a;
-  std::memcpy(&a, static_cast<const char*>(sample) + offsetof(msg::Measurement, actuator_id), sizeof a);
+  std::memcpy(&a, static_cast<const char*>(sample) + offsetof(msg::Measurement, actuator_id),
+              sizeof a);
   return a;
 }
 
@@ -121,8 +124,9 @@ void run_hz(const HzArgs& a) {
     throw std::invalid_argument("--actuator: topic " + std::string(dds::kAllTopics[t].name) +
                                 " is not per actuator");
   observe::Tap tap(tap_options(a.d, {t}));
-  std::printf("hz: %s on domain %d%s, window %.2f s\n", std::string(dds::kAllTopics[t].name).c_str(),
-              a.d.domain, a.d.tag.empty() ? "" : (" tag " + a.d.tag).c_str(), a.window_s);
+  std::printf("hz: %s on domain %d%s, window %.2f s\n",
+              std::string(dds::kAllTopics[t].name).c_str(), a.d.domain,
+              a.d.tag.empty() ? "" : (" tag " + a.d.tag).c_str(), a.window_s);
   std::fflush(stdout);
   long n = 0, total = 0;
   int64_t t_min = 0, t_max = 0;
@@ -173,10 +177,12 @@ void run_topics(const TopicsArgs& a) {
 void register_observe(CLI::App& app) {
   {
     auto a = std::make_shared<TopicsArgs>();
-    auto* sub = app.add_subcommand("topics", "list participants, writers and readers (topic, type, "
-                                             "partitions, QoS) on a DDS domain");
+    auto* sub = app.add_subcommand("topics",
+                                   "list participants, writers and readers (topic, type, "
+                                   "partitions, QoS) on a DDS domain");
     add_domain_options(sub, a->d);
-    sub->add_option("--wait", a->wait_s, "discovery time before listing [s]")->capture_default_str()
+    sub->add_option("--wait", a->wait_s, "discovery time before listing [s]")
+        ->capture_default_str()
         ->check(CLI::Range(0.0, 60.0));
     sub->add_flag("--json", a->json, "print JSON instead of the table");
     sub->callback([a] { run_topics(*a); });
@@ -184,11 +190,14 @@ void register_observe(CLI::App& app) {
   {
     auto a = std::make_shared<EchoArgs>();
     auto* sub = app.add_subcommand("echo", "print the samples of a topic as JSON lines");
-    sub->add_option("topic", a->topic, "topic: hasel/eng/measurement, eng/measurement, measurement, "
-                                       "or the type name")->required();
+    sub->add_option("topic", a->topic,
+                    "topic: hasel/eng/measurement, eng/measurement, measurement, "
+                    "or the type name")
+        ->required();
     add_domain_options(sub, a->d);
     sub->add_option("--actuator", a->actuator, "only this actuator_id");
-    sub->add_option("--count,-n", a->count, "stop after N samples (0 = no limit)")->check(CLI::NonNegativeNumber);
+    sub->add_option("--count,-n", a->count, "stop after N samples (0 = no limit)")
+        ->check(CLI::NonNegativeNumber);
     sub->add_option("--duration", a->duration_s, "stop after S seconds (0 = until Ctrl-C)")
         ->check(CLI::NonNegativeNumber);
     sub->callback([a] { run_echo(*a); });
@@ -199,7 +208,8 @@ void register_observe(CLI::App& app) {
     sub->add_option("topic", a->topic, "topic (as for echo)")->required();
     add_domain_options(sub, a->d);
     sub->add_option("--actuator", a->actuator, "only this actuator_id");
-    sub->add_option("--window", a->window_s, "averaging window [s]")->capture_default_str()
+    sub->add_option("--window", a->window_s, "averaging window [s]")
+        ->capture_default_str()
         ->check(CLI::Range(0.05, 3600.0));
     sub->add_option("--duration", a->duration_s, "stop after S seconds (0 = until Ctrl-C)")
         ->check(CLI::NonNegativeNumber);

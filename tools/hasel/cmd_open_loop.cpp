@@ -5,10 +5,10 @@
 #include <iostream>
 
 #include "commands.hpp"
-#include "option_checks.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/model/model_file.hpp"
 #include "hasel/sim/open_loop.hpp"
+#include "option_checks.hpp"
 
 namespace hasel::cli {
 
@@ -47,8 +47,8 @@ void register_open_loop_demo(CLI::App& app) {
                 s.step.final_m * 1e3);
     std::printf("                rise time (10-90%%) %.1f ms\n", s.step.rise_time_s * 1e3);
     std::printf("                overshoot          %.1f %%\n", s.step.overshoot * 100);
-    std::printf("  sine %.1f Hz: displacement range  %.3f .. %.3f mm\n",
-                a->demo.sine_frequency_Hz, s.sine_min_m * 1e3, s.sine_max_m * 1e3);
+    std::printf("  sine %.1f Hz: displacement range  %.3f .. %.3f mm\n", a->demo.sine_frequency_Hz,
+                s.sine_min_m * 1e3, s.sine_max_m * 1e3);
     std::printf("  peak current                      %.3f mA\n", s.peak_current_A * 1e3);
     std::printf("  energy balance error (eq. 15)     %.2e of int|V i|dt (%.3e J)\n",
                 s.energy_balance_error, s.energy.abs_input_J);

@@ -94,7 +94,8 @@ struct Plotter {
       experiment(std::move(e), base_for(path));
     } else if (ext == ".csv") {
       if (is_comparison_csv(path)) {
-        done(plot::render(plot::comparison_figure(plot::read_comparison_csv(path)), base_for(path)));
+        done(
+            plot::render(plot::comparison_figure(plot::read_comparison_csv(path)), base_for(path)));
       } else {
         experiment(io::read_experiment(path), base_for(path));
       }
@@ -134,12 +135,15 @@ std::vector<std::string> plot_inputs(const std::vector<std::string>& inputs,
   if (!out_dir.empty()) fs::create_directories(out_dir);
   for (const auto& in : inputs) {
     if (!fs::exists(in)) throw std::runtime_error(in + ": no such file or folder");
-    if (fs::is_directory(in)) p.folder(in);
-    else p.file(in);
+    if (fs::is_directory(in))
+      p.folder(in);
+    else
+      p.file(in);
   }
   const std::string first = inputs.empty() ? "." : inputs.front();
-  p.bode(!out_dir.empty() ? out_dir
-                          : (fs::is_directory(first) ? first : fs::path(first).parent_path().string()));
+  p.bode(!out_dir.empty()
+             ? out_dir
+             : (fs::is_directory(first) ? first : fs::path(first).parent_path().string()));
   return p.written;
 }
 
@@ -153,7 +157,8 @@ void register_plot(CLI::App& app) {
       "plot",
       "figures (PNG + SVG) of recordings, experiment CSVs, run folders and diagnose reports");
   sub->add_option("input", a->inputs, "recording (.db), CSV or folder (repeatable)")->required();
-  sub->add_option("--out-dir,-o", a->out_dir, "folder for the figures (default: beside each input)");
+  sub->add_option("--out-dir,-o", a->out_dir,
+                  "folder for the figures (default: beside each input)");
   sub->add_option("--scenario,-s", a->scenario,
                   "scenario file for the reference segments (default: the CSV's sidecar)")
       ->check(CLI::ExistingFile);

@@ -104,7 +104,8 @@ void run_replay(const ReplayArgs& a) {
     for (const auto& name : a.topics) {
       const std::size_t t = observe::require_topic(name);
       if (is_command(t) && !a.with_commands)
-        throw std::invalid_argument("--topic " + name + ": a command topic; replaying it needs --with-commands");
+        throw std::invalid_argument("--topic " + name +
+                                    ": a command topic; replaying it needs --with-commands");
       topics.push_back(t);
     }
   }
@@ -136,8 +137,8 @@ void run_replay(const ReplayArgs& a) {
     if (!w) {
       w = make_writer<msg::DacCommand, msg::AdcFrame, msg::Reference, msg::Measurement,
                       msg::VoltageCommand, msg::ControllerStatus, msg::AmplifierStatus,
-                      msg::LoadEvent, msg::SimTruth, msg::ClockTick, msg::CycleDone,
-                      msg::Heartbeat, msg::EStop, msg::RunConfig>(s.topic, pp, part);
+                      msg::LoadEvent, msg::SimTruth, msg::ClockTick, msg::CycleDone, msg::Heartbeat,
+                      msg::EStop, msg::RunConfig>(s.topic, pp, part);
     }
     ++per_topic[s.topic];
   }
@@ -158,8 +159,9 @@ void run_replay(const ReplayArgs& a) {
     const bool partitioned = partitioned_by_deployment(kAllTopics[s.topic].layer);
     const std::string part = partitioned ? (a.partition.empty() ? s.partition : a.partition) : "";
     if (a.mode == "original") {
-      const auto due = start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
-                                   static_cast<double>(s.rx_time_ns - rx0) * 1e-9 / a.speed));
+      const auto due =
+          start + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                      static_cast<double>(s.rx_time_ns - rx0) * 1e-9 / a.speed));
       std::this_thread::sleep_until(due);
     } else if (a.mode == "stepped" && s.sample_time_ns != group_time) {
       group_time = s.sample_time_ns;
@@ -174,29 +176,41 @@ void run_replay(const ReplayArgs& a) {
   for (const auto& [t, n] : per_topic)
     std::printf("replay:   %-30s %zu\n", std::string(kAllTopics[t].name).c_str(), n);
   std::this_thread::sleep_for(std::chrono::milliseconds(200));  // let the last samples go out
-  if (signals.received()) throw std::runtime_error("interrupted after " + std::to_string(written) + " samples");
+  if (signals.received())
+    throw std::runtime_error("interrupted after " + std::to_string(written) + " samples");
 }
 
 }  // namespace
 
 void register_replay(CLI::App& app) {
   auto a = std::make_shared<ReplayArgs>();
-  auto* sub = app.add_subcommand("replay", "republish a recording's topics on a DDS domain "
-                                           "(original timing, as fast as possible, or stepped)");
-  sub->add_option("recording", a->recording, "recording (.db)")->required()->check(CLI::ExistingFile);
-  sub->add_option("--domain", a->domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  auto* sub = app.add_subcommand("replay",
+                                 "republish a recording's topics on a DDS domain "
+                                 "(original timing, as fast as possible, or stepped)");
+  sub->add_option("recording", a->recording, "recording (.db)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  sub->add_option("--domain", a->domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
   sub->add_option("--tag", a->tag, "discovery tag");
-  sub->add_option("--partition", a->partition, "partition for device/simulation topics (default: as recorded)");
-  sub->add_option("--topic", a->topics, "topic to replay (repeatable; default: every per-actuator "
-                                        "topic except the commands)");
+  sub->add_option("--partition", a->partition,
+                  "partition for device/simulation topics (default: as recorded)");
+  sub->add_option("--topic", a->topics,
+                  "topic to replay (repeatable; default: every per-actuator "
+                  "topic except the commands)");
   sub->add_option("--mode", a->mode, "original | fast | stepped")->capture_default_str();
-  sub->add_option("--speed", a->speed, "time scale of --mode original (2 = twice as fast)")->capture_default_str();
+  sub->add_option("--speed", a->speed, "time scale of --mode original (2 = twice as fast)")
+      ->capture_default_str();
   sub->add_option("--step-ms", a->step_ms, "pause between sample times in --mode stepped [ms]")
-      ->capture_default_str()->check(CLI::NonNegativeNumber);
-  sub->add_flag("--with-commands", a->with_commands,
-                "also replay DacCommand/VoltageCommand (refused with an amplifier_output on the domain)");
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  sub->add_flag(
+      "--with-commands", a->with_commands,
+      "also replay DacCommand/VoltageCommand (refused with an amplifier_output on the domain)");
   sub->add_option("--settle", a->settle_s, "discovery time before the first sample [s]")
-      ->capture_default_str()->check(CLI::Range(0.0, 60.0));
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 60.0));
   sub->callback([a] { run_replay(*a); });
 }
 

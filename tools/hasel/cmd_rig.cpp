@@ -55,11 +55,11 @@
 #include "hasel/dds/domain_participant.hpp"
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/health.hpp"
-#include "option_checks.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/reader.hpp"
+#include "option_checks.hpp"
 #include "run_dir.hpp"
 
 namespace hasel::cli {
@@ -117,7 +117,9 @@ std::unique_ptr<Child> spawn(const std::string& name, const std::string& exe,
 }
 
 std::string abs_from(const fs::path& base, const std::string& p) {
-  return fs::absolute(fs::path(p).is_absolute() ? fs::path(p) : base / p).lexically_normal().string();
+  return fs::absolute(fs::path(p).is_absolute() ? fs::path(p) : base / p)
+      .lexically_normal()
+      .string();
 }
 
 [[noreturn]] void fail(const std::string& what, const Child* c) {
@@ -157,7 +159,8 @@ void run_rig(const RigArgs& a) {
   if (cfg.is_discarded() || !cfg.is_object())
     throw std::runtime_error(a.config + ": not a JSON object (or missing)");
   for (const char* k : {"scenario", "controller_file", "model"}) {
-    if (cfg.contains(k) && cfg[k].is_string()) cfg[k] = abs_from(cfg_dir, cfg[k].get<std::string>());
+    if (cfg.contains(k) && cfg[k].is_string())
+      cfg[k] = abs_from(cfg_dir, cfg[k].get<std::string>());
   }
   for (auto& [sec, v] : cfg.items()) {
     if (!v.is_object()) continue;
@@ -179,23 +182,27 @@ void run_rig(const RigArgs& a) {
   const std::string amp_dev = device_of(cfg, "amplifier_output", a.config);
   const std::string plant_dev = has_plant ? device_of(cfg, "plant_simulator", a.config) : "";
   if (has_plant && (sensor_dev == "iio" || amp_dev == "iio") && plant_dev != "iio")
-    throw std::runtime_error(a.config + ": sensor_acquisition / amplifier_output use device iio but "
-                             "plant_simulator.device is '" + plant_dev +
+    throw std::runtime_error(a.config +
+                             ": sensor_acquisition / amplifier_output use device iio but "
+                             "plant_simulator.device is '" +
+                             plant_dev +
                              "': the plant must emulate the IIO converters (device iio)");
   if (has_plant && plant_dev == "iio" && (sensor_dev != "iio" || amp_dev != "iio"))
-    throw std::runtime_error(a.config + ": plant_simulator.device is iio but sensor_acquisition is '" +
-                             sensor_dev + "' and amplifier_output is '" + amp_dev + "' (both must be iio)");
+    throw std::runtime_error(
+        a.config + ": plant_simulator.device is iio but sensor_acquisition is '" + sensor_dev +
+        "' and amplifier_output is '" + amp_dev + "' (both must be iio)");
   if (!has_plant && (sensor_dev != "iio" || amp_dev != "iio"))
-    throw std::runtime_error(a.config + ": no plant_simulator section and sensor_acquisition '" + sensor_dev +
-                             "' / amplifier_output '" + amp_dev +
+    throw std::runtime_error(a.config + ": no plant_simulator section and sensor_acquisition '" +
+                             sensor_dev + "' / amplifier_output '" + amp_dev +
                              "': without a plant the devices must be real (device iio)");
   const bool hardware = !has_plant;
   const std::string partition = cfg.value("partition", std::string("sim"));
   IioTree iio_tree;
   std::map<std::string, std::string> child_env;
   if (hardware) {
-    std::string root = cfg.contains("iio") ? cfg["iio"].value("root", std::string("/sys/bus/iio/devices"))
-                                           : std::string("/sys/bus/iio/devices");
+    std::string root = cfg.contains("iio")
+                           ? cfg["iio"].value("root", std::string("/sys/bus/iio/devices"))
+                           : std::string("/sys/bus/iio/devices");
     if (const char* env = std::getenv("HASEL_IIO_ROOT"); env && *env) root = env;
     for (const char* conv : {"adc", "dac"}) {
       std::string dev;
@@ -204,11 +211,12 @@ void run_rig(const RigArgs& a) {
       if (dev.empty())
         throw std::runtime_error(a.config + ": key 'iio." + std::string(conv) + ".device' missing");
       if (!fs::exists(fs::path(root) / dev))
-        throw std::runtime_error(a.config + ": the rig runs on hardware (no plant_simulator section), but the " +
-                                 std::string(conv == std::string("adc") ? "ADC" : "DAC") + " " +
-                                 (fs::path(root) / dev).string() +
-                                 " does not exist (iio.root / HASEL_IIO_ROOT): no such device on this "
-                                 "machine; deploy/services/rig_emulated.json runs the IIO path without hardware");
+        throw std::runtime_error(
+            a.config + ": the rig runs on hardware (no plant_simulator section), but the " +
+            std::string(conv == std::string("adc") ? "ADC" : "DAC") + " " +
+            (fs::path(root) / dev).string() +
+            " does not exist (iio.root / HASEL_IIO_ROOT): no such device on this "
+            "machine; deploy/services/rig_emulated.json runs the IIO path without hardware");
     }
   } else if (plant_dev == "iio") {
     iio_tree.root = "/dev/shm/hasel-iio-" + tag;
@@ -228,7 +236,8 @@ void run_rig(const RigArgs& a) {
   const std::string controller = cfg.value("controller_file", "");
   const std::string mode = cfg.value("mode", "lockstep");
   if (hardware && mode != "realtime")
-    throw std::runtime_error(a.config + ": key 'mode': '" + mode + "' needs a plant simulator (hardware runs realtime)");
+    throw std::runtime_error(a.config + ": key 'mode': '" + mode +
+                             "' needs a plant simulator (hardware runs realtime)");
   double duration = has_plant ? plant.value("duration_s", 0.0) : a.duration_s;
   if (duration <= 0 && !scenario.empty()) {
     const json sj = json::parse(slurp(scenario), nullptr, false);
@@ -238,7 +247,8 @@ void run_rig(const RigArgs& a) {
     }
   }
   if (hardware && !(duration > 0))
-    throw std::runtime_error(a.config + ": hardware run without a duration (give --duration or a scenario with one)");
+    throw std::runtime_error(
+        a.config + ": hardware run without a duration (give --duration or a scenario with one)");
   deploy::HealthThresholds health;
   try {
     health = deploy::health_of(cfg);
@@ -250,8 +260,8 @@ void run_rig(const RigArgs& a) {
 
   // Executables.
   const std::string bin = a.bin_dir.empty() ? deploy::services_dir_beside_self() : a.bin_dir;
-  std::vector<std::string> kinds = {"recorder", "reference_generator", "sensor_acquisition", "controller",
-                                    "amplifier_output"};
+  std::vector<std::string> kinds = {"recorder", "reference_generator", "sensor_acquisition",
+                                    "controller", "amplifier_output"};
   if (has_plant) kinds.push_back("plant_simulator");
   std::map<std::string, std::string> exe;
   for (const auto& k : kinds) {
@@ -273,13 +283,19 @@ void run_rig(const RigArgs& a) {
   const std::string csv = (out / (a.name + ".csv")).string();
   const std::string cfg_path = (out / (a.name + ".rig.json")).string();
   const fs::path logs = out / "logs";
-  const std::vector<std::string> outputs = {db, db + "-wal", db + "-shm", csv, io::meta_path_for(csv),
-                                            cfg_path, (out / (a.name + ".png")).string(),
+  const std::vector<std::string> outputs = {db,
+                                            db + "-wal",
+                                            db + "-shm",
+                                            csv,
+                                            io::meta_path_for(csv),
+                                            cfg_path,
+                                            (out / (a.name + ".png")).string(),
                                             (out / (a.name + ".svg")).string()};
   for (const std::string& f : outputs) {
     if (!fs::exists(f)) continue;
     if (!a.overwrite)
-      throw std::runtime_error(f + ": exists (a recording is never replaced without --overwrite; "
+      throw std::runtime_error(f +
+                               ": exists (a recording is never replaced without --overwrite; "
                                "without --run-dir every run gets a new folder)");
     fs::remove(f);
   }
@@ -292,44 +308,54 @@ void run_rig(const RigArgs& a) {
     std::ofstream(xml_path) << dds::loopback_config_xml(net) << "\n";
   }
 
-  std::printf("rig: %s run of %s with %s, %.2f s (%ld ticks), domain %d, tag %s, partition %s, "
-              "devices %s/%s%s (loopback only)\n",
-              mode.c_str(), fs::path(scenario).filename().string().c_str(),
-              fs::path(controller).filename().string().c_str(), duration,
-              std::lround(duration / period) + 1, a.domain, tag.c_str(), partition.c_str(),
-              sensor_dev.c_str(), amp_dev.c_str(),
-              hardware ? ", hardware (no plant simulator)" : (", plant simulator " + plant_dev).c_str());
+  std::printf(
+      "rig: %s run of %s with %s, %.2f s (%ld ticks), domain %d, tag %s, partition %s, "
+      "devices %s/%s%s (loopback only)\n",
+      mode.c_str(), fs::path(scenario).filename().string().c_str(),
+      fs::path(controller).filename().string().c_str(), duration,
+      std::lround(duration / period) + 1, a.domain, tag.c_str(), partition.c_str(),
+      sensor_dev.c_str(), amp_dev.c_str(),
+      hardware ? ", hardware (no plant simulator)" : (", plant simulator " + plant_dev).c_str());
   std::printf("rig: run folder %s\n", out.string().c_str());
-  std::printf("rig: outside tools join with CYCLONEDDS_URI=file://%s (domain %d)\n", xml_path.c_str(),
-              a.domain);
+  std::printf("rig: outside tools join with CYCLONEDDS_URI=file://%s (domain %d)\n",
+              xml_path.c_str(), a.domain);
   std::fflush(stdout);
 
   const deploy::StopSignals signals;  // SIGINT/SIGTERM -> stop everything and fail
 
-  const std::vector<std::string> common = {"--config", cfg_path, "--domain",
-                                           std::to_string(a.domain), "--tag", tag};
+  const std::vector<std::string> common = {
+      "--config", cfg_path, "--domain", std::to_string(a.domain), "--tag", tag};
   std::map<std::string, std::unique_ptr<Child>> ch;
   const auto log_of = [&](const std::string& k) { return (logs / (k + ".log")).string(); };
   const auto t_start = Clock::now();
-  const auto elapsed = [&] { return std::chrono::duration<double>(Clock::now() - t_start).count(); };
+  const auto elapsed = [&] {
+    return std::chrono::duration<double>(Clock::now() - t_start).count();
+  };
 
   // Recorder first (it records from tick 0: the plant waits for its heartbeat). It stores the
   // run configuration and the files it names (scenario, controller, model).
-  ch["recorder"] = spawn(
-      "recorder", exe["recorder"],
-      std::vector<std::string>{"-o", db, "--domain", std::to_string(a.domain), "--tag", tag,
-                               "--partition", partition, "--run-config", cfg_path, "--status-ms", "0"},
-      log_of("recorder"));
+  ch["recorder"] = spawn("recorder", exe["recorder"],
+                         std::vector<std::string>{"-o", db, "--domain", std::to_string(a.domain),
+                                                  "--tag", tag, "--partition", partition,
+                                                  "--run-config", cfg_path, "--status-ms", "0"},
+                         log_of("recorder"));
   while (!fs::exists(db)) {
     if (auto st = ch["recorder"]->wait(0.02))
       fail("recorder exited with status " + std::to_string(*st) + " before it started recording",
            ch["recorder"].get());
-    if (elapsed() > 20) fail("recorder did not create " + db + " within 20 s", ch["recorder"].get());
+    if (elapsed() > 20)
+      fail("recorder did not create " + db + " within 20 s", ch["recorder"].get());
   }
   std::unique_ptr<Child> dashboard;
   if (a.dashboard) {
-    dashboard = start_dashboard_child({"rig", a.domain, tag, cfg.value("partition", "sim"), db,
-                                       log_of("dashboard"), a.dashboard_port, {}});
+    dashboard = start_dashboard_child({"rig",
+                                       a.domain,
+                                       tag,
+                                       cfg.value("partition", "sim"),
+                                       db,
+                                       log_of("dashboard"),
+                                       a.dashboard_port,
+                                       {}});
   }
   for (const auto& k : kinds) {
     if (k == "recorder") continue;
@@ -344,7 +370,8 @@ void run_rig(const RigArgs& a) {
       const auto st = c->wait(0);
       if (!st) continue;
       if (*st != 0)
-        fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log_file() + ")", c.get());
+        fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log_file() + ")",
+             c.get());
       if (!done && (k == "recorder" || hardware))
         fail(k + " exited before the end of the run (log " + c->log_file() + ")", c.get());
     }
@@ -370,7 +397,8 @@ void run_rig(const RigArgs& a) {
     if (signals.received()) fail("interrupted; processes stopped", nullptr);
     check_others(false);
     if (elapsed() > a.timeout_s)
-      fail("timeout: the run took longer than --timeout " + std::to_string(a.timeout_s) + " s", plant_c);
+      fail("timeout: the run took longer than --timeout " + std::to_string(a.timeout_s) + " s",
+           plant_c);
     if (a.progress_s > 0 && elapsed() >= next_progress) {
       next_progress += a.progress_s;
       int64_t rows = 0;
@@ -384,9 +412,11 @@ void run_rig(const RigArgs& a) {
       if (rows == 0) {
         std::printf("rig: %6.1f s  waiting for discovery / first tick\n", now);
       } else {
-        const double rate = now > last_t ? static_cast<double>(rows - last_rows) / (now - last_t) : 0;
+        const double rate =
+            now > last_t ? static_cast<double>(rows - last_rows) / (now - last_t) : 0;
         std::printf("rig: %6.1f s  %s %.2f / %.2f s  (%.0f cycles/s recorded)\n", now,
-                    hardware ? "measured" : "sim", static_cast<double>(rows - 1) * period, duration, rate);
+                    hardware ? "measured" : "sim", static_cast<double>(rows - 1) * period, duration,
+                    rate);
       }
       std::fflush(stdout);
       last_rows = rows;
@@ -406,10 +436,14 @@ void run_rig(const RigArgs& a) {
   for (auto& [k, c] : ch) {
     if (k == "recorder" || k == ender) continue;
     const auto st = c->wait(peer_timeout + 5);
-    if (!st) fail(k + " did not exit after the " + std::string(hardware ? "end of the run" : "plant stopped") +
-                      " (log " + c->log_file() + ")", c.get());
+    if (!st)
+      fail(k + " did not exit after the " +
+               std::string(hardware ? "end of the run" : "plant stopped") + " (log " +
+               c->log_file() + ")",
+           c.get());
     if (*st != 0 && !(hardware && *st == 128 + SIGINT))
-      fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log_file() + ")", c.get());
+      fail(k + " exited with status " + std::to_string(*st) + " (log " + c->log_file() + ")",
+           c.get());
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // last samples into the recorder
   Child& rec = *ch["recorder"];
@@ -466,8 +500,9 @@ void run_rig(const RigArgs& a) {
       std::printf("rig: health.enforce is false: exit status 0 regardless\n");
     } else {
       std::fflush(stdout);
-      throw UnhealthyRun("rig: the run's health verdict failed (thresholds: the 'health' section of " +
-                         a.config + "; the figures above)");
+      throw UnhealthyRun(
+          "rig: the run's health verdict failed (thresholds: the 'health' section of " + a.config +
+          "; the figures above)");
     }
   }
 }
@@ -480,30 +515,47 @@ void register_rig(CLI::App& app) {
       "rig",
       "run the distributed rig (recorder + services) on a loopback DDS domain, export the "
       "recording, print its tracking metrics and draw its figure");
-  sub->option_defaults()->multi_option_policy(CLI::MultiOptionPolicy::TakeLast);  // run.sh defaults, then "$@"
-  sub->add_option("--config,-c", a->config, "rig configuration (deploy/services/*.json)")->capture_default_str()
+  sub->option_defaults()->multi_option_policy(
+      CLI::MultiOptionPolicy::TakeLast);  // run.sh defaults, then "$@"
+  sub->add_option("--config,-c", a->config, "rig configuration (deploy/services/*.json)")
+      ->capture_default_str()
       ->check(CLI::ExistingFile);
   sub->add_option("--scenario", a->scenario, "scenario file (overrides the config's)")
       ->check(CLI::ExistingFile);
   sub->add_option("--controller", a->controller, "controller file (overrides the config's)")
       ->check(CLI::ExistingFile);
-  sub->add_option("--duration", a->duration_s, "run only the first D seconds of the scenario")->check(checks::kPositive);
-  sub->add_option("--domain", a->domain, "DDS domain id")->capture_default_str()->check(CLI::Range(0, 232));
+  sub->add_option("--duration", a->duration_s, "run only the first D seconds of the scenario")
+      ->check(checks::kPositive);
+  sub->add_option("--domain", a->domain, "DDS domain id")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 232));
   sub->add_option("--tag", a->tag, "discovery tag [A-Za-z0-9_.-] (default rig-<pid>)");
-  sub->add_option("--out-dir,-o", a->out_dir, "results folder: each run in a new <name>-YYYYMMDD-HHMMSS folder in it, latest -> the newest")->capture_default_str();
-  sub->add_option("--name", a->name, "name of the run (folder <out-dir>/<name>-YYYYMMDD-HHMMSS) and of its files")
+  sub->add_option("--out-dir,-o", a->out_dir,
+                  "results folder: each run in a new <name>-YYYYMMDD-HHMMSS folder in it, latest "
+                  "-> the newest")
+      ->capture_default_str();
+  sub->add_option("--name", a->name,
+                  "name of the run (folder <out-dir>/<name>-YYYYMMDD-HHMMSS) and of its files")
       ->capture_default_str();
   sub->add_option("--run-dir", a->run_dir, "write into exactly this folder instead of a new one");
   sub->add_flag("--overwrite", a->overwrite, "replace existing outputs in --run-dir");
   sub->add_flag("--no-plot", a->no_plot, "do not draw the figure");
   sub->add_option("--bin-dir", a->bin_dir,
-                  "folder of the service executables (default: <prefix>/libexec/hasel-rig, or <build>/services, beside hasel)");
-  sub->add_option("--seed", a->seed, "plant noise seed (overrides the config's)")->check(CLI::NonNegativeNumber);
-  sub->add_option("--timeout", a->timeout_s, "fail if the run takes longer [s]")->capture_default_str()->check(checks::kPositive);
-  sub->add_option("--progress", a->progress_s, "progress line period [s], 0 = none")->capture_default_str()->check(checks::kNonNegative);
-  sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard) during the run");
+                  "folder of the service executables (default: <prefix>/libexec/hasel-rig, or "
+                  "<build>/services, beside hasel)");
+  sub->add_option("--seed", a->seed, "plant noise seed (overrides the config's)")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--timeout", a->timeout_s, "fail if the run takes longer [s]")
+      ->capture_default_str()
+      ->check(checks::kPositive);
+  sub->add_option("--progress", a->progress_s, "progress line period [s], 0 = none")
+      ->capture_default_str()
+      ->check(checks::kNonNegative);
+  sub->add_flag("--dashboard", a->dashboard,
+                "also serve the live dashboard (hasel dashboard) during the run");
   sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
-      ->capture_default_str()->check(CLI::Range(0, 65535));
+      ->capture_default_str()
+      ->check(CLI::Range(0, 65535));
   sub->callback([a] { run_rig(*a); });
 }
 

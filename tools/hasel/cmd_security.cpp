@@ -14,11 +14,12 @@
 // encrypted and its submessages signed. The topics' own endpoint announcements are not
 // discovery-protected: Cyclone 0.10 then logs a refused remote writer as an error ("Access
 // control does not allow remote writer ...", on each service's stderr) rather than in its
-// trace only, and the topic names are no secret (they are in idl/ and common/dds). Permissions: every identity may subscribe to every hasel topic; each may
-// publish only its own topics (security_publish_rules below: only the controller writes
-// VoltageCommand, only amplifier_output DacCommand, only the plant / sensor side AdcFrame and
-// Measurement, only the operator and the controller EStop), in any partition.
-// Subject names are "CN=<identity>,O=hasel-rig". Domain ids 0..230 (Cyclone 0.10's limit).
+// trace only, and the topic names are no secret (they are in idl/ and common/dds). Permissions:
+// every identity may subscribe to every hasel topic; each may publish only its own topics
+// (security_publish_rules below: only the controller writes VoltageCommand, only amplifier_output
+// DacCommand, only the plant / sensor side AdcFrame and Measurement, only the operator and the
+// controller EStop), in any partition. Subject names are "CN=<identity>,O=hasel-rig". Domain ids
+// 0..230 (Cyclone 0.10's limit).
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -47,9 +48,11 @@ const std::map<std::string, std::vector<std::string_view>>& publish_rules() {
   static const std::map<std::string, std::vector<std::string_view>> r = {
       {"reference_generator", {tn::kReference, tn::kCycleDone, tn::kHeartbeat}},
       {"sensor_acquisition", {tn::kMeasurement, tn::kAdcFrame, tn::kCycleDone, tn::kHeartbeat}},
-      {"controller", {tn::kVoltageCommand, tn::kControllerStatus, tn::kCycleDone, tn::kHeartbeat, tn::kEStop}},
+      {"controller",
+       {tn::kVoltageCommand, tn::kControllerStatus, tn::kCycleDone, tn::kHeartbeat, tn::kEStop}},
       {"amplifier_output", {tn::kDacCommand, tn::kAmplifierStatus, tn::kCycleDone, tn::kHeartbeat}},
-      {"plant_simulator", {tn::kAdcFrame, tn::kSimTruth, tn::kClockTick, tn::kLoadEvent, tn::kHeartbeat}},
+      {"plant_simulator",
+       {tn::kAdcFrame, tn::kSimTruth, tn::kClockTick, tn::kLoadEvent, tn::kHeartbeat}},
       {"recorder", {tn::kHeartbeat, tn::kRunConfig}},
       {"operator", {tn::kEStop, tn::kHeartbeat}},
   };
@@ -71,7 +74,8 @@ void openssl(const fs::path& dir, const std::string& what, const std::vector<std
   const int rc = std::system(cmd.c_str());
   if (rc != 0) {
     throw std::runtime_error("hasel security init: openssl failed to " + what + " (exit " +
-                             std::to_string(WIFEXITED(rc) ? WEXITSTATUS(rc) : rc) + "); see " + log.string());
+                             std::to_string(WIFEXITED(rc) ? WEXITSTATUS(rc) : rc) + "); see " +
+                             log.string());
   }
 }
 
@@ -89,14 +93,15 @@ std::string subject(const std::string& identity) { return "CN=" + identity + ",O
 // permissions ("Can not parse governance file", code 137): the range the documents cover is
 // 0..230, and a secured deployment must use a domain id in it.
 constexpr int kMaxSecuredDomain = 230;
-const std::string kDomains =
-    "<domains><id_range><min>0</min><max>" + std::to_string(kMaxSecuredDomain) + "</max></id_range></domains>";
+const std::string kDomains = "<domains><id_range><min>0</min><max>" +
+                             std::to_string(kMaxSecuredDomain) + "</max></id_range></domains>";
 
 std::string governance_xml() {
   return std::string(
              "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
              "<dds xmlns:xsi=\"http://www.w3.org/2001/XMLSchema-instance\" "
-             "xsi:noNamespaceSchemaLocation=\"http://www.omg.org/spec/DDS-Security/20170801/omg_shared_ca_governance.xsd\">\n"
+             "xsi:noNamespaceSchemaLocation=\"http://www.omg.org/spec/DDS-Security/20170801/"
+             "omg_shared_ca_governance.xsd\">\n"
              " <domain_access_rules>\n  <domain_rule>\n   ") +
          kDomains +
          "\n   <allow_unauthenticated_participants>false</allow_unauthenticated_participants>\n"
@@ -112,18 +117,28 @@ std::string governance_xml() {
          "     <enable_write_access_control>true</enable_write_access_control>\n"
          "     <metadata_protection_kind>SIGN</metadata_protection_kind>\n"
          "     <data_protection_kind>ENCRYPT</data_protection_kind>\n"
-         "    </topic_rule>\n   </topic_access_rules>\n  </domain_rule>\n </domain_access_rules>\n</dds>\n";
+         "    </topic_rule>\n   </topic_access_rules>\n  </domain_rule>\n "
+         "</domain_access_rules>\n</dds>\n";
 }
 
-std::string permissions_xml(const std::string& identity, const std::vector<std::string_view>& publish) {
+std::string permissions_xml(const std::string& identity,
+                            const std::vector<std::string_view>& publish) {
   std::string x =
       "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
       "<dds xmlns:xsi=\"http://www.w3.org/2001/XMLSchema-instance\" "
-      "xsi:noNamespaceSchemaLocation=\"http://www.omg.org/spec/DDS-Security/20170801/omg_shared_ca_permissions.xsd\">\n"
-      " <permissions>\n  <grant name=\"" + identity + "\">\n"
-      "   <subject_name>" + subject(identity) + "</subject_name>\n"
-      "   <validity><not_before>2020-01-01T00:00:00</not_before><not_after>2046-01-01T00:00:00</not_after></validity>\n"
-      "   <allow_rule>\n    " + kDomains + "\n";
+      "xsi:noNamespaceSchemaLocation=\"http://www.omg.org/spec/DDS-Security/20170801/"
+      "omg_shared_ca_permissions.xsd\">\n"
+      " <permissions>\n  <grant name=\"" +
+      identity +
+      "\">\n"
+      "   <subject_name>" +
+      subject(identity) +
+      "</subject_name>\n"
+      "   "
+      "<validity><not_before>2020-01-01T00:00:00</not_before><not_after>2046-01-01T00:00:00</"
+      "not_after></validity>\n"
+      "   <allow_rule>\n    " +
+      kDomains + "\n";
   if (!publish.empty()) {
     x += "    <publish>\n     <topics>";
     for (auto t : publish) x += "<topic>" + std::string(t) + "</topic>";
@@ -137,32 +152,35 @@ std::string permissions_xml(const std::string& identity, const std::vector<std::
 
 // A CA: self-signed EC certificate and its key.
 void make_ca(const fs::path& dir, const std::string& name, const std::string& cn) {
-  openssl(dir, "create the " + name, {"req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
-                                      "-nodes", "-sha256", "-days", "3650", "-subj", "/O=hasel-rig/CN=" + cn,
-                                      "-keyout", (dir / (name + ".key")).string(), "-out", (dir / (name + ".pem")).string()});
+  openssl(dir, "create the " + name,
+          {"req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+           "-sha256", "-days", "3650", "-subj", "/O=hasel-rig/CN=" + cn, "-keyout",
+           (dir / (name + ".key")).string(), "-out", (dir / (name + ".pem")).string()});
   chmod((dir / (name + ".key")).c_str(), 0600);
 }
 
 void sign(const fs::path& dir, const fs::path& in, const fs::path& out) {
-  openssl(dir, "sign " + in.string(), {"smime", "-sign", "-in", in.string(), "-text", "-out", out.string(),
-                                        "-signer", (dir / "permissions_ca.pem").string(),
-                                        "-inkey", (dir / "permissions_ca.key").string()});
+  openssl(dir, "sign " + in.string(),
+          {"smime", "-sign", "-in", in.string(), "-text", "-out", out.string(), "-signer",
+           (dir / "permissions_ca.pem").string(), "-inkey", (dir / "permissions_ca.key").string()});
 }
 
 // An identity: key, certificate signed by the identity CA, its permissions (given grants, or
 // none but subscribe when `publish` is empty), signed by the permissions CA.
-void make_identity(const fs::path& dir, const std::string& id, const std::vector<std::string_view>& publish) {
+void make_identity(const fs::path& dir, const std::string& id,
+                   const std::vector<std::string_view>& publish) {
   const fs::path d = dir / id;
   fs::create_directories(d);
   chmod(d.c_str(), 0700);
-  openssl(dir, "create the key of " + id, {"req", "-new", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
-                                           "-nodes", "-sha256", "-subj", "/O=hasel-rig/CN=" + id,
-                                           "-keyout", (d / "key.pem").string(), "-out", (d / "cert.csr").string()});
+  openssl(dir, "create the key of " + id,
+          {"req", "-new", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
+           "-sha256", "-subj", "/O=hasel-rig/CN=" + id, "-keyout", (d / "key.pem").string(), "-out",
+           (d / "cert.csr").string()});
   chmod((d / "key.pem").c_str(), 0600);
   openssl(dir, "sign the certificate of " + id,
-          {"x509", "-req", "-in", (d / "cert.csr").string(), "-CA", (dir / "identity_ca.pem").string(),
-           "-CAkey", (dir / "identity_ca.key").string(), "-CAcreateserial", "-sha256", "-days", "3650",
-           "-out", (d / "cert.pem").string()});
+          {"x509", "-req", "-in", (d / "cert.csr").string(), "-CA",
+           (dir / "identity_ca.pem").string(), "-CAkey", (dir / "identity_ca.key").string(),
+           "-CAcreateserial", "-sha256", "-days", "3650", "-out", (d / "cert.pem").string()});
   fs::remove(d / "cert.csr");
   write_file(d / "permissions.xml", permissions_xml(id, publish));
   sign(dir, d / "permissions.xml", d / "permissions.p7s");
@@ -170,7 +188,8 @@ void make_identity(const fs::path& dir, const std::string& id, const std::vector
 
 void init(const fs::path& dir, bool force, const std::vector<std::string>& extra) {
   if (fs::exists(dir / "identity_ca.pem") && !force) {
-    throw std::runtime_error(dir.string() + ": already holds security material (identity_ca.pem); --force replaces it");
+    throw std::runtime_error(
+        dir.string() + ": already holds security material (identity_ca.pem); --force replaces it");
   }
   fs::create_directories(dir);
   chmod(dir.c_str(), 0700);
@@ -182,11 +201,13 @@ void init(const fs::path& dir, bool force, const std::vector<std::string>& extra
   for (const auto& [id, topics] : publish_rules()) make_identity(dir, id, topics);
   // Extra identities with a valid certificate and no publish grant (e.g. a monitor).
   for (const auto& id : extra) {
-    if (publish_rules().count(id)) throw std::runtime_error("--identity " + id + ": already a service identity");
+    if (publish_rules().count(id))
+      throw std::runtime_error("--identity " + id + ": already a service identity");
     make_identity(dir, id, {});
   }
   fs::remove(dir / "identity_ca.srl");
-  std::cout << "security material in " << dir.string() << ": identity and permissions CAs, governance, "
+  std::cout << "security material in " << dir.string()
+            << ": identity and permissions CAs, governance, "
             << publish_rules().size() + extra.size() << " identities\n";
 }
 
@@ -195,7 +216,8 @@ void init(const fs::path& dir, bool force, const std::vector<std::string>& extra
 void register_security(CLI::App& app) {
   auto* sec = app.add_subcommand("security", "DDS Security material (Cyclone's built-in plugins).");
   sec->require_subcommand(1);
-  auto* in = sec->add_subcommand("init", "Create CAs, one identity per service, signed governance and permissions.");
+  auto* in = sec->add_subcommand(
+      "init", "Create CAs, one identity per service, signed governance and permissions.");
   auto dir = std::make_shared<std::string>();
   auto force = std::make_shared<bool>(false);
   auto extra = std::make_shared<std::vector<std::string>>();

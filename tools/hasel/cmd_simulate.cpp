@@ -1,8 +1,8 @@
 // hasel simulate: model file + load mass + input -> experiment CSV (+ .meta.json).
 #include <cmath>
 #include <fstream>
-#include <sstream>
 #include <iostream>
+#include <sstream>
 #include <stdexcept>
 
 #include "commands.hpp"
@@ -105,7 +105,8 @@ void register_simulate(CLI::App& app) {
   sub->add_option("--model,-m", args->model_path, "model file (default: built-in default rig)")
       ->check(CLI::ExistingFile);
   sub->add_option("--mass", args->mass_kg, "load mass [kg]")->check(CLI::PositiveNumber);
-  sub->add_option("--input-csv", args->input_csv, "voltage input CSV (columns t_s,v_V; others ignored)")
+  sub->add_option("--input-csv", args->input_csv,
+                  "voltage input CSV (columns t_s,v_V; others ignored)")
       ->check(CLI::ExistingFile);
   sub->add_option("--input", args->kind, "built-in input: step | sine | ramp");
   sub->add_option("--volts", args->volts, "step/ramp level [V]");

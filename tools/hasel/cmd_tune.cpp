@@ -9,9 +9,9 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "option_checks.hpp"
 #include "hasel/control/tune.hpp"
 #include "hasel/deploy/data_dir.hpp"
+#include "option_checks.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -89,7 +89,8 @@ void register_tune(CLI::App& app) {
   sub->add_option("--scenario,-s", a->scenarios,
                   "scenario file(s) (default: fig8, fig10 5 Hz, fig11)");
   sub->add_option("--out,-o", a->out, "tuned controller file to write");
-  sub->add_option("--evaluations,-n", a->evaluations, "maximum cost evaluations")->check(CLI::Range(1, 1000000));
+  sub->add_option("--evaluations,-n", a->evaluations, "maximum cost evaluations")
+      ->check(CLI::Range(1, 1000000));
   sub->add_option("--min-margin", a->min_margin,
                   "required margin 1 - spectral radius with gains x1.5")
       ->check(checks::range(0, 1));

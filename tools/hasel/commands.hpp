@@ -48,7 +48,7 @@ struct DashboardChild {
   std::map<std::string, std::string> env;  // e.g. CYCLONEDDS_URI of a deployment
 };
 std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild& c);
-void register_plot(CLI::App& app);     // cmd_plot.cpp: figures
+void register_plot(CLI::App& app);      // cmd_plot.cpp: figures
 void register_security(CLI::App& app);  // cmd_security.cpp: hasel security init DIR
 void register_estop(CLI::App& app);     // cmd_estop.cpp: the operator's e-stop
 // cmd_metrics.cpp (also used by `hasel rig`): prints the metrics table of an experiment CSV

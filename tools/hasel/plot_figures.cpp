@@ -28,7 +28,8 @@ control::Trajectory trajectory_from_samples(const std::vector<double>& t,
                                             const std::vector<double>& qr) {
   control::Trajectory tr(qr.empty() ? 0.0 : qr.front());
   if (t.size() < 2) return tr;
-  const double tol = 1e-10;  // [m] per sample: a change of slope smaller than this is the same segment
+  const double tol =
+      1e-10;  // [m] per sample: a change of slope smaller than this is the same segment
   std::size_t i0 = 0;
   auto close = [&](std::size_t a, std::size_t b) {  // segment over samples a..b
     const double d = t[b] - t[a];
@@ -139,9 +140,11 @@ plot::Figure tracking_figure(const io::Experiment& e, const CsvMetrics& cm) {
                        plot::scaled(q, 1e3), "#0072B2", 1.6});
   if (cm.q_name == "q_true_m" && e.has("q_m") && varies(e.column("q_m")))
     ps.series.push_back({"laser q_m", t, plot::scaled(e.column("q_m"), 1e3), "#56B4E9", 1.0, 2});
-  if (!m.plateaus.empty()) ps.notes.push_back("max e_r on plateaus " + fmt("%.3f %%", m.max_er_plateau * 100));
+  if (!m.plateaus.empty())
+    ps.notes.push_back("max e_r on plateaus " + fmt("%.3f %%", m.max_er_plateau * 100));
   for (const auto& s : m.sines)
-    ps.notes.push_back(fmt("%.3g Hz: ", s.frequency_Hz) + fmt("A_q/A_q* = %.3f, ", s.amplitude_ratio) +
+    ps.notes.push_back(fmt("%.3g Hz: ", s.frequency_Hz) +
+                       fmt("A_q/A_q* = %.3f, ", s.amplitude_ratio) +
                        fmt("lag %.1f°", s.phase_lag_deg));
   ps.vlines = marks;
   f.panels.push_back(ps);
@@ -150,19 +153,23 @@ plot::Figure tracking_figure(const io::Experiment& e, const CsvMetrics& cm) {
   std::vector<double> err(n);
   for (std::size_t j = 0; j < n; ++j) err[j] = (qr[j] - q[j]) * 1e6;
   pe.series.push_back({"e", t, err, "#D55E00", 1.2});
-  pe.notes.push_back(fmt("max |e| %.1f µm", m.max_abs_error_m * 1e6) + fmt(", RMS %.1f µm", m.rms_error_m * 1e6));
+  pe.notes.push_back(fmt("max |e| %.1f µm", m.max_abs_error_m * 1e6) +
+                     fmt(", RMS %.1f µm", m.rms_error_m * 1e6));
   pe.vlines = marks;
   f.panels.push_back(pe);
 
   plot::Panel pv{"amplifier voltage", "voltage [kV]"};
-  if (e.has("v_cmd_V")) pv.series.push_back({"command v_cmd", t, plot::scaled(e.column("v_cmd_V"), 1e-3), "#E69F00", 1.6});
+  if (e.has("v_cmd_V"))
+    pv.series.push_back(
+        {"command v_cmd", t, plot::scaled(e.column("v_cmd_V"), 1e-3), "#E69F00", 1.6});
   pv.series.push_back({e.meta.contains("v_source") && e.meta["v_source"].is_string()
                            ? "v_V = " + e.meta["v_source"].get<std::string>()
                            : std::string("applied v_V"),
-                       t,
-                       plot::scaled(e.column("v_V"), 1e-3), "#009E73", 1.2, e.has("v_cmd_V") ? 1 : 0});
+                       t, plot::scaled(e.column("v_V"), 1e-3), "#009E73", 1.2,
+                       e.has("v_cmd_V") ? 1 : 0});
   if (e.has("v_monitor_V") && varies(e.column("v_monitor_V")))
-    pv.series.push_back({"monitor v_monitor", t, plot::scaled(e.column("v_monitor_V"), 1e-3), "#CC79A7", 1.0, 2});
+    pv.series.push_back(
+        {"monitor v_monitor", t, plot::scaled(e.column("v_monitor_V"), 1e-3), "#CC79A7", 1.0, 2});
   pv.notes.push_back(fmt("%.0f", m.v_min_V) + fmt(" .. %.0f V", m.v_max_V));
   pv.vlines = marks;
   pv.weight = 0.8;
@@ -178,9 +185,10 @@ plot::Figure tracking_figure(const io::Experiment& e, const CsvMetrics& cm) {
     pl.ymin = 0;
     pl.ymax = 1.2 * gmax;
     for (const auto& l : m.loads)
-      pl.notes.push_back(fmt("%.0f g", l.mass_kg * 1e3) + fmt(" at %.2f s: ", l.t_s) +
-                         fmt("peak %.0f µm", l.peak_deviation_m * 1e6) +
-                         (l.recovery_s >= 0 ? fmt(", recovered %.2f s", l.recovery_s) : ", not recovered"));
+      pl.notes.push_back(
+          fmt("%.0f g", l.mass_kg * 1e3) + fmt(" at %.2f s: ", l.t_s) +
+          fmt("peak %.0f µm", l.peak_deviation_m * 1e6) +
+          (l.recovery_s >= 0 ? fmt(", recovered %.2f s", l.recovery_s) : ", not recovered"));
     pl.vlines = marks;
     pl.weight = 0.6;
     f.panels.push_back(pl);
@@ -192,7 +200,8 @@ plot::Figure bode_figure(const std::vector<SinePoint>& points) {
   std::map<std::string, std::vector<SinePoint>> by;
   for (const auto& p : points) by[p.controller].push_back(p);
   plot::Figure f;
-  f.title = "Tracking of sine references: amplitude ratio and phase lag over frequency (Fig. 10 summary)";
+  f.title =
+      "Tracking of sine references: amplitude ratio and phase lag over frequency (Fig. 10 summary)";
   f.xlabel = "frequency f [Hz]";
   f.logx = true;
   f.panel_height_px = 300;
@@ -200,7 +209,9 @@ plot::Figure bode_figure(const std::vector<SinePoint>& points) {
   plot::Panel pp{"phase lag of q behind q*", "phase lag [°]"};
   std::size_t k = 0;
   for (auto& [ctl, v] : by) {
-    std::sort(v.begin(), v.end(), [](const SinePoint& a, const SinePoint& b) { return a.frequency_Hz < b.frequency_Hz; });
+    std::sort(v.begin(), v.end(), [](const SinePoint& a, const SinePoint& b) {
+      return a.frequency_Hz < b.frequency_Hz;
+    });
     plot::Series a{ctl.empty() ? "run" : ctl, {}, {}, plot::kPalette[(4 + k) % 7], 1.6, 0, true};
     plot::Series p = a;
     for (const auto& s : v) {
@@ -232,14 +243,16 @@ std::vector<std::string> write_identification_figures(
   for (std::size_t k = 0; k < exps.size(); ++k) {
     const auto& e = exps[k];
     plot::ComparisonData d;
-    d.title = fs::path(e.source).filename().string() + fmt(": measured vs model, m = %.3f kg", e.mass_kg);
+    d.title =
+        fs::path(e.source).filename().string() + fmt(": measured vs model, m = %.3f kg", e.mass_kg);
     d.t = e.t;
     d.v = e.v;
     d.q = e.q;
     d.i = e.i;
     d.q_valid = e.q_valid;
-    for (const auto& [name, p] : {std::pair<const char*, const model::ModelParams*>{"initial", &initial},
-                                  {"identified", &fitted}}) {
+    for (const auto& [name, p] :
+         {std::pair<const char*, const model::ModelParams*>{"initial", &initial},
+          {"identified", &fitted}}) {
       const auto tr = identify::simulate_quasi_static(*p, e.mass_kg, e.t, e.v, qo);
       d.models.push_back({name, tr.q, tr.i});
     }
@@ -267,7 +280,8 @@ plot::Figure experiment_figure(const io::Experiment& e) {
   plot::Panel pv{"voltage", "voltage [kV]"};
   pv.series.push_back({"v_V", t, plot::scaled(e.column("v_V"), 1e-3), "#009E73", 1.2});
   if (e.has("v_monitor_V") && varies(e.column("v_monitor_V")))
-    pv.series.push_back({"monitor v_monitor", t, plot::scaled(e.column("v_monitor_V"), 1e-3), "#CC79A7", 1.0, 2});
+    pv.series.push_back(
+        {"monitor v_monitor", t, plot::scaled(e.column("v_monitor_V"), 1e-3), "#CC79A7", 1.0, 2});
   f.panels.push_back(pv);
   // Drop panels without a finite point (e.g. no current monitor) rather than failing.
   std::vector<plot::Panel> keep;

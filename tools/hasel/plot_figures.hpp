@@ -26,11 +26,11 @@ namespace hasel::cli {
 
 struct CsvMetrics {
   control::Metrics metrics;
-  std::vector<double> t;             // t_s on the reference's clock (t0_sample_time_ns added)
-  std::string q_name, v_name;        // stroke and voltage columns used
-  std::string scenario;              // "" when segments came from q_ref_m
+  std::vector<double> t;       // t_s on the reference's clock (t0_sample_time_ns added)
+  std::string q_name, v_name;  // stroke and voltage columns used
+  std::string scenario;        // "" when segments came from q_ref_m
   std::vector<std::pair<double, double>> loads;  // (t_s, mass_kg) of the scenario
-  std::string note;                  // e.g. the sidecar's scenario was not found
+  std::string note;                              // e.g. the sidecar's scenario was not found
 };
 
 // Throws std::runtime_error naming the file if it has no q_ref_m column.

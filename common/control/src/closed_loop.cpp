@@ -51,7 +51,8 @@ ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg) {
   // instructions (CPU 1.34 -> 1.15 s); over all deploy/scenarios 12 % fewer instructions,
   // order 4 in between.
   opt.max_order = 3;
-  sim::Simulator sim(plant_params, cfg.plant.effects, cfg.plant.load_mass_kg * cfg.plant.mass_scale, opt);
+  sim::Simulator sim(plant_params, cfg.plant.effects, cfg.plant.load_mass_kg * cfg.plant.mass_scale,
+                     opt);
   sim.reset({std::max(cfg.start_m, 0.0), 0.0, 0.0}, 0.0);
   SensorAcquisition sensors(cfg.sensors);
   AmplifierModel amp(cfg.amplifier);

@@ -49,8 +49,8 @@ double IdaPbcController::ida_pbc_part(const ControlInput& in, ControlOutput* o) 
   const double p_star = (cfg_.feedforward || cfg_.reference_velocity) ? m * ref.dq_mps : 0.0;
   const double v_err = (in.p_kgmps - p_star) / m;
   // (23)
-  return -k.alpha1_A_per_N * r * k.kp_N_per_m * e - k.kQ_per_F * (in.Q_C - o->Q_star_C) + in.Q_C / C -
-         k.alpha2_C_per_m * r * v_err;
+  return -k.alpha1_A_per_N * r * k.kp_N_per_m * e - k.kQ_per_F * (in.Q_C - o->Q_star_C) +
+         in.Q_C / C - k.alpha2_C_per_m * r * v_err;
 }
 
 bool IdaPbcController::initialise_output(const ControlInput& in, double v_present_V) {

@@ -45,16 +45,18 @@ std::map<dds_domainid_t, std::weak_ptr<Domain>>& registry() {
 
 // <Security>...</Security> of Cyclone 0.10 with the built-in plugins.
 std::string security_section(const SecurityFiles& f) {
-  for (const std::string* p : {&f.identity_ca, &f.identity_certificate, &f.private_key, &f.permissions_ca,
-                               &f.governance, &f.permissions, &f.plugin_dir}) {
+  for (const std::string* p : {&f.identity_ca, &f.identity_certificate, &f.private_key,
+                               &f.permissions_ca, &f.governance, &f.permissions, &f.plugin_dir}) {
     if (!is_path_safe(*p) || (p != &f.plugin_dir && p->empty())) {
-      throw Error(DDS_RETCODE_BAD_PARAMETER, "security_config_xml", "bad security file path: '" + *p + "'");
+      throw Error(DDS_RETCODE_BAD_PARAMETER, "security_config_xml",
+                  "bad security file path: '" + *p + "'");
     }
   }
   const std::string dir = f.plugin_dir.empty() ? default_security_plugin_dir() : f.plugin_dir;
   const auto lib = [&](const char* name, const char* init, const char* fini) {
     const std::string path = dir.empty() ? std::string(name) : dir + "/lib" + name + ".so";
-    return "<Library path=\"" + path + "\" initFunction=\"" + init + "\" finalizeFunction=\"" + fini + "\"/>";
+    return "<Library path=\"" + path + "\" initFunction=\"" + init + "\" finalizeFunction=\"" +
+           fini + "\"/>";
   };
   std::ostringstream x;
   x << "<Security><Authentication>"
@@ -119,7 +121,8 @@ std::string loopback_config_xml(const LoopbackOptions& o) {
 
 std::string default_security_plugin_dir() {
   Dl_info info{};
-  if (dladdr(reinterpret_cast<void*>(&dds_create_participant), &info) == 0 || !info.dli_fname) return {};
+  if (dladdr(reinterpret_cast<void*>(&dds_create_participant), &info) == 0 || !info.dli_fname)
+    return {};
   const std::filesystem::path libdir = std::filesystem::path(info.dli_fname).parent_path();
   for (const auto& d : {libdir / "libddsc0debian", libdir}) {
     std::error_code ec;
@@ -137,13 +140,13 @@ SecurityFiles security_files(const std::string& dir, const std::string& identity
   f.identity_certificate = (id / "cert.pem").string();
   f.private_key = (id / "key.pem").string();
   f.permissions = (id / "permissions.p7s").string();
-  for (const std::string* p : {&f.identity_ca, &f.permissions_ca, &f.governance, &f.identity_certificate,
-                               &f.private_key, &f.permissions}) {
+  for (const std::string* p : {&f.identity_ca, &f.permissions_ca, &f.governance,
+                               &f.identity_certificate, &f.private_key, &f.permissions}) {
     std::error_code ec;
     if (!std::filesystem::exists(*p, ec)) {
       throw Error(DDS_RETCODE_BAD_PARAMETER, "security_files",
-                  *p + ": missing (security material of identity '" + identity + "'; `hasel security init " + dir +
-                      "` creates it)");
+                  *p + ": missing (security material of identity '" + identity +
+                      "'; `hasel security init " + dir + "` creates it)");
     }
   }
   struct stat st {};

@@ -137,10 +137,11 @@ std::string render_compose(const Plan& plan, const ComposeOptions& opt) {
     // the services refuse to start.
     if (!plan.security_dir.empty()) {
       if (plan.security_dir != opt.security_mount)
-        throw DeploymentError(plan.file, "security", "a compose plan mounts the material at " + opt.security_mount);
+        throw DeploymentError(plan.file, "security",
+                              "a compose plan mounts the material at " + opt.security_mount);
       vol_text.pop_back();
-      vol_text += ", \"${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:" +
-                  opt.security_mount + ":ro\"]";
+      vol_text +=
+          ", \"${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:" + opt.security_mount + ":ro\"]";
     }
     y << "    volumes: " << vol_text << "\n";
     if (!s.devices.empty()) y << "    devices: " << flow(s.devices) << "\n";

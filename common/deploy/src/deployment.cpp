@@ -294,7 +294,8 @@ Deployment load_deployment(const std::string& path) {
     r.fail("security", "expected \"required\" or \"optional\", got \"" + sec + "\"");
   d.security = sec == "required" ? SecurityMode::kRequired : SecurityMode::kOptional;
   if (d.security == SecurityMode::kRequired && d.domain_id > 230)
-    r.fail("domain_id", "a secured deployment needs a domain id in 0..230 (Cyclone 0.10's access control)");
+    r.fail("domain_id",
+           "a secured deployment needs a domain id in 0..230 (Cyclone 0.10's access control)");
   d.partition = r.str("partition");
   if (!is_token(d.partition))
     r.fail("partition", "\"" + d.partition + "\" may only use [A-Za-z0-9_.-]");
@@ -443,17 +444,20 @@ Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides&
   p.security = d.security;
   p.security_dir = o.security_dir;
   if (p.security == SecurityMode::kRequired && p.security_dir.empty() && !o.allow_missing_security)
-    throw DeploymentError("deployment " + d.name + " (" + d.file +
-                          ") requires DDS Security: pass --security DIR (made by `hasel security init DIR`)");
+    throw DeploymentError(
+        "deployment " + d.name + " (" + d.file +
+        ") requires DDS Security: pass --security DIR (made by `hasel security init DIR`)");
   if (!p.security_dir.empty() && !is_xml_safe(p.security_dir))
     throw DeploymentError("--security \"" + p.security_dir + "\": not a usable path");
   if (!p.security_dir.empty() || p.security == SecurityMode::kRequired) {
     const auto too_big = [](int id) { return id > 230; };
     bool big = too_big(p.domain_id);
-    for (const auto& s : d.services) big = big || (!o.domain_id && s.domain_id && too_big(*s.domain_id));
+    for (const auto& s : d.services)
+      big = big || (!o.domain_id && s.domain_id && too_big(*s.domain_id));
     if (big)
-      throw DeploymentError("deployment " + d.name +
-                            ": DDS Security needs domain ids in 0..230 (Cyclone 0.10's access control)");
+      throw DeploymentError(
+          "deployment " + d.name +
+          ": DDS Security needs domain ids in 0..230 (Cyclone 0.10's access control)");
   }
 
   std::map<std::string, std::string> vars = {

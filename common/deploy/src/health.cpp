@@ -42,9 +42,9 @@ std::string fmt(double v) {
 
 HealthThresholds parse_health(const json& s) {
   if (!s.is_object()) throw HealthConfigError("", "expected an object, got " + s.dump());
-  static const std::set<std::string> kKeys = {"max_deadline_miss_fraction", "max_watchdog_trips",
-                                              "max_stale_commands", "max_recorder_lost_fraction",
-                                              "max_tracking_rms_m", "enforce"};
+  static const std::set<std::string> kKeys = {
+      "max_deadline_miss_fraction", "max_watchdog_trips", "max_stale_commands",
+      "max_recorder_lost_fraction", "max_tracking_rms_m", "enforce"};
   for (const auto& [k, v] : s.items()) {
     if (!kKeys.count(k)) {
       std::string list;
@@ -53,14 +53,16 @@ HealthThresholds parse_health(const json& s) {
     }
   }
   HealthThresholds t;
-  t.max_deadline_miss_fraction = finite_number(s, "max_deadline_miss_fraction", t.max_deadline_miss_fraction, 1);
+  t.max_deadline_miss_fraction =
+      finite_number(s, "max_deadline_miss_fraction", t.max_deadline_miss_fraction, 1);
   t.max_watchdog_trips = count(s, "max_watchdog_trips", t.max_watchdog_trips);
   t.max_stale_commands = count(s, "max_stale_commands", t.max_stale_commands);
   t.max_recorder_lost_fraction =
       finite_number(s, "max_recorder_lost_fraction", t.max_recorder_lost_fraction, 1);
   t.max_tracking_rms_m = finite_number(s, "max_tracking_rms_m", t.max_tracking_rms_m, 1);
   if (s.contains("enforce")) {
-    if (!s["enforce"].is_boolean()) throw HealthConfigError("enforce", "expected true or false, got " + s["enforce"].dump());
+    if (!s["enforce"].is_boolean())
+      throw HealthConfigError("enforce", "expected true or false, got " + s["enforce"].dump());
     t.enforce = s["enforce"].get<bool>();
   }
   return t;
@@ -71,7 +73,8 @@ HealthThresholds health_of(const json& config) {
   return parse_health(config["health"]);
 }
 
-void Verdict::add_summary(const std::string& instance, const json& summary, const HealthThresholds& t) {
+void Verdict::add_summary(const std::string& instance, const json& summary,
+                          const HealthThresholds& t) {
   if (!summary.is_object()) {
     add_missing(instance + " summary");
     return;
@@ -83,8 +86,8 @@ void Verdict::add_summary(const std::string& instance, const json& summary, cons
     if (realtime && v.is_object() && v.contains("deadline_misses") && v.contains("count") &&
         v["count"].is_number() && v["count"].get<double>() > 0) {
       add({instance + " " + k + " deadline misses",
-           v["deadline_misses"].get<double>() / v["count"].get<double>(), t.max_deadline_miss_fraction,
-           "fraction"});
+           v["deadline_misses"].get<double>() / v["count"].get<double>(),
+           t.max_deadline_miss_fraction, "fraction"});
     }
   }
   if (summary.contains("watchdog_trips") && summary["watchdog_trips"].is_number()) {
@@ -123,7 +126,8 @@ bool Verdict::pass() const {
 json Verdict::to_json() const {
   json ex = json::array();
   for (const auto& c : checks_) {
-    if (!c.ok()) ex.push_back({{"what", c.what}, {"value", c.value}, {"limit", c.limit}, {"unit", c.unit}});
+    if (!c.ok())
+      ex.push_back({{"what", c.what}, {"value", c.value}, {"limit", c.limit}, {"unit", c.unit}});
   }
   return {{"pass", pass()}, {"exceeded", ex}, {"missing", missing_}, {"checks", checks_.size()}};
 }
@@ -131,14 +135,16 @@ json Verdict::to_json() const {
 std::vector<std::string> Verdict::lines(const std::string& who) const {
   std::vector<std::string> out;
   if (pass()) {
-    out.push_back(who + ": health: PASS (" + std::to_string(checks_.size()) + " checks within the thresholds)");
+    out.push_back(who + ": health: PASS (" + std::to_string(checks_.size()) +
+                  " checks within the thresholds)");
     return out;
   }
   out.push_back(who + ": health: FAIL");
   for (const auto& c : checks_) {
     if (!c.ok())
-      out.push_back(who + ":   " + c.what + " = " + fmt(c.value) + (c.unit.empty() || c.unit == "fraction" ? "" : " " + c.unit) +
-                    " > " + fmt(c.limit) + (c.unit == "fraction" ? " (fraction)" : ""));
+      out.push_back(who + ":   " + c.what + " = " + fmt(c.value) +
+                    (c.unit.empty() || c.unit == "fraction" ? "" : " " + c.unit) + " > " +
+                    fmt(c.limit) + (c.unit == "fraction" ? " (fraction)" : ""));
   }
   for (const auto& m : missing_) out.push_back(who + ":   " + m + ": not found (cannot judge)");
   return out;

@@ -379,8 +379,8 @@ nlohmann::json summary_in_log(const std::string& path) {
   const auto p = s.rfind(" summary {");
   if (p == std::string::npos) return nullptr;
   const auto e = s.find('\n', p);
-  return nlohmann::json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
-                               nullptr, false);
+  return nlohmann::json::parse(
+      s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
 }
 
 }  // namespace hasel::deploy

@@ -30,19 +30,25 @@ int run_benchmark(double duration, double rate) {
   eff[discrepancy::EffectParamId::kRetTau] = 1.0;
   const auto t0 = Clock::now();
   auto a = discrepancy::synthetic_record(truth, eff, 0.2, 0, duration, rate, 5000, 1e-6, 2e-6, 1);
-  auto b = discrepancy::synthetic_record(truth, eff, 0.2, 1, duration / 2, rate, 5000, 1e-6, 2e-6, 2);
+  auto b =
+      discrepancy::synthetic_record(truth, eff, 0.2, 1, duration / 2, rate, 5000, 1e-6, 2e-6, 2);
   identify::PrepareOptions po;
   po.target_rate_Hz = 0;
   std::vector<identify::PreparedExperiment> fit{identify::prepare_experiment(a, po)},
       hold{identify::prepare_experiment(b, po)};
   const double t_data = std::chrono::duration<double>(Clock::now() - t0).count();
-  std::printf("data: fit %.0f s at %.0f Hz (%zu samples), held out %.0f s (%zu samples); generated in %.1f s\n",
-              duration, rate, fit[0].size(), duration / 2, hold[0].size(), t_data);
+  std::printf(
+      "data: fit %.0f s at %.0f Hz (%zu samples), held out %.0f s (%zu samples); generated in %.1f "
+      "s\n",
+      duration, rate, fit[0].size(), duration / 2, hold[0].size(), t_data);
   std::fflush(stdout);
   model::ModelFile mf;
   mf.params = truth;
   discrepancy::DiagnoseOptions o;
-  o.progress = [](const std::string& s) { std::printf("%s\n", s.c_str()); std::fflush(stdout); };
+  o.progress = [](const std::string& s) {
+    std::printf("%s\n", s.c_str());
+    std::fflush(stdout);
+  };
   const auto d = discrepancy::diagnose(mf, fit, hold, o);
   std::printf("\nper candidate (round, pass, iterations, seconds of one thread):\n");
   for (const auto& c : d.candidates)
@@ -50,13 +56,17 @@ int run_benchmark(double duration, double rate) {
                 c.finalist ? "final" : "first pass", c.iterations, c.seconds, 100 * c.explained);
   for (const auto& R : d.experiments)
     std::printf("  %-28s %s: native %.0f Hz, fitted at %.1f Hz, %.2f %% masked\n", R.source.c_str(),
-                R.holdout ? "held out" : "fit     ", R.native_rate_Hz, R.fit_rate_Hz, 100 * R.masked_fraction);
+                R.holdout ? "held out" : "fit     ", R.native_rate_Hz, R.fit_rate_Hz,
+                100 * R.masked_fraction);
   const bool ok = d.verdict == "named" && !d.effects.empty() && d.effects[0] == "charge_retention";
-  std::printf("\nfull diagnosis of %.0f s at %.0f Hz (+ %.0f s held out): %.1f s wall, verdict %s %s (%s)\n",
-              duration, rate, duration / 2, d.seconds, d.verdict.c_str(), d.effects.empty() ? "" : d.effects[0].c_str(),
-              ok ? "correct" : "WRONG");
+  std::printf(
+      "\nfull diagnosis of %.0f s at %.0f Hz (+ %.0f s held out): %.1f s wall, verdict %s %s "
+      "(%s)\n",
+      duration, rate, duration / 2, d.seconds, d.verdict.c_str(),
+      d.effects.empty() ? "" : d.effects[0].c_str(), ok ? "correct" : "WRONG");
   std::printf("target (issue 7: all candidates, 60 s at 1 kHz, < 60 s wall): %s\n",
-              duration >= 60 && rate >= 1000 ? (d.seconds < 60 ? "MET" : "MISSED") : "n/a (not the target size)");
+              duration >= 60 && rate >= 1000 ? (d.seconds < 60 ? "MET" : "MISSED")
+                                             : "n/a (not the target size)");
   return ok ? 0 : 1;
 }
 
@@ -69,10 +79,14 @@ int main(int argc, char** argv) {
     int threads = 2;
     std::string only;
     for (int k = 2; k < argc; ++k) {
-      if (std::strcmp(argv[k], "--quick") == 0) quick = true;
-      else if (std::strcmp(argv[k], "--verbose") == 0) verbose = true;
-      else if (std::strcmp(argv[k], "--threads") == 0 && k + 1 < argc) threads = std::atoi(argv[++k]);
-      else if (std::strcmp(argv[k], "--only") == 0 && k + 1 < argc) only = argv[++k];
+      if (std::strcmp(argv[k], "--quick") == 0)
+        quick = true;
+      else if (std::strcmp(argv[k], "--verbose") == 0)
+        verbose = true;
+      else if (std::strcmp(argv[k], "--threads") == 0 && k + 1 < argc)
+        threads = std::atoi(argv[++k]);
+      else if (std::strcmp(argv[k], "--only") == 0 && k + 1 < argc)
+        only = argv[++k];
       else {
         std::fprintf(stderr, "bench_discrepancy: unknown argument '%s'\n", argv[k]);
         return 2;

@@ -34,13 +34,17 @@ std::map<Effect, std::vector<std::vector<std::pair<EffectParamId, double>>>> siz
       {Effect::kLoadMassError, {{{E::kMassScale, 0.85}}, {{E::kMassScale, 1.4}}}},
       {Effect::kSensorDelay, {{{E::kDelay, 0.0025}}, {{E::kDelay, 0.008}}}},
       {Effect::kLeakage, {{{E::kLeakG, 2e-9}}, {{E::kLeakG, 1e-8}}}},
-      {Effect::kChargeRetention, {{{E::kRetKappa, 0.1}, {E::kRetTau, 0.4}}, {{E::kRetKappa, 0.6}, {E::kRetTau, 3.0}}}},
+      {Effect::kChargeRetention,
+       {{{E::kRetKappa, 0.1}, {E::kRetTau, 0.4}}, {{E::kRetKappa, 0.6}, {E::kRetTau, 3.0}}}},
       {Effect::kZippingThreshold, {{{E::kVOn, 600.0}}, {{E::kVOn, 2000.0}}}},
-      {Effect::kViscoelasticCreep, {{{E::kCreepK, 80.0}, {E::kCreepTau, 0.5}}, {{E::kCreepK, 500.0}, {E::kCreepTau, 2.5}}}},
+      {Effect::kViscoelasticCreep,
+       {{{E::kCreepK, 80.0}, {E::kCreepTau, 0.5}}, {{E::kCreepK, 500.0}, {E::kCreepTau, 2.5}}}},
       {Effect::kCoulombFriction, {{{E::kCoulombF, 0.04}}, {{E::kCoulombF, 0.25}}}},
       {Effect::kAmplifierCurrentLimit, {{{E::kIMax, 0.6 * i_peak}}, {{E::kIMax, 0.3 * i_peak}}}},
-      {Effect::kHysteresis, {{{E::kHystF, 0.03}, {E::kHystX, 5e-5}}, {{E::kHystF, 0.15}, {E::kHystX, 2e-4}}}},
-      {Effect::kSensorBaselineDrift, {{{E::kDriftRate, 1e-6}}, {{E::kDriftRate, 3e-6}, {E::kDriftCurv, -1.5e-7}}}},
+      {Effect::kHysteresis,
+       {{{E::kHystF, 0.03}, {E::kHystX, 5e-5}}, {{E::kHystF, 0.15}, {E::kHystX, 2e-4}}}},
+      {Effect::kSensorBaselineDrift,
+       {{{E::kDriftRate, 1e-6}}, {{E::kDriftRate, 3e-6}, {E::kDriftCurv, -1.5e-7}}}},
       {Effect::kCurrentOffset, {{{E::kCurrentOffset, 4e-6}}, {{E::kCurrentOffset, -8e-6}}}},
       {Effect::kDielectricAbsorption,
        {{{E::kAbsKappa1, 20.0}, {E::kAbsTau1, 0.3}, {E::kAbsKappa2, 100.0}, {E::kAbsTau2, 5.0}},
@@ -74,11 +78,21 @@ std::vector<Case> make_cases(bool quick) {
       for (auto [id, v] : it->second[s]) c.effects[id] = v;
       // Alternate the forms: records, masses, noise, rates.
       if (s == 0) {
-        c.fit_profile = 3; c.hold_profile = 5; c.mass = 0.12; c.rate = 250; c.volts = 4500;
-        c.q_noise = 1.5e-6; c.i_noise = 1.5e-6;
+        c.fit_profile = 3;
+        c.hold_profile = 5;
+        c.mass = 0.12;
+        c.rate = 250;
+        c.volts = 4500;
+        c.q_noise = 1.5e-6;
+        c.i_noise = 1.5e-6;
       } else {
-        c.fit_profile = 6; c.hold_profile = 4; c.mass = 0.35; c.rate = 400; c.volts = 6000;
-        c.q_noise = 0.7e-6; c.i_noise = 2.5e-6;
+        c.fit_profile = 6;
+        c.hold_profile = 4;
+        c.mass = 0.35;
+        c.rate = 400;
+        c.volts = 6000;
+        c.q_noise = 0.7e-6;
+        c.i_noise = 2.5e-6;
       }
       c.seed = seed++;
       cs.push_back(c);
@@ -106,7 +120,8 @@ std::vector<Case> make_cases(bool quick) {
     c.tamper = [](io::Experiment& e) {
       auto& q = e.column("q_m");
       const auto& t = e.column("t_s");
-      for (std::size_t k = 0; k < q.size(); ++k) q[k] += 8e-6 * std::sin(2 * M_PI * 1.7 * t[k] + 0.3);
+      for (std::size_t k = 0; k < q.size(); ++k)
+        q[k] += 8e-6 * std::sin(2 * M_PI * 1.7 * t[k] + 0.3);
     };
     c.fit_profile = 6;
     c.seed = seed++;
@@ -137,17 +152,24 @@ int run_suite(bool quick, int threads, const std::string& only, bool verbose) {
   const auto truth = identify::synthetic_truth();
   auto cases = make_cases(quick);
   if (!only.empty())
-    cases.erase(std::remove_if(cases.begin(), cases.end(),
-                               [&](const Case& c) { return c.label.find(only) == std::string::npos; }),
-                cases.end());
+    cases.erase(
+        std::remove_if(cases.begin(), cases.end(),
+                       [&](const Case& c) { return c.label.find(only) == std::string::npos; }),
+        cases.end());
   std::printf("suite: %zu cases (%s)\n", cases.size(), quick ? "quick" : "full");
   std::map<std::string, std::map<std::string, int>> confusion;
-  int effect_cases = 0, correct = 0, namings = 0, false_namings = 0, clean_cases = 0, clean_named = 0;
+  int effect_cases = 0, correct = 0, namings = 0, false_namings = 0, clean_cases = 0,
+      clean_named = 0;
   std::vector<std::string> columns;
   for (const auto& c : cases) {
-    auto a = synthetic_record(truth, c.effects, c.mass, c.fit_profile, c.fit_s, c.rate, c.volts, c.q_noise, c.i_noise, c.seed);
-    auto b = synthetic_record(truth, c.effects, c.mass, c.hold_profile, c.hold_s, c.rate, c.volts, c.q_noise, c.i_noise, c.seed + 1000);
-    if (c.tamper) { c.tamper(a); c.tamper(b); }
+    auto a = synthetic_record(truth, c.effects, c.mass, c.fit_profile, c.fit_s, c.rate, c.volts,
+                              c.q_noise, c.i_noise, c.seed);
+    auto b = synthetic_record(truth, c.effects, c.mass, c.hold_profile, c.hold_s, c.rate, c.volts,
+                              c.q_noise, c.i_noise, c.seed + 1000);
+    if (c.tamper) {
+      c.tamper(a);
+      c.tamper(b);
+    }
     identify::PrepareOptions po;
     po.target_rate_Hz = 0;
     std::vector<identify::PreparedExperiment> fit{identify::prepare_experiment(a, po)},
@@ -173,7 +195,8 @@ int run_suite(bool quick, int threads, const std::string& only, bool verbose) {
       correct += ok;
     } else {
       ++clean_cases;
-      ok = c.truth == "none" ? d.verdict == "no_discrepancy" : d.verdict != "named" && d.verdict != "no_discrepancy";
+      ok = c.truth == "none" ? d.verdict == "no_discrepancy"
+                             : d.verdict != "named" && d.verdict != "no_discrepancy";
       clean_named += d.verdict == "named";
     }
     if (d.verdict == "named") {
@@ -203,15 +226,24 @@ int run_suite(bool quick, int threads, const std::string& only, bool verbose) {
         }
     double hq0 = 0, hq1 = 0, ceil = 0;
     for (const auto& R : d.experiments)
-      if (R.holdout) { hq0 = R.nominal.fit_q; hq1 = R.augmented.fit_q; ceil = R.nominal.ceiling_q; }
-    std::printf("%-4s %-52s -> %-34s %6.1f s  held-out q %.2f -> %.2f (ceiling %.2f)  truth:%s  found:%s\n",
-                ok ? "ok" : "MISS", c.label.c_str(), outcome.c_str(), secs, hq0, hq1, ceil, truthp.c_str(), par.c_str());
+      if (R.holdout) {
+        hq0 = R.nominal.fit_q;
+        hq1 = R.augmented.fit_q;
+        ceil = R.nominal.ceiling_q;
+      }
+    std::printf(
+        "%-4s %-52s -> %-34s %6.1f s  held-out q %.2f -> %.2f (ceiling %.2f)  truth:%s  found:%s\n",
+        ok ? "ok" : "MISS", c.label.c_str(), outcome.c_str(), secs, hq0, hq1, ceil, truthp.c_str(),
+        par.c_str());
     std::fflush(stdout);
   }
-  std::printf("\nnaming accuracy: %d / %d effect cases named correctly (%.1f %%)\n", correct, effect_cases,
-              effect_cases ? 100.0 * correct / effect_cases : 0.0);
-  std::printf("false-discovery rate: %d of %d namings wrong (%.1f %%); records without a catalogue effect named: %d / %d\n",
-              false_namings, namings, namings ? 100.0 * false_namings / namings : 0.0, clean_named, clean_cases);
+  std::printf("\nnaming accuracy: %d / %d effect cases named correctly (%.1f %%)\n", correct,
+              effect_cases, effect_cases ? 100.0 * correct / effect_cases : 0.0);
+  std::printf(
+      "false-discovery rate: %d of %d namings wrong (%.1f %%); records without a catalogue effect "
+      "named: %d / %d\n",
+      false_namings, namings, namings ? 100.0 * false_namings / namings : 0.0, clean_named,
+      clean_cases);
   std::printf("\nconfusion (rows: truth; columns: outcome, named effect or verdict)\n%-26s", "");
   std::sort(columns.begin(), columns.end());
   for (const auto& col : columns) std::printf(" %s", col.c_str());
@@ -229,7 +261,8 @@ int run_suite(bool quick, int threads, const std::string& only, bool verbose) {
     }
     std::printf("\n");
   }
-  std::printf("\nsuite wall time %.0f s\n", std::chrono::duration<double>(Clock::now() - t0).count());
+  std::printf("\nsuite wall time %.0f s\n",
+              std::chrono::duration<double>(Clock::now() - t0).count());
   return 0;
 }
 

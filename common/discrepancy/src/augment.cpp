@@ -29,8 +29,10 @@ State add_effect(const State& S, const CandidateResult& c) {
   N.z = z_of(N.fp, N.p, N.e);
   N.score = c.score;
   N.chi2 = c.chi2_fit + c.chi2_holdout;
-  N.fit.q = c.chi2_q_fit; N.fit.i = c.chi2_i_fit;
-  N.hold.q = c.chi2_q_holdout; N.hold.i = c.chi2_i_holdout;
+  N.fit.q = c.chi2_q_fit;
+  N.fit.i = c.chi2_i_fit;
+  N.hold.q = c.chi2_q_holdout;
+  N.hold.i = c.chi2_i_holdout;
   N.remainder_ok = true;
   N.remainder_why.clear();
   N.sigma = EffectParams{};
@@ -40,7 +42,8 @@ State add_effect(const State& S, const CandidateResult& c) {
   return N;
 }
 
-void augment_predictions(Diagnosis& D, const Baseline& B, const State& S, const DiagnoseOptions& opt) {
+void augment_predictions(Diagnosis& D, const Baseline& B, const State& S,
+                         const DiagnoseOptions& opt) {
   Problem P = B.P;
   P.base_p = S.p;
   P.base_e = S.e;
@@ -63,10 +66,12 @@ model::ModelFile augmented_model(const model::ModelFile& nominal, const Diagnosi
   m.params = d.nominal_params;
   m.effects = nlohmann::json::array();
   for (const auto& c : catalogue())
-    if (d.effect_params.on(c.effect)) m.effects.push_back(effect_to_json(c.effect, d.effect_params, &d.effect_sigma));
+    if (d.effect_params.on(c.effect))
+      m.effects.push_back(effect_to_json(c.effect, d.effect_params, &d.effect_sigma));
   std::string names;
   for (const auto& e : d.effects) names += (names.empty() ? "" : " + ") + e;
-  m.description = nominal.description + " | augmented by hasel diagnose: " + (names.empty() ? "no effect" : names);
+  m.description = nominal.description +
+                  " | augmented by hasel diagnose: " + (names.empty() ? "no effect" : names);
   return m;
 }
 

@@ -1,10 +1,10 @@
 // Stage "rank and decide": the evidence of every candidate of a round (chi-square, AIC, BIC,
 // held-out chi-square, score, share of the excess explained), the round's decision (name the
 // best, ambiguous, or stop) and the verdict after the rounds.
-#include "hasel/discrepancy/stages.hpp"
-
 #include <algorithm>
 #include <cstdio>
+
+#include "hasel/discrepancy/stages.hpp"
 
 namespace hasel::discrepancy::stages {
 
@@ -19,9 +19,12 @@ CandidateResult evidence(const Job& j, int round, const State& S, const Baseline
   cr.bic = cr.chi2_fit + cr.k * B.lnn;
   cr.score = cr.bic + cr.chi2_holdout;
   cr.delta_score = S.score - cr.score;
-  cr.chi2_q_fit = j.fo.fit.q; cr.chi2_i_fit = j.fo.fit.i;
-  cr.chi2_q_holdout = j.fo.hold.q; cr.chi2_i_holdout = j.fo.hold.i;
-  cr.explained = explained_fraction(excess_of(S.fit, S.hold), excess_of(j.fo.fit, j.fo.hold), B.excess_floor);
+  cr.chi2_q_fit = j.fo.fit.q;
+  cr.chi2_i_fit = j.fo.fit.i;
+  cr.chi2_q_holdout = j.fo.hold.q;
+  cr.chi2_i_holdout = j.fo.hold.i;
+  cr.explained =
+      explained_fraction(excess_of(S.fit, S.hold), excess_of(j.fo.fit, j.fo.hold), B.excess_floor);
   model::ModelParams p;
   apply(j.Q, j.fo.z.data(), p, cr.fitted);
   cr.nominal_params = p;
@@ -33,13 +36,14 @@ CandidateResult evidence(const Job& j, int round, const State& S, const Baseline
   return cr;
 }
 
-int channel_vote(const CandidateResult& a, const CandidateResult& b, const State& S, const DiagnoseOptions& opt,
-                 std::string* why) {
+int channel_vote(const CandidateResult& a, const CandidateResult& b, const State& S,
+                 const DiagnoseOptions& opt, std::string* why) {
   struct Ch {
     const char* name;
     double before, after_a, after_b, n;
   };
-  const double nq = static_cast<double>(S.fit.nq + S.hold.nq), ni = static_cast<double>(S.fit.ni + S.hold.ni);
+  const double nq = static_cast<double>(S.fit.nq + S.hold.nq),
+               ni = static_cast<double>(S.fit.ni + S.hold.ni);
   const Ch ch[2] = {{"q", S.fit.q + S.hold.q - nq, a.chi2_q_fit + a.chi2_q_holdout - nq,
                      b.chi2_q_fit + b.chi2_q_holdout - nq, nq},
                     {"i", S.fit.i + S.hold.i - ni, a.chi2_i_fit + a.chi2_i_holdout - ni,
@@ -62,27 +66,34 @@ int channel_vote(const CandidateResult& a, const CandidateResult& b, const State
     const double diff = ga - gb;
     const bool material = std::abs(diff) > std::max(opt.margin, opt.vote_share * scale);
     const bool both = share_a[c] >= opt.vote_share && share_b[c] >= opt.vote_share;
-    if (both) coincide = c;
-    else if (material && diff > 0) prefers_a = c;
-    else if (material && diff < 0) prefers_b = c;
+    if (both)
+      coincide = c;
+    else if (material && diff > 0)
+      prefers_a = c;
+    else if (material && diff < 0)
+      prefers_b = c;
   }
-  if (coincide < 0 || (prefers_a >= 0 && prefers_b >= 0) || (prefers_a < 0 && prefers_b < 0)) return 0;
+  if (coincide < 0 || (prefers_a >= 0 && prefers_b >= 0) || (prefers_a < 0 && prefers_b < 0))
+    return 0;
   const int c = prefers_a >= 0 ? prefers_a : prefers_b;
   if (why) {
     char buf[400];
     std::snprintf(buf, sizeof buf,
-                  "every channel votes: %s and %s both explain %s (%.0f %% and %.0f %% of its excess); %s decides for %s "
+                  "every channel votes: %s and %s both explain %s (%.0f %% and %.0f %% of its "
+                  "excess); %s decides for %s "
                   "(%.0f %% against %.0f %%)",
                   a.effect.c_str(), b.effect.c_str(), ch[coincide].name, 100 * share_a[coincide],
-                  100 * share_b[coincide], ch[c].name, prefers_a >= 0 ? a.effect.c_str() : b.effect.c_str(),
-                  100 * (prefers_a >= 0 ? share_a[c] : share_b[c]), 100 * (prefers_a >= 0 ? share_b[c] : share_a[c]));
+                  100 * share_b[coincide], ch[c].name,
+                  prefers_a >= 0 ? a.effect.c_str() : b.effect.c_str(),
+                  100 * (prefers_a >= 0 ? share_a[c] : share_b[c]),
+                  100 * (prefers_a >= 0 ? share_b[c] : share_a[c]));
     *why = buf;
   }
   return prefers_a >= 0 ? +1 : -1;
 }
 
-Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, const Baseline& B, int round,
-                         const DiagnoseOptions& opt,
+Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, const Baseline& B,
+                         int round, const DiagnoseOptions& opt,
                          const std::function<Significance(const CandidateResult&)>& check) {
   Decision d;
   std::sort(results.begin(), results.end(), [](const auto& a, const auto& b) {
@@ -120,11 +131,13 @@ Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, c
                 d.results[1].score - c1.score > std::max(opt.margin, 0.1 * c1_excess);
   Chi2 f1{c1.chi2_q_fit, c1.chi2_i_fit, B.fit.fit.nq, B.fit.fit.ni};
   Chi2 h1{c1.chi2_q_holdout, c1.chi2_i_holdout, B.fit.hold.nq, B.fit.hold.ni};
-  d.total_explained = explained_fraction(excess_of(B.fit.fit, B.fit.hold), excess_of(f1, h1), B.excess_floor);
+  d.total_explained =
+      explained_fraction(excess_of(B.fit.fit, B.fit.hold), excess_of(f1, h1), B.excess_floor);
   const bool can_continue = round < opt.max_rounds;
-  const bool would_name =
-      d.decisive && d.margin_ok && (c1.explained >= opt.explained || (can_continue && c1.explained >= 0.3));
-  const bool would_tie = d.decisive && !d.margin_ok && c1.explained >= opt.explained && S.named.empty();
+  const bool would_name = d.decisive && d.margin_ok &&
+                          (c1.explained >= opt.explained || (can_continue && c1.explained >= 0.3));
+  const bool would_tie =
+      d.decisive && !d.margin_ok && c1.explained >= opt.explained && S.named.empty();
   if ((would_name || would_tie) && check) {
     const Significance sg = check(c1);
     c1.checked = true;
@@ -136,8 +149,10 @@ Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, c
     if (!sg.ok()) {
       d.insignificant = !sg.practical;
       d.unidentifiable = !sg.identifiable;
-      d.stop_reason = !sg.practical ? "the best candidate (" + c1.effect + ") does not matter: " + sg.notes.front()
-                                    : "the best candidate (" + c1.effect + ") is not determined: " + sg.notes.front();
+      d.stop_reason =
+          !sg.practical
+              ? "the best candidate (" + c1.effect + ") does not matter: " + sg.notes.front()
+              : "the best candidate (" + c1.effect + ") is not determined: " + sg.notes.front();
       return d;
     }
   }
@@ -146,15 +161,16 @@ Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, c
     return d;
   }
   if (would_tie) d.action = Decision::kAmbiguous;
-  d.stop_reason = d.decisive ? (d.margin_ok ? "best candidate explains too little" : "no clear margin")
-                             : "no candidate gives decisive evidence";
+  d.stop_reason = d.decisive
+                      ? (d.margin_ok ? "best candidate explains too little" : "no clear margin")
+                      : "no candidate gives decisive evidence";
   return d;
 }
 
-void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason, bool insignificant,
-              const DiagnoseOptions& opt, const Progress& say) {
-  const double final_explained =
-      explained_fraction(excess_of(B.fit.fit, B.fit.hold), excess_of(S.fit, S.hold), B.excess_floor);
+void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason,
+              bool insignificant, const DiagnoseOptions& opt, const Progress& say) {
+  const double final_explained = explained_fraction(excess_of(B.fit.fit, B.fit.hold),
+                                                    excess_of(S.fit, S.hold), B.excess_floor);
   const std::size_t n = B.fit.fit.n() + B.fit.hold.n();
   // Structure below the noise: some residual test flagged the records, but the residuals
   // carry no excess over the noise (the chi-square test passes on all data) and no candidate
@@ -166,7 +182,8 @@ void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop
   const bool channels_consistent =
       noise_consistent(B.fit.fit.q + B.fit.hold.q, B.fit.fit.nq + B.fit.hold.nq, opt) &&
       noise_consistent(B.fit.fit.i + B.fit.hold.i, B.fit.fit.ni + B.fit.hold.ni, opt);
-  const bool below_noise = S.named.empty() && noise_consistent(B.chi2_total, n, opt) && channels_consistent;
+  const bool below_noise =
+      S.named.empty() && noise_consistent(B.chi2_total, n, opt) && channels_consistent;
   // Below practical significance (`insignificant`, decided by the caller): the best candidate
   // does not matter, and it explains what is there or what is there is itself below the
   // practical threshold.
@@ -180,12 +197,17 @@ void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop
     D.verdict = "no_discrepancy";
     std::string flagged;
     for (const auto& R : D.experiments)
-      for (const auto& f : R.noise_failures) flagged += (flagged.empty() ? "" : ", ") + R.source + ":" + f;
+      for (const auto& f : R.noise_failures)
+        flagged += (flagged.empty() ? "" : ", ") + R.source + ":" + f;
     char b[200];
-    std::snprintf(b, sizeof b, "chi2/n %.4g over all %zu samples is consistent with the noise and no candidate explains a material part of it",
+    std::snprintf(b, sizeof b,
+                  "chi2/n %.4g over all %zu samples is consistent with the noise and no candidate "
+                  "explains a material part of it",
                   B.chi2_total / std::max(1.0, B.n_total), n);
-    D.notes.push_back(std::string("residual structure below the noise level: ") + b + " (tests flagged: " + flagged + ")");
-    say("residual structure below the noise level (chi2 consistent, no candidate named): no discrepancy");
+    D.notes.push_back(std::string("residual structure below the noise level: ") + b +
+                      " (tests flagged: " + flagged + ")");
+    say("residual structure below the noise level (chi2 consistent, no candidate named): no "
+        "discrepancy");
   }
   if (D.verdict.empty()) {
     if (!S.named.empty() && final_explained >= opt.explained && S.remainder_ok) {
@@ -194,8 +216,10 @@ void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop
       D.verdict = "unexplained";
       if (!S.named.empty()) {
         if (!S.remainder_ok)
-          D.notes.push_back("what is left once named is not noise (" + S.remainder_why + "): a further effect");
-        D.notes.push_back("partially explained (" + std::to_string(100 * final_explained) + " % of the excess chi2) by:");
+          D.notes.push_back("what is left once named is not noise (" + S.remainder_why +
+                            "): a further effect");
+        D.notes.push_back("partially explained (" + std::to_string(100 * final_explained) +
+                          " % of the excess chi2) by:");
         for (auto e : S.named) D.notes.push_back("  " + effect_name(e));
         S.named.clear();
         S.e = B.effects;
@@ -207,7 +231,10 @@ void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop
       std::string where;
       for (const auto& R : D.experiments)
         for (const auto& s : R.regimes)
-          if (s.rms_q_sigma > worst) { worst = s.rms_q_sigma; where = R.source + ", regime " + s.regime; }
+          if (s.rms_q_sigma > worst) {
+            worst = s.rms_q_sigma;
+            where = R.source + ", regime " + s.regime;
+          }
       D.suggestion = "largest q residual: " + where + " (" + std::to_string(worst) + " sigma rms)" +
                      (stop_reason.empty() ? "" : "; " + stop_reason);
     }

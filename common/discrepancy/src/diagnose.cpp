@@ -9,8 +9,10 @@
 
 namespace hasel::discrepancy {
 
-Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::PreparedExperiment>& fit,
-                   const std::vector<identify::PreparedExperiment>& holdout, const DiagnoseOptions& opt) {
+Diagnosis diagnose(const model::ModelFile& nominal,
+                   const std::vector<identify::PreparedExperiment>& fit,
+                   const std::vector<identify::PreparedExperiment>& holdout,
+                   const DiagnoseOptions& opt) {
   using namespace stages;
   const Progress say(opt.progress);
   const Baseline B = load(nominal, fit, holdout, opt, say);
@@ -36,13 +38,16 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
     auto jobs = candidate_jobs(B.P, S, B.candidates);
     if (jobs.empty()) break;
     say("round " + std::to_string(round) + ": " + std::to_string(jobs.size()) +
-        " candidates, first pass (best start, " + std::to_string(opt.screen_iterations) + " iterations)");
+        " candidates, first pass (best start, " + std::to_string(opt.screen_iterations) +
+        " iterations)");
     auto report = [&](const Job& j, const char* pass) {
       const auto cr = evidence(j, round, S, B);
       char b[400];
-      std::snprintf(b, sizeof b, "  %-24s %s: chi2 fit %.6g, held-out %.6g, score gain %.4g, explains %.1f %% (%d iterations, %.1f s)",
-                    cr.effect.c_str(), pass, cr.chi2_fit, cr.chi2_holdout, cr.delta_score, 100 * cr.explained,
-                    j.iterations, j.seconds);
+      std::snprintf(b, sizeof b,
+                    "  %-24s %s: chi2 fit %.6g, held-out %.6g, score gain %.4g, explains %.1f %% "
+                    "(%d iterations, %.1f s)",
+                    cr.effect.c_str(), pass, cr.chi2_fit, cr.chi2_holdout, cr.delta_score,
+                    100 * cr.explained, j.iterations, j.seconds);
       say(b);
     };
     Round R = screen(round, std::move(jobs), B.lnn, opt, report);
@@ -69,10 +74,12 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
       const auto& c = d.results[0];
       const Chi2 f{c.chi2_q_fit, c.chi2_i_fit, B.fit.fit.nq, B.fit.fit.ni};
       const Chi2 h{c.chi2_q_holdout, c.chi2_i_holdout, B.fit.hold.nq, B.fit.hold.ni};
-      insignificant = (S.named.empty() && c.explained >= opt.explained &&
-                       remainder_consistent(f, h, opt, nullptr, B.input_floor_fit, B.input_floor_hold)) ||
-                      practically_clean(D.experiments, opt);
-    } else if (d.action == Decision::kStop && S.named.empty() && practically_clean(D.experiments, opt)) {
+      insignificant =
+          (S.named.empty() && c.explained >= opt.explained &&
+           remainder_consistent(f, h, opt, nullptr, B.input_floor_fit, B.input_floor_hold)) ||
+          practically_clean(D.experiments, opt);
+    } else if (d.action == Decision::kStop && S.named.empty() &&
+               practically_clean(D.experiments, opt)) {
       // Nothing named and nothing explains enough, but what is there is itself below the
       // practical threshold on every record and channel: not a discrepancy a user can act on.
       insignificant = true;
@@ -82,10 +89,13 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
     if (d.action == Decision::kName) {
       const auto& c1 = d.results[0];
       S = add_effect(S, c1);
-      S.remainder_ok = remainder_consistent(S.fit, S.hold, opt, &S.remainder_why, B.input_floor_fit, B.input_floor_hold);
+      S.remainder_ok = remainder_consistent(S.fit, S.hold, opt, &S.remainder_why, B.input_floor_fit,
+                                            B.input_floor_hold);
       if (!S.remainder_ok) say("  what is left is not noise: " + S.remainder_why);
       say("  -> " + c1.effect + " (score gain " + std::to_string(c1.delta_score) + ", margin " +
-          (d.results.size() > 1 ? std::to_string(d.results[1].score - c1.score) : std::string("-")) + ")");
+          (d.results.size() > 1 ? std::to_string(d.results[1].score - c1.score)
+                                : std::string("-")) +
+          ")");
       consistent = noise_consistent(S.chi2, B.fit.fit.n() + B.fit.hold.n(), opt);
       if (d.total_explained >= opt.explained && consistent && S.remainder_ok) break;
       continue;
@@ -93,7 +103,8 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
     if (d.action == Decision::kAmbiguous) {
       D.verdict = "ambiguous";
       D.top = {d.results[0].effect, d.results[1].effect};
-      D.suggestion = discriminating_experiment(parse_effect(d.results[0].effect), parse_effect(d.results[1].effect));
+      D.suggestion = discriminating_experiment(parse_effect(d.results[0].effect),
+                                               parse_effect(d.results[1].effect));
     }
     stop_reason = d.stop_reason;
     break;
@@ -101,7 +112,10 @@ Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::
   conclude(D, S, B, stop_reason, insignificant, opt, say);
   augment_predictions(D, B, S, opt);
   D.seconds = say.seconds();
-  say("verdict: " + D.verdict + (D.effects.empty() ? "" : " (" + D.effects.front() + (D.effects.size() > 1 ? " + " + D.effects[1] : "") + ")"));
+  say("verdict: " + D.verdict +
+      (D.effects.empty()
+           ? ""
+           : " (" + D.effects.front() + (D.effects.size() > 1 ? " + " + D.effects[1] : "") + ")"));
   return D;
 }
 

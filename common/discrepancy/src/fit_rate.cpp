@@ -31,7 +31,10 @@ Reference decimate_trajectory(const AugTrajectory<double>& tr, int f) {
     int ni = 0;
     for (long u = 0; u < f; ++u) sq += tr.q[static_cast<std::size_t>(base + u)];
     for (long j = base - c; j <= base + c; ++j)
-      if (j >= 0) { si += tr.i[static_cast<std::size_t>(j)]; ++ni; }
+      if (j >= 0) {
+        si += tr.i[static_cast<std::size_t>(j)];
+        ++ni;
+      }
     r.q[k] = sq / f;
     r.i[k] = si / std::max(1, ni);
   }
@@ -62,7 +65,10 @@ FitRecord decimate_record(const identify::PreparedExperiment& e, const std::vect
   r.curvature_weight = (static_cast<double>(f) * f - 1.0) / (24.0 * f * f);
   const std::size_t n = e.size(), nb = n / static_cast<std::size_t>(f);
   const long c = (f - 1) / 2;
-  r.t.resize(nb); r.v.resize(nb); r.q.resize(nb); r.i.resize(nb);
+  r.t.resize(nb);
+  r.v.resize(nb);
+  r.q.resize(nb);
+  r.i.resize(nb);
   r.q_valid.assign(nb, 0);
   r.i_valid.assign(nb, 1);
   for (std::size_t k = 0; k < nb; ++k) {
@@ -74,10 +80,16 @@ FitRecord decimate_record(const identify::PreparedExperiment& e, const std::vect
     int nq = 0, ni = 0;
     for (long u = 0; u < f; ++u) {
       const auto j = static_cast<std::size_t>(base + u);
-      if (e.q_valid[j]) { sq += e.q[j]; ++nq; }
+      if (e.q_valid[j]) {
+        sq += e.q[j];
+        ++nq;
+      }
     }
     for (long j = base - c; j <= base + c; ++j)
-      if (j >= 0) { si += i[static_cast<std::size_t>(j)]; ++ni; }
+      if (j >= 0) {
+        si += i[static_cast<std::size_t>(j)];
+        ++ni;
+      }
     r.q_valid[k] = 2 * nq >= f;
     r.q[k] = nq > 0 ? sq / nq : e.q[mid];
     r.i[k] = si / std::max(1, ni);
@@ -115,7 +127,9 @@ FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vect
   auto say = [&](const FitRecord& r, const char* how) {
     if (!log) return;
     char b[300];
-    std::snprintf(b, sizeof b, "%s: %zu samples at %.0f Hz -> fit at %.1f Hz (factor %d, %s), %zu samples, %.2f %% masked, decimation error rms %.3f / %.3f sigma (q / i)",
+    std::snprintf(b, sizeof b,
+                  "%s: %zu samples at %.0f Hz -> fit at %.1f Hz (factor %d, %s), %zu samples, %.2f "
+                  "%% masked, decimation error rms %.3f / %.3f sigma (q / i)",
                   r.source.c_str(), e.size(), rate, 1.0 / r.dt_s, r.factor, how, r.size(),
                   100 * r.masked_fraction, r.err_rms_q, r.err_rms_i);
     *log = b;
@@ -141,18 +155,21 @@ FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vect
   }
   std::vector<int> tries;
   for (int f : factor_ladder())
-    if (rate / f >= opt.min_rate_Hz && e.size() / static_cast<std::size_t>(f) >= opt.min_samples) tries.push_back(f);
+    if (rate / f >= opt.min_rate_Hz && e.size() / static_cast<std::size_t>(f) >= opt.min_samples)
+      tries.push_back(f);
   std::reverse(tries.begin(), tries.end());
   if (tries.empty()) {
     auto r = decimate(1);
     say(r, "native: too short to decimate");
     return r;
   }
-  const auto native = simulate_record<double>(p, effects, e.mass_kg, e.t, e.v, e.dt_s, 0.0, integ, false, loads);
+  const auto native =
+      simulate_record<double>(p, effects, e.mass_kg, e.t, e.v, e.dt_s, 0.0, integ, false, loads);
   for (int f : tries) {
     FitRecord r = decimate(f);
     const auto ref = decimate_trajectory(native, f);
-    const auto tr = simulate_record<double>(p, effects, r.mass_kg, r.t, r.v, r.dt_s, r.curvature_weight, integ, true, loads);
+    const auto tr = simulate_record<double>(p, effects, r.mass_kg, r.t, r.v, r.dt_s,
+                                            r.curvature_weight, integ, true, loads);
     const std::size_t nb = r.size();
     std::vector<std::uint8_t> bq(nb, 0), bi(nb, 0);
     std::vector<double> eq(nb), ei(nb);
@@ -168,18 +185,29 @@ FitRecord make_fit_record(const identify::PreparedExperiment& e, const std::vect
     std::size_t nq = 0, ni = 0, masked = 0;
     for (std::size_t k = 0; k < nb; ++k) {
       masked += bq[k] || bi[k];
-      if (!bq[k]) { sq += eq[k] * eq[k]; ++nq; }
-      if (!bi[k]) { si += ei[k] * ei[k]; ++ni; }
+      if (!bq[k]) {
+        sq += eq[k] * eq[k];
+        ++nq;
+      }
+      if (!bi[k]) {
+        si += ei[k] * ei[k];
+        ++ni;
+      }
     }
-    r.masked_fraction = static_cast<double>(masked) / static_cast<double>(std::max<std::size_t>(1, nb));
+    r.masked_fraction =
+        static_cast<double>(masked) / static_cast<double>(std::max<std::size_t>(1, nb));
     r.err_rms_q = std::sqrt(sq / static_cast<double>(std::max<std::size_t>(1, nq)));
-    r.err_rms_i = use_current ? std::sqrt(si / static_cast<double>(std::max<std::size_t>(1, ni))) : 0.0;
+    r.err_rms_i =
+        use_current ? std::sqrt(si / static_cast<double>(std::max<std::size_t>(1, ni))) : 0.0;
     if (log) {
       char b[200];
-      std::snprintf(b, sizeof b, "[f %d: masked %.2f %%, rms %.3f / %.3f, max %.3g / %.3g] ", f,
-                    100 * r.masked_fraction, r.err_rms_q, r.err_rms_i,
-                    std::abs(*std::max_element(eq.begin(), eq.end(), [](double x, double y) { return std::abs(x) < std::abs(y); })),
-                    std::abs(*std::max_element(ei.begin(), ei.end(), [](double x, double y) { return std::abs(x) < std::abs(y); })));
+      std::snprintf(
+          b, sizeof b, "[f %d: masked %.2f %%, rms %.3f / %.3f, max %.3g / %.3g] ", f,
+          100 * r.masked_fraction, r.err_rms_q, r.err_rms_i,
+          std::abs(*std::max_element(eq.begin(), eq.end(),
+                                     [](double x, double y) { return std::abs(x) < std::abs(y); })),
+          std::abs(*std::max_element(
+              ei.begin(), ei.end(), [](double x, double y) { return std::abs(x) < std::abs(y); })));
       tried += b;
     }
     if (r.masked_fraction <= opt.max_masked && r.err_rms_q <= opt.max_rms_sigma &&

@@ -1,9 +1,9 @@
 // Stage "load": the records at their fit rate (fit_rate.hpp), the nominal parameters to refit,
 // the candidates and the baseline fit every later decision is measured against.
-#include "hasel/discrepancy/stages.hpp"
-
 #include <algorithm>
 #include <cstdio>
+
+#include "hasel/discrepancy/stages.hpp"
 
 namespace hasel::discrepancy::stages {
 namespace {
@@ -15,7 +15,8 @@ double median(std::vector<double> x) {
   return *mid;
 }
 
-std::vector<FreeP> nominal_free_params(const model::ModelFile& nominal, const DiagnoseOptions& opt) {
+std::vector<FreeP> nominal_free_params(const model::ModelFile& nominal,
+                                       const DiagnoseOptions& opt) {
   std::vector<FreeP> out;
   const auto specs = identify::default_specs(nominal.params);
   for (auto id : opt.refit_nominal) {
@@ -46,7 +47,8 @@ double quantum(const std::vector<double>& x, const std::vector<std::uint8_t>* va
   std::vector<double> gaps;
   for (std::size_t k = 1; k < u.size(); ++k) gaps.push_back(u[k] - u[k - 1]);
   std::vector<double> sorted = gaps;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 10), sorted.end());
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 10),
+                   sorted.end());
   const double step = sorted[sorted.size() / 10];
   if (!(step > 0)) return 0.0;
   std::size_t on = 0;
@@ -60,7 +62,10 @@ double quantum(const std::vector<double>& x, const std::vector<std::uint8_t>* va
 double span(const std::vector<double>& x, const std::vector<std::uint8_t>* valid) {
   double lo = INFINITY, hi = -INFINITY;
   for (std::size_t k = 0; k < x.size(); ++k)
-    if ((!valid || (*valid)[k]) && std::isfinite(x[k])) { lo = std::min(lo, x[k]); hi = std::max(hi, x[k]); }
+    if ((!valid || (*valid)[k]) && std::isfinite(x[k])) {
+      lo = std::min(lo, x[k]);
+      hi = std::max(hi, x[k]);
+    }
   return hi > lo ? hi - lo : 0.0;
 }
 
@@ -106,9 +111,9 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
       const auto& e = *all[k];
       const auto i = corrected_current(e);
       const auto le = opt.load_events.find(e.source);
-      recs[k] = make_fit_record(e, i, identify::noise_sigma(i), P.base_p, P.base_e, P.integ, P.use_current,
-                                opt.fit_rate, &logs[k],
-                                le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second);
+      recs[k] = make_fit_record(
+          e, i, identify::noise_sigma(i), P.base_p, P.base_e, P.integ, P.use_current, opt.fit_rate,
+          &logs[k], le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second);
       // Resolution: the data's quantisation step (which also bounds the noise from below: a
       // quantised record is never more precise than step / sqrt(12) per sample), at least a
       // fraction of the channel's span.
@@ -162,7 +167,8 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
     say(b);
     const auto &ff = B.input_floor_fit, &fh = B.input_floor_hold;
     auto red = [](double c, std::size_t n) { return n ? c / static_cast<double>(n) : 0.0; };
-    std::snprintf(b, sizeof b, "input sampling alone, chi2/n: fit q %.3g i %.3g, held-out q %.3g i %.3g",
+    std::snprintf(b, sizeof b,
+                  "input sampling alone, chi2/n: fit q %.3g i %.3g, held-out q %.3g i %.3g",
                   red(ff.q, ff.nq), red(ff.i, ff.ni), red(fh.q, fh.nq), red(fh.i, fh.ni));
     say(b);
   }

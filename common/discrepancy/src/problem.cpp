@@ -1,7 +1,5 @@
 // Shared machinery of the stages (stages.hpp): a problem's simulation, chi-square, the bounded
 // Ceres solve with exact Jacobians (Jets through the integrator), standard errors, threads.
-#include "hasel/discrepancy/stages.hpp"
-
 #include <ceres/ceres.h>
 
 #include <Eigen/Dense>
@@ -9,6 +7,8 @@
 #include <cstdio>
 #include <exception>
 #include <thread>
+
+#include "hasel/discrepancy/stages.hpp"
 
 namespace hasel::discrepancy::stages {
 namespace {
@@ -19,8 +19,10 @@ void apply_t(const Problem& P, const T* z, model::ModelParamsT<T>& p, EffectPara
   e = P.base_e.map<T>([](double x) { return T(x); });
   for (std::size_t k = 0; k < P.fp.size(); ++k) {
     const T val = z[k] * T(P.fp[k].scale);
-    if (P.fp[k].nominal) identify::param_ref(p, P.fp[k].nid) = val;
-    else e[P.fp[k].eid] = val;
+    if (P.fp[k].nominal)
+      identify::param_ref(p, P.fp[k].nid) = val;
+    else
+      e[P.fp[k].eid] = val;
   }
 }
 
@@ -29,8 +31,8 @@ AugTrajectory<T> simulate_t(const Problem& P, const FitRecord& d, const T* z) {
   model::ModelParamsT<T> p;
   EffectParamsT<T> e;
   apply_t(P, z, p, e);
-  return simulate_record<T>(p, e, d.mass_kg, d.t, d.v, d.dt_s, d.curvature_weight, P.integ, d.factor > 1,
-                            d.loads);
+  return simulate_record<T>(p, e, d.mass_kg, d.t, d.v, d.dt_s, d.curvature_weight, P.integ,
+                            d.factor > 1, d.loads);
 }
 
 template <typename T>
@@ -128,8 +130,8 @@ Chi2 chi2_of(const Problem& P, const std::vector<FitRecord>& set, const double* 
   return c;
 }
 
-std::vector<std::pair<double, std::size_t>> screen_starts(const Problem& P,
-                                                          const std::vector<std::vector<double>>& starts) {
+std::vector<std::pair<double, std::size_t>> screen_starts(
+    const Problem& P, const std::vector<std::vector<double>>& starts) {
   std::vector<std::pair<double, std::size_t>> screened;
   for (std::size_t s = 0; s < starts.size(); ++s)
     screened.push_back({chi2_of(P, P.fit, starts[s].data()).total(), s});
@@ -137,14 +139,17 @@ std::vector<std::pair<double, std::size_t>> screen_starts(const Problem& P,
   return screened;
 }
 
-double optimise(const Problem& P, std::vector<double>& z, int max_iterations, int threads, int* iterations) {
+double optimise(const Problem& P, std::vector<double>& z, int max_iterations, int threads,
+                int* iterations) {
   const int nf = static_cast<int>(P.fp.size());
   if (nf == 0 || max_iterations <= 0) return chi2_of(P, P.fit, z.data()).total();
   ceres::Problem prob;
   for (const auto& d : P.fit) prob.AddResidualBlock(new ExpCost(P, d), nullptr, z.data());
   for (int k = 0; k < nf; ++k) {
-    if (std::isfinite(P.fp[k].lo)) prob.SetParameterLowerBound(z.data(), k, P.fp[k].lo / P.fp[k].scale);
-    if (std::isfinite(P.fp[k].hi)) prob.SetParameterUpperBound(z.data(), k, P.fp[k].hi / P.fp[k].scale);
+    if (std::isfinite(P.fp[k].lo))
+      prob.SetParameterLowerBound(z.data(), k, P.fp[k].lo / P.fp[k].scale);
+    if (std::isfinite(P.fp[k].hi))
+      prob.SetParameterUpperBound(z.data(), k, P.fp[k].hi / P.fp[k].scale);
   }
   ceres::Solver::Options so;
   so.max_num_iterations = max_iterations;
@@ -185,35 +190,44 @@ FitOut finish(const Problem& P, const std::vector<double>& z) {
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(JtJ);
     const double emax = es.eigenvalues().maxCoeff();
     Eigen::VectorXd inv = es.eigenvalues();
-    for (int k = 0; k < nf; ++k) inv[k] = inv[k] > 1e-14 * emax && inv[k] > 0 ? 1.0 / inv[k] : INFINITY;
+    for (int k = 0; k < nf; ++k)
+      inv[k] = inv[k] > 1e-14 * emax && inv[k] > 0 ? 1.0 / inv[k] : INFINITY;
     const Eigen::MatrixXd C = es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
     const double chi2r = best.fit.total() / std::max<double>(1.0, double(best.fit.n()) - nf);
     for (int k = 0; k < nf; ++k)
       best.sigma[static_cast<std::size_t>(k)] =
-          std::sqrt(std::max(0.0, C(k, k)) * std::max(1.0, chi2r)) * P.fp[static_cast<std::size_t>(k)].scale;
+          std::sqrt(std::max(0.0, C(k, k)) * std::max(1.0, chi2r)) *
+          P.fp[static_cast<std::size_t>(k)].scale;
   }
   return best;
 }
 
-FitOut run_fit(const Problem& P, const std::vector<std::vector<double>>& starts, const DiagnoseOptions& opt) {
+FitOut run_fit(const Problem& P, const std::vector<std::vector<double>>& starts,
+               const DiagnoseOptions& opt) {
   const auto screened = screen_starts(P, starts);
   std::vector<double> best_z = starts[screened.front().second];
   double best = INFINITY;
   int its = 0;
-  const int nopt = std::min<int>(std::max(1, opt.optimise_starts), static_cast<int>(screened.size()));
+  const int nopt =
+      std::min<int>(std::max(1, opt.optimise_starts), static_cast<int>(screened.size()));
   for (int s = 0; s < nopt && !P.fp.empty(); ++s) {
     std::vector<double> z = starts[screened[static_cast<std::size_t>(s)].second];
     const double c = optimise(P, z, opt.max_iterations, opt.num_threads, &its);
-    if (c < best) { best = c; best_z = z; }
+    if (c < best) {
+      best = c;
+      best_z = z;
+    }
   }
   FitOut o = finish(P, best_z);
   o.iterations = its;
   return o;
 }
 
-std::vector<double> z_of(const std::vector<FreeP>& fp, const model::ModelParams& p, const EffectParams& e) {
+std::vector<double> z_of(const std::vector<FreeP>& fp, const model::ModelParams& p,
+                         const EffectParams& e) {
   std::vector<double> z;
-  for (const auto& f : fp) z.push_back((f.nominal ? identify::param_ref(p, f.nid) : e[f.eid]) / f.scale);
+  for (const auto& f : fp)
+    z.push_back((f.nominal ? identify::param_ref(p, f.nid) : e[f.eid]) / f.scale);
   return z;
 }
 
@@ -222,7 +236,11 @@ std::vector<FreeP> effect_free_params(Effect e) {
   std::vector<FreeP> out;
   for (const auto& pi : info.params) {
     FreeP f;
-    f.eid = pi.id; f.lo = pi.lower; f.hi = pi.upper; f.scale = pi.scale; f.name = info.name + "." + pi.name;
+    f.eid = pi.id;
+    f.lo = pi.lower;
+    f.hi = pi.upper;
+    f.scale = pi.scale;
+    f.name = info.name + "." + pi.name;
     out.push_back(f);
   }
   return out;

@@ -1,10 +1,10 @@
 // Stage "locate", part 1: where each sample sits. Regimes from the voltage (rising, falling,
 // holding, zero after actuation, rest, after a load change), frequency bands of the voltage,
 // and the load events of a record.
-#include "hasel/discrepancy/diagnose.hpp"
-
 #include <algorithm>
 #include <cmath>
+
+#include "hasel/discrepancy/diagnose.hpp"
 
 namespace hasel::discrepancy {
 
@@ -21,7 +21,10 @@ std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector
     int c = 0;
     for (int k = -hw; k <= hw; ++k) {
       const long jj = static_cast<long>(j) + k;
-      if (jj >= 0 && jj < static_cast<long>(n)) { s += v[static_cast<std::size_t>(jj)]; ++c; }
+      if (jj >= 0 && jj < static_cast<long>(n)) {
+        s += v[static_cast<std::size_t>(jj)];
+        ++c;
+      }
     }
     vs[j] = s / c;
   }
@@ -33,10 +36,14 @@ std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector
   bool actuated = false;
   for (std::size_t j = 0; j < n; ++j) {
     if (std::abs(v[j]) > 0.2 * vmax) actuated = true;
-    if (vd[j] > thr) reg[j] = 1;
-    else if (vd[j] < -thr) reg[j] = 2;
-    else if (std::abs(vs[j]) < 0.05 * vmax) reg[j] = actuated ? 4 : 0;
-    else reg[j] = 3;
+    if (vd[j] > thr)
+      reg[j] = 1;
+    else if (vd[j] < -thr)
+      reg[j] = 2;
+    else if (std::abs(vs[j]) < 0.05 * vmax)
+      reg[j] = actuated ? 4 : 0;
+    else
+      reg[j] = 3;
   }
   for (const auto& l : loads)
     for (std::size_t j = 0; j < n; ++j)

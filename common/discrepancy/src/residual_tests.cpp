@@ -1,10 +1,10 @@
 // Stage "locate", part 2: residual tests of one record's stroke residual (Ljung-Box, cross-
 // correlation with V and dV/dt, drift in holds, loop area against V) and of the current residual.
-#include "hasel/discrepancy/diagnose.hpp"
-
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+
+#include "hasel/discrepancy/diagnose.hpp"
 
 namespace hasel::discrepancy {
 
@@ -19,7 +19,10 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
   std::vector<double> r(n);
   double mean = 0, cnt = 0;
   for (std::size_t j = 0; j < n; ++j)
-    if (valid[j]) { mean += rq[j]; cnt += 1; }
+    if (valid[j]) {
+      mean += rq[j];
+      cnt += 1;
+    }
   mean /= std::max(1.0, cnt);
   for (std::size_t j = 0; j < n; ++j) r[j] = valid[j] ? rq[j] - mean : 0.0;
   double c0 = 0;
@@ -28,7 +31,8 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
   double Q = 0, rho2 = 0;
   for (int k = 1; k <= L && static_cast<std::size_t>(k) < n; ++k) {
     double ck = 0;
-    for (std::size_t j = static_cast<std::size_t>(k); j < n; ++j) ck += r[j] * r[j - static_cast<std::size_t>(k)];
+    for (std::size_t j = static_cast<std::size_t>(k); j < n; ++j)
+      ck += r[j] * r[j - static_cast<std::size_t>(k)];
     const double rho = c0 > 0 ? ck / c0 : 0;
     Q += rho * rho / static_cast<double>(n - static_cast<std::size_t>(k));
     rho2 += rho * rho;
@@ -45,16 +49,21 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
     for (std::size_t j = 0; j < n; ++j) {
       const long jj = static_cast<long>(j) - lag;
       if (jj < 0 || jj >= static_cast<long>(n) || !valid[j]) continue;
-      ma += a[j]; mx += x[static_cast<std::size_t>(jj)]; c += 1;
+      ma += a[j];
+      mx += x[static_cast<std::size_t>(jj)];
+      c += 1;
     }
     if (c < 10) return 0.0;
-    ma /= c; mx /= c;
+    ma /= c;
+    mx /= c;
     double sab = 0, saa = 0, sxx = 0;
     for (std::size_t j = 0; j < n; ++j) {
       const long jj = static_cast<long>(j) - lag;
       if (jj < 0 || jj >= static_cast<long>(n) || !valid[j]) continue;
       const double da = a[j] - ma, dx = x[static_cast<std::size_t>(jj)] - mx;
-      sab += da * dx; saa += da * da; sxx += dx * dx;
+      sab += da * dx;
+      saa += da * da;
+      sxx += dx * dx;
     }
     return saa > 0 && sxx > 0 ? sab / std::sqrt(saa * sxx) : 0.0;
   };
@@ -63,17 +72,26 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
   const long maxlag = static_cast<long>(std::lround(0.2 / dt));
   for (long lag = -maxlag; lag <= maxlag; lag += std::max<long>(1, maxlag / 20)) {
     const double cv = corr(r, v, lag), cd = corr(r, vd, lag);
-    if (std::abs(cv) > std::abs(o.corr_V_max)) { o.corr_V_max = cv; o.lag_V_s = lag * dt; }
-    if (std::abs(cd) > std::abs(o.corr_dVdt_max)) { o.corr_dVdt_max = cd; o.lag_dVdt_s = lag * dt; }
+    if (std::abs(cv) > std::abs(o.corr_V_max)) {
+      o.corr_V_max = cv;
+      o.lag_V_s = lag * dt;
+    }
+    if (std::abs(cd) > std::abs(o.corr_dVdt_max)) {
+      o.corr_dVdt_max = cd;
+      o.lag_dVdt_s = lag * dt;
+    }
   }
   if (!ri.empty()) {
     std::vector<std::uint8_t> all(n, 1);
     std::vector<double> rim(ri);
     const double m = std::accumulate(ri.begin(), ri.end(), 0.0) / static_cast<double>(n);
     for (double& x : rim) x -= m;
-    double sab = 0, saa = 0, sxx = 0, mv = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(n);
+    double sab = 0, saa = 0, sxx = 0,
+           mv = std::accumulate(v.begin(), v.end(), 0.0) / static_cast<double>(n);
     for (std::size_t j = 0; j < n; ++j) {
-      sab += rim[j] * (v[j] - mv); saa += rim[j] * rim[j]; sxx += (v[j] - mv) * (v[j] - mv);
+      sab += rim[j] * (v[j] - mv);
+      saa += rim[j] * rim[j];
+      sxx += (v[j] - mv) * (v[j] - mv);
     }
     o.corr_i_V = saa > 0 && sxx > 0 ? sab / std::sqrt(saa * sxx) : 0.0;
   }
@@ -90,7 +108,11 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
       double st = 0, sr = 0, stt = 0, str = 0, c = 0;
       for (std::size_t j = a + skip; j < b; ++j) {
         if (!valid[j]) continue;
-        st += t[j]; sr += rq[j]; stt += t[j] * t[j]; str += t[j] * rq[j]; c += 1;
+        st += t[j];
+        sr += rq[j];
+        stt += t[j] * t[j];
+        str += t[j] * rq[j];
+        c += 1;
       }
       const double den = c * stt - st * st;
       if (c > 10 && den > 0) {
@@ -118,8 +140,10 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
     const double dv = (v[j + 1] - v[j - 1]) / 2;
     area += r[j] * dv;
     dv2 += dv * dv;
-    rmin = std::min(rmin, rq[j]); rmax = std::max(rmax, rq[j]);
-    vmin = std::min(vmin, v[j]); vmax = std::max(vmax, v[j]);
+    rmin = std::min(rmin, rq[j]);
+    rmax = std::max(rmax, rq[j]);
+    vmin = std::min(vmin, v[j]);
+    vmax = std::max(vmax, v[j]);
   }
   const double box = (rmax - rmin) * (vmax - vmin);
   o.loop_area = box > 0 ? area / box : 0.0;

@@ -1,14 +1,15 @@
 // Stage "screen": one job per candidate not yet in the model; every job's start grid screened
 // by one simulation each, its best start optimised for a few iterations (first pass), and the
 // best first-pass scores chosen as the finalists.
-#include "hasel/discrepancy/stages.hpp"
-
 #include <algorithm>
 #include <numeric>
 
+#include "hasel/discrepancy/stages.hpp"
+
 namespace hasel::discrepancy::stages {
 
-std::vector<Job> candidate_jobs(const Problem& P, const State& S, const std::vector<Effect>& candidates) {
+std::vector<Job> candidate_jobs(const Problem& P, const State& S,
+                                const std::vector<Effect>& candidates) {
   std::vector<Job> jobs;
   for (Effect c : candidates) {
     if (S.e.on(c)) continue;
@@ -26,7 +27,11 @@ std::vector<Job> candidate_jobs(const Problem& P, const State& S, const std::vec
     for (const auto& pi : info.params) {
       std::vector<std::vector<double>> next;
       for (const auto& s : j.starts)
-        for (double v0 : pi.starts) { auto z = s; z.push_back(v0 / pi.scale); next.push_back(z); }
+        for (double v0 : pi.starts) {
+          auto z = s;
+          z.push_back(v0 / pi.scale);
+          next.push_back(z);
+        }
       j.starts = next;
     }
     jobs.push_back(std::move(j));
@@ -52,9 +57,13 @@ Round screen(int number, std::vector<Job> jobs, double lnn, const DiagnoseOption
   });
   std::vector<std::size_t> order(J.size());
   std::iota(order.begin(), order.end(), 0);
-  auto score_of = [&](const Job& j) { return j.fo.fit.total() + j.Q.fp.size() * lnn + j.fo.hold.total(); };
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return score_of(J[a]) < score_of(J[b]); });
-  const std::size_t nfin = std::min<std::size_t>(order.size(), static_cast<std::size_t>(std::max(2, opt.finalists)));
+  auto score_of = [&](const Job& j) {
+    return j.fo.fit.total() + j.Q.fp.size() * lnn + j.fo.hold.total();
+  };
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return score_of(J[a]) < score_of(J[b]); });
+  const std::size_t nfin =
+      std::min<std::size_t>(order.size(), static_cast<std::size_t>(std::max(2, opt.finalists)));
   for (std::size_t r = 0; r < nfin; ++r) {
     J[order[r]].finalist = true;
     R.finalists.push_back(order[r]);

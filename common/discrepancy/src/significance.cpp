@@ -3,11 +3,11 @@
 // resolution, the user's tolerance and the parameter's engineering tolerance), bounds and
 // relative standard errors, and whether what is left once it is added is consistent with the
 // noise on every channel.
-#include "hasel/discrepancy/stages.hpp"
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+
+#include "hasel/discrepancy/stages.hpp"
 
 namespace hasel::discrepancy::stages {
 namespace {
@@ -32,7 +32,8 @@ double explained_fraction(double excess_before, double excess_after, double floo
   return std::max(0.0, excess_before - excess_after) / std::max(excess_before, floor);
 }
 
-double practical_threshold(double sigma, double resolution, double tolerance, const DiagnoseOptions& opt) {
+double practical_threshold(double sigma, double resolution, double tolerance,
+                           const DiagnoseOptions& opt) {
   return std::max({opt.min_contribution_sigma * sigma, resolution, tolerance});
 }
 
@@ -61,14 +62,27 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
     const auto b = simulate(off, d, z.data());
     double sq = 0, si = 0, nq = 0, ni = 0;
     for (std::size_t k = 0; k < d.size(); ++k) {
-      if (d.q_valid[k]) { sq += (a.q[k] - b.q[k]) * (a.q[k] - b.q[k]); nq += 1; }
-      if (j.Q.use_current && d.i_valid[k]) { si += (a.i[k] - b.i[k]) * (a.i[k] - b.i[k]); ni += 1; }
+      if (d.q_valid[k]) {
+        sq += (a.q[k] - b.q[k]) * (a.q[k] - b.q[k]);
+        nq += 1;
+      }
+      if (j.Q.use_current && d.i_valid[k]) {
+        si += (a.i[k] - b.i[k]) * (a.i[k] - b.i[k]);
+        ni += 1;
+      }
     }
     const double rq = std::sqrt(sq / std::max(1.0, nq)), ri = std::sqrt(si / std::max(1.0, ni));
-    if (rq / d.sigma_q > s.contribution_q_sigma) { s.contribution_q_sigma = rq / d.sigma_q; s.contribution_q_m = rq; }
-    if (ni > 0 && ri / d.sigma_i > s.contribution_i_sigma) { s.contribution_i_sigma = ri / d.sigma_i; s.contribution_i_A = ri; }
+    if (rq / d.sigma_q > s.contribution_q_sigma) {
+      s.contribution_q_sigma = rq / d.sigma_q;
+      s.contribution_q_m = rq;
+    }
+    if (ni > 0 && ri / d.sigma_i > s.contribution_i_sigma) {
+      s.contribution_i_sigma = ri / d.sigma_i;
+      s.contribution_i_A = ri;
+    }
     const bool q_ok = rq > practical_threshold(d.sigma_q, d.resolution_q_m, opt.tolerance_q_m, opt);
-    const bool i_ok = ni > 0 && ri > practical_threshold(d.sigma_i, d.resolution_i_A, opt.tolerance_i_A, opt);
+    const bool i_ok =
+        ni > 0 && ri > practical_threshold(d.sigma_i, d.resolution_i_A, opt.tolerance_i_A, opt);
     return q_ok || i_ok;
   };
   bool any = false;
@@ -76,10 +90,12 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
   for (const auto& d : j.Q.hold) any = contribution(d) || any;
   if (!any) {
     s.practical = false;
-    s.notes.push_back(info.name + " changes the prediction by at most " + num(s.contribution_q_sigma) +
-                      " sigma rms on q" + (j.Q.use_current ? " and " + num(s.contribution_i_sigma) + " sigma on i" : "") +
-                      ": below the practical threshold (the larger of " + num(opt.min_contribution_sigma) +
-                      " sigma, the sensor resolution and the tolerance)");
+    s.notes.push_back(
+        info.name + " changes the prediction by at most " + num(s.contribution_q_sigma) +
+        " sigma rms on q" +
+        (j.Q.use_current ? " and " + num(s.contribution_i_sigma) + " sigma on i" : "") +
+        ": below the practical threshold (the larger of " + num(opt.min_contribution_sigma) +
+        " sigma, the sensor resolution and the tolerance)");
   }
   // Which of the effect's shape parameters vanish (within the bound rule's sigmas of their
   // neutral value): that member of the family, reported, not a reason to call it undetermined.
@@ -88,7 +104,8 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
     for (std::size_t a = 0; a < info.params.size(); ++a)
       if (!j.Q.fp[k].nominal && j.Q.fp[k].eid == info.params[a].id && info.params[a].may_vanish) {
         const double v = j.fo.z[k] * j.Q.fp[k].scale;
-        vanished[a] = std::abs(v - neutral_of(info.params[a].id)) <= opt.bound_sigmas * j.fo.sigma[k];
+        vanished[a] =
+            std::abs(v - neutral_of(info.params[a].id)) <= opt.bound_sigmas * j.fo.sigma[k];
       }
   std::size_t determined = 0, own = 0;
   for (std::size_t k = 0; k < j.Q.fp.size(); ++k) {
@@ -96,13 +113,20 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
     const EffectParamInfo* pi = nullptr;
     std::size_t a = 0;
     for (std::size_t b = 0; b < info.params.size(); ++b)
-      if (!f.nominal && f.eid == info.params[b].id) { pi = &info.params[b]; a = b; }
+      if (!f.nominal && f.eid == info.params[b].id) {
+        pi = &info.params[b];
+        a = b;
+      }
     if (!pi) continue;
     ++own;
     const double v = j.fo.z[k] * f.scale, sd = j.fo.sigma[k];
     if (vanished[a] || (pi->companion >= 0 && vanished[static_cast<std::size_t>(pi->companion)])) {
-      s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) + (vanished[a] ? " is consistent with " + num(neutral_of(pi->id)) + ": that term is absent (a member of the family without it)"
-                                     : ": its term's strength is consistent with 0, so it is not determined and not needed"));
+      s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) +
+                        (vanished[a]
+                             ? " is consistent with " + num(neutral_of(pi->id)) +
+                                   ": that term is absent (a member of the family without it)"
+                             : ": its term's strength is consistent with 0, so it is not "
+                               "determined and not needed"));
       continue;
     }
     ++determined;
@@ -115,31 +139,34 @@ Significance significance(const Job& j, const DiagnoseOptions& opt) {
       s.identifiable = false;
       const double b = at_hi ? f.hi : f.lo;
       s.bounds.push_back({f.name, v, b, at_hi});
-      s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) + " is at (within " + num(opt.bound_sigmas) +
-                        " sigma of) its " + (at_hi ? "upper" : "lower") + " bound " + num(b) +
-                        ": not named; a wider bound or " + probe_experiment(j.effect) + " would decide");
+      s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) + " is at (within " +
+                        num(opt.bound_sigmas) + " sigma of) its " + (at_hi ? "upper" : "lower") +
+                        " bound " + num(b) + ": not named; a wider bound or " +
+                        probe_experiment(j.effect) + " would decide");
     } else if (!(sd <= opt.max_rel_se * dev)) {
       s.identifiable = false;
       s.notes.push_back(f.name + " = " + num(v) + " +- " + num(sd) + ": relative standard error " +
                         num(dev > 0 ? sd / dev : INFINITY) + " above " + num(opt.max_rel_se) +
-                        ": not determined by these records; " + probe_experiment(j.effect) + " would decide");
+                        ": not determined by these records; " + probe_experiment(j.effect) +
+                        " would decide");
     }
     if (pi->tolerance > 0 && dev <= pi->tolerance) {
       s.practical = false;
-      s.notes.push_back(f.name + " = " + num(v) + " differs from its nominal " + num(neutral_of(pi->id)) + " by " +
-                        num(dev) + ", within its engineering tolerance " + num(pi->tolerance));
+      s.notes.push_back(f.name + " = " + num(v) + " differs from its nominal " +
+                        num(neutral_of(pi->id)) + " by " + num(dev) +
+                        ", within its engineering tolerance " + num(pi->tolerance));
     }
   }
   if (own > 0 && determined == 0) {
     s.identifiable = false;
-    s.notes.push_back(info.name + ": every parameter is consistent with its neutral value; " + probe_experiment(j.effect) +
-                      " would decide");
+    s.notes.push_back(info.name + ": every parameter is consistent with its neutral value; " +
+                      probe_experiment(j.effect) + " would decide");
   }
   return s;
 }
 
-bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why,
-                          const Chi2& floor_fit, const Chi2& floor_hold) {
+bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt,
+                          std::string* why, const Chi2& floor_fit, const Chi2& floor_hold) {
   bool ok = true;
   auto check = [&](double chi2, double floor, std::size_t n, const char* what) {
     if (n == 0) return;
@@ -183,7 +210,8 @@ Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, c
   Chi2 c;
   for (const auto& R : set) {
     if (R.size() < 9) continue;
-    const auto h = simulate(P, R, z), h2 = simulate(P, coarser_input(R, 2), z), h4 = simulate(P, coarser_input(R, 4), z);
+    const auto h = simulate(P, R, z), h2 = simulate(P, coarser_input(R, 2), z),
+               h4 = simulate(P, coarser_input(R, 4), z);
     double d2q = 0, d4q = 0;
     std::size_t nq = 0, ni = 0;
     for (std::size_t k = 0; k < R.size(); ++k) {
@@ -210,15 +238,18 @@ Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, c
   return c;
 }
 
-bool practically_clean(const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt) {
+bool practically_clean(const std::vector<ExperimentReport>& experiments,
+                       const DiagnoseOptions& opt) {
   auto ok = [&](double chi2, std::size_t n, double sigma, double res, double tol) {
     if (n == 0) return true;
     const double excess_rms = sigma * std::sqrt(std::max(0.0, chi2 / static_cast<double>(n) - 1.0));
     return excess_rms <= practical_threshold(sigma, res, tol, opt);
   };
   for (const auto& R : experiments) {
-    if (!ok(R.nominal.chi2_q, R.nominal.n_q, R.sigma_q, R.resolution_q, opt.tolerance_q_m)) return false;
-    if (!ok(R.nominal.chi2_i, R.nominal.n_i, R.sigma_i, R.resolution_i, opt.tolerance_i_A)) return false;
+    if (!ok(R.nominal.chi2_q, R.nominal.n_q, R.sigma_q, R.resolution_q, opt.tolerance_q_m))
+      return false;
+    if (!ok(R.nominal.chi2_i, R.nominal.n_i, R.sigma_i, R.resolution_i, opt.tolerance_i_A))
+      return false;
   }
   return true;
 }

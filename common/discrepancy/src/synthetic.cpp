@@ -20,15 +20,16 @@ double knots(double x, const std::vector<std::pair<double, double>>& k) {
   if (k.empty() || x <= k.front().first) return k.empty() ? 0.0 : k.front().second;
   for (std::size_t j = 1; j < k.size(); ++j)
     if (x < k[j].first)
-      return k[j - 1].second + (k[j].second - k[j - 1].second) * (x - k[j - 1].first) / (k[j].first - k[j - 1].first);
+      return k[j - 1].second +
+             (k[j].second - k[j - 1].second) * (x - k[j - 1].first) / (k[j].first - k[j - 1].first);
   return k.back().second;
 }
 
 }  // namespace
 
 const std::vector<std::string>& synthetic_profile_names() {
-  static const std::vector<std::string> k{"steps", "sines", "single-step", "staircase", "triangle", "chirp",
-                                          "random-steps", "slow-step"};
+  static const std::vector<std::string> k{"steps",    "sines", "single-step",  "staircase",
+                                          "triangle", "chirp", "random-steps", "slow-step"};
   return k;
 }
 
@@ -36,10 +37,12 @@ double synthetic_voltage(int profile, double x, double D, double volts, unsigned
   constexpr double kPi = 3.14159265358979323846;
   switch (profile) {
     case 0:  // two trapezoid levels with long holds
-      return trap(x, 0.05 * D, 0.35 * D, volts, 0.05) + trap(x, 0.5 * D, 0.75 * D, 0.6 * volts, 0.05);
+      return trap(x, 0.05 * D, 0.35 * D, volts, 0.05) +
+             trap(x, 0.5 * D, 0.75 * D, 0.6 * volts, 0.05);
     case 1: {  // biased sines at 1 and 2 Hz, whole periods (V and dV/dt continuous)
       const double a = 0.05 * D, m = 0.5 * D, b = 0.9 * D;
-      const double e1 = a + std::floor((m - a) * 1.0) / 1.0, e2 = m + std::floor((b - m) * 2.0) / 2.0;
+      const double e1 = a + std::floor((m - a) * 1.0) / 1.0,
+                   e2 = m + std::floor((b - m) * 2.0) / 2.0;
       if (x > a && x < e1) return 0.5 * volts * (1 - std::cos(2 * kPi * 1.0 * (x - a)));
       if (x >= m && x < e2) return 0.35 * volts * (1 - std::cos(2 * kPi * 2.0 * (x - m)));
       return 0.0;
@@ -48,9 +51,18 @@ double synthetic_voltage(int profile, double x, double D, double volts, unsigned
       return trap(x, 0.05 * D, 0.6 * D, volts, 0.04);
     case 3: {  // staircase up and down, 80 ms ramps
       const double s = D / 7.0, r = 0.08;
-      return knots(x, {{0.3 * s, 0}, {0.3 * s + r, 0.3 * volts}, {s, 0.3 * volts}, {s + r, 0.6 * volts},
-                       {2 * s, 0.6 * volts}, {2 * s + r, volts}, {3 * s, volts}, {3 * s + r, 0.45 * volts},
-                       {4 * s, 0.45 * volts}, {4 * s + r, 0.8 * volts}, {5 * s, 0.8 * volts}, {5 * s + r, 0},
+      return knots(x, {{0.3 * s, 0},
+                       {0.3 * s + r, 0.3 * volts},
+                       {s, 0.3 * volts},
+                       {s + r, 0.6 * volts},
+                       {2 * s, 0.6 * volts},
+                       {2 * s + r, volts},
+                       {3 * s, volts},
+                       {3 * s + r, 0.45 * volts},
+                       {4 * s, 0.45 * volts},
+                       {4 * s + r, 0.8 * volts},
+                       {5 * s, 0.8 * volts},
+                       {5 * s + r, 0},
                        {D, 0}});
     }
     case 4: {  // slow triangle, two periods of D/3, then rest
@@ -111,8 +123,8 @@ io::Experiment synthetic_record(const model::ModelParams& truth, const EffectPar
   }
   AugOptions ao;
   ao.substeps = 2;
-  const auto tr = simulate_record<double>(truth, effects, mass_kg, tf, vf, 1.0 / (rate_Hz * kOver), 0.0, ao,
-                                          false, loads);
+  const auto tr = simulate_record<double>(truth, effects, mass_kg, tf, vf, 1.0 / (rate_Hz * kOver),
+                                          0.0, ao, false, loads);
   std::mt19937 rng(seed);
   std::normal_distribution<double> nq(0.0, q_noise_m), ni(0.0, i_noise_A);
   std::vector<double> t(n), v(n), q(n), i(n);
@@ -146,7 +158,10 @@ io::Experiment synthetic_record(const model::ModelParams& truth, const EffectPar
   }
   e.meta = {{"load_mass_kg", mass_kg}, {"description", "synthetic discrepancy record"}};
   const auto& names = synthetic_profile_names();
-  e.source = "synthetic-" + (profile >= 0 && profile < static_cast<int>(names.size()) ? names[static_cast<std::size_t>(profile)] : std::string("?")) +
+  e.source = "synthetic-" +
+             (profile >= 0 && profile < static_cast<int>(names.size())
+                  ? names[static_cast<std::size_t>(profile)]
+                  : std::string("?")) +
              "-" + std::to_string(static_cast<int>(volts)) + "V";
   return e;
 }

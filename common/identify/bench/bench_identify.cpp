@@ -34,7 +34,8 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool 
                          bool protocol_only, const std::string& kind) {
   if (dir.empty()) dir = std::string(HASEL_SHARED_DIR) + "/data/eth-peano-hasel-60g";
   dir += "/";
-  auto mf = model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
+  auto mf =
+      model::load_model_file(std::string(HASEL_SOURCE_DIR) + "/deploy/models/eth_peano_60g.json");
   if (kind == "arc") {
     // The circular-arc cross-section with the same film, area and springs; the rest lengths
     // start, as the file's do for the diamond, at the pouch's own l_v and l_h at rest.
@@ -53,11 +54,13 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool 
   po.load_mass_kg = 0.060;
   std::vector<identify::PreparedExperiment> exps;
   auto t0 = Clock::now();
-  for (const char* f : {"steps.csv", "sine_1Hz.csv", "sine_3Hz.csv", "sine_5Hz.csv", "sine_7Hz.csv"})
+  for (const char* f :
+       {"steps.csv", "sine_1Hz.csv", "sine_3Hz.csv", "sine_5Hz.csv", "sine_7Hz.csv"})
     exps.push_back(identify::load_experiment(dir + f, po));
   std::size_t n = 0;
   for (const auto& e : exps) n += e.size();
-  std::printf("ETH data: 5 files, %zu samples at %.0f Hz, loaded in %.2f s\n", n, 1.0 / exps[0].dt_s, since(t0));
+  std::printf("ETH data: 5 files, %zu samples at %.0f Hz, loaded in %.2f s\n", n,
+              1.0 / exps[0].dt_s, since(t0));
   identify::ParamSpecs specs = identify::default_specs(mf.params);
   specs[static_cast<std::size_t>(identify::Param::kVPhi1)].free = false;  // one load mass
   specs[static_cast<std::size_t>(identify::Param::kHPhi1)].free = false;
@@ -86,11 +89,15 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool 
   };
   if (!protocol_only) {
     const double fb = time_eval(before, true), fn = time_eval(now, true);
-    std::printf("force-fit cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
-                "current %.3f s, ratio %.2fx\n", fb, fn, fb / fn);
+    std::printf(
+        "force-fit cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
+        "current %.3f s, ratio %.2fx\n",
+        fb, fn, fb / fn);
     const double tb = time_eval(before, false), tn = time_eval(now, false);
-    std::printf("output-error cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
-                "current %.3f s, ratio %.2fx\n", tb, tn, tb / tn);
+    std::printf(
+        "output-error cost + Jacobian, 5 files, 10 free: previous configuration %.3f s, "
+        "current %.3f s, ratio %.2fx\n",
+        tb, tn, tb / tn);
   }
   auto run = [&](identify::IdentifyOptions o, const char* name) {
     o.progress = [](const identify::Progress&) {};
@@ -99,11 +106,11 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool 
     const double w = since(t);
     std::printf("%s identification, 5 files at %.0f Hz: %.1f s wall\n", name, rate, w);
     for (const auto& st : res.stages)
-      std::printf("  stage %-24s starts %d iterations %3d  %.2f s (Jacobians %.2f s)\n", st.name.c_str(),
-                  st.starts, st.iterations, st.time_s, st.jacobian_time_s);
+      std::printf("  stage %-24s starts %d iterations %3d  %.2f s (Jacobians %.2f s)\n",
+                  st.name.c_str(), st.starts, st.iterations, st.time_s, st.jacobian_time_s);
     for (const auto& f : res.fits)
-      std::printf("  %-60s fit force %7.2f %%  q %7.2f %%  i %7.2f %%\n", f.source.c_str(), f.fit_force,
-                  f.fit_q, f.fit_i);
+      std::printf("  %-60s fit force %7.2f %%  q %7.2f %%  i %7.2f %%\n", f.source.c_str(),
+                  f.fit_force, f.fit_q, f.fit_i);
     return w;
   };
   // Protocol of the issue: fitted on steps.csv, held out the sines.
@@ -124,34 +131,40 @@ static int eth_benchmark(double rate, bool baseline_full, std::string dir, bool 
     for (const auto& pe : res.estimates)
       if (pe.free || !pe.fixed_reason.empty())
         std::printf("  %-22s % .5e +- %.2e  %s%s\n", pe.name.c_str(), pe.value, pe.sigma,
-                    pe.note.c_str(), pe.fixed_reason.empty() ? "" : ("fixed: " + pe.fixed_reason).c_str());
-    for (const auto& c : res.active_constraints) std::printf("  active constraint: %s\n", c.c_str());
+                    pe.note.c_str(),
+                    pe.fixed_reason.empty() ? "" : ("fixed: " + pe.fixed_reason).c_str());
+    for (const auto& c : res.active_constraints)
+      std::printf("  active constraint: %s\n", c.c_str());
     for (const auto& r : res.reductions) std::printf("  reduction: %s\n", r.c_str());
     for (std::size_t k = 0; k < res.correlated.size(); ++k)
       std::printf("  correlated: %s %s %.4f\n", res.correlated[k].first.c_str(),
                   res.correlated[k].second.c_str(), res.correlated_rho[k]);
     for (const auto& n : res.notes) std::printf("  note: %s\n", n.c_str());
     const auto& pp = res.port;
-    std::printf("  port: fitted %d, g eps_r %.4g +- %.2g, C_par %.4g +- %.2g nF, G_leak %.3g +- %.2g nS, "
-                "offset %.3g uA, current fit (measured q) %.2f %%\n",
-                pp.fitted, pp.g_eps_r, pp.g_eps_r_sigma, pp.C_par_F * 1e9, pp.C_par_sigma * 1e9,
-                pp.G_leak_S * 1e9, pp.G_leak_sigma * 1e9, pp.fitted ? pp.offset_A[0] * 1e6 : 0.0,
-                pp.fitted ? pp.fit_i[0] : 0.0);
+    std::printf(
+        "  port: fitted %d, g eps_r %.4g +- %.2g, C_par %.4g +- %.2g nF, G_leak %.3g +- %.2g nS, "
+        "offset %.3g uA, current fit (measured q) %.2f %%\n",
+        pp.fitted, pp.g_eps_r, pp.g_eps_r_sigma, pp.C_par_F * 1e9, pp.C_par_sigma * 1e9,
+        pp.G_leak_S * 1e9, pp.G_leak_sigma * 1e9, pp.fitted ? pp.offset_A[0] * 1e6 : 0.0,
+        pp.fitted ? pp.fit_i[0] : 0.0);
     for (const auto& d : res.drifts)
-      std::printf("  drift: d0 %.4g +- %.2g mm, d1 %.4g +- %.2g um/s (rest samples %.4g mm, %.4g um/s)\n",
-                  d.offset_m * 1e3, d.offset_sigma * 1e3, d.rate_m_per_s * 1e6, d.rate_sigma * 1e6,
-                  d.rest_offset_m * 1e3, d.rest_rate_m_per_s * 1e6);
+      std::printf(
+          "  drift: d0 %.4g +- %.2g mm, d1 %.4g +- %.2g um/s (rest samples %.4g mm, %.4g um/s)\n",
+          d.offset_m * 1e3, d.offset_sigma * 1e3, d.rate_m_per_s * 1e6, d.rate_sigma * 1e6,
+          d.rest_offset_m * 1e3, d.rest_rate_m_per_s * 1e6);
     const auto& f = res.fits[0];
-    std::printf("  %-14s fitted    force %7.2f %%  q %7.2f %%  i %7.2f %%  rms q %.1f um\n", "steps.csv",
-                f.fit_force, f.fit_q, f.fit_i, f.rms_q_m * 1e6);
-    const char* names[] = {"steps.csv", "sine_1Hz.csv", "sine_3Hz.csv", "sine_5Hz.csv", "sine_7Hz.csv"};
+    std::printf("  %-14s fitted    force %7.2f %%  q %7.2f %%  i %7.2f %%  rms q %.1f um\n",
+                "steps.csv", f.fit_force, f.fit_q, f.fit_i, f.rms_q_m * 1e6);
+    const char* names[] = {"steps.csv", "sine_1Hz.csv", "sine_3Hz.csv", "sine_5Hz.csv",
+                           "sine_7Hz.csv"};
     for (std::size_t e = 1; e < exps.size(); ++e) {
       identify::DriftEstimate d;
       d.offset_m = exps[e].baseline_offset_m;
       d.rate_m_per_s = exps[e].baseline_rate_m_per_s;
-      const auto v = identify::evaluate_fit(res.params, exps[e], o.integrator, o.charge, &d, &res.port);
-      std::printf("  %-14s held out  force %7.2f %%  q %7.2f %%  i %7.2f %%  rms q %.1f um\n", names[e],
-                  v.fit_force, v.fit_q, v.fit_i, v.rms_q_m * 1e6);
+      const auto v =
+          identify::evaluate_fit(res.params, exps[e], o.integrator, o.charge, &d, &res.port);
+      std::printf("  %-14s held out  force %7.2f %%  q %7.2f %%  i %7.2f %%  rms q %.1f um\n",
+                  names[e], v.fit_force, v.fit_q, v.fit_i, v.rms_q_m * 1e6);
     }
     if (protocol_only) return 0;
   }
@@ -206,8 +219,8 @@ int main(int argc, char** argv) {
     identify::SyntheticOptions clean = so;
     clean.q_noise_m = clean.i_noise_A = clean.v_noise_V = 0;
     std::mt19937 rng(1);
-    const auto e = identify::prepare_experiment(
-        identify::synthetic_experiment(truth, 0.2, 5000, clean, rng));
+    const auto e =
+        identify::prepare_experiment(identify::synthetic_experiment(truth, 0.2, 5000, clean, rng));
     for (int s : {1, 2, 4, 8}) {
       identify::QuasiStaticOptions o;
       o.substeps = s;
@@ -217,8 +230,9 @@ int main(int argc, char** argv) {
         mx = std::max(mx, std::abs(tr.q[k] - e.q[k]));
         rms += std::pow(tr.q[k] - e.q[k], 2);
       }
-      std::printf("quasi-static SDIRK3, %d substeps/sample: |q - q_cvode| max %.3g um, rms %.3g um\n",
-                  s, mx * 1e6, std::sqrt(rms / e.size()) * 1e6);
+      std::printf(
+          "quasi-static SDIRK3, %d substeps/sample: |q - q_cvode| max %.3g um, rms %.3g um\n", s,
+          mx * 1e6, std::sqrt(rms / e.size()) * 1e6);
     }
   }
 
@@ -248,9 +262,10 @@ int main(int argc, char** argv) {
       std::printf("  d cost / d %-20s exact % .6e   central FD % .6e   rel diff %.2e\n",
                   identify::param_name(ids[k]).c_str(), ge[k], gf[k], rel);
     }
-    std::printf("gradient of the 9-experiment output-error cost (12 parameters): exact %.3f s, "
-                "central FD %.3f s (%.1fx), worst relative difference %.2e\n",
-                te, tf, tf / te, worst);
+    std::printf(
+        "gradient of the 9-experiment output-error cost (12 parameters): exact %.3f s, "
+        "central FD %.3f s (%.1fx), worst relative difference %.2e\n",
+        te, tf, tf / te, worst);
   }
 
   identify::IdentifyOptions io;
@@ -271,16 +286,21 @@ int main(int argc, char** argv) {
   t0 = Clock::now();
   const auto res = identify::identify(exps, start, io);
   const double tid = since(t0);
-  std::printf("identification (9 experiments, 12 free, %d starts, start +-50 %%): %.2f s\n", starts, tid);
+  std::printf("identification (9 experiments, 12 free, %d starts, start +-50 %%): %.2f s\n", starts,
+              tid);
   for (const auto& st : res.stages)
-    std::printf("  stage %-20s starts %d iterations %3d cost %.4g -> %.4g  %.2f s (%zu residuals)\n",
-                st.name.c_str(), st.starts, st.iterations, st.initial_cost, st.final_cost,
-                st.time_s, st.residuals);
+    std::printf(
+        "  stage %-20s starts %d iterations %3d cost %.4g -> %.4g  %.2f s (%zu residuals)\n",
+        st.name.c_str(), st.starts, st.iterations, st.initial_cost, st.final_cost, st.time_s,
+        st.residuals);
   for (const auto& st : res.stages)
-    std::printf("    %-20s %d Jacobian evaluations %.2f s, %d residual evaluations %.2f s, linear solver %.2f s\n",
-                st.name.c_str(), st.jacobian_evaluations, st.jacobian_time_s,
-                st.residual_evaluations, st.residual_time_s, st.linear_solver_time_s);
-  std::printf("  chi2_red %.3f, autocorrelation time %.2f\n", res.chi2_reduced, res.autocorrelation_time);
+    std::printf(
+        "    %-20s %d Jacobian evaluations %.2f s, %d residual evaluations %.2f s, linear solver "
+        "%.2f s\n",
+        st.name.c_str(), st.jacobian_evaluations, st.jacobian_time_s, st.residual_evaluations,
+        st.residual_time_s, st.linear_solver_time_s);
+  std::printf("  chi2_red %.3f, autocorrelation time %.2f\n", res.chi2_reduced,
+              res.autocorrelation_time);
   double worst = 0;
   for (const auto& pe : res.estimates) {
     if (!pe.free) continue;

@@ -1,10 +1,9 @@
 // The electrical port from the measured current (i = d(C(q) V)/dt + leakage) and the force
 // series of the quasi-static force fit: identify.hpp documents both. Kept apart from
 // identify.cpp (the Ceres stages), which they do not share state with.
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-
-#include <Eigen/Dense>
 
 #include "hasel/identify/identify.hpp"
 #include "hasel/model/hasel_model.hpp"
@@ -40,7 +39,8 @@ double vdot_central(const PreparedExperiment& e, std::size_t k) {
 }
 }  // namespace
 
-PortEstimate fit_port(const std::vector<PreparedExperiment>& exps, const model::ModelParams& params) {
+PortEstimate fit_port(const std::vector<PreparedExperiment>& exps,
+                      const model::ModelParams& params) {
   PortEstimate pe;
   const std::size_t E = exps.size();
   const int n = 3 + static_cast<int>(E);
@@ -75,12 +75,15 @@ PortEstimate fit_port(const std::vector<PreparedExperiment>& exps, const model::
   if (pe.samples < static_cast<std::size_t>(10 * n)) return pe;
   // Column scaling for conditioning.
   Eigen::VectorXd sc = AtA.diagonal().cwiseSqrt();
-  for (int k = 0; k < n; ++k) if (!(sc(k) > 0)) sc(k) = 1.0;
+  for (int k = 0; k < n; ++k)
+    if (!(sc(k) > 0)) sc(k) = 1.0;
   const Eigen::MatrixXd M = sc.asDiagonal().inverse() * AtA * sc.asDiagonal().inverse();
-  const Eigen::VectorXd beta = sc.asDiagonal().inverse() * M.ldlt().solve(sc.asDiagonal().inverse() * Atb);
+  const Eigen::VectorXd beta =
+      sc.asDiagonal().inverse() * M.ldlt().solve(sc.asDiagonal().inverse() * Atb);
   const double rss = std::max(0.0, btb - 2 * beta.dot(Atb) + beta.dot(AtA * beta));
   const double s2 = rss / std::max<double>(1, static_cast<double>(pe.samples) - n);
-  const Eigen::MatrixXd cov = sc.asDiagonal().inverse() * M.inverse() * sc.asDiagonal().inverse() * s2;
+  const Eigen::MatrixXd cov =
+      sc.asDiagonal().inverse() * M.inverse() * sc.asDiagonal().inverse() * s2;
   pe.fitted = true;
   pe.g_eps_r = beta(0) * params.eps_r;
   pe.g_eps_r_sigma = std::sqrt(cov(0, 0)) * params.eps_r;
@@ -128,7 +131,10 @@ ExperimentFit evaluate_fit(const model::ModelParams& params, const PreparedExper
     double ss = 0;
     std::size_t nv = 0;
     for (std::size_t k = 0; k < e.size(); ++k)
-      if (e.q_valid[k]) { ss += std::pow(e.q[k] - qh[k], 2); ++nv; }
+      if (e.q_valid[k]) {
+        ss += std::pow(e.q[k] - qh[k], 2);
+        ++nv;
+      }
     f.rms_q_m = nv ? std::sqrt(ss / static_cast<double>(nv)) : std::nan("");
     std::vector<double> ih(e.size());
     const model::HaselModel mdl(params, e.mass_kg);

@@ -58,7 +58,10 @@ double fit_percent(const std::vector<double>& y, const std::vector<double>& yhat
   double mean = 0.0;
   std::size_t n = 0;
   for (std::size_t k = 0; k < y.size(); ++k)
-    if (!mask || (*mask)[k]) { mean += y[k]; ++n; }
+    if (!mask || (*mask)[k]) {
+      mean += y[k];
+      ++n;
+    }
   if (n == 0) return std::nan("");
   mean /= static_cast<double>(n);
   double num2 = 0.0, den2 = 0.0;
@@ -183,23 +186,35 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
 
   // Decimate by block averaging (q over valid samples only).
   int f = 1;
-  if (opt.target_rate_Hz > 0) f = std::max(1, static_cast<int>(std::floor(1.0 / (dt0 * opt.target_rate_Hz) + 1e-6)));
+  if (opt.target_rate_Hz > 0)
+    f = std::max(1, static_cast<int>(std::floor(1.0 / (dt0 * opt.target_rate_Hz) + 1e-6)));
   o.decimation = f;
   o.dt_s = dt0 * f;
   const std::size_t nb = n0 / static_cast<std::size_t>(f);
   if (nb < opt.min_samples)
-    fail(src, "too few samples after decimation to " + num(1.0 / o.dt_s) + " Hz: " +
-                  std::to_string(nb));
-  o.t.resize(nb); o.v.resize(nb); o.q.resize(nb); o.i.resize(nb); o.q_valid.assign(nb, 0);
+    fail(src,
+         "too few samples after decimation to " + num(1.0 / o.dt_s) + " Hz: " + std::to_string(nb));
+  o.t.resize(nb);
+  o.v.resize(nb);
+  o.q.resize(nb);
+  o.i.resize(nb);
+  o.q_valid.assign(nb, 0);
   for (std::size_t j = 0; j < nb; ++j) {
     double st = 0, sv = 0, si = 0, sq = 0;
     int nq = 0;
     for (int u = 0; u < f; ++u) {
       const std::size_t k = j * static_cast<std::size_t>(f) + static_cast<std::size_t>(u);
-      st += t0[b + k]; sv += v0[b + k]; si += i0[b + k];
-      if (!masked[k]) { sq += q0[b + k]; ++nq; }
+      st += t0[b + k];
+      sv += v0[b + k];
+      si += i0[b + k];
+      if (!masked[k]) {
+        sq += q0[b + k];
+        ++nq;
+      }
     }
-    o.t[j] = st / f; o.v[j] = sv / f - v_offset; o.i[j] = si / f;
+    o.t[j] = st / f;
+    o.v[j] = sv / f - v_offset;
+    o.i[j] = si / f;
     o.q_valid[j] = 2 * nq >= f;
     o.q[j] = nq > 0 ? sq / nq : 0.0;
   }
@@ -217,7 +232,8 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
       }
       last = static_cast<std::ptrdiff_t>(j);
     }
-    for (std::size_t u = static_cast<std::size_t>(last + 1); u < nb && last >= 0; ++u) o.q[u] = o.q[last];
+    for (std::size_t u = static_cast<std::size_t>(last + 1); u < nb && last >= 0; ++u)
+      o.q[u] = o.q[last];
   }
   o.sigma_q_m = noise_sigma(o.q, &o.q_valid);
 
@@ -228,7 +244,10 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
                   " V over the record");
   double qlo = 1e300, qhi = -1e300;
   for (std::size_t j = 0; j < nb; ++j)
-    if (o.q_valid[j]) { qlo = std::min(qlo, o.q[j]); qhi = std::max(qhi, o.q[j]); }
+    if (o.q_valid[j]) {
+      qlo = std::min(qlo, o.q[j]);
+      qhi = std::max(qhi, o.q[j]);
+    }
   if (!(qhi - qlo > std::max(20.0 * o.sigma_q_m, 1e-7)))
     fail(src, "no response: q_m varies by only " + num(qhi - qlo) + " m (noise " +
                   num(o.sigma_q_m) + " m)");
@@ -241,12 +260,19 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
     double s0 = 0, s1 = 0, s2 = 0, sy = 0, sty = 0;
     double t_first = 1e300, t_last = -1e300;
     for (std::size_t j = 0; j < nb; ++j) {
-      if (std::abs(o.v[j]) >= thr) { last_high = o.t[j]; continue; }
+      if (std::abs(o.v[j]) >= thr) {
+        last_high = o.t[j];
+        continue;
+      }
       if (o.t[j] - last_high < opt.baseline_settle_s || !o.q_valid[j]) continue;
       const double tt = o.t[j] - o.t[0];
       t_first = std::min(t_first, tt);
       t_last = std::max(t_last, tt);
-      s0 += 1; s1 += tt; s2 += tt * tt; sy += o.q[j]; sty += tt * o.q[j];
+      s0 += 1;
+      s1 += tt;
+      s2 += tt * tt;
+      sy += o.q[j];
+      sty += tt * o.q[j];
     }
     const double det = s0 * s2 - s1 * s1;
     o.baseline_samples = static_cast<std::size_t>(s0);
@@ -265,8 +291,8 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
   }
 
   // Savitzky-Golay derivatives.
-  const int hw = std::max(opt.sg_order / 2 + 1,
-                          static_cast<int>(std::lround(0.5 * opt.sg_window_s / o.dt_s)));
+  const int hw =
+      std::max(opt.sg_order / 2 + 1, static_cast<int>(std::lround(0.5 * opt.sg_window_s / o.dt_s)));
   if (nb < static_cast<std::size_t>(4 * hw + 4))
     fail(src, "too few samples (" + std::to_string(nb) + ") for the derivative window of " +
                   num(opt.sg_window_s) + " s");
@@ -298,7 +324,8 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
     }
     double dv = 0;
     for (int u = -hw; u <= hw; ++u)
-      dv += c1[static_cast<std::size_t>(u + hw)] * o.v[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(j) + u)];
+      dv += c1[static_cast<std::size_t>(u + hw)] *
+            o.v[static_cast<std::size_t>(static_cast<std::ptrdiff_t>(j) + u)];
     o.vdot[j] = dv / o.dt_s;
     o.qdot[j] = d1 / o.dt_s;
     o.qddot[j] = d2 / (o.dt_s * o.dt_s);
@@ -334,7 +361,11 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
     double s0 = 0, s1 = 0, s2 = 0, sy = 0, sty = 0;
     for (std::size_t j = 0; j < nb; ++j) {
       if (std::abs(o.v[j]) > 0.02 * std::max(std::abs(*vmax), std::abs(*vmin))) continue;
-      s0 += 1; s1 += o.t[j]; s2 += o.t[j] * o.t[j]; sy += o.Q_int[j]; sty += o.t[j] * o.Q_int[j];
+      s0 += 1;
+      s1 += o.t[j];
+      s2 += o.t[j] * o.t[j];
+      sy += o.Q_int[j];
+      sty += o.t[j] * o.Q_int[j];
     }
     const double det = s0 * s2 - s1 * s1;
     if (s0 >= 2 && det > 0) {

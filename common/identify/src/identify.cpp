@@ -69,7 +69,8 @@ class ForceCost final : public ceres::CostFunction {
     if (fixed_geometry) {
       double hint = std::numeric_limits<double>::quiet_NaN();
       pts_.reserve(idx_.size());
-      for (std::size_t k : idx_) pts_.push_back(geometry_point(base, e.q_force[k] / base.n_pouches, &hint));
+      for (std::size_t k : idx_)
+        pts_.push_back(geometry_point(base, e.q_force[k] / base.n_pouches, &hint));
     }
     set_num_residuals(static_cast<int>(idx_.size()));
     mutable_parameter_block_sizes()->push_back(fs.size());
@@ -126,11 +127,12 @@ class OutputErrorCost final : public ceres::CostFunction {
   OutputErrorCost(const PreparedExperiment& e, const model::ModelParams& base, const FreeSet& fs,
                   bool fit_current, QuasiStaticOptions qs, std::size_t k0, std::size_t k1,
                   bool drift, const PortEstimate* port, double port_offset)
-      : e_(e), base_(base), fs_(fs), fit_i_(fit_current), qs_(qs), k0_(k0), k1_(k1),
-        drift_(drift) {
+      : e_(e), base_(base), fs_(fs), fit_i_(fit_current), qs_(qs), k0_(k0), k1_(k1), drift_(drift) {
     qs_.compute_current = fit_current;
-    t_.assign(e.t.begin() + static_cast<std::ptrdiff_t>(k0), e.t.begin() + static_cast<std::ptrdiff_t>(k1));
-    v_.assign(e.v.begin() + static_cast<std::ptrdiff_t>(k0), e.v.begin() + static_cast<std::ptrdiff_t>(k1));
+    t_.assign(e.t.begin() + static_cast<std::ptrdiff_t>(k0),
+              e.t.begin() + static_cast<std::ptrdiff_t>(k1));
+    v_.assign(e.v.begin() + static_cast<std::ptrdiff_t>(k0),
+              e.v.begin() + static_cast<std::ptrdiff_t>(k1));
     for (std::size_t k = k0; k < k1; ++k)
       if (e.q_valid[k]) idx_.push_back(k);
     wq_ = 1.0 / std::max(e.sigma_q_m, 1e-9);
@@ -157,8 +159,8 @@ class OutputErrorCost final : public ceres::CostFunction {
         const auto tr = simulate_quasi_static(fs_.from_z(base_, par[0]), e_.mass_kg, t_, v_, qs_);
         return fill(tr, d, res, nullptr, jd);
       }
-      const auto tr = simulate_quasi_static(jet_params<N>(base_, fs_, par[0]), e_.mass_kg, t_,
-                                            v_, qs_);
+      const auto tr =
+          simulate_quasi_static(jet_params<N>(base_, fs_, par[0]), e_.mass_kg, t_, v_, qs_);
       return fill(tr, d, res, jac[0], jd);
     } catch (const std::exception&) {
       return false;  // a trial point where the model cannot be evaluated: Ceres shrinks the step
@@ -301,9 +303,8 @@ StageProblem build(Stage stage, const std::vector<PreparedExperiment>& exps,
                    const BuildExtras& x = {}) {
   StageProblem sp;
   // The geometry is fixed unless A is an unknown (the other geometry numbers never are).
-  const bool fixed_geometry =
-      o.reuse_geometry &&
-      std::find(fs.ids().begin(), fs.ids().end(), Param::kAreaM2) == fs.ids().end();
+  const bool fixed_geometry = o.reuse_geometry && std::find(fs.ids().begin(), fs.ids().end(),
+                                                            Param::kAreaM2) == fs.ids().end();
   QuasiStaticOptions qs = o.integrator;
   qs.fixed_geometry = fixed_geometry;
   if (fixed_geometry && stage == Stage::kOutputError) {
@@ -324,14 +325,14 @@ StageProblem build(Stage stage, const std::vector<PreparedExperiment>& exps,
     std::vector<std::size_t> cuts{0, exps[e].size()};
     if (stage == Stage::kOutputError && o.split_at_rest) cuts = rest_cuts(exps[e], o.rest_split_s);
     for (std::size_t c = 0; c + 1 < cuts.size(); ++c) {
-      const double port_offset = x.port && x.port->fitted && e < x.port->offset_A.size() ? x.port->offset_A[e] : 0.0;
+      const double port_offset =
+          x.port && x.port->fitted && e < x.port->offset_A.size() ? x.port->offset_A[e] : 0.0;
       ceres::CostFunction* cf =
           stage == Stage::kForce
               ? make_cost<ForceCost>(fs.size(), exps[e], base, fs, o.charge, force_weights[e],
                                      fixed_geometry)
-              : make_cost<OutputErrorCost>(fs.size(), exps[e], base, fs, o.fit_current,
-                                           qs, cuts[c], cuts[c + 1], sp.has_drift,
-                                           x.port, port_offset);
+              : make_cost<OutputErrorCost>(fs.size(), exps[e], base, fs, o.fit_current, qs, cuts[c],
+                                           cuts[c + 1], sp.has_drift, x.port, port_offset);
       if (cf->num_residuals() == 0) {
         delete cf;
         continue;
@@ -348,8 +349,7 @@ StageProblem build(Stage stage, const std::vector<PreparedExperiment>& exps,
                                 (stage == Stage::kForce ? "force" : "output-error") + " fit");
   if (sp.has_drift)
     for (std::size_t e = 0; e < exps.size(); ++e)
-      if (!sp.problem->HasParameterBlock(sp.drift.data() + 2 * e))
-      {
+      if (!sp.problem->HasParameterBlock(sp.drift.data() + 2 * e)) {
         sp.problem->AddParameterBlock(sp.drift.data() + 2 * e, 2);
         sp.problem->SetParameterBlockConstant(sp.drift.data() + 2 * e);
       }
@@ -462,7 +462,8 @@ Information information(StageProblem& sp, int n, int threads, double* cost,
         inf.full(crs.cols[a], crs.cols[c]) += crs.values[a] * crs.values[c];
   // Bounds-constrained unknowns are still treated as free here (local information).
   Eigen::VectorXd d = inf.full.diagonal().cwiseSqrt();
-  for (int k = 0; k < m; ++k) if (!(d(k) > 0)) d(k) = 1.0;
+  for (int k = 0; k < m; ++k)
+    if (!(d(k) > 0)) d(k) = 1.0;
   const Eigen::MatrixXd Fn = d.asDiagonal().inverse() * inf.full * d.asDiagonal().inverse();
   Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(Fn);
   const double lmax = eig.eigenvalues().maxCoeff();
@@ -475,7 +476,8 @@ Information information(StageProblem& sp, int n, int threads, double* cost,
       pinv += eig.eigenvectors().col(i) * eig.eigenvectors().col(i).transpose() / l;
     } else {
       for (int k = 0; k < n; ++k)
-        if (std::abs(eig.eigenvectors()(k, i)) > 0.1) inf.null_member[static_cast<std::size_t>(k)] = 1;
+        if (std::abs(eig.eigenvectors()(k, i)) > 0.1)
+          inf.null_member[static_cast<std::size_t>(k)] = 1;
     }
   }
   inf.cov_full = d.asDiagonal().inverse() * pinv * d.asDiagonal().inverse();
@@ -504,10 +506,12 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
     rep.residuals = res.port.samples;
     res.stages.push_back(rep);
     if (!res.port.fitted) {
-      res.notes.push_back("electrical port: too few usable current samples; eps_r kept at the start value");
+      res.notes.push_back(
+          "electrical port: too few usable current samples; eps_r kept at the start value");
     } else if (!(res.port.g_eps_r > 0)) {
-      res.notes.push_back("electrical port: the current gives a non-positive capacitance scale (g eps_r = " +
-                          std::to_string(res.port.g_eps_r) + "); eps_r kept at the start value");
+      res.notes.push_back(
+          "electrical port: the current gives a non-positive capacitance scale (g eps_r = " +
+          std::to_string(res.port.g_eps_r) + "); eps_r kept at the start value");
       res.port.fitted = false;
     } else {
       initial.eps_r = res.port.g_eps_r;  // g = 1 (kCurrent) or the start of the joint fit
@@ -525,9 +529,9 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
 
   auto clamp_z = [&](std::vector<double>& z, const FreeSet& f) {
     for (int k = 0; k < f.size(); ++k)
-      z[static_cast<std::size_t>(k)] = std::clamp(z[static_cast<std::size_t>(k)],
-                                                  std::isfinite(f.lower_z(k)) ? f.lower_z(k) : -1e300,
-                                                  std::isfinite(f.upper_z(k)) ? f.upper_z(k) : 1e300);
+      z[static_cast<std::size_t>(k)] = std::clamp(
+          z[static_cast<std::size_t>(k)], std::isfinite(f.lower_z(k)) ? f.lower_z(k) : -1e300,
+          std::isfinite(f.upper_z(k)) ? f.upper_z(k) : 1e300);
   };
   // Multi-start points (the first is the given start, moved inside the bounds).
   std::mt19937 rng(o.seed);
@@ -545,7 +549,8 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
   }
   for (int s = 1; s < std::max(1, o.starts); ++s) {
     std::vector<double> z = starts.front();
-    for (int k = 0; k < fs->size(); ++k) z[static_cast<std::size_t>(k)] *= 1.0 + o.start_spread * u(rng);
+    for (int k = 0; k < fs->size(); ++k)
+      z[static_cast<std::size_t>(k)] *= 1.0 + o.start_spread * u(rng);
     clamp_z(z, *fs);
     starts.push_back(z);
   }
@@ -613,7 +618,8 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
     if (z.empty()) z = best;
   }
   if (o.output_error_stage) {
-    std::vector<std::vector<double>> zs = o.force_stage ? std::vector<std::vector<double>>{z} : starts;
+    std::vector<std::vector<double>> zs =
+        o.force_stage ? std::vector<std::vector<double>>{z} : starts;
     auto best = run_multistart(Stage::kOutputError, zs, "output-error", weights, *fs, initial);
     if (best.empty()) {
       res.notes.push_back("output-error fit failed from every start; keeping the force fit");
@@ -662,7 +668,8 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
         d.rate_m_per_s = sp.drift[2 * e + 1] * kDriftRateScale;
         const int c = n + 2 * static_cast<int>(e);
         d.offset_sigma = std::sqrt(std::max(0.0, inf.cov_full(c, c) * inflate)) * kDriftOffsetScale;
-        d.rate_sigma = std::sqrt(std::max(0.0, inf.cov_full(c + 1, c + 1) * inflate)) * kDriftRateScale;
+        d.rate_sigma =
+            std::sqrt(std::max(0.0, inf.cov_full(c + 1, c + 1) * inflate)) * kDriftRateScale;
       } else {
         d.offset_m = d.rest_offset_m;
         d.rate_m_per_s = d.rest_rate_m_per_s;
@@ -687,8 +694,8 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
       const Param id = fs->ids()[static_cast<std::size_t>(k)];
       const double v = param_ref(res.params, id);
       const double sig = std::sqrt(std::max(0.0, cov_theta(k, k)));
-      const double rel = null_member[static_cast<std::size_t>(k)] ? INFINITY
-                         : sig / std::max(std::abs(v), 1e-300);
+      const double rel =
+          null_member[static_cast<std::size_t>(k)] ? INFINITY : sig / std::max(std::abs(v), 1e-300);
       if (rel > worst_rel) {
         worst_rel = rel;
         worst = k;
@@ -712,8 +719,10 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
     clamp_z(z, *nfs);
     fs = std::move(nfs);
     // Refit the final stage from the current estimate with the reduced set.
-    auto best = run_multistart(final_stage, {z}, final_stage == Stage::kForce ? "force (reduced)" : "output-error (reduced)",
-                               weights, *fs, base);
+    auto best =
+        run_multistart(final_stage, {z},
+                       final_stage == Stage::kForce ? "force (reduced)" : "output-error (reduced)",
+                       weights, *fs, base);
     if (!best.empty()) z = best;
   }
   res.free_ids = fs->ids();
@@ -746,7 +755,8 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
     const auto it = std::find(fs->ids().begin(), fs->ids().end(), id);
     pe.free = it != fs->ids().end();
     for (const auto& r : res.reductions)
-      if (r.rfind("fixed " + pe.name + " ", 0) == 0) pe.fixed_reason = r.substr(6 + pe.name.size() + 1);
+      if (r.rfind("fixed " + pe.name + " ", 0) == 0)
+        pe.fixed_reason = r.substr(6 + pe.name.size() + 1);
     if (pe.free) {
       const int k = static_cast<int>(it - fs->ids().begin());
       pe.sigma = std::sqrt(std::max(0.0, res.covariance(k, k)));
@@ -754,7 +764,8 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
       if (null_member[static_cast<std::size_t>(k)]) {
         pe.identifiable = false;
         pe.sigma = std::numeric_limits<double>::infinity();
-        pe.note = "in a null direction of the Fisher information (a combination of parameters is unseen)";
+        pe.note =
+            "in a null direction of the Fisher information (a combination of parameters is unseen)";
       } else if (!(pe.sigma <= o.max_relative_sigma * ref)) {
         pe.identifiable = false;
         pe.note = "not identifiable from these data (relative standard error " +
@@ -774,8 +785,7 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
     res.notes.push_back("NOT ADMISSIBLE: " + v);
   for (std::size_t e = 0; e < exps.size(); ++e)
     res.fits.push_back(evaluate_fit(res.params, exps[e], o.integrator, o.charge, &res.drifts[e],
-                                    &res.port,
-                                    res.port.fitted ? res.port.offset_A[e] : 0.0));
+                                    &res.port, res.port.fitted ? res.port.offset_A[e] : 0.0));
   res.total_time_s = seconds_since(t0);
   return res;
 }
@@ -842,7 +852,8 @@ std::vector<double> output_error_gradient(const std::vector<PreparedExperiment>&
     ceres::Problem::EvaluateOptions eo;
     eo.num_threads = 1;
     sp.problem->Evaluate(eo, &cost, nullptr, &grad, nullptr);
-    for (int k = 0; k < n; ++k) g[static_cast<std::size_t>(k)] = grad[static_cast<std::size_t>(k)] / fs.scale(k);
+    for (int k = 0; k < n; ++k)
+      g[static_cast<std::size_t>(k)] = grad[static_cast<std::size_t>(k)] / fs.scale(k);
     return g;
   }
   auto cost_at = [&](const model::ModelParams& p) {

@@ -3,10 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <sstream>
+#include <stdexcept>
 
 #include "hasel/model/capacitance.hpp"
 #include "hasel/model/geometry.hpp"
-#include <stdexcept>
 
 namespace hasel::identify {
 
@@ -20,11 +20,21 @@ const std::array<Param, kNumParams>& all_params() {
 }
 
 const std::string& param_name(Param p) {
-  static const std::array<std::string, kNumParams> names{
-      "v.phi1_m_per_kg",   "v.phi0_m",          "v.theta1_N_per_m2", "v.theta0_N_per_m",
-      "v.lambda1_Ns_per_m2", "v.lambda0_Ns_per_m", "h.phi1_m_per_kg",   "h.phi0_m",
-      "h.theta1_N_per_m2", "h.theta0_N_per_m",  "h.lambda1_Ns_per_m2", "h.lambda0_Ns_per_m",
-      "r_ohm",             "A_m2",              "eps_r"};
+  static const std::array<std::string, kNumParams> names{"v.phi1_m_per_kg",
+                                                         "v.phi0_m",
+                                                         "v.theta1_N_per_m2",
+                                                         "v.theta0_N_per_m",
+                                                         "v.lambda1_Ns_per_m2",
+                                                         "v.lambda0_Ns_per_m",
+                                                         "h.phi1_m_per_kg",
+                                                         "h.phi0_m",
+                                                         "h.theta1_N_per_m2",
+                                                         "h.theta0_N_per_m",
+                                                         "h.lambda1_Ns_per_m2",
+                                                         "h.lambda0_Ns_per_m",
+                                                         "r_ohm",
+                                                         "A_m2",
+                                                         "eps_r"};
   return names[static_cast<std::size_t>(p)];
 }
 
@@ -46,16 +56,17 @@ ParamSpecs default_specs(const model::ModelParams& p) {
   ParamSpecs s{};
   for (int d = 0; d < 2; ++d) {
     const int o = 6 * d;
-    s[o + 0] = {true, -inf, inf, 0.01};         // phi1 [m/kg]
-    s[o + 1] = {true, 0.0, p.L_p_m, 1e-3};      // phi0 [m]: a positive rest length
-    s[o + 2] = {true, -inf, inf, 100.0};        // theta1 [N/m^2]
-    s[o + 3] = {true, 0.0, inf, 10.0};          // theta0 [N/m]
-    s[o + 4] = {true, -inf, inf, 10.0};         // lambda1 [N s/m^2]
-    s[o + 5] = {true, 0.0, inf, 1.0};           // lambda0 [N s/m]
+    s[o + 0] = {true, -inf, inf, 0.01};     // phi1 [m/kg]
+    s[o + 1] = {true, 0.0, p.L_p_m, 1e-3};  // phi0 [m]: a positive rest length
+    s[o + 2] = {true, -inf, inf, 100.0};    // theta1 [N/m^2]
+    s[o + 3] = {true, 0.0, inf, 10.0};      // theta0 [N/m]
+    s[o + 4] = {true, -inf, inf, 10.0};     // lambda1 [N s/m^2]
+    s[o + 5] = {true, 0.0, inf, 1.0};       // lambda0 [N s/m]
   }
   s[static_cast<int>(Param::kROhm)] = {false, 1e-3, inf, 1e4};
-  const double area_max = p.kind == model::GeometryKind::kArc ? p.L_p_m * p.L_p_m / 3.14159265358979323846
-                                                              : p.L_p_m * p.L_p_m / 4.0;
+  const double area_max = p.kind == model::GeometryKind::kArc
+                              ? p.L_p_m * p.L_p_m / 3.14159265358979323846
+                              : p.L_p_m * p.L_p_m / 4.0;
   s[static_cast<int>(Param::kAreaM2)] = {false, 1e-12, 0.999 * area_max, 1e-5};
   s[static_cast<int>(Param::kEpsR)] = {false, 1.0, inf, 2.0};
   return s;
@@ -88,8 +99,8 @@ std::vector<std::string> admissibility_violations(const model::ModelParams& p) {
     for (double q : {0.0, r.qu_max}) {
       const double k = s.theta1_N_per_m2 * q + s.theta0_N_per_m;
       if (!(k > 0))
-        out.push_back(std::string("k_") + j + "(q = " + num(q * 1e3) + " mm per pouch) = " +
-                      num(k) + " N/m is not positive");
+        out.push_back(std::string("k_") + j + "(q = " + num(q * 1e3) +
+                      " mm per pouch) = " + num(k) + " N/m is not positive");
     }
     const double la = d == 0 ? r.lv_min : r.lh_min, lb = d == 0 ? r.lv_max : r.lh_max;
     for (double l : {la, lb}) {
@@ -97,8 +108,8 @@ std::vector<std::string> admissibility_violations(const model::ModelParams& p) {
       // Rounding of lambda1 l + lambda0 at an end where b = 0 exactly is not a violation.
       const double tol = 1e-12 * (std::abs(s.lambda1_Ns_per_m2 * l) + std::abs(s.lambda0_Ns_per_m));
       if (!(b >= -tol))
-        out.push_back(std::string("b_") + j + "(l_" + j + " = " + num(l * 1e3) + " mm) = " +
-                      num(b) + " N s/m is negative");
+        out.push_back(std::string("b_") + j + "(l_" + j + " = " + num(l * 1e3) +
+                      " mm) = " + num(b) + " N s/m is negative");
     }
   }
   // C(q) > 0: eps_r, w, t > 0 and ln(1 + x) >= 0 on the physical range; checked on a grid.
@@ -176,7 +187,8 @@ FreeSet::FreeSet(const ParamSpecs& specs, const model::ModelParams& start, bool 
           done[i0] = done[i1] = 1;
         } else if (i0 >= 0) {  // theta0 free, theta1 fixed
           const auto& sp = specs[static_cast<std::size_t>(p0)];
-          lower_[i0] = std::max(sp.lower, kMinStiffness_N_per_m - std::min(0.0, sd.theta1_N_per_m2 * qm));
+          lower_[i0] =
+              std::max(sp.lower, kMinStiffness_N_per_m - std::min(0.0, sd.theta1_N_per_m2 * qm));
           upper_[i0] = sp.upper;
         } else if (i1 >= 0) {  // theta1 free, theta0 fixed
           if (!(sd.theta0_N_per_m >= kMinStiffness_N_per_m))
@@ -212,7 +224,8 @@ FreeSet::FreeSet(const ParamSpecs& specs, const model::ModelParams& start, bool 
           done[i0] = done[i1] = 1;
         } else if (i0 >= 0) {
           const auto& sp = specs[static_cast<std::size_t>(p0)];
-          lower_[i0] = std::max(sp.lower, -std::min(sd.lambda1_Ns_per_m2 * la, sd.lambda1_Ns_per_m2 * lb));
+          lower_[i0] =
+              std::max(sp.lower, -std::min(sd.lambda1_Ns_per_m2 * la, sd.lambda1_Ns_per_m2 * lb));
           upper_[i0] = sp.upper;
         } else if (i1 >= 0) {
           const auto& sp = specs[static_cast<std::size_t>(p1)];

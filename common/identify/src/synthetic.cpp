@@ -13,8 +13,8 @@ model::ModelParams synthetic_truth() {
   return p;
 }
 
-io::Experiment synthetic_experiment(const model::ModelParams& truth, double mass_kg,
-                                    double volts, const SyntheticOptions& opt, std::mt19937& rng) {
+io::Experiment synthetic_experiment(const model::ModelParams& truth, double mass_kg, double volts,
+                                    const SyntheticOptions& opt, std::mt19937& rng) {
   const double r = opt.ramp_s;
   const double V2 = 0.6 * volts;
   sim::PiecewiseLinear input({0.0, 0.1, 0.1 + r, 0.7, 0.7 + r, 1.1, 1.1 + r, 1.6, 1.6 + r, 2.0},
@@ -38,9 +38,10 @@ io::Experiment synthetic_experiment(const model::ModelParams& truth, double mass
   }
   e.columns = {"t_s", "v_V", "q_m", "i_A"};
   e.values = {t, v, q, i};
-  e.meta = {{"load_mass_kg", mass_kg}, {"description", "synthetic, " + std::to_string(volts) + " V"}};
-  e.source = "synthetic(m=" + std::to_string(mass_kg).substr(0, 5) + " kg, V=" +
-             std::to_string(static_cast<int>(volts)) + " V)";
+  e.meta = {{"load_mass_kg", mass_kg},
+            {"description", "synthetic, " + std::to_string(volts) + " V"}};
+  e.source = "synthetic(m=" + std::to_string(mass_kg).substr(0, 5) +
+             " kg, V=" + std::to_string(static_cast<int>(volts)) + " V)";
   return e;
 }
 
@@ -49,7 +50,8 @@ std::vector<io::Experiment> paper_design(const model::ModelParams& truth,
   std::mt19937 rng(opt.seed);
   std::vector<io::Experiment> out;
   for (double m : {0.150, 0.200, 0.250})
-    for (double V : {4000.0, 5000.0, 6000.0}) out.push_back(synthetic_experiment(truth, m, V, opt, rng));
+    for (double V : {4000.0, 5000.0, 6000.0})
+      out.push_back(synthetic_experiment(truth, m, V, opt, rng));
   return out;
 }
 

@@ -32,7 +32,8 @@ void require_device(const fs::path& dev) {
 
 Calibration resolve_calibration(const fs::path& dev, Direction d, const ChannelConfig& c) {
   require_device(dev);
-  if (c.channel < 0) throw IioError(dev.string() + ": channel " + std::to_string(c.channel) + " < 0");
+  if (c.channel < 0)
+    throw IioError(dev.string() + ": channel " + std::to_string(c.channel) + " < 0");
   Calibration cal;
   if (c.scale_mV) {
     cal.scale_mV = *c.scale_mV;
@@ -64,18 +65,25 @@ InputChannel::InputChannel(const fs::path& dev, const ChannelConfig& c)
     : raw_(dev / attr_name(Direction::kIn, c.channel, "raw")), channel_(c.channel) {
   require_device(dev);
   std::error_code ec;
-  if (!fs::exists(raw_, ec)) throw IioError(raw_.string() + ": missing (no input channel " + std::to_string(c.channel) + ")");
+  if (!fs::exists(raw_, ec))
+    throw IioError(raw_.string() + ": missing (no input channel " + std::to_string(c.channel) +
+                   ")");
   cal_ = resolve_calibration(dev, Direction::kIn, c);
   read_raw();  // readable now, or a clear error at start-up
 }
 
 int64_t InputChannel::read_raw() const { return read_integer(raw_); }
 
-OutputChannel::OutputChannel(const fs::path& dev, const ChannelConfig& c, int64_t min_raw, int64_t max_raw)
-    : raw_(dev / attr_name(Direction::kOut, c.channel, "raw")), min_raw_(min_raw), max_raw_(max_raw) {
+OutputChannel::OutputChannel(const fs::path& dev, const ChannelConfig& c, int64_t min_raw,
+                             int64_t max_raw)
+    : raw_(dev / attr_name(Direction::kOut, c.channel, "raw")),
+      min_raw_(min_raw),
+      max_raw_(max_raw) {
   require_device(dev);
   std::error_code ec;
-  if (!fs::exists(raw_, ec)) throw IioError(raw_.string() + ": missing (no output channel " + std::to_string(c.channel) + ")");
+  if (!fs::exists(raw_, ec))
+    throw IioError(raw_.string() + ": missing (no output channel " + std::to_string(c.channel) +
+                   ")");
   if (min_raw > max_raw) throw IioError(raw_.string() + ": min_raw > max_raw");
   cal_ = resolve_calibration(dev, Direction::kOut, c);
 }
@@ -96,7 +104,8 @@ double OutputChannel::write_V(double volts) const {
 void OutputChannel::write_raw(int64_t raw) const { write_attr(raw_, std::to_string(raw)); }
 
 namespace {
-void add_missing(std::vector<fs::path>& out, const fs::path& dev, Direction d, const ChannelConfig& c) {
+void add_missing(std::vector<fs::path>& out, const fs::path& dev, Direction d,
+                 const ChannelConfig& c) {
   std::error_code ec;
   const fs::path raw = dev / attr_name(d, c.channel, "raw");
   if (!fs::exists(raw, ec)) out.push_back(raw);
@@ -111,7 +120,8 @@ std::vector<fs::path> missing_files(const AdcConfig& c) {
   std::vector<fs::path> out;
   std::error_code ec;
   if (!fs::is_directory(c.device, ec)) return {c.device};
-  for (const ChannelConfig* ch : {&c.laser, &c.current, &c.voltage}) add_missing(out, c.device, Direction::kIn, *ch);
+  for (const ChannelConfig* ch : {&c.laser, &c.current, &c.voltage})
+    add_missing(out, c.device, Direction::kIn, *ch);
   return out;
 }
 
@@ -126,9 +136,7 @@ std::vector<fs::path> missing_files(const DacConfig& c) {
 SysfsAdc::SysfsAdc(const AdcConfig& c)
     : laser_(c.device, c.laser), current_(c.device, c.current), voltage_(c.device, c.voltage) {}
 
-AdcVolts SysfsAdc::read() {
-  return {laser_.read_V(), current_.read_V(), voltage_.read_V()};
-}
+AdcVolts SysfsAdc::read() { return {laser_.read_V(), current_.read_V(), voltage_.read_V()}; }
 
 SysfsDac::SysfsDac(const DacConfig& c) : out_(c.device, c.channel, c.min_raw, c.max_raw) {}
 

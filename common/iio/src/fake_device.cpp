@@ -52,6 +52,8 @@ FakeDac::FakeDac(const fs::path& dir, int channel, double scale_mV, std::string 
   write_attr(dir / attr_name(Direction::kOut, channel, "raw"), "0");
 }
 
-int64_t FakeDac::get_raw() const { return read_integer(dir_ / attr_name(Direction::kOut, channel_, "raw")); }
+int64_t FakeDac::get_raw() const {
+  return read_integer(dir_ / attr_name(Direction::kOut, channel_, "raw"));
+}
 
 }  // namespace hasel::iio

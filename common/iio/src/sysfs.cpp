@@ -107,7 +107,9 @@ void write_attr(const fs::path& file, std::string_view value) {
   fs::path tmp = file;
   tmp += ".tmp." + std::to_string(::getpid());
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw IioError(file.string() + ": cannot write (temp file " + tmp.string() + "): " + errno_text());
+  if (fd < 0)
+    throw IioError(file.string() + ": cannot write (temp file " + tmp.string() +
+                   "): " + errno_text());
   try {
     write_all(fd, s, file);
   } catch (...) {

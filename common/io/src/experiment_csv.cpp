@@ -100,8 +100,8 @@ Experiment read_csv(const std::string& path, const std::vector<std::string>& req
       while (*p == ' ' || *p == '\t' || *p == '\r') ++p;
       if (c + 1 < nc) {
         if (*p != ',')
-          throw CsvError(path + ":" + std::to_string(line_no) + ": expected " +
-                         std::to_string(nc) + " cells, found " + std::to_string(c + 1));
+          throw CsvError(path + ":" + std::to_string(line_no) + ": expected " + std::to_string(nc) +
+                         " cells, found " + std::to_string(c + 1));
         ++p;
       }
     }
@@ -128,8 +128,8 @@ void write_experiment(const Experiment& e, const std::string& path) {
     if (!e.has(r)) throw CsvError(path + ": cannot write: missing required column '" + r + "'");
   std::vector<std::size_t> order;
   for (const auto& r : required_columns())
-    order.push_back(static_cast<std::size_t>(
-        std::find(e.columns.begin(), e.columns.end(), r) - e.columns.begin()));
+    order.push_back(static_cast<std::size_t>(std::find(e.columns.begin(), e.columns.end(), r) -
+                                             e.columns.begin()));
   for (std::size_t c = 0; c < e.columns.size(); ++c)
     if (std::find(order.begin(), order.end(), c) == order.end()) order.push_back(c);
   FILE* f = std::fopen(path.c_str(), "w");

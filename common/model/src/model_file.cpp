@@ -56,8 +56,8 @@ SpringDamper spring_at(const json& j, const std::string& key, const std::string&
 }
 
 json spring_json(const SpringDamper& s) {
-  return {{"phi1_m_per_kg", s.phi1_m_per_kg},     {"phi0_m", s.phi0_m},
-          {"theta1_N_per_m2", s.theta1_N_per_m2}, {"theta0_N_per_m", s.theta0_N_per_m},
+  return {{"phi1_m_per_kg", s.phi1_m_per_kg},         {"phi0_m", s.phi0_m},
+          {"theta1_N_per_m2", s.theta1_N_per_m2},     {"theta0_N_per_m", s.theta0_N_per_m},
           {"lambda1_Ns_per_m2", s.lambda1_Ns_per_m2}, {"lambda0_Ns_per_m", s.lambda0_Ns_per_m}};
 }
 
@@ -102,14 +102,15 @@ void validate(const ModelParams& p, const std::string& source) {
   // ends bound them. A spring that pushes (k <= 0) or a damper that feeds energy in (b < 0) is
   // not a physical actuator.
   const double q_zip = full_zip_stroke(p);
-  for (const auto& [name, s] : {std::pair<const char*, const SpringDamper&>{"v", p.v}, {"h", p.h}}) {
+  for (const auto& [name, s] :
+       {std::pair<const char*, const SpringDamper&>{"v", p.v}, {"h", p.h}}) {
     const std::string path = std::string("springs.") + name;
     for (double qu : {0.0, q_zip}) {
       const double k = s.theta1_N_per_m2 * qu + s.theta0_N_per_m;
       if (!(k > 0)) {
         fail(source, path + ".theta0_N_per_m",
-             "stiffness theta1 q + theta0 = " + std::to_string(k) + " N/m at q = " +
-                 std::to_string(qu) + " m (must be > 0 on the stroke range [0, " +
+             "stiffness theta1 q + theta0 = " + std::to_string(k) +
+                 " N/m at q = " + std::to_string(qu) + " m (must be > 0 on the stroke range [0, " +
                  std::to_string(q_zip) + "] m)");
       }
     }
@@ -117,19 +118,20 @@ void validate(const ModelParams& p, const std::string& source) {
       const double b = s.lambda1_Ns_per_m2 * l + s.lambda0_Ns_per_m;
       if (!(b >= 0)) {
         fail(source, path + ".lambda0_Ns_per_m",
-             "damping lambda1 l + lambda0 = " + std::to_string(b) + " N s/m at l = " +
-                 std::to_string(l) + " m (must be >= 0 on [0, L_p])");
+             "damping lambda1 l + lambda0 = " + std::to_string(b) +
+                 " N s/m at l = " + std::to_string(l) + " m (must be >= 0 on [0, L_p])");
       }
     }
   }
-  // Energy at rest (q = 0, p = 0, Q = 0; 1 kg so p^2 / 2m = 0) and at full zip must be finite: e.g. a rest
-  // length phi0 = 1e308 gives H = inf in every row.
+  // Energy at rest (q = 0, p = 0, Q = 0; 1 kg so p^2 / 2m = 0) and at full zip must be finite: e.g.
+  // a rest length phi0 = 1e308 gives H = inf in every row.
   const HaselModelT<double> model(p, 1.0);
   for (double q : {0.0, model.full_zip_stroke()}) {
     const double H = model.hamiltonian({q, 0.0, 0.0});
     if (!std::isfinite(H)) {
-      fail(source, "springs", "the energy H at q = " + std::to_string(q) +
-                                  " m is not finite (check phi0_m, theta*, the geometry)");
+      fail(source, "springs",
+           "the energy H at q = " + std::to_string(q) +
+               " m is not finite (check phi0_m, theta*, the geometry)");
     }
   }
 }
@@ -140,15 +142,18 @@ namespace {
 // setting this build does not know: an error, never ignored.
 const std::vector<std::pair<std::string, std::vector<std::string>>>& known_keys() {
   static const std::vector<std::pair<std::string, std::vector<std::string>>> k = {
-      {"", {"schema", "description", "geometry", "electrical", "environment", "springs", "effects"}},
+      {"",
+       {"schema", "description", "geometry", "electrical", "environment", "springs", "effects"}},
       {"geometry", {"kind", "L_p_m", "L_e_m", "w_m", "t_m", "A_m2", "n_pouches"}},
       {"electrical", {"eps_r", "eps_0_F_per_m", "r_ohm"}},
       {"environment", {"g_m_per_s2"}},
       {"springs", {"v", "h"}},
-      {"springs.v", {"phi1_m_per_kg", "phi0_m", "theta1_N_per_m2", "theta0_N_per_m",
-                     "lambda1_Ns_per_m2", "lambda0_Ns_per_m"}},
-      {"springs.h", {"phi1_m_per_kg", "phi0_m", "theta1_N_per_m2", "theta0_N_per_m",
-                     "lambda1_Ns_per_m2", "lambda0_Ns_per_m"}},
+      {"springs.v",
+       {"phi1_m_per_kg", "phi0_m", "theta1_N_per_m2", "theta0_N_per_m", "lambda1_Ns_per_m2",
+        "lambda0_Ns_per_m"}},
+      {"springs.h",
+       {"phi1_m_per_kg", "phi0_m", "theta1_N_per_m2", "theta0_N_per_m", "lambda1_Ns_per_m2",
+        "lambda0_Ns_per_m"}},
   };
   return k;
 }
@@ -193,14 +198,16 @@ ModelFile parse_model(const json& j, const std::string& source) {
   ModelParams& p = m.params;
   if (g.contains("kind")) {
     const json& k = g.at("kind");
-    if (!k.is_string()) fail(source, "geometry.kind", std::string("expected a string, got ") + k.type_name());
+    if (!k.is_string())
+      fail(source, "geometry.kind", std::string("expected a string, got ") + k.type_name());
     const std::string kind = k.get<std::string>();
     if (kind == "diamond") {
       p.kind = GeometryKind::kDiamond;
     } else if (kind == "arc") {
       p.kind = GeometryKind::kArc;
     } else {
-      fail(source, "geometry.kind", "unknown kind \"" + kind + "\" (expected \"diamond\" or \"arc\")");
+      fail(source, "geometry.kind",
+           "unknown kind \"" + kind + "\" (expected \"diamond\" or \"arc\")");
     }
   }
   p.L_p_m = number_at(g, "L_p_m", source, "geometry");

@@ -88,11 +88,19 @@ json DomainView::to_json() const {
   for (const auto& p : participants) {
     json eps = json::array();
     for (const auto& e : p.endpoints) {
-      eps.push_back({{"kind", e.writer ? "writer" : "reader"}, {"topic", e.topic}, {"type", e.type},
-                     {"partitions", e.partitions}, {"qos", e.qos}, {"guid", e.guid}});
+      eps.push_back({{"kind", e.writer ? "writer" : "reader"},
+                     {"topic", e.topic},
+                     {"type", e.type},
+                     {"partitions", e.partitions},
+                     {"qos", e.qos},
+                     {"guid", e.guid}});
     }
-    ps.push_back({{"guid", p.guid}, {"process", p.process}, {"pid", p.pid}, {"host", p.host},
-                  {"self", p.self}, {"endpoints", eps}});
+    ps.push_back({{"guid", p.guid},
+                  {"process", p.process},
+                  {"pid", p.pid},
+                  {"host", p.host},
+                  {"self", p.self},
+                  {"endpoints", eps}});
   }
   return {{"participants", ps}};
 }
@@ -103,12 +111,14 @@ std::string DomainView::to_text() const {
     << " readers\n";
   for (const auto& p : participants) {
     o << "\nparticipant " << (p.process.empty() ? "?" : p.process) << " pid " << p.pid << " on "
-      << (p.host.empty() ? "?" : p.host) << (p.self ? " (this tool)" : "") << "  " << p.guid << "\n";
+      << (p.host.empty() ? "?" : p.host) << (p.self ? " (this tool)" : "") << "  " << p.guid
+      << "\n";
     for (const auto& e : p.endpoints) {
       std::string parts;
       for (const auto& s : e.partitions) parts += (parts.empty() ? "" : ",") + s;
       o << "  " << (e.writer ? "W " : "R ") << e.topic << "  [" << e.type << "]"
-        << "  partition " << (parts.empty() ? "(default)" : parts) << "\n      qos " << e.qos << "\n";
+        << "  partition " << (parts.empty() ? "(default)" : parts) << "\n      qos " << e.qos
+        << "\n";
     }
   }
   return o.str();
@@ -116,11 +126,14 @@ std::string DomainView::to_text() const {
 
 DomainView discover(const TapOptions& options, std::chrono::milliseconds settle) {
   dds::DomainParticipant pp = make_observer_participant(options);
-  const dds_entity_t preader = dds_create_reader(pp.handle(), DDS_BUILTIN_TOPIC_DCPSPARTICIPANT, nullptr, nullptr);
+  const dds_entity_t preader =
+      dds_create_reader(pp.handle(), DDS_BUILTIN_TOPIC_DCPSPARTICIPANT, nullptr, nullptr);
   dds::check(preader, "dds_create_reader (DCPSParticipant)");
-  const dds_entity_t wreader = dds_create_reader(pp.handle(), DDS_BUILTIN_TOPIC_DCPSPUBLICATION, nullptr, nullptr);
+  const dds_entity_t wreader =
+      dds_create_reader(pp.handle(), DDS_BUILTIN_TOPIC_DCPSPUBLICATION, nullptr, nullptr);
   dds::check(wreader, "dds_create_reader (DCPSPublication)");
-  const dds_entity_t rreader = dds_create_reader(pp.handle(), DDS_BUILTIN_TOPIC_DCPSSUBSCRIPTION, nullptr, nullptr);
+  const dds_entity_t rreader =
+      dds_create_reader(pp.handle(), DDS_BUILTIN_TOPIC_DCPSSUBSCRIPTION, nullptr, nullptr);
   dds::check(rreader, "dds_create_reader (DCPSSubscription)");
   std::this_thread::sleep_for(settle);
 

@@ -43,7 +43,8 @@ uint32_t actuator_of(const void* sample) {
   static_assert(offsetof(msg::Measurement, actuator_id) == offsetof(msg::Reference, actuator_id));
   static_assert(offsetof(msg::Measurement, actuator_id) == offsetof(msg::DacCommand, actuator_id));
   uint32_t a;
-  std::memcpy(&a, static_cast<const char*>(sample) + offsetof(msg::Measurement, actuator_id), sizeof a);
+  std::memcpy(&a, static_cast<const char*>(sample) + offsetof(msg::Measurement, actuator_id),
+              sizeof a);
   return a;
 }
 
@@ -138,7 +139,8 @@ json LiveState::update(Cursor& cursor, int64_t wall_ns) const {
     const uint64_t oldest = a.points > a.ring.size() ? a.points - a.ring.size() : 0;
     if (next < oldest) next = oldest;
     json pts = json::array();
-    for (uint64_t k = next; k < a.points; ++k) pts.push_back(point_json(a.ring[k % config_.capacity]));
+    for (uint64_t k = next; k < a.points; ++k)
+      pts.push_back(point_json(a.ring[k % config_.capacity]));
     next = a.points;
     aj["points"] = std::move(pts);
     json latest = json::object();

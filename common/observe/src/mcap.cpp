@@ -18,8 +18,8 @@ using nlohmann::json;
 namespace {
 
 constexpr char kMagic[] = "\x89MCAP0\r\n";  // 8 bytes
-constexpr uint8_t kHeader = 0x01, kFooter = 0x02, kSchema = 0x03, kChannel = 0x04,
-                  kMessage = 0x05, kChunk = 0x06, kDataEnd = 0x0F;
+constexpr uint8_t kHeader = 0x01, kFooter = 0x02, kSchema = 0x03, kChannel = 0x04, kMessage = 0x05,
+                  kChunk = 0x06, kDataEnd = 0x0F;
 
 template <typename T>
 void put(std::string& s, T v) {  // little endian (x86-64, aarch64)
@@ -50,9 +50,12 @@ std::string compress(McapCompression c, const std::string& in) {
 
 const char* compression_name(McapCompression c) {
   switch (c) {
-    case McapCompression::kZstd: return "zstd";
-    case McapCompression::kLz4: return "lz4";
-    default: return "";
+    case McapCompression::kZstd:
+      return "zstd";
+    case McapCompression::kLz4:
+      return "lz4";
+    default:
+      return "";
   }
 }
 
@@ -70,11 +73,19 @@ json json_schema(const recording::TopicSchema& t) {
   for (const auto& f : t.fields) {
     json p;
     switch (f.type) {
-      case recording::FieldType::kReal: p["type"] = "number"; break;
+      case recording::FieldType::kReal:
+        p["type"] = "number";
+        break;
       case recording::FieldType::kInt:
-      case recording::FieldType::kUInt: p["type"] = "integer"; break;
-      case recording::FieldType::kBool: p["type"] = "boolean"; break;
-      case recording::FieldType::kText: p["type"] = "string"; break;
+      case recording::FieldType::kUInt:
+        p["type"] = "integer";
+        break;
+      case recording::FieldType::kBool:
+        p["type"] = "boolean";
+        break;
+      case recording::FieldType::kText:
+        p["type"] = "string";
+        break;
       case recording::FieldType::kEnum:
         p["type"] = "string";
         p["enum"] = f.enum_labels;
@@ -92,8 +103,11 @@ json json_schema(const recording::TopicSchema& t) {
           {"properties", props}};
 }
 
-McapWriter::McapWriter(const std::string& path, McapCompression compression, std::size_t chunk_bytes)
-    : path_(path), out_(path, std::ios::binary | std::ios::trunc), compression_(compression),
+McapWriter::McapWriter(const std::string& path, McapCompression compression,
+                       std::size_t chunk_bytes)
+    : path_(path),
+      out_(path, std::ios::binary | std::ios::trunc),
+      compression_(compression),
       chunk_bytes_(chunk_bytes) {
   if (!out_) throw std::runtime_error(path + ": cannot write");
   out_.write(kMagic, 8);
@@ -215,17 +229,22 @@ McapExportResult export_mcap(const std::string& recording, const std::string& ou
     const recording::TopicSchema& ts = recording::rig_topic_schemas()[s.topic];
     auto sit = schema_of.find(s.topic);
     if (sit == schema_of.end())
-      sit = schema_of.emplace(s.topic, w.add_schema(ts.type_name, "jsonschema", json_schema(ts).dump())).first;
+      sit = schema_of
+                .emplace(s.topic, w.add_schema(ts.type_name, "jsonschema", json_schema(ts).dump()))
+                .first;
     auto cit = channel_of.find({s.topic, s.partition});
     if (cit == channel_of.end()) {
       std::map<std::string, std::string> meta = {{"qos_profile", ts.profile}, {"layer", ts.layer}};
       if (!s.partition.empty()) meta["partition"] = s.partition;
-      cit = channel_of.emplace(std::make_pair(s.topic, s.partition),
-                               w.add_channel(sit->second, ts.topic, "json", meta)).first;
+      cit = channel_of
+                .emplace(std::make_pair(s.topic, s.partition),
+                         w.add_channel(sit->second, ts.topic, "json", meta))
+                .first;
       ++r.channels;
     }
     const json j = sample_json(s.topic, s.bytes.data());
-    w.write_message(cit->second, seq[cit->second]++, static_cast<uint64_t>(std::max<int64_t>(0, s.rx_time_ns)),
+    w.write_message(cit->second, seq[cit->second]++,
+                    static_cast<uint64_t>(std::max<int64_t>(0, s.rx_time_ns)),
                     static_cast<uint64_t>(std::max<int64_t>(0, s.sample_time_ns)), j.dump());
   }
   w.close();

@@ -4,8 +4,8 @@
 
 #include <algorithm>
 #include <cstring>
-#include <tuple>
 #include <memory>
+#include <tuple>
 
 #include "hasel/dds/topics.hpp"
 #include "hasel/recording/reader.hpp"
@@ -47,10 +47,9 @@ std::vector<RecordedSample> read_recorded_samples(const std::string& path,
     if (schema == nullptr) continue;
     const recording::TopicSchema& rig = recording::rig_topic_schemas()[t];
     if (schema->fields.size() != rig.fields.size())
-      throw recording::RecordingError(path + ": topic " + schema->topic + " has " +
-                                      std::to_string(schema->fields.size()) +
-                                      " fields, this build's IDL has " +
-                                      std::to_string(rig.fields.size()));
+      throw recording::RecordingError(
+          path + ": topic " + schema->topic + " has " + std::to_string(schema->fields.size()) +
+          " fields, this build's IDL has " + std::to_string(rig.fields.size()));
     std::string cols;
     for (const auto& f : rig.fields) cols += quote(f.name) + ",";
     const std::string base = "SELECT " + cols + std::string(recording::kRxTimeColumn);
@@ -71,13 +70,18 @@ std::vector<RecordedSample> read_recorded_samples(const std::string& path,
     while ((rc = sqlite3_step(st)) == SQLITE_ROW) {
       for (int k = 0; k < n; ++k) {
         switch (sqlite3_column_type(st, k)) {
-          case SQLITE_INTEGER: row[k] = static_cast<int64_t>(sqlite3_column_int64(st, k)); break;
-          case SQLITE_FLOAT: row[k] = sqlite3_column_double(st, k); break;
+          case SQLITE_INTEGER:
+            row[k] = static_cast<int64_t>(sqlite3_column_int64(st, k));
+            break;
+          case SQLITE_FLOAT:
+            row[k] = sqlite3_column_double(st, k);
+            break;
           case SQLITE_TEXT:
             row[k] = std::string(reinterpret_cast<const char*>(sqlite3_column_text(st, k)),
                                  static_cast<std::size_t>(sqlite3_column_bytes(st, k)));
             break;
-          default: row[k] = std::monostate{};
+          default:
+            row[k] = std::monostate{};
         }
       }
       RecordedSample s;

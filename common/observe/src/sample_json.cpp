@@ -26,13 +26,16 @@ json value_json(const recording::FieldDef& f, const recording::Value& v) {
   if (const auto* s = std::get_if<std::string>(&v)) return *s;
   const int64_t i = std::get<int64_t>(v);
   switch (f.type) {
-    case recording::FieldType::kBool: return i != 0;
+    case recording::FieldType::kBool:
+      return i != 0;
     case recording::FieldType::kEnum:
       if (i >= 0 && static_cast<std::size_t>(i) < f.enum_labels.size())
         return f.enum_labels[static_cast<std::size_t>(i)];
       return i;
-    case recording::FieldType::kUInt: return static_cast<uint64_t>(i);
-    default: return i;
+    case recording::FieldType::kUInt:
+      return static_cast<uint64_t>(i);
+    default:
+      return i;
   }
 }
 
@@ -56,10 +59,10 @@ std::optional<std::size_t> find_topic(std::string_view name) {
   const std::string n = lower(name);
   for (std::size_t i = 0; i < std::size(dds::kAllTopics); ++i) {
     const auto& t = dds::kAllTopics[i];
-    const std::string full = lower(t.name);                      // hasel/eng/measurement
-    const std::string mid = full.substr(full.find('/') + 1);     // eng/measurement
-    const std::string leaf = full.substr(full.rfind('/') + 1);   // measurement
-    std::string type = lower(t.type_name);                       // hasel::measurement
+    const std::string full = lower(t.name);                     // hasel/eng/measurement
+    const std::string mid = full.substr(full.find('/') + 1);    // eng/measurement
+    const std::string leaf = full.substr(full.rfind('/') + 1);  // measurement
+    std::string type = lower(t.type_name);                      // hasel::measurement
     type = type.substr(type.rfind(':') + 1);
     if (n == full || n == mid || n == leaf || n == type) return i;
   }
@@ -69,7 +72,8 @@ std::optional<std::size_t> find_topic(std::string_view name) {
 std::size_t require_topic(std::string_view name) {
   if (auto i = find_topic(name)) return *i;
   std::string known;
-  for (const auto& t : dds::kAllTopics) known += std::string(known.empty() ? "" : ", ") + std::string(t.name);
+  for (const auto& t : dds::kAllTopics)
+    known += std::string(known.empty() ? "" : ", ") + std::string(t.name);
   throw std::invalid_argument("unknown topic '" + std::string(name) + "' (known: " + known + ")");
 }
 

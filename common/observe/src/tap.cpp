@@ -117,7 +117,8 @@ struct Tap::Impl {
 
 Tap::Tap(const TapOptions& options) {
   for (std::size_t t : options.topics) {
-    if (t >= std::size(kAllTopics)) throw std::out_of_range("Tap: topic index " + std::to_string(t));
+    if (t >= std::size(kAllTopics))
+      throw std::out_of_range("Tap: topic index " + std::to_string(t));
   }
   impl_ = std::make_unique<Impl>(options);
 }

@@ -45,7 +45,8 @@ Figure comparison_figure(const ComparisonData& d) {
     if (c.q.size() == n) {
       pq.series.push_back({c.name, d.t, scaled(c.q, 1e3), col, w, dash});
       std::vector<double> r(n);
-      for (std::size_t j = 0; j < n; ++j) r[j] = valid(j) && j < d.q.size() ? (d.q[j] - c.q[j]) * 1e6 : NAN;
+      for (std::size_t j = 0; j < n; ++j)
+        r[j] = valid(j) && j < d.q.size() ? (d.q[j] - c.q[j]) * 1e6 : NAN;
       rq.series.push_back({c.name, d.t, r, col, w, dash});
     }
     if (c.i.size() == n && d.i.size() == n) {
@@ -128,8 +129,10 @@ ComparisonData read_comparison_csv(const std::string& path) {
     std::string c;
     while (std::getline(ss, c, ',')) cols.push_back(c);
   }
-  if (cols.size() < 5 || cols[0] != "t_s" || cols[2] != "q_m" || cols[3] != "q_valid" || (cols.size() - 5) % 2)
-    throw PlotError(path + ":2: not a comparison header (t_s,v_V,q_m,q_valid,i_A,q_<model>_m,i_<model>_A...)");
+  if (cols.size() < 5 || cols[0] != "t_s" || cols[2] != "q_m" || cols[3] != "q_valid" ||
+      (cols.size() - 5) % 2)
+    throw PlotError(
+        path + ":2: not a comparison header (t_s,v_V,q_m,q_valid,i_A,q_<model>_m,i_<model>_A...)");
   for (std::size_t k = 5; k < cols.size(); k += 2) {
     const std::string& c = cols[k];
     if (c.size() < 5 || c.rfind("q_", 0) != 0 || c.substr(c.size() - 2) != "_m")

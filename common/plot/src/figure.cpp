@@ -1,16 +1,16 @@
 #include "hasel/plot/figure.hpp"
 
+#include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <cerrno>
-#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -26,9 +26,12 @@ namespace {
 std::string gp_quote(const std::string& s) {
   std::string out = "'";
   for (char c : s) {
-    if (c == '\'') out += "''";
-    else if (c == '\n') out += ' ';
-    else out += c;
+    if (c == '\'')
+      out += "''";
+    else if (c == '\n')
+      out += ' ';
+    else
+      out += c;
   }
   return out + "'";
 }
@@ -41,10 +44,14 @@ std::string num(double v) {
 
 std::string dash_of(int d) {
   switch (d) {
-    case 1: return "2";
-    case 2: return "3";
-    case 3: return "4";
-    default: return "1";
+    case 1:
+      return "2";
+    case 2:
+      return "3";
+    case 3:
+      return "4";
+    default:
+      return "1";
   }
 }
 
@@ -106,8 +113,9 @@ std::string validate(const Figure& f) {
     bool any = false;
     for (const auto& s : p.series) {
       if (s.x.size() != s.y.size())
-        return name + ", panel '" + p.ylabel + "', series '" + s.label + "': " +
-               std::to_string(s.x.size()) + " x values for " + std::to_string(s.y.size()) + " y values";
+        return name + ", panel '" + p.ylabel + "', series '" + s.label +
+               "': " + std::to_string(s.x.size()) + " x values for " + std::to_string(s.y.size()) +
+               " y values";
       any = any || has_finite(s);
     }
     if (!any) return name + ", panel '" + p.ylabel + "': no finite point to draw";
@@ -124,7 +132,8 @@ void run_gnuplot(const std::string& script, const std::string& log) {
   posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   posix_spawn_file_actions_adddup2(&fa, 1, 2);
   posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
-  std::vector<char*> argv{const_cast<char*>(exe.c_str()), const_cast<char*>(script.c_str()), nullptr};
+  std::vector<char*> argv{const_cast<char*>(exe.c_str()), const_cast<char*>(script.c_str()),
+                          nullptr};
   pid_t pid = 0;
   const int rc = posix_spawnp(&pid, exe.c_str(), &fa, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&fa);
@@ -214,7 +223,10 @@ std::string gnuplot_script(const Figure& f, const std::string& terminal, const s
   x_range(f, xlo, xhi, points_only);
   if (f.logx) {
     g << "set logscale x\n";
-    if (points_only) { xlo /= 1.25; xhi *= 1.25; }
+    if (points_only) {
+      xlo /= 1.25;
+      xhi *= 1.25;
+    }
     // 1-2-5 ticks per decade (gnuplot labels only the decades, often none in a short range).
     std::string tics;
     for (double dec = std::pow(10.0, std::floor(std::log10(xlo))); dec <= xhi; dec *= 10)
@@ -227,7 +239,8 @@ std::string gnuplot_script(const Figure& f, const std::string& terminal, const s
     xhi += pad;
   }
   g << "set xrange [" << num(xlo) << ":" << num(xhi) << "]\n";
-  g << "set lmargin at screen " << num(L.left) << "\nset rmargin at screen " << num(L.right) << "\n";
+  g << "set lmargin at screen " << num(L.left) << "\nset rmargin at screen " << num(L.right)
+    << "\n";
   g << "set multiplot";
   if (!f.title.empty()) g << " title " << gp_quote(f.title) << " font ',13'";
   g << "\n";
@@ -236,19 +249,28 @@ std::string gnuplot_script(const Figure& f, const std::string& terminal, const s
   for (std::size_t k = 0; k < f.panels.size(); ++k) {
     const Panel& p = f.panels[k];
     const bool last = k + 1 == f.panels.size();
-    g << "set tmargin at screen " << num(L.top[k]) << "\nset bmargin at screen " << num(L.bottom[k]) << "\n";
+    g << "set tmargin at screen " << num(L.top[k]) << "\nset bmargin at screen " << num(L.bottom[k])
+      << "\n";
     g << "unset label\nunset arrow\n";
     g << "set ylabel " << gp_quote(p.ylabel) << "\n";
-    if (last) g << "set xlabel " << gp_quote(f.xlabel) << "\nset format x '%g'\n";
-    else g << "unset xlabel\nset format x ''\n";
-    if (p.logy) g << "set logscale y\n"; else g << "unset logscale y\n";
-    g << "set yrange [" << (p.ymin ? num(*p.ymin) : "*") << ":" << (p.ymax ? num(*p.ymax) : "*") << "]\n";
+    if (last)
+      g << "set xlabel " << gp_quote(f.xlabel) << "\nset format x '%g'\n";
+    else
+      g << "unset xlabel\nset format x ''\n";
+    if (p.logy)
+      g << "set logscale y\n";
+    else
+      g << "unset logscale y\n";
+    g << "set yrange [" << (p.ymin ? num(*p.ymin) : "*") << ":" << (p.ymax ? num(*p.ymax) : "*")
+      << "]\n";
     if (!p.title.empty())
-      g << "set label 1 " << gp_quote(p.title) << " at graph 0, graph 1 offset 0,0.9 left font ',11'\n";
+      g << "set label 1 " << gp_quote(p.title)
+        << " at graph 0, graph 1 offset 0,0.9 left font ',11'\n";
     if (!p.notes.empty()) {
       std::string notes;
       for (const auto& n : p.notes) notes += (notes.empty() ? "" : "   ") + n;
-      g << "set label 2 " << gp_quote(notes) << " at graph 1, graph 1 offset 0,0.9 right font ',10'\n";
+      g << "set label 2 " << gp_quote(notes)
+        << " at graph 1, graph 1 offset 0,0.9 right font ',10'\n";
     }
     for (double x : p.vlines)
       if (std::isfinite(x))
@@ -259,13 +281,16 @@ std::string gnuplot_script(const Figure& f, const std::string& terminal, const s
       << " left top Left reverse samplen 2.5 spacing 1.1 width 1 noopaque nobox\n";
     std::string plot;
     for (const Series& s : p.series) {
-      if (!has_finite(s)) { ++block; continue; }
+      if (!has_finite(s)) {
+        ++block;
+        continue;
+      }
       std::string color = s.color;
       if (color.empty()) color = kPalette[color_index++ % kPalette.size()];
-      plot += (plot.empty() ? "plot " : ", ") + gp_quote(data_file) + " index " + std::to_string(block) +
-              " using 1:2 with " + (s.points ? "linespoints pt 7 ps 1.1" : "lines") + " lw " +
-              num(s.width) + " dt " + dash_of(s.dash) + " lc rgb " + gp_quote(color) + " title " +
-              gp_quote(s.label);
+      plot += (plot.empty() ? "plot " : ", ") + gp_quote(data_file) + " index " +
+              std::to_string(block) + " using 1:2 with " +
+              (s.points ? "linespoints pt 7 ps 1.1" : "lines") + " lw " + num(s.width) + " dt " +
+              dash_of(s.dash) + " lc rgb " + gp_quote(color) + " title " + gp_quote(s.label);
       ++block;
     }
     g << plot << "\n";

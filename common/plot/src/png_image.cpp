@@ -30,7 +30,8 @@ RgbImage read_png(const std::string& path) {
 
 std::size_t RgbImage::count_near(const std::string& color, int tolerance, std::size_t x0,
                                  std::size_t y0, std::size_t x1, std::size_t y1) const {
-  if (color.size() != 7 || color[0] != '#') throw PlotError("colour '" + color + "' is not #RRGGBB");
+  if (color.size() != 7 || color[0] != '#')
+    throw PlotError("colour '" + color + "' is not #RRGGBB");
   const long v = std::strtol(color.c_str() + 1, nullptr, 16);
   const int r = (v >> 16) & 255, g = (v >> 8) & 255, b = v & 255;
   x1 = std::min(x1, width);

@@ -18,11 +18,12 @@ std::string role_of(const std::string& content) {
   const json j = json::parse(content, nullptr, false);
   if (!j.is_object() || !j.contains("schema") || !j["schema"].is_string()) return "file";
   const std::string s = j["schema"];
-  for (const auto& [prefix, role] : {std::pair<const char*, const char*>{"hasel-services/", "run_config"},
-                                     {"hasel-scenario/", "scenario"},
-                                     {"hasel-controller/", "controller"},
-                                     {"hasel-model", "model"},
-                                     {"hasel-deployment/", "deployment"}}) {
+  for (const auto& [prefix, role] :
+       {std::pair<const char*, const char*>{"hasel-services/", "run_config"},
+        {"hasel-scenario/", "scenario"},
+        {"hasel-controller/", "controller"},
+        {"hasel-model", "model"},
+        {"hasel-deployment/", "deployment"}}) {
     if (s.rfind(prefix, 0) == 0) return role;
   }
   return "file";

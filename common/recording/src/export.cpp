@@ -20,7 +20,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // For each t in `at` (ascending), the value of the latest source sample with time <= t; NaN
 // before the first one.
-std::vector<double> nearest_previous(const std::vector<double>& at, const std::vector<double>& src_t,
+std::vector<double> nearest_previous(const std::vector<double>& at,
+                                     const std::vector<double>& src_t,
                                      const std::vector<double>& src_v) {
   std::vector<double> out(at.size(), kNaN);
   size_t j = 0;
@@ -131,7 +132,8 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
       for (const auto& p : recorded) l += (l.empty() ? "'" : ", '") + p + "'";
       throw RecordingError(path + ": --partition '" + *opt.partition +
                            "' matches no recorded partition of the device/simulation topics "
-                           "(recorded: " + l + ")");
+                           "(recorded: " +
+                           l + ")");
     }
   }
   res.partition = part.value_or("");
@@ -177,7 +179,8 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
     // DAC command times the gain is only the ideal (kept as v_dac_V when both exist).
     const bool dac = r.count(std::string(tn::kDacCommand), a, part) > 0;
     std::optional<double> gain = opt.dac_gain;
-    if (!gain) gain = config_number(cfgs, {"dac_gain", "amplifier_gain", "gain_V_per_V", "hv_gain"});
+    if (!gain)
+      gain = config_number(cfgs, {"dac_gain", "amplifier_gain", "gain_V_per_V", "hv_gain"});
     std::optional<std::vector<double>> v_dac;
     if (dac && gain) {
       v_dac = *stream(tn::kDacCommand, "dac_V");
@@ -210,11 +213,13 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
   if (opt.shadow) {
     // The shadow twin: the model's answer to the rig's own DAC commands.
     if (r.count(std::string(tn::kSimTruth), a, opt.shadow) == 0) {
-      throw RecordingError(path + ": no SimTruth of actuator " + std::to_string(a) + " in partition '" +
-                           *opt.shadow + "' (the shadow twin's); recorded partitions of " +
+      throw RecordingError(path + ": no SimTruth of actuator " + std::to_string(a) +
+                           " in partition '" + *opt.shadow +
+                           "' (the shadow twin's); recorded partitions of " +
                            std::string(tn::kSimTruth) + ": " + [&] {
                              std::string l;
-                             for (const auto& p : r.partitions(std::string(tn::kSimTruth))) l += (l.empty() ? "" : ", ") + ("'" + p + "'");
+                             for (const auto& p : r.partitions(std::string(tn::kSimTruth)))
+                               l += (l.empty() ? "" : ", ") + ("'" + p + "'");
                              return l.empty() ? std::string("none") : l;
                            }());
     }
@@ -283,8 +288,8 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
                   "%s: not closed cleanly (no clean_shutdown: the recorder was killed or crashed); "
                   "recovered its committed batches: actuator %u Measurement sample_time_ns "
                   "%lld..%lld (%.3f s, %zu rows); samples after them were not recorded",
-                  path.c_str(), a, static_cast<long long>(t.front()), static_cast<long long>(t.back()),
-                  (t.back() - t.front()) * 1e-9, t.size());
+                  path.c_str(), a, static_cast<long long>(t.front()),
+                  static_cast<long long>(t.back()), (t.back() - t.front()) * 1e-9, t.size());
     res.warnings.push_back(w);
   }
   return res;

@@ -83,22 +83,22 @@ std::vector<StreamStats> LossCounter::streams() const {
 std::string LossCounter::report(bool all) const {
   std::string out;
   char line[512];
-  std::snprintf(line, sizeof line, "%-30s %-28s %12s %10s %8s %6s %6s %6s %10s\n", "topic", "instance",
-                "received", "lost", "gaps", "dups", "rest.", "late", "head");
+  std::snprintf(line, sizeof line, "%-30s %-28s %12s %10s %8s %6s %6s %6s %10s\n", "topic",
+                "instance", "received", "lost", "gaps", "dups", "rest.", "late", "head");
   out += line;
   for (const auto& [k, stream] : streams_) {
     const StreamStats& s = stream.stats;
-    if (!all && s.lost == 0 && s.duplicates == 0 && s.restarts == 0 && s.late == 0 && s.head() == 0) {
+    if (!all && s.lost == 0 && s.duplicates == 0 && s.restarts == 0 && s.late == 0 &&
+        s.head() == 0) {
       continue;
     }
-    std::snprintf(line, sizeof line, "%-30s %-28s %12llu %10llu %8llu %6llu %6llu %6llu %10llu\n",
-                  s.topic.c_str(), s.key.empty() ? "-" : s.key.c_str(),
-                  static_cast<unsigned long long>(s.received),
-                  static_cast<unsigned long long>(s.lost), static_cast<unsigned long long>(s.gaps),
-                  static_cast<unsigned long long>(s.duplicates),
-                  static_cast<unsigned long long>(s.restarts),
-                  static_cast<unsigned long long>(s.late),
-                  static_cast<unsigned long long>(s.head()));
+    std::snprintf(
+        line, sizeof line, "%-30s %-28s %12llu %10llu %8llu %6llu %6llu %6llu %10llu\n",
+        s.topic.c_str(), s.key.empty() ? "-" : s.key.c_str(),
+        static_cast<unsigned long long>(s.received), static_cast<unsigned long long>(s.lost),
+        static_cast<unsigned long long>(s.gaps), static_cast<unsigned long long>(s.duplicates),
+        static_cast<unsigned long long>(s.restarts), static_cast<unsigned long long>(s.late),
+        static_cast<unsigned long long>(s.head()));
     out += line;
   }
   const uint64_t head = total_head();

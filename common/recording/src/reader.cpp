@@ -44,8 +44,10 @@ RecordingReader::RecordingReader(const std::string& path) : path_(path) {
                              std::to_string(kFormatVersion) + ")");
       }
     }
-    Stmt t(db_, "SELECT topic,type_name,sample_table,profile,layer,per_actuator FROM topics "
-                "ORDER BY rowid", path_);
+    Stmt t(db_,
+           "SELECT topic,type_name,sample_table,profile,layer,per_actuator FROM topics "
+           "ORDER BY rowid",
+           path_);
     while (t.step(db_, path_)) {
       TopicSchema ts;
       ts.topic = t.text(0);
@@ -56,7 +58,8 @@ RecordingReader::RecordingReader(const std::string& path) : path_(path) {
       ts.per_actuator = t.i64(5) != 0;
       topics_.push_back(std::move(ts));
     }
-    Stmt f(db_, "SELECT topic,name,type,c_type,unit,is_key,enum_labels FROM fields ORDER BY topic, idx",
+    Stmt f(db_,
+           "SELECT topic,name,type,c_type,unit,is_key,enum_labels FROM fields ORDER BY topic, idx",
            path_);
     while (f.step(db_, path_)) {
       const std::string topic = f.text(0);
@@ -132,7 +135,8 @@ int64_t RecordingReader::count(const std::string& topic, std::optional<uint32_t>
                                const std::optional<std::string>& partition) const {
   const TopicSchema* t = this->topic(topic);
   if (!t) return 0;
-  Stmt s(db_, "SELECT COUNT(*) FROM " + quote_ident(t->table) + where(*t, actuator, partition), path_);
+  Stmt s(db_, "SELECT COUNT(*) FROM " + quote_ident(t->table) + where(*t, actuator, partition),
+         path_);
   return s.step(db_, path_) ? s.i64(0) : 0;
 }
 
@@ -141,8 +145,10 @@ std::vector<std::string> RecordingReader::partitions(const std::string& topic) c
   if (!t) return {};
   if (!partitioned_tables_.count(t->table)) return {""};
   std::vector<std::string> out;
-  Stmt s(db_, "SELECT DISTINCT " + quote_ident(std::string(kPartitionColumn)) + " FROM " +
-                  quote_ident(t->table) + " ORDER BY 1", path_);
+  Stmt s(db_,
+         "SELECT DISTINCT " + quote_ident(std::string(kPartitionColumn)) + " FROM " +
+             quote_ident(t->table) + " ORDER BY 1",
+         path_);
   while (s.step(db_, path_)) out.push_back(s.text(0));
   return out;
 }
@@ -156,10 +162,9 @@ std::vector<uint32_t> RecordingReader::actuators(const std::string& topic) const
   return out;
 }
 
-std::vector<std::vector<double>> RecordingReader::columns(const std::string& topic,
-                                                          const std::vector<std::string>& names,
-                                                          std::optional<uint32_t> actuator,
-                                                          const std::optional<std::string>& partition) const {
+std::vector<std::vector<double>> RecordingReader::columns(
+    const std::string& topic, const std::vector<std::string>& names,
+    std::optional<uint32_t> actuator, const std::optional<std::string>& partition) const {
   const TopicSchema* t = this->topic(topic);
   if (!t) throw RecordingError(path_ + ": topic " + topic + " not recorded");
   std::string sql = "SELECT ";
@@ -190,7 +195,9 @@ std::vector<std::vector<double>> RecordingReader::columns(const std::string& top
         // SQLite would read a NULL or text cell as 0: an error instead, named.
         throw RecordingError(path_ + ": table " + t->table + ", column " + names[i] + ", row " +
                              std::to_string(out[i].size() + 1) + ": " +
-                             (type == SQLITE_NULL ? "NULL" : type == SQLITE_TEXT ? "text" : "blob") +
+                             (type == SQLITE_NULL   ? "NULL"
+                              : type == SQLITE_TEXT ? "text"
+                                                    : "blob") +
                              " cell where a number belongs");
       }
       out[i].push_back(s.real(static_cast<int>(i)));
@@ -201,8 +208,10 @@ std::vector<std::vector<double>> RecordingReader::columns(const std::string& top
 
 std::vector<RunConfigRow> RecordingReader::run_configs() const {
   std::vector<RunConfigRow> out;
-  Stmt s(db_, "SELECT origin,run_id,service,seq,sample_time_ns,rx_time_ns,config_json "
-              "FROM run_configs ORDER BY id", path_);
+  Stmt s(db_,
+         "SELECT origin,run_id,service,seq,sample_time_ns,rx_time_ns,config_json "
+         "FROM run_configs ORDER BY id",
+         path_);
   while (s.step(db_, path_)) {
     out.push_back({s.text(0), s.text(1), s.text(2), s.i64(3), s.i64(4), s.i64(5), s.text(6)});
   }
@@ -228,9 +237,12 @@ std::vector<StreamStats> RecordingReader::losses() const {
     Stmt c(db_, "SELECT name FROM pragma_table_info('losses')", path_);
     while (c.step(db_, path_)) has_late |= c.text(0) == "late";
   }
-  Stmt s(db_, std::string("SELECT topic,writer,instance,first_seq,last_seq,received,lost,gaps,duplicates,"
-                          "restarts,") + (has_late ? "late" : "0") + " FROM losses ORDER BY topic, instance, writer",
-         path_);
+  Stmt s(
+      db_,
+      std::string("SELECT topic,writer,instance,first_seq,last_seq,received,lost,gaps,duplicates,"
+                  "restarts,") +
+          (has_late ? "late" : "0") + " FROM losses ORDER BY topic, instance, writer",
+      path_);
   while (s.step(db_, path_)) {
     StreamStats st;
     st.topic = s.text(0);

@@ -32,24 +32,43 @@ struct TypeBinding {
 
 template <typename T>
 constexpr Raw raw_of() {
-  if constexpr (std::is_same_v<T, uint64_t>) return Raw::kU64;
-  else if constexpr (std::is_same_v<T, int64_t>) return Raw::kI64;
-  else if constexpr (std::is_same_v<T, uint32_t>) return Raw::kU32;
-  else if constexpr (std::is_same_v<T, int32_t>) return Raw::kI32;
-  else if constexpr (std::is_same_v<T, double>) return Raw::kF64;
-  else if constexpr (std::is_same_v<T, bool>) return Raw::kBool;
-  else if constexpr (std::is_enum_v<T>) return Raw::kEnum;
-  else if constexpr (std::is_array_v<T> && std::is_same_v<std::remove_extent_t<T>, char>) return Raw::kStr;
-  else static_assert(sizeof(T) == 0, "unsupported field type");
+  if constexpr (std::is_same_v<T, uint64_t>)
+    return Raw::kU64;
+  else if constexpr (std::is_same_v<T, int64_t>)
+    return Raw::kI64;
+  else if constexpr (std::is_same_v<T, uint32_t>)
+    return Raw::kU32;
+  else if constexpr (std::is_same_v<T, int32_t>)
+    return Raw::kI32;
+  else if constexpr (std::is_same_v<T, double>)
+    return Raw::kF64;
+  else if constexpr (std::is_same_v<T, bool>)
+    return Raw::kBool;
+  else if constexpr (std::is_enum_v<T>)
+    return Raw::kEnum;
+  else if constexpr (std::is_array_v<T> && std::is_same_v<std::remove_extent_t<T>, char>)
+    return Raw::kStr;
+  else
+    static_assert(sizeof(T) == 0, "unsupported field type");
 }
 
 template <typename T>
 using MemberT = std::remove_cv_t<std::remove_reference_t<T>>;
 
-#define FLD(S, f) Binding{#f, raw_of<MemberT<decltype(S::f)>>(), offsetof(S, f), sizeof(S::f), false, {}}
-#define KEY(S, f) Binding{#f, raw_of<MemberT<decltype(S::f)>>(), offsetof(S, f), sizeof(S::f), true, {}}
-#define ENUM(S, f, ...) \
-  Binding{#f, raw_of<MemberT<decltype(S::f)>>(), offsetof(S, f), sizeof(S::f), false, {__VA_ARGS__}}
+#define FLD(S, f)                                                                      \
+  Binding {                                                                            \
+#f, raw_of < MemberT < decltype(S::f)>>(), offsetof(S, f), sizeof(S::f), false, {} \
+  }
+#define KEY(S, f)                                                                     \
+  Binding {                                                                           \
+#f, raw_of < MemberT < decltype(S::f)>>(), offsetof(S, f), sizeof(S::f), true, {} \
+  }
+#define ENUM(S, f, ...)                                                               \
+  Binding {                                                                           \
+#f, raw_of < MemberT < decltype(S::f)>>(), offsetof(S, f), sizeof(S::f), false, { \
+      __VA_ARGS__                                                                     \
+    }                                                                                 \
+  }
 #define HDR(S) FLD(S, seq), FLD(S, sample_time_ns), FLD(S, source_time_ns)
 
 const std::vector<TypeBinding>& bindings() {
@@ -74,8 +93,8 @@ const std::vector<TypeBinding>& bindings() {
         FLD(m::ControllerStatus, latency_p50_ns), FLD(m::ControllerStatus, latency_p99_ns),
         FLD(m::ControllerStatus, latency_max_ns)}},
       {{HDR(m::AmplifierStatus), KEY(m::AmplifierStatus, actuator_id),
-        ENUM(m::AmplifierStatus, state, "AMPLIFIER_INACTIVE", "AMPLIFIER_ACTIVE",
-             "AMPLIFIER_ESTOP", "AMPLIFIER_WATCHDOG"),
+        ENUM(m::AmplifierStatus, state, "AMPLIFIER_INACTIVE", "AMPLIFIER_ACTIVE", "AMPLIFIER_ESTOP",
+             "AMPLIFIER_WATCHDOG"),
         FLD(m::AmplifierStatus, output_V), FLD(m::AmplifierStatus, reason),
         FLD(m::AmplifierStatus, watchdog_trips)}},
       {{HDR(m::LoadEvent), KEY(m::LoadEvent, actuator_id), FLD(m::LoadEvent, apply_time_ns),
@@ -108,37 +127,55 @@ constexpr size_t kTopicCount = std::size(kAllTopics);
 FieldType type_of(Raw r) {
   switch (r) {
     case Raw::kU64:
-    case Raw::kU32: return FieldType::kUInt;
+    case Raw::kU32:
+      return FieldType::kUInt;
     case Raw::kI64:
-    case Raw::kI32: return FieldType::kInt;
-    case Raw::kF64: return FieldType::kReal;
-    case Raw::kBool: return FieldType::kBool;
-    case Raw::kEnum: return FieldType::kEnum;
-    case Raw::kStr: return FieldType::kText;
+    case Raw::kI32:
+      return FieldType::kInt;
+    case Raw::kF64:
+      return FieldType::kReal;
+    case Raw::kBool:
+      return FieldType::kBool;
+    case Raw::kEnum:
+      return FieldType::kEnum;
+    case Raw::kStr:
+      return FieldType::kText;
   }
   return FieldType::kReal;
 }
 
 std::string c_type_of(const Binding& b) {
   switch (b.raw) {
-    case Raw::kU64: return "uint64";
-    case Raw::kI64: return "int64";
-    case Raw::kU32: return "uint32";
-    case Raw::kI32: return "int32";
-    case Raw::kF64: return "double";
-    case Raw::kBool: return "bool";
-    case Raw::kEnum: return "enum";
-    case Raw::kStr: return "char[" + std::to_string(b.size) + "]";
+    case Raw::kU64:
+      return "uint64";
+    case Raw::kI64:
+      return "int64";
+    case Raw::kU32:
+      return "uint32";
+    case Raw::kI32:
+      return "int32";
+    case Raw::kF64:
+      return "double";
+    case Raw::kBool:
+      return "bool";
+    case Raw::kEnum:
+      return "enum";
+    case Raw::kStr:
+      return "char[" + std::to_string(b.size) + "]";
   }
   return "?";
 }
 
 std::string_view layer_name(hasel::dds::Layer l) {
   switch (l) {
-    case hasel::dds::Layer::kDevice: return "device";
-    case hasel::dds::Layer::kEngineering: return "engineering";
-    case hasel::dds::Layer::kSimulation: return "simulation";
-    case hasel::dds::Layer::kSystem: return "system";
+    case hasel::dds::Layer::kDevice:
+      return "device";
+    case hasel::dds::Layer::kEngineering:
+      return "engineering";
+    case hasel::dds::Layer::kSimulation:
+      return "simulation";
+    case hasel::dds::Layer::kSystem:
+      return "system";
   }
   return "?";
 }
@@ -152,12 +189,18 @@ T load(const void* sample, size_t offset) {
 
 Value decode(const Binding& b, const void* sample) {
   switch (b.raw) {
-    case Raw::kU64: return static_cast<int64_t>(load<uint64_t>(sample, b.offset));
-    case Raw::kI64: return load<int64_t>(sample, b.offset);
-    case Raw::kU32: return static_cast<int64_t>(load<uint32_t>(sample, b.offset));
-    case Raw::kI32: return static_cast<int64_t>(load<int32_t>(sample, b.offset));
-    case Raw::kF64: return load<double>(sample, b.offset);
-    case Raw::kBool: return static_cast<int64_t>(load<bool>(sample, b.offset) ? 1 : 0);
+    case Raw::kU64:
+      return static_cast<int64_t>(load<uint64_t>(sample, b.offset));
+    case Raw::kI64:
+      return load<int64_t>(sample, b.offset);
+    case Raw::kU32:
+      return static_cast<int64_t>(load<uint32_t>(sample, b.offset));
+    case Raw::kI32:
+      return static_cast<int64_t>(load<int32_t>(sample, b.offset));
+    case Raw::kF64:
+      return load<double>(sample, b.offset);
+    case Raw::kBool:
+      return static_cast<int64_t>(load<bool>(sample, b.offset) ? 1 : 0);
     case Raw::kEnum: {
       // idlc enums are C enums (int sized).
       static_assert(sizeof(hasel::msg::ControllerStatus::mode) == sizeof(int32_t));
@@ -172,7 +215,8 @@ Value decode(const Binding& b, const void* sample) {
 }
 
 void check_index(size_t i) {
-  if (i >= kTopicCount) throw RecordingError("rig topic index " + std::to_string(i) + " out of range");
+  if (i >= kTopicCount)
+    throw RecordingError("rig topic index " + std::to_string(i) + " out of range");
 }
 
 }  // namespace
@@ -245,16 +289,27 @@ void decode_rig_row(size_t topic_index, const Row& row, void* sample) {
     const auto as_int = [&]() -> int64_t {
       if (const auto* i = std::get_if<int64_t>(&v)) return *i;
       if (const auto* d = std::get_if<double>(&v)) return static_cast<int64_t>(*d);
-      throw RecordingError(std::string(kAllTopics[topic_index].name) + "." + b.name + ": text for a number");
+      throw RecordingError(std::string(kAllTopics[topic_index].name) + "." + b.name +
+                           ": text for a number");
     };
     const auto put = [&](auto x) { std::memcpy(base + b.offset, &x, sizeof x); };
     switch (b.raw) {
-      case Raw::kU64: put(static_cast<uint64_t>(as_int())); break;
-      case Raw::kI64: put(as_int()); break;
-      case Raw::kU32: put(static_cast<uint32_t>(as_int())); break;
+      case Raw::kU64:
+        put(static_cast<uint64_t>(as_int()));
+        break;
+      case Raw::kI64:
+        put(as_int());
+        break;
+      case Raw::kU32:
+        put(static_cast<uint32_t>(as_int()));
+        break;
       case Raw::kI32:
-      case Raw::kEnum: put(static_cast<int32_t>(as_int())); break;
-      case Raw::kBool: put(as_int() != 0); break;
+      case Raw::kEnum:
+        put(static_cast<int32_t>(as_int()));
+        break;
+      case Raw::kBool:
+        put(as_int() != 0);
+        break;
       case Raw::kF64: {
         const auto* d = std::get_if<double>(&v);
         put(d != nullptr ? *d : static_cast<double>(as_int()));
@@ -264,7 +319,8 @@ void decode_rig_row(size_t topic_index, const Row& row, void* sample) {
         const auto* s = std::get_if<std::string>(&v);
         if (s == nullptr || s->size() >= b.size)
           throw RecordingError(std::string(kAllTopics[topic_index].name) + "." + b.name +
-                               ": not a string of at most " + std::to_string(b.size - 1) + " bytes");
+                               ": not a string of at most " + std::to_string(b.size - 1) +
+                               " bytes");
         std::memcpy(base + b.offset, s->data(), s->size());
         break;
       }
@@ -281,8 +337,10 @@ std::string rig_instance_key(size_t topic_index, const void* sample) {
     out += b.name;
     out += "=";
     const Value v = decode(b, sample);
-    if (const auto* s = std::get_if<std::string>(&v)) out += *s;
-    else if (const auto* x = std::get_if<int64_t>(&v)) out += std::to_string(*x);
+    if (const auto* s = std::get_if<std::string>(&v))
+      out += *s;
+    else if (const auto* x = std::get_if<int64_t>(&v))
+      out += std::to_string(*x);
   }
   return out;
 }

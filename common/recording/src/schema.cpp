@@ -7,21 +7,30 @@ namespace hasel::recording {
 
 std::string_view field_type_name(FieldType t) {
   switch (t) {
-    case FieldType::kInt: return "int";
-    case FieldType::kUInt: return "uint";
-    case FieldType::kReal: return "real";
-    case FieldType::kBool: return "bool";
-    case FieldType::kEnum: return "enum";
-    case FieldType::kText: return "text";
+    case FieldType::kInt:
+      return "int";
+    case FieldType::kUInt:
+      return "uint";
+    case FieldType::kReal:
+      return "real";
+    case FieldType::kBool:
+      return "bool";
+    case FieldType::kEnum:
+      return "enum";
+    case FieldType::kText:
+      return "text";
   }
   return "?";
 }
 
 std::string_view sql_type(FieldType t) {
   switch (t) {
-    case FieldType::kReal: return "REAL";
-    case FieldType::kText: return "TEXT";
-    default: return "INTEGER";
+    case FieldType::kReal:
+      return "REAL";
+    case FieldType::kText:
+      return "TEXT";
+    default:
+      return "INTEGER";
   }
 }
 
@@ -52,9 +61,9 @@ std::string table_name_for(std::string_view topic) {
 std::string unit_from_name(std::string_view n) {
   // Longest suffixes first.
   static const std::pair<std::string_view, std::string_view> k[] = {
-      {"_kgmps", "kg*m/s"}, {"_mps2", "m/s^2"}, {"_mps", "m/s"}, {"_ns", "ns"}, {"_kg", "kg"},
-      {"_V", "V"},          {"_A", "A"},        {"_m", "m"},     {"_C", "C"},   {"_J", "J"},
-      {"_s", "s"},
+      {"_kgmps", "kg*m/s"}, {"_mps2", "m/s^2"}, {"_mps", "m/s"}, {"_ns", "ns"},
+      {"_kg", "kg"},        {"_V", "V"},        {"_A", "A"},     {"_m", "m"},
+      {"_C", "C"},          {"_J", "J"},        {"_s", "s"},
   };
   for (const auto& [suffix, unit] : k) {
     if (n.size() > suffix.size() && n.substr(n.size() - suffix.size()) == suffix) {

@@ -62,9 +62,9 @@ RecordingWriter::RecordingWriter(const std::string& path, std::vector<TopicSchem
     }
     for (const char* ext : {"", "-wal", "-shm"}) fs::remove(path_ + ext, ec);
   }
-  const int rc = sqlite3_open_v2(path_.c_str(), &db_,
-                                 SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
-                                 nullptr);
+  const int rc =
+      sqlite3_open_v2(path_.c_str(), &db_,
+                      SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX, nullptr);
   if (rc != SQLITE_OK) {
     const std::string msg = db_ ? sqlite3_errmsg(db_) : "out of memory";
     sqlite3_close(db_);
@@ -104,19 +104,24 @@ void RecordingWriter::exec(const std::string& sql) {
 void RecordingWriter::create_schema() {
   exec("BEGIN");
   exec("CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT)");
-  exec("CREATE TABLE topics(topic TEXT PRIMARY KEY, type_name TEXT NOT NULL, "
-       "sample_table TEXT NOT NULL UNIQUE, profile TEXT, layer TEXT, per_actuator INTEGER, "
-       "samples INTEGER NOT NULL DEFAULT 0)");
-  exec("CREATE TABLE fields(topic TEXT NOT NULL, idx INTEGER NOT NULL, name TEXT NOT NULL, "
-       "type TEXT NOT NULL, sql_type TEXT NOT NULL, c_type TEXT, unit TEXT, is_key INTEGER, "
-       "enum_labels TEXT, PRIMARY KEY(topic, idx))");
-  exec("CREATE TABLE run_configs(id INTEGER PRIMARY KEY, origin TEXT NOT NULL, run_id TEXT, "
-       "service TEXT, seq INTEGER, sample_time_ns INTEGER, rx_time_ns INTEGER, config_json TEXT)");
-  exec("CREATE TABLE losses(topic TEXT NOT NULL, instance TEXT NOT NULL, writer INTEGER NOT NULL, "
-       "first_seq INTEGER, last_seq INTEGER, received INTEGER, lost INTEGER, gaps INTEGER, "
-       "duplicates INTEGER, restarts INTEGER, late INTEGER, PRIMARY KEY(topic, instance, writer))");
-  exec("CREATE TABLE files(id INTEGER PRIMARY KEY, role TEXT NOT NULL, path TEXT NOT NULL, "
-       "size INTEGER NOT NULL, content TEXT NOT NULL)");
+  exec(
+      "CREATE TABLE topics(topic TEXT PRIMARY KEY, type_name TEXT NOT NULL, "
+      "sample_table TEXT NOT NULL UNIQUE, profile TEXT, layer TEXT, per_actuator INTEGER, "
+      "samples INTEGER NOT NULL DEFAULT 0)");
+  exec(
+      "CREATE TABLE fields(topic TEXT NOT NULL, idx INTEGER NOT NULL, name TEXT NOT NULL, "
+      "type TEXT NOT NULL, sql_type TEXT NOT NULL, c_type TEXT, unit TEXT, is_key INTEGER, "
+      "enum_labels TEXT, PRIMARY KEY(topic, idx))");
+  exec(
+      "CREATE TABLE run_configs(id INTEGER PRIMARY KEY, origin TEXT NOT NULL, run_id TEXT, "
+      "service TEXT, seq INTEGER, sample_time_ns INTEGER, rx_time_ns INTEGER, config_json TEXT)");
+  exec(
+      "CREATE TABLE losses(topic TEXT NOT NULL, instance TEXT NOT NULL, writer INTEGER NOT NULL, "
+      "first_seq INTEGER, last_seq INTEGER, received INTEGER, lost INTEGER, gaps INTEGER, "
+      "duplicates INTEGER, restarts INTEGER, late INTEGER, PRIMARY KEY(topic, instance, writer))");
+  exec(
+      "CREATE TABLE files(id INTEGER PRIMARY KEY, role TEXT NOT NULL, path TEXT NOT NULL, "
+      "size INTEGER NOT NULL, content TEXT NOT NULL)");
   {
     detail::Stmt meta(db_, "INSERT INTO meta VALUES(?,?)", path_);
     const std::pair<std::string, std::string> kv[] = {
@@ -133,8 +138,10 @@ void RecordingWriter::create_schema() {
       sqlite3_reset(meta.s);
     }
   }
-  detail::Stmt topic(db_, "INSERT INTO topics(topic,type_name,sample_table,profile,layer,per_actuator) "
-                          "VALUES(?,?,?,?,?,?)", path_);
+  detail::Stmt topic(db_,
+                     "INSERT INTO topics(topic,type_name,sample_table,profile,layer,per_actuator) "
+                     "VALUES(?,?,?,?,?,?)",
+                     path_);
   detail::Stmt field(db_, "INSERT INTO fields VALUES(?,?,?,?,?,?,?,?,?)", path_);
   for (const TopicSchema& t : topics_) {
     sqlite3_bind_text(topic.s, 1, t.topic.c_str(), -1, SQLITE_TRANSIENT);
@@ -155,7 +162,8 @@ void RecordingWriter::create_schema() {
       sqlite3_bind_text(field.s, 1, t.topic.c_str(), -1, SQLITE_TRANSIENT);
       sqlite3_bind_int(field.s, 2, static_cast<int>(i));
       sqlite3_bind_text(field.s, 3, f.name.c_str(), -1, SQLITE_TRANSIENT);
-      sqlite3_bind_text(field.s, 4, std::string(field_type_name(f.type)).c_str(), -1, SQLITE_TRANSIENT);
+      sqlite3_bind_text(field.s, 4, std::string(field_type_name(f.type)).c_str(), -1,
+                        SQLITE_TRANSIENT);
       sqlite3_bind_text(field.s, 5, std::string(sql_type(f.type)).c_str(), -1, SQLITE_TRANSIENT);
       sqlite3_bind_text(field.s, 6, f.c_type.c_str(), -1, SQLITE_TRANSIENT);
       sqlite3_bind_text(field.s, 7, f.unit.c_str(), -1, SQLITE_TRANSIENT);
@@ -163,17 +171,19 @@ void RecordingWriter::create_schema() {
       if (f.enum_labels.empty()) {
         sqlite3_bind_null(field.s, 9);
       } else {
-        sqlite3_bind_text(field.s, 9, json_string_array(f.enum_labels).c_str(), -1, SQLITE_TRANSIENT);
+        sqlite3_bind_text(field.s, 9, json_string_array(f.enum_labels).c_str(), -1,
+                          SQLITE_TRANSIENT);
       }
       field.step(db_, path_);
       sqlite3_reset(field.s);
     }
-    cols += ", " + std::string(kWriterColumn) + " INTEGER, " + std::string(kRxTimeColumn) + " INTEGER, " +
-            quote_ident(std::string(kPartitionColumn)) + " TEXT NOT NULL DEFAULT ''";
+    cols += ", " + std::string(kWriterColumn) + " INTEGER, " + std::string(kRxTimeColumn) +
+            " INTEGER, " + quote_ident(std::string(kPartitionColumn)) + " TEXT NOT NULL DEFAULT ''";
     exec("CREATE TABLE " + quote_ident(t.table) + "(" + cols + ")");
     const std::string sql = "INSERT INTO " + quote_ident(t.table) + "(" + names +
                             std::string(kWriterColumn) + "," + std::string(kRxTimeColumn) + "," +
-                            quote_ident(std::string(kPartitionColumn)) + ") VALUES(" + marks + "?,?,?)";
+                            quote_ident(std::string(kPartitionColumn)) + ") VALUES(" + marks +
+                            "?,?,?)";
     sqlite3_stmt* s = nullptr;
     check(sqlite3_prepare_v2(db_, sql.c_str(), -1, &s, nullptr), db_, path_, "prepare " + sql);
     insert_.push_back(s);
@@ -209,8 +219,8 @@ void RecordingWriter::create_indexes() {
   for (const TopicSchema& t : topics_) {
     const bool act = t.field_index("actuator_id") >= 0, time = t.field_index("sample_time_ns") >= 0;
     if (!time) continue;
-    exec("CREATE INDEX IF NOT EXISTS " + quote_ident(t.table + "_by_time") + " ON " + quote_ident(t.table) +
-         (act ? "(actuator_id, sample_time_ns)" : "(sample_time_ns)"));
+    exec("CREATE INDEX IF NOT EXISTS " + quote_ident(t.table + "_by_time") + " ON " +
+         quote_ident(t.table) + (act ? "(actuator_id, sample_time_ns)" : "(sample_time_ns)"));
   }
   exec("COMMIT");
 }
@@ -255,7 +265,8 @@ size_t RecordingWriter::flush() {
       for (const Value& v : p.row) bind_value(s, i++, v);
       sqlite3_bind_int64(s, i++, p.writer);
       sqlite3_bind_int64(s, i++, p.rx);
-      sqlite3_bind_text(s, i++, p.partition.data(), static_cast<int>(p.partition.size()), SQLITE_TRANSIENT);
+      sqlite3_bind_text(s, i++, p.partition.data(), static_cast<int>(p.partition.size()),
+                        SQLITE_TRANSIENT);
       const int rc = sqlite3_step(s);
       sqlite3_reset(s);
       if (rc != SQLITE_DONE) detail::fail(db_, path_, "insert into " + topics_[p.topic].table);
@@ -320,8 +331,8 @@ void RecordingWriter::close() {
     set_meta("clean_shutdown", "1");
     // Everything into the main file, then out of WAL mode: no -wal / -shm beside a closed
     // recording, and readers (read-only) need none either.
-    check(sqlite3_wal_checkpoint_v2(db_, nullptr, SQLITE_CHECKPOINT_TRUNCATE, nullptr, nullptr), db_,
-          path_, "WAL checkpoint");
+    check(sqlite3_wal_checkpoint_v2(db_, nullptr, SQLITE_CHECKPOINT_TRUNCATE, nullptr, nullptr),
+          db_, path_, "WAL checkpoint");
     exec("PRAGMA journal_mode=DELETE");
   } catch (...) {
     for (void* s : insert_) sqlite3_finalize(static_cast<sqlite3_stmt*>(s));

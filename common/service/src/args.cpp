@@ -30,10 +30,11 @@ std::optional<Options> parse_args(int argc, char** argv, const std::string& serv
   auto* d = app.add_option("--domain", domain, "DDS domain id (overrides the file)");
   auto* t = app.add_option("--tag", tag, "discovery tag [A-Za-z0-9_.-] (isolates runs)");
   auto* a = app.add_option("--actuator", actuator, "actuator id (overrides the file)");
-  auto* n = app.add_option("--actuator-count", actuator_count,
-                           "serve actuators 0..N-1 (replaces the file's actuator keys for every service)")
-                ->check(CLI::Range(1, static_cast<int>(kMaxActuators)))
-                ->excludes(a);
+  auto* n =
+      app.add_option("--actuator-count", actuator_count,
+                     "serve actuators 0..N-1 (replaces the file's actuator keys for every service)")
+          ->check(CLI::Range(1, static_cast<int>(kMaxActuators)))
+          ->excludes(a);
   auto* m = app.add_option("--mode", mode, "lockstep | realtime (overrides the file)")
                 ->check(CLI::IsMember({"lockstep", "realtime"}));
   auto* p = app.add_option("--partition", partition, "deployment partition: sim | rig | shadow");
@@ -77,8 +78,8 @@ std::string instance_name(const std::string& kind, const std::vector<uint32_t>& 
   }
   char hex[9];
   std::snprintf(hex, sizeof hex, "%08x", h);
-  return kind + "-" + std::to_string(actuators.front()) + "~" + std::to_string(actuators.back()) + "n" +
-         std::to_string(actuators.size()) + "h" + hex;
+  return kind + "-" + std::to_string(actuators.front()) + "~" + std::to_string(actuators.back()) +
+         "n" + std::to_string(actuators.size()) + "h" + hex;
 }
 
 std::optional<size_t> index_of(const std::vector<uint32_t>& actuators, uint32_t actuator) {
@@ -94,7 +95,8 @@ std::optional<std::vector<uint32_t>> actuator_keys(const Config& c) {
   if (list && count) c.fail("actuator_count", "give either actuators or actuator_count, not both");
   std::vector<uint32_t> ids;
   if (count) {
-    const auto n = c.integer("actuator_count", std::nullopt, 1, static_cast<int64_t>(kMaxActuators));
+    const auto n =
+        c.integer("actuator_count", std::nullopt, 1, static_cast<int64_t>(kMaxActuators));
     for (int64_t i = 0; i < n; ++i) ids.push_back(static_cast<uint32_t>(i));
     return ids;
   }
@@ -111,7 +113,8 @@ std::optional<std::vector<uint32_t>> actuator_keys(const Config& c) {
     ids.push_back(static_cast<uint32_t>(e.get<int64_t>()));
   }
   std::sort(ids.begin(), ids.end());
-  if (std::adjacent_find(ids.begin(), ids.end()) != ids.end()) c.fail("actuators", "duplicate actuator id");
+  if (std::adjacent_find(ids.begin(), ids.end()) != ids.end())
+    c.fail("actuators", "duplicate actuator id");
   return ids;
 }
 }  // namespace
@@ -121,7 +124,8 @@ std::vector<uint32_t> actuators_of(const Config& root, const std::string& kind,
   if (cli_actuator) return {*cli_actuator};
   if (auto s = actuator_keys(root.section(kind))) return *s;
   if (auto t = actuator_keys(root)) {
-    if (root.has("actuator_id")) root.fail("actuator_id", "give either actuator_id or actuators/actuator_count");
+    if (root.has("actuator_id"))
+      root.fail("actuator_id", "give either actuator_id or actuators/actuator_count");
     return *t;
   }
   return {static_cast<uint32_t>(root.integer("actuator_id", 0, 0, 4294967294LL))};
@@ -144,15 +148,31 @@ Config with_actuator_count(const Config& root, uint32_t n, const std::string& pa
 Common load_common(const Options& o, const std::string& kind) {
   Config root = Config::load(o.config_path);
   if (o.actuator_count) root = with_actuator_count(root, *o.actuator_count, o.config_path);
-  Common c{kind, "", 0, "", 0, {}, std::nullopt, Mode::kLockstep, "sim", 1e-3, 1000000, 20, 5, true,
-           std::move(root), Config(json::object(), o.config_path, kind, "."), deploy::HealthThresholds{}};
+  Common c{kind,
+           "",
+           0,
+           "",
+           0,
+           {},
+           std::nullopt,
+           Mode::kLockstep,
+           "sim",
+           1e-3,
+           1000000,
+           20,
+           5,
+           true,
+           std::move(root),
+           Config(json::object(), o.config_path, kind, "."),
+           deploy::HealthThresholds{}};
   const Config& r = c.root;
   c.section = r.section(kind);
   c.domain = static_cast<int>(r.integer("domain_id", 0, 0, 232));
   c.tag = r.string("tag", "");
   c.actuator = static_cast<uint32_t>(r.integer("actuator_id", 0, 0, 4294967294LL));
   const std::string mode = r.string("mode", "lockstep");
-  if (mode != "lockstep" && mode != "realtime") r.fail("mode", "expected \"lockstep\" or \"realtime\"");
+  if (mode != "lockstep" && mode != "realtime")
+    r.fail("mode", "expected \"lockstep\" or \"realtime\"");
   c.mode = mode == "lockstep" ? Mode::kLockstep : Mode::kRealtime;
   c.partition = r.string("partition", "sim");
   c.period_s = r.number("period_s", 1e-3, 1e-5, 1.0);

@@ -25,7 +25,10 @@ Config Config::load(const std::string& path) {
 }
 
 Config::Config(json j, std::string file, std::string prefix, std::string base_dir)
-    : j_(std::move(j)), file_(std::move(file)), prefix_(std::move(prefix)), base_dir_(std::move(base_dir)) {}
+    : j_(std::move(j)),
+      file_(std::move(file)),
+      prefix_(std::move(prefix)),
+      base_dir_(std::move(base_dir)) {}
 
 const json* Config::find(const std::string& key) const {
   if (!j_.is_object()) return nullptr;
@@ -51,7 +54,8 @@ double Config::number(const std::string& key, std::optional<double> def, double 
   if (!v->is_number()) fail(key, "expected a number, got " + v->dump());
   const double x = v->get<double>();
   if (!std::isfinite(x) || x < min || x > max) {
-    fail(key, "value " + v->dump() + " outside [" + json(min).dump() + ", " + json(max).dump() + "]");
+    fail(key,
+         "value " + v->dump() + " outside [" + json(min).dump() + ", " + json(max).dump() + "]");
   }
   return x;
 }
@@ -66,7 +70,8 @@ int64_t Config::integer(const std::string& key, std::optional<int64_t> def, int6
   if (!v->is_number_integer()) fail(key, "expected an integer, got " + v->dump());
   const int64_t x = v->get<int64_t>();
   if (x < min || x > max) {
-    fail(key, "value " + v->dump() + " outside [" + std::to_string(min) + ", " + std::to_string(max) + "]");
+    fail(key, "value " + v->dump() + " outside [" + std::to_string(min) + ", " +
+                  std::to_string(max) + "]");
   }
   return x;
 }

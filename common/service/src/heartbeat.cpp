@@ -11,7 +11,10 @@ namespace hasel::service {
 
 HeartbeatPublisher::HeartbeatPublisher(const dds::DomainParticipant& pp, std::string instance,
                                        double rate_Hz)
-    : topic_(pp), writer_(pp, topic_), instance_(std::move(instance)), t0_(monotonic_ns()),
+    : topic_(pp),
+      writer_(pp, topic_),
+      instance_(std::move(instance)),
+      t0_(monotonic_ns()),
       rate_Hz_(rate_Hz) {
   publish();
   thread_ = std::thread([this] {

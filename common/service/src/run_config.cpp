@@ -16,8 +16,9 @@ std::string run_config_json(const nlohmann::json& config, std::size_t limit) {
       .dump();
 }
 
-RunConfigPublisher::RunConfigPublisher(const dds::DomainParticipant& pp, const std::string& instance,
-                                       const std::string& run_id, const nlohmann::json& config)
+RunConfigPublisher::RunConfigPublisher(const dds::DomainParticipant& pp,
+                                       const std::string& instance, const std::string& run_id,
+                                       const nlohmann::json& config)
     : topic_(pp), writer_(pp, topic_) {
   msg::RunConfig rc{};
   rc.seq = 0;

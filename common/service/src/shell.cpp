@@ -1,9 +1,9 @@
 #include "hasel/service/shell.hpp"
 
-#include "hasel/dds/security.hpp"
-
 #include <cstdlib>
 #include <utility>
+
+#include "hasel/dds/security.hpp"
 
 namespace hasel::service {
 
@@ -20,7 +20,8 @@ dds::DomainParticipant make_pp(const Common& c) {
       config += ",<CycloneDDS><Domain Id=\"any\"><Discovery><Tag>" + c.tag +
                 "</Tag></Discovery></Domain></CycloneDDS>";
     }
-    if (const auto sec = dds::security_from_env(c.kind)) config += "," + dds::security_config_xml(*sec);
+    if (const auto sec = dds::security_from_env(c.kind))
+      config += "," + dds::security_config_xml(*sec);
     return dds::DomainParticipant(dds::Domain::acquire(domain, config));
   }
   dds::LoopbackOptions net;
@@ -31,11 +32,17 @@ dds::DomainParticipant make_pp(const Common& c) {
 }  // namespace
 
 Shell::Shell(const Common& c, Signals& sig)
-    : c_(c), sig_(sig), pp_(make_pp(c)),
+    : c_(c),
+      sig_(sig),
+      pp_(make_pp(c)),
       hb_(std::make_unique<HeartbeatPublisher>(pp_, c.instance)),
       run_config_(std::make_unique<RunConfigPublisher>(pp_, c.instance, c.tag, c.root.raw())),
-      peers_(std::make_unique<PeerMonitor>(pp_)), ws_(pp_), stop_(pp_), wake_(pp_),
-      plant_(instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator))),
+      peers_(std::make_unique<PeerMonitor>(pp_)),
+      ws_(pp_),
+      stop_(pp_),
+      wake_(pp_),
+      plant_(instance_name("plant_simulator",
+                           actuators_of(c.root, "plant_simulator", c.cli_actuator))),
       created_(monotonic_ns()) {
   hb_cond_ = std::make_unique<dds::ReadCondition>(peers_->reader());
   ws_.attach(*hb_cond_);

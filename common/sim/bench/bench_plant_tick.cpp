@@ -90,8 +90,8 @@ int main(int argc, char** argv) {
   std::printf("bench_plant_tick: us of thread CPU per actuator-tick (median of %d), 1 kHz\n", reps);
   for (const char* scen : {"fig8_ramps.json", "fig10_sine_7hz.json"}) {
     const auto sf = control::load_scenario_file(d + "scenarios/" + scen);
-    const auto cfg =
-        control::with_controller(sf.config, control::load_controller_file(d + "controllers/ida_pbc_ia.json"));
+    const auto cfg = control::with_controller(
+        sf.config, control::load_controller_file(d + "controllers/ida_pbc_ia.json"));
     const auto loop = control::run_closed_loop(cfg);
     if (loop.failed) {
       std::printf("%s: closed loop failed: %s\n", scen, loop.error.c_str());
@@ -123,11 +123,12 @@ int main(int argc, char** argv) {
       std::sort(us.begin(), us.end());
       const double med = us[us.size() / 2];
       if (base_us == 0) base_us = med;
-      std::printf("  %-28s %8.2f us/tick (best %7.2f)  %6.1f steps/tick  x%6.1f vs baseline"
-                  "  max|dq| %.3g um  max|di_avg| %.3g uA\n",
-                  v.name, med, us.front(),
-                  static_cast<double>(tr.steps) / static_cast<double>(v_cmd.size()), base_us / med,
-                  max_dev(tr.q, ref.q) * 1e6, max_dev(tr.i, ref.i) * 1e6);
+      std::printf(
+          "  %-28s %8.2f us/tick (best %7.2f)  %6.1f steps/tick  x%6.1f vs baseline"
+          "  max|dq| %.3g um  max|di_avg| %.3g uA\n",
+          v.name, med, us.front(),
+          static_cast<double>(tr.steps) / static_cast<double>(v_cmd.size()), base_us / med,
+          max_dev(tr.q, ref.q) * 1e6, max_dev(tr.i, ref.i) * 1e6);
     }
   }
   return 0;

@@ -84,9 +84,12 @@ int main() {
     std::sort(walls.begin(), walls.end());
     const double wall = walls[reps / 2];
     double err = 0;
-    for (std::size_t k = 0; k < pts.size(); ++k) err = std::max(err, std::abs(pts[k].q_m - ref[k].q_m));
-    std::printf("  CVODE BDF rtol %.0e: wall %.4f s (median of %d) -> %6.0f x real time (best run %.0f x), "
-                "max |q - q_ref| %.3f um\n", rtol, wall, reps, T / wall, T / walls.front(), err * 1e6);
+    for (std::size_t k = 0; k < pts.size(); ++k)
+      err = std::max(err, std::abs(pts[k].q_m - ref[k].q_m));
+    std::printf(
+        "  CVODE BDF rtol %.0e: wall %.4f s (median of %d) -> %6.0f x real time (best run %.0f x), "
+        "max |q - q_ref| %.3f um\n",
+        rtol, wall, reps, T / wall, T / walls.front(), err * 1e6);
     if (rtol == opt.rtol) wall_cvode = wall, q_cvode = pts.back().q_m;
   }
   auto t0 = Clock::now();
@@ -113,8 +116,10 @@ int main() {
 
   std::printf("  (above: %.0f s of the default rig, 5 kV step then 1 Hz sine, 1 kHz output)\n", T);
   std::printf("  reference for RK4: CVODE rtol %.0e, q_end %.4f mm\n", opt.rtol, q_cvode * 1e3);
-  std::printf("  RK4 fixed step %.3g s (largest stable): wall %.4f s -> %.1f x real time  (q_end %.4f mm)\n",
-              h, wall_rk4, T / wall_rk4, rk.q_end * 1e3);
+  std::printf(
+      "  RK4 fixed step %.3g s (largest stable): wall %.4f s -> %.1f x real time  (q_end %.4f "
+      "mm)\n",
+      h, wall_rk4, T / wall_rk4, rk.q_end * 1e3);
   std::printf("  ratio CVODE / RK4 speed: %.1f\n", wall_rk4 / wall_cvode);
   std::printf("  target CVODE >= 1000 x real time at rtol %.0e: %s\n", opt.rtol,
               T / wall_cvode >= 1000 ? "met" : "NOT met");

@@ -2,13 +2,13 @@
 // block linear solver of CVODE's Newton system.
 #pragma once
 
-#include <Eigen/Dense>
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
+#include <Eigen/Dense>
 #include <array>
 #include <memory>
 #include <type_traits>
@@ -19,11 +19,21 @@ namespace hasel::sim::detail {
 constexpr int kMaxStates = 13;
 
 // RAII owners of SUNDIALS objects.
-struct ContextDeleter { void operator()(SUNContext c) const { SUNContext_Free(&c); } };
-struct VectorDeleter { void operator()(N_Vector v) const { N_VDestroy(v); } };
-struct MatrixDeleter { void operator()(SUNMatrix m) const { SUNMatDestroy(m); } };
-struct SolverDeleter { void operator()(SUNLinearSolver s) const { SUNLinSolFree(s); } };
-struct CvodeDeleter { void operator()(void* mem) const { CVodeFree(&mem); } };
+struct ContextDeleter {
+  void operator()(SUNContext c) const { SUNContext_Free(&c); }
+};
+struct VectorDeleter {
+  void operator()(N_Vector v) const { N_VDestroy(v); }
+};
+struct MatrixDeleter {
+  void operator()(SUNMatrix m) const { SUNMatDestroy(m); }
+};
+struct SolverDeleter {
+  void operator()(SUNLinearSolver s) const { SUNLinSolFree(s); }
+};
+struct CvodeDeleter {
+  void operator()(void* mem) const { CVodeFree(&mem); }
+};
 
 using ContextPtr = std::unique_ptr<std::remove_pointer_t<SUNContext>, ContextDeleter>;
 using VectorPtr = std::unique_ptr<std::remove_pointer_t<N_Vector>, VectorDeleter>;
@@ -50,7 +60,7 @@ struct BlockSolver {
   bool use_dense = false;
   Eigen::PartialPivLU<Eigen::Matrix<double, 3, 3>> lu3;  // M_dd of the nominal model
   Eigen::PartialPivLU<Eigen::Matrix<double, 6, 6>> lu6;  // M_dd with effects
-  Eigen::Matrix<double, kMaxStates, kMaxD> mqd;                 // M_qd (rows: quadratures)
+  Eigen::Matrix<double, kMaxStates, kMaxD> mqd;          // M_qd (rows: quadratures)
 
   static BlockSolver* self(SUNLinearSolver S) { return static_cast<BlockSolver*>(S->content); }
 
@@ -114,8 +124,10 @@ struct BlockSolver {
     if (b.use_dense) return SUNLinSolSolve(b.dense, A, x, bv, tol);
     const double* rhs = N_VGetArrayPointer(bv);
     double* out = N_VGetArrayPointer(x);
-    if (b.nd == 3) b.solve_fixed<3>(b.lu3, rhs, out);
-    else b.solve_fixed<6>(b.lu6, rhs, out);
+    if (b.nd == 3)
+      b.solve_fixed<3>(b.lu3, rhs, out);
+    else
+      b.solve_fixed<6>(b.lu6, rhs, out);
     return SUNLS_SUCCESS;
   }
 

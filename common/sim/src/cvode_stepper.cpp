@@ -67,7 +67,7 @@ int Simulator::Impl::f_rhs(realtype tt, N_Vector yy, N_Vector yd, void* ud) {
 }
 
 int Simulator::Impl::f_jac(realtype tt, N_Vector yy, N_Vector, SUNMatrix J, void* ud, N_Vector,
-                 N_Vector, N_Vector) {
+                           N_Vector, N_Vector) {
   auto* self = static_cast<Impl*>(ud);
   const double* x = N_VGetArrayPointer(yy);
   if (self->with_effects) {
@@ -99,8 +99,8 @@ int Simulator::Impl::f_jac(realtype tt, N_Vector yy, N_Vector, SUNMatrix J, void
 // CVODE asks for a new one (!jok), else the saved J; the BlockSolver fills and factors only
 // the blocks it uses (CVODE's own version copies and scales the whole matrix every setup).
 int Simulator::Impl::f_linsys(realtype tt, N_Vector yy, N_Vector fy, SUNMatrix A, booleantype jok,
-                    booleantype* jcur, realtype gamma, void* ud, N_Vector t1, N_Vector t2,
-                    N_Vector t3) {
+                              booleantype* jcur, realtype gamma, void* ud, N_Vector t1, N_Vector t2,
+                              N_Vector t3) {
   auto* self = static_cast<Impl*>(ud);
   SUNMatrix J = self->jsaved.get();
   *jcur = SUNFALSE;
@@ -119,15 +119,15 @@ int Simulator::Impl::f_root(realtype, N_Vector yy, realtype* g, void* ud) {
   const double* x = N_VGetArrayPointer(yy);
   switch (self->mode) {
     case Contact::kNone:
-      g[0] = x[0];                  // reaches the rest stop from above
-      g[1] = x[0] - self->q_max;    // reaches full zip from below
+      g[0] = x[0];                // reaches the rest stop from above
+      g[1] = x[0] - self->q_max;  // reaches full zip from below
       break;
     case Contact::kRest:
-      g[0] = self->net_force(x);    // turns upward: release
+      g[0] = self->net_force(x);  // turns upward: release
       g[1] = 1.0;
       break;
     case Contact::kFullZip:
-      g[0] = self->net_force(x);    // turns downward: release
+      g[0] = self->net_force(x);  // turns downward: release
       g[1] = -1.0;
       break;
   }
@@ -171,9 +171,16 @@ void Simulator::Impl::init_cvode() {
 void Simulator::Impl::set_root_direction() {
   int dir[2] = {0, 0};
   switch (mode) {
-    case Contact::kNone: dir[0] = -1; dir[1] = +1; break;
-    case Contact::kRest: dir[0] = +1; break;
-    case Contact::kFullZip: dir[0] = -1; break;
+    case Contact::kNone:
+      dir[0] = -1;
+      dir[1] = +1;
+      break;
+    case Contact::kRest:
+      dir[0] = +1;
+      break;
+    case Contact::kFullZip:
+      dir[0] = -1;
+      break;
   }
   check(CVodeSetRootDirection(cvode.get(), dir), "CVodeSetRootDirection");
 }

@@ -33,8 +33,7 @@ io::Experiment to_experiment(const std::vector<SimPoint>& pts) {
   return e;
 }
 
-StepResponseMetrics step_metrics(const std::vector<SimPoint>& pts, double t_on_s,
-                                 double t_end_s) {
+StepResponseMetrics step_metrics(const std::vector<SimPoint>& pts, double t_on_s, double t_end_s) {
   StepResponseMetrics m;
   std::vector<const SimPoint*> w;
   for (const auto& s : pts)
@@ -61,8 +60,8 @@ OpenLoopSummary run_open_loop_demo(const model::ModelParams& params, const OpenL
   s.input = step_input(d.step_V, d.t_on_s, t_step_end);
   // The sine starts at its offset's phase that continues from the step level smoothly enough:
   // a jump to the sine's start value is fine (the simulator restarts at jumps).
-  PiecewiseLinear sine = sine_input(d.sine_offset_V, d.sine_amplitude_V, d.sine_frequency_Hz,
-                                    d.sine_duration_s);
+  PiecewiseLinear sine =
+      sine_input(d.sine_offset_V, d.sine_amplitude_V, d.sine_frequency_Hz, d.sine_duration_s);
   s.input.append_shifted(sine);
   const double duration = s.input.end_time();
   s.points = simulate(params, d.mass_kg, s.input, duration, d.rate_Hz, {}, options, &s.energy);
@@ -78,8 +77,8 @@ OpenLoopSummary run_open_loop_demo(const model::ModelParams& params, const OpenL
       s.sine_max_m = std::max(s.sine_max_m, p.q_m);
     }
   s.H_change_J = s.points.back().H_J - s.points.front().H_J;
-  s.energy_balance_error =
-      std::abs(s.H_change_J - s.energy.predicted_change_J()) / std::max(s.energy.abs_input_J, 1e-30);
+  s.energy_balance_error = std::abs(s.H_change_J - s.energy.predicted_change_J()) /
+                           std::max(s.energy.abs_input_J, 1e-30);
   return s;
 }
 

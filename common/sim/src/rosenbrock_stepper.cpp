@@ -25,7 +25,6 @@
 // after every accepted step; a sign change is located by regula falsi (Illinois) on the
 // length of a step from the step's start, and handed to the same process_root.
 #include <Eigen/Dense>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -44,17 +43,14 @@ constexpr double kGamma = 0.25;
 constexpr double kC2 = 0.386, kC3 = 0.21, kC4 = 0.63;
 constexpr double kD1 = 0.25, kD2 = -0.1043, kD3 = 0.1035, kD4 = -0.03620000000000023;
 constexpr double kA21 = 1.544, kA31 = 0.9466785280815826, kA32 = 0.2557011698983284,
-                 kA41 = 3.314825187068521, kA42 = 2.896124015972201,
-                 kA43 = 0.9986419139977817, kA51 = 1.221224509226641,
-                 kA52 = 6.019134481288629, kA53 = 12.53708332932087,
+                 kA41 = 3.314825187068521, kA42 = 2.896124015972201, kA43 = 0.9986419139977817,
+                 kA51 = 1.221224509226641, kA52 = 6.019134481288629, kA53 = 12.53708332932087,
                  kA54 = -0.6878860361058950;
 constexpr double kC21 = -5.6688, kC31 = -2.430093356833875, kC32 = -0.2063599157091915,
-                 kC41 = -0.1073529058151375, kC42 = -9.594562251023355,
-                 kC43 = -20.47028614809616, kC51 = 7.496443313967647,
-                 kC52 = -10.24680431464352, kC53 = -33.99990352819905,
-                 kC54 = 11.70890893206160, kC61 = 8.083246795921522,
-                 kC62 = -7.981132988064893, kC63 = -31.52159432874371,
-                 kC64 = 16.31930543123136, kC65 = -6.058818238834054;
+                 kC41 = -0.1073529058151375, kC42 = -9.594562251023355, kC43 = -20.47028614809616,
+                 kC51 = 7.496443313967647, kC52 = -10.24680431464352, kC53 = -33.99990352819905,
+                 kC54 = 11.70890893206160, kC61 = 8.083246795921522, kC62 = -7.981132988064893,
+                 kC63 = -31.52159432874371, kC64 = 16.31930543123136, kC65 = -6.058818238834054;
 
 // Step size control (Hairer's defaults): h_new / h in [1/5, 6], safety 0.9.
 constexpr double kSafety = 0.9, kMinFactor = 0.2, kMaxFactor = 6.0;
@@ -68,16 +64,18 @@ constexpr double kEnergyRtol = 1e-3;
 // moves H by V_C dQ, which no quadrature sees.
 constexpr double kBalanceRtol = 1e-6;
 
-/// The stepper (Impl: Simulator::Impl) for a state of NS components of which ND are dynamic (the rest quadratures).
-/// W^{-1} of the dynamic block: the explicit inverse for 3 x 3 (Eigen's cofactor formula; W
-/// is diagonally dominant at small steps and J-dominated at large ones, where the nominal
-/// block is well conditioned), partial-pivoting LU otherwise.
+/// The stepper (Impl: Simulator::Impl) for a state of NS components of which ND are dynamic (the
+/// rest quadratures). W^{-1} of the dynamic block: the explicit inverse for 3 x 3 (Eigen's cofactor
+/// formula; W is diagonally dominant at small steps and J-dominated at large ones, where the
+/// nominal block is well conditioned), partial-pivoting LU otherwise.
 template <int ND>
 struct BlockFactor {
   using Mat = Eigen::Matrix<double, ND, ND>;
   explicit BlockFactor(const Mat& w) : lu(w) {}
   bool ok() const { return (lu.matrixLU().diagonal().array() != 0.0).all(); }
-  Eigen::Matrix<double, ND, 1> solve(const Eigen::Matrix<double, ND, 1>& b) const { return lu.solve(b); }
+  Eigen::Matrix<double, ND, 1> solve(const Eigen::Matrix<double, ND, 1>& b) const {
+    return lu.solve(b);
+  }
   Eigen::PartialPivLU<Mat> lu;
 };
 template <>
@@ -153,21 +151,22 @@ class Rodas4 {
       for (;;) {
         const double hmin = 1e-15 * std::max(1.0, std::abs(t0));
         if (!(h > hmin))
-          throw SimulatorError("Rodas4: step size " + std::to_string(h) + " s below the minimum at t = " +
-                               std::to_string(t0) + " s");
+          throw SimulatorError("Rodas4: step size " + std::to_string(h) +
+                               " s below the minimum at t = " + std::to_string(t0) + " s");
         const bool ok = step(t0, y0, h, y1, err);
         e = ok ? error_norm(y0, y1, err) : std::numeric_limits<double>::infinity();
         if (e <= 1.0) break;
         ++s_.rejected;
-        const double f = std::isfinite(e) ? std::clamp(std::sqrt(std::sqrt(e)) / kSafety, 1.0, 1.0 / kMinFactor)
-                                          : 10.0;
+        const double f = std::isfinite(e)
+                             ? std::clamp(std::sqrt(std::sqrt(e)) / kSafety, 1.0, 1.0 / kMinFactor)
+                             : 10.0;
         h /= f;
         lands = false;
       }
       ++s_.steps;
       s_.rodas_kink = false;
-      const double fac = std::clamp(std::sqrt(std::sqrt(std::max(e, 1e-12))) / kSafety, 1.0 / kMaxFactor,
-                                    1.0 / kMinFactor);
+      const double fac = std::clamp(std::sqrt(std::sqrt(std::max(e, 1e-12))) / kSafety,
+                                    1.0 / kMaxFactor, 1.0 / kMinFactor);
       s_.h_next = h / fac;
       // Contacts: a stop reached or a release, within (t0, t0 + h].
       int found[2] = {0, 0};
@@ -193,7 +192,8 @@ class Rodas4 {
   /// so that the stages at t0 + h of a step landing on a jump see the voltage before it
   /// (operator() returns the right-hand value at a jump's knot).
   double voltage(double t) const {
-    return s_.voltage_at(t < piece_end_ ? t : std::nextafter(piece_end_, -std::numeric_limits<double>::infinity()));
+    return s_.voltage_at(
+        t < piece_end_ ? t : std::nextafter(piece_end_, -std::numeric_limits<double>::infinity()));
   }
 
   template <typename T>
@@ -215,7 +215,8 @@ class Rodas4 {
   void jacobian(double t0, const Vec& y0, double tout) {
     std::array<JetR, NS> xj, dj;
     for (int k = 0; k < NS; ++k) xj[static_cast<std::size_t>(k)] = JetR(y0(k));
-    for (int j = 0; j < ND; ++j) xj[static_cast<std::size_t>(dyn_[static_cast<std::size_t>(j)])].v[j] = 1.0;
+    for (int j = 0; j < ND; ++j)
+      xj[static_cast<std::size_t>(dyn_[static_cast<std::size_t>(j)])].v[j] = 1.0;
     const JetR V(voltage(t0), ND);
     rhs<JetR>(xj.data(), V, ej_, dj.data());
     // V'(t0) inside the piece that starts at t0 (exact on linear pieces).
@@ -325,9 +326,12 @@ class Rodas4 {
   }
   bool crossed(int which, double g0, double g1) const {
     switch (s_.mode) {
-      case Contact::kNone: return which == 0 ? (g0 > 0 && g1 <= 0) : (g0 < 0 && g1 >= 0);
-      case Contact::kRest: return which == 0 && g0 <= 0 && g1 > 0;
-      case Contact::kFullZip: return which == 0 && g0 >= 0 && g1 < 0;
+      case Contact::kNone:
+        return which == 0 ? (g0 > 0 && g1 <= 0) : (g0 < 0 && g1 >= 0);
+      case Contact::kRest:
+        return which == 0 && g0 <= 0 && g1 > 0;
+      case Contact::kFullZip:
+        return which == 0 && g0 >= 0 && g1 < 0;
     }
     return false;
   }
@@ -354,7 +358,8 @@ class Rodas4 {
       double tau = hi - ghi * (hi - lo) / (ghi - glo);
       if (!(tau > lo && tau < hi)) tau = 0.5 * (lo + hi);
       tau = std::clamp(tau, lo + 0.1 * tol, hi - 0.1 * tol);
-      if (!step(t0, y0, tau, y, err)) throw SimulatorError("Rodas4: non-finite state locating a contact");
+      if (!step(t0, y0, tau, y, err))
+        throw SimulatorError("Rodas4: non-finite state locating a contact");
       double g[2];
       contact_functions(y, g);
       if (crossed(w, glo, g[w])) {

@@ -16,17 +16,22 @@ using namespace detail;
 
 const char* to_string(Contact c) {
   switch (c) {
-    case Contact::kNone: return "none";
-    case Contact::kRest: return "rest";
-    case Contact::kFullZip: return "full_zip";
+    case Contact::kNone:
+      return "none";
+    case Contact::kRest:
+      return "rest";
+    case Contact::kFullZip:
+      return "full_zip";
   }
   return "?";
 }
 
 const char* to_string(Integrator i) {
   switch (i) {
-    case Integrator::kCvode: return "cvode";
-    case Integrator::kRodas4: return "rodas4";
+    case Integrator::kCvode:
+      return "cvode";
+    case Integrator::kRodas4:
+      return "rodas4";
   }
   return "?";
 }
@@ -44,11 +49,13 @@ namespace {
 const model::EffectParams& simulated_effects(const model::EffectParams& e) {
   if (model::any_output_effect(e)) {
     std::string names;
-    for (auto x : {model::Effect::kSensorBaselineDrift, model::Effect::kCurrentOffset, model::Effect::kDielectricAbsorption})
+    for (auto x : {model::Effect::kSensorBaselineDrift, model::Effect::kCurrentOffset,
+                   model::Effect::kDielectricAbsorption})
       if (e.on(x)) names += std::string(names.empty() ? "" : ", ") + model::effect_spec(x).name;
-    throw std::invalid_argument("Simulator: effect(s) " + names +
-                                " act on the measured outputs only and are not simulated here (remove them from the model "
-                                "file's effects, or use hasel diagnose / the quasi-static integrator)");
+    throw std::invalid_argument(
+        "Simulator: effect(s) " + names +
+        " act on the measured outputs only and are not simulated here (remove them from the model "
+        "file's effects, or use hasel diagnose / the quasi-static integrator)");
   }
   return e;
 }
@@ -96,8 +103,8 @@ double Simulator::Impl::net_force(const double* x) const {
   if (with_effects) {
     const auto terms = model.stroke_terms(x[0]);
     const double Vc = x[2] / terms.C;
-    const auto r = model::effect_rates(effects, C0, x[0], x[1] / model.mass(), terms.C,
-                                       terms.dC_dq, Vc, x[kY], x[kXc], x[kW]);
+    const auto r = model::effect_rates(effects, C0, x[0], x[1] / model.mass(), terms.C, terms.dC_dq,
+                                       Vc, x[kY], x[kXc], x[kW]);
     return -(terms.dHs_dq - model::electrostatic_square(effects, Vc * Vc) * terms.dC_dq / 2 +
              model.mass() * params.g_m_per_s2 + r.dH_dq);
   }
@@ -160,8 +167,10 @@ void Simulator::Impl::sync_energy() {
 
 void Simulator::Impl::record_history() {
   if (!effects.on(model::Effect::kSensorDelay)) return;
-  if (!q_history.empty() && q_history.back().first >= t) q_history.back() = {t, y[0]};
-  else q_history.emplace_back(t, y[0]);
+  if (!q_history.empty() && q_history.back().first >= t)
+    q_history.back() = {t, y[0]};
+  else
+    q_history.emplace_back(t, y[0]);
   // Keep what q(t - tau) can still need (one entry before t - tau).
   const double keep = t - effects[model::EffectParamId::kDelay];
   std::size_t drop = 0;
@@ -186,11 +195,12 @@ double Simulator::Impl::measured_stroke() const {
 // Handle a root CVODE returned at (t, y): pin on the stop reached or release from it.
 void Simulator::Impl::process_root(const int found[2]) {
   if (mode == Contact::kNone) {
-    if (found[0]) pin(Contact::kRest, 0.0);
-    else if (found[1]) pin(Contact::kFullZip, q_max);
+    if (found[0])
+      pin(Contact::kRest, 0.0);
+    else if (found[1])
+      pin(Contact::kFullZip, q_max);
     const double F = net_force(y.data());
-    if ((mode == Contact::kRest && F > 0.0) || (mode == Contact::kFullZip && F < 0.0))
-      release();
+    if ((mode == Contact::kRest && F > 0.0) || (mode == Contact::kFullZip && F < 0.0)) release();
   } else {
     release();
   }
@@ -201,8 +211,10 @@ void Simulator::Impl::process_root(const int found[2]) {
 void Simulator::Impl::sliver_step(double t1) {
   std::array<double, kNE> d{};
   const double V = voltage_at(t);
-  if (with_effects) rhs_effects<double>(model, effects, y.data(), V, d.data());
-  else rhs<double>(model, y.data(), V, d.data());
+  if (with_effects)
+    rhs_effects<double>(model, effects, y.data(), V, d.data());
+  else
+    rhs<double>(model, y.data(), V, d.data());
   const double dt = t1 - t;
   for (int k = 0; k < n; ++k) y[static_cast<std::size_t>(k)] += dt * d[static_cast<std::size_t>(k)];
   t = t1;
@@ -210,8 +222,10 @@ void Simulator::Impl::sliver_step(double t1) {
 
 void Simulator::Impl::advance_to(double t_end) {
   if (!(t_end >= t)) throw SimulatorError("advance_to: time must not go back");
-  if (options.integrator == Integrator::kCvode) advance_cvode(t_end);
-  else advance_rosenbrock(t_end);
+  if (options.integrator == Integrator::kCvode)
+    advance_cvode(t_end);
+  else
+    advance_rosenbrock(t_end);
   sync_energy();
   record_history();
 }
@@ -325,10 +339,9 @@ std::vector<SimPoint> simulate(const model::ModelParams& params, double load_mas
 }
 
 std::vector<SimPoint> simulate(const model::ModelParams& params, const model::EffectParams& effects,
-                               double load_mass_kg, const PiecewiseLinear& input,
-                               double duration_s, double output_rate_Hz,
-                               const std::vector<LoadChange>& loads, const SimOptions& options,
-                               EnergyAccount* energy_out) {
+                               double load_mass_kg, const PiecewiseLinear& input, double duration_s,
+                               double output_rate_Hz, const std::vector<LoadChange>& loads,
+                               const SimOptions& options, EnergyAccount* energy_out) {
   if (!(output_rate_Hz > 0)) throw SimulatorError("output rate must be positive");
   Simulator sim(params, effects, load_mass_kg, options);
   sim.set_input(input);

@@ -74,8 +74,8 @@ void effects_rhs(const Terms& terms, const T& m, const T& r_ohm, const T& g,
                  T* dx) {
   const T Vc = x[2] / terms.C;
   const T qdot = x[1] / m;
-  const auto r = model::effect_rates(e, C0, x[0], qdot, terms.C, terms.dC_dq, Vc, x[kY], x[kXc],
-                                     x[kW]);
+  const auto r =
+      model::effect_rates(e, C0, x[0], qdot, terms.C, terms.dC_dq, Vc, x[kY], x[kXc], x[kW]);
   const T i = model::amplifier_current(e, (V - Vc) / r_ohm);
   const T S = model::electrostatic_square(e, Vc * Vc);
   const T dH_dq = terms.dHs_dq - S * terms.dC_dq / T(2) + m * g + r.dH_dq;
@@ -121,7 +121,8 @@ struct Simulator::Impl {
   Contact mode = Contact::kNone;
   double t = 0.0;
   std::array<double, detail::kNE> y{};
-  std::vector<std::pair<double, double>> q_history;  // (t, q) where advance_to returned (sensor_delay)
+  std::vector<std::pair<double, double>>
+      q_history;  // (t, q) where advance_to returned (sensor_delay)
   EnergyAccount energy;
   std::vector<ContactEvent> events;
   std::string last_error;
@@ -134,7 +135,7 @@ struct Simulator::Impl {
   // CVODE's counters of the runs before the last (Re)Init: CVodeReInit zeroes them.
   std::array<long, 7> banked{};  // nst, nfe, nls, netf, nni, nncf, nje
   double last_tstop = std::numeric_limits<double>::quiet_NaN();
-  double t_cvode = 0.0;  // CVODE's internal time: the end of its last step
+  double t_cvode = 0.0;       // CVODE's internal time: the end of its last step
   bool root_pending = false;  // CVODE found a root beyond the last output time
   bool cvode_fresh = false;   // no step taken since the last (Re)Init
   double root_t = 0.0;
@@ -167,14 +168,14 @@ struct Simulator::Impl {
   /// The right-hand sides with the model's own stroke terms (CVODE; T = double or a Jet).
   template <typename T, typename Model>
   void rhs(const Model& m, const T* x, const T& V, T* dx) const {
-    detail::nominal_rhs<T>(m.stroke_terms(x[0]), m.mass(), m.params().r_ohm,
-                           m.params().g_m_per_s2, pinned(), x, V, dx);
+    detail::nominal_rhs<T>(m.stroke_terms(x[0]), m.mass(), m.params().r_ohm, m.params().g_m_per_s2,
+                           pinned(), x, V, dx);
   }
   template <typename T, typename Model>
   void rhs_effects(const Model& m, const model::EffectParamsT<T>& e, const T* x, const T& V,
                    T* dx) const {
-    detail::effects_rhs<T>(m.stroke_terms(x[0]), m.mass(), m.params().r_ohm,
-                           m.params().g_m_per_s2, e, C0, pinned(), x, V, dx);
+    detail::effects_rhs<T>(m.stroke_terms(x[0]), m.mass(), m.params().r_ohm, m.params().g_m_per_s2,
+                           e, C0, pinned(), x, V, dx);
   }
 
   // simulator.cpp: contacts, energy, sensor history.
@@ -198,8 +199,8 @@ struct Simulator::Impl {
 
   // cvode_stepper.cpp
   static int f_rhs(realtype tt, N_Vector yy, N_Vector yd, void* ud);
-  static int f_jac(realtype tt, N_Vector yy, N_Vector, SUNMatrix J, void* ud, N_Vector,
-                   N_Vector, N_Vector);
+  static int f_jac(realtype tt, N_Vector yy, N_Vector, SUNMatrix J, void* ud, N_Vector, N_Vector,
+                   N_Vector);
   static int f_linsys(realtype tt, N_Vector yy, N_Vector fy, SUNMatrix A, booleantype jok,
                       booleantype* jcur, realtype gamma, void* ud, N_Vector t1, N_Vector t2,
                       N_Vector t3);

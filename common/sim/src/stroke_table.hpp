@@ -1,6 +1,6 @@
 // The stroke terms of the model that the right-hand sides read (C, dC/dq, dH_s/dq, b: they
-// depend on q alone, hasel_model.hpp) on a uniform grid over [0, q_max], interpolated by cubic Hermite
-// polynomials from the values and q-derivatives at the knots (internal).
+// depend on q alone, hasel_model.hpp) on a uniform grid over [0, q_max], interpolated by cubic
+// Hermite polynomials from the values and q-derivatives at the knots (internal).
 //
 // Why: one evaluation of HaselModel::stroke_terms solves the pouch geometry (eq. 5 inverse)
 // iteratively and costs ~0.65 us; the one-step integrator of the plant tick evaluates the
@@ -42,10 +42,7 @@ class StrokeTable {
   static constexpr int kCells = 4096;
 
   StrokeTable(const model::ModelParams& p, double mass_kg, double q_max)
-      : model_(p.cast<J1>(), J1(mass_kg)),
-        q_max_(q_max),
-        hq_(q_max / kCells),
-        knots_(kCells + 1) {}
+      : model_(p.cast<J1>(), J1(mass_kg)), q_max_(q_max), hq_(q_max / kCells), knots_(kCells + 1) {}
 
   void set_mass(double mass_kg) {
     model_.set_mass(J1(mass_kg));
@@ -59,8 +56,8 @@ class StrokeTable {
     if (!(qd >= 0.0) || !(qd < q_max_)) {  // outside the grid: the model itself
       const Knot k = compute(qd);
       const T dq = q - T(qd);  // zero value, q's derivative part
-      return {T(k.v[0]) + T(k.d[0]) * dq, T(k.v[1]) + T(k.d[1]) * dq,
-              T(k.v[2]) + T(k.d[2]) * dq, T(k.v[3]) + T(k.d[3]) * dq};
+      return {T(k.v[0]) + T(k.d[0]) * dq, T(k.v[1]) + T(k.d[1]) * dq, T(k.v[2]) + T(k.d[2]) * dq,
+              T(k.v[3]) + T(k.d[3]) * dq};
     }
     const int c = std::min(static_cast<int>(qd / hq_), kCells - 1);
     const Knot& k0 = knot(c);
@@ -69,7 +66,8 @@ class StrokeTable {
     const T s2 = s * s;
     const T u = T(1) - s;
     const T u2 = u * u;
-    // Hermite basis: h00 = (1 + 2s)(1 - s)^2, h10 = s(1 - s)^2, h01 = s^2(3 - 2s), h11 = s^2(s - 1).
+    // Hermite basis: h00 = (1 + 2s)(1 - s)^2, h10 = s(1 - s)^2, h01 = s^2(3 - 2s), h11 = s^2(s -
+    // 1).
     const T h00 = (T(1) + T(2) * s) * u2, h10 = s * u2 * T(hq_), h01 = s2 * (T(3) - T(2) * s),
             h11 = -s2 * u * T(hq_);
     std::array<T, kTerms> f;

@@ -44,7 +44,7 @@ class AmplifierModel {
 /// The plant: the "true" rig (may differ from the controller's model).
 struct PlantConfig {
   model::ModelParams params = model::default_rig_params();  ///< nominal (before scaling)
-  model::EffectParams effects;                ///< model extensions (the model file's `effects`)
+  model::EffectParams effects;  ///< model extensions (the model file's `effects`)
   double load_mass_kg = 0.2;
   double mass_scale = 1.0;                    ///< plant mass = load_mass x scale (robustness runs)
   double stiffness_scale = 1.0;               ///< spring theta0, theta1 (both springs) x scale

@@ -130,7 +130,8 @@ class DataReader : public Entity {
 
   // The USER_DATA of a matched writer (SampleInfo::publication_handle); nullopt when that
   // writer is not (or no longer) matched, "" when it has none.
-  std::optional<std::string> matched_publication_user_data(dds_instance_handle_t publication) const {
+  std::optional<std::string> matched_publication_user_data(
+      dds_instance_handle_t publication) const {
     dds_builtintopic_endpoint_t* ep = dds_get_matched_publication_data(handle(), publication);
     if (ep == nullptr) return std::nullopt;
     std::string out;

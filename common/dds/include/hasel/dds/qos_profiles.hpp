@@ -104,7 +104,9 @@ inline Qos observer_reader_qos(Profile writer_profile) {
   return qos_for(writer_profile).keep_all();
 }
 
-inline Qos recorder_reader_qos(Profile writer_profile) { return observer_reader_qos(writer_profile); }
+inline Qos recorder_reader_qos(Profile writer_profile) {
+  return observer_reader_qos(writer_profile);
+}
 
 // Named shorthands.
 namespace profiles {

@@ -140,8 +140,8 @@ struct Plan {
   NetworkSpec network;
   std::string cyclone_xml;  ///< the generated Cyclone configuration (cyclone_xml())
   double startup_timeout_s = 60, end_grace_s = 20, stop_grace_s = 5;
-  bool only = false;                   ///< built with Overrides::only
-  HealthThresholds health;             ///< the deployment's `health` section
+  bool only = false;        ///< built with Overrides::only
+  HealthThresholds health;  ///< the deployment's `health` section
   SecurityMode security = SecurityMode::kOptional;
   std::string security_dir;            ///< "" = DDS Security off
   std::vector<ProcessPlan> processes;  ///< in a start order that respects `after`

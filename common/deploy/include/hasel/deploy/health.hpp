@@ -45,7 +45,8 @@ class HealthConfigError : public std::runtime_error {
  public:
   HealthConfigError(std::string key, const std::string& what)
       : std::runtime_error("key 'health" + (key.empty() ? "" : "." + key) + "': " + what),
-        key_(std::move(key)), what_(what) {}
+        key_(std::move(key)),
+        what_(what) {}
   const std::string& key() const { return key_; }
   const std::string& problem() const { return what_; }
 
@@ -62,10 +63,10 @@ HealthThresholds health_of(const nlohmann::json& config);
 
 /// One figure against its threshold.
 struct HealthCheck {
-  std::string what;   ///< "controller-0 adc_to_command deadline misses"
-  double value = 0;   ///< the measured figure
-  double limit = 0;   ///< the threshold it may not exceed
-  std::string unit;   ///< "" (counts), "fraction", "m"
+  std::string what;  ///< "controller-0 adc_to_command deadline misses"
+  double value = 0;  ///< the measured figure
+  double limit = 0;  ///< the threshold it may not exceed
+  std::string unit;  ///< "" (counts), "fraction", "m"
   bool ok() const { return value <= limit; }
 };
 
@@ -73,7 +74,8 @@ class Verdict {
  public:
   void add(HealthCheck c) { checks_.push_back(std::move(c)); }
   /// The figures of one service summary (the JSON a service prints as "<instance> summary").
-  void add_summary(const std::string& instance, const nlohmann::json& summary, const HealthThresholds& t);
+  void add_summary(const std::string& instance, const nlohmann::json& summary,
+                   const HealthThresholds& t);
   /// `lost` of `lost + received` samples the recording should hold.
   void add_recorder_lost(uint64_t lost, uint64_t received, const HealthThresholds& t);
   void add_tracking_rms(double rms_m, const HealthThresholds& t);

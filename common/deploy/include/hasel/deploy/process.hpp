@@ -11,11 +11,10 @@
 #include <algorithm>
 #include <map>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "hasel/deploy/data_dir.hpp"  // services_dir_beside_self()
 
@@ -77,7 +76,6 @@ class ChildProcess {
 /// <bin_dir>/<program>, then (search_path) the PATH. "" if none is executable.
 std::string find_executable(const std::string& program, const std::string& bin_dir,
                             bool search_path = true);
-
 
 /// "status 3", "killed by signal 9 (SIGKILL)": an exit status in words.
 std::string describe_status(int status);

@@ -193,8 +193,7 @@ AugTrajectory<T> simulate_augmented_n(const model::ModelParamsT<T>& params,
       X[0] = T(qe) - aug_static_force(MT, T(qe), T(v[0])) / T(fj.v[0]);
     }
     X[3] = X[0];
-    if (effects.on(Effect::kChargeRetention))
-      X[2] = T(v[0]) * MT.mdl.stroke_terms(X[0]).C / T(C0);
+    if (effects.on(Effect::kChargeRetention)) X[2] = T(v[0]) * MT.mdl.stroke_terms(X[0]).C / T(C0);
   }
   auto current = [&](std::size_t k) {
     const double vdot = k == 0 ? 0.0 : (v[k] - v[k - 1]) / (t[k] - t[k - 1]);
@@ -304,13 +303,29 @@ AugTrajectory<T> simulate_augmented_n(const model::ModelParamsT<T>& params,
       }
       const double qn = value_of(X[0]);
       if (mode == Mode::kRest) {
-        if (qn <= 0.0) { X[0] = T(0); X[1] = T(0); X[4] = w_start; } else { mode = Mode::kFree; }
+        if (qn <= 0.0) {
+          X[0] = T(0);
+          X[1] = T(0);
+          X[4] = w_start;
+        } else {
+          mode = Mode::kFree;
+        }
       } else if (mode == Mode::kFull) {
-        if (qn >= q_max) { X[0] = q_max_T; X[1] = T(0); X[4] = w_start; } else { mode = Mode::kFree; }
+        if (qn >= q_max) {
+          X[0] = q_max_T;
+          X[1] = T(0);
+          X[4] = w_start;
+        } else {
+          mode = Mode::kFree;
+        }
       } else if (qn < 0.0) {
-        X[0] = T(0); X[1] = T(0); mode = Mode::kRest;
+        X[0] = T(0);
+        X[1] = T(0);
+        mode = Mode::kRest;
       } else if (qn > q_max) {
-        X[0] = q_max_T; X[1] = T(0); mode = Mode::kFull;
+        X[0] = q_max_T;
+        X[1] = T(0);
+        mode = Mode::kFull;
       }
     }
     store(k + 1);

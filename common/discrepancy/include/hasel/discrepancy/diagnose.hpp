@@ -5,10 +5,9 @@
 
 #include <functional>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "hasel/discrepancy/augmented.hpp"
 #include "hasel/discrepancy/effects.hpp"
@@ -25,21 +24,21 @@ struct DiagnoseOptions {
   std::vector<Effect> candidates;              ///< empty: the whole catalogue
   int max_rounds = 2;                          ///< a second round looks for a second effect
   AugOptions integrator;
-  FitRateOptions fit_rate;      ///< the rate the records are fitted at (auto by default)
+  FitRateOptions fit_rate;  ///< the rate the records are fitted at (auto by default)
   int max_iterations = 40;
-  int optimise_starts = 2;      ///< best screened starts that are optimised (finalists)
-  int screen_iterations = 6;    ///< first pass: iterations from the best start, every candidate
-  int finalists = 3;            ///< candidates optimised fully (best first-pass scores)
-  int num_threads = 2;          ///< candidates fitted in parallel
-  double decisive = 10.0;       ///< score improvement over the baseline to call evidence decisive
-  double margin = 10.0;         ///< and over the runner-up (also >= 10 % of the best's excess chi2)
+  int optimise_starts = 2;    ///< best screened starts that are optimised (finalists)
+  int screen_iterations = 6;  ///< first pass: iterations from the best start, every candidate
+  int finalists = 3;          ///< candidates optimised fully (best first-pass scores)
+  int num_threads = 2;        ///< candidates fitted in parallel
+  double decisive = 10.0;     ///< score improvement over the baseline to call evidence decisive
+  double margin = 10.0;       ///< and over the runner-up (also >= 10 % of the best's excess chi2)
   /// Every channel votes (stages::channel_vote): of two finalists that explain the same channel,
   /// the channel where one's signature is absent decides between them.
   bool channel_vote = true;
-  double vote_share = 0.3;      ///< share of a channel's excess that counts as explaining it
-  double explained = 0.8;       ///< fraction of the excess chi-square the effect must remove
-  double noise_tolerance = 0.1; ///< chi2_red <= 1 + max(this, 5 sqrt(2/n)): consistent with noise
-  double ljung_box_z = 4.0;     ///< and the Ljung-Box statistic below this many sigmas
+  double vote_share = 0.3;       ///< share of a channel's excess that counts as explaining it
+  double explained = 0.8;        ///< fraction of the excess chi-square the effect must remove
+  double noise_tolerance = 0.1;  ///< chi2_red <= 1 + max(this, 5 sqrt(2/n)): consistent with noise
+  double ljung_box_z = 4.0;      ///< and the Ljung-Box statistic below this many sigmas
   double ljung_box_min_rho = 0.03;  ///< (or the rms autocorrelation of lags 1..20 below this)
   /// and no structure the residual tests find: correlation with V or dV/dt (z = |corr| sqrt n
   /// above `corr_z` and |corr| above `corr_min`), drift in holds (hold_drift_z above `drift_z`
@@ -85,27 +84,29 @@ struct RegimeStats {
   std::string regime;
   std::size_t n = 0;
   double rms_q = 0, mean_q = 0, rms_i = 0, mean_i = 0;  ///< SI
-  double rms_q_sigma = 0, rms_i_sigma = 0;               ///< in noise sigmas
+  double rms_q_sigma = 0, rms_i_sigma = 0;              ///< in noise sigmas
 };
 
 struct ResidualTests {
-  double ljung_box_Q = 0;  int ljung_box_lags = 20;  double ljung_box_z = 0;
-  double ljung_box_rho_rms = 0;                 ///< rms autocorrelation over the lags
-  double corr_V = 0, corr_dVdt = 0;             ///< lag-0 correlation of the q residual
-  double corr_V_max = 0, corr_dVdt_max = 0;     ///< max |corr| over +-0.2 s
+  double ljung_box_Q = 0;
+  int ljung_box_lags = 20;
+  double ljung_box_z = 0;
+  double ljung_box_rho_rms = 0;              ///< rms autocorrelation over the lags
+  double corr_V = 0, corr_dVdt = 0;          ///< lag-0 correlation of the q residual
+  double corr_V_max = 0, corr_dVdt_max = 0;  ///< max |corr| over +-0.2 s
   double lag_V_s = 0, lag_dVdt_s = 0;
-  double hold_drift_m_per_s = 0;                ///< mean |slope| of the residual in holds
-  double hold_drift_sigma = 0;                  ///< drift over a hold in noise sigmas (mean)
-  double hold_drift_z = 0;                      ///< (sum of squared slope z-scores - H)/sqrt(2H)
-  double loop_area = 0;                         ///< closed integral of r_q dV / (range r range V)
-  double loop_area_z = 0;                       ///< |closed integral| / its white-noise sd
-  double corr_V_z = 0, corr_dVdt_z = 0;         ///< |max corr| sqrt(n): sigmas of the null
-  double corr_i_V = 0;                          ///< current residual vs V
+  double hold_drift_m_per_s = 0;         ///< mean |slope| of the residual in holds
+  double hold_drift_sigma = 0;           ///< drift over a hold in noise sigmas (mean)
+  double hold_drift_z = 0;               ///< (sum of squared slope z-scores - H)/sqrt(2H)
+  double loop_area = 0;                  ///< closed integral of r_q dV / (range r range V)
+  double loop_area_z = 0;                ///< |closed integral| / its white-noise sd
+  double corr_V_z = 0, corr_dVdt_z = 0;  ///< |max corr| sqrt(n): sigmas of the null
+  double corr_i_V = 0;                   ///< current residual vs V
 };
 
 struct ChannelFit {
-  double fit_q = 0, fit_i = 0;                  ///< fit %
-  double ceiling_q = 0, ceiling_i = 0;          ///< fit % the noise alone allows
+  double fit_q = 0, fit_i = 0;          ///< fit %
+  double ceiling_q = 0, ceiling_i = 0;  ///< fit % the noise alone allows
   double chi2_q = 0, chi2_i = 0;
   std::size_t n_q = 0, n_i = 0;
 };
@@ -117,11 +118,11 @@ struct ExperimentReport {
   double masked_fraction = 0;                  ///< samples masked by the rate validation
   std::vector<std::string> noise_failures;     ///< which noise-consistency tests failed
   double sigma_q = 0, sigma_i = 0;
-  double resolution_q = 0, resolution_i = 0;   ///< quantisation step found in the data (0: none)
+  double resolution_q = 0, resolution_i = 0;  ///< quantisation step found in the data (0: none)
   ChannelFit nominal, augmented;
-  std::vector<RegimeStats> regimes;  ///< of the nominal residual
+  std::vector<RegimeStats> regimes;        ///< of the nominal residual
   std::vector<LoadSegment> load_segments;  ///< one per constant-load interval (with load events)
-  ResidualTests tests;               ///< of the nominal residual
+  ResidualTests tests;                     ///< of the nominal residual
   bool consistent_with_noise = false;
   // Series for plots.
   std::vector<double> t, v, q, i, q_nom, i_nom, q_aug, i_aug;
@@ -137,7 +138,7 @@ struct CandidateResult {
   std::string effect;
   int round = 1;
   std::vector<ParamValue> params;
-  int k = 0;                         ///< free parameters
+  int k = 0;  ///< free parameters
   double chi2_fit = 0, chi2_holdout = 0;
   double aic = 0, bic = 0, score = 0;  ///< score = BIC(fit) + chi2(holdout)
   double delta_score = 0;              ///< baseline score - score (positive: better)
@@ -149,19 +150,19 @@ struct CandidateResult {
   double contribution_q_sigma = 0, contribution_i_sigma = 0;
   std::vector<std::string> notes;
   double seconds = 0;
-  bool finalist = true;                ///< fully optimised (false: first pass only)
+  bool finalist = true;  ///< fully optimised (false: first pass only)
   int iterations = 0;
   EffectParams fitted;
   model::ModelParams nominal_params;
 };
 
 struct Diagnosis {
-  std::string verdict;                 ///< no_discrepancy | named | ambiguous | unexplained
-  std::vector<std::string> effects;    ///< named effects (in round order)
-  std::vector<std::string> top;        ///< top candidates (ambiguous)
-  std::string suggestion;              ///< experiment that tells them apart / where it sits
+  std::string verdict;               ///< no_discrepancy | named | ambiguous | unexplained
+  std::vector<std::string> effects;  ///< named effects (in round order)
+  std::vector<std::string> top;      ///< top candidates (ambiguous)
+  std::string suggestion;            ///< experiment that tells them apart / where it sits
   EffectParams effect_params, effect_sigma;
-  model::ModelParams nominal_params;   ///< (refitted when refit_nominal is set)
+  model::ModelParams nominal_params;        ///< (refitted when refit_nominal is set)
   std::vector<CandidateResult> candidates;  ///< every round's evidence table
   std::vector<ExperimentReport> experiments;
   double baseline_chi2_fit = 0, baseline_chi2_holdout = 0, baseline_score = 0;
@@ -171,7 +172,8 @@ struct Diagnosis {
 };
 
 /// Runs the whole workflow. The nominal model's own `effects` are the baseline.
-Diagnosis diagnose(const model::ModelFile& nominal, const std::vector<identify::PreparedExperiment>& fit,
+Diagnosis diagnose(const model::ModelFile& nominal,
+                   const std::vector<identify::PreparedExperiment>& fit,
                    const std::vector<identify::PreparedExperiment>& holdout,
                    const DiagnoseOptions& opt = {});
 
@@ -191,7 +193,8 @@ ResidualTests residual_tests(const std::vector<double>& t, const std::vector<dou
 /// Regime of each sample: 0 rest, 1 rising, 2 falling, 3 holding, 4 zero after actuation,
 /// 5 load_change (the `load_window_s` after each load event, whatever the voltage does).
 std::vector<int> segment_regimes(const std::vector<double>& t, const std::vector<double>& v,
-                                 const std::vector<LoadEvent>& loads = {}, double load_window_s = 1.0);
+                                 const std::vector<LoadEvent>& loads = {},
+                                 double load_window_s = 1.0);
 
 /// Frequency content of the voltage around each sample: 0 none (V flat over the window, or
 /// moving by less than 2 % of full scale rms), 1 low, 2 high (the effective frequency

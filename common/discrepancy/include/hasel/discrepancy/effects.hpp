@@ -30,9 +30,9 @@ using model::kNumEffects;
 
 struct EffectParamInfo {
   EffectParamId id;
-  std::string name;   ///< key in the model file, with unit
+  std::string name;  ///< key in the model file, with unit
   double lower, upper;
-  double scale;       ///< typical size (optimiser scaling)
+  double scale;                ///< typical size (optimiser scaling)
   std::vector<double> starts;  ///< multi-start values
   /// Engineering tolerance: a value within this of the nominal (neutral) value is not a
   /// discrepancy a user can act on (0: none; the contribution threshold decides).
@@ -49,9 +49,9 @@ struct EffectParamInfo {
 
 struct EffectInfo {
   Effect effect;
-  std::string name;          ///< "load_mass_error", ...
-  std::string equation;      ///< what it adds to eq. (14)
-  std::string signature;     ///< where its residual shows
+  std::string name;       ///< "load_mass_error", ...
+  std::string equation;   ///< what it adds to eq. (14)
+  std::string signature;  ///< where its residual shows
   std::vector<EffectParamInfo> params;
   int extra_states = 0;
 };

@@ -29,33 +29,34 @@
 namespace hasel::discrepancy {
 
 struct FitRateOptions {
-  double rate_Hz = 0.0;         ///< > 0: fit at most this rate (no validation); 0: auto; < 0: native
-  double min_rate_Hz = 50.0;    ///< auto never goes below this rate
-  std::size_t min_samples = 400;///< nor below this many samples
-  double mask_sigma = 0.25;     ///< decimation error masking a sample [noise sigmas]
-  double max_masked = 0.06;     ///< largest fraction of masked samples
-  double max_rms_sigma = 0.05;  ///< largest rms error on the unmasked samples [noise sigmas]
+  double rate_Hz = 0.0;       ///< > 0: fit at most this rate (no validation); 0: auto; < 0: native
+  double min_rate_Hz = 50.0;  ///< auto never goes below this rate
+  std::size_t min_samples = 400;  ///< nor below this many samples
+  double mask_sigma = 0.25;       ///< decimation error masking a sample [noise sigmas]
+  double max_masked = 0.06;       ///< largest fraction of masked samples
+  double max_rms_sigma = 0.05;    ///< largest rms error on the unmasked samples [noise sigmas]
 };
 
 struct FitRecord {
   std::string source;
   double mass_kg = 0, dt_s = 0, native_rate_Hz = 0;
   int factor = 1;
-  double curvature_weight = 0;       ///< w of the block-mean correction
+  double curvature_weight = 0;  ///< w of the block-mean correction
   std::vector<double> t, v, q, i;
   std::vector<std::uint8_t> q_valid, i_valid;
-  double sigma_q = 0, sigma_i = 0;   ///< noise at the fit rate
+  double sigma_q = 0, sigma_i = 0;                ///< noise at the fit rate
   double resolution_q_m = 0, resolution_i_A = 0;  ///< quantisation step of the data (0: none found)
-  double masked_fraction = 0;        ///< samples masked by the validation
+  double masked_fraction = 0;                     ///< samples masked by the validation
   double err_rms_q = 0, err_rms_i = 0;  ///< validation error on the unmasked samples [sigmas]
-  std::vector<LoadEvent> loads;      ///< load changes during the record (mass_kg at the start)
+  std::vector<LoadEvent> loads;         ///< load changes during the record (mass_kg at the start)
   std::size_t size() const { return t.size(); }
 };
 
 /// Measured-stroke prediction on the record's grid: Catmull-Rom delay by tau (when `delay`)
 /// and the block-mean correction of weight w.
 template <typename T>
-std::vector<T> measured_stroke(const std::vector<T>& q, bool delay, const T& tau, double dt, double w) {
+std::vector<T> measured_stroke(const std::vector<T>& q, bool delay, const T& tau, double dt,
+                               double w) {
   using identify::detail::value_of;
   const long n = static_cast<long>(q.size());
   std::vector<T> d(q);
@@ -75,7 +76,8 @@ std::vector<T> measured_stroke(const std::vector<T>& q, bool delay, const T& tau
       const T& P3 = at(a - 2);
       d[static_cast<std::size_t>(k)] =
           (T(2) * P1 + (P2 - P0) * s + (T(2) * P0 - T(5) * P1 + T(4) * P2 - P3) * s2 +
-           (T(3) * P1 - P0 - T(3) * P2 + P3) * s3) / T(2);
+           (T(3) * P1 - P0 - T(3) * P2 + P3) * s3) /
+          T(2);
     }
   }
   if (w == 0.0 || n < 3) return d;
@@ -95,9 +97,10 @@ std::vector<T> measured_stroke(const std::vector<T>& q, bool delay, const T& tau
 /// the current limit, whose current is algebraic in the state) is a point value at t_k and is
 /// replaced by the trapezoid mean of the interval.
 template <typename T>
-AugTrajectory<T> simulate_record(const model::ModelParamsT<T>& p, EffectParamsT<T> e, double mass_kg,
-                                 const std::vector<double>& t, const std::vector<double>& v, double dt,
-                                 double w, const AugOptions& integ, bool interval_current = false,
+AugTrajectory<T> simulate_record(const model::ModelParamsT<T>& p, EffectParamsT<T> e,
+                                 double mass_kg, const std::vector<double>& t,
+                                 const std::vector<double>& v, double dt, double w,
+                                 const AugOptions& integ, bool interval_current = false,
                                  const std::vector<LoadEvent>& loads = {}) {
   const bool delay = e.on(Effect::kSensorDelay);
   const T tau = e[EffectParamId::kDelay];

@@ -55,7 +55,7 @@ struct Chi2 {
 struct FitOut {
   std::vector<double> z, sigma;  ///< scaled values, SI standard errors
   Chi2 fit, hold;
-  double cost = INFINITY;        ///< chi2 on the fit data
+  double cost = INFINITY;  ///< chi2 on the fit data
   int iterations = 0;
 };
 
@@ -80,16 +80,19 @@ AugTrajectory<double> simulate(const Problem& P, const FitRecord& d, const doubl
 /// Chi-square (q and, with use_current, i) over a set of records; 1e300 when not finite.
 Chi2 chi2_of(const Problem& P, const std::vector<FitRecord>& set, const double* z);
 /// Chi-square of every start (one double simulation each), best first.
-std::vector<std::pair<double, std::size_t>> screen_starts(const Problem& P,
-                                                          const std::vector<std::vector<double>>& starts);
+std::vector<std::pair<double, std::size_t>> screen_starts(
+    const Problem& P, const std::vector<std::vector<double>>& starts);
 /// Bounded Levenberg-Marquardt from z (in place); returns chi2 at the end.
-double optimise(const Problem& P, std::vector<double>& z, int max_iterations, int threads, int* iterations);
+double optimise(const Problem& P, std::vector<double>& z, int max_iterations, int threads,
+                int* iterations);
 /// Chi-square on fit and held-out data and standard errors ((J^T J)^-1 scaled by max(1, chi2_red)).
 FitOut finish(const Problem& P, const std::vector<double>& z);
 /// Screen the starts, optimise the best `opt.optimise_starts`, finish.
-FitOut run_fit(const Problem& P, const std::vector<std::vector<double>>& starts, const DiagnoseOptions& opt);
+FitOut run_fit(const Problem& P, const std::vector<std::vector<double>>& starts,
+               const DiagnoseOptions& opt);
 /// The scaled vector of the free parameters' current values.
-std::vector<double> z_of(const std::vector<FreeP>& fp, const model::ModelParams& p, const EffectParams& e);
+std::vector<double> z_of(const std::vector<FreeP>& fp, const model::ModelParams& p,
+                         const EffectParams& e);
 /// The free parameters of one effect (bounds and scales of the catalogue).
 std::vector<FreeP> effect_free_params(Effect e);
 /// Runs fn(k) for k in [0, n) on `threads` threads.
@@ -102,17 +105,17 @@ bool noise_consistent(double chi2, std::size_t n, const DiagnoseOptions& opt);
 /// The problem of the nominal model: records at their fit rate, the refit parameters, the
 /// baseline fit and the sizes every later decision is measured against.
 struct Baseline {
-  Problem P;                        ///< base_p = the (refitted) baseline, fp = nominal_fp
-  std::vector<FreeP> nominal_fp;    ///< nominal parameters refitted with every candidate
-  std::vector<Effect> candidates;   ///< the options' list, or the whole catalogue
-  FitOut fit;                       ///< the baseline fit (z over nominal_fp)
-  model::ModelParams params;        ///< baseline nominal parameters
-  EffectParams effects;             ///< the model file's own effects
-  double lnn = 0;                   ///< ln(n_fit) of the BIC
-  double chi2_total = 0;            ///< fit + held out
-  double n_total = 0;               ///< samples, fit + held out
-  double excess_floor = 0;          ///< sqrt(2 n_total): the least excess chi2 to explain
-  double score = 0;                 ///< BIC(fit) + chi2(held out)
+  Problem P;                       ///< base_p = the (refitted) baseline, fp = nominal_fp
+  std::vector<FreeP> nominal_fp;   ///< nominal parameters refitted with every candidate
+  std::vector<Effect> candidates;  ///< the options' list, or the whole catalogue
+  FitOut fit;                      ///< the baseline fit (z over nominal_fp)
+  model::ModelParams params;       ///< baseline nominal parameters
+  EffectParams effects;            ///< the model file's own effects
+  double lnn = 0;                  ///< ln(n_fit) of the BIC
+  double chi2_total = 0;           ///< fit + held out
+  double n_total = 0;              ///< samples, fit + held out
+  double excess_floor = 0;         ///< sqrt(2 n_total): the least excess chi2 to explain
+  double score = 0;                ///< BIC(fit) + chi2(held out)
   /// What the sampling of the input alone leaves with the baseline model, per channel, fit and
   /// held out (input_sampling_floor): the remainder once named is measured against the noise
   /// plus this.
@@ -129,10 +132,11 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
 
 /// Nominal pass of one record: series, channel fits, regimes, bands, load segments, residual
 /// tests and the failed noise tests.
-ExperimentReport locate_record(const Problem& P, const FitRecord& d, bool holdout, const std::vector<double>& z,
-                               const DiagnoseOptions& opt);
+ExperimentReport locate_record(const Problem& P, const FitRecord& d, bool holdout,
+                               const std::vector<double>& z, const DiagnoseOptions& opt);
 /// The noise-consistency tests of one record that fail (chi2, ljung_box, corr_V, ...).
-std::vector<std::string> noise_failures(const ChannelFit& nominal, const ResidualTests& T, const DiagnoseOptions& opt);
+std::vector<std::string> noise_failures(const ChannelFit& nominal, const ResidualTests& T,
+                                        const DiagnoseOptions& opt);
 ChannelFit channel_fit(const FitRecord& d, const AugTrajectory<double>& tr, bool use_current);
 
 struct Location {
@@ -154,7 +158,7 @@ struct State {
   bool remainder_ok = true;    ///< what is left is consistent with the noise on every channel
   std::string remainder_why;   ///< the channels where it is not
   std::vector<Effect> named;
-  EffectParams sigma;          ///< standard errors of the named effects' parameters
+  EffectParams sigma;  ///< standard errors of the named effects' parameters
 };
 State initial_state(const Baseline& B);
 
@@ -167,7 +171,8 @@ double excess_of(const Chi2& fit, const Chi2& hold);
 double explained_fraction(double excess_before, double excess_after, double floor);
 /// The rms an effect's contribution must exceed on a channel: the largest of
 /// opt.min_contribution_sigma sigma, the resolution and the tolerance.
-double practical_threshold(double sigma, double resolution, double tolerance, const DiagnoseOptions& opt);
+double practical_threshold(double sigma, double resolution, double tolerance,
+                           const DiagnoseOptions& opt);
 /// The value at which an effect parameter has no effect (1 for the mass scale, else 0).
 double neutral_of(EffectParamId id);
 
@@ -188,10 +193,11 @@ struct Significance {
 struct Job;
 /// Significance of a fitted job's new effect.
 Significance significance(const Job& j, const DiagnoseOptions& opt);
-/// Every channel, fit and held out: chi2 - floor <= n (1 + max(opt.remainder_tolerance, 5 sqrt(2/n))),
-/// floor: what the input's sampling alone leaves (input_sampling_floor; 0: none).
-bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt, std::string* why,
-                          const Chi2& floor_fit = {}, const Chi2& floor_hold = {});
+/// Every channel, fit and held out: chi2 - floor <= n (1 + max(opt.remainder_tolerance, 5
+/// sqrt(2/n))), floor: what the input's sampling alone leaves (input_sampling_floor; 0: none).
+bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptions& opt,
+                          std::string* why, const Chi2& floor_fit = {},
+                          const Chi2& floor_hold = {});
 /// The chi-square the sampling of the input alone leaves, per channel, over a set of records:
 /// the model interpolates the measured V linearly between samples, the truth does not (its V
 /// kinks between the samples). Estimated from the same model driven by V re-interpolated from
@@ -200,7 +206,8 @@ bool remainder_consistent(const Chi2& fit, const Chi2& hold, const DiagnoseOptio
 Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, const double* z);
 /// Every channel of every record: excess rms over the noise (sigma sqrt(chi2/n - 1)) below the
 /// practical threshold of that channel.
-bool practically_clean(const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt);
+bool practically_clean(const std::vector<ExperimentReport>& experiments,
+                       const DiagnoseOptions& opt);
 
 // ---- screen.cpp --------------------------------------------------------------------------------
 
@@ -226,7 +233,8 @@ struct Round {
 
 /// The jobs of the candidates not yet in the model: the state's free parameters at their
 /// current values, the new effect's start grid.
-std::vector<Job> candidate_jobs(const Problem& P, const State& S, const std::vector<Effect>& candidates);
+std::vector<Job> candidate_jobs(const Problem& P, const State& S,
+                                const std::vector<Effect>& candidates);
 /// First pass (every job: best screened start, opt.screen_iterations) and the finalists.
 Round screen(int number, std::vector<Job> jobs, double lnn, const DiagnoseOptions& opt,
              const std::function<void(const Job&, const char*)>& report);
@@ -234,7 +242,8 @@ Round screen(int number, std::vector<Job> jobs, double lnn, const DiagnoseOption
 // ---- fit.cpp -----------------------------------------------------------------------------------
 
 /// The finalists optimised to convergence from their first-pass point and the next screened starts.
-void fit_finalists(Round& R, const DiagnoseOptions& opt, const std::function<void(const Job&, const char*)>& report);
+void fit_finalists(Round& R, const DiagnoseOptions& opt,
+                   const std::function<void(const Job&, const char*)>& report);
 
 // ---- decide.cpp --------------------------------------------------------------------------------
 
@@ -245,11 +254,11 @@ struct Decision {
   enum Action { kName, kAmbiguous, kStop } action = kStop;
   std::vector<CandidateResult> results;  ///< finalists first, by score
   bool decisive = false, margin_ok = false;
-  double total_explained = 0;            ///< of the best, against the baseline
+  double total_explained = 0;  ///< of the best, against the baseline
   std::string stop_reason;
-  bool insignificant = false;            ///< the best was decisive but does not matter
-  bool unidentifiable = false;           ///< the best was decisive but not determined
-  std::string vote;                      ///< the channel vote that ranked the top two, if any
+  bool insignificant = false;   ///< the best was decisive but does not matter
+  bool unidentifiable = false;  ///< the best was decisive but not determined
+  std::string vote;             ///< the channel vote that ranked the top two, if any
 };
 /// The channel vote between two candidates fitted on the same state S: per channel (q, i) the
 /// excess chi-square over the noise each removes. When both explain one channel (each at least
@@ -257,26 +266,28 @@ struct Decision {
 /// above opt.margin and opt.vote_share of that channel's excess), +1 (a) or -1 (b); 0 when no
 /// channel decides (or they are complementary: each preferred on its own channel). `why`: the
 /// sentence for the report.
-int channel_vote(const CandidateResult& a, const CandidateResult& b, const State& S, const DiagnoseOptions& opt,
-                 std::string* why = nullptr);
+int channel_vote(const CandidateResult& a, const CandidateResult& b, const State& S,
+                 const DiagnoseOptions& opt, std::string* why = nullptr);
 /// Ranks a round's evidence and decides: name the best, call it ambiguous, or stop. The best
 /// candidate is named only if `check` (its significance, called for it alone when it would be
 /// named or called ambiguous) passes; its notes go into the best result.
-Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, const Baseline& B,
-                         int round, const DiagnoseOptions& opt,
-                         const std::function<Significance(const CandidateResult&)>& check = nullptr);
+Decision rank_and_decide(
+    std::vector<CandidateResult> results, const State& S, const Baseline& B, int round,
+    const DiagnoseOptions& opt,
+    const std::function<Significance(const CandidateResult&)>& check = nullptr);
 
 /// The verdict after the rounds (fills D.verdict, notes, suggestion; resets S to the baseline
 /// when the named effects explain too little).
 /// `insignificant`: the last round's best candidate was decisive but did not matter.
-void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason, bool insignificant,
-              const DiagnoseOptions& opt, const Progress& say);
+void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason,
+              bool insignificant, const DiagnoseOptions& opt, const Progress& say);
 
 // ---- augment.cpp -------------------------------------------------------------------------------
 
 /// The state with the best candidate of `d` added (its parameters free from now on).
 State add_effect(const State& S, const CandidateResult& c);
 /// Augmented predictions and channel fits of every record (D.experiments).
-void augment_predictions(Diagnosis& D, const Baseline& B, const State& S, const DiagnoseOptions& opt);
+void augment_predictions(Diagnosis& D, const Baseline& B, const State& S,
+                         const DiagnoseOptions& opt);
 
 }  // namespace hasel::discrepancy::stages

@@ -63,8 +63,8 @@ struct PrepareOptions {
 struct PreparedExperiment {
   std::string source;
   double mass_kg = 0;
-  double dt_s = 0;                 ///< working sample interval
-  std::vector<double> t, v, q, i;  ///< working-rate samples (i offset-corrected)
+  double dt_s = 0;                        ///< working sample interval
+  std::vector<double> t, v, q, i;         ///< working-rate samples (i offset-corrected)
   std::vector<std::uint8_t> q_valid;      ///< laser sample usable
   std::vector<std::uint8_t> force_valid;  ///< usable for the force fit (window clean, no contact)
   std::vector<double> qdot, qddot;        ///< Savitzky-Golay derivatives (0 where unusable)
@@ -74,8 +74,8 @@ struct PreparedExperiment {
   std::vector<double> Q_int;
   /// Baseline of q at the rest samples (voltage ~0 and settled): a line d0 + d1 (t - t[0])
   /// fitted by least squares (the rate only when the rest samples span at least half the
-  /// record; else the offset alone). Reported, and the output error's drift term starts from it; the
-  /// force fit uses q - baseline (the geometry sees the actuator's stroke, not the sensor's).
+  /// record; else the offset alone). Reported, and the output error's drift term starts from it;
+  /// the force fit uses q - baseline (the geometry sees the actuator's stroke, not the sensor's).
   double baseline_offset_m = 0, baseline_rate_m_per_s = 0;
   std::size_t baseline_samples = 0;
   std::vector<double> q_force;  ///< q minus the baseline, for the force fit [m]
@@ -88,9 +88,9 @@ struct PreparedExperiment {
   /// the voltage monitor still measures what the actuator sees).
   double current_peak_A = 0;
   double current_limited_fraction = 0;
-  double sigma_q_m = 0;        ///< noise of q (MAD of second differences)
-  double sigma_i_A = 0;        ///< noise of i
-  double current_offset_A = 0; ///< subtracted from i (median at quiet samples)
+  double sigma_q_m = 0;         ///< noise of q (MAD of second differences)
+  double sigma_i_A = 0;         ///< noise of i
+  double current_offset_A = 0;  ///< subtracted from i (median at quiet samples)
   std::size_t native_samples = 0;
   std::size_t native_masked = 0;  ///< dropouts and outliers found at the native rate
   int decimation = 1;

@@ -41,11 +41,11 @@ enum class ChargeSource {
 };
 
 struct Progress {
-  std::string stage;   ///< "force" or "output-error"
-  int start = 0;       ///< multi-start index (0-based)
+  std::string stage;  ///< "force" or "output-error"
+  int start = 0;      ///< multi-start index (0-based)
   int starts = 1;
   int iteration = 0;
-  double cost = 0;     ///< Ceres cost (1/2 sum of squared weighted residuals)
+  double cost = 0;  ///< Ceres cost (1/2 sum of squared weighted residuals)
   double elapsed_s = 0;
 };
 
@@ -66,10 +66,10 @@ enum class PortMode {
 
 struct PortEstimate {
   bool fitted = false;
-  double g_eps_r = 0;        ///< product g eps_r from the current [-]
+  double g_eps_r = 0;  ///< product g eps_r from the current [-]
   double g_eps_r_sigma = 0;
-  double eps_r = 0;          ///< used by the mechanics
-  double gain = 1;           ///< monitor gain g (1 when assumed)
+  double eps_r = 0;  ///< used by the mechanics
+  double gain = 1;   ///< monitor gain g (1 when assumed)
   bool gain_assumed = true;
   double C_par_F = 0, C_par_sigma = 0;
   double G_leak_S = 0, G_leak_sigma = 0;
@@ -99,10 +99,10 @@ struct IdentifyOptions {
   int max_reductions = 10;
   bool force_stage = true;
   bool output_error_stage = true;
-  bool fit_current = false;         ///< output error also fits i (needs a trustworthy monitor)
+  bool fit_current = false;  ///< output error also fits i (needs a trustworthy monitor)
   ChargeSource charge = ChargeSource::kVoltage;
-  int starts = 6;                   ///< multi-start count of the first stage
-  double start_spread = 0.5;        ///< starts: free values times U(1 - s, 1 + s)
+  int starts = 6;             ///< multi-start count of the first stage
+  double start_spread = 0.5;  ///< starts: free values times U(1 - s, 1 + s)
   unsigned seed = 1;
   int max_iterations = 100;
   int num_threads = 2;
@@ -126,16 +126,16 @@ struct ParameterEstimate {
   bool free = false;
   double start = 0;
   double value = 0;
-  double sigma = 0;           ///< standard error (SI); inf when not identifiable; 0 when fixed
+  double sigma = 0;  ///< standard error (SI); inf when not identifiable; 0 when fixed
   bool identifiable = true;
   std::string note;
-  std::string fixed_reason;   ///< set when the reduction fixed it
+  std::string fixed_reason;  ///< set when the reduction fixed it
 };
 
 struct DriftEstimate {
-  double offset_m = 0, rate_m_per_s = 0;             ///< q_meas - q_model = d0 + d1 (t - t0)
+  double offset_m = 0, rate_m_per_s = 0;  ///< q_meas - q_model = d0 + d1 (t - t0)
   double offset_sigma = 0, rate_sigma = 0;
-  double rest_offset_m = 0, rest_rate_m_per_s = 0;   ///< prepare's estimate from rest samples
+  double rest_offset_m = 0, rest_rate_m_per_s = 0;  ///< prepare's estimate from rest samples
   bool fitted = false;
 };
 
@@ -143,11 +143,11 @@ struct ExperimentFit {
   std::string source;
   double mass_kg = 0;
   std::size_t samples = 0;
-  std::size_t masked = 0;     ///< working-rate samples with no usable q
-  double fit_force = 0;       ///< % (force fit, eq. 33 residual)
-  double fit_q = 0;           ///< % (output error, position)
-  double fit_i = 0;           ///< % (output error, current; with the port model if fitted)
-  double rms_q_m = 0;         ///< rms of q - qhat on valid samples
+  std::size_t masked = 0;  ///< working-rate samples with no usable q
+  double fit_force = 0;    ///< % (force fit, eq. 33 residual)
+  double fit_q = 0;        ///< % (output error, position)
+  double fit_i = 0;        ///< % (output error, current; with the port model if fitted)
+  double rms_q_m = 0;      ///< rms of q - qhat on valid samples
 };
 
 struct StageReport {
@@ -165,15 +165,15 @@ struct IdentifyResult {
   model::ModelParams params;                 ///< the estimate (fixed values unchanged)
   std::vector<ParameterEstimate> estimates;  ///< all kNumParams, in Param order
   std::vector<Param> free_ids;
-  Eigen::MatrixXd covariance;                ///< free x free, SI units
+  Eigen::MatrixXd covariance;  ///< free x free, SI units
   Eigen::MatrixXd correlation;
-  double chi2_reduced = 0;                   ///< of the final stage
-  double autocorrelation_time = 1;           ///< applied to the covariance
+  double chi2_reduced = 0;          ///< of the final stage
+  double autocorrelation_time = 1;  ///< applied to the covariance
   std::vector<ExperimentFit> fits;
-  std::vector<DriftEstimate> drifts;         ///< per experiment (output error)
+  std::vector<DriftEstimate> drifts;  ///< per experiment (output error)
   PortEstimate port;
   std::vector<std::string> active_constraints;  ///< bounds active at the optimum
-  std::vector<std::string> reductions;       ///< "fixed <name> at <value>: <reason>"
+  std::vector<std::string> reductions;          ///< "fixed <name> at <value>: <reason>"
   std::vector<std::pair<std::string, std::string>> correlated;  ///< |rho| > 0.9 pairs
   std::vector<double> correlated_rho;
   std::vector<StageReport> stages;

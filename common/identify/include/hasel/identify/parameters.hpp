@@ -17,9 +17,21 @@
 namespace hasel::identify {
 
 enum class Param : int {
-  kVPhi1 = 0, kVPhi0, kVTheta1, kVTheta0, kVLambda1, kVLambda0,
-  kHPhi1, kHPhi0, kHTheta1, kHTheta0, kHLambda1, kHLambda0,
-  kROhm, kAreaM2, kEpsR,
+  kVPhi1 = 0,
+  kVPhi0,
+  kVTheta1,
+  kVTheta0,
+  kVLambda1,
+  kVLambda0,
+  kHPhi1,
+  kHPhi0,
+  kHTheta1,
+  kHTheta0,
+  kHLambda1,
+  kHLambda0,
+  kROhm,
+  kAreaM2,
+  kEpsR,
 };
 constexpr int kNumParams = 15;
 constexpr int kNumCoefficients = 12;  ///< eq. (33): the first 12 of Param
@@ -36,21 +48,36 @@ const std::array<Param, kNumParams>& all_params();
 template <typename T>
 T& param_ref(model::ModelParamsT<T>& p, Param id) {
   switch (id) {
-    case Param::kVPhi1: return p.v.phi1_m_per_kg;
-    case Param::kVPhi0: return p.v.phi0_m;
-    case Param::kVTheta1: return p.v.theta1_N_per_m2;
-    case Param::kVTheta0: return p.v.theta0_N_per_m;
-    case Param::kVLambda1: return p.v.lambda1_Ns_per_m2;
-    case Param::kVLambda0: return p.v.lambda0_Ns_per_m;
-    case Param::kHPhi1: return p.h.phi1_m_per_kg;
-    case Param::kHPhi0: return p.h.phi0_m;
-    case Param::kHTheta1: return p.h.theta1_N_per_m2;
-    case Param::kHTheta0: return p.h.theta0_N_per_m;
-    case Param::kHLambda1: return p.h.lambda1_Ns_per_m2;
-    case Param::kHLambda0: return p.h.lambda0_Ns_per_m;
-    case Param::kROhm: return p.r_ohm;
-    case Param::kAreaM2: return p.A_m2;
-    case Param::kEpsR: return p.eps_r;
+    case Param::kVPhi1:
+      return p.v.phi1_m_per_kg;
+    case Param::kVPhi0:
+      return p.v.phi0_m;
+    case Param::kVTheta1:
+      return p.v.theta1_N_per_m2;
+    case Param::kVTheta0:
+      return p.v.theta0_N_per_m;
+    case Param::kVLambda1:
+      return p.v.lambda1_Ns_per_m2;
+    case Param::kVLambda0:
+      return p.v.lambda0_Ns_per_m;
+    case Param::kHPhi1:
+      return p.h.phi1_m_per_kg;
+    case Param::kHPhi0:
+      return p.h.phi0_m;
+    case Param::kHTheta1:
+      return p.h.theta1_N_per_m2;
+    case Param::kHTheta0:
+      return p.h.theta0_N_per_m;
+    case Param::kHLambda1:
+      return p.h.lambda1_Ns_per_m2;
+    case Param::kHLambda0:
+      return p.h.lambda0_Ns_per_m;
+    case Param::kROhm:
+      return p.r_ohm;
+    case Param::kAreaM2:
+      return p.A_m2;
+    case Param::kEpsR:
+      return p.eps_r;
   }
   return p.r_ohm;  // unreachable
 }
@@ -64,7 +91,7 @@ struct ParamSpec {
   bool free = false;
   double lower = -std::numeric_limits<double>::infinity();  ///< SI, inclusive
   double upper = std::numeric_limits<double>::infinity();
-  double typical = 1.0;  ///< scale used when the start value is (near) zero
+  double typical = 1.0;     ///< scale used when the start value is (near) zero
   bool user_bound = false;  ///< bounds set by the user (--bound), not the defaults
 };
 

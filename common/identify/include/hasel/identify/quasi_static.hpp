@@ -42,8 +42,8 @@
 namespace hasel::identify {
 
 struct QuasiStaticOptions {
-  int substeps = 2;          ///< SDIRK steps per sample interval (2: ~0.01 um at 500 Hz)
-  int max_newton = 12;       ///< Newton iterations per stage (double precision)
+  int substeps = 2;             ///< SDIRK steps per sample interval (2: ~0.01 um at 500 Hz)
+  int max_newton = 12;          ///< Newton iterations per stage (double precision)
   bool compute_current = true;  ///< false: leave i at 0 (saves one model evaluation a sample)
   /// The geometry parameters (A, L_p, L_e, w, t, N) carry no derivative: solve the geometry in
   /// double and lift it (fixed_geometry.hpp). Same values and derivatives, less Jet arithmetic.
@@ -81,8 +81,8 @@ model::StrokeTerms<T> qs_terms(const model::HaselModelT<T>& mdl, const T& q,
 }
 
 template <typename T>
-Mech<T> qs_rhs_terms(const model::HaselModelT<T>& mdl, const model::StrokeTerms<T>& s,
-                     const T& p, const T& V, const T& Vdot) {
+Mech<T> qs_rhs_terms(const model::HaselModelT<T>& mdl, const model::StrokeTerms<T>& s, const T& p,
+                     const T& V, const T& Vdot) {
   const T m = mdl.mass();
   Mech<T> o;
   o.qdot = p / m;
@@ -94,8 +94,8 @@ Mech<T> qs_rhs_terms(const model::HaselModelT<T>& mdl, const model::StrokeTerms<
 }
 
 template <typename T>
-Mech<T> qs_rhs(const model::HaselModelT<T>& mdl, const T& q, const T& p, const T& V,
-               const T& Vdot, const model::ModelParams* geom = nullptr, double* hint = nullptr) {
+Mech<T> qs_rhs(const model::HaselModelT<T>& mdl, const T& q, const T& p, const T& V, const T& Vdot,
+               const model::ModelParams* geom = nullptr, double* hint = nullptr) {
   return qs_rhs_terms(mdl, qs_terms(mdl, q, geom, hint), p, V, Vdot);
 }
 
@@ -219,10 +219,11 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
           GeometryPoint gp_tab;
           const bool use_table = opt.table && geom && opt.table->lookup(zq / pd.n_pouches, &gp_tab);
           tabulated = tabulated || use_table;
-          const auto fj = use_table
-                              ? detail::qs_rhs_terms(mj, stroke_terms_at(mj, J2(zq, 0), gp_tab),
-                                                     J2(zp, 1), J2(Vs), J2(slope))
-                              : detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope), geom, &hint_j);
+          const auto fj =
+              use_table
+                  ? detail::qs_rhs_terms(mj, stroke_terms_at(mj, J2(zq, 0), gp_tab), J2(zp, 1),
+                                         J2(Vs), J2(slope))
+                  : detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope), geom, &hint_j);
           const double gq = zq - bq - h * kGamma * fj.qdot.a;
           const double gp = zp - bp - h * kGamma * fj.pdot.a;
           Jm[0][0] = 1.0 - h * kGamma * fj.qdot.v[0];
@@ -241,7 +242,8 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
           if (std::abs(dq) <= 1e-15 + 1e-13 * std::abs(zq) &&
               std::abs(dp) <= 1e-15 * m + 1e-13 * std::abs(zp)) {
             // Refresh the Jacobian at the converged point: the T step below needs it exact.
-            const auto fe = detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope), geom, &hint_j);
+            const auto fe =
+                detail::qs_rhs(mj, J2(zq, 0), J2(zp, 1), J2(Vs), J2(slope), geom, &hint_j);
             Jm[0][0] = 1.0 - h * kGamma * fe.qdot.v[0];
             Jm[0][1] = -h * kGamma * fe.qdot.v[1];
             Jm[1][0] = -h * kGamma * fe.pdot.v[0];
@@ -294,13 +296,27 @@ QsTrajectory<T> simulate_quasi_static(const model::ModelParamsT<T>& params, doub
       // except the full-zip stroke which depends on the geometry).
       const double qn = detail::value_of(q);
       if (mode == Mode::kRest) {
-        if (qn <= 0.0) { q = T(0); p = T(0); } else { mode = Mode::kFree; }
+        if (qn <= 0.0) {
+          q = T(0);
+          p = T(0);
+        } else {
+          mode = Mode::kFree;
+        }
       } else if (mode == Mode::kFull) {
-        if (qn >= q_max) { q = q_max_T; p = T(0); } else { mode = Mode::kFree; }
+        if (qn >= q_max) {
+          q = q_max_T;
+          p = T(0);
+        } else {
+          mode = Mode::kFree;
+        }
       } else if (qn < 0.0) {
-        q = T(0); p = T(0); mode = Mode::kRest;
+        q = T(0);
+        p = T(0);
+        mode = Mode::kRest;
       } else if (qn > q_max) {
-        q = q_max_T; p = T(0); mode = Mode::kFull;
+        q = q_max_T;
+        p = T(0);
+        mode = Mode::kFull;
       }
     }
     out.q[k + 1] = q;

@@ -16,20 +16,20 @@ namespace hasel::identify {
 
 struct SyntheticOptions {
   double rate_Hz = 500.0;
-  double q_noise_m = 1e-6;    ///< laser noise (standard deviation)
-  double i_noise_A = 10e-6;   ///< current monitor noise: 0.5 % of a 2 mA full scale
+  double q_noise_m = 1e-6;   ///< laser noise (standard deviation)
+  double i_noise_A = 10e-6;  ///< current monitor noise: 0.5 % of a 2 mA full scale
   /// Voltage monitor noise. Default 0: the measured voltage is the simulation's input, so its
   /// noise acts as unmodelled process noise (errors in variables) that biases the estimates;
   /// 2 V rms already moves the damping coefficients by ~2-3 standard errors.
   double v_noise_V = 0.0;
-  double ramp_s = 0.03;       ///< rise/fall time of the voltage edges (amplifier slew)
+  double ramp_s = 0.03;  ///< rise/fall time of the voltage edges (amplifier slew)
   unsigned seed = 42;
 };
 
 /// One record: 0 V, ramp to `volts`, hold, back to 0, then a second level at 0.6 `volts`
 /// (two equilibria and four transients per record), 2 s. Meta carries load_mass_kg.
-io::Experiment synthetic_experiment(const model::ModelParams& truth, double mass_kg,
-                                    double volts, const SyntheticOptions& opt, std::mt19937& rng);
+io::Experiment synthetic_experiment(const model::ModelParams& truth, double mass_kg, double volts,
+                                    const SyntheticOptions& opt, std::mt19937& rng);
 
 /// The paper's design (Section IV-B): m = 150, 200, 250 g x V = 4, 5, 6 kV.
 std::vector<io::Experiment> paper_design(const model::ModelParams& truth,

@@ -102,7 +102,9 @@ class OutputChannel {
  public:
   OutputChannel(const fs::path& device, const ChannelConfig& c, int64_t min_raw, int64_t max_raw);
   int64_t raw_for_V(double volts) const;
-  double V_of_raw(int64_t raw) const { return (static_cast<double>(raw) + cal_.offset) * cal_.scale_mV * 1e-3; }
+  double V_of_raw(int64_t raw) const {
+    return (static_cast<double>(raw) + cal_.offset) * cal_.scale_mV * 1e-3;
+  }
   /// Writes the code for `volts` (non-finite -> the code of 0 V); returns the volts it stands for.
   double write_V(double volts) const;
   void write_raw(int64_t raw) const;

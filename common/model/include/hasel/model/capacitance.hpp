@@ -20,10 +20,10 @@ namespace hasel::model {
 
 template <typename T>
 struct PouchCapacitance {
-  T C;       ///< C_z + C_uz                                [F]
-  T C_z;     ///< zipped part, eq. (9)                      [F]
-  T C_uz;    ///< unzipped part, eq. (10)                   [F]
-  T dC_dq;   ///< dC/dq with q the pouch's stroke           [F/m]
+  T C;      ///< C_z + C_uz                                [F]
+  T C_z;    ///< zipped part, eq. (9)                      [F]
+  T C_uz;   ///< unzipped part, eq. (10)                   [F]
+  T dC_dq;  ///< dC/dq with q the pouch's stroke           [F/m]
 };
 
 namespace detail {

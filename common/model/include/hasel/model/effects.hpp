@@ -37,7 +37,8 @@
 //                        series with r_k across the electrodes, independent of the zipping (no
 //                        force on the front, unlike charge_retention): tau_k u_k dot = V - u_k,
 //                        i_meas += sum_k kappa_k C(0) (V - u_k) / tau_k (tau_1 <= 1 s <= tau_2);
-//                        storage kappa_k C(0) u_k^2 / 2, dissipation kappa_k C(0) (V - u_k)^2 / tau_k
+//                        storage kappa_k C(0) u_k^2 / 2, dissipation kappa_k C(0) (V - u_k)^2 /
+//                        tau_k
 #pragma once
 
 #include <cmath>
@@ -99,9 +100,8 @@ constexpr double kOffsetVoltage = 50.0;
 /// or at these values) give the nominal model.
 template <typename T>
 struct EffectParamsT {
-  T v[kNumEffectParams] = {T(1), T(0), T(0), T(0),   T(1), T(0),   T(0),
-                           T(1), T(0), T(1.0), T(0), T(1e-4), T(0), T(0),
-                           T(0), T(0), T(0.3), T(0), T(10.0)};
+  T v[kNumEffectParams] = {T(1), T(0),    T(0), T(0), T(1), T(0), T(0),   T(1), T(0),   T(1.0),
+                           T(0), T(1e-4), T(0), T(0), T(0), T(0), T(0.3), T(0), T(10.0)};
   T& operator[](EffectParamId id) { return v[static_cast<int>(id)]; }
   const T& operator[](EffectParamId id) const { return v[static_cast<int>(id)]; }
   unsigned active = 0;

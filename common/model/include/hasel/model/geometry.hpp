@@ -58,17 +58,17 @@ auto scalar_value(const J& x) -> decltype(x.a) {
 /// Geometry of one pouch at one stroke, with first derivatives with respect to that stroke.
 template <typename T>
 struct PouchGeometry {
-  T w;       ///< internal coordinate: l_v - l_h (diamond), alpha (arc)   [m] / [rad]
-  T s;       ///< unzipped film length L_p - l_e                           [m]
-  T l_e;     ///< zipped electrode length                                  [m]
-  T l_v;     ///< vertical diagonal of the diamond (arc: the chord)        [m]
-  T l_h;     ///< horizontal diagonal of the diamond (arc: lens thickness) [m]
-  T sin_a;   ///< sine of the film's angle to the chord at the zipping front [-]
-  T dle_dq;  ///< dl_e/dq                                                  [-]
-  T dlv_dq;  ///< dl_v/dq                                                  [-]
-  T dlh_dq;  ///< dl_h/dq                                                  [-]
+  T w;         ///< internal coordinate: l_v - l_h (diamond), alpha (arc)   [m] / [rad]
+  T s;         ///< unzipped film length L_p - l_e                           [m]
+  T l_e;       ///< zipped electrode length                                  [m]
+  T l_v;       ///< vertical diagonal of the diamond (arc: the chord)        [m]
+  T l_h;       ///< horizontal diagonal of the diamond (arc: lens thickness) [m]
+  T sin_a;     ///< sine of the film's angle to the chord at the zipping front [-]
+  T dle_dq;    ///< dl_e/dq                                                  [-]
+  T dlv_dq;    ///< dl_v/dq                                                  [-]
+  T dlh_dq;    ///< dl_h/dq                                                  [-]
   T dsina_dq;  ///< d sin_a / dq                                           [1/m]
-  T dq_dw;   ///< dq/dw (diamond: always negative; arc: always positive)
+  T dq_dw;     ///< dq/dw (diamond: always negative; arc: always positive)
 };
 
 namespace detail {
@@ -158,11 +158,17 @@ inline double arc_alpha_of_s(double A, double s) {
   for (int it = 0; it < 200; ++it) {
     arc_area_factor(a, &f, &df);
     const double r = f - target;
-    if (r < 0) lo = a; else hi = a;
+    if (r < 0)
+      lo = a;
+    else
+      hi = a;
     if (std::abs(r) <= 1e-16 * target) break;
     double next = df > 0 ? a - r / df : 0.5 * (lo + hi);
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    if (std::abs(next - a) <= 1e-16) { a = next; break; }
+    if (std::abs(next - a) <= 1e-16) {
+      a = next;
+      break;
+    }
     a = next;
   }
   return a;
@@ -259,15 +265,24 @@ inline double solve_w_for_stroke(const ModelParamsT<double>& p, double q, double
   for (int it = 0; it < 200; ++it) {
     const auto g = detail::from_w(p, w, L_v);
     const double r = g.q - q;
-    if ((r > 0) != arc) lo = w; else hi = w;
+    if ((r > 0) != arc)
+      lo = w;
+    else
+      hi = w;
     if (std::abs(r) <= 1e-15 * scale) break;
     double next = w - r / g.dq_dw;
     if (!(next > lo && next < hi)) {
-      if (std::isfinite(lo) && std::isfinite(hi)) next = 0.5 * (lo + hi);
-      else if (std::isfinite(lo)) next = w + std::max(w - lo, 1e-3 * scale);  // expand upward
-      else next = w - std::max(hi - w, 1e-3 * scale);                          // expand downward
+      if (std::isfinite(lo) && std::isfinite(hi))
+        next = 0.5 * (lo + hi);
+      else if (std::isfinite(lo))
+        next = w + std::max(w - lo, 1e-3 * scale);  // expand upward
+      else
+        next = w - std::max(hi - w, 1e-3 * scale);  // expand downward
     }
-    if (std::abs(next - w) <= 1e-16 * (arc ? 1.0 : scale)) { w = next; break; }
+    if (std::abs(next - w) <= 1e-16 * (arc ? 1.0 : scale)) {
+      w = next;
+      break;
+    }
     w = next;
   }
   return w;

@@ -99,8 +99,7 @@ class HaselModelT {
   /// H(x), eq. (12).
   T hamiltonian(const StateT<T>& x) const { return hamiltonian(x, stroke_terms(x.q)); }
   T hamiltonian(const StateT<T>& x, const StrokeTerms<T>& s) const {
-    return s.H_s + x.Q * x.Q / (T(2) * s.C) + x.p * x.p / (T(2) * m_) +
-           m_ * p_.g_m_per_s2 * x.q;
+    return s.H_s + x.Q * x.Q / (T(2) * s.C) + x.p * x.p / (T(2) * m_) + m_ * p_.g_m_per_s2 * x.q;
   }
 
   /// dH/dx, eq. (13).

@@ -25,8 +25,8 @@ struct SpringDamperT {
   /// Applies f to every coefficient (used for scalar casts and value extraction).
   template <typename U, typename F>
   SpringDamperT<U> map(F f) const {
-    return {f(phi1_m_per_kg),  f(phi0_m),            f(theta1_N_per_m2),
-            f(theta0_N_per_m), f(lambda1_Ns_per_m2), f(lambda0_Ns_per_m)};
+    return {f(phi1_m_per_kg),     f(phi0_m),          f(theta1_N_per_m2), f(theta0_N_per_m),
+            f(lambda1_Ns_per_m2), f(lambda0_Ns_per_m)};
   }
 };
 
@@ -45,17 +45,17 @@ template <typename T>
 struct ModelParamsT {
   // Geometry (Table I; A is not published, see README "Parameter choices").
   GeometryKind kind{GeometryKind::kDiamond};  ///< cross-section (not a number: no scalar)
-  T L_p_m{0.012};        ///< pouch length
-  T L_e_m{0.006};        ///< electrode length (Table I's 0.06 m cannot fit a 0.012 m pouch)
-  T w_m{0.05};           ///< pouch and electrode width
-  T t_m{18e-6};          ///< dielectric film thickness
-  T A_m2{16e-6};         ///< cross-sectional area of the fluid (constant: incompressible)
+  T L_p_m{0.012};                             ///< pouch length
+  T L_e_m{0.006};  ///< electrode length (Table I's 0.06 m cannot fit a 0.012 m pouch)
+  T w_m{0.05};     ///< pouch and electrode width
+  T t_m{18e-6};    ///< dielectric film thickness
+  T A_m2{16e-6};   ///< cross-sectional area of the fluid (constant: incompressible)
   // Electrical.
-  T eps_r{2.2};          ///< relative permittivity of the film
+  T eps_r{2.2};  ///< relative permittivity of the film
   T eps_0_F_per_m{8.85e-12};
-  T r_ohm{8000};         ///< series resistance of the electrical port
+  T r_ohm{8000};  ///< series resistance of the electrical port
   // Stack and environment.
-  T n_pouches{5};        ///< pouches in series (a real number so A-D can pass through)
+  T n_pouches{5};  ///< pouches in series (a real number so A-D can pass through)
   T g_m_per_s2{9.81};
   // Spring-damper pairs, vertical and horizontal (Fig. 3).
   SpringDamperT<T> v{};

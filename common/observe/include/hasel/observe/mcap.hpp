@@ -28,12 +28,14 @@ nlohmann::json json_schema(const recording::TopicSchema& schema);
 
 class McapWriter {
  public:
-  McapWriter(const std::string& path, McapCompression compression, std::size_t chunk_bytes = 1 << 20);
+  McapWriter(const std::string& path, McapCompression compression,
+             std::size_t chunk_bytes = 1 << 20);
   ~McapWriter();
   McapWriter(const McapWriter&) = delete;
   McapWriter& operator=(const McapWriter&) = delete;
 
-  uint16_t add_schema(const std::string& name, const std::string& encoding, const std::string& data);
+  uint16_t add_schema(const std::string& name, const std::string& encoding,
+                      const std::string& data);
   uint16_t add_channel(uint16_t schema_id, const std::string& topic, const std::string& encoding,
                        const std::map<std::string, std::string>& metadata);
   void write_message(uint16_t channel, uint32_t sequence, uint64_t log_time_ns,

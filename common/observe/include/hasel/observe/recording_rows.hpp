@@ -11,10 +11,10 @@
 namespace hasel::observe {
 
 struct RecordedSample {
-  std::size_t topic = 0;     // index in dds::kAllTopics
-  int64_t rx_time_ns = 0;    // when the recorder received it (its CLOCK_REALTIME)
+  std::size_t topic = 0;   // index in dds::kAllTopics
+  int64_t rx_time_ns = 0;  // when the recorder received it (its CLOCK_REALTIME)
   int64_t sample_time_ns = 0;
-  std::string partition;     // "" = default partition
+  std::string partition;             // "" = default partition
   std::vector<unsigned char> bytes;  // the hasel_<Type>
 };
 

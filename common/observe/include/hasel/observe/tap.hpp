@@ -44,8 +44,8 @@ struct TapOptions {
 dds::DomainParticipant make_observer_participant(const TapOptions& options);
 
 struct TapSample {
-  std::size_t topic;          // index in dds::kAllTopics
-  const void* data;           // the hasel_<Type>
+  std::size_t topic;  // index in dds::kAllTopics
+  const void* data;   // the hasel_<Type>
   int64_t source_timestamp_ns;
   int64_t publication_handle;  // identifies the writer
   const std::string& partition;

@@ -15,7 +15,7 @@
 namespace hasel::plot {
 
 struct ModelCurves {
-  std::string name;  // "nominal", "augmented", "identified", ...
+  std::string name;          // "nominal", "augmented", "identified", ...
   std::vector<double> q, i;  // same length as ComparisonData::t (empty: not shown)
 };
 

@@ -35,9 +35,9 @@ struct Series {
   std::string label{};
   std::vector<double> x{}, y{};
   std::string color{};  // "#RRGGBB"; "" = next palette colour
-  double width = 1.5;  // line width [pt]
-  int dash = 0;        // 0 solid, 1 dashed, 2 dotted, 3 dash-dot
-  bool points = false; // markers (with a line through them)
+  double width = 1.5;   // line width [pt]
+  int dash = 0;         // 0 solid, 1 dashed, 2 dotted, 3 dash-dot
+  bool points = false;  // markers (with a line through them)
 };
 
 struct Panel {
@@ -48,7 +48,7 @@ struct Panel {
   std::vector<std::string> notes{};  // text above the panel, right-aligned
   bool logy = false;
   std::optional<double> ymin{}, ymax{};
-  double weight = 1;   // relative height
+  double weight = 1;  // relative height
 };
 
 struct Figure {

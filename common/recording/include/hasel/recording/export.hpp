@@ -35,6 +35,7 @@ struct ExportResult {
 // Throws RecordingError naming the file on a missing/invalid recording, no Measurement
 // samples, an ambiguous actuator or partition, no voltage source, or (with `shadow`) no
 // shadow SimTruth.
-ExportResult export_experiment(const std::string& recording_path, const ExportOptions& options = {});
+ExportResult export_experiment(const std::string& recording_path,
+                               const ExportOptions& options = {});
 
 }  // namespace hasel::recording

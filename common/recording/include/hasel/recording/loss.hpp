@@ -27,30 +27,30 @@ namespace hasel::recording {
 
 struct StreamStats {
   std::string topic;
-  int64_t writer = 0;    // publication handle (or any writer identity)
-  std::string key;       // instance key, e.g. "actuator_id=3" or "service=controller-1"
+  int64_t writer = 0;  // publication handle (or any writer identity)
+  std::string key;     // instance key, e.g. "actuator_id=3" or "service=controller-1"
   uint64_t first_seq = 0;
-  uint64_t last_seq = 0;   // highest seq seen
+  uint64_t last_seq = 0;  // highest seq seen
   uint64_t received = 0;
-  uint64_t lost = 0;       // sum of gaps
-  uint64_t gaps = 0;       // number of gap events
-  uint64_t duplicates = 0; // seq <= last_seq, not a restart and not late
-  uint64_t restarts = 0;   // seq went back to 0: the writer started over
-  uint64_t late = 0;       // arrived after a later seq (out of order), then not lost
+  uint64_t lost = 0;        // sum of gaps
+  uint64_t gaps = 0;        // number of gap events
+  uint64_t duplicates = 0;  // seq <= last_seq, not a restart and not late
+  uint64_t restarts = 0;    // seq went back to 0: the writer started over
+  uint64_t late = 0;        // arrived after a later seq (out of order), then not lost
   uint64_t head() const { return first_seq; }  // samples before the first recorded one
 };
 
 class LossCounter {
  public:
   static constexpr size_t kLateWindow = 256;  ///< gap events remembered per stream
-  static constexpr uint64_t kEarlyWindow = 64;  ///< a seq this close below the newest is a late start, not a restart
+  static constexpr uint64_t kEarlyWindow =
+      64;  ///< a seq this close below the newest is a late start, not a restart
   // Records one sample; returns how many samples this one reveals as lost (0 if none).
-  uint64_t observe(const std::string& topic, int64_t writer, const std::string& key,
-                   uint64_t seq);
+  uint64_t observe(const std::string& topic, int64_t writer, const std::string& key, uint64_t seq);
 
   uint64_t total_received() const { return received_; }
   uint64_t total_lost() const { return lost_; }
-  uint64_t total_head() const;  // sum of head() over the streams
+  uint64_t total_head() const;               // sum of head() over the streams
   std::vector<StreamStats> streams() const;  // sorted by topic, key, writer
   // Multi-line table (one line per stream with loss, or all when all = true).
   std::string report(bool all = false) const;

@@ -33,8 +33,8 @@ struct RunConfigRow {
 };
 
 struct WriterOptions {
-  bool overwrite = false;      // replace an existing file (else: error naming it)
-  size_t batch_rows = 2000;    // flush_due() once this many rows are pending ...
+  bool overwrite = false;                      // replace an existing file (else: error naming it)
+  size_t batch_rows = 2000;                    // flush_due() once this many rows are pending ...
   std::chrono::milliseconds batch_period{50};  // ... or the oldest pending row is this old
 };
 
@@ -63,7 +63,8 @@ class RecordingWriter {
   void set_losses(std::vector<StreamStats> streams);
 
   size_t pending() const { return pending_.size() + pending_configs_.size(); }
-  bool flush_due(std::chrono::steady_clock::time_point now = std::chrono::steady_clock::now()) const;
+  bool flush_due(
+      std::chrono::steady_clock::time_point now = std::chrono::steady_clock::now()) const;
   // Writes everything pending in ONE transaction; returns the number of sample rows.
   size_t flush();
   // flush(), the (actuator_id, sample_time_ns) indexes, "clean_shutdown" meta, WAL checkpoint

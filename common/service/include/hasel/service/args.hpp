@@ -30,8 +30,8 @@ struct Options {
   std::optional<uint64_t> seed;  ///< used by the plant simulator only
 };
 
-/// Parses --config --domain --tag --actuator --actuator-count --mode --partition --seed --help. Returns
-/// nullopt after printing help (exit 0) ; exits with status 2 on a usage error.
+/// Parses --config --domain --tag --actuator --actuator-count --mode --partition --seed --help.
+/// Returns nullopt after printing help (exit 0) ; exits with status 2 on a usage error.
 std::optional<Options> parse_args(int argc, char** argv, const std::string& service,
                                   const std::string& description);
 
@@ -41,8 +41,8 @@ struct Common {
   std::string instance;  ///< instance_name(kind, actuators): Heartbeat / CycleDone key
   int domain = 0;
   std::string tag;
-  uint32_t actuator = 0;            ///< actuators.front()
-  std::vector<uint32_t> actuators;  ///< served by this process (one node each), ascending
+  uint32_t actuator = 0;                 ///< actuators.front()
+  std::vector<uint32_t> actuators;       ///< served by this process (one node each), ascending
   std::optional<uint32_t> cli_actuator;  ///< --actuator (then every service serves only it)
   Mode mode = Mode::kLockstep;
   std::string partition = "sim";

@@ -42,14 +42,16 @@ class Config {
   std::string string(const std::string& key, std::optional<std::string> def = std::nullopt) const;
   /// A file name, resolved relative to the config file's folder (absolute paths unchanged).
   std::string path(const std::string& key, std::optional<std::string> def = std::nullopt) const;
-  std::vector<std::string> strings(const std::string& key,
-                                   std::optional<std::vector<std::string>> def = std::nullopt) const;
+  std::vector<std::string> strings(
+      const std::string& key, std::optional<std::vector<std::string>> def = std::nullopt) const;
   /// Throws on a key not in `allowed` (catches typos such as "watchdog_period").
   void allow_only(const std::vector<std::string>& allowed) const;
 
   const nlohmann::json& raw() const { return j_; }
   const std::string& file() const { return file_; }
-  std::string key_name(const std::string& key) const { return prefix_.empty() ? key : prefix_ + "." + key; }
+  std::string key_name(const std::string& key) const {
+    return prefix_.empty() ? key : prefix_ + "." + key;
+  }
   [[noreturn]] void fail(const std::string& key, const std::string& problem) const {
     throw ConfigError(file_, key_name(key), problem);
   }

@@ -35,8 +35,8 @@ inline DeviceBackend device_backend(const Config& section, bool allow_shadow = f
   if (d == "dds") return DeviceBackend::kDds;
   if (d == "iio") return DeviceBackend::kIio;
   if (d == "shadow" && allow_shadow) return DeviceBackend::kShadow;
-  section.fail("device", std::string("expected \"dds\" or \"iio\"") + (allow_shadow ? " or \"shadow\"" : "") +
-                            ", got \"" + d + "\"");
+  section.fail("device", std::string("expected \"dds\" or \"iio\"") +
+                             (allow_shadow ? " or \"shadow\"" : "") + ", got \"" + d + "\"");
 }
 
 struct IioSettings {
@@ -86,7 +86,8 @@ inline IioSettings parse_iio(const Config& root) {
   out.adc.laser = detail::parse_channel(a.section("laser"), 0);
   out.adc.current = detail::parse_channel(a.section("current"), 1);
   out.adc.voltage = detail::parse_channel(a.section("voltage"), 2);
-  if (out.adc.laser.channel == out.adc.current.channel || out.adc.laser.channel == out.adc.voltage.channel ||
+  if (out.adc.laser.channel == out.adc.current.channel ||
+      out.adc.laser.channel == out.adc.voltage.channel ||
       out.adc.current.channel == out.adc.voltage.channel) {
     a.fail("laser", "laser, current and voltage need three different channels");
   }
@@ -123,8 +124,8 @@ bool wait_for_device(const DeviceConfig& c, const std::string& instance, double 
   if (sig.stop_requested()) return false;
   std::string m;
   for (const auto& f : missing) m += (m.empty() ? "" : ", ") + f.string();
-  throw iio::IioError("IIO device " + c.device.string() + " not ready after " + std::to_string(timeout_s) +
-                      " s: missing " + m);
+  throw iio::IioError("IIO device " + c.device.string() + " not ready after " +
+                      std::to_string(timeout_s) + " s: missing " + m);
 }
 
 }  // namespace hasel::service

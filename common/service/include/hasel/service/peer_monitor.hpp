@@ -43,9 +43,13 @@ class PeerMonitor {
 bool wait_until(const std::function<bool()>& ready, double timeout_s, const Signals& sig);
 
 template <typename T>
-uint32_t ep_matched(const dds::DataReader<T>& r) { return r.matched_writers(); }
+uint32_t ep_matched(const dds::DataReader<T>& r) {
+  return r.matched_writers();
+}
 template <typename T>
-uint32_t ep_matched(const dds::DataWriter<T>& w) { return w.matched_readers(); }
+uint32_t ep_matched(const dds::DataWriter<T>& w) {
+  return w.matched_readers();
+}
 
 /// Throws std::runtime_error("<what>: no matched <topic> ... after N s") on timeout.
 template <typename Endpoint>

@@ -1,9 +1,8 @@
 // The QoS of a data stream in each clock mode.
 #pragma once
 
-#include <string_view>
-
 #include <string>
+#include <string_view>
 
 #include "hasel/dds/dds.hpp"
 #include "hasel/service/args.hpp"

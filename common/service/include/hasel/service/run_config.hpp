@@ -6,9 +6,8 @@
 #pragma once
 
 #include <cstddef>
-#include <string>
-
 #include <nlohmann/json.hpp>
+#include <string>
 
 #include "hasel/dds/dds.hpp"
 

@@ -51,8 +51,9 @@ class Shell {
   template <typename T>
   void listen(dds::DataReader<T>& reader) {
     if (!c_.listener_dispatch) return attach(reader);
-    listened_.push_back({[&reader](std::function<void()> fn) { reader.on_data_available(std::move(fn)); },
-                         [&reader] { reader.remove_listener(); }});
+    listened_.push_back(
+        {[&reader](std::function<void()> fn) { reader.on_data_available(std::move(fn)); },
+         [&reader] { reader.remove_listener(); }});
   }
   /// Removes the listeners on destruction (declare it after every reader, writer and state the
   /// step uses, so it goes first when the scope unwinds).
@@ -84,7 +85,10 @@ class Shell {
   /// Makes the main thread's wait() return now (from a listener, say: "the run is complete").
   void wake() { wake_.trigger(); }
   /// Lockstep inactivity: an input arrived now.
-  void input_seen() { last_input_ = monotonic_ns(); seen_input_ = true; }
+  void input_seen() {
+    last_input_ = monotonic_ns();
+    seen_input_ = true;
+  }
   /// Throws PeerTimeout when no input came for peer_timeout_s (startup_timeout_s before the
   /// first one).
   void check_inactivity(const std::string& waiting_for) const;
@@ -115,8 +119,8 @@ class Shell {
   std::vector<Listened> listened_;
   std::mutex step_mu_;
   std::function<void()> step_;
-  bool dispatching_ = false;           // under step_mu_
-  std::exception_ptr step_error_;      // under step_mu_
+  bool dispatching_ = false;       // under step_mu_
+  std::exception_ptr step_error_;  // under step_mu_
 };
 
 }  // namespace hasel::service

@@ -56,8 +56,7 @@ PiecewiseLinear constant_input(double v_V, double duration_s);
 /// 0 V until t_on, then a jump to v_V held until duration.
 PiecewiseLinear step_input(double v_V, double t_on_s, double duration_s);
 /// Linear ramp from v0 to v1 over [t0, t0 + ramp], held after.
-PiecewiseLinear ramp_input(double v0_V, double v1_V, double t0_s, double ramp_s,
-                           double duration_s);
+PiecewiseLinear ramp_input(double v0_V, double v1_V, double t0_s, double ramp_s, double duration_s);
 /// offset + amplitude sin(2 pi f t) over [0, duration] (one analytic sine piece).
 PiecewiseLinear sine_input(double offset_V, double amplitude_V, double frequency_Hz,
                            double duration_s);

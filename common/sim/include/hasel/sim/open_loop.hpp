@@ -28,7 +28,7 @@ struct OpenLoopDemo {
   double mass_kg = 0.2;
   double step_V = 5000;
   double t_on_s = 0.1;
-  double step_hold_s = 3.0;   ///< the step lasts until t_on + hold
+  double step_hold_s = 3.0;  ///< the step lasts until t_on + hold
   double sine_offset_V = 3500;
   double sine_amplitude_V = 1500;
   double sine_frequency_Hz = 0.2;

@@ -86,9 +86,9 @@ const char* to_string(Contact c);
 
 struct ContactEvent {
   double t_s;
-  Contact contact;      ///< the stop involved
-  bool entering;        ///< true: impact / pinned; false: released
-  double impact_loss_J; ///< kinetic energy lost at an impact
+  Contact contact;       ///< the stop involved
+  bool entering;         ///< true: impact / pinned; false: released
+  double impact_loss_J;  ///< kinetic energy lost at an impact
 };
 
 struct EnergyAccount {
@@ -98,8 +98,9 @@ struct EnergyAccount {
   double impact_J = 0;       ///< kinetic energy removed at impacts with the stops
   double load_change_J = 0;  ///< jump of H when the load mass changes
   double abs_input_J = 0;    ///< int |V i| dt: the scale for energy-balance errors
-  double effect_dissipation_J = 0;  ///< dissipated in effect branches (leakage, r2, dashpot, friction, slip)
-  double threshold_work_J = 0;      ///< int (V_c^2 - S(V_c^2)) C'/2 qdot dt (zipping_threshold)
+  double effect_dissipation_J =
+      0;  ///< dissipated in effect branches (leakage, r2, dashpot, friction, slip)
+  double threshold_work_J = 0;  ///< int (V_c^2 - S(V_c^2)) C'/2 qdot dt (zipping_threshold)
 
   /// H(T) - H(0) predicted by the balance (eq. 15 plus the recorded jumps).
   double predicted_change_J() const {
@@ -146,7 +147,7 @@ class Simulator {
 
   double time() const;
   model::State state() const;
-  double voltage() const;  ///< input at the current time
+  double voltage() const;    ///< input at the current time
   double load_mass() const;  ///< the model's mass (s_m times the set load with load_mass_error)
   Contact contact() const;
   /// Charge delivered through the terminals since reset plus the initial Q (= Q without
@@ -177,14 +178,11 @@ struct LoadChange {
 std::vector<SimPoint> simulate(const model::ModelParams& params, double load_mass_kg,
                                const PiecewiseLinear& input, double duration_s,
                                double output_rate_Hz, const std::vector<LoadChange>& loads = {},
-                               const SimOptions& options = {},
-                               EnergyAccount* energy_out = nullptr);
+                               const SimOptions& options = {}, EnergyAccount* energy_out = nullptr);
 /// The same with effects (a model file's `effects`, see model::parse_effects).
 std::vector<SimPoint> simulate(const model::ModelParams& params, const model::EffectParams& effects,
-                               double load_mass_kg, const PiecewiseLinear& input,
-                               double duration_s, double output_rate_Hz,
-                               const std::vector<LoadChange>& loads = {},
-                               const SimOptions& options = {},
-                               EnergyAccount* energy_out = nullptr);
+                               double load_mass_kg, const PiecewiseLinear& input, double duration_s,
+                               double output_rate_Hz, const std::vector<LoadChange>& loads = {},
+                               const SimOptions& options = {}, EnergyAccount* energy_out = nullptr);
 
 }  // namespace hasel::sim
