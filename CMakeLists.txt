@@ -36,6 +36,10 @@ find_package(Threads REQUIRED)
 
 enable_testing()
 include(GoogleTest)
+# The tree stays formatted (tools/format.sh --check against .clang-format), checked as a test so
+# CI sees it; skipped (return code 2) without clang-format or outside a git checkout.
+add_test(NAME format_check COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/tools/format.sh --check)
+set_tests_properties(format_check PROPERTIES SKIP_RETURN_CODE 2 LABELS habits)
 
 # The source folder, so tests can find deploy/ files without copying them. Tools never use it:
 # they find their data relative to their own executable (common/deploy data_dir.hpp); in the

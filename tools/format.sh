@@ -8,6 +8,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 fmt=$(command -v clang-format-14 || command -v clang-format || true)
 [ -n "$fmt" ] || { echo "format.sh: clang-format not found (apt-get install clang-format)" >&2; exit 2; }
+git rev-parse --is-inside-work-tree >/dev/null 2>&1 ||
+  { echo "format.sh: not a git checkout (the files are listed with git ls-files)" >&2; exit 2; }
 mapfile -t files < <(git ls-files 'common/*' 'services/*' 'tools/*' 'tests/*' 'idl/*' | grep -E '\.(cpp|hpp|h)$')
 if [ "${1:-}" = "--check" ]; then
   bad=0

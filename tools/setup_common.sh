@@ -21,8 +21,9 @@ HASEL_PACKAGES=(
 # Test-only: validates the generated compose files without a Docker engine (tests/deploy).
 # Left out of the service image (deploy/docker/Dockerfile sets HASEL_IMAGE=1).
 # chromium: the dashboard's browser test (tests/observe, headless, driven by playwright-core).
+# clang-format: the format_check test (tools/format.sh --check).
 if [ -z "${HASEL_IMAGE:-}" ]; then
-  HASEL_PACKAGES+=(docker-compose chromium)
+  HASEL_PACKAGES+=(docker-compose chromium clang-format)
 fi
 
 hasel_install_packages() {
