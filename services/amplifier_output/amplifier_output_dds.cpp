@@ -6,6 +6,7 @@
 #include <exception>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <vector>
 
 #include "amplifier_output_node.hpp"
@@ -197,11 +198,13 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     for (const auto& st : status_out) st_w.write(st);
     status_out.clear();
   };
-  auto dispatch = sh.dispatch(step);
-  // A peer that died (the plant's heartbeat gone) or a failed step ends the loop too: the exit
-  // below still leaves the output at 0 V, then the error is rethrown after the summary.
+  // A peer that died (the plant's heartbeat gone) or a failed step, the first one included
+  // (dispatch() runs it), ends the loop too: the exit below still leaves the output at 0 V,
+  // then the error is rethrown after the summary.
+  std::optional<Shell::Dispatch> dispatch;
   std::exception_ptr ended_by;
   try {
+    dispatch.emplace(sh.dispatch(step));
     for (;;) {
       int64_t next_deadline = 0;
       {
@@ -220,7 +223,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   } catch (...) {
     ended_by = std::current_exception();
   }
-  { auto stopped = std::move(dispatch); }  // listeners off: the exit path owns the nodes
+  dispatch.reset();  // listeners off: the exit path owns the nodes
   // Watchdogs in force now tripped at the end of the commands (the run ended), not during it.
   uint64_t watchdog_at_exit = 0;
   for (const auto& node : nodes)

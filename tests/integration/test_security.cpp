@@ -14,7 +14,7 @@
 // happens without security.
 //
 // Domain ids 80 (two secured participants), 81 (the secured rig), 82 (the open rig) on the
-// wire; local ids 80-82 and 221 (the intruder's own); loopback, a tag per test and process.
+// wire; local ids 80-83 and 221 (the intruder's own); loopback, a tag per test and process.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -64,7 +64,13 @@ fs::path make_material(const std::string& name) {
   const fs::path dir =
       fs::temp_directory_path() / ("hasel_sec_" + name + "_" + std::to_string(getpid()));
   fs::remove_all(dir);
+  fs::remove_all(dir.string() + "-ca");
   EXPECT_EQ(run(kCli + " security init " + dir.string() + " --identity intruder >/dev/null"), 0);
+  // The CAs' private keys are not in the folder the services are given.
+  for (const char* key : {"identity_ca.key", "permissions_ca.key"}) {
+    EXPECT_FALSE(fs::exists(dir / key)) << key;
+    EXPECT_TRUE(fs::exists(dir.string() + "-ca/" + key)) << key;
+  }
   const fs::path r = dir / "rogue";
   fs::create_directories(r);
   fs::copy_file(dir / "intruder" / "cert.pem", r / "cert.pem");
@@ -88,7 +94,7 @@ fs::path make_material(const std::string& name) {
   EXPECT_EQ(
       run("openssl smime -sign -in " + (r / "permissions.xml").string() + " -text -out " +
           (r / "permissions.p7s").string() + " -signer " + (dir / "permissions_ca.pem").string() +
-          " -inkey " + (dir / "permissions_ca.key").string() + " 2>/dev/null"),
+          " -inkey " + (dir.string() + "-ca/permissions_ca.key") + " 2>/dev/null"),
       0);
   return dir;
 }
@@ -119,13 +125,16 @@ TEST(DdsSecurity, AuthenticatedPeersExchangeAndAnUnauthenticatedOneIsShutOut) {
   const std::string tag = "sec-peers-" + std::to_string(getpid());
   auto a = dds::make_loopback_participant(80, net(tag, dir, "controller"));
   auto b = dds::make_loopback_participant(81, net(tag, dir, "amplifier_output", 80));
+  // The unauthenticated writer and reader in two participants of their own (within one
+  // participant they would match each other locally, whatever security does on the wire).
   auto c = dds::make_loopback_participant(82, net(tag, dir, "", 80));
+  auto d = dds::make_loopback_participant(83, net(tag, dir, "", 80));
   const dds::Qos q = dds::qos_for(dds::Profile::kLockstep);
-  dds::Topic<msg::VoltageCommand> ta(a), tb(b), tc(c);
+  dds::Topic<msg::VoltageCommand> ta(a), tb(b), tc(c), td(d);
   dds::DataWriter<msg::VoltageCommand> wa(a, ta, q);
   dds::DataReader<msg::VoltageCommand> rb(b, tb, q);
   dds::DataWriter<msg::VoltageCommand> wc(c, tc, q);
-  dds::DataReader<msg::VoltageCommand> rc(c, tc, q);
+  dds::DataReader<msg::VoltageCommand> rc(d, td, q);
   ASSERT_TRUE(wa.wait_for_readers(1, std::chrono::seconds(30)))
       << "the secured peers did not match";
   std::vector<double> got;
@@ -143,8 +152,11 @@ TEST(DdsSecurity, AuthenticatedPeersExchangeAndAnUnauthenticatedOneIsShutOut) {
   EXPECT_GE(got.size(), 20u) << "secured samples lost";
   EXPECT_EQ(std::count(got.begin(), got.end(), 9999.0), 0)
       << "the unauthenticated writer's samples arrived";
-  EXPECT_EQ(wc.matched_readers(), 0u);
-  EXPECT_EQ(rc.take().size(), 0u) << "the unauthenticated reader received secured data";
+  // The open pair may match each other; neither may match a secured endpoint.
+  EXPECT_LE(wc.matched_readers(), 1u) << "the unauthenticated writer matched a secured reader";
+  size_t secured_seen = 0;
+  for (const auto& s : rc.take()) secured_seen += s.v_cmd_V != 9999.0 ? 1 : 0;
+  EXPECT_EQ(secured_seen, 0u) << "the unauthenticated reader received secured data";
   EXPECT_EQ(wa.matched_readers(), 1u) << "the unauthenticated reader matched the secured writer";
   fs::remove_all(dir);
 }

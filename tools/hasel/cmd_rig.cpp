@@ -196,6 +196,15 @@ void run_rig(const RigArgs& a) {
                              sensor_dev + "' / amplifier_output '" + amp_dev +
                              "': without a plant the devices must be real (device iio)");
   const bool hardware = !has_plant;
+  if (hardware) {
+    const char* sec = std::getenv("HASEL_SECURITY_DIR");
+    if (sec == nullptr || *sec == '\0')
+      std::printf(
+          "rig: warning: %s drives real devices without DDS Security (HASEL_SECURITY_DIR is "
+          "not set): any participant on the domain could command the amplifier; `hasel "
+          "security init DIR` and HASEL_SECURITY_DIR=DIR secure it (docs/safety.md)\n",
+          a.config.c_str());
+  }
   const std::string partition = cfg.value("partition", std::string("sim"));
   IioTree iio_tree;
   std::map<std::string, std::string> child_env;

@@ -1,9 +1,14 @@
 // `hasel security init DIR`: the DDS Security material of one rig, made with the openssl CLI.
 //
-//   DIR/identity_ca.pem, identity_ca.key        the identity CA (signs the identity certificates)
-//   DIR/permissions_ca.pem, permissions_ca.key  the permissions CA (signs governance and
+//   DIR/identity_ca.pem                         the identity CA (signs the identity certificates)
+//   DIR/permissions_ca.pem                      the permissions CA (signs governance and
 //                                               permissions; a CA of its own, since Cyclone 0.10
 //                                               lacks the chain-of-trust fix)
+//   CA/identity_ca.key, permissions_ca.key      the CAs' private keys, in a folder of their own
+//                                               (--ca-dir, default DIR-ca beside DIR): DIR is
+//                                               what the services are given (and compose mounts),
+//                                               so a process that reads DIR cannot sign itself
+//                                               a certificate or permissions
 //   DIR/governance.xml, governance.p7s          the domain rules (below), S/MIME-signed
 //   DIR/<identity>/cert.pem, key.pem            one identity per service and for the operator
 //   DIR/<identity>/permissions.xml, .p7s        what that identity may publish, S/MIME-signed
@@ -46,14 +51,19 @@ namespace tn = dds::topic_names;
 // Publish grants per identity (the subscribe grant is every topic for all).
 const std::map<std::string, std::vector<std::string_view>>& publish_rules() {
   static const std::map<std::string, std::vector<std::string_view>> r = {
-      {"reference_generator", {tn::kReference, tn::kCycleDone, tn::kHeartbeat}},
-      {"sensor_acquisition", {tn::kMeasurement, tn::kAdcFrame, tn::kCycleDone, tn::kHeartbeat}},
+      // Every service publishes its configuration once at start (RunConfig, common/service).
+      {"reference_generator", {tn::kReference, tn::kCycleDone, tn::kHeartbeat, tn::kRunConfig}},
+      {"sensor_acquisition",
+       {tn::kMeasurement, tn::kAdcFrame, tn::kCycleDone, tn::kHeartbeat, tn::kRunConfig}},
       {"controller",
-       {tn::kVoltageCommand, tn::kControllerStatus, tn::kCycleDone, tn::kHeartbeat, tn::kEStop}},
-      {"amplifier_output", {tn::kDacCommand, tn::kAmplifierStatus, tn::kCycleDone, tn::kHeartbeat}},
+       {tn::kVoltageCommand, tn::kControllerStatus, tn::kCycleDone, tn::kHeartbeat, tn::kEStop,
+        tn::kRunConfig}},
+      {"amplifier_output",
+       {tn::kDacCommand, tn::kAmplifierStatus, tn::kCycleDone, tn::kHeartbeat, tn::kRunConfig}},
       {"plant_simulator",
-       {tn::kAdcFrame, tn::kSimTruth, tn::kClockTick, tn::kLoadEvent, tn::kHeartbeat}},
-      {"recorder", {tn::kHeartbeat, tn::kRunConfig}},
+       {tn::kAdcFrame, tn::kSimTruth, tn::kClockTick, tn::kLoadEvent, tn::kHeartbeat,
+        tn::kRunConfig}},
+      {"recorder", {tn::kHeartbeat}},
       {"operator", {tn::kEStop, tn::kHeartbeat}},
   };
   return r;
@@ -151,23 +161,24 @@ std::string permissions_xml(const std::string& identity,
 }
 
 // A CA: self-signed EC certificate and its key.
-void make_ca(const fs::path& dir, const std::string& name, const std::string& cn) {
+void make_ca(const fs::path& dir, const fs::path& ca, const std::string& name,
+             const std::string& cn) {
   openssl(dir, "create the " + name,
           {"req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes",
            "-sha256", "-days", "3650", "-subj", "/O=hasel-rig/CN=" + cn, "-keyout",
-           (dir / (name + ".key")).string(), "-out", (dir / (name + ".pem")).string()});
-  chmod((dir / (name + ".key")).c_str(), 0600);
+           (ca / (name + ".key")).string(), "-out", (dir / (name + ".pem")).string()});
+  chmod((ca / (name + ".key")).c_str(), 0600);
 }
 
-void sign(const fs::path& dir, const fs::path& in, const fs::path& out) {
+void sign(const fs::path& dir, const fs::path& ca, const fs::path& in, const fs::path& out) {
   openssl(dir, "sign " + in.string(),
           {"smime", "-sign", "-in", in.string(), "-text", "-out", out.string(), "-signer",
-           (dir / "permissions_ca.pem").string(), "-inkey", (dir / "permissions_ca.key").string()});
+           (dir / "permissions_ca.pem").string(), "-inkey", (ca / "permissions_ca.key").string()});
 }
 
 // An identity: key, certificate signed by the identity CA, its permissions (given grants, or
 // none but subscribe when `publish` is empty), signed by the permissions CA.
-void make_identity(const fs::path& dir, const std::string& id,
+void make_identity(const fs::path& dir, const fs::path& ca, const std::string& id,
                    const std::vector<std::string_view>& publish) {
   const fs::path d = dir / id;
   fs::create_directories(d);
@@ -179,36 +190,43 @@ void make_identity(const fs::path& dir, const std::string& id,
   chmod((d / "key.pem").c_str(), 0600);
   openssl(dir, "sign the certificate of " + id,
           {"x509", "-req", "-in", (d / "cert.csr").string(), "-CA",
-           (dir / "identity_ca.pem").string(), "-CAkey", (dir / "identity_ca.key").string(),
+           (dir / "identity_ca.pem").string(), "-CAkey", (ca / "identity_ca.key").string(),
            "-CAcreateserial", "-sha256", "-days", "3650", "-out", (d / "cert.pem").string()});
   fs::remove(d / "cert.csr");
   write_file(d / "permissions.xml", permissions_xml(id, publish));
-  sign(dir, d / "permissions.xml", d / "permissions.p7s");
+  sign(dir, ca, d / "permissions.xml", d / "permissions.p7s");
 }
 
-void init(const fs::path& dir, bool force, const std::vector<std::string>& extra) {
+void init(const fs::path& dir, fs::path ca, bool force, const std::vector<std::string>& extra) {
+  if (ca.empty()) ca = fs::path(dir.lexically_normal().string() + "-ca");
+  if (fs::absolute(ca).lexically_normal() == fs::absolute(dir).lexically_normal())
+    throw std::runtime_error("--ca-dir " + ca.string() +
+                             ": the CA keys must not be in DIR (the services are given DIR)");
   if (fs::exists(dir / "identity_ca.pem") && !force) {
     throw std::runtime_error(
         dir.string() + ": already holds security material (identity_ca.pem); --force replaces it");
   }
   fs::create_directories(dir);
   chmod(dir.c_str(), 0700);
+  fs::create_directories(ca);
+  chmod(ca.c_str(), 0700);
   fs::remove(dir / "openssl.log");
-  make_ca(dir, "identity_ca", "hasel identity CA");
-  make_ca(dir, "permissions_ca", "hasel permissions CA");
+  make_ca(dir, ca, "identity_ca", "hasel identity CA");
+  make_ca(dir, ca, "permissions_ca", "hasel permissions CA");
   write_file(dir / "governance.xml", governance_xml());
-  sign(dir, dir / "governance.xml", dir / "governance.p7s");
-  for (const auto& [id, topics] : publish_rules()) make_identity(dir, id, topics);
+  sign(dir, ca, dir / "governance.xml", dir / "governance.p7s");
+  for (const auto& [id, topics] : publish_rules()) make_identity(dir, ca, id, topics);
   // Extra identities with a valid certificate and no publish grant (e.g. a monitor).
   for (const auto& id : extra) {
     if (publish_rules().count(id))
       throw std::runtime_error("--identity " + id + ": already a service identity");
-    make_identity(dir, id, {});
+    make_identity(dir, ca, id, {});
   }
   fs::remove(dir / "identity_ca.srl");
   std::cout << "security material in " << dir.string()
             << ": identity and permissions CAs, governance, "
-            << publish_rules().size() + extra.size() << " identities\n";
+            << publish_rules().size() + extra.size() << " identities; the CAs' private keys in "
+            << ca.string() << " (keep them off the rig)\n";
 }
 
 }  // namespace
@@ -221,10 +239,14 @@ void register_security(CLI::App& app) {
   auto dir = std::make_shared<std::string>();
   auto force = std::make_shared<bool>(false);
   auto extra = std::make_shared<std::vector<std::string>>();
+  auto ca = std::make_shared<std::string>();
   in->add_option("DIR", *dir, "folder for the material (created, mode 0700)")->required();
   in->add_flag("--force", *force, "replace existing material");
+  in->add_option(
+      "--ca-dir", *ca,
+      "folder for the CAs' private keys (created, mode 0700; default DIR-ca, beside DIR)");
   in->add_option("--identity", *extra, "an extra identity with a certificate but no publish grant");
-  in->callback([=] { init(fs::path(*dir), *force, *extra); });
+  in->callback([=] { init(fs::path(*dir), fs::path(*ca), *force, *extra); });
 }
 
 }  // namespace hasel::cli
