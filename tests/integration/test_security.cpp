@@ -393,7 +393,15 @@ void expect_unaffected(const Effect& e, double v_plateau, const std::string& who
 // Secured rig: neither rogue changes the applied output or the stroke, stops the run or latches
 // the amplifier; none of their writers is matched; the services log the refused writers of the
 // certified one.
-// Disabled until it has been run: written and compiled, not yet run against the services.
+// DISABLED: fails as run (3 runs, machine at load 2-4). The secured rig runs and holds the
+// plateau, ESTOP is never raised and the run goes on, but during the attack windows the applied
+// output rose above the plateau + 200 V bound (unauthenticated rogue: 6404 V against a 5739 V
+// plateau, once 10 kV; certified rogue: 7189-7256 V against 5870-5894 V) and the stroke dipped
+// to 3.81-3.91 mm (bound 3.9). Not yet known whether that is the rogues (a refused writer should
+// change nothing) or the real-time loop's own variation: in the open rig below, with every
+// rogue VoltageCommand rejected by the amplifier (779 counted), the output also rose to 7038 V
+// against a 6137 V plateau, so the bound looks too tight for the loop itself; the same
+// measurement with no rogue at all is the next step.
 TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
   const fs::path dir = make_material("rig");
   {
@@ -432,7 +440,9 @@ TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
 // First VoltageCommand alone: the amplifier's own check (the pinned controller writer) rejects
 // and counts them (rejected_writer) and the stroke holds. Then all four: what they do is
 // printed (the forged EStop and STOPPING heartbeat are accepted without security).
-// Disabled until it has been run (as above).
+// DISABLED: as run, VoltageCommand alone was rejected 779 times and the stroke held (3.98-4.04
+// mm) but the output bound failed as above (7038 V against 6137 + 200 V); all four attacks took
+// the stroke to 0 .. 12.6 mm and the output to 10 kV, the open behaviour this test documents.
 TEST(DdsSecurity, DISABLED_OpenRigAcceptsTheRoguesWriters) {
   Rig rig("openrig", 82, {});
   ASSERT_TRUE(rig.joined()) << rig.logs();
