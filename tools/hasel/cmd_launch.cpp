@@ -378,10 +378,23 @@ deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
         received += st.received;
       }
       v.add_recorder_lost(lost, received, plan.health);
-      const recording::ExportResult r = recording::export_experiment(db.string());
-      if (r.experiment.has("q_ref_m")) {
+      // Tracking per actuator (a fleet's recording holds several; none: export says why).
+      const auto ids = recording::RecordingReader(db.string()).actuators("hasel/eng/measurement");
+      std::vector<std::optional<uint32_t>> which;
+      if (ids.size() > 1) {
+        for (uint32_t id : ids) which.emplace_back(id);
+      } else {
+        which.emplace_back();
+      }
+      for (const auto& id : which) {
+        recording::ExportOptions eo;
+        eo.actuator = id;
+        const recording::ExportResult r = recording::export_experiment(db.string(), eo);
+        if (!r.experiment.has("q_ref_m")) continue;
         const CsvMetrics m = csv_metrics(r.experiment, "");
-        v.add_tracking_rms(m.metrics.finite ? m.metrics.rms_error_m : NAN, plan.health);
+        v.add_tracking_rms(m.metrics.finite ? m.metrics.rms_error_m : NAN, plan.health,
+                           id ? "actuator " + std::to_string(*id) + " tracking RMS error"
+                              : std::string("tracking RMS error"));
       }
     } catch (const std::exception& e) {
       v.add_missing(p.name + "'s recording " + db.string() + " (" + e.what() + ")");

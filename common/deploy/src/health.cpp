@@ -110,9 +110,9 @@ void Verdict::add_recorder_lost(uint64_t lost, uint64_t received, const HealthTh
        "fraction"});
 }
 
-void Verdict::add_tracking_rms(double rms_m, const HealthThresholds& t) {
+void Verdict::add_tracking_rms(double rms_m, const HealthThresholds& t, const std::string& what) {
   // A non-finite trace (NaN) fails: it is taken as infinite.
-  add({"tracking RMS error", std::isfinite(rms_m) ? rms_m : INFINITY, t.max_tracking_rms_m, "m"});
+  add({what, std::isfinite(rms_m) ? rms_m : INFINITY, t.max_tracking_rms_m, "m"});
 }
 
 bool Verdict::pass() const {

@@ -78,7 +78,9 @@ class Verdict {
                    const HealthThresholds& t);
   /// `lost` of `lost + received` samples the recording should hold.
   void add_recorder_lost(uint64_t lost, uint64_t received, const HealthThresholds& t);
-  void add_tracking_rms(double rms_m, const HealthThresholds& t);
+  /// `what` names the figure (one per actuator in a fleet: "actuator 3 tracking RMS error").
+  void add_tracking_rms(double rms_m, const HealthThresholds& t,
+                        const std::string& what = "tracking RMS error");
   /// A figure that could not be had (a summary missing from a log, say): a failure.
   void add_missing(const std::string& what) { missing_.push_back(what); }
 
