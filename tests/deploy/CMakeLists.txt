@@ -6,14 +6,14 @@ set(HASEL_DEPLOY_SERVICES recorder reference_generator sensor_acquisition contro
 
 hasel_add_gtest(deploy_tests
   SOURCES test_deployment.cpp test_compose.cpp
-  LIBS hasel_deploy hasel_dds
+  LIBS hasel_deploy hasel_dds hasel_test_support
   LABELS deploy)
 target_compile_definitions(deploy_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
 add_dependencies(deploy_tests hasel)
 
 hasel_add_gtest(deploy_launch_tests SERIAL
   SOURCES test_launch.cpp
-  LIBS hasel_deploy
+  LIBS hasel_deploy hasel_test_support
   LABELS "deploy;integration")
 target_compile_definitions(deploy_launch_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>"
   HASEL_SERVICES_DIR="${CMAKE_BINARY_DIR}/services")

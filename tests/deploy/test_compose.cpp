@@ -11,10 +11,10 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
-#include "cli.hpp"
 #include "hasel/deploy/compose.hpp"
 #include "hasel/deploy/deployment.hpp"
 #include "hasel/deploy/process.hpp"
+#include "hasel_cli.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -43,7 +43,7 @@ json read_compose(const std::string& text) {
   json root = json::object();
   std::vector<std::pair<int, json*>> stack{{-1, &root}};
   int n = 0;
-  for (const auto& line : deploy_test::lines_of(text)) {
+  for (const auto& line : hasel_test::lines_of(text)) {
     ++n;
     const auto first = line.find_first_not_of(' ');
     if (first == std::string::npos || line[first] == '#') continue;
@@ -86,7 +86,7 @@ json dry_run(const std::string& name, const fs::path& log) {
   const auto d = hasel::deploy::load_deployment(hasel::deploy::find_deployment(name, kSrc));
   if (d.security == hasel::deploy::SecurityMode::kRequired)
     args.insert(args.end(), {"--security", hasel::deploy::ComposeOptions{}.security_mount});
-  const auto r = deploy_test::run_hasel(args, log.string(), 60);
+  const auto r = hasel_test::run_hasel(args, log.string(), 60);
   if (r.status != 0) throw std::runtime_error("hasel launch --dry-run " + name + ": " + r.output);
   return json::parse(r.output);
 }
@@ -99,7 +99,7 @@ fs::path tmp(const std::string& n) {
 
 TEST(ComposeFiles, UpToDateWithTheGenerator) {
   const auto r =
-      deploy_test::run_hasel({"compose", "--all", "--check"}, tmp("check.log").string(), 60);
+      hasel_test::run_hasel({"compose", "--all", "--check"}, tmp("check.log").string(), 60);
   EXPECT_EQ(r.status, 0) << r.output << "\nregenerate with: hasel compose --all";
   for (const auto& n : hasel::deploy::list_deployments(kSrc)) {
     EXPECT_TRUE(fs::exists(fs::path(kSrc) / "deploy/compose" / n / "docker-compose.yml")) << n;
@@ -108,10 +108,10 @@ TEST(ComposeFiles, UpToDateWithTheGenerator) {
   // -o writes the pair elsewhere, with paths relative to that place.
   const fs::path out = tmp("out");
   fs::create_directories(out);
-  const auto w = deploy_test::run_hasel(
+  const auto w = hasel_test::run_hasel(
       {"compose", "sim", "-o", (out / "docker-compose.yml").string()}, tmp("w.log").string(), 60);
   ASSERT_EQ(w.status, 0) << w.output;
-  const json c = read_compose(deploy_test::slurp((out / "docker-compose.yml").string()));
+  const json c = read_compose(hasel_test::slurp((out / "docker-compose.yml").string()));
   EXPECT_EQ(c["services"]["controller"]["build"]["context"],
             fs::path(kSrc).lexically_normal().lexically_relative(out).string());
   EXPECT_TRUE(fs::exists(out / "cyclonedds.xml"));
@@ -122,7 +122,7 @@ TEST(ComposeFiles, AgreeWithTheLauncherPlan) {
   for (const auto& name : hasel::deploy::list_deployments(kSrc)) {
     SCOPED_TRACE(name);
     const fs::path dir = fs::path(kSrc) / "deploy/compose" / name;
-    const json c = read_compose(deploy_test::slurp((dir / "docker-compose.yml").string()));
+    const json c = read_compose(hasel_test::slurp((dir / "docker-compose.yml").string()));
     const json plan = dry_run(name, tmp(name + ".log"));
     ASSERT_TRUE(c.contains("services")) << c.dump();
     const json& cs = c["services"];
@@ -132,7 +132,7 @@ TEST(ComposeFiles, AgreeWithTheLauncherPlan) {
     for (const auto& s : plan["services"]) b.insert(s["name"].get<std::string>());
     EXPECT_EQ(a, b);
     // The Cyclone XML beside the compose file is the launcher's.
-    EXPECT_EQ(strip_comment(deploy_test::slurp((dir / "cyclonedds.xml").string())),
+    EXPECT_EQ(strip_comment(hasel_test::slurp((dir / "cyclonedds.xml").string())),
               plan["cyclone_xml"]);
     EXPECT_NE(plan["cyclone_xml"].get<std::string>().find(
                   "<NetworkInterface name=\"" + plan["interface"].get<std::string>() + "\"/>"),
@@ -218,13 +218,13 @@ TEST(ComposeFiles, ValidForDockerCompose) {
     hasel::deploy::ChildProcess c(spec);
     const auto st = c.wait(120);
     ASSERT_TRUE(st.has_value()) << "docker-compose config did not finish";
-    EXPECT_EQ(*st, 0) << deploy_test::slurp(spec.log_file);
+    EXPECT_EQ(*st, 0) << hasel_test::slurp(spec.log_file);
   }
   // And it does reject a broken file (the check is not vacuous).
   const fs::path bad = tmp("bad");
   fs::create_directories(bad);
   std::string text =
-      deploy_test::slurp((fs::path(kSrc) / "deploy/compose/sim/docker-compose.yml").string());
+      hasel_test::slurp((fs::path(kSrc) / "deploy/compose/sim/docker-compose.yml").string());
   text.replace(text.find("network_mode:"), 13, "network_mod:");
   std::ofstream(bad / "docker-compose.yml") << text;
   hasel::deploy::ProcessSpec spec;
@@ -236,6 +236,6 @@ TEST(ComposeFiles, ValidForDockerCompose) {
   const auto st = c.wait(120);
   ASSERT_TRUE(st.has_value());
   EXPECT_NE(*st, 0);
-  EXPECT_NE(deploy_test::slurp(spec.log_file).find("network_mod"), std::string::npos);
+  EXPECT_NE(hasel_test::slurp(spec.log_file).find("network_mod"), std::string::npos);
   fs::remove_all(bad);
 }

@@ -9,9 +9,9 @@
 #include <functional>
 #include <nlohmann/json.hpp>
 
-#include "cli.hpp"
 #include "hasel/dds/domain_participant.hpp"
 #include "hasel/deploy/deployment.hpp"
+#include "hasel_cli.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -21,11 +21,11 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-struct TempDir : deploy_test::TempDir {
-  TempDir() : deploy_test::TempDir("deploy_test") {}
+struct TempDir : hasel_test::TempDir {
+  TempDir() : hasel_test::TempDir("deploy_test") {}
 };
 
-json sim_json() { return json::parse(deploy_test::slurp(kSrc + "/deploy/deployments/sim.json")); }
+json sim_json() { return json::parse(hasel_test::slurp(kSrc + "/deploy/deployments/sim.json")); }
 
 /// sim.json with its config paths made absolute, so a copy works from any folder.
 json portable_sim() {
@@ -236,16 +236,16 @@ TEST(LaunchCli, BadDeploymentFileFailsNamingFileAndKey) {
   j["services"][3]["partitions"] = {"rig", "bad partition"};
   const std::string f = write(t.path / "broken.json", j.dump(2));
   const auto r =
-      deploy_test::run_hasel({"launch", f, "--domain", "169"}, (t.path / "out.log").string(), 30);
+      hasel_test::run_hasel({"launch", f, "--domain", "169"}, (t.path / "out.log").string(), 30);
   EXPECT_NE(r.status, 0) << r.output;
   EXPECT_NE(r.output.find(f + ": key 'services[3].partitions[1]'"), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("started"), std::string::npos) << "nothing may start: " << r.output;
-  const auto c = deploy_test::run_hasel({"compose", f, "-o", (t.path / "c.yml").string()},
-                                        (t.path / "out2.log").string(), 30);
+  const auto c = hasel_test::run_hasel({"compose", f, "-o", (t.path / "c.yml").string()},
+                                       (t.path / "out2.log").string(), 30);
   EXPECT_NE(c.status, 0);
   EXPECT_NE(c.output.find(f + ": key 'services[3].partitions[1]'"), std::string::npos) << c.output;
   const auto n =
-      deploy_test::run_hasel({"launch", "no-such-deployment"}, (t.path / "out3.log").string(), 30);
+      hasel_test::run_hasel({"launch", "no-such-deployment"}, (t.path / "out3.log").string(), 30);
   EXPECT_NE(n.status, 0);
   EXPECT_NE(n.output.find("no deployment \"no-such-deployment\""), std::string::npos) << n.output;
 }

@@ -17,8 +17,8 @@
 #include <regex>
 #include <thread>
 
-#include "cli.hpp"
 #include "hasel/deploy/process.hpp"
+#include "hasel_cli.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -28,8 +28,8 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-struct TempDir : deploy_test::TempDir {
-  TempDir() : deploy_test::TempDir("deploy_launch") {}
+struct TempDir : hasel_test::TempDir {
+  TempDir() : hasel_test::TempDir("deploy_launch") {}
 };
 
 std::string tag(const char* what) { return std::string(what) + "-" + std::to_string(getpid()); }
@@ -38,7 +38,7 @@ std::string tag(const char* what) { return std::string(what) + "-" + std::to_str
 /// is), with absolute paths so it runs from `dir`. Returns the deployment file.
 std::string short_sim(const fs::path& dir, double duration_s,
                       const std::string& deployment = "sim") {
-  json cfg = json::parse(deploy_test::slurp(kSrc + "/deploy/services/rig_lockstep.json"));
+  json cfg = json::parse(hasel_test::slurp(kSrc + "/deploy/services/rig_lockstep.json"));
   for (const char* k : {"scenario", "controller_file", "model"}) {
     if (cfg.contains(k))
       cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>())
@@ -48,7 +48,7 @@ std::string short_sim(const fs::path& dir, double duration_s,
   if (duration_s > 0) cfg["plant_simulator"]["duration_s"] = duration_s;
   cfg["plant_simulator"]["wait_for"] = {"recorder"};
   std::ofstream(dir / "rig.json") << cfg.dump(2);
-  json d = json::parse(deploy_test::slurp(kSrc + "/deploy/deployments/" + deployment + ".json"));
+  json d = json::parse(hasel_test::slurp(kSrc + "/deploy/deployments/" + deployment + ".json"));
   for (auto& s : d["services"]) {
     if (s.contains("config")) s["config"] = (dir / "rig.json").string();
     if (!s.contains("args")) continue;
@@ -77,12 +77,12 @@ struct Launch {
     spec.log_file = log;
     child = std::make_unique<hasel::deploy::ChildProcess>(spec);
   }
-  std::string output() const { return deploy_test::slurp(log); }
+  std::string output() const { return hasel_test::slurp(log); }
   /// "started <name> (pid N)" lines so far.
   std::map<std::string, pid_t> pids() const {
     std::map<std::string, pid_t> out;
     static const std::regex re(R"(\[launch\] +started (\S+) \(pid (\d+)\))");
-    for (const auto& l : deploy_test::lines_of(output())) {
+    for (const auto& l : hasel_test::lines_of(output())) {
       std::smatch m;
       if (std::regex_search(l, m, re)) out[m[1]] = static_cast<pid_t>(std::stol(m[2]));
     }
@@ -119,7 +119,7 @@ TEST(Launch, SimEndToEndExitsZeroWithPrefixedLogs) {
   const std::string out = l.output();
   EXPECT_EQ(*st, 0) << out;
   std::map<std::string, int> lines;
-  for (const auto& line : deploy_test::lines_of(out)) {
+  for (const auto& line : hasel_test::lines_of(out)) {
     ASSERT_FALSE(line.empty());
     ASSERT_EQ(line[0], '[') << "unprefixed line: " << line;
     lines[line.substr(1, line.find(']') - 1)]++;
@@ -134,13 +134,13 @@ TEST(Launch, SimEndToEndExitsZeroWithPrefixedLogs) {
   EXPECT_NE(out.find("plant_simulator-0 summary {"), std::string::npos) << out;
   for (const char* s : {"recorder", "controller", "plant_simulator"}) {
     const std::string log =
-        deploy_test::slurp((t.path / "run/logs" / (std::string(s) + ".log")).string());
+        hasel_test::slurp((t.path / "run/logs" / (std::string(s) + ".log")).string());
     EXPECT_FALSE(log.empty()) << s;
     EXPECT_NE(log[0], '[') << s << ": the log file keeps raw lines";
   }
   EXPECT_TRUE(fs::exists(t.path / "run/sim.db"));
   EXPECT_TRUE(fs::exists(t.path / "run/cyclonedds.xml"));
-  const json plan = json::parse(deploy_test::slurp((t.path / "run/launch_plan.json").string()));
+  const json plan = json::parse(hasel_test::slurp((t.path / "run/launch_plan.json").string()));
   EXPECT_EQ(plan["domain_id"], 160);
 }
 
@@ -175,8 +175,8 @@ TEST(Launch, KilledChildStopsTheOthersAndFails) {
 
 TEST(Launch, OnlyStartsExactlyOneService) {
   TempDir t;
-  const auto dry = deploy_test::run_hasel({"launch", "sim", "--only", "controller", "--dry-run"},
-                                          (t.path / "dry.log").string(), 30);
+  const auto dry = hasel_test::run_hasel({"launch", "sim", "--only", "controller", "--dry-run"},
+                                         (t.path / "dry.log").string(), 30);
   ASSERT_EQ(dry.status, 0) << dry.output;
   const json plan = json::parse(dry.output);
   ASSERT_EQ(plan["services"].size(), 1u);
@@ -240,11 +240,11 @@ TEST(Launch, FleetDeploymentRecordsEveryActuator) {
   // Every actuator's loop is in the recording, 501 ticks each.
   for (int a : {0, 3}) {
     const auto csv = t.path / ("a" + std::to_string(a) + ".csv");
-    const auto r = deploy_test::run_hasel({"export", (t.path / "run/sim-fleet.db").string(), "-o",
-                                           csv.string(), "--actuator", std::to_string(a)},
-                                          (t.path / "export.log").string(), 60);
+    const auto r = hasel_test::run_hasel({"export", (t.path / "run/sim-fleet.db").string(), "-o",
+                                          csv.string(), "--actuator", std::to_string(a)},
+                                         (t.path / "export.log").string(), 60);
     ASSERT_EQ(r.status, 0) << r.output;
-    EXPECT_EQ(deploy_test::lines_of(deploy_test::slurp(csv.string())).size(), 502u)
+    EXPECT_EQ(hasel_test::lines_of(hasel_test::slurp(csv.string())).size(), 502u)
         << a;  // header + 501
   }
 }

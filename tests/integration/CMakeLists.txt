@@ -34,7 +34,7 @@ endforeach()
 # The run health verdict of `hasel rig` / `hasel launch` (domain ids 187-189).
 hasel_add_gtest(health_integration_tests SERIAL
   SOURCES test_health.cpp
-  LIBS nlohmann_json::nlohmann_json
+  LIBS nlohmann_json::nlohmann_json hasel_test_support
   LABELS integration)
 target_compile_definitions(health_integration_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
 add_dependencies(health_integration_tests hasel recorder reference_generator sensor_acquisition

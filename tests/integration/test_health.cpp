@@ -4,16 +4,15 @@
 // sets a threshold the run exceeds; a bad `health` key is refused before anything starts.
 // Loopback DDS, domain ids 187-189, a discovery tag per test.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <string>
 #include <vector>
+
+#include "hasel_cli.hpp"
 
 namespace {
 
@@ -22,35 +21,11 @@ using nlohmann::json;
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-struct CliRun {
-  int status = -1;
-  std::string output;
-};
+using hasel_test::CliRun;
 
-// Runs hasel with `args` (no shell), stdout and stderr into `log`; the exit status.
+// Runs hasel with `args` to its end (stopped after 10 min), stdout and stderr into `log`.
 CliRun hasel(const std::vector<std::string>& args, const std::string& log) {
-  const pid_t pid = fork();
-  if (pid == 0) {
-    FILE* f = fopen(log.c_str(), "w");
-    if (f) {
-      dup2(fileno(f), 1);
-      dup2(fileno(f), 2);
-    }
-    std::vector<char*> argv{const_cast<char*>(HASEL_CLI_EXE)};
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(HASEL_CLI_EXE, argv.data());
-    _exit(127);
-  }
-  int st = 0;
-  waitpid(pid, &st, 0);
-  CliRun r;
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-  std::ifstream in(log);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  r.output = ss.str();
-  return r;
+  return hasel_test::run_hasel(args, log, 600);
 }
 
 class HealthRun : public ::testing::Test {
@@ -93,12 +68,10 @@ TEST_F(HealthRun, RigPassesWithinTheDefaultThresholds) {
   EXPECT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("rig: health: PASS"), std::string::npos) << r.output;
   // Each service's own summary carries its verdict too.
-  const std::string amp = (dir_ / "pass" / "logs" / "amplifier_output.log").string();
-  std::ifstream in(amp);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  EXPECT_NE(ss.str().find("amplifier_output-0: health: PASS"), std::string::npos) << ss.str();
-  EXPECT_NE(ss.str().find("\"health\":{"), std::string::npos) << ss.str();
+  const std::string amp =
+      hasel_test::slurp((dir_ / "pass" / "logs" / "amplifier_output.log").string());
+  EXPECT_NE(amp.find("amplifier_output-0: health: PASS"), std::string::npos) << amp;
+  EXPECT_NE(amp.find("\"health\":{"), std::string::npos) << amp;
 }
 
 TEST_F(HealthRun, RigFailsWithStatus4NamingTheExceededFigure) {

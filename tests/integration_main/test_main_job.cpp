@@ -5,26 +5,21 @@
 //   190 shortened Fig. 8 vs run_closed_loop     191 a failing service -> non-zero exit
 //   192 the emulated IIO rig (partition rig)    (none) hardware config refused without devices
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <sstream>
 #include <string>
-#include <thread>
 #include <vector>
 
 #include "hasel/control/config_files.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/plot/png_image.hpp"
 #include "hasel/recording/reader.hpp"
+#include "hasel_cli.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -34,67 +29,14 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using hasel_test::CliRun;
+using hasel_test::run_hasel;
+using hasel_test::slurp;
 
-struct CliRun {
-  int status = -1;  // -1: timeout
-  std::string output;
-};
-
-// Runs `hasel <args>` with stdout+stderr to a file; kills it after timeout_s.
-CliRun run_hasel(const std::vector<std::string>& args, const std::string& log, double timeout_s) {
-  const pid_t pid = fork();
-  if (pid == 0) {
-    prctl(PR_SET_PDEATHSIG, SIGKILL);
-    FILE* f = fopen(log.c_str(), "w");
-    if (f) {
-      dup2(fileno(f), 1);
-      dup2(fileno(f), 2);
-    }
-    std::vector<char*> argv{const_cast<char*>(HASEL_CLI_EXE)};
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(HASEL_CLI_EXE, argv.data());
-    _exit(127);
-  }
-  CliRun r;
-  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  for (;;) {
-    int st = 0;
-    if (waitpid(pid, &st, WNOHANG) == pid) {
-      r.status = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-      break;
-    }
-    if (std::chrono::steady_clock::now() > end) {
-      kill(pid, SIGTERM);
-      std::this_thread::sleep_for(std::chrono::seconds(3));
-      kill(pid, SIGKILL);
-      waitpid(pid, &st, 0);
-      break;
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  r.output = slurp(log);
-  return r;
-}
-
-class TempDir {
- public:
-  explicit TempDir(const std::string& name) {
-    path = (fs::temp_directory_path() / ("hasel_main_" + name + "-" + std::to_string(getpid())))
-               .string();
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    if (!::testing::Test::HasFailure()) fs::remove_all(path, ec);
-  }
+// A fresh folder per test (kept when the test failed), its path as a string.
+struct TempDir {
+  explicit TempDir(const std::string& name) : dir("hasel_main_" + name), path(dir.path.string()) {}
+  hasel_test::TempDir dir;
   std::string path;
 };
 

@@ -10,7 +10,7 @@ hasel_add_gtest(observe_unit_tests
 
 hasel_add_gtest(observe_cli_tests SERIAL
   SOURCES test_observe_cli.cpp
-  LIBS hasel_observe
+  LIBS hasel_observe hasel_test_support
   LABELS "observe;integration")
 target_compile_definitions(observe_cli_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
 add_dependencies(observe_cli_tests hasel recorder reference_generator sensor_acquisition

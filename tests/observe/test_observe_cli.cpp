@@ -2,9 +2,6 @@
 // replay` of its recording into `hasel echo` (domain 225): what the tools print is checked
 // against the recording (same seq, sample time and values), not against fixed numbers.
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -20,6 +17,7 @@
 #include <vector>
 
 #include "hasel/recording/reader.hpp"
+#include "hasel_cli.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -29,71 +27,8 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
-
-// `hasel <args>` in the background, output to `log`; killed if still running at destruction.
-class Cli {
- public:
-  Cli(const std::vector<std::string>& args, std::string log) : log_(std::move(log)) {
-    pid_ = fork();
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      FILE* f = fopen(log_.c_str(), "w");
-      if (f) {
-        dup2(fileno(f), 1);
-        dup2(fileno(f), 2);
-      }
-      std::vector<char*> argv{const_cast<char*>(HASEL_CLI_EXE)};
-      for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(HASEL_CLI_EXE, argv.data());
-      _exit(127);
-    }
-  }
-  ~Cli() {
-    if (status_ < 0) {
-      kill(pid_, SIGKILL);
-      int st;
-      waitpid(pid_, &st, 0);
-    }
-  }
-  // Exit status, or -1 if still running after timeout_s (then it is stopped with SIGTERM).
-  int wait(double timeout_s) {
-    const auto end = Clock::now() + std::chrono::duration<double>(timeout_s);
-    while (status_ < 0) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-        break;
-      }
-      if (Clock::now() > end) {
-        kill(pid_, SIGTERM);
-        waitpid(pid_, &st, 0);
-        status_ = 999;
-        return -1;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return status_;
-  }
-  bool running() {
-    int st = 0;
-    if (status_ < 0 && waitpid(pid_, &st, WNOHANG) == pid_)
-      status_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-    return status_ < 0;
-  }
-  std::string output() const { return slurp(log_); }
-
- private:
-  std::string log_;
-  pid_t pid_ = -1;
-  int status_ = -1;
-};
+using hasel_test::slurp;
+using Cli = hasel_test::BackgroundCli;
 
 std::vector<json> json_lines(const std::string& text) {
   std::vector<json> out;

@@ -8,7 +8,6 @@
 #include <iostream>
 #include <map>
 #include <memory>
-#include <sstream>
 #include <stdexcept>
 
 #include "commands.hpp"
@@ -30,17 +29,6 @@ struct DiagnoseArgs {
   bool no_channel_vote = false;
   int rounds = 2, max_iterations = 40, threads = 2, substeps = 2;
 };
-
-std::vector<std::string> split_items(const std::vector<std::string>& items) {
-  std::vector<std::string> out;
-  for (const auto& s : items) {
-    std::stringstream ss(s);
-    std::string part;
-    while (std::getline(ss, part, ','))
-      if (!part.empty()) out.push_back(part);
-  }
-  return out;
-}
 
 void run_diagnose(const DiagnoseArgs& a) {
   const model::ModelFile mf = model::load_model_file(a.model_path);
@@ -74,8 +62,9 @@ void run_diagnose(const DiagnoseArgs& a) {
   for (const auto& p : a.holdout) load(p, hold, "held out");
   discrepancy::DiagnoseOptions o;
   o.use_current = !a.no_current;
-  for (const auto& n : split_items(a.refit)) o.refit_nominal.push_back(identify::parse_param(n));
-  for (const auto& n : split_items(a.candidates))
+  for (const auto& n : checks::split_commas(a.refit))
+    o.refit_nominal.push_back(identify::parse_param(n));
+  for (const auto& n : checks::split_commas(a.candidates))
     o.candidates.push_back(discrepancy::parse_effect(n));
   o.load_events = loads;
   o.fit_rate.rate_Hz = a.fit_rate_Hz;

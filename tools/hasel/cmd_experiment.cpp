@@ -13,6 +13,7 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "metric_tables.hpp"
 #include "option_checks.hpp"
 
 namespace hasel::cli {
@@ -48,28 +49,7 @@ void print_metrics(const std::string& ctl, const control::ClosedLoopResult& r) {
               m.max_abs_error_m * 1e3, m.rms_error_m * 1e3, m.max_er_plateau * 100);
   std::printf("   voltage %.0f .. %.0f V   saturated %.1f %% of periods\n", m.v_min_V, m.v_max_V,
               m.saturated_fraction * 100);
-  if (!m.plateaus.empty()) {
-    std::printf("   %-10s %8s %8s %10s %10s %11s %10s\n", "plateau", "t0 [s]", "q* [mm]",
-                "max e_r %", "mean e_r %", "settle [s]", "overshoot");
-    for (const auto& p : m.plateaus)
-      std::printf("   %-10s %8.2f %8.3f %10.3f %10.3f %11.3f %9.1f%%\n",
-                  p.label.empty() ? "-" : p.label.c_str(), p.t0_s, p.q_ref_m * 1e3, p.max_er * 100,
-                  p.mean_er * 100, p.settling_s, p.overshoot * 100);
-  }
-  if (!m.sines.empty()) {
-    std::printf("   %-10s %8s %10s %12s %12s\n", "sine", "f [Hz]", "amp ratio", "lag [deg]",
-                "max e [mm]");
-    for (const auto& s : m.sines)
-      std::printf("   %-10s %8.2f %10.3f %12.1f %12.4f\n", s.label.empty() ? "-" : s.label.c_str(),
-                  s.frequency_Hz, s.amplitude_ratio, s.phase_lag_deg, s.max_error_m * 1e3);
-  }
-  if (!m.loads.empty()) {
-    std::printf("   %-10s %8s %8s %12s %13s %14s\n", "load", "t [s]", "q* [mm]", "peak |e| mm",
-                "recovery [s]", "ss error [mm]");
-    for (const auto& l : m.loads)
-      std::printf("   %-10.3f %8.2f %8.3f %12.4f %13.3f %14.4f\n", l.mass_kg, l.t_s,
-                  l.q_ref_m * 1e3, l.peak_deviation_m * 1e3, l.recovery_s, l.ss_error_m * 1e3);
-  }
+  print_metric_tables(m);
 }
 
 void run_experiment(const ExperimentArgs& a) {

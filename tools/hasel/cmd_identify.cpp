@@ -16,6 +16,7 @@
 #include "commands.hpp"
 #include "hasel/identify/identify.hpp"
 #include "hasel/model/model_file.hpp"
+#include "option_checks.hpp"
 #include "plot_figures.hpp"
 
 namespace hasel::cli {
@@ -42,17 +43,6 @@ struct IdentifyArgs {
   std::vector<std::string> validate;
   std::string charge = "voltage";
 };
-
-std::vector<std::string> split_list(const std::vector<std::string>& items) {
-  std::vector<std::string> out;
-  for (const auto& s : items) {
-    std::stringstream ss(s);
-    std::string part;
-    while (std::getline(ss, part, ','))
-      if (!part.empty()) out.push_back(part);
-  }
-  return out;
-}
 
 /// A number of a --bound (finite or +-inf; NaN and trailing garbage are rejected).
 double bound_number(const std::string& option, const std::string& text) {
@@ -104,9 +94,9 @@ void run_identify(const IdentifyArgs& a) {
   po.t_end_s = a.t_end_s;
   identify::IdentifyOptions o;
   identify::ParamSpecs specs = identify::default_specs(mf.params);
-  for (const auto& n : split_list(a.free))
+  for (const auto& n : checks::split_commas(a.free))
     specs[static_cast<std::size_t>(identify::parse_param(n))].free = true;
-  for (const auto& n : split_list(a.fix))
+  for (const auto& n : checks::split_commas(a.fix))
     specs[static_cast<std::size_t>(identify::parse_param(n))].free = false;
   for (const auto& b : a.bounds) {
     const auto eq = b.find('='), colon = b.find(':');

@@ -20,15 +20,12 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/control/metrics.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "metric_tables.hpp"
 #include "plot_figures.hpp"
 
 namespace hasel::cli {
-namespace {
 
-void print_table(const control::Metrics& m) {
-  std::printf("   max |e| %.4f mm   RMS e %.4f mm   max e_r on plateaus %.3f %%\n",
-              m.max_abs_error_m * 1e3, m.rms_error_m * 1e3, m.max_er_plateau * 100);
-  std::printf("   voltage %.0f .. %.0f V\n", m.v_min_V, m.v_max_V);
+void print_metric_tables(const control::Metrics& m) {
   if (!m.plateaus.empty()) {
     std::printf("   %-10s %8s %8s %10s %10s %11s %10s\n", "plateau", "t0 [s]", "q* [mm]",
                 "max e_r %", "mean e_r %", "settle [s]", "overshoot");
@@ -51,6 +48,15 @@ void print_table(const control::Metrics& m) {
       std::printf("   %-10.3f %8.2f %8.3f %12.4f %13.3f %14.4f\n", l.mass_kg, l.t_s,
                   l.q_ref_m * 1e3, l.peak_deviation_m * 1e3, l.recovery_s, l.ss_error_m * 1e3);
   }
+}
+
+namespace {
+
+void print_table(const control::Metrics& m) {
+  std::printf("   max |e| %.4f mm   RMS e %.4f mm   max e_r on plateaus %.3f %%\n",
+              m.max_abs_error_m * 1e3, m.rms_error_m * 1e3, m.max_er_plateau * 100);
+  std::printf("   voltage %.0f .. %.0f V\n", m.v_min_V, m.v_max_V);
+  print_metric_tables(m);
   if (!m.finite) std::printf("   (non-finite values in the trace)\n");
 }
 

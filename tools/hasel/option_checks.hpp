@@ -5,9 +5,24 @@
 
 #include <CLI/CLI.hpp>
 #include <cmath>
+#include <sstream>
 #include <string>
+#include <vector>
 
 namespace hasel::cli::checks {
+
+/// The items of repeatable list options given as "a,b" or "a --x b": each value split at
+/// commas, empty items dropped.
+inline std::vector<std::string> split_commas(const std::vector<std::string>& values) {
+  std::vector<std::string> out;
+  for (const auto& s : values) {
+    std::stringstream ss(s);
+    std::string part;
+    while (std::getline(ss, part, ','))
+      if (!part.empty()) out.push_back(part);
+  }
+  return out;
+}
 
 namespace detail {
 inline std::string parse_finite(const std::string& s, double& x) {

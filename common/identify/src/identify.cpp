@@ -118,6 +118,17 @@ class ForceCost final : public ceres::CostFunction {
 constexpr double kDriftOffsetScale = 1e-4;
 constexpr double kDriftRateScale = 1e-5;
 
+/// The scaled drift unknowns (d0, d1) of every experiment, started at each experiment's
+/// estimated baseline offset and rate.
+std::vector<double> initial_drift(const std::vector<PreparedExperiment>& exps) {
+  std::vector<double> drift(2 * exps.size(), 0.0);
+  for (std::size_t e = 0; e < exps.size(); ++e) {
+    drift[2 * e] = exps[e].baseline_offset_m / kDriftOffsetScale;
+    drift[2 * e + 1] = exps[e].baseline_rate_m_per_s / kDriftRateScale;
+  }
+  return drift;
+}
+
 /// One segment [k0, k1) of one experiment: output-error residuals (q - qhat - drift)/sigma_q on
 /// valid laser samples, then (i - ihat)/sigma_i when the current is fitted. Parameter blocks:
 /// z (the free model parameters) and, with drift, (d0, d1) of the experiment.
@@ -559,11 +570,7 @@ IdentifyResult identify(const std::vector<PreparedExperiment>& exps,
   for (std::size_t e = 0; e < exps.size(); ++e)
     weights[e] = 1.0 / (0.01 * exps[e].mass_kg * initial.g_m_per_s2);  // first guess: 1 % of mg
 
-  std::vector<double> drift(2 * exps.size(), 0.0);
-  for (std::size_t e = 0; e < exps.size(); ++e) {
-    drift[2 * e] = exps[e].baseline_offset_m / kDriftOffsetScale;
-    drift[2 * e + 1] = exps[e].baseline_rate_m_per_s / kDriftRateScale;
-  }
+  std::vector<double> drift = initial_drift(exps);
   BuildExtras extras;
   extras.drift0 = &drift;
   extras.port = &res.port;
@@ -795,11 +802,7 @@ double output_error_cost(const std::vector<PreparedExperiment>& exps,
                          bool with_jacobian) {
   const ParamSpecs specs = o.specs ? *o.specs : default_specs(params);
   const FreeSet fs(specs, params, o.admissible);
-  std::vector<double> drift(2 * exps.size(), 0.0);
-  for (std::size_t e = 0; e < exps.size(); ++e) {
-    drift[2 * e] = exps[e].baseline_offset_m / kDriftOffsetScale;
-    drift[2 * e + 1] = exps[e].baseline_rate_m_per_s / kDriftRateScale;
-  }
+  std::vector<double> drift = initial_drift(exps);
   BuildExtras x;
   x.drift0 = &drift;
   StageProblem sp = build(Stage::kOutputError, exps, params, fs, fs.to_z(params), o, {}, x);
