@@ -5,9 +5,12 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <limits>
+
+#include "hasel/model/geometry.hpp"
 
 namespace hasel::model {
 namespace {
@@ -112,6 +115,31 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"infinite_energy_at_rest", [](auto& j) { j["springs"]["h"]["phi0_m"] = 1e308; },
                 "springs", "energy H at q = 0"}),
     [](const auto& info) { return std::string(info.param.name); });
+
+// The damping must be passive where the springs go (the lengths of the stroke range), the same
+// range identification keeps admissible: a b(l) that would be negative only at lengths the
+// pouch never reaches loads; one negative at the shortest visited length does not.
+TEST(ModelFile, DampingIsCheckedOnTheSpringLengthsTheStrokeVisits) {
+  std::ifstream in(kDefault);
+  nlohmann::json j = nlohmann::json::parse(in);
+  const ModelParams p = parse_model(j, "default").params;
+  const auto g0 = pouch_geometry(p, 0.0), g1 = pouch_geometry(p, full_zip_stroke(p));
+  const double l_min = std::min(g0.l_h, g1.l_h);
+  ASSERT_GT(l_min, 0.0);
+  const double lambda1 = 100.0;
+  j["springs"]["h"]["lambda1_Ns_per_m2"] = lambda1;
+  j["springs"]["h"]["lambda0_Ns_per_m"] = -0.5 * lambda1 * l_min;  // b(0) < 0, b(l_min) > 0
+  EXPECT_NO_THROW(parse_model(j, "visited.json"));
+  j["springs"]["h"]["lambda0_Ns_per_m"] = -1.5 * lambda1 * l_min;  // b(l_min) < 0
+  try {
+    parse_model(j, "negative.json");
+    FAIL() << "a damping negative on the visited lengths was accepted";
+  } catch (const ModelFileError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("springs.h.lambda0_Ns_per_m"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("spring lengths of the stroke range"), std::string::npos) << msg;
+  }
+}
 
 TEST(ModelFile, NonFiniteNumberIsRejected) {
   std::ifstream in(kDefault);

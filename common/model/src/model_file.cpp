@@ -98,13 +98,18 @@ void validate(const ModelParams& p, const std::string& source) {
              std::to_string(static_cast<int>(kMaxPouches)) + ")");
   }
   // Stiffness k(q) = theta1 q + theta0 on the pouch's stroke range [0, full zip], damping
-  // b(l) = lambda1 l + lambda0 on spring lengths [0, L_p] (params.hpp): both linear, so their
-  // ends bound them. A spring that pushes (k <= 0) or a damper that feeds energy in (b < 0) is
-  // not a physical actuator.
+  // b(l) = lambda1 l + lambda0 on the spring lengths that range visits (params.hpp; the same
+  // range identification keeps admissible): both linear, so their ends bound them. A spring
+  // that pushes (k <= 0) or a damper that feeds energy in (b < 0) is not a physical actuator.
   const double q_zip = full_zip_stroke(p);
+  const auto g_rest = pouch_geometry(p, 0.0), g_zip = pouch_geometry(p, q_zip);
   for (const auto& [name, s] :
        {std::pair<const char*, const SpringDamper&>{"v", p.v}, {"h", p.h}}) {
     const std::string path = std::string("springs.") + name;
+    const bool vertical = name[0] == 'v';
+    const double l_rest = vertical ? g_rest.l_v : g_rest.l_h;
+    const double l_zip = vertical ? g_zip.l_v : g_zip.l_h;
+    const double l_lo = std::min(l_rest, l_zip), l_hi = std::max(l_rest, l_zip);
     for (double qu : {0.0, q_zip}) {
       const double k = s.theta1_N_per_m2 * qu + s.theta0_N_per_m;
       if (!(k > 0)) {
@@ -114,12 +119,17 @@ void validate(const ModelParams& p, const std::string& source) {
                  std::to_string(q_zip) + "] m)");
       }
     }
-    for (double l : {0.0, p.L_p_m}) {
+    for (double l : {l_lo, l_hi}) {
       const double b = s.lambda1_Ns_per_m2 * l + s.lambda0_Ns_per_m;
-      if (!(b >= 0)) {
+      // Rounding of lambda1 l + lambda0 at an end where b = 0 exactly is not a violation.
+      const double tol = 1e-12 * (std::abs(s.lambda1_Ns_per_m2 * l) + std::abs(s.lambda0_Ns_per_m));
+      if (!(b >= -tol)) {
         fail(source, path + ".lambda0_Ns_per_m",
              "damping lambda1 l + lambda0 = " + std::to_string(b) +
-                 " N s/m at l = " + std::to_string(l) + " m (must be >= 0 on [0, L_p])");
+                 " N s/m at l = " + std::to_string(l) +
+                 " m (must be >= 0 on the spring lengths of the stroke "
+                 "range, [" +
+                 std::to_string(l_lo) + ", " + std::to_string(l_hi) + "] m)");
       }
     }
   }
