@@ -9,5 +9,5 @@ add_library(hasel_control_sim src/closed_loop.cpp src/metrics.cpp src/config_fil
   src/tune.cpp)
 target_include_directories(hasel_control_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hasel_control_sim PUBLIC hasel_control hasel_sim hasel_io hasel_model
-  Eigen3::Eigen)
+  Eigen3::Eigen Threads::Threads)
 
