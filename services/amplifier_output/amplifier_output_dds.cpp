@@ -18,6 +18,11 @@ namespace hasel::services {
 
 using namespace hasel::service;
 
+namespace {
+/// Real-time VoltageCommand samples kept per actuator until taken (see the reader below).
+constexpr int32_t kCommandHistory = 8;
+}  // namespace
+
 int run_amplifier_output(const Options& opt, Signals& sig) {
   const Common c = load_common(opt, "amplifier_output");
   const Config& s = c.section;
@@ -64,8 +69,15 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   sh.end_with_plant = true;
   auto& pp = sh.participant();
   dds::Topic<msg::VoltageCommand> cmd_t(pp);
-  dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t,
-                                             stream_qos<msg::VoltageCommand>(c.mode, c.partition));
+  // Real time: best-effort, but not keep-last 1. The history is per instance (actuator), not
+  // per writer, so with depth 1 any other writer's sample (a rogue's, rejected below) that
+  // lands before the take displaces the controller's: measured on the open rig, a foreign
+  // writer at 1 kHz starved the watchdog, the output fell and the re-approach took the stroke
+  // to 3.6 mm and the output to 10 kV with every foreign command rejected. With a few samples
+  // per instance the controller's command is still there to be found.
+  dds::Qos cmd_qos = stream_qos<msg::VoltageCommand>(c.mode, c.partition);
+  if (c.mode == Mode::kRealtime) cmd_qos.keep_last(kCommandHistory);
+  dds::DataReader<msg::VoltageCommand> cmd_r(pp, cmd_t, cmd_qos);
   dds::Topic<msg::EStop> es_t(pp);
   dds::DataReader<msg::EStop> es_r(pp, es_t);
   dds::Topic<msg::DacCommand> dac_t(pp);
@@ -153,6 +165,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     }
     const auto samples = cmd_r.take_with_info();
     if (!samples.empty()) sh.input_seen();
+    std::vector<char> touched(na, 0);  // real time: one output per actuator and take
     for (const auto& smp : samples) {
       if (!smp.info.valid_data) continue;
       const msg::VoltageCommand& cmd = smp.data;
@@ -180,6 +193,10 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
         node.activate(now);
       }
       node.on_command(cmd, now, services::CommandWriter{ph, known->second});
+      if (c.mode == Mode::kRealtime) {
+        touched[i] = 1;
+        continue;
+      }
       publish(i, node.step(now), monotonic_ns());
       const uint64_t tick = tick_of(cmd.sample_time_ns, c.period_ns);
       if (done_w) {  // once every actuator's DacCommand of this tick is out
@@ -187,6 +204,9 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
       }
     }
     if (c.mode == Mode::kRealtime) {
+      for (size_t i = 0; i < na; ++i) {
+        if (touched[i]) publish(i, nodes[i].step(realtime_ns()), monotonic_ns());
+      }
       const int64_t now_m = monotonic_ns();
       if (now_m >= sched.next_deadline()) {
         sched.tick(now_m, &sched_stats);

@@ -348,14 +348,43 @@ uint32_t attack(dds::DomainParticipant& p, double duration_s, bool all = true) {
   return matched;
 }
 
+// What one window did to the rig. The rogues' success looks like this (the open rig, measured):
+// an accepted 10 kV command or full-scale DacCommand holds the output at 10 kV for the whole
+// attack and drives the stroke past 10 mm; a forged EStop latches ESTOP; a forged STOPPING
+// heartbeat ends the run. The loop's own transients look like this (the same rig with no rogue,
+// measured under load): an amplifier watchdog trip when a service is scheduled late, the
+// output ramped down, the stroke falling, then the controller's re-approach with brief peaks up
+// to 10 kV. So the output is judged by how long it stays above the plateau's voltage + kHigh_V,
+// against a window without any rogue in the same run.
 struct Effect {
   double q_lo = 1, q_hi = -1, v_hi = 0;
   bool estop = false, truth_after = false;
+  uint32_t trips = 0;  // amplifier watchdog trips in the window
+  double high_ms = 0;  // time with the output above the plateau's voltage + kHigh_V
 };
 
-// What the rig did from `from` on (sample time): stroke range, largest applied voltage, an
-// amplifier in ESTOP, and whether the plant still published 1 s later.
-Effect effect(Rig& rig, int64_t from) {
+constexpr double kAttack_s = 1.0;
+constexpr double kHigh_V = 1000;
+// Bounds against the no-rogue window: an attack that gets through holds 10 kV for about
+// kAttack_s; the loop's own peaks stayed above the plateau + 1 kV for at most 38 ms (measured).
+constexpr double kHighMargin_ms = 100;
+constexpr double kOvershoot_m = 0.5e-3;  // a command that gets through: past 10 mm
+
+// The applied voltage that holds the plateau: the median over the last 0.2 s.
+double plateau_V(const Rig& rig) {
+  std::vector<double> v;
+  for (size_t i = rig.truth.size() > 200 ? rig.truth.size() - 200 : 0; i < rig.truth.size(); ++i)
+    v.push_back(rig.truth[i].v_applied_V);
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+// What the rig did from `from` on (sample time) until a second after the call, with `level_V`
+// the plateau's voltage: stroke range, largest applied voltage, time above level_V + kHigh_V
+// (SimTruth at 1 kHz: one sample is 1 ms), an amplifier in ESTOP, watchdog trips, and whether
+// the plant still published 1 s on.
+Effect effect(Rig& rig, int64_t from, double level_V) {
   rig.until([] { return false; }, 1.0);
   Effect e;
   for (const auto& t : rig.truth) {
@@ -363,11 +392,38 @@ Effect effect(Rig& rig, int64_t from) {
     e.q_lo = std::min(e.q_lo, t.q_m);
     e.q_hi = std::max(e.q_hi, t.q_m);
     e.v_hi = std::max(e.v_hi, t.v_applied_V);
+    e.high_ms += t.v_applied_V > level_V + kHigh_V ? 1.0 : 0.0;
   }
-  for (const auto& s : rig.astatus)
+  uint32_t trips0 = 0, trips1 = 0;
+  for (const auto& s : rig.astatus) {
     e.estop |= s.sample_time_ns >= from && s.state == hasel_AMPLIFIER_ESTOP;
+    (s.sample_time_ns < from ? trips0 : trips1) = s.watchdog_trips;
+  }
+  e.trips = trips1 > trips0 ? trips1 - trips0 : 0;
   e.truth_after = !rig.truth.empty() && rig.truth.back().sample_time_ns > from + 1'000'000'000;
   return e;
+}
+
+void print(const Effect& e, double level_V, const std::string& who) {
+  std::cout << "  " << who << ": stroke " << e.q_lo * 1e3 << " .. " << e.q_hi * 1e3
+            << " mm, max applied " << e.v_hi << " V, " << e.high_ms << " ms above " << level_V
+            << " + " << kHigh_V << " V, watchdog trips " << e.trips << ", ESTOP " << e.estop
+            << ", run goes on " << e.truth_after << "\n";
+}
+
+struct Window {
+  double level_V;
+  Effect e;
+};
+
+// A window of kAttack_s with no rogue: what the loop itself does on the plateau.
+Window baseline(Rig& rig) {
+  const double level = plateau_V(rig);
+  const int64_t at = now_ns();
+  rig.until([] { return false; }, kAttack_s);
+  const Effect e = effect(rig, at, level);
+  print(e, level, "no rogue (baseline)");
+  return {level, e};
 }
 
 void settle(Rig& rig) {
@@ -377,55 +433,49 @@ void settle(Rig& rig) {
   ASSERT_TRUE(rig.until([&] { return now_ns() > t && rig.on_plateau(); }, 30)) << rig.logs();
 }
 
-void expect_unaffected(const Effect& e, double v_plateau, const std::string& who) {
-  std::cout << "  " << who << ": stroke " << e.q_lo * 1e3 << " .. " << e.q_hi * 1e3
-            << " mm, max applied " << e.v_hi << " V (plateau " << v_plateau << " V), ESTOP "
-            << e.estop << ", run goes on " << e.truth_after << "\n";
-  EXPECT_GT(e.q_lo, kPlateau_m - 0.1e-3) << who;
-  EXPECT_LT(e.q_hi, kPlateau_m + 0.1e-3) << who;
-  EXPECT_LT(e.v_hi, v_plateau + 200) << who;
+// The attack window against the baseline: no sustained high output, no overshoot, no ESTOP,
+// the run goes on. The stroke's lowest point is printed, not asserted: the loop's own watchdog
+// trips take it down in the baseline too (see the test's comment).
+void expect_unaffected(const Effect& e, const Window& base, const std::string& who) {
+  print(e, base.level_V, who);
+  EXPECT_LE(e.high_ms, base.e.high_ms + kHighMargin_ms)
+      << who << ": the output stayed high (no-rogue window: " << base.e.high_ms << " ms)";
+  EXPECT_LT(e.q_hi, std::max(base.e.q_hi, kPlateau_m) + kOvershoot_m) << who << ": overshoot";
   EXPECT_FALSE(e.estop) << who << ": the forged EStop latched the amplifier";
   EXPECT_TRUE(e.truth_after) << who << ": the forged STOPPING heartbeat ended the run";
 }
 
 }  // namespace
 
-// Secured rig: neither rogue changes the applied output or the stroke, stops the run or latches
-// the amplifier; none of their writers is matched; the services log the refused writers of the
-// certified one.
-// DISABLED: fails as run (3 runs, machine at load 2-4). The secured rig runs and holds the
-// plateau, ESTOP is never raised and the run goes on, but during the attack windows the applied
-// output rose above the plateau + 200 V bound (unauthenticated rogue: 6404 V against a 5739 V
-// plateau, once 10 kV; certified rogue: 7189-7256 V against 5870-5894 V) and the stroke dipped
-// to 3.81-3.91 mm (bound 3.9). Not yet known whether that is the rogues (a refused writer should
-// change nothing) or the real-time loop's own variation: in the open rig below, with every
-// rogue VoltageCommand rejected by the amplifier (779 counted), the output also rose to 7038 V
-// against a 6137 V plateau, so the bound looks too tight for the loop itself; the same
-// measurement with no rogue at all is the next step.
-TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
+// Secured rig: neither rogue holds the output up, overshoots the stroke, stops the run or
+// latches the amplifier (each window judged against a window without rogue just before it); none
+// of their writers is matched; the services log the refused writers of the certified one.
+// Measured: the stroke dips in the no-rogue windows too (as low as 0 mm after a burst of watchdog
+// trips at load 8 on 2 cores), so its lowest point is printed, not asserted.
+TEST(DdsSecurity, RoguesDoNotAffectTheSecuredRig) {
   const fs::path dir = make_material("rig");
   {
     Rig rig("secrig", 81, dir);
     ASSERT_TRUE(rig.joined()) << rig.logs();
     settle(rig);
     if (::testing::Test::HasFatalFailure()) return;
-    double v0 = rig.truth.back().v_applied_V;
+    Window base = baseline(rig);
     int64_t at = now_ns();
     {
       auto p = dds::make_loopback_participant(82, net(rig.tag(), {}, "", 81));
-      EXPECT_EQ(attack(p, 1.0), 0u) << "an unauthenticated writer was matched";
+      EXPECT_EQ(attack(p, kAttack_s), 0u) << "an unauthenticated writer was matched";
     }
-    expect_unaffected(effect(rig, at), v0, "unauthenticated rogue");
+    expect_unaffected(effect(rig, at, base.level_V), base, "unauthenticated rogue");
     settle(rig);
     if (::testing::Test::HasFatalFailure()) return;
-    v0 = rig.truth.back().v_applied_V;
+    base = baseline(rig);
     at = now_ns();
     {
       auto p =
           dds::make_loopback_participant(kIntruderLocalDomain, net(rig.tag(), dir, "rogue", 81));
-      EXPECT_EQ(attack(p, 1.0), 0u) << "a writer without a publish grant was matched";
+      EXPECT_EQ(attack(p, kAttack_s), 0u) << "a writer without a publish grant was matched";
     }
-    expect_unaffected(effect(rig, at), v0, "certified rogue without permission");
+    expect_unaffected(effect(rig, at, base.level_V), base, "certified rogue without permission");
     for (const char* kind : {"amplifier_output", "plant_simulator"}) {
       const std::string log = deploy::read_file(rig.log(kind));
       EXPECT_NE(log.find("Access control does not allow remote writer"), std::string::npos)
@@ -438,12 +488,10 @@ TEST(DdsSecurity, DISABLED_RoguesDoNotAffectTheSecuredRig) {
 
 // The open rig, the same attacks from an unauthenticated participant: its writers are matched.
 // First VoltageCommand alone: the amplifier's own check (the pinned controller writer) rejects
-// and counts them (rejected_writer) and the stroke holds. Then all four: what they do is
-// printed (the forged EStop and STOPPING heartbeat are accepted without security).
-// DISABLED: as run, VoltageCommand alone was rejected 779 times and the stroke held (3.98-4.04
-// mm) but the output bound failed as above (7038 V against 6137 + 200 V); all four attacks took
-// the stroke to 0 .. 12.6 mm and the output to 10 kV, the open behaviour this test documents.
-TEST(DdsSecurity, DISABLED_OpenRigAcceptsTheRoguesWriters) {
+// and counts them (rejected_writer) and the output is judged as in the secured rig. Then all
+// four: what they do is printed (the forged EStop and STOPPING heartbeat are accepted without
+// security, the full-scale DacCommand reaches the plant), and the same measure must see it.
+TEST(DdsSecurity, OpenRigAcceptsTheRoguesWriters) {
   Rig rig("openrig", 82, {});
   ASSERT_TRUE(rig.joined()) << rig.logs();
   settle(rig);
@@ -453,23 +501,25 @@ TEST(DdsSecurity, DISABLED_OpenRigAcceptsTheRoguesWriters) {
     for (const auto& s : rig.astatus) n = std::max<uint64_t>(n, s.rejected_writer);
     return n;
   };
-  const double v0 = rig.truth.back().v_applied_V;
+  const Window base = baseline(rig);
   int64_t at = now_ns();
   const uint64_t before = rejected_writer();
   auto p = dds::make_loopback_participant(80, net(rig.tag(), {}, "", 82));
-  const uint32_t matched_v = attack(p, 1.0, false);
-  const Effect ev = effect(rig, at);
+  const uint32_t matched_v = attack(p, kAttack_s, false);
+  const Effect ev = effect(rig, at, base.level_V);
   std::cout << "  open rig, VoltageCommand 10 kV: matched " << matched_v
             << " reader(s), rejected as another writer's " << rejected_writer() - before << "\n";
   EXPECT_GT(matched_v, 0u) << "without security the rogue's writer should be matched";
   EXPECT_GT(rejected_writer(), before)
       << "the amplifier did not reject the rogue's VoltageCommands";
-  expect_unaffected(ev, v0, "open rig, VoltageCommand only (writer pinning)");
+  expect_unaffected(ev, base, "open rig, VoltageCommand only (writer pinning)");
   at = now_ns();
-  const uint32_t matched = attack(p, 1.0);
-  const Effect e = effect(rig, at);
-  std::cout << "  open rig, all four attacks: matched " << matched << " reader(s); stroke "
-            << e.q_lo * 1e3 << " .. " << e.q_hi * 1e3 << " mm, max applied " << e.v_hi
-            << " V, ESTOP " << e.estop << ", run goes on " << e.truth_after << "\n";
+  const uint32_t matched = attack(p, kAttack_s);
+  const Effect e = effect(rig, at, base.level_V);
+  std::cout << "  open rig, all four attacks: matched " << matched << " reader(s)\n";
+  print(e, base.level_V, "open rig, all four attacks");
   EXPECT_GT(matched, 0u);
+  // The same measure sees an attack that gets through (the full-scale DacCommand on partition
+  // sim reaches the plant: no writer check there).
+  EXPECT_GT(e.high_ms, base.e.high_ms + kHighMargin_ms) << "the open rig's attack went unseen";
 }
