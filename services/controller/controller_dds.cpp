@@ -80,6 +80,7 @@ int run_controller(const Options& opt, Signals& sig) {
   std::vector<std::map<int64_t, msg::Reference>> refs(na);  // lockstep: by sample time
   CycleDoneTally done_tally(c.instance, c.actuator, na);    // lockstep
   std::vector<uint64_t> steps_of(na, 0), status_seq(na, 0);
+  std::vector<char> ref_lost(na, 0);  // per actuator: in HOLD for a lost reference
   uint64_t steps = 0;
   bool waiting_for_reference = false;
   // One processing step: in the readers' listeners, and in the main thread after each wake-up.
@@ -117,6 +118,18 @@ int run_controller(const Options& opt, Signals& sig) {
         const int64_t t0 = monotonic_ns();
         auto out = node.step(m, c.mode == Mode::kRealtime ? t0 : 0);
         cmd_w.write(out.command);
+        if (node.reference_lost() != static_cast<bool>(ref_lost[i])) {
+          ref_lost[i] = node.reference_lost();
+          const std::string who = instance_name(c.kind, c.actuators[i]);
+          if (ref_lost[i]) {
+            std::cerr << who << ": reference lost (none for more than reference_timeout_s = "
+                      << cfg.reference_timeout_s << " s): holding position at "
+                      << node.reference()->q_ref_m * 1e3 << " mm (HOLD)\n";
+          } else {
+            std::cerr << who << ": reference back at " << node.reference()->q_ref_m * 1e3
+                      << " mm: re-approaching it from " << m.q_est_m * 1e3 << " mm\n";
+          }
+        }
         if (c.mode == Mode::kLockstep) {
           stats.add(monotonic_ns() - t0);
         } else {
@@ -152,16 +165,20 @@ int run_controller(const Options& opt, Signals& sig) {
   }
   { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
   std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
-  uint64_t resumes = 0, outages = 0;
+  uint64_t resumes = 0, outages = 0, reference_losses = 0, bumpless = 0;
   for (const auto& n : nodes) {
     resumes += n.resumes();
     outages += n.outages();
+    reference_losses += n.reference_losses();
+    bumpless += n.bumpless_started() ? 1 : 0;
   }
   print_summary(c, {{"mode", to_string(c.mode)},
                     {"actuators", na},
                     {"steps", steps},
                     {"resumes", resumes},
                     {"amplifier_outages", outages},
+                    {"reference_losses", reference_losses},
+                    {"bumpless_starts", bumpless},
                     {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
   return 0;
 }

@@ -57,8 +57,12 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   // First sample with a reference on a loaded actuator: start from the measured state.
   const bool first = !initialised_;
   initialised_ = true;
+  // Or off its reference: a controller restarted after the output fell to 0 V finds the
+  // actuator at rest but the reference on a plateau; the law alone would see the full error
+  // and saturate (measured: 0.18 mm overshoot of a 4 mm plateau).
   const bool loaded =
-      std::isfinite(m.q_est_m) && (v_measured > kLoaded_V || m.q_est_m > cfg_.resume_reanchor_m);
+      std::isfinite(m.q_est_m) && (v_measured > kLoaded_V || m.q_est_m > cfg_.resume_reanchor_m ||
+                                   std::abs(m.q_est_m - ref.q_ref_m) > cfg_.resume_reanchor_m);
   if (first && cfg_.bumpless_start && loaded) {
     bumpless_ = true;
     start_resume(v_measured);

@@ -37,10 +37,13 @@
 //
 // Bumpless (re)start (`bumpless_start`): a controller whose first sample with a reference finds
 // the actuator loaded (voltage monitor above kLoaded_V or stroke above resume_reanchor_m: it
-// restarted while another instance, or its predecessor, held the actuator up) starts from the
-// measured state: a re-approach from the measured stroke as after a stall, and the integral
-// state set so that the first command equals the measured voltage
-// (IdaPbcController::initialise_output). From rest (the normal start) nothing changes.
+// restarted while another instance, or its predecessor, held the actuator up) or off the
+// reference by more than resume_reanchor_m (it restarted after the output had fallen to 0 V
+// while the reference stayed on a plateau) starts from the measured state: a re-approach from
+// the measured stroke as after a stall, its command slew-limited from the measured voltage,
+// and the integral state set so that the first command equals the measured voltage
+// (IdaPbcController::initialise_output). At rest on the reference (the normal start) nothing
+// changes.
 //
 // Reference lost (`reference_timeout_s`): a reference older than that (by its sample time
 // against the measurement's) means the reference generator is dead or stalled. The controller

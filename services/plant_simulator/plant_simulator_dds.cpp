@@ -210,6 +210,11 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
       if (!sh.wait(std::chrono::milliseconds(10))) return 0;
     }
   }
+  // Real time: the run's t = 0 is now, on the wall clock; a reference generator that restarts
+  // mid-run resumes from it (the heartbeat carries it).
+  if (c.mode == Mode::kRealtime && device != DeviceBackend::kShadow) {
+    sh.heartbeat().set_run_start(realtime_ns());
+  }
   sh.set_running();
   std::cerr << c.instance << ": " << to_string(c.mode) << " run of " << n + 1 << " ticks, seed "
             << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), integrator "

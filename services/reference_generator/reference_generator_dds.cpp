@@ -69,14 +69,27 @@ int run_reference_generator(const Options& opt, Signals& sig) {
     sh.set_running();
     const std::string plant =
         instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator));
-    // t = 0 when the loop starts.
+    // Wait for the plant's loop.
     while (start_with_plant && !sh.peers().running(plant)) {
       if (!sh.wait(std::chrono::milliseconds(20))) break;
       sh.check_inactivity("RUNNING plant simulator");
     }
+    // The plant's t = 0 (its heartbeat's run start), so that a generator restarted mid-run
+    // resumes at the run's present time, not at the scenario's beginning.
+    int64_t t0 = realtime_ns();
+    if (start_with_plant) {
+      const int64_t plant_t0 = sh.peers().run_start_ns(plant);
+      if (plant_t0 > 0 && plant_t0 <= t0) {
+        t0 = plant_t0;
+        std::cerr << c.instance << ": scenario time from " << plant
+                  << "'s run start: t = " << static_cast<double>(realtime_ns() - t0) * 1e-9
+                  << " s\n";
+      } else {
+        std::cerr << c.instance << ": " << plant << " gives no run start: t = 0 now\n";
+      }
+    }
     const int64_t period = static_cast<int64_t>(1e9 / rate);
     PeriodicSchedule sched(period);
-    const int64_t t0 = realtime_ns();
     sched.start(monotonic_ns());
     while (!sig.stop_requested()) {
       const int64_t now_m = monotonic_ns();

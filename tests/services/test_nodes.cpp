@@ -329,16 +329,32 @@ TEST(ControllerServiceNode, ABumplessStartCommandsThePresentOutput) {
   EXPECT_FALSE(plain.bumpless_started());
   EXPECT_GT(std::fabs(v_plain - 4000.0), 100.0)
       << "without the rule the first command jumps (test premise)";
-  // From rest nothing changes: the same command as without the rule.
+  // At rest on the reference (the normal start) nothing changes: the same command as without
+  // the rule.
   ControllerServiceNode rest_on(cfg), rest_off(off);
   msg::Measurement z{};
   for (auto* n : {&rest_on, &rest_off}) {
     msg::Reference r{};
-    r.q_ref_m = 1e-3;
+    r.q_ref_m = 0.0;
+    r.dq_ref_mps = 5e-3;  // the start of a ramp
     n->on_reference(r);
   }
   EXPECT_EQ(rest_on.step(z).command.v_cmd_V, rest_off.step(z).command.v_cmd_V);
   EXPECT_FALSE(rest_on.bumpless_started());
+  // At rest off the reference (restarted after the output fell to 0 V, the reference on a 4 mm
+  // plateau): a re-approach from 0 V, the command slew-limited, where the law alone saturates.
+  ControllerServiceNode fallen_on(cfg), fallen_off(off);
+  for (auto* n : {&fallen_on, &fallen_off}) {
+    msg::Reference r{};
+    r.q_ref_m = 4e-3;
+    n->on_reference(r);
+  }
+  const double v_fallen_on = fallen_on.step(z).command.v_cmd_V;
+  EXPECT_TRUE(fallen_on.bumpless_started());
+  EXPECT_TRUE(fallen_on.resuming());
+  EXPECT_LE(v_fallen_on, cfg.resume_slew_V_per_s * 1e-3 + 1e-9);
+  EXPECT_GT(fallen_off.step(z).command.v_cmd_V, 1000.0)
+      << "without the rule the first command jumps (test premise)";
 }
 
 TEST(IdaPbcController, InitialiseOutputSetsTheIntegralForThePresentVoltage) {

@@ -51,6 +51,7 @@ void HeartbeatPublisher::publish() {
   hb.state = state_.load();
   hb.pid = static_cast<int32_t>(getpid());
   hb.uptime_ns = monotonic_ns() - t0_;
+  hb.run_start_ns = run_start_ns_.load();
   try {
     writer_.write(hb);
   } catch (const std::exception& e) {

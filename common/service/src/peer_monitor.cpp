@@ -34,10 +34,16 @@ void PeerMonitor::poll() {
     if (s.info.valid_data) {
       p->state = s.data.state;
       p->gone = false;
+      p->run_start_ns = s.data.run_start_ns;
     } else if (s.info.instance_state != dds::InstanceState::kAlive) {
       p->gone = true;
     }
   }
+}
+
+int64_t PeerMonitor::run_start_ns(const std::string& instance) const {
+  const Peer* p = find(instance);
+  return p ? p->run_start_ns : 0;
 }
 
 bool PeerMonitor::running(const std::string& instance) const {

@@ -26,11 +26,14 @@ class PeerMonitor {
   /// Ended without a clean stop: its heartbeat said FAILED, or its writer went away (killed,
   /// crashed: the liveliness lease ran out) while it was not STOPPING. "" if not; else why.
   std::string died(const std::string& instance) const;
+  /// The run's t = 0 its last heartbeat carried (CLOCK_REALTIME), 0 if none or not seen.
+  int64_t run_start_ns(const std::string& instance) const;
 
  private:
   struct Peer {
     hasel_ServiceState state = hasel_SERVICE_STARTING;
     bool gone = false;
+    int64_t run_start_ns = 0;
   };
   dds::Topic<msg::Heartbeat> topic_;
   dds::DataReader<msg::Heartbeat> reader_;
