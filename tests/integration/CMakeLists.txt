@@ -1,6 +1,7 @@
 # Multi-process tests: the five services over Cyclone DDS on loopback (label integration).
 # Domain ids 150-169 belong to test_rig.cpp, 170-179 to test_device.cpp (device partitions,
-# IIO backend, shadow twin), 181-186 to test_safe_state.cpp (kill / stop of each service),
+# IIO backend, shadow twin), 181-186 and 84-85 to test_safe_state.cpp (kill / stop of each
+# service; restart of the reference generator and of the controller),
 # 80-82 (and the intruder's local id 221, mapped onto them) to test_security.cpp (DDS Security, rogue participants).
 hasel_add_gtest(integration_tests SERIAL
   SOURCES test_rig.cpp

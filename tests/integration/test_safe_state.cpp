@@ -6,7 +6,8 @@
 // 0 V within 10 control periods of the signal. The reference generator and the recorder are not
 // in the high-voltage path: their loss must leave the actuator under control (the controller
 // holds position and reports HOLD; the recorder's loss changes nothing).
-// Domain ids 181-186 (one per service), loopback, a tag per test and process.
+// Domain ids 181-186 (one per service) and 84-85 (the restart tests), loopback, a tag per test
+// and process.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>

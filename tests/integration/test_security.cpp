@@ -366,7 +366,8 @@ struct Effect {
 constexpr double kAttack_s = 1.0;
 constexpr double kHigh_V = 1000;
 // Bounds against the no-rogue window: an attack that gets through holds 10 kV for about
-// kAttack_s; the loop's own peaks stayed above the plateau + 1 kV for at most 38 ms (measured).
+// kAttack_s (measured: 977-987 ms); the loop's own peaks stayed above the plateau + 1 kV for
+// 0-17 ms, 38 ms in one run (measured, load 8-9 on 2 cores).
 constexpr double kHighMargin_ms = 100;
 constexpr double kOvershoot_m = 0.5e-3;  // a command that gets through: past 10 mm
 

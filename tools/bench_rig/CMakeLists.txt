@@ -9,3 +9,6 @@ foreach(svc reference_generator sensor_acquisition controller amplifier_output p
   target_compile_definitions(bench_rig PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
   add_dependencies(bench_rig ${svc})
 endforeach()
+# --security-compare makes its material with `hasel security init`.
+target_compile_definitions(bench_rig PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
+add_dependencies(bench_rig hasel)

@@ -23,6 +23,7 @@
 // median one-way latency); lockstep >= 5x faster than real time at 1 kHz (5000 cycles/s).
 //
 //   bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]
+//             [--security-compare]   also [2s]: [2] under DDS Security, the ratio secured / open
 #include <unistd.h>
 
 #include <algorithm>
@@ -163,8 +164,11 @@ struct Stamped {
 
 class RigRun {
  public:
+  // `security_dir`: the material of `hasel security init` (every service under its identity,
+  // this process as the operator); "" runs open.
   RigRun(const std::string& cfg_file, int domain, const std::string& tag, double duration_s,
-         const std::string& dir, const std::string& dispatch = "listener", double plant_rtol = 0)
+         const std::string& dir, const std::string& dispatch = "listener", double plant_rtol = 0,
+         const std::string& security_dir = "")
       : dir_(dir) {
     const std::string base = std::string(HASEL_SOURCE_DIR) + "/deploy/services/";
     json cfg = json::parse(slurp(base + cfg_file));
@@ -180,6 +184,7 @@ class RigRun {
     std::ofstream(cfg_path) << cfg.dump(2);
     dds::LoopbackOptions net;
     net.tag = tag;
+    if (!security_dir.empty()) net.security = dds::security_files(security_dir, "operator");
     pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(domain, net));
     hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "bench_driver");
     adc_ = std::make_unique<R<msg::AdcFrame>>(*pp_);
@@ -194,7 +199,15 @@ class RigRun {
         {"controller", HASEL_CONTROLLER_EXE},
         {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
         {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE}};
-    for (const auto& [k, exe] : exes) children_[k] = std::make_unique<Child>(exe, args, log(k));
+    for (const auto& [k, exe] : exes) {
+      deploy::ProcessSpec spec;
+      spec.name = k;
+      spec.exe = exe;
+      spec.args = args;
+      spec.log_file = log(k);
+      if (!security_dir.empty()) spec.env["HASEL_SECURITY_DIR"] = security_dir;
+      children_[k] = std::make_unique<Child>(spec);
+    }
   }
   std::string log(const std::string& k) const { return dir_ + "/" + k + ".log"; }
 
@@ -423,14 +436,15 @@ struct LockstepResult {
 // second from the plant's summary and the per-hop latencies from the DDS source timestamps.
 LockstepResult run_lockstep(const char* label, const std::string& dispatch, int domain,
                             const std::string& tag, double lockstep_s, const std::string& dir,
-                            double plant_rtol = 0) {
+                            double plant_rtol = 0, const std::string& security_dir = "") {
   LockstepResult r;
   std::printf("\n[%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), dispatch %s",
               label, lockstep_s, std::lround(lockstep_s / 1e-3) + 1, dispatch.c_str());
   if (plant_rtol > 0) std::printf(", plant rtol %g (informative)", plant_rtol);
+  if (!security_dir.empty()) std::printf(", DDS Security on (%s)", security_dir.c_str());
   std::printf("\n");
   fs::create_directories(dir);
-  RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch, plant_rtol);
+  RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch, plant_rtol, security_dir);
   const int st = rig.run(lockstep_s * 20 + 120);
   if (st != 0) {
     std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
@@ -490,27 +504,41 @@ int main(int argc, char** argv) {
     return run_pong(std::atoi(argv[2]), argv[3], argv[4], argv[5]);
   double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
   int domain = 60;
-  for (int i = 1; i + 1 < argc; i += 2) {
+  bool security_compare = false;
+  const char* usage =
+      "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60] "
+      "[--security-compare]\n";
+  for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
+    if (a == "--security-compare") {
+      security_compare = true;
+      continue;
+    }
+    if (i + 1 >= argc) {
+      std::fprintf(stderr, "bench_rig: %s needs a value\n%s", a.c_str(), usage);
+      return 2;
+    }
+    const char* v = argv[++i];
     if (a == "--ddsperf-s")
-      ddsperf_s = std::atof(argv[i + 1]);
+      ddsperf_s = std::atof(v);
     else if (a == "--lockstep-s")
-      lockstep_s = std::atof(argv[i + 1]);
+      lockstep_s = std::atof(v);
     else if (a == "--realtime-s")
-      realtime_s = std::atof(argv[i + 1]);
+      realtime_s = std::atof(v);
     else if (a == "--domain")
-      domain = std::atoi(argv[i + 1]);
+      domain = std::atoi(v);
     else {
-      std::fprintf(
-          stderr,
-          "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
+      std::fprintf(stderr, "bench_rig: unknown option %s\n%s", a.c_str(), usage);
       return 2;
     }
   }
-  if (argc % 2 == 0) {
-    std::fprintf(
-        stderr,
-        "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]\n");
+  // The secured run's domain id: Cyclone 0.10's access control parses ids up to 230 only.
+  const int secure_domain = domain + 9;
+  if (security_compare && secure_domain > 230) {
+    std::fprintf(stderr,
+                 "bench_rig: --security-compare runs on domain %d (--domain + 9), above the 230 "
+                 "DDS Security allows\n",
+                 secure_domain);
     return 2;
   }
   const std::string tag = "benchrig-" + std::to_string(getpid());
@@ -528,6 +556,7 @@ int main(int argc, char** argv) {
   std::printf(
       "  (domains %d, %d: the lockstep baseline with waitset dispatch, the plant at rtol 1e-6)\n",
       domain + 7, domain + 8);
+  if (security_compare) std::printf("  (domain %d: [2] under DDS Security)\n", secure_domain);
 
   // 1. ddsperf
   std::printf(
@@ -577,12 +606,32 @@ int main(int argc, char** argv) {
   // The targets are judged on [2], the rig as deployed.
   const LockstepResult ls_rtol =
       run_lockstep("2c", "listener", domain + 8, tag, lockstep_s, dir + "/lockstep_rtol", 1e-6);
+  // 2s. The same as [2] under DDS Security (authentication, access control, encrypted and
+  // signed topic data: the material of `hasel security init`), for the ratio secured / open.
+  LockstepResult ls_sec;
+  if (security_compare) {
+    const std::string sec = dir + "/security";
+    const std::string cmd = std::string(HASEL_CLI_EXE) + " security init " + sec + " --ca-dir " +
+                            dir + "/security-ca >" + dir + "/security-init.log 2>&1";
+    if (std::system(cmd.c_str()) != 0) {
+      std::printf("\n[2s] hasel security init failed (log %s/security-init.log)\n", dir.c_str());
+    } else {
+      ls_sec = run_lockstep("2s", "listener", secure_domain, tag, lockstep_s,
+                            dir + "/lockstep_secure", 0, sec);
+    }
+  }
   const double cps = ls.cps, cycle_p50_us = ls.cycle_p50_us, hop_p50_us = ls.hop_p50_us;
   if (!std::isnan(ls.cps) && !std::isnan(ls_base.cps))
     std::printf(
         "\n  listener vs waitset dispatch: %.0f / %.0f cycles/s = %.2fx; per-hop median %.1f / "
         "%.1f us\n",
         ls.cps, ls_base.cps, ls.cps / ls_base.cps, ls.hop_p50_us, ls_base.hop_p50_us);
+  if (!std::isnan(ls.cps) && !std::isnan(ls_sec.cps))
+    std::printf(
+        "  security on vs off: %.0f / %.0f cycles/s = %.2fx; per-hop median %.1f / %.1f us; "
+        "cycle median %.1f / %.1f us\n",
+        ls_sec.cps, ls.cps, ls_sec.cps / ls.cps, ls_sec.hop_p50_us, ls.hop_p50_us,
+        ls_sec.cycle_p50_us, ls.cycle_p50_us);
   if (!std::isnan(ls_rtol.cps))
     std::printf("  plant at rtol 1e-6 (informative): %.0f cycles/s, cycle median %.1f us\n",
                 ls_rtol.cps, ls_rtol.cycle_p50_us);
@@ -649,6 +698,9 @@ int main(int argc, char** argv) {
   if (!std::isnan(cps))
     std::printf("  target 2: >= 5x real time at 1 kHz (5000 cycles/s): %.0f cycles/s = %.2fx: %s\n",
                 cps, cps / 1000, cps >= 5000 ? "MET" : "NOT MET");
+  if (!std::isnan(ls.cps) && !std::isnan(ls_sec.cps))
+    std::printf("  lockstep with DDS Security: %.0f cycles/s = %.2fx the open rig's %.0f\n",
+                ls_sec.cps, ls_sec.cps / ls.cps, ls.cps);
   if (rt.n)
     std::printf("  real time 1 kHz sensor -> DAC: p50 %.3f ms, p99 %.3f ms, max %.3f ms\n", rt.p50,
                 rt.p99, rt.max);
