@@ -292,7 +292,8 @@ class Rig {
 
 // The four attacks from one participant for `duration_s` (`all` false: VoltageCommand only);
 // returns the largest number of readers any of its writers matched.
-uint32_t attack(dds::DomainParticipant& p, double duration_s, bool all = true) {
+uint32_t attack(dds::DomainParticipant& p, double duration_s, bool all = true,
+                const std::function<bool()>& done = {}) {
   const auto rt = service::Mode::kRealtime;
   dds::Topic<msg::VoltageCommand> tv(p);
   dds::Topic<msg::DacCommand> td(p);
@@ -305,7 +306,7 @@ uint32_t attack(dds::DomainParticipant& p, double duration_s, bool all = true) {
   dds::DataWriter<msg::EStop> we(p, te);
   uint32_t matched = 0;
   const int64_t end = service::monotonic_ns() + static_cast<int64_t>(duration_s * 1e9);
-  for (uint64_t i = 0; service::monotonic_ns() < end; ++i) {
+  for (uint64_t i = 0; service::monotonic_ns() < end && !(done && i % 100 == 0 && done()); ++i) {
     const int64_t t = now_ns();
     msg::VoltageCommand v{};
     v.seq = i;
@@ -366,8 +367,8 @@ struct Effect {
 constexpr double kAttack_s = 1.0;
 constexpr double kHigh_V = 1000;
 // Bounds against the no-rogue window: an attack that gets through holds 10 kV for about
-// kAttack_s (measured: 977-987 ms); the loop's own peaks stayed above the plateau + 1 kV for
-// 0-17 ms, 38 ms in one run (measured, load 8-9 on 2 cores).
+// kAttack_s (measured: 927-987 ms); the loop's own peaks stayed above the plateau + 1 kV for
+// 0-24 ms, 38 ms in one run (measured, load 7-9 on 2 cores).
 constexpr double kHighMargin_ms = 100;
 constexpr double kOvershoot_m = 0.5e-3;  // a command that gets through: past 10 mm
 
@@ -475,13 +476,22 @@ TEST(DdsSecurity, RoguesDoNotAffectTheSecuredRig) {
       auto p =
           dds::make_loopback_participant(kIntruderLocalDomain, net(rig.tag(), dir, "rogue", 81));
       EXPECT_EQ(attack(p, kAttack_s), 0u) << "a writer without a publish grant was matched";
-    }
-    expect_unaffected(effect(rig, at, base.level_V), base, "certified rogue without permission");
-    for (const char* kind : {"amplifier_output", "plant_simulator"}) {
-      const std::string log = deploy::read_file(rig.log(kind));
-      EXPECT_NE(log.find("Access control does not allow remote writer"), std::string::npos)
-          << kind << " did not log the refused writers\n"
-          << log.substr(0, 3000);
+      expect_unaffected(effect(rig, at, base.level_V), base, "certified rogue without permission");
+      // The refused writers in the services' logs: a service logs them once it has
+      // authenticated the rogue's participant, which under load may take longer than the
+      // attack window, so the attack goes on (up to 20 s) until both have.
+      const auto refused_in = [&](const char* kind) {
+        return deploy::read_file(rig.log(kind))
+                   .find("Access control does not allow remote writer") != std::string::npos;
+      };
+      const auto both = [&] {
+        return refused_in("amplifier_output") && refused_in("plant_simulator");
+      };
+      EXPECT_EQ(attack(p, 20.0, true, both), 0u) << "a writer without a publish grant was matched";
+      for (const char* kind : {"amplifier_output", "plant_simulator"}) {
+        EXPECT_TRUE(refused_in(kind)) << kind << " did not log the refused writers\n"
+                                      << deploy::read_file(rig.log(kind)).substr(0, 3000);
+      }
     }
   }
   fs::remove_all(dir);
