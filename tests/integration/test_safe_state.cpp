@@ -280,8 +280,12 @@ TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) {
 }
 // Measured: HOLD is reported each time, but the stroke dipped to 3.80 mm (SIGSTOP 0.2 s) and to
 // 0 mm (SIGSTOP 2 s, SIGKILL); the recorder's SIGSTOP 2 s and SIGKILL also took the stroke to
-// 0 mm. A stalled reliable reader (the recorder's status readers) blocking the services' status
-// writers is the first suspect; not yet investigated. Disabled until fixed.
+// 0 mm. In a later run (load 8-9 on 2 cores: SIGSTOP 0.2 s and kill -9 held 3.996-4.002 mm,
+// SIGSTOP 2 s fell to 0 mm) the recorder's database shows the cause is not the reference: the
+// sensor produced 7801 Measurements for 9016 AdcFrames (about 1.2 s missing), the controller
+// 7722 commands, the plant's adc_to_dac reached 2.1 s (the amplifier re-sending an old command
+// until its watchdog) while the stopped generator held no reader of any of those streams. Why
+// a stopped peer stalls the sensor's input is not yet known. Disabled until fixed.
 TEST(SafeState, DISABLED_ReferenceGeneratorLossHoldsPosition) {
   check_service("reference_generator", 185, Expect::kHold);
 }
