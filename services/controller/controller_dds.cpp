@@ -5,6 +5,7 @@
 #include <deque>
 #include <iostream>
 #include <map>
+#include <thread>
 #include <vector>
 
 #include "controller_node.hpp"
@@ -16,6 +17,11 @@
 namespace hasel::services {
 
 using namespace hasel::service;
+
+namespace {
+/// Further into the plant's run than this at start: a restart mid-run.
+constexpr double kMidRun_s = 0.5;
+}  // namespace
 
 int run_controller(const Options& opt, Signals& sig) {
   const Common c = load_common(opt, "controller");
@@ -72,6 +78,26 @@ int run_controller(const Options& opt, Signals& sig) {
     done_w = std::make_unique<dds::DataWriter<msg::CycleDone>>(
         pp, done_t, stream_qos<msg::CycleDone>(c.mode, c.partition));
     require_matched(*done_w, "CycleDone output", c.startup_timeout_s, sig);
+  }
+  // Real time: started mid-run (a restart) if the plant has been RUNNING for a while, by the
+  // run start its heartbeat carries. At a normal start the plant waits for this process, so it
+  // is not RUNNING yet: a short look only.
+  if (c.mode == Mode::kRealtime) {
+    const std::string plant =
+        instance_name("plant_simulator", actuators_of(c.root, "plant_simulator", c.cli_actuator));
+    const int64_t look_end = monotonic_ns() + 300'000'000;
+    sh.peers().poll();
+    while (!sh.peers().running(plant) && monotonic_ns() < look_end && !sig.stop_requested()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      sh.peers().poll();
+    }
+    const int64_t run_start = sh.peers().run_start_ns(plant);
+    const double into_run_s = static_cast<double>(realtime_ns() - run_start) * 1e-9;
+    if (sh.peers().running(plant) && run_start > 0 && into_run_s > kMidRun_s) {
+      std::cerr << c.instance << ": started " << into_run_s << " s into " << plant
+                << "'s run: a reference away from the measured stroke is re-approached\n";
+      for (auto& node : nodes) node.set_started_mid_run(true);
+    }
   }
   sh.set_running();
   LatencyStats stats;

@@ -57,12 +57,13 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   // First sample with a reference on a loaded actuator: start from the measured state.
   const bool first = !initialised_;
   initialised_ = true;
-  // Or off its reference: a controller restarted after the output fell to 0 V finds the
-  // actuator at rest but the reference on a plateau; the law alone would see the full error
-  // and saturate (measured: 0.18 mm overshoot of a 4 mm plateau).
-  const bool loaded =
-      std::isfinite(m.q_est_m) && (v_measured > kLoaded_V || m.q_est_m > cfg_.resume_reanchor_m ||
-                                   std::abs(m.q_est_m - ref.q_ref_m) > cfg_.resume_reanchor_m);
+  // Or, started mid-run, off its reference: a controller restarted after the output fell to
+  // 0 V finds the actuator at rest but the reference on a plateau; the law alone would see the
+  // full error and saturate (measured: 0.18 mm overshoot of a 4 mm plateau). At the run's
+  // start a reference away from rest (a step scenario) is the experiment: left alone.
+  const bool loaded = std::isfinite(m.q_est_m) &&
+                      (v_measured > kLoaded_V || m.q_est_m > cfg_.resume_reanchor_m ||
+                       (mid_run_ && std::abs(m.q_est_m - ref.q_ref_m) > cfg_.resume_reanchor_m));
   if (first && cfg_.bumpless_start && loaded) {
     bumpless_ = true;
     start_resume(v_measured);
@@ -113,7 +114,11 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   in.ref_lead = in.ref;
   in.ref_lead.q_m += ref.dq_ref_mps * L + 0.5 * ref.ddq_ref_mps2 * L * L;
   in.ref_lead.dq_mps += ref.ddq_ref_mps2 * L;
-  if (first && bumpless_) ctl_.initialise_output(in, v_measured);
+  // The integral carries the present output only when there is one: at rest (a restart after
+  // the output fell to 0 V) it starts empty. Measured: set from a discharged actuator, whose
+  // estimates swing by millimetres around the contact, it came out at 0.25 C and held the
+  // command at 10 kV for 1.2 s (a 5.5 mm overshoot).
+  if (first && bumpless_ && v_measured > kLoaded_V) ctl_.initialise_output(in, v_measured);
   const control::ControlOutput out = ctl_.step(in);
   c.v_cmd_V = out.v_cmd_V;
   if (resume_) {

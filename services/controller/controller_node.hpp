@@ -37,13 +37,14 @@
 //
 // Bumpless (re)start (`bumpless_start`): a controller whose first sample with a reference finds
 // the actuator loaded (voltage monitor above kLoaded_V or stroke above resume_reanchor_m: it
-// restarted while another instance, or its predecessor, held the actuator up) or off the
+// restarted while another instance, or its predecessor, held the actuator up) or, started
+// mid-run (set_started_mid_run: the plant's run began well before this process), off the
 // reference by more than resume_reanchor_m (it restarted after the output had fallen to 0 V
 // while the reference stayed on a plateau) starts from the measured state: a re-approach from
 // the measured stroke as after a stall, its command slew-limited from the measured voltage,
 // and the integral state set so that the first command equals the measured voltage
-// (IdaPbcController::initialise_output). At rest on the reference (the normal start) nothing
-// changes.
+// (IdaPbcController::initialise_output). At rest at the run's start (the normal start, a step
+// scenario included) nothing changes.
 //
 // Reference lost (`reference_timeout_s`): a reference older than that (by its sample time
 // against the measurement's) means the reference generator is dead or stalled. The controller
@@ -79,6 +80,8 @@ class ControllerServiceNode {
   explicit ControllerServiceNode(const ControllerServiceConfig& cfg);
 
   void on_reference(const msg::Reference& r) { ref_ = r; }
+  /// This process started after the run had begun (a restart): see the bumpless start.
+  void set_started_mid_run(bool mid_run) { mid_run_ = mid_run; }
   bool has_reference() const { return ref_.has_value(); }
   const std::optional<msg::Reference>& reference() const { return ref_; }
 
@@ -108,6 +111,7 @@ class ControllerServiceNode {
   control::IdaPbcController ctl_;
   std::optional<msg::Reference> ref_;
   bool started_ = false, initialised_ = false, bumpless_ = false, ref_lost_ = false;
+  bool mid_run_ = false;
   uint64_t reference_losses_ = 0;
   int64_t t0_ns_ = 0;
   int64_t last_ns_ = 0, last_wall_ns_ = 0;

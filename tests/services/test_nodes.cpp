@@ -329,25 +329,26 @@ TEST(ControllerServiceNode, ABumplessStartCommandsThePresentOutput) {
   EXPECT_FALSE(plain.bumpless_started());
   EXPECT_GT(std::fabs(v_plain - 4000.0), 100.0)
       << "without the rule the first command jumps (test premise)";
-  // At rest on the reference (the normal start) nothing changes: the same command as without
-  // the rule.
+  // From rest at the run's start nothing changes (a step reference included): the same command
+  // as without the rule.
   ControllerServiceNode rest_on(cfg), rest_off(off);
   msg::Measurement z{};
   for (auto* n : {&rest_on, &rest_off}) {
     msg::Reference r{};
-    r.q_ref_m = 0.0;
-    r.dq_ref_mps = 5e-3;  // the start of a ramp
+    r.q_ref_m = 1e-3;
     n->on_reference(r);
   }
   EXPECT_EQ(rest_on.step(z).command.v_cmd_V, rest_off.step(z).command.v_cmd_V);
   EXPECT_FALSE(rest_on.bumpless_started());
-  // At rest off the reference (restarted after the output fell to 0 V, the reference on a 4 mm
-  // plateau): a re-approach from 0 V, the command slew-limited, where the law alone saturates.
+  // Started mid-run at rest off the reference (restarted after the output fell to 0 V, the
+  // reference on a 4 mm plateau): a re-approach from 0 V, the command slew-limited, where the
+  // law alone saturates.
   ControllerServiceNode fallen_on(cfg), fallen_off(off);
   for (auto* n : {&fallen_on, &fallen_off}) {
     msg::Reference r{};
     r.q_ref_m = 4e-3;
     n->on_reference(r);
+    n->set_started_mid_run(true);
   }
   const double v_fallen_on = fallen_on.step(z).command.v_cmd_V;
   EXPECT_TRUE(fallen_on.bumpless_started());
