@@ -32,6 +32,7 @@
 #include "hasel/recording/schema.hpp"
 #include "hasel/service/runtime.hpp"
 #include "lockstep_trace.hpp"
+#include "rig_files.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -40,15 +41,8 @@ using namespace hasel;
 namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
-const std::map<std::string, std::string> kExe = {
-    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
-    {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
-    {"controller", HASEL_CONTROLLER_EXE},
-    {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
-    {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE},
-    {"recorder", HASEL_RECORDER_EXE}};
-const std::vector<std::string> kRigServices = {"reference_generator", "sensor_acquisition",
-                                               "controller", "amplifier_output", "plant_simulator"};
+const std::map<std::string, std::string>& kExe = rig_test::service_executables();
+const std::vector<std::string>& kRigServices = rig_test::kLoopServices;
 
 std::string slurp(const std::string& path) { return deploy::read_file(path); }
 
@@ -184,10 +178,8 @@ class Procs {
   Child& child(const std::string& name) { return *children_.at(name); }
   void stop_all() { children_.clear(); }
   std::string logs() const {
-    std::string s;
-    for (const auto& [n, c] : children_)
-      s += "---- " + n + "\n" + slurp(log(n)).substr(0, 3000) + "\n";
-    return s;
+    return rig_test::head_of_logs(
+        children_, [this](const std::string& n) { return log(n); }, 3000);
   }
 
  private:

@@ -26,6 +26,7 @@
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/service/runtime.hpp"
+#include "rig_files.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -34,13 +35,7 @@ using namespace hasel;
 namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
-const std::map<std::string, std::string> kExe = {
-    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
-    {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
-    {"controller", HASEL_CONTROLLER_EXE},
-    {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
-    {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE},
-    {"recorder", HASEL_RECORDER_EXE}};
+const std::map<std::string, std::string>& kExe = rig_test::service_executables();
 constexpr int64_t kPeriod = 1'000'000;  // 1 ms
 constexpr double kPlateau_m = 4e-3;
 
@@ -54,20 +49,8 @@ class SafeRig {
     tag_ = name + "-" + std::to_string(getpid());
     dir_ = fs::temp_directory_path() / ("hasel_safe_" + tag_);
     fs::create_directories(dir_);
-    const std::string sdir = kSrc + "/deploy/services/";
-    json cfg = json::parse(deploy::read_file(sdir + "rig_realtime.json"));
-    json scen = json::parse(deploy::read_file(kSrc + "/deploy/scenarios/fig8_ramps.json"));
-    scen["reference"] = json::array({{{"type", "ramp"}, {"to_m", kPlateau_m}, {"duration_s", 0.8}},
-                                     {{"type", "hold"}, {"duration_s", 60.0}}});
-    scen.erase("controllers");
-    std::ofstream(dir_ / "scenario.json") << scen.dump(2);
-    cfg["scenario"] = (dir_ / "scenario.json").string();
-    cfg["controller_file"] =
-        fs::absolute(sdir + cfg["controller_file"].get<std::string>()).lexically_normal().string();
-    cfg["plant_simulator"]["duration_s"] = duration_s;
-    cfg["plant_simulator"]["wait_for"] = json::array({"test_driver", "recorder"});
-    const std::string cfg_path = (dir_ / "rig.json").string();
-    std::ofstream(cfg_path) << cfg.dump(2);
+    const std::string cfg_path =
+        rig_test::write_plateau_rig(dir_, kPlateau_m, duration_s, {"test_driver", "recorder"});
     dds::LoopbackOptions net;
     net.tag = tag_;
     pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(domain, net));
@@ -115,10 +98,8 @@ class SafeRig {
   Child& child(const std::string& kind) { return *children_.at(kind); }
   const std::string& tag() const { return tag_; }
   std::string logs() const {
-    std::string s;
-    for (const auto& [k, c] : children_)
-      s += "---- " + k + "\n" + deploy::read_file(log(k)).substr(0, 4000) + "\n";
-    return s;
+    return rig_test::head_of_logs(
+        children_, [this](const std::string& k) { return log(k); }, 4000);
   }
 
   void join() {
@@ -134,14 +115,7 @@ class SafeRig {
   }
   /// Drains until pred() or the timeout; false on timeout.
   bool until(const std::function<bool()>& pred, double timeout_s) {
-    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
-    while (service::monotonic_ns() < end) {
-      drain();
-      if (pred()) return true;
-      usleep(2000);
-    }
-    drain();
-    return pred();
+    return rig_test::drain_until([this] { drain(); }, pred, timeout_s);
   }
 
   std::vector<msg::SimTruth> truth;

@@ -37,6 +37,7 @@
 #include "hasel/service/heartbeat.hpp"
 #include "hasel/service/qos.hpp"
 #include "hasel/service/runtime.hpp"
+#include "rig_files.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -46,12 +47,6 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 const std::string kCli = HASEL_CLI_EXE;
-const std::map<std::string, std::string> kExe = {
-    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
-    {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
-    {"controller", HASEL_CONTROLLER_EXE},
-    {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
-    {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE}};
 constexpr double kPlateau_m = 4e-3;
 constexpr int kIntruderLocalDomain = 221;
 
@@ -202,20 +197,8 @@ class Rig {
     tag_ = name + "-" + std::to_string(getpid());
     dir_ = fs::temp_directory_path() / ("hasel_secrig_" + tag_);
     fs::create_directories(dir_);
-    const std::string sdir = kSrc + "/deploy/services/";
-    json cfg = json::parse(deploy::read_file(sdir + "rig_realtime.json"));
-    json scen = json::parse(deploy::read_file(kSrc + "/deploy/scenarios/fig8_ramps.json"));
-    scen["reference"] = json::array({{{"type", "ramp"}, {"to_m", kPlateau_m}, {"duration_s", 0.8}},
-                                     {{"type", "hold"}, {"duration_s", 60.0}}});
-    scen.erase("controllers");
-    std::ofstream(dir_ / "scenario.json") << scen.dump(2);
-    cfg["scenario"] = (dir_ / "scenario.json").string();
-    cfg["controller_file"] =
-        fs::absolute(sdir + cfg["controller_file"].get<std::string>()).lexically_normal().string();
-    cfg["plant_simulator"]["duration_s"] = 20.0;
-    cfg["plant_simulator"]["wait_for"] = json::array({"test_driver"});
-    const std::string cfg_path = (dir_ / "rig.json").string();
-    std::ofstream(cfg_path) << cfg.dump(2);
+    const std::string cfg_path =
+        rig_test::write_plateau_rig(dir_, kPlateau_m, 20.0, {"test_driver"});
     pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(
         domain, net(tag_, material, material.empty() ? "" : "operator")));
     hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "test_driver");
@@ -226,10 +209,10 @@ class Rig {
     ast_t_ = std::make_unique<dds::Topic<msg::AmplifierStatus>>(*pp_);
     ast_r_ = std::make_unique<dds::DataReader<msg::AmplifierStatus>>(
         *pp_, *ast_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
-    for (const auto& [kind, exe] : kExe) {
+    for (const auto& kind : rig_test::kLoopServices) {
       deploy::ProcessSpec spec;
       spec.name = kind;
-      spec.exe = exe;
+      spec.exe = rig_test::service_executables().at(kind);
       spec.args = {"--config", cfg_path, "--domain", std::to_string(domain), "--tag", tag_};
       if (!material.empty()) spec.env["HASEL_SECURITY_DIR"] = material.string();
       spec.log_file = log(kind);
@@ -244,10 +227,8 @@ class Rig {
   const std::string& tag() const { return tag_; }
   std::string log(const std::string& kind) const { return (dir_ / (kind + ".log")).string(); }
   std::string logs() const {
-    std::string s;
-    for (const auto& [k, c] : children_)
-      s += "---- " + k + "\n" + deploy::read_file(log(k)).substr(0, 3000) + "\n";
-    return s;
+    return rig_test::head_of_logs(
+        children_, [this](const std::string& k) { return log(k); }, 3000);
   }
   bool joined() {
     if (!truth_r_->wait_for_writers(1, std::chrono::seconds(60))) return false;
@@ -259,14 +240,7 @@ class Rig {
     for (auto& s : ast_r_->take()) astatus.push_back(s);
   }
   bool until(const std::function<bool()>& pred, double timeout_s) {
-    const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
-    while (service::monotonic_ns() < end) {
-      drain();
-      if (pred()) return true;
-      usleep(2000);
-    }
-    drain();
-    return pred();
+    return rig_test::drain_until([this] { drain(); }, pred, timeout_s);
   }
   bool on_plateau() const {
     return !truth.empty() && truth.back().v_applied_V > 1000 &&
