@@ -6,6 +6,7 @@ add_library(hasel_deploy STATIC
   src/data_dir.cpp
   src/deployment.cpp
   src/health.cpp
+  src/realtime.cpp
   src/process.cpp
 )
 target_include_directories(hasel_deploy PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -8,6 +8,7 @@ add_library(hasel_recording STATIC
   src/reader.cpp
   src/rig_topics.cpp
   src/schema.cpp
+  src/segments.cpp
   src/writer.cpp
 )
 add_library(hasel::recording ALIAS hasel_recording)

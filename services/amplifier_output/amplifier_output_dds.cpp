@@ -125,6 +125,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
   const int64_t status_period = static_cast<int64_t>(1e9 / status_rate);
   // Per actuator (index into c.actuators).
   std::vector<int64_t> last_status(na, 0), last_out(na, 0);
+  std::vector<int64_t> tripped_rt(na, 0);  // CLOCK_REALTIME of the latest watchdog trip
   std::vector<hasel_AmplifierState> last_state;
   for (const auto& node : nodes) last_state.push_back(node.state());
   CycleDoneTally done_tally(c.instance, c.actuator, na);  // lockstep
@@ -137,6 +138,8 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     dac_w.write(o.dac);
     ++outputs;
     last_out[i] = now_m;
+    if (o.status.state == hasel_AMPLIFIER_WATCHDOG && last_state[i] != hasel_AMPLIFIER_WATCHDOG)
+      tripped_rt[i] = realtime_ns();
     if (o.status.state != last_state[i] || now_m - last_status[i] >= status_period ||
         c.mode == Mode::kLockstep) {
       o.status.seq = status_seq[i]++;
@@ -231,11 +234,9 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
         auto lk = sh.lock();
         next_deadline = sched.next_deadline();
       }
-      const auto timeout =
-          c.mode == Mode::kLockstep
-              ? std::chrono::nanoseconds(std::chrono::milliseconds(50))
-              : std::chrono::nanoseconds(std::max<int64_t>(0, next_deadline - monotonic_ns()));
-      if (!sh.wait(timeout)) break;
+      const bool go = c.mode == Mode::kLockstep ? sh.wait(std::chrono::milliseconds(50))
+                                                : sh.wait_period(next_deadline);
+      if (!go) break;
       sh.step();
       auto lk = sh.lock();
       if (c.mode == Mode::kLockstep) sh.check_inactivity("VoltageCommand");
@@ -244,10 +245,16 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     ended_by = std::current_exception();
   }
   dispatch.reset();  // listeners off: the exit path owns the nodes
-  // Watchdogs in force now tripped at the end of the commands (the run ended), not during it.
+  // Watchdogs in force now: how long before the run's end each tripped (negative: after it).
+  // The health verdict forgives only a trip the run's own end caused (hasel/deploy/health.hpp).
+  const int64_t end_rt = sh.end_time_ns != 0 ? sh.end_time_ns : realtime_ns();
   uint64_t watchdog_at_exit = 0;
-  for (const auto& node : nodes)
-    watchdog_at_exit += node.state() == hasel_AMPLIFIER_WATCHDOG ? 1 : 0;
+  nlohmann::json at_exit_before_end = nlohmann::json::array();
+  for (size_t i = 0; i < na; ++i) {
+    if (nodes[i].state() != hasel_AMPLIFIER_WATCHDOG) continue;
+    ++watchdog_at_exit;
+    at_exit_before_end.push_back(tripped_rt[i] != 0 ? (end_rt - tripped_rt[i]) * 1e-9 : 1e9);
+  }
   // Leave the hardware at 0 V.
   // (Realtime only: in lockstep the clock has stopped and the plant is gone.)
   for (auto& node : nodes) node.deactivate();
@@ -290,6 +297,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
                     {"rejected_value", rejected_value},
                     {"watchdog_trips", trips},
                     {"watchdog_at_exit", watchdog_at_exit},
+                    {"watchdog_at_exit_before_end_s", at_exit_before_end},
                     {"estop", estopped},
                     {"schedule_lateness", sched_stats.summary()}});
   if (ended_by) std::rethrow_exception(ended_by);

@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
   uint32_t domain = 0;
   int batch_ms = 0, status_ms = -1;
   double duration_s = -1;
-  bool overwrite = false;
+  bool overwrite = false, continue_run = false;
   app.add_option("--config", config_file, "JSON config file (keys as in README.md)");
   app.add_option("-o,--output", output, "recording file (default recording.db)");
   app.add_option("--domain", domain, "DDS domain id (default 0)")->check(CLI::Range(0, 232));
@@ -47,6 +47,9 @@ int main(int argc, char** argv) {
           },
           "SECONDS"));
   app.add_flag("--overwrite", overwrite, "replace an existing recording file");
+  app.add_flag("--continue", continue_run,
+               "the output exists (its recorder died): continue the run in the next segment "
+               "beside it, <stem>.seg<k>.db (docs/file-formats.md, \"Segments\")");
   CLI11_PARSE(app, argc, argv);
 
   try {
@@ -61,6 +64,7 @@ int main(int argc, char** argv) {
     if (app.count("--status-ms")) cfg.status_ms = status_ms;
     if (app.count("--duration")) cfg.duration_s = duration_s;
     if (overwrite) cfg.overwrite = true;
+    if (continue_run) cfg.continue_run = true;
     for (const auto& f : run_configs) cfg.run_config_files.push_back(f);
     validate(cfg, "command line");
     if (cfg.batch_ms < 1) throw ConfigError("command line: --batch-ms must be >= 1");

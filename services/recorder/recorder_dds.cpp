@@ -71,7 +71,10 @@ int run_recorder(const RecorderConfig& cfg, const std::atomic<bool>& stop, std::
   out << "recorder: recording " << std::size(kAllTopics) << " topics on domain " << cfg.domain
       << (cfg.tag.empty() ? "" : " tag " + cfg.tag) << " (partitions";
   for (const auto& p : cfg.partitions) out << " " << p;
-  out << ") into " << cfg.output << std::endl;
+  out << ") into " << node.path();
+  if (node.segment() > 1)
+    out << " (segment " << node.segment() << " of the run of " << cfg.output << ")";
+  out << std::endl;
 
   beat(hasel_SERVICE_RUNNING);
   auto next_beat = Clock::now() + std::chrono::milliseconds(cfg.heartbeat_ms);

@@ -63,6 +63,9 @@ void apply_config_json(RecorderConfig& c, const json& j, const std::string& sour
     else if (k == "overwrite") {
       if (!v.is_boolean()) throw ConfigError(key_error(source, k, "expected true or false"));
       c.overwrite = v.get<bool>();
+    } else if (k == "continue_run") {
+      if (!v.is_boolean()) throw ConfigError(key_error(source, k, "expected true or false"));
+      c.continue_run = v.get<bool>();
     } else if (k == "domain")
       integer(c.domain, 0, 232);
     else if (k == "tag")
@@ -111,6 +114,10 @@ RecorderConfig load_config_file(const std::string& path, RecorderConfig base) {
 
 void validate(const RecorderConfig& c, const std::string& source) {
   if (c.output.empty()) throw ConfigError(key_error(source, "output", "must not be empty"));
+  if (c.continue_run && c.overwrite)
+    throw ConfigError(key_error(source, "continue_run",
+                                "continue_run and overwrite exclude each other (continue the "
+                                "run's recording, or replace it)"));
   if (c.domain > 232) throw ConfigError(key_error(source, "domain", "must be in 0..232"));
   auto ok_tag = [](const std::string& t) {
     for (char ch : t) {
@@ -129,15 +136,34 @@ void validate(const RecorderConfig& c, const std::string& source) {
   }
 }
 
+namespace {
+
+recording::NextSegment output_of(const RecorderConfig& cfg) {
+  if (!cfg.continue_run) return {cfg.output, 1, ""};
+  try {
+    return recording::next_segment(cfg.output);
+  } catch (const recording::RecordingError& e) {
+    throw ConfigError(e.what());
+  }
+}
+
+}  // namespace
+
 RecorderNode::RecorderNode(const RecorderConfig& cfg, Clock::time_point now)
     : cfg_(cfg),
-      writer_(cfg.output, recording::rig_topic_schemas(),
+      segment_(output_of(cfg)),
+      writer_(segment_.path, recording::rig_topic_schemas(),
               recording::WriterOptions{cfg.overwrite, static_cast<size_t>(cfg.batch_rows),
                                        std::chrono::milliseconds(cfg.batch_ms)}),
       start_(now),
       last_status_(now) {
   char host[256] = {};
   gethostname(host, sizeof host - 1);
+  if (segment_.index > 1) {
+    // Continues a run whose recorder died: the segment before names the run's previous part.
+    writer_.set_meta("segment", std::to_string(segment_.index));
+    writer_.set_meta("previous_segment", segment_.previous);
+  }
   writer_.set_meta("recorder.domain", std::to_string(cfg.domain));
   writer_.set_meta("recorder.tag", cfg.tag);
   writer_.set_meta("recorder.partitions", join(cfg.partitions));

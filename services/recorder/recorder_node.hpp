@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "hasel/recording/loss.hpp"
+#include "hasel/recording/segments.hpp"
 #include "hasel/recording/writer.hpp"
 
 namespace hasel::recorder {
@@ -24,6 +25,10 @@ class ConfigError : public std::runtime_error {
 struct RecorderConfig {
   std::string output = "recording.db";
   bool overwrite = false;
+  // The output exists (a recorder of this run died): continue the run in its next segment
+  // (hasel/recording/segments.hpp) instead of refusing the name. Refused when the last segment
+  // was closed cleanly, and together with overwrite.
+  bool continue_run = false;
   uint32_t domain = 0;
   std::string tag;                             // Discovery/Tag ("" = none)
   std::vector<std::string> partitions{"sim"};  // for device and simulation topics
@@ -71,6 +76,9 @@ class RecorderNode {
 
   const recording::LossCounter& losses() const { return losses_; }
   const recording::RecordingWriter& writer() const { return writer_; }
+  /// The file being written (the output, or the segment continuing it) and its index.
+  const std::string& path() const { return segment_.path; }
+  int segment() const { return segment_.index; }
   uint64_t received() const { return losses_.total_received(); }
   const RecorderConfig& config() const { return cfg_; }
 
@@ -78,6 +86,7 @@ class RecorderNode {
   void flush();
 
   RecorderConfig cfg_;
+  recording::NextSegment segment_;  // before writer_: its path
   recording::RecordingWriter writer_;
   recording::LossCounter losses_;
   Clock::time_point start_, last_status_;

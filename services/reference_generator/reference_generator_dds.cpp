@@ -94,7 +94,7 @@ int run_reference_generator(const Options& opt, Signals& sig) {
     while (!sig.stop_requested()) {
       const int64_t now_m = monotonic_ns();
       if (now_m < sched.next_deadline()) {
-        if (!sh.wait(std::chrono::nanoseconds(sched.next_deadline() - now_m))) break;
+        if (!sh.wait_period(sched.next_deadline())) break;
         continue;
       }
       sched.tick(now_m, &stats);

@@ -18,3 +18,8 @@ hasel_add_gtest(deploy_launch_tests SERIAL
 target_compile_definitions(deploy_launch_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>"
   HASEL_SERVICES_DIR="${CMAKE_BINARY_DIR}/services")
 add_dependencies(deploy_launch_tests hasel ${HASEL_DEPLOY_SERVICES})
+# The recording's part of the run health verdict (tools/hasel run_health.*), no DDS traffic.
+hasel_add_gtest(run_health_tests
+  SOURCES test_run_health.cpp
+  LIBS hasel_run_health hasel_recording hasel_dds
+  LABELS deploy)

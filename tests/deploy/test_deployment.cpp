@@ -81,6 +81,48 @@ TEST(DeploymentFile, HardwareDeploymentsRequireSecurity) {
   }
 }
 
+// The `realtime` section reaches the five services (HASEL_REALTIME, as JSON), never the
+// recorder; a bad value is named with the file and the key.
+TEST(DeploymentFile, RealtimeOptionsReachTheServicesOnly) {
+  const auto d = deploy::load_deployment(deploy::find_deployment("sim-realtime-rt", kSrc));
+  EXPECT_EQ(d.realtime.policy, deploy::SchedPolicy::kFifo);
+  EXPECT_TRUE(d.realtime.mlockall);
+  EXPECT_EQ(d.realtime.timer, deploy::TimerKind::kClockNanosleep);
+  size_t with = 0;
+  for (const auto& p : deploy::make_plan(d, kSrc).processes) {
+    if (p.program == "recorder") {
+      EXPECT_EQ(p.env.count(deploy::kRealtimeEnv), 0u);
+      continue;
+    }
+    ASSERT_EQ(p.env.count(deploy::kRealtimeEnv), 1u) << p.name;
+    const auto rt = deploy::parse_realtime(json::parse(p.env.at(deploy::kRealtimeEnv)));
+    EXPECT_EQ(rt.policy, deploy::SchedPolicy::kFifo) << p.name;
+    EXPECT_EQ(rt.priority, d.realtime.priority) << p.name;
+    ++with;
+  }
+  EXPECT_EQ(with, 5u);
+  for (const auto& p :
+       deploy::make_plan(deploy::load_deployment(kSrc + "/deploy/deployments/sim-realtime.json"),
+                         kSrc)
+           .processes)
+    EXPECT_EQ(p.env.count(deploy::kRealtimeEnv), 0u) << p.name;
+  TempDir t;
+  const std::string f = (t.path / "rt.json").string();
+  for (const auto& [section, key] :
+       std::vector<std::pair<json, std::string>>{{{{"policy", "deadline"}}, "realtime.policy"},
+                                                 {{{"priority", 0}}, "realtime.priority"},
+                                                 {{{"priority", 100}}, "realtime.priority"},
+                                                 {{{"mlockall", "yes"}}, "realtime.mlockall"},
+                                                 {{{"cpus", {-1}}}, "realtime.cpus"},
+                                                 {{{"timer", "busy"}}, "realtime.timer"},
+                                                 {{{"prio", 5}}, "realtime.prio"}}) {
+    json j = portable_sim();
+    j["realtime"] = section;
+    EXPECT_NE(load_error(f, j.dump()).find(f + ": key '" + key + "'"), std::string::npos)
+        << section.dump() << ": " << load_error(f, j.dump());
+  }
+}
+
 TEST(DeploymentFile, ShippedDeploymentsLoadAndPlan) {
   const auto names = deploy::list_deployments(kSrc);
   for (const char* n : {"sim", "sim-realtime", "rig-emulated", "rig", "shadow"}) {

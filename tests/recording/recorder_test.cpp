@@ -316,5 +316,124 @@ TEST(RecorderExe, EndToEndCountsZeroLossThenGaps) {
   EXPECT_EQ(ex.v_source, "SimTruth.v_applied_V");
 }
 
+TEST(RecorderExe, KilledThenRestartedContinuesTheRunInASegmentAndExportReportsTheGap) {
+  using namespace hasel::dds;
+  const auto dir = temp_dir();
+  const auto db = dir / "run.db";
+  const std::string tag = "hasel-rec-restart-" + std::to_string(getpid());
+  const std::vector<std::string> args{"--domain",    std::to_string(test::kRecorderRestart),
+                                      "--tag",       tag,
+                                      "-o",          db.string(),
+                                      "--status-ms", "0",
+                                      "--batch-ms",  "20"};
+  LoopbackOptions net;
+  net.tag = tag;
+  auto pp = make_loopback_participant(test::kRecorderRestart, net);
+  Topic<msg::Measurement> meas_t(pp);
+  Topic<msg::SimTruth> truth_t(pp);
+  Topic<msg::Heartbeat> hb_t(pp);
+  DataWriter<msg::Measurement> meas(pp, meas_t, topic_qos<msg::Measurement>("sim"));
+  DataWriter<msg::SimTruth> truth(pp, truth_t, topic_qos<msg::SimTruth>("sim"));
+  DataReader<msg::Heartbeat> hb(pp, hb_t, topic_qos<msg::Heartbeat>());
+  // Until a heartbeat of the recorder process `pid` came (then it has matched us too).
+  const auto wait_for_recorder = [&](pid_t pid) {
+    const auto end = std::chrono::steady_clock::now() + 20s;
+    while (std::chrono::steady_clock::now() < end) {
+      for (const auto& h : hb.take()) {
+        if (h.pid == pid) return true;
+      }
+      std::this_thread::sleep_for(10ms);
+    }
+    return false;
+  };
+  const int64_t t0 = 2'000'000'000;
+  const auto write = [&](uint64_t from, uint64_t to) {  // one sample per ms
+    for (uint64_t k = from; k < to; ++k) {
+      const int64_t t = t0 + int64_t(k) * 1'000'000;
+      meas.write(test::measurement(1, k, t, 1e-5 * k));
+      truth.write(test::truth(1, k, t, 0.5 * k));
+      std::this_thread::sleep_for(1ms);
+    }
+  };
+
+  Child rec1 = spawn_recorder(args, dir / "recorder1.txt");
+  ASSERT_TRUE(wait_for_recorder(rec1.pid)) << slurp(dir / "recorder1.txt");
+  std::this_thread::sleep_for(500ms);  // discovery is asymmetric: let the recorder match us
+  write(0, 500);
+  std::this_thread::sleep_for(300ms);  // committed batches
+  ASSERT_EQ(kill(rec1.pid, SIGKILL), 0);
+  EXPECT_EQ(rec1.wait(), -SIGKILL);
+  write(500, 700);  // no recorder: never recorded
+
+  std::vector<std::string> again = args;
+  again.push_back("--continue");
+  Child rec2 = spawn_recorder(again, dir / "recorder2.txt");
+  ASSERT_TRUE(wait_for_recorder(rec2.pid)) << slurp(dir / "recorder2.txt");
+  std::this_thread::sleep_for(500ms);
+  write(700, 1000);
+  std::this_thread::sleep_for(400ms);
+  ASSERT_EQ(kill(rec2.pid, SIGTERM), 0);
+  EXPECT_EQ(rec2.wait(), 0) << slurp(dir / "recorder2.txt");
+  EXPECT_NE(slurp(dir / "recorder2.txt").find("segment 2 of the run of"), std::string::npos)
+      << slurp(dir / "recorder2.txt");
+
+  // Segment 1 as the killed recorder left it, segment 2 beside it naming it.
+  const auto seg2 = dir / "run.seg2.db";
+  ASSERT_TRUE(std::filesystem::exists(seg2));
+  RecordingReader r1(db.string()), r2(seg2.string());
+  EXPECT_EQ(r1.meta().count("clean_shutdown"), 0u);
+  EXPECT_EQ(r2.meta().at("segment"), "2");
+  EXPECT_EQ(r2.meta().at("previous_segment"), "run.db");
+  EXPECT_EQ(r2.meta().at("clean_shutdown"), "1");
+  const auto s1 = r1.columns("hasel/eng/measurement", {"seq", "sample_time_ns"}, 1);
+  const auto s2 = r2.columns("hasel/eng/measurement", {"seq", "sample_time_ns"}, 1);
+  ASSERT_FALSE(s1[0].empty());
+  ASSERT_FALSE(s2[0].empty());
+  const auto last1 = static_cast<uint64_t>(s1[0].back());
+  const auto first2 = static_cast<uint64_t>(s2[0].front());
+  EXPECT_LE(last1, 499u);   // what segment 1 holds ends before the recorder was killed
+  EXPECT_GE(first2, 700u);  // segment 2 starts after the restart
+  uint64_t lost_inside = 0;
+  for (const auto* r : {&r1, &r2}) {
+    for (const auto& st : r->losses())
+      if (st.topic == "hasel/eng/measurement") lost_inside += st.lost;
+  }
+
+  const ExportResult ex = export_experiment(db.string());
+  std::string gap_warning;
+  for (const auto& w : ex.warnings) {
+    if (w.find("continues") != std::string::npos) gap_warning = w;
+  }
+  ASSERT_FALSE(gap_warning.empty());
+  const std::string range = std::to_string(static_cast<long long>(s1[1].back())) + ".." +
+                            std::to_string(static_cast<long long>(s2[1].front()));
+  EXPECT_NE(gap_warning.find("sample_time_ns " + range), std::string::npos) << gap_warning;
+  const uint64_t missing = first2 - last1 - 1;
+  EXPECT_NE(gap_warning.find(std::to_string(missing) + " Measurement rows missing (seq " +
+                             std::to_string(last1 + 1) + ".." + std::to_string(first2 - 1) + ")"),
+            std::string::npos)
+      << gap_warning;
+  const auto& gaps = ex.experiment.meta["segment_gaps"];
+  ASSERT_EQ(gaps.size(), 1u);
+  EXPECT_EQ(gaps[0]["measurement_rows_missing"].get<uint64_t>(), missing);
+  EXPECT_EQ(gaps[0]["last_sample_time_ns"].get<int64_t>(), static_cast<int64_t>(s1[1].back()));
+  EXPECT_EQ(gaps[0]["first_sample_time_ns"].get<int64_t>(), static_cast<int64_t>(s2[1].front()));
+  // One experiment over both segments: every row either exported or counted missing.
+  const uint64_t span =
+      static_cast<uint64_t>(s2[0].back()) - static_cast<uint64_t>(s1[0].front()) + 1;
+  EXPECT_EQ(ex.experiment.rows() + missing + lost_inside, span);
+  EXPECT_EQ(ex.experiment.meta["recorded_lost_samples"].get<uint64_t>(), missing + lost_inside);
+  EXPECT_TRUE(ex.experiment.meta["clean_shutdown"].get<bool>());
+  const auto& t = ex.experiment.column("t_s");
+  for (size_t i = 1; i < t.size(); ++i) ASSERT_GT(t[i], t[i - 1]) << "row " << i;
+  EXPECT_NEAR(t.back(), (s2[1].back() - s1[1].front()) * 1e-9, 1e-9);
+
+  // The run's recording is complete now: a further --continue is refused, naming the file.
+  Child rec3 = spawn_recorder(again, dir / "recorder3.txt");
+  EXPECT_EQ(rec3.wait(), 2);
+  EXPECT_NE(slurp(dir / "recorder3.txt").find("run.seg2.db: closed cleanly"), std::string::npos)
+      << slurp(dir / "recorder3.txt");
+}
+
 }  // namespace
 }  // namespace hasel::recording

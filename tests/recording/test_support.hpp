@@ -1,5 +1,6 @@
 // Helpers of the recording tests. Domain ids 200-219 belong to this suite (see README of
-// services/recorder): 200 recorder end to end, 201 recorder late join (transient-local).
+// services/recorder): 200 recorder end to end, 201 recorder late join (transient-local), 202
+// recorder killed and restarted (segments).
 #pragma once
 
 #include <gtest/gtest.h>
@@ -13,7 +14,12 @@
 
 namespace hasel::recording::test {
 
-enum DomainIds : uint32_t { kRecorderEndToEnd = 200, kRecorderLateJoin = 201, kLastReserved = 219 };
+enum DomainIds : uint32_t {
+  kRecorderEndToEnd = 200,
+  kRecorderLateJoin = 201,
+  kRecorderRestart = 202,
+  kLastReserved = 219
+};
 
 // A fresh directory per test and process.
 inline std::filesystem::path temp_dir() {

@@ -21,11 +21,14 @@ using hasel::deploy::parse_health;
 using hasel::deploy::Verdict;
 using nlohmann::json;
 
-// A real-time amplifier summary as amplifier_output prints it.
-json amp_summary(int misses, int count, int trips, int at_exit, int stale) {
+// A real-time amplifier summary as amplifier_output prints it; the trips in force at exit
+// began `before_end_s` before the run's end (3 ms: the end of the commands).
+json amp_summary(int misses, int count, int trips, int at_exit, int stale,
+                 double before_end_s = 0.003) {
   return {{"mode", "realtime"},
           {"watchdog_trips", trips},
           {"watchdog_at_exit", at_exit},
+          {"watchdog_at_exit_before_end_s", std::vector<double>(at_exit, before_end_s)},
           {"rejected_time", stale},
           {"schedule_lateness", {{"count", count}, {"deadline_misses", misses}, {"p50_us", 3.0}}}};
 }
@@ -88,7 +91,7 @@ TEST(Health, HealthySummaryPasses) {
   const HealthThresholds t;
   Verdict v;
   v.add_summary("amplifier_output-0", amp_summary(5, 1000, 0, 0, 0), t);  // 0.5 % misses
-  v.add_recorder_lost(5, 995, t);  // 0.5 % of the rows lost: within 1 %
+  v.add_recorder_losses({{"hasel/eng/measurement", 5, 995}}, {}, t);      // 0.5 %: within 1 %
   v.add_tracking_rms(31e-6, t);
   EXPECT_TRUE(v.pass());
   EXPECT_EQ(v.checks().size(), 5u);  // misses, trips, stale, lost, tracking
@@ -116,7 +119,8 @@ TEST(Health, EachExceededFigureFailsAndIsNamed) {
   for (const auto& c : cases) {
     Verdict v;
     v.add_summary("amplifier_output-0", c.summary, t);
-    v.add_recorder_lost(c.lost, 1000 - c.lost, t);  // 11 of 1000 > 1 %
+    v.add_recorder_losses({{"hasel/eng/measurement", c.lost, 1000 - c.lost}}, {},
+                          t);  // 11 of 1000 > 1 %
     v.add_tracking_rms(c.rms, t);
     EXPECT_FALSE(v.pass()) << c.name;
     const auto lines = v.lines("rig");
@@ -134,13 +138,65 @@ TEST(Health, TripInForceAtExitIsTheEndNotAFault) {
   EXPECT_TRUE(v.pass());
 }
 
+TEST(Health, TripThatBeganMidRunAndLastedToTheExitCounts) {
+  // The controller fell silent 6.5 s before the plant's end: the watchdog stayed tripped to
+  // the amplifier's exit. That is a fault, not the end of the commands.
+  const HealthThresholds t;
+  Verdict v;
+  v.add_summary("amplifier_output-0", amp_summary(0, 1000, 1, 1, 0, 6.5), t);
+  EXPECT_FALSE(v.pass());
+  ASSERT_EQ(v.lines("rig").size(), 2u);
+  EXPECT_NE(v.lines("rig")[1].find("watchdog trips = 1"), std::string::npos) << v.lines("rig")[1];
+  // Just inside the window (the end's own trip), and a trip reported without its time.
+  Verdict w;
+  w.add_summary("amplifier_output-0", amp_summary(0, 1000, 1, 1, 0, 0.25), t);
+  EXPECT_TRUE(w.pass());
+  json old = amp_summary(0, 1000, 1, 1, 0);
+  old.erase("watchdog_at_exit_before_end_s");
+  Verdict x;
+  x.add_summary("amplifier_output-0", old, t);
+  EXPECT_FALSE(x.pass());
+}
+
+TEST(Health, RecorderLossesAreJudgedPerTopic) {
+  // 1 % pooled, but the 1 Hz heartbeat lost 5 of its 12: the low-rate topic fails alone.
+  const HealthThresholds t;
+  Verdict v;
+  v.add_recorder_losses({{"hasel/eng/measurement", 0, 11500}, {"hasel/sys/heartbeat", 5, 7}}, {},
+                        t);
+  EXPECT_FALSE(v.pass());
+  const auto lines = v.lines("rig");
+  ASSERT_EQ(lines.size(), 2u);
+  EXPECT_NE(lines[1].find("hasel/sys/heartbeat (5 of 12)"), std::string::npos) << lines[1];
+  // A topic the run writes with no row at all fails; one recorded in full passes.
+  Verdict w;
+  w.add_recorder_losses({{"hasel/eng/measurement", 0, 11500}},
+                        {"hasel/eng/measurement", "hasel/eng/reference"}, t);
+  EXPECT_FALSE(w.pass());
+  EXPECT_NE(w.lines("rig")[1].find("hasel/eng/reference (no row recorded)"), std::string::npos)
+      << w.lines("rig")[1];
+  Verdict x;
+  x.add_recorder_losses({{"hasel/eng/measurement", 0, 11500}, {"hasel/eng/reference", 0, 11500}},
+                        {"hasel/eng/measurement", "hasel/eng/reference"}, t);
+  EXPECT_TRUE(x.pass());
+  EXPECT_EQ(x.checks().size(), 2u);
+}
+
+TEST(Health, AVerdictThatCheckedNothingFails) {
+  Verdict v;
+  EXPECT_FALSE(v.pass());
+  EXPECT_FALSE(v.to_json()["pass"].get<bool>());
+  EXPECT_NE(v.lines("rig").back().find("nothing was checked"), std::string::npos);
+}
+
 TEST(Health, LockstepStatisticsHaveNoDeadline) {
   // A lockstep compute statistic records no deadline: never a miss fraction.
   const json s = {{"mode", "lockstep"}, {"compute", {{"count", 10}, {"deadline_misses", 10}}}};
   Verdict v;
   v.add_summary("controller-0", s, HealthThresholds{});
-  EXPECT_TRUE(v.pass());
   EXPECT_TRUE(v.checks().empty());
+  v.add_tracking_rms(31e-6, HealthThresholds{});
+  EXPECT_TRUE(v.pass());
 }
 
 TEST(Health, ThresholdsAreThoseOfTheFile) {

@@ -4,10 +4,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <sstream>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 
+#include "hasel/service/realtime.hpp"
 #include "hasel/service/runtime.hpp"
 
 using namespace hasel::service;
@@ -260,4 +264,36 @@ TEST(RunConfigJson, FitsOrSaysWhyNot) {
   const auto j = nlohmann::json::parse(note);  // still JSON, not a cut-off text
   EXPECT_EQ(j.at("bytes").get<std::size_t>(), cfg.dump().size());
   EXPECT_NE(j.at("error").get<std::string>().find("exceeds"), std::string::npos);
+}
+
+// The real-time options (hasel/service/realtime.hpp): what the process may not do is a warning
+// naming the option, and the option is dropped; a malformed environment value is an error.
+TEST(Realtime, RefusedOptionWarnsAndFallsBack) {
+  hasel::deploy::RealtimeOptions w;
+  w.cpus = {1023};  // no such CPU here
+  std::ostringstream log;
+  const auto in = hasel::service::apply_realtime(w, "controller-0", log);
+  EXPECT_TRUE(in.cpus.empty());
+  EXPECT_NE(log.str().find("controller-0: realtime: warning: CPU affinity 1023 refused"),
+            std::string::npos)
+      << log.str();
+  EXPECT_NE(log.str().find("running on any CPU"), std::string::npos) << log.str();
+}
+
+TEST(Realtime, EnvironmentValueParsedOrNamed) {
+  ::setenv(hasel::deploy::kRealtimeEnv, R"({"policy": "rr", "priority": 5})", 1);
+  const auto rt = hasel::service::realtime_from_env();
+  EXPECT_EQ(rt.policy, hasel::deploy::SchedPolicy::kRr);
+  EXPECT_EQ(rt.priority, 5);
+  ::setenv(hasel::deploy::kRealtimeEnv, R"({"policy": "edf"})", 1);
+  try {
+    (void)hasel::service::realtime_from_env();
+    ADD_FAILURE() << "accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("HASEL_REALTIME: key 'realtime.policy'"),
+              std::string::npos)
+        << e.what();
+  }
+  ::unsetenv(hasel::deploy::kRealtimeEnv);
+  EXPECT_FALSE(hasel::service::realtime_from_env().any());
 }

@@ -46,6 +46,7 @@
 #include "option_checks.hpp"
 #include "plot_figures.hpp"
 #include "run_dir.hpp"
+#include "run_health.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -351,54 +352,54 @@ class Launcher {
   std::string failure_;
 };
 
+/// The scenario of a plan's reference generator (its config's "scenario", relative to the
+/// config file; the process runs in the plan's root): "" when the plan has none.
+std::string scenario_of(const deploy::Plan& plan) {
+  for (const auto& p : plan.processes) {
+    if (p.program != "reference_generator" || p.config.empty()) continue;
+    const fs::path cfg =
+        fs::path(p.config).is_absolute() ? fs::path(p.config) : fs::path(plan.root) / p.config;
+    std::ifstream in(cfg);
+    if (!in) return {};
+    const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+    if (!j.is_object() || !j.contains("scenario") || !j["scenario"].is_string()) return {};
+    const fs::path sc(j["scenario"].get<std::string>());
+    return (sc.is_absolute() ? sc : cfg.parent_path() / sc).lexically_normal().string();
+  }
+  return {};
+}
+
 /// The run's health verdict (hasel/deploy/health.hpp) against the deployment's `health`: the
-/// summary of every service process in its log, the losses of the recording a recorder wrote
-/// (its -o), and the tracking error of that recording where it has a reference.
+/// summary of every service process in its log, and of the recording a recorder wrote (its
+/// -o) the losses of each topic (every topic the plan's services write must have rows) and,
+/// where the scenario has a reference, the tracking error (run_health.hpp).
 deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
   static const std::set<std::string> kServices = {"reference_generator", "sensor_acquisition",
                                                   "controller", "amplifier_output",
                                                   "plant_simulator"};
   deploy::Verdict v;
+  std::set<std::string> expected;
   for (const auto& p : plan.processes) {
-    if (kServices.count(p.program)) {
-      v.add_summary(p.name, deploy::summary_in_log((run_abs / "logs" / (p.name + ".log")).string()),
-                    plan.health);
-      continue;
-    }
+    if (!kServices.count(p.program)) continue;
+    v.add_summary(p.name, deploy::summary_in_log((run_abs / "logs" / (p.name + ".log")).string()),
+                  plan.health);
+    for (const auto& t : topics_written_by(p.program)) expected.insert(t);
+  }
+  const std::string scenario = scenario_of(plan);
+  for (const auto& p : plan.processes) {
     if (p.program != "recorder") continue;
     const auto o = std::find_if(p.args.begin(), p.args.end(),
                                 [](const std::string& x) { return x == "-o" || x == "--output"; });
     if (o == p.args.end() || o + 1 == p.args.end()) continue;
-    const fs::path db =
-        fs::path(*(o + 1)).is_absolute() ? fs::path(*(o + 1)) : fs::path(plan.root) / *(o + 1);
-    try {
-      uint64_t lost = 0, received = 0;
-      for (const auto& st : recording::RecordingReader(db.string()).losses()) {
-        lost += st.lost;
-        received += st.received;
-      }
-      v.add_recorder_lost(lost, received, plan.health);
-      // Tracking per actuator (a fleet's recording holds several; none: export says why).
-      const auto ids = recording::RecordingReader(db.string()).actuators("hasel/eng/measurement");
-      std::vector<std::optional<uint32_t>> which;
-      if (ids.size() > 1) {
-        for (uint32_t id : ids) which.emplace_back(id);
-      } else {
-        which.emplace_back();
-      }
-      for (const auto& id : which) {
-        recording::ExportOptions eo;
-        eo.actuator = id;
-        const recording::ExportResult r = recording::export_experiment(db.string(), eo);
-        if (!r.experiment.has("q_ref_m")) continue;
-        const CsvMetrics m = csv_metrics(r.experiment, "");
-        v.add_tracking_rms(m.metrics.finite ? m.metrics.rms_error_m : NAN, plan.health,
-                           id ? "actuator " + std::to_string(*id) + " tracking RMS error"
-                              : std::string("tracking RMS error"));
-      }
-    } catch (const std::exception& e) {
-      v.add_missing(p.name + "'s recording " + db.string() + " (" + e.what() + ")");
-    }
+    RecordingScope sc;
+    sc.db = (fs::path(*(o + 1)).is_absolute() ? fs::path(*(o + 1)) : fs::path(plan.root) / *(o + 1))
+                .string();
+    if (!plan.partition.empty()) sc.partition = plan.partition;
+    sc.scenario = scenario;
+    sc.reference = std::any_of(plan.processes.begin(), plan.processes.end(),
+                               [](const auto& q) { return q.program == "reference_generator"; });
+    sc.expected_topics.assign(expected.begin(), expected.end());
+    judge_recording(v, sc, plan.health, p.name);
   }
   return v;
 }

@@ -61,6 +61,7 @@
 #include "hasel/recording/reader.hpp"
 #include "option_checks.hpp"
 #include "run_dir.hpp"
+#include "run_health.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -486,22 +487,23 @@ void run_rig(const RigArgs& a) {
     std::printf("rig: warning: %zu exported rows, %zu ticks expected\n", r.experiment.rows(),
                 expected);
   std::fflush(stdout);
-  const control::Metrics m = print_csv_metrics(csv, scenario);
+  (void)print_csv_metrics(csv, scenario);  // the table; the verdict judges the recording
   if (!a.no_plot) plot_inputs({csv});
 
-  // The run's health verdict: every service summary, the recording's losses, the tracking.
+  // The run's health verdict: every service summary; the recording's losses per topic (every
+  // topic the services write must have rows) and, where the scenario has a reference, the
+  // tracking (run_health.hpp).
   deploy::Verdict verdict;
+  RecordingScope scope;
+  scope.db = db;
+  scope.partition = partition;
+  scope.scenario = scenario;
   for (const auto& k : kinds) {
     if (k == "recorder") continue;
     verdict.add_summary(k, summary_of(ch[k]->log_file()), health);
+    for (const auto& t : topics_written_by(k)) scope.expected_topics.push_back(t);
   }
-  uint64_t lost = 0, received = 0;
-  for (const auto& s : recording::RecordingReader(db).losses()) {
-    lost += s.lost;
-    received += s.received;
-  }
-  verdict.add_recorder_lost(lost, received, health);
-  verdict.add_tracking_rms(m.finite ? m.rms_error_m : NAN, health);
+  judge_recording(verdict, scope, health);
   for (const auto& line : verdict.lines("rig")) std::printf("%s\n", line.c_str());
   std::fflush(stdout);
   if (!verdict.pass()) {

@@ -277,7 +277,7 @@ Deployment load_deployment(const std::string& path) {
   const Obj r(j, path, "");
   r.allow_only({"schema", "description", "domain_id", "tag", "partition", "network", "run_dir",
                 "startup_timeout_s", "end_grace_s", "stop_grace_s", "env", "health", "services",
-                "security"});
+                "security", "realtime"});
   if (r.str("schema") != kSchema)
     r.fail("schema", "expected \"" + std::string(kSchema) + "\", got \"" + r.str("schema") + "\"");
 
@@ -324,6 +324,13 @@ Deployment load_deployment(const std::string& path) {
   d.startup_timeout_s = r.number("startup_timeout_s", 60, 0.1, 3600);
   d.end_grace_s = r.number("end_grace_s", 20, 0, 3600);
   d.stop_grace_s = r.number("stop_grace_s", 5, 0, 600);
+  if (j.contains("realtime")) {
+    try {
+      d.realtime = parse_realtime(j["realtime"]);
+    } catch (const RealtimeConfigError& e) {
+      throw DeploymentError(path, "realtime" + (e.key().empty() ? "" : "." + e.key()), e.problem());
+    }
+  }
   try {
     d.health = health_of(j);
   } catch (const HealthConfigError& e) {
@@ -516,6 +523,13 @@ Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides&
     for (const auto& [k, v] : d.env) pp.env[k] = expand(v, vars);
     for (const auto& [k, v] : s->env) pp.env[k] = expand(v, vars);
     if (!p.security_dir.empty()) pp.env["HASEL_SECURITY_DIR"] = p.security_dir;
+    // The real-time options reach the five services (not the recorder: an observer never
+    // competes with the loop for the CPU).
+    static const std::set<std::string> kLoop = {"reference_generator", "sensor_acquisition",
+                                                "controller", "amplifier_output",
+                                                "plant_simulator"};
+    if (d.realtime.any() && kLoop.count(s->program))
+      pp.env[kRealtimeEnv] = to_json(d.realtime).dump();
     if (!p.only) pp.after = s->after;
     pp.ready_file = expand(s->ready_file, vars);
     pp.exit = s->exit;

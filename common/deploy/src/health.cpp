@@ -92,9 +92,18 @@ void Verdict::add_summary(const std::string& instance, const json& summary,
   }
   if (summary.contains("watchdog_trips") && summary["watchdog_trips"].is_number()) {
     double trips = summary["watchdog_trips"].get<double>();
-    // Trips still in force at the amplifier's exit: the commands ended with the run.
-    if (summary.contains("watchdog_at_exit") && summary["watchdog_at_exit"].is_number())
-      trips -= std::min(trips, summary["watchdog_at_exit"].get<double>());
+    // A trip still in force at the amplifier's exit is forgiven only when the run's own end
+    // caused it: it tripped at most kEndTripWindowS before the end (the commands stopped
+    // because the plant did). One that began mid-run and lasted to the exit counts, and so
+    // does one whose time is not reported.
+    double forgiven = 0;
+    const auto it = summary.find("watchdog_at_exit_before_end_s");
+    if (it != summary.end() && it->is_array()) {
+      for (const auto& b : *it) {
+        if (b.is_number() && b.get<double>() <= kEndTripWindowS) forgiven += 1;
+      }
+    }
+    trips -= std::min(trips, forgiven);
     add({instance + " watchdog trips", trips, static_cast<double>(t.max_watchdog_trips), ""});
   }
   if (summary.contains("rejected_time") && summary["rejected_time"].is_number()) {
@@ -103,11 +112,24 @@ void Verdict::add_summary(const std::string& instance, const json& summary,
   }
 }
 
-void Verdict::add_recorder_lost(uint64_t lost, uint64_t received, const HealthThresholds& t) {
-  const double expected = static_cast<double>(lost) + static_cast<double>(received);
-  add({"recorder lost samples (" + std::to_string(lost) + " of " + fmt(expected) + ")",
-       expected > 0 ? static_cast<double>(lost) / expected : 0.0, t.max_recorder_lost_fraction,
-       "fraction"});
+void Verdict::add_recorder_losses(const std::vector<TopicLoss>& topics,
+                                  const std::vector<std::string>& expected,
+                                  const HealthThresholds& t) {
+  std::set<std::string> seen;
+  for (const TopicLoss& l : topics) {
+    seen.insert(l.topic);
+    const double should = static_cast<double>(l.lost) + static_cast<double>(l.received);
+    add({"recorder lost samples of " + l.topic + " (" + std::to_string(l.lost) + " of " +
+             fmt(should) + ")",
+         should > 0 ? static_cast<double>(l.lost) / should : 1.0, t.max_recorder_lost_fraction,
+         "fraction"});
+  }
+  for (const std::string& e : expected) {
+    if (seen.count(e)) continue;
+    // Not one row of a topic a service of the run writes: all of it lost.
+    add({"recorder lost samples of " + e + " (no row recorded)", 1.0, t.max_recorder_lost_fraction,
+         "fraction"});
+  }
 }
 
 void Verdict::add_tracking_rms(double rms_m, const HealthThresholds& t, const std::string& what) {
@@ -116,7 +138,8 @@ void Verdict::add_tracking_rms(double rms_m, const HealthThresholds& t, const st
 }
 
 bool Verdict::pass() const {
-  if (!missing_.empty()) return false;
+  // A verdict that checked nothing (no summary found, nothing recorded) has judged nothing.
+  if (!missing_.empty() || checks_.empty()) return false;
   for (const auto& c : checks_) {
     if (!c.ok()) return false;
   }
@@ -140,6 +163,8 @@ std::vector<std::string> Verdict::lines(const std::string& who) const {
     return out;
   }
   out.push_back(who + ": health: FAIL");
+  if (checks_.empty() && missing_.empty())
+    out.push_back(who + ":   nothing was checked (no figure found to judge)");
   for (const auto& c : checks_) {
     if (!c.ok())
       out.push_back(who + ":   " + c.what + " = " + fmt(c.value) +

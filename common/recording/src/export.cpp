@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
@@ -11,6 +12,7 @@
 
 #include "hasel/dds/topics.hpp"
 #include "hasel/recording/reader.hpp"
+#include "hasel/recording/segments.hpp"
 
 namespace hasel::recording {
 namespace {
@@ -73,7 +75,9 @@ std::optional<double> config_number(const std::vector<nlohmann::json>& cfgs,
 
 }  // namespace
 
-ExportResult export_experiment(const std::string& path, const ExportOptions& opt) {
+namespace {
+
+ExportResult export_segment(const std::string& path, const ExportOptions& opt) {
   RecordingReader r(path);
   const std::string meas(tn::kMeasurement);
   if (r.count(meas) == 0) {
@@ -292,6 +296,120 @@ ExportResult export_experiment(const std::string& path, const ExportOptions& opt
                   static_cast<long long>(t.back()), (t.back() - t.front()) * 1e-9, t.size());
     res.warnings.push_back(w);
   }
+  return res;
+}
+
+// The rows the recording misses between two segments of a run: per stream (topic and
+// instance; the writers' handles are the recorder's own, new in each segment), the seq
+// numbers between the last one of `a` and the first one of `b`.
+struct StreamGap {
+  uint64_t measurement = 0, all = 0;
+  uint64_t meas_first = 0, meas_last = 0;  // the missing seq range of the Measurement
+};
+StreamGap stream_gap(const RecordingReader& a, const RecordingReader& b, uint32_t act) {
+  std::map<std::pair<std::string, std::string>, uint64_t> last, first;
+  for (const auto& s : a.losses()) {
+    auto& l = last[{s.topic, s.key}];
+    l = std::max(l, s.last_seq);
+  }
+  for (const auto& s : b.losses()) {
+    const auto k = std::make_pair(s.topic, s.key);
+    auto it = first.find(k);
+    if (it == first.end() || s.first_seq < it->second) first[k] = s.first_seq;
+  }
+  StreamGap g;
+  const std::string meas(tn::kMeasurement), key = "actuator_id=" + std::to_string(act);
+  for (const auto& [k, f] : first) {
+    const auto l = last.find(k);
+    if (l == last.end() || f <= l->second + 1) continue;
+    const uint64_t n = f - l->second - 1;
+    g.all += n;
+    if (k.first == meas && k.second == key) {
+      g.measurement = n;
+      g.meas_first = l->second + 1;
+      g.meas_last = f - 1;
+    }
+  }
+  return g;
+}
+
+}  // namespace
+
+ExportResult export_experiment(const std::string& path, const ExportOptions& opt) {
+  const std::vector<std::string> segs = segments_of(path);
+  ExportResult res = export_segment(path, opt);
+  if (segs.size() == 1) return res;
+  ExportOptions o = opt;
+  o.actuator = res.actuator;
+  if (!o.partition && !res.partition.empty()) o.partition = res.partition;
+  io::Experiment& e = res.experiment;
+  const int64_t t0 = e.meta["t0_sample_time_ns"].get<int64_t>();
+  nlohmann::json gaps = nlohmann::json::array();
+  uint64_t lost = e.meta["recorded_lost_samples"].get<uint64_t>();
+  for (size_t k = 1; k < segs.size(); ++k) {
+    ExportResult next = export_segment(segs[k], o);
+    const io::Experiment& n = next.experiment;
+    // The gap: the last Measurement sample time of the segment before, the first of this one.
+    const RecordingReader ra(segs[k - 1]), rb(segs[k]);
+    const std::string meas(tn::kMeasurement);
+    const auto ta = ra.columns(meas, {"sample_time_ns"}, res.actuator)[0];
+    const auto tb = rb.columns(meas, {"sample_time_ns"}, res.actuator)[0];
+    const auto g = stream_gap(ra, rb, res.actuator);
+    const int64_t end_a = static_cast<int64_t>(ta.back()),
+                  start_b = static_cast<int64_t>(tb.front());
+    char w[640];
+    std::snprintf(w, sizeof w,
+                  "%s continues %s after a gap: actuator %u Measurement sample_time_ns %lld..%lld "
+                  "(%.3f s) not recorded, %llu Measurement rows missing (seq %llu..%llu), %llu "
+                  "rows of all topics",
+                  segs[k].c_str(), segs[k - 1].c_str(), res.actuator, static_cast<long long>(end_a),
+                  static_cast<long long>(start_b), (start_b - end_a) * 1e-9,
+                  static_cast<unsigned long long>(g.measurement),
+                  static_cast<unsigned long long>(g.meas_first),
+                  static_cast<unsigned long long>(g.meas_last),
+                  static_cast<unsigned long long>(g.all));
+    res.warnings.push_back(w);
+    for (auto& x : next.warnings) res.warnings.push_back(x);
+    gaps.push_back({{"after", segs[k - 1]},
+                    {"before", segs[k]},
+                    {"last_sample_time_ns", end_a},
+                    {"first_sample_time_ns", start_b},
+                    {"measurement_rows_missing", g.measurement},
+                    {"rows_missing", g.all}});
+    lost += g.measurement + n.meta["recorded_lost_samples"].get<uint64_t>();
+    // Rows of this segment after those before, on the first segment's clock; a column only
+    // one of them has is NaN in the other's rows.
+    const double shift = (n.meta["t0_sample_time_ns"].get<int64_t>() - t0) * 1e-9;
+    const size_t rows_before = e.rows(), rows_new = n.rows();
+    for (size_t c = 0; c < n.columns.size(); ++c) {
+      if (!e.has(n.columns[c])) {
+        e.columns.push_back(n.columns[c]);
+        e.values.emplace_back(rows_before, kNaN);
+      }
+    }
+    for (size_t c = 0; c < e.columns.size(); ++c) {
+      auto& col = e.values[c];
+      if (!n.has(e.columns[c])) {
+        col.insert(col.end(), rows_new, kNaN);
+        continue;
+      }
+      const auto& src = n.column(e.columns[c]);
+      if (e.columns[c] == "t_s") {
+        for (double x : src) col.push_back(x + shift);
+      } else {
+        col.insert(col.end(), src.begin(), src.end());
+      }
+    }
+  }
+  if (segs.back() != path) {
+    // The run's end is the last segment's: clean if that one was closed cleanly.
+    const auto meta = RecordingReader(segs.back()).meta();
+    const auto c = meta.find("clean_shutdown");
+    e.meta["clean_shutdown"] = c != meta.end() && c->second == "1";
+  }
+  e.meta["segments"] = segs;
+  e.meta["segment_gaps"] = gaps;
+  e.meta["recorded_lost_samples"] = lost;
   return res;
 }
 

@@ -10,6 +10,8 @@
 #include <iostream>
 #include <utility>
 
+#include "hasel/service/realtime.hpp"
+
 namespace hasel::service {
 
 namespace fs = std::filesystem;
@@ -164,7 +166,8 @@ Common load_common(const Options& o, const std::string& kind) {
            true,
            std::move(root),
            Config(json::object(), o.config_path, kind, "."),
-           deploy::HealthThresholds{}};
+           deploy::HealthThresholds{},
+           deploy::RealtimeOptions{}};
   const Config& r = c.root;
   c.section = r.section(kind);
   c.domain = static_cast<int>(r.integer("domain_id", 0, 0, 232));
@@ -205,6 +208,9 @@ Common load_common(const Options& o, const std::string& kind) {
       r.fail("tag", "only [A-Za-z0-9_.-] allowed");
     }
   }
+  // Before the participant: Cyclone's threads inherit the policy and the affinity.
+  if (const deploy::RealtimeOptions rt = realtime_from_env(); rt.any())
+    c.realtime = apply_realtime(rt, c.instance, std::cerr);
   return c;
 }
 

@@ -35,8 +35,12 @@ void PeerMonitor::poll() {
       p->state = s.data.state;
       p->gone = false;
       p->run_start_ns = s.data.run_start_ns;
+      const bool end = p->state == hasel_SERVICE_STOPPING || p->state == hasel_SERVICE_FAILED;
+      if (end && p->ended_ns == 0) p->ended_ns = s.data.source_time_ns;
+      if (!end) p->ended_ns = 0;
     } else if (s.info.instance_state != dds::InstanceState::kAlive) {
       p->gone = true;
+      if (p->ended_ns == 0) p->ended_ns = realtime_ns();
     }
   }
 }
@@ -64,6 +68,11 @@ std::string PeerMonitor::died(const std::string& instance) const {
     return "its heartbeat ended without STOPPING: killed or crashed";
   }
   return {};
+}
+
+int64_t PeerMonitor::ended_at_ns(const std::string& instance) const {
+  const Peer* p = find(instance);
+  return p && ended(instance) ? p->ended_ns : 0;
 }
 
 std::vector<std::string> PeerMonitor::missing(const std::vector<std::string>& instances) const {

@@ -16,6 +16,14 @@ void print_summary(const std::string& instance, const json& j) {
 void print_summary(const Common& c, json j) {
   deploy::Verdict v;
   v.add_summary(c.instance, j, c.health);
+  if (v.checks().empty()) {
+    // Nothing of this summary has a threshold (a lockstep reference generator, say): no
+    // verdict of its own (one that checked nothing would not pass); the run's verdict judges it.
+    print_summary(c.instance, j);
+    std::cerr << c.instance << ": health: no figure of this summary has a threshold\n"
+              << std::flush;
+    return;
+  }
   j["health"] = v.to_json();
   print_summary(c.instance, j);
   for (const auto& line : v.lines(c.instance)) std::cerr << line << "\n";

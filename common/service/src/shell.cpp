@@ -1,6 +1,9 @@
 #include "hasel/service/shell.hpp"
 
+#include <algorithm>
+#include <cerrno>
 #include <cstdlib>
+#include <ctime>
 #include <utility>
 
 #include "hasel/dds/security.hpp"
@@ -114,6 +117,7 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
   }
   if (sig_.stop_requested()) {
     end_reason = "signal " + std::to_string(sig_.last_signal());
+    end_time_ns = realtime_ns();
     return false;
   }
   ws_.wait(timeout);
@@ -124,6 +128,7 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
   }
   if (sig_.stop_requested()) {
     end_reason = "signal " + std::to_string(sig_.last_signal());
+    end_time_ns = realtime_ns();
     return false;
   }
   peers_->poll();
@@ -132,9 +137,28 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
       throw PeerDied(c_.instance + ": peer " + plant_ + " died (" + why + ")");
     }
     end_reason = "plant simulator ended";
+    end_time_ns = peers_->ended_at_ns(plant_);
+    if (end_time_ns == 0) end_time_ns = realtime_ns();
     return false;
   }
   return true;
+}
+
+bool Shell::wait_period(int64_t deadline_mono_ns) {
+  const int64_t now = monotonic_ns();
+  if (c_.realtime.timer != deploy::TimerKind::kClockNanosleep ||
+      (!conds_.empty() && !c_.listener_dispatch) || deadline_mono_ns <= now) {
+    return wait(std::chrono::nanoseconds(std::max<int64_t>(0, deadline_mono_ns - now)));
+  }
+  // The period's deadline by an absolute sleep (no drift from a late wake-up; nothing of the
+  // inputs waits on the main thread), then the WaitSet's conditions polled: the stop signal,
+  // the heartbeats.
+  const timespec ts{static_cast<time_t>(deadline_mono_ns / 1000000000),
+                    static_cast<long>(deadline_mono_ns % 1000000000)};
+  while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
+    if (sig_.stop_requested()) break;
+  }
+  return wait(std::chrono::nanoseconds(0));
 }
 
 void Shell::check_inactivity(const std::string& waiting_for) const {

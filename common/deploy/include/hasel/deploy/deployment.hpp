@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "hasel/deploy/health.hpp"
+#include "hasel/deploy/realtime.hpp"
 
 namespace hasel::deploy {
 
@@ -89,7 +90,8 @@ struct Deployment {
   double end_grace_s = 20;
   double stop_grace_s = 5;
   std::map<std::string, std::string> env;
-  HealthThresholds health;  ///< the run's health verdict (hasel/deploy/health.hpp)
+  HealthThresholds health;   ///< the run's health verdict (hasel/deploy/health.hpp)
+  RealtimeOptions realtime;  ///< the services' real-time options (hasel/deploy/realtime.hpp)
   std::vector<ServiceSpec> services;
   SecurityMode security = SecurityMode::kOptional;
 };

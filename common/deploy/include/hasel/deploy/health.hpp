@@ -7,17 +7,21 @@
 //   max_deadline_miss_fraction  deadline misses / samples of any real-time statistic of a
 //                               service summary (schedule lateness, ADC -> DAC, ...)  0.01
 //   max_watchdog_trips          amplifier watchdog trips while the run was on (a trip still
-//                               in force when the amplifier exits, after the run's end, is
-//                               the end of the commands, not a fault)                    0
+//                               in force when the amplifier exits is forgiven only when it
+//                               tripped at most kEndTripWindowS before the run's end: the
+//                               end of the commands; one that began mid-run counts)      0
 //   max_stale_commands          commands the amplifier rejected as stale / future      0
-//   max_recorder_lost_fraction  samples missing from the recording (gaps, head, tail)
-//                               over the samples it should hold (received + lost): the
-//                               observation path is best-effort, so a loaded machine costs
-//                               rows (counted), never the run                         0.01
+//   max_recorder_lost_fraction  per topic: its samples missing from the recording (gaps,
+//                               head) over the samples it should hold (received + lost),
+//                               so a low-rate topic cannot vanish inside the losses of a
+//                               fast one; a topic the run writes with no row is all lost.
+//                               The observation path is best-effort, so a loaded machine
+//                               costs rows (counted), never the run                   0.01
 //   max_tracking_rms_m          RMS tracking error where a reference exists [m]    0.0002
 //                               (Fig. 8 with IDA-PBC + IA: 0.031 mm, docs/controller.md)
 //   enforce                     false: the verdict is printed but the run's exit status
 //                               does not depend on it                               true
+// A verdict with no check at all (no summary found, nothing recorded) fails: it judged nothing.
 // No DDS: JSON in, JSON out.
 #pragma once
 
@@ -70,14 +74,27 @@ struct HealthCheck {
   bool ok() const { return value <= limit; }
 };
 
+/// A watchdog trip in force at the amplifier's exit that began at most this long before the
+/// run's end (the plant's STOPPING, or the stop signal) is the end of the commands, not a fault.
+constexpr double kEndTripWindowS = 0.25;
+
+/// The recording's losses of one topic (summed over its streams: writers and instances).
+struct TopicLoss {
+  std::string topic;
+  uint64_t lost = 0;      ///< gaps and head: samples written that have no row
+  uint64_t received = 0;  ///< rows
+};
+
 class Verdict {
  public:
   void add(HealthCheck c) { checks_.push_back(std::move(c)); }
   /// The figures of one service summary (the JSON a service prints as "<instance> summary").
   void add_summary(const std::string& instance, const nlohmann::json& summary,
                    const HealthThresholds& t);
-  /// `lost` of `lost + received` samples the recording should hold.
-  void add_recorder_lost(uint64_t lost, uint64_t received, const HealthThresholds& t);
+  /// One check per topic: its lost / (lost + received) against max_recorder_lost_fraction;
+  /// every topic of `expected` (those the run's services write) without a row fails.
+  void add_recorder_losses(const std::vector<TopicLoss>& topics,
+                           const std::vector<std::string>& expected, const HealthThresholds& t);
   /// `what` names the figure (one per actuator in a fleet: "actuator 3 tracking RMS error").
   void add_tracking_rms(double rms_m, const HealthThresholds& t,
                         const std::string& what = "tracking RMS error");

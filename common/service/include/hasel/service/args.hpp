@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "hasel/deploy/health.hpp"
+#include "hasel/deploy/realtime.hpp"
 #include "hasel/service/config.hpp"
 
 namespace hasel::service {
@@ -58,6 +59,8 @@ struct Common {
   Config section;  ///< the service's own section (root[kind])
   /// The file's `health` section (hasel/deploy/health.hpp): the verdict of print_summary.
   deploy::HealthThresholds health;
+  /// The real-time options in force (hasel/service/realtime.hpp; from the deployment).
+  deploy::RealtimeOptions realtime;
 };
 
 Common load_common(const Options& o, const std::string& kind);

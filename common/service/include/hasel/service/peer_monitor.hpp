@@ -28,12 +28,16 @@ class PeerMonitor {
   std::string died(const std::string& instance) const;
   /// The run's t = 0 its last heartbeat carried (CLOCK_REALTIME), 0 if none or not seen.
   int64_t run_start_ns(const std::string& instance) const;
+  /// When it ended (CLOCK_REALTIME ns): the source time of its first STOPPING/FAILED
+  /// heartbeat, or when this monitor saw its writer go; 0 while it has not ended.
+  int64_t ended_at_ns(const std::string& instance) const;
 
  private:
   struct Peer {
     hasel_ServiceState state = hasel_SERVICE_STARTING;
     bool gone = false;
     int64_t run_start_ns = 0;
+    int64_t ended_ns = 0;
   };
   dds::Topic<msg::Heartbeat> topic_;
   dds::DataReader<msg::Heartbeat> reader_;

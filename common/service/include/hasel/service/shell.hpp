@@ -81,6 +81,10 @@ class Shell {
   /// Waits up to `timeout`; false when the service should end (signal; or, with
   /// `end_with_plant`, the plant simulator's heartbeat says STOPPING/FAILED or it is gone).
   bool wait(std::chrono::nanoseconds timeout);
+  /// wait() until a period's deadline (monotonic ns). With the real-time option timer
+  /// "clock_nanosleep" and no input on the main thread's WaitSet (listener dispatch, or no
+  /// attached reader): an absolute clock_nanosleep to the deadline, then wait(0).
+  bool wait_period(int64_t deadline_mono_ns);
   void set_running() { hb_->set_state(hasel_SERVICE_RUNNING); }
   /// Makes the main thread's wait() return now (from a listener, say: "the run is complete").
   void wake() { wake_.trigger(); }
@@ -94,6 +98,9 @@ class Shell {
   void check_inactivity(const std::string& waiting_for) const;
   bool end_with_plant = true;
   std::string end_reason;
+  /// When the run ended (CLOCK_REALTIME ns), once wait() returned false: the plant's own
+  /// STOPPING time (its heartbeat's source time), or when the signal was seen.
+  int64_t end_time_ns = 0;
 
  private:
   const Common& c_;

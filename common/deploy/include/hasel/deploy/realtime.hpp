@@ -1,0 +1,63 @@
+// Real-time options of a deployment's services (the `realtime` section of a deployment file;
+// docs/rig.md, "Real time on a loaded machine"):
+//   policy    "other" (default: the kernel's time sharing) | "fifo" (SCHED_FIFO) | "rr"
+//             (SCHED_RR): the scheduling class of every thread of the service (Cyclone's
+//             receive threads included: the policy is set before the participant exists)
+//   priority  1..99, the static priority of fifo / rr                                    80
+//   mlockall  true: mlockall(MCL_CURRENT | MCL_FUTURE), no page fault in the loop     false
+//   cpus      [ids]: the CPUs the service may run on (sched_setaffinity)         [] (any)
+//   timer     "waitset" (default: the WaitSet's timed wait to the next period) |
+//             "clock_nanosleep" (absolute clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) to the
+//             period's deadline, then the WaitSet polled)
+// `hasel launch` and `hasel compose` hand the section to each of the five services as the
+// environment variable HASEL_REALTIME (the section as JSON); the service applies it at start
+// (hasel/service/realtime.hpp), and where the capability is missing (no CAP_SYS_NICE, no
+// CAP_IPC_LOCK, a CPU not there) it warns, naming the option and the error, and runs without it.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace hasel::deploy {
+
+enum class SchedPolicy { kOther, kFifo, kRr };
+enum class TimerKind { kWaitSet, kClockNanosleep };
+
+struct RealtimeOptions {
+  SchedPolicy policy = SchedPolicy::kOther;
+  int priority = 80;
+  bool mlockall = false;
+  std::vector<int> cpus;
+  TimerKind timer = TimerKind::kWaitSet;
+  bool any() const {
+    return policy != SchedPolicy::kOther || mlockall || !cpus.empty() ||
+           timer != TimerKind::kWaitSet;
+  }
+};
+
+/// A bad `realtime` section: `key` is the member ("priority"), `what` the problem.
+class RealtimeConfigError : public std::runtime_error {
+ public:
+  RealtimeConfigError(std::string key, const std::string& what)
+      : std::runtime_error("key 'realtime" + (key.empty() ? "" : "." + key) + "': " + what),
+        key_(std::move(key)),
+        what_(what) {}
+  const std::string& key() const { return key_; }
+  const std::string& problem() const { return what_; }
+
+ private:
+  std::string key_, what_;
+};
+
+/// Unknown keys, wrong types and values out of range throw RealtimeConfigError.
+RealtimeOptions parse_realtime(const nlohmann::json& section);
+nlohmann::json to_json(const RealtimeOptions& o);
+const char* to_string(SchedPolicy p);
+const char* to_string(TimerKind t);
+
+/// The environment variable that carries the section to a service.
+inline constexpr const char* kRealtimeEnv = "HASEL_REALTIME";
+
+}  // namespace hasel::deploy

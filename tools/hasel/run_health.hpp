@@ -1,0 +1,40 @@
+// The recording's part of a run's health verdict (hasel/deploy/health.hpp), shared by
+// `hasel rig` and `hasel launch`: the losses of each topic, the topics the run's services
+// write that must have rows, and the tracking error, judged only where the run has a
+// reference (a reference generator playing the scenario), with the scenario's own metrics
+// settings (settle windows, tracking start) and its reference's segments.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "hasel/deploy/health.hpp"
+#include "hasel/recording/loss.hpp"
+
+namespace hasel::cli {
+
+/// The topics a service program writes all through a run (status and control streams), so a
+/// recording of the run should hold rows of each; {} for a program it does not know.
+std::vector<std::string> topics_written_by(const std::string& program);
+
+/// Per topic, summed over its streams: the gaps and the head (samples before the first
+/// recorded one: the recorder starts before the loop, so they were written and not recorded).
+std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamStats>& streams);
+
+struct RecordingScope {
+  std::string db;                            ///< the recording
+  std::optional<std::string> partition;      ///< the rig's device partition (a shadow's beside it)
+  bool reference = true;                     ///< the run has a reference generator
+  std::string scenario;                      ///< its scenario file ("" = none known: segments
+                                             ///< from the recorded q_ref_m, default settings)
+  std::vector<std::string> expected_topics;  ///< topics_written_by() of the run's services
+};
+
+/// Adds the recording's checks: losses per topic, then, where the run has a reference, one
+/// tracking check per actuator (a recording without q_ref_m then fails). A recording that
+/// cannot be read or exported is a missing figure.
+void judge_recording(deploy::Verdict& v, const RecordingScope& scope,
+                     const deploy::HealthThresholds& t, const std::string& who = "recorder");
+
+}  // namespace hasel::cli
