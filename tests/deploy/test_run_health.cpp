@@ -155,7 +155,7 @@ TEST(RunHealth, LossesPerTopicAndTopicsWithoutRows) {
   EXPECT_EQ(per_topic, 4u);  // measurement, truth, reference; heartbeat (none)
 }
 
-TEST(RunHealth, TopicLossesCountGapsAndTheHead) {
+TEST(RunHealth, TopicLossesCountGapsAndTheHeadOfStreams) {
   StreamStats a;
   a.topic = "hasel/eng/measurement";
   a.first_seq = 3;  // 3 written before the first recorded one
@@ -165,10 +165,21 @@ TEST(RunHealth, TopicLossesCountGapsAndTheHead) {
   b.key = "actuator_id=1";
   b.first_seq = 0;
   b.lost = 0;
-  const auto l = topic_losses({a, b});
-  ASSERT_EQ(l.size(), 1u);
+  StreamStats hb = a;
+  hb.topic = "hasel/sys/heartbeat";
+  hb.first_seq = 2;  // STARTING superseded before the recorder matched: not lost
+  hb.lost = 1;
+  std::vector<TopicSchema> topics(2);
+  topics[0].topic = "hasel/eng/measurement";
+  topics[0].profile = "control_stream";
+  topics[1].topic = "hasel/sys/heartbeat";
+  topics[1].profile = "status";
+  const auto l = topic_losses({a, b, hb}, streamed_topics(topics));
+  ASSERT_EQ(l.size(), 2u);
+  EXPECT_EQ(l[0].topic, "hasel/eng/measurement");
   EXPECT_EQ(l[0].lost, 10u);
   EXPECT_EQ(l[0].received, 180u);
+  EXPECT_EQ(l[1].lost, 1u);
 }
 
 }  // namespace

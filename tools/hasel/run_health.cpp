@@ -3,6 +3,7 @@
 #include <cmath>
 #include <exception>
 #include <map>
+#include <set>
 
 #include "hasel/dds/topics.hpp"
 #include "hasel/recording/export.hpp"
@@ -28,12 +29,13 @@ std::vector<std::string> topics_written_by(const std::string& program) {
   return out;
 }
 
-std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamStats>& streams) {
+std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamStats>& streams,
+                                            const std::set<std::string>& head_counts) {
   std::map<std::string, deploy::TopicLoss> by;
   for (const auto& s : streams) {
     auto& l = by[s.topic];
     l.topic = s.topic;
-    l.lost += s.lost + s.head();
+    l.lost += s.lost + (head_counts.count(s.topic) ? s.head() : 0);
     l.received += s.received;
   }
   std::vector<deploy::TopicLoss> out;
@@ -41,11 +43,20 @@ std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamS
   return out;
 }
 
+std::set<std::string> streamed_topics(const std::vector<recording::TopicSchema>& topics) {
+  std::set<std::string> out;
+  for (const auto& t : topics) {
+    if (t.profile == "control_stream" || t.profile == "lockstep") out.insert(t.topic);
+  }
+  return out;
+}
+
 void judge_recording(deploy::Verdict& v, const RecordingScope& sc,
                      const deploy::HealthThresholds& t, const std::string& who) {
   try {
     const recording::RecordingReader rd(sc.db);
-    v.add_recorder_losses(topic_losses(rd.losses()), sc.expected_topics, t);
+    v.add_recorder_losses(topic_losses(rd.losses(), streamed_topics(rd.topics())),
+                          sc.expected_topics, t);
     // Tracking: where the run has a reference (its scenario's metrics settings with it).
     if (!sc.reference) return;
     const auto ids = rd.actuators(std::string(tn::kMeasurement));

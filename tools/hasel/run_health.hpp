@@ -6,11 +6,13 @@
 #pragma once
 
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "hasel/deploy/health.hpp"
 #include "hasel/recording/loss.hpp"
+#include "hasel/recording/schema.hpp"
 
 namespace hasel::cli {
 
@@ -18,9 +20,17 @@ namespace hasel::cli {
 /// recording of the run should hold rows of each; {} for a program it does not know.
 std::vector<std::string> topics_written_by(const std::string& program);
 
-/// Per topic, summed over its streams: the gaps and the head (samples before the first
-/// recorded one: the recorder starts before the loop, so they were written and not recorded).
-std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamStats>& streams);
+/// Per topic, summed over its streams: the gaps, and for the topics of `head_counts` the head
+/// (samples before the first recorded one: the recorder starts before the loop, so they were
+/// written and not recorded).
+std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamStats>& streams,
+                                            const std::set<std::string>& head_counts);
+
+/// The topics whose head counts as lost: the streams (profiles control_stream and lockstep:
+/// volatile, every sample is data). A status, config or e-stop writer keeps its latest
+/// samples for a late joiner (transient-local): its earlier states before the recorder matched
+/// were superseded, not lost; their gaps count.
+std::set<std::string> streamed_topics(const std::vector<recording::TopicSchema>& topics);
 
 struct RecordingScope {
   std::string db;                            ///< the recording
