@@ -6,6 +6,10 @@
 
 namespace hasel::services {
 
+/// What the service does (its --help line).
+inline constexpr const char* kAmplifierOutputDescription =
+    "VoltageCommand -> DacCommand with limits, watchdog and e-stop.";
+
 /// Runs the service for one parsed command line until it ends; returns the exit status.
 /// Throws on bad configuration or a failed run (service::run_main maps both to a status).
 int run_amplifier_output(const service::Options& opt, service::Signals& sig);

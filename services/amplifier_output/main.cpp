@@ -18,6 +18,6 @@
 
 int main(int argc, char** argv) {
   return hasel::service::serve(argc, argv, "amplifier_output",
-                               "VoltageCommand -> DacCommand with limits, watchdog and e-stop.",
+                               hasel::services::kAmplifierOutputDescription,
                                hasel::services::run_amplifier_output);
 }

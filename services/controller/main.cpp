@@ -9,8 +9,6 @@
 #include "hasel/service/run_main.hpp"
 
 int main(int argc, char** argv) {
-  return hasel::service::serve(
-      argc, argv, "controller",
-      "Reference + Measurement -> VoltageCommand, ControllerStatus (IDA-PBC).",
-      hasel::services::run_controller);
+  return hasel::service::serve(argc, argv, "controller", hasel::services::kControllerDescription,
+                               hasel::services::run_controller);
 }

@@ -26,6 +26,6 @@
 
 int main(int argc, char** argv) {
   return hasel::service::serve(argc, argv, "plant_simulator",
-                               "Simulated rig and clock master: DacCommand -> AdcFrame, SimTruth.",
+                               hasel::services::kPlantSimulatorDescription,
                                hasel::services::run_plant_simulator);
 }

@@ -8,8 +8,7 @@
 #include "reference_generator_dds.hpp"
 
 int main(int argc, char** argv) {
-  return hasel::service::serve(
-      argc, argv, "reference_generator",
-      "Publishes the scenario's reference trajectory (hasel/eng/reference).",
-      hasel::services::run_reference_generator);
+  return hasel::service::serve(argc, argv, "reference_generator",
+                               hasel::services::kReferenceGeneratorDescription,
+                               hasel::services::run_reference_generator);
 }

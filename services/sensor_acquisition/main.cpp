@@ -17,8 +17,7 @@
 #include "sensor_acquisition_dds.hpp"
 
 int main(int argc, char** argv) {
-  return hasel::service::serve(
-      argc, argv, "sensor_acquisition",
-      "AdcFrame -> Measurement: calibration, fault flags, state estimator.",
-      hasel::services::run_sensor_acquisition);
+  return hasel::service::serve(argc, argv, "sensor_acquisition",
+                               hasel::services::kSensorAcquisitionDescription,
+                               hasel::services::run_sensor_acquisition);
 }

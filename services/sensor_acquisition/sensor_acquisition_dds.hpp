@@ -6,6 +6,10 @@
 
 namespace hasel::services {
 
+/// What the service does (its --help line).
+inline constexpr const char* kSensorAcquisitionDescription =
+    "AdcFrame -> Measurement: calibration, fault flags, state estimator.";
+
 /// Runs the service for one parsed command line until it ends; returns the exit status.
 /// Throws on bad configuration or a failed run (service::run_main maps both to a status).
 int run_sensor_acquisition(const service::Options& opt, service::Signals& sig);

@@ -92,7 +92,10 @@ TEST(DeploymentFile, ShippedDeploymentsLoadAndPlan) {
     deploy::Overrides o;
     if (d.security == deploy::SecurityMode::kRequired) o.security_dir = "/tmp/hasel-security";
     const auto p = deploy::make_plan(d, kSrc, o);
-    EXPECT_EQ(p.processes.size(), d.services.size());
+    // A container replaces its services by one process.
+    std::size_t composed = 0;
+    for (const auto& c : d.containers) composed += c.services.size() - 1;
+    EXPECT_EQ(p.processes.size(), d.services.size() - composed);
     EXPECT_EQ(p.network.interface, "lo");
     for (const auto& s : p.processes) {
       EXPECT_FALSE(fs::path(s.config).is_absolute())
@@ -214,6 +217,97 @@ TEST(DeploymentPlan, StandardArgsVariablesAndOverrides) {
   EXPECT_EQ(deploy::make_plan(d, kSrc, o).processes[0].ready_file, "/tmp/x/sim.db");
   o.only = "nobody";
   EXPECT_THROW(deploy::make_plan(d, kSrc, o), deploy::DeploymentError);
+}
+
+// "containers": the loop's services become one `hasel container` process carrying each one's
+// own command line; --processes (Overrides::processes) and --only keep them apart; a container
+// is refused under DDS Security.
+TEST(DeploymentPlan, ContainersComposeTheirServicesIntoOneProcess) {
+  const auto d = deploy::load_deployment(kSrc + "/deploy/deployments/sim-composed.json");
+  ASSERT_EQ(d.containers.size(), 1u);
+  const auto p = deploy::make_plan(d, kSrc);
+  ASSERT_EQ(p.processes.size(), 2u);
+  EXPECT_EQ(p.processes[0].name, "recorder");
+  const auto& c = p.processes[1];
+  EXPECT_EQ(c.name, "loop");
+  EXPECT_EQ(c.program, "hasel");
+  EXPECT_EQ(c.after, std::vector<std::string>{"recorder"});
+  EXPECT_EQ(c.exit, deploy::ExitRole::kEndsRun);  // the plant simulator is inside
+  const std::vector<std::string> five = {"reference_generator", "sensor_acquisition", "controller",
+                                         "amplifier_output", "plant_simulator"};
+  EXPECT_EQ(c.components, five);
+  std::vector<std::string> want = {"container", "--services",
+                                   "reference_generator,sensor_acquisition,controller,"
+                                   "amplifier_output,plant_simulator",
+                                   "--stop-grace", "5"};
+  for (const auto& s : five) {
+    want.insert(want.end(), {"--for", s, "--config", "deploy/services/rig_lockstep.json",
+                             "--domain", "42", "--tag", "sim-composed", "--partition", "sim"});
+  }
+  EXPECT_EQ(c.args, want);
+  const json pj = deploy::plan_json(p, "file:///x.xml");
+  EXPECT_EQ(pj["services"][1]["components"], json(five));
+
+  deploy::Overrides o;
+  o.processes = true;
+  EXPECT_EQ(deploy::make_plan(d, kSrc, o).processes.size(), 6u);
+  o.processes = false;
+  o.only = "controller";
+  const auto q = deploy::make_plan(d, kSrc, o);
+  ASSERT_EQ(q.processes.size(), 1u);
+  EXPECT_EQ(q.processes[0].program, "controller");
+  o.only.clear();
+  o.security_dir = "/tmp/sec";
+  try {
+    deploy::make_plan(d, kSrc, o);
+    FAIL() << "no error";
+  } catch (const deploy::DeploymentError& e) {
+    EXPECT_NE(std::string(e.what()).find("--processes"), std::string::npos) << e.what();
+  }
+}
+
+TEST(DeploymentFile, ContainerErrorsNameFileAndKey) {
+  TempDir t;
+  const std::string f = (t.path / "bad.json").string();
+  const auto with = [](json c) {
+    json j = portable_sim();
+    j["containers"] = json::array({c});
+    return j;
+  };
+  struct Case {
+    std::string what, key, problem;
+    json container;
+  };
+  const std::vector<Case> cases = {
+      {"unknown key",
+       "containers[0].servics",
+       "unknown key",
+       {{"name", "loop"}, {"servics", {"controller"}}}},
+      {"no services", "containers[0].services", "non-empty", {{"name", "loop"}}},
+      {"unknown service",
+       "containers[0].services[1]",
+       "no service named \"ctl\"",
+       {{"name", "loop"}, {"services", {"controller", "ctl"}}}},
+      {"the recorder",
+       "containers[0].services[0]",
+       "cannot be a component",
+       {{"name", "loop"}, {"services", {"recorder"}}}},
+      {"twice",
+       "containers[0].services[1]",
+       "already in a container",
+       {{"name", "loop"}, {"services", {"controller", "controller"}}}},
+      {"name of a service",
+       "containers[0].name",
+       "already the name",
+       {{"name", "controller"}, {"services", {"controller"}}}},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.what);
+    const std::string msg = load_error(f, with(c.container).dump(2));
+    ASSERT_FALSE(msg.empty()) << "no error";
+    EXPECT_NE(msg.find("key '" + c.key + "'"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(c.problem), std::string::npos) << msg;
+  }
 }
 
 TEST(CycloneXml, DefaultNetworkIsWhatTheServicesBuild) {

@@ -4,6 +4,7 @@
 //   162 --only: exactly one service starts; --duration ends it with exit 0
 //   163 SIGINT to the launcher: forwarded, everything stops, exit 130
 //   164 the sim-fleet deployment (four actuators) on a 0.5 s scenario: every actuator recorded
+//   165 the sim-composed deployment (the loop's five services in one `hasel container`)
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <unistd.h>
@@ -142,6 +143,27 @@ TEST(Launch, SimEndToEndExitsZeroWithPrefixedLogs) {
   EXPECT_TRUE(fs::exists(t.path / "run/cyclonedds.xml"));
   const json plan = json::parse(hasel_test::slurp((t.path / "run/launch_plan.json").string()));
   EXPECT_EQ(plan["domain_id"], 160);
+}
+
+// "containers": the recorder and one container process; every component's summary judged.
+TEST(Launch, ComposedSimRunsTheLoopInOneProcess) {
+  TempDir t;
+  const std::string f = short_sim(t.path, 0.5, "sim-composed");
+  Launch l(
+      {f, "--domain", "165", "--tag", tag("launch165"), "--run-dir", (t.path / "run").string()},
+      t.path);
+  const auto st = l.child->wait(180);
+  ASSERT_TRUE(st.has_value()) << "launcher did not end\n" << l.output();
+  const std::string out = l.output();
+  EXPECT_EQ(*st, 0) << out;
+  const auto pids = l.pids();
+  EXPECT_EQ(pids.size(), 2u) << out;
+  EXPECT_TRUE(pids.count("recorder") && pids.count("loop")) << out;
+  EXPECT_NE(out.find("[loop] container: 5 component(s)"), std::string::npos) << out;
+  EXPECT_NE(out.find("[loop] plant_simulator-0 summary {"), std::string::npos) << out;
+  EXPECT_NE(out.find("run ended normally"), std::string::npos) << out;
+  EXPECT_NE(out.find("[launch] run: health: PASS"), std::string::npos) << out;
+  EXPECT_TRUE(fs::exists(t.path / "run/sim-composed.db"));
 }
 
 TEST(Launch, KilledChildStopsTheOthersAndFails) {

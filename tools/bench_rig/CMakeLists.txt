@@ -10,5 +10,6 @@ foreach(svc reference_generator sensor_acquisition controller amplifier_output p
   add_dependencies(bench_rig ${svc})
 endforeach()
 # --security-compare makes its material with `hasel security init`.
+# and [4] (--container-runs) runs the same rig composed in one `hasel container` process.
 target_compile_definitions(bench_rig PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
 add_dependencies(bench_rig hasel)

@@ -22,8 +22,13 @@
 // Targets reported against (not asserted): a lockstep cycle <= 1.5 x (hops per cycle x ddsperf
 // median one-way latency); lockstep >= 5x faster than real time at 1 kHz (5000 cycles/s).
 //
+//   4. (--container-runs N, instead of 1-3) the lockstep rig of [2] as five processes and as
+//      one `hasel container` process (the five services as components), N alternating runs
+//      each: cycles/s, medians and the ratio container / processes (domains +1 and +10).
+//
 //   bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]
 //             [--security-compare]   also [2s]: [2] under DDS Security, the ratio secured / open
+//             [--container-runs N]   only [4]: five processes vs one container
 #include <unistd.h>
 
 #include <algorithm>
@@ -165,11 +170,12 @@ struct Stamped {
 class RigRun {
  public:
   // `security_dir`: the material of `hasel security init` (every service under its identity,
-  // this process as the operator); "" runs open.
+  // this process as the operator); "" runs open. composed: the five services as components of
+  // one `hasel container` process.
   RigRun(const std::string& cfg_file, int domain, const std::string& tag, double duration_s,
          const std::string& dir, const std::string& dispatch = "listener", double plant_rtol = 0,
-         const std::string& security_dir = "")
-      : dir_(dir) {
+         const std::string& security_dir = "", bool composed = false)
+      : dir_(dir), composed_(composed) {
     const std::string base = std::string(HASEL_SOURCE_DIR) + "/deploy/services/";
     json cfg = json::parse(slurp(base + cfg_file));
     for (const char* k : {"scenario", "controller_file"})
@@ -199,17 +205,40 @@ class RigRun {
         {"controller", HASEL_CONTROLLER_EXE},
         {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
         {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE}};
-    for (const auto& [k, exe] : exes) {
-      deploy::ProcessSpec spec;
-      spec.name = k;
-      spec.exe = exe;
-      spec.args = args;
-      spec.log_file = log(k);
-      if (!security_dir.empty()) spec.env["HASEL_SECURITY_DIR"] = security_dir;
-      children_[k] = std::make_unique<Child>(spec);
+    if (composed_) {
+      std::vector<std::string> cargs{"container", "--services"};
+      std::string list;
+      for (const auto& [k, exe] : exes) list += (list.empty() ? "" : ",") + std::string(k);
+      cargs.push_back(list);
+      cargs.insert(cargs.end(), args.begin(), args.end());
+      children_["container"] = std::make_unique<Child>(HASEL_CLI_EXE, cargs, log("container"));
+    } else {
+      for (const auto& [k, exe] : exes) {
+        deploy::ProcessSpec spec;
+        spec.name = k;
+        spec.exe = exe;
+        spec.args = args;
+        spec.log_file = log(k);
+        if (!security_dir.empty()) spec.env["HASEL_SECURITY_DIR"] = security_dir;
+        children_[k] = std::make_unique<Child>(spec);
+      }
     }
   }
-  std::string log(const std::string& k) const { return dir_ + "/" + k + ".log"; }
+  /// The log of service `k` (composed: the container's, which holds every component's lines).
+  std::string log(const std::string& k) const {
+    return dir_ + "/" + (composed_ ? std::string("container") : k) + ".log";
+  }
+  /// The summary of the service `kind` (actuator 0) from its log.
+  json summary(const std::string& kind) const {
+    const std::string s = slurp(log(kind));
+    const std::string key = "\n" + kind + "-0 summary {";
+    const auto p = ("\n" + s).rfind(key);
+    if (p == std::string::npos) return nullptr;
+    const auto b = p + key.size() - 2;  // the "{" in s
+    const auto e = s.find('\n', b);
+    return json::parse(s.substr(b, e == std::string::npos ? std::string::npos : e - b), nullptr,
+                       false);
+  }
 
   // Joins, records until the plant exits; returns its exit status (-1 on timeout).
   int run(double timeout_s) {
@@ -224,7 +253,7 @@ class RigRun {
     int st = -1;
     while (service::monotonic_ns() < end) {
       drain();
-      if (auto s = children_["plant_simulator"]->wait(0.002)) {
+      if (auto s = children_[composed_ ? "container" : "plant_simulator"]->wait(0.002)) {
         st = *s;
         break;
       }
@@ -260,6 +289,7 @@ class RigRun {
   }
 
   std::string dir_;
+  bool composed_ = false;
   service::Mode mode_;
   std::unique_ptr<dds::DomainParticipant> pp_;
   std::unique_ptr<service::HeartbeatPublisher> hb_;
@@ -436,21 +466,27 @@ struct LockstepResult {
 // second from the plant's summary and the per-hop latencies from the DDS source timestamps.
 LockstepResult run_lockstep(const char* label, const std::string& dispatch, int domain,
                             const std::string& tag, double lockstep_s, const std::string& dir,
-                            double plant_rtol = 0, const std::string& security_dir = "") {
+                            double plant_rtol = 0, const std::string& security_dir = "",
+                            bool composed = false) {
   LockstepResult r;
-  std::printf("\n[%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), dispatch %s",
-              label, lockstep_s, std::lround(lockstep_s / 1e-3) + 1, dispatch.c_str());
+  // A container's components always wait in their own threads (Shell::listen).
+  std::printf("\n[%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), %s", label,
+              lockstep_s, std::lround(lockstep_s / 1e-3) + 1,
+              composed ? "one `hasel container` process, waitset dispatch"
+                       : ("five processes, dispatch " + dispatch).c_str());
   if (plant_rtol > 0) std::printf(", plant rtol %g (informative)", plant_rtol);
   if (!security_dir.empty()) std::printf(", DDS Security on (%s)", security_dir.c_str());
   std::printf("\n");
   fs::create_directories(dir);
-  RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch, plant_rtol, security_dir);
+  RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch, plant_rtol, security_dir,
+             composed);
   const int st = rig.run(lockstep_s * 20 + 120);
   if (st != 0) {
-    std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
+    std::printf("  %s exit status %d (log %s)\n", composed ? "container" : "plant", st,
+                rig.log("plant_simulator").c_str());
     return r;
   }
-  const json ps = summary_of(rig.log("plant_simulator"));
+  const json ps = rig.summary("plant_simulator");
   if (ps.is_object()) {
     r.cps = ps.value("cycles_per_s", NAN);
     std::printf(
@@ -497,17 +533,61 @@ LockstepResult run_lockstep(const char* label, const std::string& dispatch, int 
   return r;
 }
 
+/// [4] The lockstep rig as five processes ([2]) and composed in one `hasel container` process
+/// ([2d]), `runs` alternating pairs: each run's cycles/s, the medians and their ratio.
+int compare_container(int runs, int domain, const std::string& tag, double lockstep_s,
+                      const std::string& dir) {
+  std::printf("\n[4] lockstep rig: five processes vs one container, %d alternating run(s) each\n",
+              runs);
+  std::vector<double> mp, ct, mp_cycle, ct_cycle;
+  for (int i = 0; i < runs; ++i) {
+    const std::string n = std::to_string(i);
+    const LockstepResult a = run_lockstep("2", "listener", domain + 1, tag, lockstep_s,
+                                          dir + "/lockstep_mp" + n, 0, "", false);
+    const LockstepResult b = run_lockstep("2d", "listener", domain + 10, tag, lockstep_s,
+                                          dir + "/lockstep_container" + n, 0, "", true);
+    if (!std::isnan(a.cps)) mp.push_back(a.cps);
+    if (!std::isnan(b.cps)) ct.push_back(b.cps);
+    if (!std::isnan(a.cycle_p50_us)) mp_cycle.push_back(a.cycle_p50_us);
+    if (!std::isnan(b.cycle_p50_us)) ct_cycle.push_back(b.cycle_p50_us);
+  }
+  const auto median = [](std::vector<double> v) {
+    if (v.empty()) return std::nan("");
+    std::sort(v.begin(), v.end());
+    return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+  };
+  const auto list = [](const std::vector<double>& v) {
+    std::string s;
+    for (double x : v) s += (s.empty() ? "" : ", ") + std::to_string(std::lround(x));
+    return s;
+  };
+  std::printf("\n== container vs processes (figures only, nothing asserted)\n");
+  std::printf("  five processes: cycles/s %s; median %.0f (%.2fx real time at 1 kHz)\n",
+              list(mp).c_str(), median(mp), median(mp) / 1000);
+  std::printf("  one container:  cycles/s %s; median %.0f (%.2fx real time at 1 kHz)\n",
+              list(ct).c_str(), median(ct), median(ct) / 1000);
+  if (mp.empty() || ct.empty()) {
+    std::printf("  a run failed (logs in %s)\n", dir.c_str());
+    return 1;
+  }
+  std::printf("  cycle median (AdcFrame k -> k+1), median over the runs: %.1f us / %.1f us\n",
+              median(mp_cycle), median(ct_cycle));
+  std::printf("  container / processes: %.2fx the cycles/s, %.2fx faster cycle median\n",
+              median(ct) / median(mp), median(mp_cycle) / median(ct_cycle));
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (argc == 6 && std::string(argv[1]) == "--pong")
     return run_pong(std::atoi(argv[2]), argv[3], argv[4], argv[5]);
   double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
-  int domain = 60;
+  int domain = 60, container_runs = 0;
   bool security_compare = false;
   const char* usage =
       "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60] "
-      "[--security-compare]\n";
+      "[--security-compare] [--container-runs N]\n";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--security-compare") {
@@ -527,6 +607,8 @@ int main(int argc, char** argv) {
       realtime_s = std::atof(v);
     else if (a == "--domain")
       domain = std::atoi(v);
+    else if (a == "--container-runs")
+      container_runs = std::atoi(v);
     else {
       std::fprintf(stderr, "bench_rig: unknown option %s\n%s", a.c_str(), usage);
       return 2;
@@ -557,6 +639,8 @@ int main(int argc, char** argv) {
       "  (domains %d, %d: the lockstep baseline with waitset dispatch, the plant at rtol 1e-6)\n",
       domain + 7, domain + 8);
   if (security_compare) std::printf("  (domain %d: [2] under DDS Security)\n", secure_domain);
+
+  if (container_runs > 0) return compare_container(container_runs, domain, tag, lockstep_s, dir);
 
   // 1. ddsperf
   std::printf(

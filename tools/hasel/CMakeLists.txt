@@ -8,4 +8,4 @@ file(GLOB HASEL_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.
 
 add_executable(hasel main.cpp ${HASEL_CLI_SOURCES})
 target_link_libraries(hasel PRIVATE hasel_figures hasel_plot hasel_control_sim hasel_identify hasel_discrepancy hasel_sim hasel_io
-  hasel_model hasel_recording hasel_deploy hasel_dashboard hasel_observe hasel_dds hasel_version CLI11::CLI11)
+  hasel_model hasel_recording hasel_deploy hasel_dashboard hasel_observe hasel_dds hasel_container hasel_version CLI11::CLI11)

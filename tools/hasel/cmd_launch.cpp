@@ -68,6 +68,7 @@ struct LaunchArgs {
   bool dashboard = false;
   int dashboard_port = 8642;
   bool overwrite = false;
+  bool processes = false;    // ignore the deployment's "containers"
   std::string security_dir;  // hasel security init DIR ("" = $HASEL_SECURITY_DIR, else none)
 };
 
@@ -351,6 +352,22 @@ class Launcher {
   std::string failure_;
 };
 
+/// The last summary line "<instance> summary {...}" in a container's log whose instance is one
+/// of `program` ("<program>" or "<program>-<actuators>"); null when there is none.
+nlohmann::json component_summary(const std::string& log, const std::string& program) {
+  std::ifstream in(log);
+  nlohmann::json found;
+  for (std::string line; std::getline(in, line);) {
+    const auto p = line.find(" summary {");
+    if (p == std::string::npos) continue;
+    const std::string instance = line.substr(0, p);
+    if (instance != program && instance.rfind(program + "-", 0) != 0) continue;
+    auto j = nlohmann::json::parse(line.substr(p + 9), nullptr, false);
+    if (!j.is_discarded()) found = std::move(j);
+  }
+  return found;
+}
+
 /// The run's health verdict (hasel/deploy/health.hpp) against the deployment's `health`: the
 /// summary of every service process in its log, the losses of the recording a recorder wrote
 /// (its -o), and the tracking error of that recording where it has a reference.
@@ -360,6 +377,13 @@ deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
                                                   "plant_simulator"};
   deploy::Verdict v;
   for (const auto& p : plan.processes) {
+    if (!p.components.empty()) {  // a container: its components' summaries in its one log
+      const std::string log = (run_abs / "logs" / (p.name + ".log")).string();
+      for (std::size_t i = 0; i < p.components.size(); ++i)
+        v.add_summary(p.components[i], component_summary(log, p.component_programs[i]),
+                      plan.health);
+      continue;
+    }
     if (kServices.count(p.program)) {
       v.add_summary(p.name, deploy::summary_in_log((run_abs / "logs" / (p.name + ".log")).string()),
                     plan.health);
@@ -403,6 +427,13 @@ deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
   return v;
 }
 
+/// This executable's path ("" when /proc/self/exe cannot be read).
+std::string self_executable() {
+  std::error_code ec;
+  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string() : p.string();
+}
+
 int run_launch(const LaunchArgs& a) {
   const std::string root = fs::absolute(a.root).lexically_normal().string();
   const std::string file = deploy::find_deployment(a.deployment, root);
@@ -418,6 +449,7 @@ int run_launch(const LaunchArgs& a) {
     o.run_dir = new_run_dir(rd.parent_path().string(), rd.filename().string());
   }
   o.only = a.only;
+  o.processes = a.processes;
   std::string sec = a.security_dir;
   if (sec.empty()) {
     if (const char* e = std::getenv("HASEL_SECURITY_DIR"); e != nullptr) sec = e;
@@ -441,7 +473,9 @@ int run_launch(const LaunchArgs& a) {
   const std::string bin = a.bin_dir.empty() ? deploy::services_dir_beside_self() : a.bin_dir;
   std::map<std::string, std::string> exes;
   for (const auto& p : plan.processes) {
-    const std::string e = deploy::find_executable(p.program, bin);
+    // A container is this tool (`hasel container`): the executable running now.
+    const std::string e =
+        p.program == "hasel" ? self_executable() : deploy::find_executable(p.program, bin);
     if (!e.empty()) exes[p.name] = e;
   }
   if (a.dry_run) {
@@ -544,6 +578,8 @@ void register_launch(CLI::App& app) {
       "DDS Security: the `hasel security init` folder, given to every process as "
       "HASEL_SECURITY_DIR (default: $HASEL_SECURITY_DIR); required by rig, rig-emulated and "
       "shadow, optional for the simulations");
+  sub->add_flag("--processes", a->processes,
+                "ignore the deployment's \"containers\": every service a process of its own");
   sub->add_flag("--dry-run", a->dry_run,
                 "print the plan (commands, environment, ...) as JSON and exit");
   sub->callback([a, sub] {

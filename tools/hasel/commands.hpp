@@ -31,8 +31,9 @@ void register_diagnose(CLI::App& app);
 void register_export(CLI::App& app);
 void register_metrics(CLI::App& app);
 void register_rig(CLI::App& app);
-void register_launch(CLI::App& app);   // cmd_launch.cpp: deployments on this machine
-void register_compose(CLI::App& app);  // cmd_compose.cpp: their docker-compose files
+void register_launch(CLI::App& app);     // cmd_launch.cpp: deployments on this machine
+void register_compose(CLI::App& app);    // cmd_compose.cpp: their docker-compose files
+void register_container(CLI::App& app);  // cmd_container.cpp: services in one process
 // Looking at a running rig (read-only DDS participants) and replaying recordings.
 void register_dashboard(CLI::App& app);  // cmd_dashboard.cpp
 void register_foxglove(CLI::App& app);   // cmd_dashboard.cpp

@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
   hasel::cli::register_rig(app);
   hasel::cli::register_launch(app);
   hasel::cli::register_compose(app);
+  hasel::cli::register_container(app);
   hasel::cli::register_dashboard(app);
   hasel::cli::register_foxglove(app);
   hasel::cli::register_observe(app);

@@ -241,6 +241,60 @@ ServiceSpec parse_service(const Obj& s, const fs::path& dir) {
   return v;
 }
 
+/// "containers": [{"name", "description", "services": [...]}], against the parsed services.
+std::vector<ContainerSpec> parse_containers(const Obj& r,
+                                            const std::vector<ServiceSpec>& services) {
+  std::vector<ContainerSpec> out;
+  if (!r.has("containers")) return out;
+  if (!r.at("containers").is_array())
+    r.fail("containers", "expected an array of container objects");
+  const auto& composable = composable_programs();
+  std::set<std::string> names, placed;
+  for (const auto& s : services) names.insert(s.name);
+  for (std::size_t i = 0; i < r.at("containers").size(); ++i) {
+    const std::string key = "containers[" + std::to_string(i) + "]";
+    const json& cj = r.at("containers")[i];
+    if (!cj.is_object()) r.fail(key, "expected an object");
+    const Obj c(cj, r.file(), key);
+    c.allow_only({"name", "description", "services"});
+    ContainerSpec spec;
+    spec.name = c.str("name");
+    if (!is_service_name(spec.name))
+      c.fail("name", "\"" + spec.name + "\" must use [a-z0-9_.-] and start with a letter or digit");
+    if (!names.insert(spec.name).second)
+      c.fail("name", "\"" + spec.name + "\" is already the name of a service or container");
+    spec.description = c.str("description", "");
+    spec.services = c.strings("services");
+    if (spec.services.empty()) c.fail("services", "expected a non-empty array of service names");
+    std::map<std::string, std::string> env;
+    for (std::size_t k = 0; k < spec.services.size(); ++k) {
+      const std::string& m = spec.services[k];
+      const std::string mk = "services[" + std::to_string(k) + "]";
+      const auto it = std::find_if(services.begin(), services.end(),
+                                   [&](const ServiceSpec& x) { return x.name == m; });
+      if (it == services.end()) c.fail(mk, "no service named \"" + m + "\"");
+      if (std::find(composable.begin(), composable.end(), it->program) == composable.end()) {
+        std::string list;
+        for (const auto& p : composable) list += (list.empty() ? "" : ", ") + p;
+        c.fail(mk, "service \"" + m + "\" runs program " + it->program +
+                       ", which cannot be a component (components: " + list + ")");
+      }
+      if (!placed.insert(m).second) c.fail(mk, "service \"" + m + "\" is already in a container");
+      if (!it->ready_file.empty())
+        c.fail(mk, "service \"" + m + "\" has a ready_file; a component cannot have one");
+      for (const auto& [ek, ev] : it->env) {
+        const auto e = env.emplace(ek, ev);
+        if (!e.second && e.first->second != ev)
+          c.fail(mk, "service \"" + m + "\" sets env." + ek +
+                         " otherwise than another service of the container (one process, one "
+                         "environment)");
+      }
+    }
+    out.push_back(std::move(spec));
+  }
+  return out;
+}
+
 std::string read_file(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw DeploymentError(path + ": cannot read the deployment file");
@@ -263,6 +317,13 @@ const char* to_string(ExitRole r) {
   return "?";
 }
 
+const std::vector<std::string>& composable_programs() {
+  static const std::vector<std::string> kPrograms = {"reference_generator", "sensor_acquisition",
+                                                     "controller", "amplifier_output",
+                                                     "plant_simulator"};
+  return kPrograms;
+}
+
 Deployment load_deployment(const std::string& path) {
   const std::string text = read_file(path);
   json j;
@@ -277,7 +338,7 @@ Deployment load_deployment(const std::string& path) {
   const Obj r(j, path, "");
   r.allow_only({"schema", "description", "domain_id", "tag", "partition", "network", "run_dir",
                 "startup_timeout_s", "end_grace_s", "stop_grace_s", "env", "health", "services",
-                "security"});
+                "containers", "security"});
   if (r.str("schema") != kSchema)
     r.fail("schema", "expected \"" + std::string(kSchema) + "\", got \"" + r.str("schema") + "\"");
 
@@ -376,6 +437,7 @@ Deployment load_deployment(const std::string& path) {
   for (std::size_t i = 0; i < d.services.size(); ++i) {
     if (state[d.services[i].name] == 0) visit(d.services[i], i);
   }
+  d.containers = parse_containers(r, d.services);
   return d;
 }
 
@@ -422,6 +484,73 @@ std::string cyclone_xml(const NetworkSpec& n, const std::string& tag) {
     << "</Domain></CycloneDDS>";
   return x.str();
 }
+
+namespace {
+/// Replaces the processes of each container's services by one `hasel container` process.
+void compose_containers(const Deployment& d, Plan& p) {
+  if (d.containers.empty()) return;
+  if (!p.security_dir.empty())
+    throw DeploymentError("deployment " + d.name + " (" + d.file +
+                          "): its \"containers\" cannot run under DDS Security (Cyclone 0.10 "
+                          "configures it per domain instance: one identity per process); launch "
+                          "it with --processes (every service a process of its own)");
+  for (const auto& c : d.containers) {
+    ProcessPlan cp;
+    cp.name = c.name;
+    cp.program = "hasel";
+    cp.args = {"container", "--services", "", "--stop-grace", ""};
+    std::ostringstream grace;
+    grace << p.stop_grace_s;
+    cp.args[4] = grace.str();
+    std::vector<std::string> programs;
+    bool ends = false, until = false;
+    std::size_t at = p.processes.size();
+    for (const auto& m : c.services) {
+      const auto it = std::find_if(p.processes.begin(), p.processes.end(),
+                                   [&](const ProcessPlan& x) { return x.name == m; });
+      at = std::min(at, static_cast<std::size_t>(it - p.processes.begin()));
+      programs.push_back(it->program);
+      cp.args.insert(cp.args.end(), {"--for", it->program});
+      cp.args.insert(cp.args.end(), it->args.begin(), it->args.end());
+      for (const auto& a : it->after) {
+        const bool inside = std::find(c.services.begin(), c.services.end(), a) != c.services.end();
+        if (!inside && std::find(cp.after.begin(), cp.after.end(), a) == cp.after.end())
+          cp.after.push_back(a);
+      }
+      for (const auto& [k, v] : it->env) cp.env[k] = v;
+      ends = ends || it->exit == ExitRole::kEndsRun;
+      until = until || it->exit == ExitRole::kUntilStopped;
+      cp.volumes.insert(cp.volumes.end(), it->volumes.begin(), it->volumes.end());
+      cp.devices.insert(cp.devices.end(), it->devices.begin(), it->devices.end());
+      cp.privileged = cp.privileged || it->privileged;
+    }
+    // The components by program name: `hasel container` knows the services by program.
+    std::string progs;
+    for (const auto& pr : programs) progs += (progs.empty() ? "" : ",") + pr;
+    cp.args[2] = progs;
+    cp.components = c.services;
+    cp.component_programs = programs;
+    cp.exit = ends ? ExitRole::kEndsRun : until ? ExitRole::kUntilStopped : ExitRole::kFollowsRun;
+    std::vector<ProcessPlan> kept;
+    for (std::size_t i = 0; i < p.processes.size(); ++i) {
+      if (i == at) kept.push_back(cp);
+      if (std::find(c.services.begin(), c.services.end(), p.processes[i].name) == c.services.end())
+        kept.push_back(std::move(p.processes[i]));
+    }
+    // Others waiting for a service of the container now wait for the container.
+    for (auto& k : kept) {
+      std::vector<std::string> after;
+      for (const auto& a : k.after) {
+        const bool inside = std::find(c.services.begin(), c.services.end(), a) != c.services.end();
+        const std::string& w = inside ? c.name : a;
+        if (std::find(after.begin(), after.end(), w) == after.end()) after.push_back(w);
+      }
+      k.after = std::move(after);
+    }
+    p.processes = std::move(kept);
+  }
+}
+}  // namespace
 
 Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides& o) {
   Plan p;
@@ -524,6 +653,7 @@ Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides&
     pp.privileged = s->privileged;
     p.processes.push_back(std::move(pp));
   }
+  if (!p.only && !o.processes) compose_containers(d, p);
   return p;
 }
 
@@ -551,15 +681,17 @@ nlohmann::json plan_json(const Plan& p, const std::string& cyclone_uri,
     json env = s.env;
     env["CYCLONEDDS_URI"] = cyclone_uri;
     const auto exe = executables.find(s.name);
-    j["services"].push_back({{"name", s.name},
-                             {"program", s.program},
-                             {"executable", exe == executables.end() ? json() : json(exe->second)},
-                             {"command", cmd},
-                             {"config", s.config},
-                             {"environment", env},
-                             {"after", s.after},
-                             {"ready_file", s.ready_file},
-                             {"exit", to_string(s.exit)}});
+    json entry = {{"name", s.name},
+                  {"program", s.program},
+                  {"executable", exe == executables.end() ? json() : json(exe->second)},
+                  {"command", cmd},
+                  {"config", s.config},
+                  {"environment", env},
+                  {"after", s.after},
+                  {"ready_file", s.ready_file},
+                  {"exit", to_string(s.exit)}};
+    if (!s.components.empty()) entry["components"] = s.components;
+    j["services"].push_back(std::move(entry));
   }
   return j;
 }

@@ -17,8 +17,13 @@ using nlohmann::json;
 
 const char* to_string(Mode m) { return m == Mode::kLockstep ? "lockstep" : "realtime"; }
 
-std::optional<Options> parse_args(int argc, char** argv, const std::string& service,
-                                  const std::string& description) {
+namespace {
+/// parse_args on CLI11: `run` parses `app`; --help prints and returns nullopt; a usage error
+/// is passed to `on_error` (which exits or throws).
+template <typename Run, typename OnError>
+std::optional<Options> parse_service_args(const std::string& service,
+                                          const std::string& description, Run run,
+                                          OnError on_error) {
   CLI::App app(description, service);
   Options o;
   int domain = 0;
@@ -40,12 +45,12 @@ std::optional<Options> parse_args(int argc, char** argv, const std::string& serv
   auto* p = app.add_option("--partition", partition, "deployment partition: sim | rig | shadow");
   auto* s = app.add_option("--seed", seed, "noise seed (plant simulator)");
   try {
-    app.parse(argc, argv);
+    run(app);
   } catch (const CLI::CallForHelp& e) {
     std::cout << app.help();
     return std::nullopt;
   } catch (const CLI::ParseError& e) {
-    std::exit(app.exit(e) == 0 ? 0 : 2);
+    on_error(app, e);
   }
   if (*d) o.domain = domain;
   if (*t) o.tag = tag;
@@ -55,6 +60,25 @@ std::optional<Options> parse_args(int argc, char** argv, const std::string& serv
   if (*p) o.partition = partition;
   if (*s) o.seed = seed;
   return o;
+}
+}  // namespace
+
+std::optional<Options> parse_args(int argc, char** argv, const std::string& service,
+                                  const std::string& description) {
+  return parse_service_args(
+      service, description, [&](CLI::App& app) { app.parse(argc, argv); },
+      [](CLI::App& app, const CLI::ParseError& e) { std::exit(app.exit(e) == 0 ? 0 : 2); });
+}
+
+std::optional<Options> parse_args(const std::vector<std::string>& args, const std::string& service,
+                                  const std::string& description) {
+  return parse_service_args(
+      service, description,
+      [&](CLI::App& app) {
+        std::vector<std::string> reversed(args.rbegin(), args.rend());  // CLI11's order
+        app.parse(reversed);
+      },
+      [&](CLI::App&, const CLI::ParseError& e) { throw UsageError(service + ": " + e.what()); });
 }
 
 std::string instance_name(const std::string& kind, uint32_t actuator) {

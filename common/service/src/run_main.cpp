@@ -9,8 +9,9 @@ namespace hasel::service {
 
 using nlohmann::json;
 
+// One write per line: the components of a container share stderr.
 void print_summary(const std::string& instance, const json& j) {
-  std::cerr << instance << " summary " << j.dump() << std::endl;
+  std::cerr << (instance + " summary " + j.dump() + "\n") << std::flush;
 }
 
 void print_summary(const Common& c, json j) {
@@ -18,7 +19,7 @@ void print_summary(const Common& c, json j) {
   v.add_summary(c.instance, j, c.health);
   j["health"] = v.to_json();
   print_summary(c.instance, j);
-  for (const auto& line : v.lines(c.instance)) std::cerr << line << "\n";
+  for (const auto& line : v.lines(c.instance)) std::cerr << (line + "\n");
   std::cerr << std::flush;
 }
 

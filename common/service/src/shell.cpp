@@ -8,6 +8,12 @@
 namespace hasel::service {
 
 namespace {
+/// "signal N", or "stop requested" (a container stopping its components).
+std::string stop_reason(const Signals& sig) {
+  const int n = sig.last_signal();
+  return n == 0 ? "stop requested" : "signal " + std::to_string(n);
+}
+
 dds::DomainParticipant make_pp(const Common& c) {
   const auto domain = static_cast<dds_domainid_t>(c.domain);
   // CYCLONEDDS_URI set (the launcher, compose, a two-host deployment): Cyclone's configuration
@@ -113,7 +119,7 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
     if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
   }
   if (sig_.stop_requested()) {
-    end_reason = "signal " + std::to_string(sig_.last_signal());
+    end_reason = stop_reason(sig_);
     return false;
   }
   ws_.wait(timeout);
@@ -123,7 +129,7 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
     if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
   }
   if (sig_.stop_requested()) {
-    end_reason = "signal " + std::to_string(sig_.last_signal());
+    end_reason = stop_reason(sig_);
     return false;
   }
   peers_->poll();

@@ -3,6 +3,8 @@
 #include <pthread.h>
 #include <signal.h>
 
+#include <algorithm>
+
 namespace hasel::service {
 
 namespace {
@@ -30,26 +32,53 @@ Signals::Signals() {
   thread_.detach();
 }
 
-Signals::~Signals() = default;
+Signals::Signals(ComponentTag, Signals* parent) : parent_(parent) {}
+
+Signals::~Signals() {
+  if (parent_ == nullptr) return;
+  std::lock_guard<std::mutex> lk(parent_->mu_);
+  auto& v = parent_->components_;
+  v.erase(std::remove(v.begin(), v.end(), this), v.end());
+}
+
+std::unique_ptr<Signals> Signals::component() {
+  std::unique_ptr<Signals> c(new Signals(ComponentTag{}, this));
+  std::lock_guard<std::mutex> lk(mu_);
+  // A stop that came before the component existed stops it too.
+  if (stop_) {
+    c->stop_ = true;
+    c->last_ = last_.load();
+  }
+  components_.push_back(c.get());
+  return c;
+}
 
 void Signals::run() {
   sigset_t set = handled_set();
   for (;;) {
     int sig = 0;
     if (sigwait(&set, &sig) != 0) continue;
+    deliver(sig);
+  }
+}
+
+void Signals::deliver(int sig) {
+  std::lock_guard<std::mutex> lk(mu_);
+  if (sig == SIGUSR1) {
+    usr1_ = true;
+  } else {
     last_ = sig;
-    if (sig == SIGUSR1) {
-      usr1_ = true;
-    } else {
-      stop_ = true;
-    }
-    std::lock_guard<std::mutex> lk(mu_);
-    if (wake_) {
-      try {
-        wake_->trigger();
-      } catch (...) {
-      }
-    }
+    stop_ = true;
+  }
+  trigger_locked();
+  for (Signals* c : components_) c->deliver(sig);
+}
+
+void Signals::trigger_locked() {
+  if (!wake_) return;
+  try {
+    wake_->trigger();
+  } catch (...) {
   }
 }
 
@@ -64,9 +93,10 @@ void Signals::detach() {
 }
 
 void Signals::request_stop() {
-  stop_ = true;
   std::lock_guard<std::mutex> lk(mu_);
-  if (wake_) wake_->trigger();
+  stop_ = true;
+  trigger_locked();
+  for (Signals* c : components_) c->request_stop();
 }
 
 }  // namespace hasel::service

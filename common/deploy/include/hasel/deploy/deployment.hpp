@@ -70,6 +70,18 @@ struct ServiceSpec {
   bool privileged = false;
 };
 
+/// Services composed into one process ("containers[i]"): `hasel container` runs them as
+/// components, one thread and participant each (services/container). Only the five loop
+/// services can be components (composable_programs()); each service is in at most one.
+struct ContainerSpec {
+  std::string name;  ///< unique among services and containers; the process's log prefix
+  std::string description;
+  std::vector<std::string> services;  ///< names of "services" entries, in start order
+};
+
+/// The programs a container can run as components: the five loop services.
+const std::vector<std::string>& composable_programs();
+
 /// DDS Security of a deployment ("security"): "required" for the deployments that can reach
 /// hardware (every process gets HASEL_SECURITY_DIR=DIR and runs under the identity of its
 /// kind; a plan without the material is an error),
@@ -91,6 +103,7 @@ struct Deployment {
   std::map<std::string, std::string> env;
   HealthThresholds health;  ///< the run's health verdict (hasel/deploy/health.hpp)
   std::vector<ServiceSpec> services;
+  std::vector<ContainerSpec> containers;  ///< none: every service a process of its own
   SecurityMode security = SecurityMode::kOptional;
 };
 
@@ -115,6 +128,7 @@ struct Overrides {
   /// deployment with "security": "required".
   std::string security_dir;
   bool allow_missing_security = false;  ///< compose: the folder is given at `docker-compose up`
+  bool processes = false;               ///< ignore "containers": every service a process of its own
 };
 
 /// One process, ready to start: program + args, with every variable expanded. Paths in args
@@ -129,6 +143,9 @@ struct ProcessPlan {
   ExitRole exit = ExitRole::kFollowsRun;
   std::vector<std::string> volumes, devices;
   bool privileged = false;
+  /// A container ("containers"): program "hasel", args "container --services A,B --for A
+  /// <A's args> --for B <B's args>"; the services it runs, and their programs (same order).
+  std::vector<std::string> components, component_programs;
 };
 
 struct Plan {
@@ -152,6 +169,13 @@ struct Plan {
 /// is a literal "$". Standard args (unless "standard_args": false), before `args`:
 ///   --config <config> --domain <domain_id> [--tag <tag>] --partition <p>...
 /// With a security_dir every process's environment has HASEL_SECURITY_DIR=<security_dir>.
+/// Each of the deployment's "containers" (unless Overrides::processes or only) replaces its
+/// services by one process at the place of its first service: program "hasel", args
+/// `container --services A,B,.. --for A <A's args> --for B ...`, the union of their `after`
+/// (outside the container) and env, exit ends_run if one of them is (else until_stopped if
+/// one is, else follows_run). A container cannot run under DDS Security (Cyclone 0.10 sets
+/// it per domain instance, one identity per process): a plan with a security_dir and a
+/// container throws DeploymentError (run it with Overrides::processes).
 /// Throws DeploymentError when a "required" deployment gets no security_dir (unless `allow_
 /// missing_security`: compose, where the folder is given at `docker-compose up`), or a secured
 /// one a domain id above 230.

@@ -5,6 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,16 @@ struct Options {
 /// Parses --config --domain --tag --actuator --actuator-count --mode --partition --seed --help.
 /// Returns nullopt after printing help (exit 0) ; exits with status 2 on a usage error.
 std::optional<Options> parse_args(int argc, char** argv, const std::string& service,
+                                  const std::string& description);
+
+/// A usage error of a component's arguments (hasel container): the message names the service.
+class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+/// The same for a component of a container: `args` without the program name; a usage error
+/// throws UsageError instead of exiting the process.
+std::optional<Options> parse_args(const std::vector<std::string>& args, const std::string& service,
                                   const std::string& description);
 
 /// What every service takes from the file's top level (command-line values win).

@@ -48,9 +48,12 @@ class Shell {
   /// stop signal, heartbeats and timeouts, calls the same step (and reads the state it
   /// shares) under lock(). An exception from the step in a listener stops the listeners and
   /// is rethrown by the next wait() in the main thread.
+  /// A component of a container always waits in its own thread: Cyclone delivers to a reader
+  /// of the same process on the writer's thread, so listeners would run the whole lockstep
+  /// loop re-entrantly on one stack (and into the step it started from).
   template <typename T>
   void listen(dds::DataReader<T>& reader) {
-    if (!c_.listener_dispatch) return attach(reader);
+    if (!c_.listener_dispatch || sig_.is_component()) return attach(reader);
     listened_.push_back(
         {[&reader](std::function<void()> fn) { reader.on_data_available(std::move(fn)); },
          [&reader] { reader.remove_listener(); }});

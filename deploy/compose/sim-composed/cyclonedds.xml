@@ -1,0 +1,2 @@
+<!-- Cyclone DDS configuration of deployment "sim-composed", generated from its "network" (hasel compose / hasel launch): do not edit. -->
+<CycloneDDS><Domain Id="any"><General><Interfaces><NetworkInterface name="lo"/></Interfaces><AllowMulticast>false</AllowMulticast><DontRoute>true</DontRoute></General><Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>64</MaxAutoParticipantIndex><Peers><Peer Address="127.0.0.1"/></Peers><Tag>sim-composed</Tag></Discovery></Domain></CycloneDDS>
