@@ -159,8 +159,8 @@ TEST(Launch, ComposedSimRunsTheLoopInOneProcess) {
   const auto pids = l.pids();
   EXPECT_EQ(pids.size(), 2u) << out;
   EXPECT_TRUE(pids.count("recorder") && pids.count("loop")) << out;
-  EXPECT_NE(out.find("[loop] container: 5 component(s)"), std::string::npos) << out;
-  EXPECT_NE(out.find("[loop] plant_simulator-0 summary {"), std::string::npos) << out;
+  EXPECT_NE(out.find("container: 5 component(s): reference_generator"), std::string::npos) << out;
+  EXPECT_NE(out.find("plant_simulator-0 summary {"), std::string::npos) << out;
   EXPECT_NE(out.find("run ended normally"), std::string::npos) << out;
   EXPECT_NE(out.find("[launch] run: health: PASS"), std::string::npos) << out;
   EXPECT_TRUE(fs::exists(t.path / "run/sim-composed.db"));
