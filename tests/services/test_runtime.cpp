@@ -261,3 +261,37 @@ TEST(RunConfigJson, FitsOrSaysWhyNot) {
   EXPECT_EQ(j.at("bytes").get<std::size_t>(), cfg.dump().size());
   EXPECT_NE(j.at("error").get<std::string>().find("exceeds"), std::string::npos);
 }
+
+// Signals::component() (hasel container): a component's stop stops only it; its parent's stop
+// reaches every component; a component made after the stop starts stopped. Each component's
+// GuardCondition is triggered. The parent here is itself a component of the process's
+// Signals (the process's own stop would last for the rest of this test program). No DDS
+// traffic: the guard conditions live on a participant of domain 222.
+TEST(SignalsComponent, OwnStopAndTheParentsStop) {
+  Signals& root = Signals::install();
+  auto parent = root.component();
+  auto a = parent->component();
+  auto b = parent->component();
+  EXPECT_TRUE(a->is_component());
+  EXPECT_FALSE(root.is_component());
+  hasel::dds::LoopbackOptions net;
+  net.tag = "signals-component-" + std::to_string(getpid());
+  hasel::dds::DomainParticipant pp = hasel::dds::make_loopback_participant(222, net);
+  hasel::dds::GuardCondition ga(pp), gb(pp);
+  a->attach(&ga);
+  b->attach(&gb);
+  a->request_stop();
+  EXPECT_TRUE(a->stop_requested());
+  EXPECT_TRUE(ga.triggered());
+  EXPECT_EQ(a->last_signal(), 0);
+  EXPECT_FALSE(b->stop_requested());
+  EXPECT_FALSE(gb.triggered());
+  EXPECT_FALSE(parent->stop_requested());
+  parent->request_stop();
+  EXPECT_TRUE(b->stop_requested());
+  EXPECT_TRUE(gb.triggered());
+  EXPECT_TRUE(parent->component()->stop_requested());
+  EXPECT_FALSE(root.stop_requested());
+  a->detach();
+  b->detach();
+}
