@@ -69,6 +69,7 @@ struct LaunchArgs {
   bool dashboard = false;
   int dashboard_port = 8642;
   bool overwrite = false;
+  bool processes = false;    // ignore the deployment's "containers"
   std::string security_dir;  // hasel security init DIR ("" = $HASEL_SECURITY_DIR, else none)
 };
 
@@ -356,9 +357,12 @@ class Launcher {
 /// config file; the process runs in the plan's root): "" when the plan has none.
 std::string scenario_of(const deploy::Plan& plan) {
   for (const auto& p : plan.processes) {
-    if (p.program != "reference_generator" || p.config.empty()) continue;
+    std::string config = p.program == "reference_generator" ? p.config : "";
+    for (std::size_t i = 0; i < p.component_programs.size(); ++i)
+      if (p.component_programs[i] == "reference_generator") config = p.component_configs[i];
+    if (config.empty()) continue;
     const fs::path cfg =
-        fs::path(p.config).is_absolute() ? fs::path(p.config) : fs::path(plan.root) / p.config;
+        fs::path(config).is_absolute() ? fs::path(config) : fs::path(plan.root) / config;
     std::ifstream in(cfg);
     if (!in) return {};
     const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
@@ -367,6 +371,22 @@ std::string scenario_of(const deploy::Plan& plan) {
     return (sc.is_absolute() ? sc : cfg.parent_path() / sc).lexically_normal().string();
   }
   return {};
+}
+
+/// The last summary line "<instance> summary {...}" in a container's log whose instance is one
+/// of `program` ("<program>" or "<program>-<actuators>"); null when there is none.
+nlohmann::json component_summary(const std::string& log, const std::string& program) {
+  std::ifstream in(log);
+  nlohmann::json found;
+  for (std::string line; std::getline(in, line);) {
+    const auto p = line.find(" summary {");
+    if (p == std::string::npos) continue;
+    const std::string instance = line.substr(0, p);
+    if (instance != program && instance.rfind(program + "-", 0) != 0) continue;
+    auto j = nlohmann::json::parse(line.substr(p + 9), nullptr, false);
+    if (!j.is_discarded()) found = std::move(j);
+  }
+  return found;
 }
 
 /// The run's health verdict (hasel/deploy/health.hpp) against the deployment's `health`: the
@@ -379,11 +399,23 @@ deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
                                                   "plant_simulator"};
   deploy::Verdict v;
   std::set<std::string> expected;
+  bool reference = false;
   for (const auto& p : plan.processes) {
+    if (!p.components.empty()) {  // a container: its components' summaries in its one log
+      const std::string log = (run_abs / "logs" / (p.name + ".log")).string();
+      for (std::size_t i = 0; i < p.components.size(); ++i) {
+        v.add_summary(p.components[i], component_summary(log, p.component_programs[i]),
+                      plan.health);
+        for (const auto& t : topics_written_by(p.component_programs[i])) expected.insert(t);
+        reference = reference || p.component_programs[i] == "reference_generator";
+      }
+      continue;
+    }
     if (!kServices.count(p.program)) continue;
     v.add_summary(p.name, deploy::summary_in_log((run_abs / "logs" / (p.name + ".log")).string()),
                   plan.health);
     for (const auto& t : topics_written_by(p.program)) expected.insert(t);
+    reference = reference || p.program == "reference_generator";
   }
   const std::string scenario = scenario_of(plan);
   for (const auto& p : plan.processes) {
@@ -396,12 +428,18 @@ deploy::Verdict judge_run(const deploy::Plan& plan, const fs::path& run_abs) {
                 .string();
     if (!plan.partition.empty()) sc.partition = plan.partition;
     sc.scenario = scenario;
-    sc.reference = std::any_of(plan.processes.begin(), plan.processes.end(),
-                               [](const auto& q) { return q.program == "reference_generator"; });
+    sc.reference = reference;
     sc.expected_topics.assign(expected.begin(), expected.end());
     judge_recording(v, sc, plan.health, p.name);
   }
   return v;
+}
+
+/// This executable's path ("" when /proc/self/exe cannot be read).
+std::string self_executable() {
+  std::error_code ec;
+  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
+  return ec ? std::string() : p.string();
 }
 
 int run_launch(const LaunchArgs& a) {
@@ -419,6 +457,7 @@ int run_launch(const LaunchArgs& a) {
     o.run_dir = new_run_dir(rd.parent_path().string(), rd.filename().string());
   }
   o.only = a.only;
+  o.processes = a.processes;
   std::string sec = a.security_dir;
   if (sec.empty()) {
     if (const char* e = std::getenv("HASEL_SECURITY_DIR"); e != nullptr) sec = e;
@@ -442,7 +481,9 @@ int run_launch(const LaunchArgs& a) {
   const std::string bin = a.bin_dir.empty() ? deploy::services_dir_beside_self() : a.bin_dir;
   std::map<std::string, std::string> exes;
   for (const auto& p : plan.processes) {
-    const std::string e = deploy::find_executable(p.program, bin);
+    // A container is this tool (`hasel container`): the executable running now.
+    const std::string e =
+        p.program == "hasel" ? self_executable() : deploy::find_executable(p.program, bin);
     if (!e.empty()) exes[p.name] = e;
   }
   if (a.dry_run) {
@@ -545,6 +586,8 @@ void register_launch(CLI::App& app) {
       "DDS Security: the `hasel security init` folder, given to every process as "
       "HASEL_SECURITY_DIR (default: $HASEL_SECURITY_DIR); required by rig, rig-emulated and "
       "shadow, optional for the simulations");
+  sub->add_flag("--processes", a->processes,
+                "ignore the deployment's \"containers\": every service a process of its own");
   sub->add_flag("--dry-run", a->dry_run,
                 "print the plan (commands, environment, ...) as JSON and exit");
   sub->callback([a, sub] {
