@@ -9,6 +9,7 @@ add_library(hasel_observe STATIC
   src/discovery.cpp
   src/live_state.cpp
   src/mcap.cpp
+  src/observation.cpp
   src/recording_rows.cpp
   src/sample_json.cpp
   src/tap.cpp

@@ -9,6 +9,7 @@
 #include "hasel/dds/dds.hpp"
 #include "hasel/dds/security.hpp"
 #include "hasel/observe/tap.hpp"
+#include "observation_publisher.hpp"
 
 namespace hasel::recorder {
 namespace {
@@ -46,12 +47,17 @@ int run_recorder(const RecorderConfig& cfg, const std::atomic<bool>& stop, std::
 
   observe::Tap tap(tap_options(cfg));
   DomainParticipant& pp = tap.participant();
-  int64_t rx_ns = 0;  // reception time of the batch being drained
+  ObservationPublisher observation(pp, out);  // the dashboard's decimated view
+  int64_t rx_ns = 0;                          // reception time of the batch being drained
   const auto drain = [&] {
     rx_ns = realtime_ns();
     tap.poll([&](const observe::TapSample& s) {
       node.on_sample(s.topic, s.data, s.publication_handle, rx_ns, s.partition);
+      observation.on_sample(s.topic, s.data);
     });
+    observation.publish_due(
+        std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch())
+            .count());
   };
 
   Topic<msg::Heartbeat> hb_topic(pp);
@@ -92,6 +98,7 @@ int run_recorder(const RecorderConfig& cfg, const std::atomic<bool>& stop, std::
   }
   beat(hasel_SERVICE_STOPPING);
   drain();  // what arrived meanwhile
+  observation.publish_due(0, true);
   node.close();
   out << node.status_line() << "\n" << node.final_report() << std::flush;
   return 0;

@@ -3,8 +3,10 @@
 #   225 replay of a recording into echo                       226 bad-input cases
 #   227 MCAP export read back with @mcap/core (Node.js)      228 Foxglove bridge + @foxglove/ws-protocol
 #   229 bench_dashboard's default
+#   90-93 the read-only tools under DDS Security (test_observer_security.cpp; wire 90 and 92,
+#         the test's writers under local ids 91 and 93)
 hasel_add_gtest(observe_unit_tests
-  SOURCES test_live_state.cpp test_sample_json.cpp
+  SOURCES test_live_state.cpp test_sample_json.cpp test_observation.cpp
   LIBS hasel_observe
   LABELS observe)
 
@@ -15,6 +17,14 @@ hasel_add_gtest(observe_cli_tests SERIAL
 target_compile_definitions(observe_cli_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
 add_dependencies(observe_cli_tests hasel recorder reference_generator sensor_acquisition
   controller amplifier_output plant_simulator)
+
+hasel_add_gtest(observer_security_tests SERIAL
+  SOURCES test_observer_security.cpp
+  LIBS hasel_observe hasel_dashboard hasel_deploy
+  LABELS "observe;integration")
+target_compile_definitions(observer_security_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>"
+  HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
+add_dependencies(observer_security_tests hasel recorder)
 
 if(HASEL_WEB_AVAILABLE)
   add_test(NAME observe.McapReadBackWithMcapCore

@@ -1,15 +1,19 @@
 // bench_dashboard: the dashboard's CPU overhead on a lockstep rig, in one invocation.
 //
-// Runs `hasel rig` (lockstep, --duration D) --pairs times without and with a dashboard,
-// alternating. "With": a `hasel dashboard` process on the rig's domain and tag, and an SSE
-// client in this process reading /api/events the whole time (as an open browser tab does).
-// CPU time = user + system of the `hasel rig` process tree (wait4: the rig reaps its six
-// children) and of the dashboard process, over its whole life (start-up, discovery and the
-// idle tail included) and over the rig's run only (/proc/<pid>/stat before and after).
-// Prints per pair and the medians:
+// Runs `hasel rig` (lockstep, --duration D) --pairs times in each of three ways, the order
+// rotating from one round to the next: without a dashboard ("off"); with `hasel dashboard`
+// reading the recorder's decimated Observation topic ("observation", the default); with
+// `hasel dashboard --raw-topics` subscribed to the 1 kHz rig topics themselves ("raw").
+// With a dashboard, an SSE client in this process reads /api/events the whole time (as an
+// open browser tab does). CPU time = user + system of the `hasel rig` process tree (wait4: the
+// rig reaps its six children, the recorder that publishes the Observations among them) and of
+// the dashboard process, over its whole life (start-up, discovery and the idle tail included)
+// and over the rig's run only (/proc/<pid>/stat before and after). Prints per round and the
+// medians, per dashboard mode:
 //   overhead = (rig CPU with + dashboard CPU) / rig CPU without - 1
 //   dashboard share = dashboard CPU / rig CPU with (whole life; and during the run)
 //   wall ratio = rig wall with / rig wall without
+//   fresh updates/s = events that brought new trace points, per second of the rig's run
 //
 //   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 229]
 #include <httplib.h>
@@ -26,6 +30,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <regex>
 #include <sstream>
 #include <stdexcept>
@@ -107,23 +112,28 @@ double live_cpu_s(pid_t pid) {
   return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
+enum class Mode { kOff, kObservation, kRaw };
+
 struct RigRun {
   double cpu_s, wall_s, dash_cpu_s = 0;
   double dash_cpu_during_s =
       0;  // the dashboard's CPU while the rig ran (no start-up, no idle tail)
   long events = 0;
+  long fresh_during = 0;  // events with new trace points while the rig ran
 };
 
 RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string& domain,
-               const std::string& tag, double duration, bool with_dashboard) {
+               const std::string& tag, double duration, Mode mode) {
+  const bool with_dashboard = mode != Mode::kOff;
   Proc dash;
-  std::atomic<bool> stop_client{false};
-  std::atomic<long> events{0};
+  std::atomic<bool> stop_client{false}, rig_running{false};
+  std::atomic<long> events{0}, fresh{0};
   std::thread client;
   if (with_dashboard) {
     fs::remove(dir / "dashboard.log");  // else the previous run's URL is read before the new one
-    dash = spawn(hasel, {"dashboard", "--domain", domain, "--tag", tag, "--port", "0"},
-                 (dir / "dashboard.log").string());
+    std::vector<std::string> args = {"dashboard", "--domain", domain, "--tag", tag, "--port", "0"};
+    if (mode == Mode::kRaw) args.push_back("--raw-topics");
+    dash = spawn(hasel, args, (dir / "dashboard.log").string());
     const std::regex url(R"(http://127\.0\.0\.1:(\d+)/)");
     std::smatch m;
     const auto t0 = Clock::now();
@@ -134,18 +144,25 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     const int port = std::stoi(m[1]);
-    client = std::thread([port, &stop_client, &events] {
+    client = std::thread([port, &stop_client, &events, &fresh, &rig_running] {
       httplib::Client cli("127.0.0.1", port);
       cli.set_read_timeout(5, 0);
+      std::string buf;
       cli.Get("/api/events", [&](const char* data, size_t n) {
-        for (size_t i = 0; i + 1 < n; ++i) {
-          if (data[i] == '\n' && data[i + 1] == '\n') ++events;
+        buf.append(data, n);
+        for (auto end = buf.find("\n\n"); end != std::string::npos; end = buf.find("\n\n")) {
+          ++events;
+          // New trace points: a non-empty "points" array in the event.
+          if (rig_running.load() && buf.substr(0, end).find("\"points\":[[") != std::string::npos)
+            ++fresh;
+          buf.erase(0, end + 2);
         }
         return !stop_client.load();
       });
     });
   }
   const double dash_before = with_dashboard ? live_cpu_s(dash.pid) : 0.0;
+  rig_running = true;
   const auto t0 = Clock::now();
   const Proc rig =
       spawn(hasel,
@@ -153,6 +170,7 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
              "--run-dir", dir.string(), "--name", "bench", "--progress", "0", "--overwrite"},
             (dir / "rig.log").string());
   const Done r = reap(rig);
+  rig_running = false;
   RigRun out{r.cpu_s, std::chrono::duration<double>(Clock::now() - t0).count()};
   if (with_dashboard) {
     out.dash_cpu_during_s = live_cpu_s(dash.pid) - dash_before;
@@ -162,6 +180,7 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
     client.join();
     out.dash_cpu_s = d.cpu_s;
     out.events = events.load();
+    out.fresh_during = fresh.load();
     if (out.events == 0)
       throw std::runtime_error("the event-stream client received nothing: no measurement");
   }
@@ -205,33 +224,56 @@ int main(int argc, char** argv) {
       fs::temp_directory_path() / ("hasel_bench_dashboard-" + std::to_string(getpid()));
   fs::create_directories(dir);
   const std::string tag = "bench-dash-" + std::to_string(getpid());
-  std::vector<double> overhead, share, share_during, wall;
-  std::printf("bench_dashboard: lockstep rig, %.1f s of the Fig. 8 scenario, %d pairs\n", duration,
-              pairs);
-  std::printf("%5s %12s %12s %12s %12s %10s %10s %8s\n", "pair", "rig CPU off", "rig CPU on",
-              "dash CPU", "dash in run", "wall off", "wall on", "events");
+  struct Series {
+    std::vector<double> overhead, share, share_during, wall, fresh_hz;
+  };
+  Series obs, raw;
+  std::printf(
+      "bench_dashboard: lockstep rig, %.1f s of the Fig. 8 scenario, %d rounds of off / "
+      "observation / raw\n",
+      duration, pairs);
+  std::printf("%5s %-12s %12s %12s %12s %9s %8s %9s\n", "round", "dashboard", "rig CPU", "dash CPU",
+              "dash in run", "wall", "events", "fresh/s");
   try {
     for (int p = 0; p < pairs; ++p) {
-      const RigRun off = run_rig(hasel, dir, domain, tag, duration, false);
-      const RigRun on = run_rig(hasel, dir, domain, tag, duration, true);
-      std::printf("%5d %11.3fs %11.3fs %11.3fs %11.3fs %9.2fs %9.2fs %8ld\n", p, off.cpu_s,
-                  on.cpu_s, on.dash_cpu_s, on.dash_cpu_during_s, off.wall_s, on.wall_s, on.events);
-      overhead.push_back((on.cpu_s + on.dash_cpu_s) / off.cpu_s - 1);
-      share.push_back(on.dash_cpu_s / on.cpu_s);
-      share_during.push_back(on.dash_cpu_during_s / on.cpu_s);
-      wall.push_back(on.wall_s / off.wall_s);
+      std::vector<Mode> order = {Mode::kOff, Mode::kObservation, Mode::kRaw};
+      std::rotate(order.begin(), order.begin() + p % 3, order.end());
+      std::map<Mode, RigRun> runs;
+      for (Mode m : order) runs[m] = run_rig(hasel, dir, domain, tag, duration, m);
+      const RigRun& off = runs[Mode::kOff];
+      for (Mode m : {Mode::kOff, Mode::kObservation, Mode::kRaw}) {
+        const RigRun& r = runs[m];
+        const char* name = m == Mode::kOff           ? "off"
+                           : m == Mode::kObservation ? "observation"
+                                                     : "raw";
+        std::printf("%5d %-12s %11.3fs %11.3fs %11.3fs %8.2fs %8ld %9.1f\n", p, name, r.cpu_s,
+                    r.dash_cpu_s, r.dash_cpu_during_s, r.wall_s, r.events,
+                    static_cast<double>(r.fresh_during) / r.wall_s);
+        if (m == Mode::kOff) continue;
+        Series& s = m == Mode::kObservation ? obs : raw;
+        s.overhead.push_back((r.cpu_s + r.dash_cpu_s) / off.cpu_s - 1);
+        s.share.push_back(r.dash_cpu_s / r.cpu_s);
+        s.share_during.push_back(r.dash_cpu_during_s / r.cpu_s);
+        s.wall.push_back(r.wall_s / off.wall_s);
+        s.fresh_hz.push_back(static_cast<double>(r.fresh_during) / r.wall_s);
+      }
     }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "bench_dashboard: %s\n", e.what());
     return 1;
   }
   fs::remove_all(dir);
-  std::printf("median CPU overhead (rig on + dashboard) / rig off - 1: %+.1f %%\n",
-              100 * median(overhead));
-  std::printf("median dashboard CPU / rig CPU:                         %.1f %%\n",
-              100 * median(share));
-  std::printf("median dashboard CPU during the run / rig CPU:           %.1f %%\n",
-              100 * median(share_during));
-  std::printf("median wall time ratio on / off:                        %.3f\n", median(wall));
+  std::printf("%-56s %12s %12s\n", "median over the rounds", "observation", "raw topics");
+  const auto row = [](const char* what, const std::vector<double>& a, const std::vector<double>& b,
+                      double scale, const char* unit) {
+    std::printf("%-56s %10.1f%s %10.1f%s\n", what, scale * median(a), unit, scale * median(b),
+                unit);
+  };
+  row("CPU overhead (rig on + dashboard) / rig off - 1", obs.overhead, raw.overhead, 100, " %");
+  row("dashboard CPU / rig CPU", obs.share, raw.share, 100, " %");
+  row("dashboard CPU during the run / rig CPU", obs.share_during, raw.share_during, 100, " %");
+  std::printf("%-56s %12.3f %12.3f\n", "wall time ratio on / off", median(obs.wall),
+              median(raw.wall));
+  row("page updates with new trace points per second", obs.fresh_hz, raw.fresh_hz, 1, "  ");
   return 0;
 }

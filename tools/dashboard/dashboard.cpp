@@ -37,18 +37,24 @@ std::string default_web_dir() {
 }
 
 // The topics the page shows; nothing else is subscribed to (no lockstep, device or config
-// traffic reaches this process).
-observe::TapOptions shown_topics(observe::TapOptions t) {
-  if (t.topics.empty()) {
+// traffic reaches this process): the Observation topic and the heartbeats, or with
+// `raw_topics` the rig topics the Observation is made of.
+observe::TapOptions shown_topics(const DashboardOptions& o) {
+  observe::TapOptions t = o.tap;
+  if (!t.topics.empty()) return t;
+  if (o.raw_topics) {
     for (const char* name : {"reference", "measurement", "voltage_command", "controller_status",
                              "amplifier_status", "heartbeat"})
       t.topics.push_back(observe::require_topic(name));
+  } else {
+    t.topics.push_back(observe::require_topic("heartbeat"));
+    t.observation = true;
   }
   return t;
 }
 
 struct Dashboard::Impl {
-  explicit Impl(const DashboardOptions& o) : opts(o), state(o.live), tap(shown_topics(o.tap)) {
+  explicit Impl(const DashboardOptions& o) : opts(o), state(o.live), tap(shown_topics(o)) {
     if (!(opts.update_hz > 0 && opts.update_hz <= 1000))
       throw std::invalid_argument("dashboard: update rate " + std::to_string(opts.update_hz) +
                                   " Hz outside (0, 1000]");
@@ -69,14 +75,17 @@ struct Dashboard::Impl {
       });
     }
     server.Get("/api/info", [this](const httplib::Request&, httplib::Response& res) {
-      const json j = {{"domain", opts.tap.domain},
-                      {"tag", opts.tap.tag},
-                      {"partitions", opts.tap.partitions},
-                      {"update_hz", opts.update_hz},
-                      {"decimation_s", opts.live.decimation_s},
-                      {"capacity", opts.live.capacity},
-                      {"recording", opts.recording},
-                      {"pid", static_cast<long>(getpid())}};
+      const json j = {
+          {"domain", opts.tap.domain},
+          {"tag", opts.tap.tag},
+          {"partitions", opts.tap.partitions},
+          {"update_hz", opts.update_hz},
+          {"decimation_s", opts.live.decimation_s},
+          {"capacity", opts.live.capacity},
+          {"recording", opts.recording},
+          {"source", opts.raw_topics ? "rig topics" : std::string(dds::topic_names::kObservation)},
+          {"secured", opts.tap.security.has_value()},
+          {"pid", static_cast<long>(getpid())}};
       res.set_content(j.dump(), "application/json");
     });
     server.Get("/api/state", [this](const httplib::Request&, httplib::Response& res) {

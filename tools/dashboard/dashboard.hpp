@@ -3,13 +3,19 @@
 // page (web/, built by npm + esbuild into <hasel dir>/web) and pushes updates to it as
 // Server-Sent Events.
 //
+// What it reads: by default the recorder's decimated Observation topic (observe/observation.hpp,
+// ~40 per second and actuator) and the heartbeats, nothing else: the 1 kHz streams never reach
+// this process, so it costs the rig little CPU (docs/observe.md has the figures). With
+// `raw_topics` (a domain without a recorder) it subscribes to Reference, Measurement,
+// VoltageCommand and the status topics themselves and decimates here.
+//
 //   GET /              the page (index.html and its assets from the web directory)
 //   GET /api/events    text/event-stream: one `data: <update JSON>` event every 1/update_hz s,
 //                      each with the trace points the client has not had (decimated, see
 //                      LiveState), the latest sample of each per-actuator topic, the services'
 //                      heartbeats and the counters
 //   GET /api/state     one update with the whole kept trace, as JSON
-//   GET /api/info      domain, tag, partitions, rates
+//   GET /api/info      domain, tag, partitions, rates, source (observation or raw topics)
 // Only ever bound to 127.0.0.1; port 0 picks a free one (port() tells which).
 #pragma once
 
@@ -26,10 +32,11 @@ struct DashboardOptions {
   observe::TapOptions tap;
   observe::LiveConfig live;
   int port = 0;
-  std::string web_dir;    // "" = default_web_dir()
-  double update_hz = 30;  // SSE events per second per client
-  double poll_ms = 20;    // how often the tap is drained
-  std::string recording;  // a recording being written: its losses are shown (optional)
+  std::string web_dir;      // "" = default_web_dir()
+  double update_hz = 30;    // SSE events per second per client
+  double poll_ms = 20;      // how often the tap is drained
+  std::string recording;    // a recording being written: its losses are shown (optional)
+  bool raw_topics = false;  // read the rig topics instead of the Observation topic
 };
 
 // <directory of the running executable>/web, where the build puts the bundled page.

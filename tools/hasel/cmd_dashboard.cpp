@@ -30,6 +30,8 @@ struct DashboardArgs {
   double update_hz = 30;
   double decimation_ms = 5;
   double duration_s = 0;
+  bool raw_topics = false;
+  std::string security_dir;
 };
 
 void run_dashboard(const DashboardArgs& a) {
@@ -37,6 +39,8 @@ void run_dashboard(const DashboardArgs& a) {
   o.tap.domain = a.domain;
   o.tap.tag = a.tag;
   o.tap.partitions = a.partitions;
+  o.tap.security = observe::observer_security(a.security_dir);
+  o.raw_topics = a.raw_topics;
   o.port = a.port;
   o.web_dir = a.web_dir;
   o.recording = a.recording;
@@ -44,8 +48,10 @@ void run_dashboard(const DashboardArgs& a) {
   o.live.decimation_s = a.decimation_ms * 1e-3;
   const deploy::StopSignals signals;
   dashboard::Dashboard d(o);
-  std::printf("dashboard: %s  (domain %d%s, read-only; Ctrl-C stops)\n", d.url().c_str(), a.domain,
-              a.tag.empty() ? "" : (", tag " + a.tag).c_str());
+  std::printf("dashboard: %s  (domain %d%s%s, read-only, reads %s; Ctrl-C stops)\n",
+              d.url().c_str(), a.domain, a.tag.empty() ? "" : (", tag " + a.tag).c_str(),
+              o.tap.security ? ", secured as observer" : "",
+              a.raw_topics ? "the rig topics" : "the recorder's Observation topic");
   std::fflush(stdout);
   std::atomic<bool> stop{false};
   std::thread watch([&] {
@@ -94,12 +100,23 @@ void register_dashboard(CLI::App& app) {
       ->check(CLI::Range(0.0, 10000.0));
   sub->add_option("--duration", a->duration_s, "stop after this many seconds (0 = until Ctrl-C)")
       ->check(CLI::NonNegativeNumber);
+  sub->add_flag("--raw-topics", a->raw_topics,
+                "subscribe to the 1 kHz rig topics instead of the recorder's decimated "
+                "Observation topic (a domain without a recorder; costs the rig CPU)");
+  add_security_option(sub, a->security_dir);
   sub->callback([a] { run_dashboard(*a); });
 }
 
 }  // namespace hasel::cli
 
 namespace hasel::cli {
+
+void add_security_option(CLI::App* sub, std::string& dir) {
+  sub->add_option("--security", dir,
+                  "DDS Security: the `hasel security init` folder; joins as identity observer "
+                  "(reads every topic, may write none). Default: $HASEL_SECURITY_DIR if set")
+      ->check(CLI::ExistingDirectory);
+}
 
 std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild& c) {
   deploy::ProcessSpec spec;
@@ -145,6 +162,7 @@ void register_foxglove(CLI::App& app) {
     std::vector<std::string> partitions = {"sim"};
     int port = 8765;
     double duration_s = 0;
+    std::string security_dir;
   };
   auto a = std::make_shared<Args>();
   auto* sub = app.add_subcommand(
@@ -163,11 +181,13 @@ void register_foxglove(CLI::App& app) {
       ->check(CLI::Range(0, 65535));
   sub->add_option("--duration", a->duration_s, "stop after this many seconds (0 = until Ctrl-C)")
       ->check(CLI::NonNegativeNumber);
+  add_security_option(sub, a->security_dir);
   sub->callback([a] {
     dashboard::FoxgloveOptions o;
     o.tap.domain = a->domain;
     o.tap.tag = a->tag;
     o.tap.partitions = a->partitions;
+    o.tap.security = observe::observer_security(a->security_dir);
     o.port = a->port;
     const deploy::StopSignals signals;
     dashboard::FoxgloveBridge b(o);

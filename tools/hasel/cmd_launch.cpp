@@ -476,14 +476,16 @@ int run_launch(const LaunchArgs& a) {
   }
   std::unique_ptr<deploy::ChildProcess> dashboard;  // read-only: not part of the plan
   if (a.dashboard) {
-    dashboard = start_dashboard_child({"launch",
-                                       plan.domain_id,
-                                       plan.tag,
-                                       plan.partition,
-                                       "",
-                                       (run_abs / "logs" / "dashboard.log").string(),
-                                       a.dashboard_port,
-                                       {{"CYCLONEDDS_URI", uri}}});
+    dashboard =
+        start_dashboard_child({"launch",
+                               plan.domain_id,
+                               plan.tag,
+                               plan.partition,
+                               "",
+                               (run_abs / "logs" / "dashboard.log").string(),
+                               a.dashboard_port,
+                               // Identity observer when secured ("" = open).
+                               {{"CYCLONEDDS_URI", uri}, {"HASEL_SECURITY_DIR", o.security_dir}}});
   }
   Launcher l(plan, exes, run_abs, a.duration_s);
   const int rc = l.run();

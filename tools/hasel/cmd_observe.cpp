@@ -1,5 +1,6 @@
 // hasel topics / echo / hz: introspection of a running rig from a read-only participant
-// (observe::Tap, observe::discover). Nothing here writes to the domain.
+// (observe::Tap, observe::discover). Nothing here writes to the domain; on a secured domain
+// (--security DIR or HASEL_SECURITY_DIR) they join as identity observer, which may not.
 //
 //   hasel topics [--json]                participants (process, pid, host), their writers and
 //                                        readers with topic, type, partitions and QoS (Cyclone's
@@ -35,6 +36,7 @@ struct DomainArgs {
   int domain = 42;
   std::string tag;
   std::vector<std::string> partitions = {"sim"};
+  std::string security_dir;
 };
 
 void add_domain_options(CLI::App* sub, DomainArgs& d) {
@@ -45,6 +47,7 @@ void add_domain_options(CLI::App* sub, DomainArgs& d) {
   sub->add_option("--partition", d.partitions,
                   "deployment partition(s) of device/simulation topics (sim, rig, shadow)")
       ->capture_default_str();
+  add_security_option(sub, d.security_dir);
 }
 
 observe::TapOptions tap_options(const DomainArgs& d, std::vector<std::size_t> topics) {
@@ -53,6 +56,7 @@ observe::TapOptions tap_options(const DomainArgs& d, std::vector<std::size_t> to
   o.tag = d.tag;
   o.partitions = d.partitions;
   o.topics = std::move(topics);
+  o.security = observe::observer_security(d.security_dir);
   return o;
 }
 

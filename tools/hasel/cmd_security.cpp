@@ -23,7 +23,8 @@
 // every identity may subscribe to every hasel topic; each may publish only its own topics
 // (security_publish_rules below: only the controller writes VoltageCommand, only amplifier_output
 // DacCommand, only the plant / sensor side AdcFrame and Measurement, only the operator and the
-// controller EStop), in any partition. Subject names are "CN=<identity>,O=hasel-rig". Domain ids
+// controller EStop, only the recorder the dashboard's Observation; the read-only tools' identity
+// `observer` nothing), in any partition. Subject names are "CN=<identity>,O=hasel-rig". Domain ids
 // 0..230 (Cyclone 0.10's limit).
 #include <sys/stat.h>
 #include <sys/wait.h>
@@ -63,8 +64,10 @@ const std::map<std::string, std::vector<std::string_view>>& publish_rules() {
       {"plant_simulator",
        {tn::kAdcFrame, tn::kSimTruth, tn::kClockTick, tn::kLoadEvent, tn::kHeartbeat,
         tn::kRunConfig}},
-      {"recorder", {tn::kHeartbeat}},
+      {"recorder", {tn::kHeartbeat, tn::kObservation}},
       {"operator", {tn::kEStop, tn::kHeartbeat}},
+      // The read-only tools (dashboard, foxglove, topics, echo, hz): no publish grant at all.
+      {"observer", {}},
   };
   return r;
 }

@@ -48,6 +48,9 @@ struct DashboardChild {
   std::map<std::string, std::string> env;  // e.g. CYCLONEDDS_URI of a deployment
 };
 std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild& c);
+// --security DIR of the read-only tools (dashboard, foxglove, topics, echo, hz): they join a
+// secured domain as identity `observer` (cmd_dashboard.cpp).
+void add_security_option(CLI::App* sub, std::string& dir);
 void register_plot(CLI::App& app);      // cmd_plot.cpp: figures
 void register_security(CLI::App& app);  // cmd_security.cpp: hasel security init DIR
 void register_estop(CLI::App& app);     // cmd_estop.cpp: the operator's e-stop

@@ -158,7 +158,8 @@ async function start() {
   try {
     const info = await (await fetch("api/info")).json();
     document.getElementById("info").textContent =
-      `domain ${info.domain}${info.tag ? ` · tag ${info.tag}` : ""} · partitions ${info.partitions.join(",")} · ${info.update_hz} updates/s`;
+      `domain ${info.domain}${info.tag ? ` · tag ${info.tag}` : ""}${info.secured ? " · secured" : ""} · partitions ${info.partitions.join(",")} · ` +
+      `reads ${info.source} · ${info.update_hz} updates/s`;
   } catch (e) {
     hook.errors += 1;
   }

@@ -1,5 +1,6 @@
 #include "hasel/observe/live_state.hpp"
 
+#include <algorithm>
 #include <cstring>
 #include <stdexcept>
 
@@ -13,8 +14,6 @@ namespace hasel::observe {
 using nlohmann::json;
 
 namespace {
-
-constexpr std::size_t kRecentRefs = 64;
 
 template <typename T>
 constexpr std::size_t index_of() {
@@ -59,7 +58,17 @@ LiveState::LiveState(LiveConfig config) : config_(config) {
   if (config_.capacity == 0) throw std::invalid_argument("LiveConfig: capacity 0");
 }
 
-void LiveState::add_point(Actuator& a, const TracePoint& p) {
+void LiveState::add_point(Actuator& a, const msg::ObservedPoint& o) {
+  const auto dec_ns = static_cast<int64_t>(config_.decimation_s * 1e9);
+  if (a.have_point && o.sample_time_ns < a.last_point_t_ns + dec_ns) return;
+  TracePoint p;
+  p.t_ns = o.sample_time_ns;
+  p.q_ref_m = o.q_ref_m;
+  p.q_m = o.q_m;
+  p.v_cmd_V = o.v_cmd_V;
+  p.v_monitor_V = o.v_monitor_V;
+  p.i_A = o.i_A;
+  p.e_m = p.q_ref_m - p.q_m;
   if (a.ring.size() < config_.capacity) {
     a.ring.push_back(p);
   } else {
@@ -70,7 +79,33 @@ void LiveState::add_point(Actuator& a, const TracePoint& p) {
   a.have_point = true;
 }
 
+void LiveState::on_observation(const msg::Observation& o, int64_t writer, int64_t wall_ns) {
+  own_losses_.observe(std::string(dds::topic_names::kObservation), writer,
+                      std::to_string(o.actuator_id), o.seq);
+  Actuator& a = actuators_[o.actuator_id];
+  const auto keep = [&](uint32_t bit, std::size_t topic, const auto& sample) {
+    if (!(o.present & bit)) return;
+    const auto* bytes = reinterpret_cast<const unsigned char*>(&sample);
+    Latest& l = a.latest[topic];
+    l.bytes.assign(bytes, bytes + sizeof sample);
+    l.wall_ns = wall_ns;
+  };
+  keep(hasel_OBS_REFERENCE, kReference, o.reference);
+  keep(hasel_OBS_MEASUREMENT, kMeasurement, o.measurement);
+  keep(hasel_OBS_VOLTAGE_COMMAND, kVoltageCommand, o.voltage_command);
+  keep(hasel_OBS_CONTROLLER_STATUS, kControllerStatus, o.controller_status);
+  keep(hasel_OBS_AMPLIFIER_STATUS, kAmplifierStatus, o.amplifier_status);
+  const uint32_t n = std::min<uint32_t>(o.n_points, hasel_OBSERVATION_POINTS);
+  for (uint32_t k = 0; k < n; ++k) add_point(a, o.points[k]);
+}
+
 void LiveState::on_sample(std::size_t topic, const void* sample, int64_t writer, int64_t wall_ns) {
+  if (topic == kObservationTopic) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++samples_;
+    on_observation(*static_cast<const msg::Observation*>(sample), writer, wall_ns);
+    return;
+  }
   if (topic >= std::size(dds::kAllTopics)) throw std::out_of_range("LiveState: topic index");
   const dds::TopicInfo& info = dds::kAllTopics[topic];
   const auto* bytes = static_cast<const unsigned char*>(sample);
@@ -94,27 +129,13 @@ void LiveState::on_sample(std::size_t topic, const void* sample, int64_t writer,
   l.bytes.assign(bytes, bytes + info.sample_size);
   l.wall_ns = wall_ns;
   if (topic == kReference) {
-    const auto& r = *static_cast<const msg::Reference*>(sample);
-    a.recent_refs[r.sample_time_ns] = r.q_ref_m;
-    while (a.recent_refs.size() > kRecentRefs) a.recent_refs.erase(a.recent_refs.begin());
-    a.last_ref_m = r.q_ref_m;
+    a.join.on_reference(*static_cast<const msg::Reference*>(sample));
   } else if (topic == kVoltageCommand) {
-    a.last_cmd_V = static_cast<const msg::VoltageCommand*>(sample)->v_cmd_V;
+    a.join.on_voltage_command(*static_cast<const msg::VoltageCommand*>(sample));
   } else if (topic == kMeasurement) {
-    const auto& m = *static_cast<const msg::Measurement*>(sample);
     const auto dec_ns = static_cast<int64_t>(config_.decimation_s * 1e9);
-    if (a.have_point && m.sample_time_ns < a.last_point_t_ns + dec_ns) return;
-    TracePoint p;
-    p.t_ns = m.sample_time_ns;
-    // The reference of this sample time, else the latest one before it.
-    auto it = a.recent_refs.upper_bound(m.sample_time_ns);
-    p.q_ref_m = it == a.recent_refs.begin() ? a.last_ref_m : std::prev(it)->second;
-    p.q_m = m.q_m;
-    p.v_cmd_V = a.last_cmd_V;
-    p.v_monitor_V = m.v_monitor_V;
-    p.i_A = m.i_A;
-    p.e_m = p.q_ref_m - p.q_m;
-    add_point(a, p);
+    if (auto p = a.join.on_measurement(*static_cast<const msg::Measurement*>(sample), dec_ns))
+      add_point(a, *p);
   }
 }
 

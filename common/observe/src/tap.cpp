@@ -5,14 +5,21 @@
 #include <type_traits>
 
 #include "hasel/dds/dds.hpp"
+#include "hasel/dds/security.hpp"
 
 namespace hasel::observe {
 
 using namespace hasel::dds;
 
+std::optional<SecurityFiles> observer_security(const std::string& dir) {
+  if (!dir.empty()) return security_files(dir, kObserverIdentity);
+  return security_from_env(kObserverIdentity);
+}
+
 DomainParticipant make_observer_participant(const TapOptions& o) {
   const auto domain = static_cast<dds_domainid_t>(o.domain);
   std::string extra = o.extra_config_xml;
+  if (o.security) extra = security_config_xml(*o.security) + (extra.empty() ? "" : "," + extra);
   if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
     std::string config = uri;
     if (!o.tag.empty()) {
@@ -108,6 +115,9 @@ struct Tap::Impl {
                              msg::LoadEvent, msg::SimTruth, msg::ClockTick, msg::CycleDone,
                              msg::Heartbeat, msg::EStop, msg::RunConfig>(pp, o)),
         ws(pp) {
+    if (o.observation)
+      readers.push_back(
+          std::make_unique<TypedReader<msg::Observation>>(pp, kObservationTopic, std::string()));
     for (const auto& r : readers) ws.attach(r->condition());
   }
   DomainParticipant pp;

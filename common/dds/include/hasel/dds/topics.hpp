@@ -29,6 +29,8 @@ using LoadEvent = ::hasel_LoadEvent;
 using ClockTick = ::hasel_ClockTick;
 using CycleDone = ::hasel_CycleDone;
 using RunConfig = ::hasel_RunConfig;
+using ObservedPoint = ::hasel_ObservedPoint;
+using Observation = ::hasel_Observation;
 }  // namespace msg
 
 namespace dds {
@@ -64,6 +66,7 @@ inline constexpr std::string_view kCycleDone = "hasel/sim/cycle_done";
 inline constexpr std::string_view kHeartbeat = "hasel/sys/heartbeat";
 inline constexpr std::string_view kEStop = "hasel/sys/estop";
 inline constexpr std::string_view kRunConfig = "hasel/sys/run_config";
+inline constexpr std::string_view kObservation = "hasel/observe/actuator";
 }  // namespace topic_names
 
 // Primary template intentionally undefined.
@@ -111,10 +114,15 @@ HASEL_DDS_TOPIC(CycleDone, kLockstep, kSimulation, false)
 HASEL_DDS_TOPIC(Heartbeat, kStatus, kSystem, false)
 HASEL_DDS_TOPIC(EStop, kEStop, kSystem, false)
 HASEL_DDS_TOPIC(RunConfig, kConfig, kSystem, false)
+// Derived from the topics above for observers (observe/observation.hpp), not recorded: the
+// latest view per actuator, so the status profile (a late joiner gets it at once; a writer of
+// keep-last 1 never waits for a slow observer).
+HASEL_DDS_TOPIC(Observation, kStatus, kEngineering, true)
 
 #undef HASEL_DDS_TOPIC
 
-// Every topic of the rig, e.g. for a recorder that subscribes to all of them.
+// Every topic of the rig, e.g. for a recorder that subscribes to all of them. The derived
+// Observation topic is not one of them (it repeats what they carry).
 inline constexpr TopicInfo kAllTopics[] = {
     TopicTraits<msg::DacCommand>::info(),      TopicTraits<msg::AdcFrame>::info(),
     TopicTraits<msg::Reference>::info(),       TopicTraits<msg::Measurement>::info(),

@@ -1,18 +1,21 @@
 // What the live dashboard shows, kept from the samples a read-only tap delivers. Pure: no DDS,
 // no clock read inside (the caller passes wall time), thread-safe (one mutex).
 //
-// Per actuator a trace of decimated points, one per `decimation_s` of sample time, driven by
-// Measurement: (t, q_ref, q, v_cmd, v_monitor, i, e = q_ref - q), where q_ref is the Reference
-// of the same sample time if it has arrived (else the latest earlier one) and v_cmd the latest
-// VoltageCommand. The trace is a ring of `capacity` points, so memory stays bounded in a long
-// real-time run. Sample time is simulation time in lockstep and CLOCK_REALTIME in real time:
-// the decimation and the plots do not care which.
+// Fed either by the Observation topic (topic index kObservationTopic, observation.hpp: the
+// recorder's decimated view, what `hasel dashboard` reads by default) or by the rig topics
+// themselves (Reference, Measurement, VoltageCommand, the status topics). Either way, per
+// actuator a trace of decimated points, one per `decimation_s` of sample time:
+// (t, q_ref, q, v_cmd, v_monitor, i, e = q_ref - q), joined as observe::TraceJoin does (from
+// the rig topics here, or by the Observation's publisher). The trace is a ring of `capacity`
+// points, so memory stays bounded in a long real-time run. Sample time is simulation time in
+// lockstep and CLOCK_REALTIME in real time: the decimation and the plots do not care which.
 //
 // Also the latest sample of every per-actuator topic (kept as bytes, turned into JSON only
-// when an update is built), each service's last Heartbeat and how long ago it came, the
-// controller's deadline misses and the amplifier's watchdog trips (from their status), the
-// sequence gaps this observer saw (recording::LossCounter), and the recorder's losses when
-// the caller reads them from the recording (set_recorder_losses).
+// when an update is built; from an Observation, the samples it carries), each service's last
+// Heartbeat and how long ago it came, the controller's deadline misses and the amplifier's
+// watchdog trips (from their status), the sequence gaps this observer saw in what it reads
+// (recording::LossCounter), and the recorder's losses when the caller reads them from the
+// recording (set_recorder_losses).
 #pragma once
 
 #include <cstddef>
@@ -23,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "hasel/observe/observation.hpp"
 #include "hasel/recording/loss.hpp"
 
 namespace hasel::observe {
@@ -42,8 +46,9 @@ class LiveState {
  public:
   explicit LiveState(LiveConfig config = {});
 
-  // One sample of rig topic `topic` (index in dds::kAllTopics); `writer` identifies its
-  // writer (loss accounting); `wall_ns` is when it arrived.
+  // One sample of rig topic `topic` (index in dds::kAllTopics, or kObservationTopic for an
+  // Observation); `writer` identifies its writer (loss accounting); `wall_ns` is when it
+  // arrived.
   void on_sample(std::size_t topic, const void* sample, int64_t writer, int64_t wall_ns);
   void set_recorder_losses(const std::vector<recording::StreamStats>& streams,
                            const std::string& source);
@@ -70,8 +75,7 @@ class LiveState {
     uint64_t points = 0;           // trace points ever made
     int64_t last_point_t_ns = 0;
     bool have_point = false;
-    std::map<int64_t, double> recent_refs;  // sample_time_ns -> q_ref_m (last few)
-    double last_ref_m = 0, last_cmd_V = 0;
+    TraceJoin join;                        // fed by the rig topics
     std::map<std::size_t, Latest> latest;  // topic index -> last sample
   };
   struct Service {
@@ -80,7 +84,8 @@ class LiveState {
     uint64_t beats = 0;
   };
 
-  void add_point(Actuator& a, const TracePoint& p);
+  void add_point(Actuator& a, const msg::ObservedPoint& p);
+  void on_observation(const msg::Observation& o, int64_t writer, int64_t wall_ns);
 
   LiveConfig config_;
   mutable std::mutex mutex_;

@@ -12,7 +12,13 @@
 //                                    those writers keep the last 1/16/32 samples, so a slow
 //                                    reader only misses overwritten ones
 // Device and simulation topics are read in each of `partitions` (the deployment's: "sim" for
-// the simulated rig, "rig" on hardware); the others in the default partition.
+// the simulated rig, "rig" on hardware); the others in the default partition. With
+// `observation`, also the derived Observation topic (observation.hpp; status profile), whose
+// samples come with TapSample::topic == kObservationTopic.
+//
+// On a secured domain (DDS Security, docs/safety.md) the tools join with the identity
+// `observer` of `hasel security init` (observer_security()): it may read every topic and
+// write none, so Cyclone refuses any writer such a participant would create.
 #pragma once
 
 #include <chrono>
@@ -20,12 +26,14 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "hasel/dds/domain_participant.hpp"
 #include "hasel/dds/qos.hpp"
 #include "hasel/dds/qos_profiles.hpp"
+#include "hasel/observe/observation.hpp"
 
 namespace hasel::observe {
 
@@ -34,6 +42,9 @@ struct TapOptions {
   std::string tag;  // discovery tag of the rig ([A-Za-z0-9_.-]; "" = none)
   std::vector<std::string> partitions = {"sim"};
   std::vector<std::size_t> topics;  // indices into dds::kAllTopics; empty = every topic
+  bool observation = false;         // also read hasel/observe/actuator (kObservationTopic)
+  // Set: DDS Security with these files (see observer_security()).
+  std::optional<dds::SecurityFiles> security;
   // Appended to the Cyclone configuration (a <CycloneDDS> fragment), e.g. a DDS Security
   // section once the rig uses it. With CYCLONEDDS_URI set, the configuration starts from
   // there (as the services do); unset, it is loopback only (dds::loopback_config_xml).
@@ -42,6 +53,13 @@ struct TapOptions {
 
 // The participant the tap (and the other read-only tools) join with.
 dds::DomainParticipant make_observer_participant(const TapOptions& options);
+
+// The identity of the read-only tools (dashboard, foxglove, topics, echo, hz).
+inline constexpr const char* kObserverIdentity = "observer";
+// The security files of identity `observer` in `dir` (a `hasel security init` folder), else
+// in $HASEL_SECURITY_DIR when `dir` is empty; nullopt when neither is set. Throws as
+// dds::security_files (a missing file names it and the command that makes it).
+std::optional<dds::SecurityFiles> observer_security(const std::string& dir);
 
 struct TapSample {
   std::size_t topic;  // index in dds::kAllTopics

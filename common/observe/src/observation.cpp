@@ -1,0 +1,141 @@
+#include "hasel/observe/observation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <iterator>
+#include <stdexcept>
+#include <string>
+
+namespace hasel::observe {
+
+namespace {
+
+constexpr std::size_t kRecentRefs = 64;
+constexpr std::size_t kPoints = hasel_OBSERVATION_POINTS;
+
+template <typename T>
+constexpr std::size_t index_of() {
+  for (std::size_t i = 0; i < std::size(dds::kAllTopics); ++i) {
+    if (dds::kAllTopics[i].name == dds::TopicTraits<T>::name) return i;
+  }
+  return std::size(dds::kAllTopics);
+}
+
+template <typename T>
+T copy_of(const void* sample) {
+  T v;
+  std::memcpy(&v, sample, sizeof v);
+  return v;
+}
+
+}  // namespace
+
+void TraceJoin::on_reference(const msg::Reference& r) {
+  recent_refs_[r.sample_time_ns] = r.q_ref_m;
+  while (recent_refs_.size() > kRecentRefs) recent_refs_.erase(recent_refs_.begin());
+  last_ref_m_ = r.q_ref_m;
+}
+
+void TraceJoin::on_voltage_command(const msg::VoltageCommand& c) { last_cmd_V_ = c.v_cmd_V; }
+
+std::optional<msg::ObservedPoint> TraceJoin::on_measurement(const msg::Measurement& m,
+                                                            int64_t decimation_ns) {
+  if (have_point_ && m.sample_time_ns < last_point_t_ns_ + decimation_ns) return std::nullopt;
+  msg::ObservedPoint p{};
+  p.sample_time_ns = m.sample_time_ns;
+  // The reference of this sample time, else the latest one before it.
+  auto it = recent_refs_.upper_bound(m.sample_time_ns);
+  p.q_ref_m = it == recent_refs_.begin() ? last_ref_m_ : std::prev(it)->second;
+  p.q_m = m.q_m;
+  p.v_cmd_V = last_cmd_V_;
+  p.v_monitor_V = m.v_monitor_V;
+  p.i_A = m.i_A;
+  last_point_t_ns_ = m.sample_time_ns;
+  have_point_ = true;
+  return p;
+}
+
+ObservationBuilder::ObservationBuilder(ObservationConfig config) : config_(config) {
+  if (!(config_.decimation_s >= 0 && std::isfinite(config_.decimation_s)))
+    throw std::invalid_argument("ObservationConfig: decimation_s " +
+                                std::to_string(config_.decimation_s) + " is not >= 0");
+  if (!(config_.rate_hz > 0 && config_.rate_hz <= 1000))
+    throw std::invalid_argument("ObservationConfig: rate_hz " + std::to_string(config_.rate_hz) +
+                                " outside (0, 1000]");
+  if (config_.max_pending < kPoints)
+    throw std::invalid_argument("ObservationConfig: max_pending below one Observation's " +
+                                std::to_string(kPoints) + " points");
+  decimation_ns_ = static_cast<int64_t>(std::llround(config_.decimation_s * 1e9));
+  period_ns_ = static_cast<int64_t>(std::llround(1e9 / config_.rate_hz));
+}
+
+bool ObservationBuilder::on_sample(std::size_t topic, const void* sample) {
+  static constexpr std::size_t kRef = index_of<msg::Reference>();
+  static constexpr std::size_t kMeas = index_of<msg::Measurement>();
+  static constexpr std::size_t kCmd = index_of<msg::VoltageCommand>();
+  static constexpr std::size_t kCtl = index_of<msg::ControllerStatus>();
+  static constexpr std::size_t kAmp = index_of<msg::AmplifierStatus>();
+  if (topic != kRef && topic != kMeas && topic != kCmd && topic != kCtl && topic != kAmp)
+    return false;
+  // Every per-actuator rig type has `uint32 actuator_id` after the three header fields.
+  uint32_t id;
+  std::memcpy(&id, static_cast<const char*>(sample) + offsetof(msg::Measurement, actuator_id),
+              sizeof id);
+  Actuator& a = actuators_[id];
+  msg::Observation& o = a.latest;
+  o.actuator_id = id;
+  if (topic == kRef) {
+    o.reference = copy_of<msg::Reference>(sample);
+    o.present |= hasel_OBS_REFERENCE;
+    a.join.on_reference(o.reference);
+  } else if (topic == kCmd) {
+    o.voltage_command = copy_of<msg::VoltageCommand>(sample);
+    o.present |= hasel_OBS_VOLTAGE_COMMAND;
+    a.join.on_voltage_command(o.voltage_command);
+  } else if (topic == kCtl) {
+    o.controller_status = copy_of<msg::ControllerStatus>(sample);
+    o.present |= hasel_OBS_CONTROLLER_STATUS;
+  } else if (topic == kAmp) {
+    o.amplifier_status = copy_of<msg::AmplifierStatus>(sample);
+    o.present |= hasel_OBS_AMPLIFIER_STATUS;
+  } else {
+    o.measurement = copy_of<msg::Measurement>(sample);
+    o.present |= hasel_OBS_MEASUREMENT;
+    o.sample_time_ns = o.source_time_ns = o.measurement.sample_time_ns;
+    if (auto p = a.join.on_measurement(o.measurement, decimation_ns_)) {
+      if (a.pending.size() >= config_.max_pending) {
+        a.pending.erase(a.pending.begin());
+        ++dropped_;
+      }
+      a.pending.push_back(*p);
+    }
+  }
+  a.fresh = true;
+  return true;
+}
+
+void ObservationBuilder::take_due(int64_t now_ns,
+                                  const std::function<void(const msg::Observation&)>& emit,
+                                  bool all) {
+  for (auto& [id, a] : actuators_) {
+    const bool time = !a.emitted || now_ns - a.last_emit_ns >= period_ns_;
+    // Full batches go out at once; when due, everything pending (or only the latest samples).
+    while (a.pending.size() >= kPoints || (a.fresh && (time || all))) {
+      msg::Observation& o = a.latest;
+      o.decimation_s = config_.decimation_s;
+      const std::size_t n = std::min(a.pending.size(), kPoints);
+      o.n_points = static_cast<uint32_t>(n);
+      std::copy_n(a.pending.begin(), n, o.points);
+      std::fill(o.points + n, o.points + kPoints, msg::ObservedPoint{});
+      a.pending.erase(a.pending.begin(), a.pending.begin() + static_cast<std::ptrdiff_t>(n));
+      emit(o);
+      ++o.seq;
+      a.fresh = !a.pending.empty();
+      a.last_emit_ns = now_ns;
+      a.emitted = true;
+    }
+  }
+}
+
+}  // namespace hasel::observe
