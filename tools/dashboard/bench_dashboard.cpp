@@ -13,7 +13,8 @@
 //   overhead = (rig CPU with + dashboard CPU) / rig CPU without - 1
 //   dashboard share = dashboard CPU / rig CPU with (whole life; and during the run)
 //   wall ratio = rig wall with / rig wall without
-//   fresh updates/s = events that brought new trace points, per second of the rig's run
+//   fresh updates/s = events that brought new trace points, per second from the first such
+//                     event to the last (the rig's start-up and export carry no samples)
 //
 //   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 229]
 #include <httplib.h>
@@ -119,7 +120,14 @@ struct RigRun {
   double dash_cpu_during_s =
       0;  // the dashboard's CPU while the rig ran (no start-up, no idle tail)
   long events = 0;
-  long fresh_during = 0;  // events with new trace points while the rig ran
+  long fresh_during = 0;    // events with new trace points while the rig ran
+  double fresh_span_s = 0;  // from the first of them to the last
+  bool health_failed = false;
+  double fresh_hz() const {
+    return fresh_during > 1 && fresh_span_s > 0
+               ? static_cast<double>(fresh_during - 1) / fresh_span_s
+               : 0.0;
+  }
 };
 
 RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string& domain,
@@ -128,6 +136,7 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
   Proc dash;
   std::atomic<bool> stop_client{false}, rig_running{false};
   std::atomic<long> events{0}, fresh{0};
+  Clock::time_point first_fresh{}, last_fresh{};  // written by the client thread only
   std::thread client;
   if (with_dashboard) {
     fs::remove(dir / "dashboard.log");  // else the previous run's URL is read before the new one
@@ -144,7 +153,8 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     const int port = std::stoi(m[1]);
-    client = std::thread([port, &stop_client, &events, &fresh, &rig_running] {
+    client = std::thread([port, &stop_client, &events, &fresh, &rig_running, &first_fresh,
+                          &last_fresh] {
       httplib::Client cli("127.0.0.1", port);
       cli.set_read_timeout(5, 0);
       std::string buf;
@@ -153,8 +163,10 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
         for (auto end = buf.find("\n\n"); end != std::string::npos; end = buf.find("\n\n")) {
           ++events;
           // New trace points: a non-empty "points" array in the event.
-          if (rig_running.load() && buf.substr(0, end).find("\"points\":[[") != std::string::npos)
-            ++fresh;
+          if (rig_running.load() && buf.substr(0, end).find("\"points\":[[") != std::string::npos) {
+            last_fresh = Clock::now();
+            if (fresh++ == 0) first_fresh = last_fresh;
+          }
           buf.erase(0, end + 2);
         }
         return !stop_client.load();
@@ -180,11 +192,15 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
     client.join();
     out.dash_cpu_s = d.cpu_s;
     out.events = events.load();
-    out.fresh_during = fresh.load();
+    out.fresh_during = fresh.load();  // the client thread has been joined
+    out.fresh_span_s = std::chrono::duration<double>(last_fresh - first_fresh).count();
     if (out.events == 0)
       throw std::runtime_error("the event-stream client received nothing: no measurement");
   }
-  if (r.status != 0)
+  // Exit status 4: the run completed and its health verdict failed (on a loaded machine, the
+  // recorder's losses): its CPU figures stand, and the run is marked. Anything else is fatal.
+  out.health_failed = r.status == 4;
+  if (r.status != 0 && r.status != 4)
     throw std::runtime_error("hasel rig failed:\n" + slurp((dir / "rig.log").string()));
   return out;
 }
@@ -246,16 +262,17 @@ int main(int argc, char** argv) {
         const char* name = m == Mode::kOff           ? "off"
                            : m == Mode::kObservation ? "observation"
                                                      : "raw";
-        std::printf("%5d %-12s %11.3fs %11.3fs %11.3fs %8.2fs %8ld %9.1f\n", p, name, r.cpu_s,
-                    r.dash_cpu_s, r.dash_cpu_during_s, r.wall_s, r.events,
-                    static_cast<double>(r.fresh_during) / r.wall_s);
+        std::printf("%5d %-12s %11.3fs %11.3fs %11.3fs %8.2fs %8ld %9.1f  %s\n", p, name, r.cpu_s,
+                    r.dash_cpu_s, r.dash_cpu_during_s, r.wall_s, r.events, r.fresh_hz(),
+                    r.health_failed ? "FAIL (exit 4)" : "pass");
+        std::fflush(stdout);
         if (m == Mode::kOff) continue;
         Series& s = m == Mode::kObservation ? obs : raw;
         s.overhead.push_back((r.cpu_s + r.dash_cpu_s) / off.cpu_s - 1);
         s.share.push_back(r.dash_cpu_s / r.cpu_s);
         s.share_during.push_back(r.dash_cpu_during_s / r.cpu_s);
         s.wall.push_back(r.wall_s / off.wall_s);
-        s.fresh_hz.push_back(static_cast<double>(r.fresh_during) / r.wall_s);
+        s.fresh_hz.push_back(r.fresh_hz());
       }
     }
   } catch (const std::exception& e) {

@@ -11,7 +11,10 @@ namespace hasel::observe {
 
 namespace {
 
-constexpr std::size_t kRecentRefs = 64;
+// References kept for the join: 2 s at 1 kHz. A reader that was not scheduled for a while
+// takes a burst, and its References all come before its Measurements (the tap's reader order):
+// a shorter window lost the early ones and joined the newest reference instead.
+constexpr std::size_t kRecentRefs = 2048;
 constexpr std::size_t kPoints = hasel_OBSERVATION_POINTS;
 
 template <typename T>

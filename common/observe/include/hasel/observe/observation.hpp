@@ -14,8 +14,9 @@
 // Trace points (TraceJoin): one per `decimation_s` of sample time, driven by Measurement:
 // (t, q_ref, q, v_cmd, v_monitor, i) where t and (q, v_monitor, i) are the Measurement's,
 // q_ref the Reference of the same sample time if it has arrived (else the latest earlier one)
-// and v_cmd the latest VoltageCommand. Sample time is simulation time in lockstep and
-// CLOCK_REALTIME in real time: the decimation does not care which.
+// and v_cmd the latest VoltageCommand (after a burst the reader took at once, one of an
+// earlier drain: the tap hands each reader's samples in turn). Sample time is simulation time
+// in lockstep and CLOCK_REALTIME in real time: the decimation does not care which.
 //
 // An Observation of an actuator goes out 1/rate_hz of wall time after its previous one when
 // there is something new, or at once when OBSERVATION_POINTS points wait; each carries the
@@ -51,7 +52,7 @@ class TraceJoin {
                                                    int64_t decimation_ns);
 
  private:
-  std::map<int64_t, double> recent_refs_;  // sample_time_ns -> q_ref_m (the last few)
+  std::map<int64_t, double> recent_refs_;  // sample_time_ns -> q_ref_m (the last 2048)
   double last_ref_m_ = 0, last_cmd_V_ = 0;
   int64_t last_point_t_ns_ = 0;
   bool have_point_ = false;
