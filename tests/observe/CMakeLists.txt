@@ -3,8 +3,8 @@
 #   225 replay of a recording into echo                       226 bad-input cases
 #   227 MCAP export read back with @mcap/core (Node.js)      228 Foxglove bridge + @foxglove/ws-protocol
 #   229 bench_dashboard's default
-#   90-93 the read-only tools under DDS Security (test_observer_security.cpp; wire 90 and 92,
-#         the test's writers under local ids 91 and 93)
+#   86-89 the read-only tools under DDS Security (test_observer_security.cpp; wire 86 and 88,
+#         the test's writers under local ids 87 and 89)
 hasel_add_gtest(observe_unit_tests
   SOURCES test_live_state.cpp test_sample_json.cpp test_observation.cpp
   LIBS hasel_observe

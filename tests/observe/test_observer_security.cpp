@@ -2,9 +2,9 @@
 // `hasel security init` (observe::observer_security), see what secured writers publish, and
 // may write nothing; the dashboard shows the Observation a secured recorder publishes.
 //
-// Domain ids (wire): 90 (a tap and a writer), 92 (recorder, writer, dashboard). A process
-// holds one configuration per domain id, so the test's writers run under local ids 91 and 93
-// with ExternalDomainId 90 and 92. Loopback only, a tag per test and process.
+// Domain ids (wire): 86 (a tap and a writer), 88 (recorder, writer, dashboard). A process
+// holds one configuration per domain id, so the test's writers run under local ids 87 and 89
+// with ExternalDomainId 86 and 88. Loopback only, a tag per test and process.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -113,12 +113,12 @@ TEST(ObserverSecurity, SecuredObserverSeesASecuredWriterAndCannotWrite) {
   const fs::path dir = make_material("tap");
   const std::string tag = "obs-sec-tap-" + std::to_string(getpid());
   observe::TapOptions t;
-  t.domain = 90;
+  t.domain = 86;
   t.tag = tag;
   t.topics = {observe::require_topic("measurement")};
   t.security = observe::observer_security(dir.string());
   observe::Tap tap(t);
-  auto wp = secured(91, 90, tag, dir, "sensor_acquisition");
+  auto wp = secured(87, 86, tag, dir, "sensor_acquisition");
   dds::Topic<msg::Measurement> wt(wp);
   dds::DataWriter<msg::Measurement> w(wp, wt, dds::topic_qos<msg::Measurement>());
   ASSERT_TRUE(w.wait_for_readers(1, std::chrono::seconds(60)))
@@ -165,20 +165,20 @@ TEST(ObserverSecurity, SecuredDashboardShowsTheSecuredRecordersObservation) {
   deploy::ProcessSpec spec;
   spec.name = "recorder";
   spec.exe = HASEL_RECORDER_EXE;
-  spec.args = {"--domain", "92", "--tag", tag, "-o", db.string(), "--status-ms", "0"};
+  spec.args = {"--domain", "88", "--tag", tag, "-o", db.string(), "--status-ms", "0"};
   spec.env = {{dds::kSecurityDirEnv, dir.string()}};
   spec.log_file = dir.string() + "_recorder.log";
   deploy::ChildProcess recorder(spec);
 
   dashboard::DashboardOptions o;
-  o.tap.domain = 92;
+  o.tap.domain = 88;
   o.tap.tag = tag;
   o.tap.security = observe::observer_security(dir.string());
   dashboard::Dashboard d(o);
   std::atomic<bool> stop{false};
   std::thread serve([&] { d.run(stop); });
 
-  auto wp = secured(93, 92, tag, dir, "sensor_acquisition");
+  auto wp = secured(89, 88, tag, dir, "sensor_acquisition");
   dds::Topic<msg::Measurement> wt(wp);
   dds::DataWriter<msg::Measurement> w(wp, wt, dds::topic_qos<msg::Measurement>());
   const bool matched = w.wait_for_readers(1, std::chrono::seconds(60));
