@@ -286,7 +286,8 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     trips += node.watchdog_trips();
     estopped = estopped || node.estopped();
   }
-  std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
+  // One write: the services of a container share stderr.
+  std::cerr << (c.instance + ": exit (" + sh.end_reason + ")\n");
   print_summary(c, {{"mode", to_string(c.mode)},
                     {"device", to_string(device)},
                     {"actuators", na},

@@ -190,7 +190,8 @@ int run_controller(const Options& opt, Signals& sig) {
       sh.check_inactivity(waiting_for_reference ? "Reference" : "Measurement");
   }
   { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
-  std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
+  // One write: the services of a container share stderr.
+  std::cerr << (c.instance + ": exit (" + sh.end_reason + ")\n");
   uint64_t resumes = 0, outages = 0, reference_losses = 0, bumpless = 0;
   for (const auto& n : nodes) {
     resumes += n.resumes();

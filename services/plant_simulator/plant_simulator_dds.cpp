@@ -437,7 +437,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
     j["schedule_lateness"] = sched_stats.summary();
     j["deadline_misses"] = sched_stats.deadline_misses() + cycle.deadline_misses();
   }
-  std::cerr << c.instance << ": exit (" << (aborted ? "signal" : "done") << ")\n";
+  // One write: the services of a container share stderr.
+  std::cerr << (c.instance + ": exit (" + (aborted ? "signal" : "done") + ")\n");
   uint64_t dac_trips = 0;
   for (const auto& x : nodes) dac_trips += x.dac_deadline_trips();
   j["dac_deadline_trips"] = dac_trips;

@@ -103,8 +103,8 @@ int run_reference_generator(const Options& opt, Signals& sig) {
         ref_w.write(node.step(static_cast<double>(now - t0) * 1e-9, now, now));
     }
   }
-  std::cerr << c.instance << ": exit (" << (sh.end_reason.empty() ? "done" : sh.end_reason)
-            << ")\n";
+  // One write: the services of a container share stderr.
+  std::cerr << (c.instance + ": exit (" + (sh.end_reason.empty() ? "done" : sh.end_reason) + ")\n");
   print_summary(c,
                 {{"mode", to_string(c.mode)},
                  {"actuators", c.actuators.size()},

@@ -213,7 +213,8 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
     outliers += node.outliers();
     saturations += node.saturations();
   }
-  std::cerr << c.instance << ": exit (" << sh.end_reason << ")\n";
+  // One write: the services of a container share stderr.
+  std::cerr << (c.instance + ": exit (" + sh.end_reason + ")\n");
   print_summary(c,
                 {{"mode", to_string(c.mode)},
                  {"device", to_string(device)},

@@ -36,7 +36,7 @@ foreach(svc reference_generator sensor_acquisition controller amplifier_output p
     add_dependencies(${t} ${svc})
   endforeach()
 endforeach()
-foreach(t device_integration_tests safe_state_tests security_tests)
+foreach(t device_integration_tests safe_state_tests security_tests container_tests)
   target_compile_definitions(${t} PRIVATE HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
   add_dependencies(${t} recorder)
 endforeach()

@@ -23,6 +23,7 @@
 #include "hasel/deploy/process.hpp"
 #include "hasel/service/runtime.hpp"
 #include "lockstep_trace.hpp"
+#include "rig_files.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -32,14 +33,8 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 const char* kHasel = HASEL_CLI_EXE;
-const std::map<std::string, std::string> kExe = {
-    {"reference_generator", HASEL_REFERENCE_GENERATOR_EXE},
-    {"sensor_acquisition", HASEL_SENSOR_ACQUISITION_EXE},
-    {"controller", HASEL_CONTROLLER_EXE},
-    {"amplifier_output", HASEL_AMPLIFIER_OUTPUT_EXE},
-    {"plant_simulator", HASEL_PLANT_SIMULATOR_EXE}};
-const std::vector<std::string> kFive = {"reference_generator", "sensor_acquisition", "controller",
-                                        "amplifier_output", "plant_simulator"};
+const std::map<std::string, std::string>& kExe = rig_test::service_executables();
+const std::vector<std::string>& kFive = rig_test::kLoopServices;
 using Child = deploy::ChildProcess;
 
 json rig_config(const std::string& file) {
@@ -74,11 +69,13 @@ class Bus {
   }
   void join(double timeout_s = 30) {
     const auto t = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
-    ASSERT_TRUE(truth_.reader->wait_for_writers(1, t)) << "no SimTruth writer";
-    ASSERT_TRUE(ref_.reader->wait_for_writers(1, t)) << "no Reference writer";
-    ASSERT_TRUE(cmd_.reader->wait_for_writers(1, t)) << "no VoltageCommand writer";
-    ASSERT_TRUE(meas_.reader->wait_for_writers(1, t)) << "no Measurement writer";
-    ASSERT_TRUE(dac_.reader->wait_for_writers(1, t)) << "no DacCommand writer";
+    const std::pair<bool, const char*> writers[] = {
+        {truth_.reader->wait_for_writers(1, t), "SimTruth"},
+        {ref_.reader->wait_for_writers(1, t), "Reference"},
+        {cmd_.reader->wait_for_writers(1, t), "VoltageCommand"},
+        {meas_.reader->wait_for_writers(1, t), "Measurement"},
+        {dac_.reader->wait_for_writers(1, t), "DacCommand"}};
+    for (const auto& [found, topic] : writers) ASSERT_TRUE(found) << "no " << topic << " writer";
     hb_->set_state(hasel_SERVICE_RUNNING);
   }
   void drain() {

@@ -6,20 +6,14 @@
 #include "hasel/dds/topics.hpp"
 #include "hasel/observe/live_state.hpp"
 #include "hasel/observe/sample_json.hpp"
+#include "topic_index.hpp"
 
 using namespace hasel;
 using observe::LiveState;
 
 namespace {
 
-const std::size_t kMeas = *observe::find_topic("measurement");
-const std::size_t kRef = *observe::find_topic("reference");
-const std::size_t kCmd = *observe::find_topic("voltage_command");
-const std::size_t kCtl = *observe::find_topic("controller_status");
-const std::size_t kAmp = *observe::find_topic("amplifier_status");
-const std::size_t kHb = *observe::find_topic("heartbeat");
-
-constexpr int64_t kMs = 1'000'000;
+using namespace observe_test;
 
 // One lockstep tick k (1 ms) of actuator `a`: reference, measurement, command.
 void tick(LiveState& s, uint32_t a, uint64_t k, int64_t wall_ns = 0) {

@@ -13,6 +13,7 @@
 #include "hasel/observe/live_state.hpp"
 #include "hasel/observe/observation.hpp"
 #include "hasel/observe/sample_json.hpp"
+#include "topic_index.hpp"
 
 using namespace hasel;
 using observe::LiveState;
@@ -20,15 +21,7 @@ using observe::ObservationBuilder;
 
 namespace {
 
-const std::size_t kMeas = *observe::find_topic("measurement");
-const std::size_t kRef = *observe::find_topic("reference");
-const std::size_t kCmd = *observe::find_topic("voltage_command");
-const std::size_t kCtl = *observe::find_topic("controller_status");
-const std::size_t kAmp = *observe::find_topic("amplifier_status");
-const std::size_t kHb = *observe::find_topic("heartbeat");
-const std::size_t kTruth = *observe::find_topic("truth");
-
-constexpr int64_t kMs = 1'000'000;
+using namespace observe_test;
 
 // The samples of lockstep tick k (1 ms) of actuator `a`, in the order a reader may get them:
 // reference, measurement, command, controller status; an amplifier status every 10 ticks.

@@ -33,6 +33,8 @@
 #include <utility>
 #include <vector>
 
+#include "hasel/deploy/section_error.hpp"
+
 namespace hasel::deploy {
 
 struct HealthThresholds {
@@ -45,17 +47,10 @@ struct HealthThresholds {
 };
 
 /// A bad `health` section: `key` is the member ("max_watchdog_trips"), `what` the problem.
-class HealthConfigError : public std::runtime_error {
+class HealthConfigError : public SectionConfigError {
  public:
   HealthConfigError(std::string key, const std::string& what)
-      : std::runtime_error("key 'health" + (key.empty() ? "" : "." + key) + "': " + what),
-        key_(std::move(key)),
-        what_(what) {}
-  const std::string& key() const { return key_; }
-  const std::string& problem() const { return what_; }
-
- private:
-  std::string key_, what_;
+      : SectionConfigError("health", std::move(key), what) {}
 };
 
 /// The thresholds of a `health` object (absent keys: the defaults above). Unknown keys, wrong

@@ -20,6 +20,8 @@
 #include <string>
 #include <vector>
 
+#include "hasel/deploy/section_error.hpp"
+
 namespace hasel::deploy {
 
 enum class SchedPolicy { kOther, kFifo, kRr };
@@ -38,17 +40,10 @@ struct RealtimeOptions {
 };
 
 /// A bad `realtime` section: `key` is the member ("priority"), `what` the problem.
-class RealtimeConfigError : public std::runtime_error {
+class RealtimeConfigError : public SectionConfigError {
  public:
   RealtimeConfigError(std::string key, const std::string& what)
-      : std::runtime_error("key 'realtime" + (key.empty() ? "" : "." + key) + "': " + what),
-        key_(std::move(key)),
-        what_(what) {}
-  const std::string& key() const { return key_; }
-  const std::string& problem() const { return what_; }
-
- private:
-  std::string key_, what_;
+      : SectionConfigError("realtime", std::move(key), what) {}
 };
 
 /// Unknown keys, wrong types and values out of range throw RealtimeConfigError.
