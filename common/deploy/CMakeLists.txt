@@ -5,6 +5,7 @@ add_library(hasel_deploy STATIC
   src/compose.cpp
   src/data_dir.cpp
   src/deployment.cpp
+  src/plan.cpp
   src/health.cpp
   src/realtime.cpp
   src/process.cpp

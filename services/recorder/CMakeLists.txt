@@ -6,4 +6,4 @@ target_link_libraries(hasel_recorder_node PUBLIC hasel_recording hasel_dds hasel
   nlohmann_json::nlohmann_json)
 
 add_executable(recorder main.cpp)
-target_link_libraries(recorder PRIVATE hasel_recorder_node CLI11::CLI11)
+target_link_libraries(recorder PRIVATE hasel_recorder_node hasel_service CLI11::CLI11)

@@ -4,10 +4,10 @@
 
 #include <CLI/CLI.hpp>
 #include <atomic>
-#include <cmath>
 #include <iostream>
 
 #include "hasel/recording/schema.hpp"
+#include "hasel/service/option_checks.hpp"
 #include "recorder_dds.hpp"
 #include "recorder_node.hpp"
 
@@ -39,13 +39,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0, 3600000));
   app.add_option("--duration", duration_s,
                  "stop after this many seconds (default: at SIGINT/SIGTERM)")
-      ->check(CLI::Validator(
-          [](std::string& v) {
-            double x = 0;
-            const bool ok = CLI::detail::lexical_cast(v, x) && std::isfinite(x) && x > 0;
-            return ok ? std::string() : "must be a finite number > 0, got " + v;
-          },
-          "SECONDS"));
+      ->check(hasel::cli::checks::kPositive);
   app.add_flag("--overwrite", overwrite, "replace an existing recording file");
   app.add_flag("--continue", continue_run,
                "the output exists (its recorder died): continue the run in the next segment "

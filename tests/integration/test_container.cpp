@@ -24,6 +24,7 @@
 #include "hasel/service/runtime.hpp"
 #include "lockstep_trace.hpp"
 #include "rig_files.hpp"
+#include "stream_reader.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -61,11 +62,11 @@ class Bus {
     net.tag = tag;
     pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(domain, net));
     hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "test_driver");
-    make(truth_);
-    make(ref_);
-    make(cmd_);
-    make(meas_);
-    make(dac_);
+    truth_.open(*pp_, service::Mode::kLockstep, "sim");
+    ref_.open(*pp_, service::Mode::kLockstep, "sim");
+    cmd_.open(*pp_, service::Mode::kLockstep, "sim");
+    meas_.open(*pp_, service::Mode::kLockstep, "sim");
+    dac_.open(*pp_, service::Mode::kLockstep, "sim");
   }
   void join(double timeout_s = 30) {
     const auto t = std::chrono::milliseconds(static_cast<int64_t>(timeout_s * 1000));
@@ -79,11 +80,11 @@ class Bus {
     hb_->set_state(hasel_SERVICE_RUNNING);
   }
   void drain() {
-    take(truth_, truth);
-    take(ref_, ref);
-    take(cmd_, cmd);
-    take(meas_, meas);
-    take(dac_, dac);
+    truth_.take_into(truth);
+    ref_.take_into(ref);
+    cmd_.take_into(cmd);
+    meas_.take_into(meas);
+    dac_.take_into(dac);
   }
   std::vector<msg::SimTruth> truth;
   std::vector<msg::Reference> ref;
@@ -92,28 +93,13 @@ class Bus {
   std::vector<msg::DacCommand> dac;
 
  private:
-  template <typename T>
-  struct R {
-    std::unique_ptr<dds::Topic<T>> topic;
-    std::unique_ptr<dds::DataReader<T>> reader;
-  };
-  template <typename T>
-  void make(R<T>& r) {
-    r.topic = std::make_unique<dds::Topic<T>>(*pp_);
-    r.reader = std::make_unique<dds::DataReader<T>>(
-        *pp_, *r.topic, service::stream_qos<T>(service::Mode::kLockstep, "sim").keep_all());
-  }
-  template <typename T>
-  static void take(R<T>& r, std::vector<T>& out) {
-    for (auto& s : r.reader->take()) out.push_back(s);
-  }
   std::unique_ptr<dds::DomainParticipant> pp_;
   std::unique_ptr<service::HeartbeatPublisher> hb_;
-  R<msg::SimTruth> truth_;
-  R<msg::Reference> ref_;
-  R<msg::VoltageCommand> cmd_;
-  R<msg::Measurement> meas_;
-  R<msg::DacCommand> dac_;
+  rig_test::StreamReader<msg::SimTruth> truth_;
+  rig_test::StreamReader<msg::Reference> ref_;
+  rig_test::StreamReader<msg::VoltageCommand> cmd_;
+  rig_test::StreamReader<msg::Measurement> meas_;
+  rig_test::StreamReader<msg::DacCommand> dac_;
 };
 
 /// A rig run: `composed` services in one `hasel container` process, the rest as processes of

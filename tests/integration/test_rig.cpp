@@ -26,6 +26,7 @@
 #include "hasel/deploy/process.hpp"
 #include "hasel/service/runtime.hpp"
 #include "lockstep_trace.hpp"
+#include "stream_reader.hpp"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -80,11 +81,11 @@ class Rig {
     net.tag = tag_;
     pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(domain, net));
     hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "test_driver");
-    make_reader(truth_r_, "sim");
-    make_reader(ref_r_, "sim");
-    make_reader(cmd_r_, "sim");
-    make_reader(dac_r_, "sim");
-    make_reader(meas_r_, "sim");
+    truth_r_.open(*pp_, mode_, "sim");
+    ref_r_.open(*pp_, mode_, "sim");
+    cmd_r_.open(*pp_, mode_, "sim");
+    dac_r_.open(*pp_, mode_, "sim");
+    meas_r_.open(*pp_, mode_, "sim");
     cst_t_ = std::make_unique<dds::Topic<msg::ControllerStatus>>(*pp_);
     cst_r_ = std::make_unique<dds::DataReader<msg::ControllerStatus>>(
         *pp_, *cst_t_, dds::recorder_reader_qos(dds::Profile::kStatus));
@@ -139,11 +140,11 @@ class Rig {
   }
 
   void drain() {
-    take(truth_r_, rec.truth);
-    take(ref_r_, rec.ref);
-    take(cmd_r_, rec.cmd);
-    take(dac_r_, rec.dac);
-    take(meas_r_, rec.meas);
+    truth_r_.take_into(rec.truth);
+    ref_r_.take_into(rec.ref);
+    cmd_r_.take_into(rec.cmd);
+    dac_r_.take_into(rec.dac);
+    meas_r_.take_into(rec.meas);
     for (auto& s : cst_r_->take()) rec.cstatus.push_back(s);
     for (auto& s : ast_r_->take()) rec.astatus.push_back(s);
     for (auto& s : load_r_->take()) rec.loads.push_back(s);
@@ -169,21 +170,6 @@ class Rig {
   service::Mode mode_;
 
  private:
-  template <typename T>
-  struct R {
-    std::unique_ptr<dds::Topic<T>> topic;
-    std::unique_ptr<dds::DataReader<T>> reader;
-  };
-  template <typename T>
-  void make_reader(R<T>& r, const std::string& part) {
-    r.topic = std::make_unique<dds::Topic<T>>(*pp_);
-    r.reader = std::make_unique<dds::DataReader<T>>(*pp_, *r.topic,
-                                                    service::stream_qos<T>(mode_, part).keep_all());
-  }
-  template <typename T>
-  void take(R<T>& r, std::vector<T>& out) {
-    for (auto& s : r.reader->take()) out.push_back(s);
-  }
   std::unique_ptr<Child> spawn(const std::string& kind, const char* exe) {
     return std::make_unique<Child>(exe,
                                    std::vector<std::string>{"--config", cfg_path_, "--domain",
@@ -195,11 +181,11 @@ class Rig {
   int domain_;
   std::unique_ptr<dds::DomainParticipant> pp_;
   std::unique_ptr<service::HeartbeatPublisher> hb_;
-  R<msg::SimTruth> truth_r_;
-  R<msg::Reference> ref_r_;
-  R<msg::VoltageCommand> cmd_r_;
-  R<msg::DacCommand> dac_r_;
-  R<msg::Measurement> meas_r_;
+  rig_test::StreamReader<msg::SimTruth> truth_r_;
+  rig_test::StreamReader<msg::Reference> ref_r_;
+  rig_test::StreamReader<msg::VoltageCommand> cmd_r_;
+  rig_test::StreamReader<msg::DacCommand> dac_r_;
+  rig_test::StreamReader<msg::Measurement> meas_r_;
   std::unique_ptr<dds::Topic<msg::ControllerStatus>> cst_t_;
   std::unique_ptr<dds::DataReader<msg::ControllerStatus>> cst_r_;
   std::unique_ptr<dds::Topic<msg::AmplifierStatus>> ast_t_;

@@ -14,7 +14,7 @@
 #include "hasel/discrepancy/diagnose.hpp"
 #include "hasel/identify/experiment_data.hpp"
 #include "hasel/model/model_file.hpp"
-#include "option_checks.hpp"
+#include "hasel/service/option_checks.hpp"
 
 namespace hasel::cli {
 namespace {

@@ -13,8 +13,8 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/io/experiment_csv.hpp"
+#include "hasel/service/option_checks.hpp"
 #include "metric_tables.hpp"
-#include "option_checks.hpp"
 
 namespace hasel::cli {
 namespace {

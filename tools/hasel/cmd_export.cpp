@@ -11,7 +11,7 @@
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/observe/mcap.hpp"
 #include "hasel/recording/export.hpp"
-#include "option_checks.hpp"
+#include "hasel/service/option_checks.hpp"
 
 namespace hasel::cli {
 

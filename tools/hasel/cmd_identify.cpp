@@ -16,7 +16,7 @@
 #include "commands.hpp"
 #include "hasel/identify/identify.hpp"
 #include "hasel/model/model_file.hpp"
-#include "option_checks.hpp"
+#include "hasel/service/option_checks.hpp"
 #include "plot_figures.hpp"
 
 namespace hasel::cli {

@@ -43,7 +43,7 @@
 #include "hasel/deploy/process.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/reader.hpp"
-#include "option_checks.hpp"
+#include "hasel/service/option_checks.hpp"
 #include "plot_figures.hpp"
 #include "run_dir.hpp"
 #include "run_health.hpp"

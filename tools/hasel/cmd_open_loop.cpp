@@ -7,8 +7,8 @@
 #include "commands.hpp"
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/model/model_file.hpp"
+#include "hasel/service/option_checks.hpp"
 #include "hasel/sim/open_loop.hpp"
-#include "option_checks.hpp"
 
 namespace hasel::cli {
 

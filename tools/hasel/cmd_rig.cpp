@@ -59,7 +59,7 @@
 #include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/export.hpp"
 #include "hasel/recording/reader.hpp"
-#include "option_checks.hpp"
+#include "hasel/service/option_checks.hpp"
 #include "run_dir.hpp"
 #include "run_health.hpp"
 

@@ -14,7 +14,7 @@
 #include "commands.hpp"
 #include "hasel/control/tune.hpp"
 #include "hasel/deploy/data_dir.hpp"
-#include "option_checks.hpp"
+#include "hasel/service/option_checks.hpp"
 
 namespace hasel::cli {
 namespace {

@@ -238,6 +238,27 @@ DomainParticipant make_loopback_participant(dds_domainid_t domain_id,
   return DomainParticipant(Domain::acquire(domain_id, loopback_config_xml(options)));
 }
 
+DomainParticipant make_rig_participant(dds_domainid_t domain_id, const std::string& tag,
+                                       const std::optional<SecurityFiles>& security,
+                                       const std::string& extra_config_xml) {
+  std::string config;
+  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
+    config = uri;
+    if (!tag.empty()) {
+      config += ",<CycloneDDS><Domain Id=\"any\"><Discovery><Tag>" + tag +
+                "</Tag></Discovery></Domain></CycloneDDS>";
+    }
+    if (security) config += "," + security_config_xml(*security);
+  } else {
+    LoopbackOptions net;
+    net.tag = tag;
+    net.security = security;
+    config = loopback_config_xml(net);
+  }
+  if (!extra_config_xml.empty()) config += "," + extra_config_xml;
+  return DomainParticipant(Domain::acquire(domain_id, config));
+}
+
 Publisher::Publisher(const DomainParticipant& participant, const Qos& qos)
     : Entity(check(dds_create_publisher(participant.handle(), qos.to_c().get(), nullptr),
                    "dds_create_publisher"),

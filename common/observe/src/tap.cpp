@@ -17,23 +17,8 @@ std::optional<SecurityFiles> observer_security(const std::string& dir) {
 }
 
 DomainParticipant make_observer_participant(const TapOptions& o) {
-  const auto domain = static_cast<dds_domainid_t>(o.domain);
-  std::string extra = o.extra_config_xml;
-  if (o.security) extra = security_config_xml(*o.security) + (extra.empty() ? "" : "," + extra);
-  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
-    std::string config = uri;
-    if (!o.tag.empty()) {
-      config += ",<CycloneDDS><Domain Id=\"any\"><Discovery><Tag>" + o.tag +
-                "</Tag></Discovery></Domain></CycloneDDS>";
-    }
-    if (!extra.empty()) config += "," + extra;
-    return DomainParticipant(Domain::acquire(domain, config));
-  }
-  LoopbackOptions net;
-  net.tag = o.tag;
-  std::string config = loopback_config_xml(net);
-  if (!extra.empty()) config += "," + extra;
-  return DomainParticipant(Domain::acquire(domain, config));
+  return make_rig_participant(static_cast<dds_domainid_t>(o.domain), o.tag, o.security,
+                              o.extra_config_xml);
 }
 
 namespace {

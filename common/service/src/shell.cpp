@@ -17,26 +17,10 @@ std::string stop_reason(const Signals& sig) {
   return n == 0 ? "stop requested" : "signal " + std::to_string(n);
 }
 
+// HASEL_SECURITY_DIR set: DDS Security with the identity of the service's kind.
 dds::DomainParticipant make_pp(const Common& c) {
-  const auto domain = static_cast<dds_domainid_t>(c.domain);
-  // CYCLONEDDS_URI set (the launcher, compose, a two-host deployment): Cyclone's configuration
-  // from there, e.g. another interface and unicast peers; --tag / "tag" still separates runs.
-  // Unset: the loopback-only configuration (loopback_config_xml), nothing leaves 127.0.0.1.
-  // HASEL_SECURITY_DIR set: DDS Security with the identity of the service's kind.
-  if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
-    std::string config = uri;
-    if (!c.tag.empty()) {
-      config += ",<CycloneDDS><Domain Id=\"any\"><Discovery><Tag>" + c.tag +
-                "</Tag></Discovery></Domain></CycloneDDS>";
-    }
-    if (const auto sec = dds::security_from_env(c.kind))
-      config += "," + dds::security_config_xml(*sec);
-    return dds::DomainParticipant(dds::Domain::acquire(domain, config));
-  }
-  dds::LoopbackOptions net;
-  net.tag = c.tag;
-  net.security = dds::security_from_env(c.kind);
-  return dds::make_loopback_participant(domain, net);
+  return dds::make_rig_participant(static_cast<dds_domainid_t>(c.domain), c.tag,
+                                   dds::security_from_env(c.kind));
 }
 }  // namespace
 

@@ -113,6 +113,17 @@ class DomainParticipant : public Entity {
 DomainParticipant make_loopback_participant(dds_domainid_t domain_id,
                                             const LoopbackOptions& options = {});
 
+// The participant of a rig process (a service, an observer): with CYCLONEDDS_URI set (the
+// launcher, compose, a two-host deployment) Cyclone's configuration from there, e.g. another
+// interface and unicast peers, plus the Discovery/Tag `tag` (non-empty) that still separates
+// runs; unset, the loopback-only configuration (loopback_config_xml), nothing leaves
+// 127.0.0.1. `security` set: DDS Security with those files. `extra_config_xml` (a Cyclone XML
+// fragment, e.g. tracing) is appended last. Processes making participants of one domain with
+// the same arguments get the same configuration text, so they can share it (hasel container).
+DomainParticipant make_rig_participant(dds_domainid_t domain_id, const std::string& tag,
+                                       const std::optional<SecurityFiles>& security,
+                                       const std::string& extra_config_xml = {});
+
 // Publisher / Subscriber: needed only to share a partition (or other group QoS) between
 // several writers/readers; writers/readers created on a participant directly get an implicit
 // one carrying the partition of their own Qos.
