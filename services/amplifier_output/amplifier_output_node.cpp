@@ -90,19 +90,25 @@ AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
     state_ = hasel_AMPLIFIER_INACTIVE;
     reason_ = "inactive";
     out_V_ = 0.0;
+  } else if (!have_cmd_) {
+    // Active, armed by the first accepted command: until then the target is 0 V, so there is
+    // no output to take down, and waiting for the controller's first command is no trip.
+    state_ = hasel_AMPLIFIER_ACTIVE;
+    reason_ = "active: no command yet";
+    out_V_ = 0.0;
   } else if (static_cast<__int128>(now_ns) - last_cmd_rx_ns_ >
              static_cast<__int128>(cfg_.watchdog_periods) * cfg_.period_ns) {
     if (state_ != hasel_AMPLIFIER_WATCHDOG) {
       ++trips_;
-      reason_ = have_cmd_ ? "watchdog: no fresh command" : "watchdog: no command yet";
+      reason_ = "watchdog: no fresh command";
     }
     state_ = hasel_AMPLIFIER_WATCHDOG;
     pinned_ = 0;  // the writer fell silent: its successor may take over
     toward(0.0, cfg_.ramp_down_V_per_s);
   } else {
-    if (state_ != hasel_AMPLIFIER_ACTIVE) reason_ = "active";
+    if (reason_ != "active") reason_ = "active";
     state_ = hasel_AMPLIFIER_ACTIVE;
-    toward(have_cmd_ ? target_V_ : 0.0, cfg_.slew_V_per_s);
+    toward(target_V_, cfg_.slew_V_per_s);
   }
   if (state_ != hasel_AMPLIFIER_ACTIVE && out_V_ < 1e-9) out_V_ = 0.0;
   Output o{};

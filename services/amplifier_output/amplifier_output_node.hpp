@@ -19,7 +19,9 @@
 //    dac_deadline_periods (plant simulator's DAC input; on hardware the external watchdog, see
 //    docs/safety.md). After a gap in this node's own updates longer than that (the process was
 //    stopped) the output is taken to be 0 V and rises from there at the slew limit;
-//  * watchdog: no accepted command for watchdog_periods periods -> WATCHDOG: the output ramps to
+//  * watchdog: armed by the first accepted command (until then the output is exactly 0 V, so an
+//    amplifier activated before its controller's first command has nothing to guard: no trip);
+//    then no accepted command for watchdog_periods periods -> WATCHDOG: the output ramps to
 //    0 V at ramp_down_V_per_s (trips counted); a fresh command resumes ACTIVE;
 //  * e-stop (EStop topic for this actuator or ALL_ACTUATORS with latched = true, or the
 //    service's SIGUSR1): latched until the process restarts; output ramps to 0 V at

@@ -552,6 +552,33 @@ TEST(AmplifierOutputNode, WatchdogRampsToZeroAndRecovers) {
   EXPECT_EQ(a.step(t + kT).status.state, hasel_AMPLIFIER_ACTIVE);
 }
 
+// Real time activates the amplifier at RUNNING, before the plant's first tick: the watchdog is
+// armed by the first accepted command. Until then the output is exactly 0 V and no trip is
+// counted however long the wait; after it, a silence of watchdog_periods trips as before.
+TEST(AmplifierOutputNode, WatchdogArmedByTheFirstCommand) {
+  AmplifierOutputConfig cfg;
+  AmplifierOutputNode a(cfg);
+  a.activate(0);
+  int64_t t = 0;
+  for (int k = 0; k <= 50 * cfg.watchdog_periods; ++k) {
+    t = k * kT;
+    const auto o = a.step(t);
+    EXPECT_EQ(o.dac.dac_V, 0.0) << "k = " << k;
+    EXPECT_EQ(o.status.state, hasel_AMPLIFIER_ACTIVE) << "k = " << k;
+  }
+  EXPECT_EQ(a.watchdog_trips(), 0u);
+  // A rejected command does not arm it either.
+  EXPECT_FALSE(a.on_command(cmd(std::nan(""), t), t));
+  a.step(t += (cfg.watchdog_periods + 1) * kT);
+  EXPECT_EQ(a.watchdog_trips(), 0u);
+  t += kT;
+  ASSERT_TRUE(a.on_command(cmd(2000, t), t));
+  EXPECT_NEAR(a.step(t).status.output_V, 2000, 1e-6);
+  for (int k = 1; k <= cfg.watchdog_periods + 1; ++k) a.step(t + k * kT);
+  EXPECT_EQ(a.state(), hasel_AMPLIFIER_WATCHDOG);
+  EXPECT_EQ(a.watchdog_trips(), 1u);
+}
+
 TEST(AmplifierOutputNode, EStopIsLatched) {
   AmplifierOutputConfig cfg;
   cfg.actuator_id = 2;
