@@ -109,7 +109,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   if (device == DeviceBackend::kShadow) peers.clear();  // it follows; nobody answers it
   if (device == DeviceBackend::kShadow)
     wait_for = s.strings("wait_for", std::vector<std::string>{});
-  std::deque<services::PlantSimulatorNode> nodes;  // deque: nodes are not moved
+  for (const auto& w : opt.wait_for) wait_for.push_back(w);  // --wait-for (the recorder)
+  std::deque<services::PlantSimulatorNode> nodes;            // deque: nodes are not moved
   const unsigned seed0 = cfg.sensors.seed;
   for (size_t i = 0; i < na; ++i) {
     cfg.actuator_id = c.actuators[i];
@@ -204,7 +205,9 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   // its reader) may lag, and a writer already matched with someone else's reader (a second
   // rig's, the recorder's, a test's) would pass require_matched and drop sample 0 for it
   // (volatile durability). Let discovery settle before tick 0; sample times are unaffected.
-  if (c.mode == Mode::kLockstep && device != DeviceBackend::kShadow) {
+  // In real time too: the recorder's readers of every service's streams (Measurement,
+  // VoltageCommand, ...) are matched by then, so its recording begins at sample 0 of each.
+  if (device != DeviceBackend::kShadow) {
     const int64_t settle_end = monotonic_ns() + 250'000'000;
     while (monotonic_ns() < settle_end) {
       if (!sh.wait(std::chrono::milliseconds(10))) return 0;

@@ -138,6 +138,7 @@ TEST(ComposeFiles, AgreeWithTheLauncherPlan) {
                   "<NetworkInterface name=\"" + plan["interface"].get<std::string>() + "\"/>"),
               std::string::npos);
     EXPECT_EQ(plan["working_dir"], fs::path(kSrc).lexically_normal().string());
+    int realtime_services = 0;
     for (const auto& s : plan["services"]) {
       const std::string n = s["name"];
       SCOPED_TRACE(n);
@@ -196,6 +197,16 @@ TEST(ComposeFiles, AgreeWithTheLauncherPlan) {
       }
       EXPECT_TRUE(run_mounted) << x["volumes"].dump();
       EXPECT_EQ(x["stop_signal"], "SIGINT");
+      // A service under the real-time options gets the capabilities they need; no other.
+      if (env_p.contains("HASEL_REALTIME")) {
+        ++realtime_services;
+        EXPECT_EQ(x.value("cap_add", json()), json({"SYS_NICE", "IPC_LOCK"}));
+      } else {
+        EXPECT_FALSE(x.contains("cap_add")) << x["cap_add"].dump();
+      }
+    }
+    if (name == "sim-realtime-rt") {
+      EXPECT_EQ(realtime_services, 5);  // the recorder has none
     }
   }
 }

@@ -40,8 +40,11 @@ fs::path temp_dir() {
 
 // 2 s of a lockstep run at 1 kHz (sample times k ms, k = 1..2000): q_ref ramps to 2 mm over
 // 0.5 s and holds; the stroke follows it except for a 1 mm error over 0.5..1.0 s (the
-// settling after the ramp). with_reference false: no Reference row.
-std::string make_run(const fs::path& dir, bool with_reference) {
+// settling after the ramp). with_reference false: no Reference row. command_from > 0: a
+// VoltageCommand from sample command_from on and a Reference from reference_from on (a
+// real-time run: the controller's first command comes after the first Measurements).
+std::string make_run(const fs::path& dir, bool with_reference, int command_from = 0,
+                     int reference_from = 1) {
   const std::string db = (dir / "run.db").string();
   RecordingWriter w(db, rig_topic_schemas());
   LossCounter losses;
@@ -67,9 +70,16 @@ std::string make_run(const fs::path& dir, bool with_reference) {
     s.q_m = q;
     s.v_applied_V = 1000;
     put(s);
-    if (with_reference) {
+    if (command_from > 0 && k >= command_from) {
+      auto c = zeroed<msg::VoltageCommand>();
+      c.seq = k - command_from;
+      c.sample_time_ns = c.source_time_ns = ns;
+      c.v_cmd_V = 1000;
+      put(c);
+    }
+    if (with_reference && k >= reference_from) {
       auto r = zeroed<msg::Reference>();
-      r.seq = k - 1;
+      r.seq = k - reference_from;
       r.sample_time_ns = r.source_time_ns = ns;
       r.q_ref_m = qr;
       put(r);
@@ -114,6 +124,32 @@ TEST(RunHealth, TrackingUsesTheScenariosOwnMetricsSettings) {
   bool tracked = false;
   for (const auto& c : w.checks()) tracked = tracked || c.what == "tracking RMS error";
   EXPECT_TRUE(tracked);
+}
+
+// A real-time export begins with the first Measurement; its first rows have no command (and
+// no reference) yet, NaN in v_cmd_V and q_ref_m. The tracking check judges the rows where both
+// exist: finite, and within the threshold as the same run with every row commanded.
+TEST(RunHealth, TrackingJudgesOnlyTheRowsWithACommand) {
+  const auto dir = temp_dir();
+  const std::string db = make_run(dir, true, 100, 30);
+  const std::string sc = scenario(dir, kRamp, R"({"track_start_s": 0.0})");
+  deploy::Verdict v;
+  judge_recording(v, scope_of(db, sc), {});
+  double rms = -1;
+  for (const auto& c : v.checks()) {
+    if (c.what == "tracking RMS error") rms = c.value;
+  }
+  ASSERT_GE(rms, 0) << v.to_json().dump();
+  EXPECT_TRUE(std::isfinite(rms)) << v.to_json().dump();
+  // Rows 100..2000: the 1 mm error over 0.5..1.0 s, 501 of 1901 rows: sqrt(501/1901) mm.
+  EXPECT_NEAR(rms, 1e-3 * std::sqrt(501.0 / 1901.0), 1e-6) << v.to_json().dump();
+  // rows_with_command: the rows with both.
+  io::Experiment e;
+  e.columns = {"t_s", "v_cmd_V", "q_ref_m"};
+  e.values = {{0, 1, 2, 3}, {NAN, 1, 2, 3}, {0, NAN, 2, 3}};
+  const io::Experiment r = rows_with_command(e);
+  ASSERT_EQ(r.rows(), 2u);
+  EXPECT_EQ(r.column("t_s"), (std::vector<double>{2, 3}));
 }
 
 TEST(RunHealth, ARunWithAReferenceButNoReferenceRowsFails) {

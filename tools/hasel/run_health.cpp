@@ -43,6 +43,18 @@ std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamS
   return out;
 }
 
+io::Experiment rows_with_command(const io::Experiment& e) {
+  const std::vector<double>* v = e.has("v_cmd_V") ? &e.column("v_cmd_V") : nullptr;
+  const std::vector<double>* qr = e.has("q_ref_m") ? &e.column("q_ref_m") : nullptr;
+  io::Experiment out = e;
+  for (auto& c : out.values) c.clear();
+  for (std::size_t i = 0; i < e.rows(); ++i) {
+    if ((v && !std::isfinite((*v)[i])) || (qr && !std::isfinite((*qr)[i]))) continue;
+    for (std::size_t c = 0; c < e.values.size(); ++c) out.values[c].push_back(e.values[c][i]);
+  }
+  return out;
+}
+
 std::set<std::string> streamed_topics(const std::vector<recording::TopicSchema>& topics) {
   std::set<std::string> out;
   for (const auto& t : topics) {
@@ -79,7 +91,12 @@ void judge_recording(deploy::Verdict& v, const RecordingScope& sc,
                       "; the recording has no Reference row)");
         continue;
       }
-      const CsvMetrics m = csv_metrics(r.experiment, sc.scenario);
+      const io::Experiment judged = rows_with_command(r.experiment);
+      if (judged.rows() == 0) {
+        v.add_missing(what + " (no row of the recording has both a command and a reference)");
+        continue;
+      }
+      const CsvMetrics m = csv_metrics(judged, sc.scenario);
       v.add_tracking_rms(m.metrics.finite ? m.metrics.rms_error_m : NAN, t, what);
     }
   } catch (const std::exception& e) {

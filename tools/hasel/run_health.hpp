@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "hasel/deploy/health.hpp"
+#include "hasel/io/experiment_csv.hpp"
 #include "hasel/recording/loss.hpp"
 #include "hasel/recording/schema.hpp"
 
@@ -32,6 +33,13 @@ std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamS
 /// were superseded, not lost; their gaps count.
 std::set<std::string> streamed_topics(const std::vector<recording::TopicSchema>& topics);
 
+/// The rows where the loop ran: those with a command (v_cmd_V) and a reference (q_ref_m), where
+/// the export has the column. A real-time export begins with the first Measurement, and the
+/// controller's first command and the reference generator's first sample can come rows later
+/// (a stream that has not begun is NaN in the export): such a row has no tracking to judge. A
+/// non-finite stroke in a row with a command is kept (and fails the check).
+io::Experiment rows_with_command(const io::Experiment& e);
+
 struct RecordingScope {
   std::string db;                            ///< the recording
   std::optional<std::string> partition;      ///< the rig's device partition (a shadow's beside it)
@@ -42,7 +50,8 @@ struct RecordingScope {
 };
 
 /// Adds the recording's checks: losses per topic, then, where the run has a reference, one
-/// tracking check per actuator (a recording without q_ref_m then fails). A recording that
+/// tracking check per actuator over rows_with_command() (a recording without q_ref_m then
+/// fails, and so does one with no row holding both a command and a reference). A recording that
 /// cannot be read or exported is a missing figure.
 void judge_recording(deploy::Verdict& v, const RecordingScope& scope,
                      const deploy::HealthThresholds& t, const std::string& who = "recorder");

@@ -4,6 +4,8 @@
 #include <filesystem>
 #include <sstream>
 
+#include "hasel/deploy/realtime.hpp"
+
 namespace hasel::deploy {
 namespace {
 
@@ -116,6 +118,10 @@ std::string render_compose(const Plan& plan, const ComposeOptions& opt) {
       << flow(json{{"context", rel_from(root, dir)}, {"dockerfile", opt.dockerfile}}) << "\n";
     y << "    network_mode: \"host\"\n";
     if (s.privileged) y << "    privileged: true\n";
+    // A service under the deployment's real-time options (HASEL_REALTIME in its environment)
+    // needs the capabilities of SCHED_FIFO / SCHED_RR and of mlockall beyond RLIMIT_MEMLOCK;
+    // without them it warns and runs without the option.
+    if (s.env.count(kRealtimeEnv) != 0) y << "    cap_add: [\"SYS_NICE\", \"IPC_LOCK\"]\n";
     y << "    working_dir: " << flow(opt.image_root) << "\n";
     json cmd = json::array({s.program});
     for (const auto& a : s.args) cmd.push_back(a);

@@ -46,6 +46,13 @@ std::optional<Options> parse_service_args(const std::string& service,
                 ->check(CLI::IsMember({"lockstep", "realtime"}));
   auto* p = app.add_option("--partition", partition, "deployment partition: sim | rig | shadow");
   auto* s = app.add_option("--seed", seed, "noise seed (plant simulator)");
+  app.add_option("--wait-for", o.wait_for,
+                 "plant simulator: start the clock only once this heartbeat is RUNNING too "
+                 "(repeatable; e.g. recorder)")
+      ->allow_extra_args(false)
+      ->check([](const std::string& v) {
+        return v.empty() ? std::string("an empty heartbeat name") : std::string();
+      });
   try {
     run(app);
   } catch (const CLI::CallForHelp& e) {

@@ -21,6 +21,7 @@ services:
     image: "hasel-rig:latest"
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
+    cap_add: ["SYS_NICE", "IPC_LOCK"]
     working_dir: "/opt/hasel-rig"
     command: ["reference_generator", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
@@ -36,6 +37,7 @@ services:
     image: "hasel-rig:latest"
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
+    cap_add: ["SYS_NICE", "IPC_LOCK"]
     working_dir: "/opt/hasel-rig"
     command: ["sensor_acquisition", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
@@ -51,6 +53,7 @@ services:
     image: "hasel-rig:latest"
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
+    cap_add: ["SYS_NICE", "IPC_LOCK"]
     working_dir: "/opt/hasel-rig"
     command: ["controller", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
@@ -66,6 +69,7 @@ services:
     image: "hasel-rig:latest"
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
+    cap_add: ["SYS_NICE", "IPC_LOCK"]
     working_dir: "/opt/hasel-rig"
     command: ["amplifier_output", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
@@ -81,8 +85,9 @@ services:
     image: "hasel-rig:latest"
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
+    cap_add: ["SYS_NICE", "IPC_LOCK"]
     working_dir: "/opt/hasel-rig"
-    command: ["plant_simulator", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
+    command: ["plant_simulator", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim", "--wait-for", "recorder"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_REALTIME: "{\"cpus\":[],\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"

@@ -78,7 +78,7 @@ services:
     build: {"context": "../../..", "dockerfile": "deploy/docker/Dockerfile"}
     network_mode: "host"
     working_dir: "/opt/hasel-rig"
-    command: ["plant_simulator", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime", "--partition", "sim"]
+    command: ["plant_simulator", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime", "--partition", "sim", "--wait-for", "recorder"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim-realtime:/opt/hasel-rig/results/sim-realtime"]

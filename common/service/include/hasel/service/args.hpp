@@ -30,9 +30,14 @@ struct Options {
   std::optional<Mode> mode;
   std::optional<std::string> partition;
   std::optional<uint64_t> seed;  ///< used by the plant simulator only
+  /// --wait-for NAME (repeatable; the plant simulator only): a heartbeat that must be RUNNING
+  /// before the clock starts, on top of the section's `wait_for` (a deployment's recorder, so
+  /// its recording begins at sample 0).
+  std::vector<std::string> wait_for;
 };
 
-/// Parses --config --domain --tag --actuator --actuator-count --mode --partition --seed --help.
+/// Parses --config --domain --tag --actuator --actuator-count --mode --partition --seed
+/// --wait-for --help.
 /// Returns nullopt after printing help (exit 0) ; exits with status 2 on a usage error.
 std::optional<Options> parse_args(int argc, char** argv, const std::string& service,
                                   const std::string& description);
