@@ -40,10 +40,10 @@ foreach(t device_integration_tests safe_state_tests security_tests container_tes
   target_compile_definitions(${t} PRIVATE HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
   add_dependencies(${t} recorder)
 endforeach()
-# The run health verdict of `hasel rig` / `hasel launch` (domain ids 187-189).
+# The run health verdict of `hasel rig` / `hasel launch` (domain ids 187-189, 75).
 hasel_add_gtest(health_integration_tests SERIAL
   SOURCES test_health.cpp
-  LIBS nlohmann_json::nlohmann_json hasel_test_support
+  LIBS nlohmann_json::nlohmann_json hasel_test_support hasel_recording
   LABELS integration)
 target_compile_definitions(health_integration_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>")
 add_dependencies(health_integration_tests hasel recorder reference_generator sensor_acquisition

@@ -1,17 +1,20 @@
 // The run health verdict end to end: `hasel rig` and `hasel launch` on short lockstep runs of
 // Fig. 8 end with "health: PASS" and status 0 against the default thresholds, and with
 // "health: FAIL" naming the figure and status 4 when the configuration's `health` section
-// sets a threshold the run exceeds; a bad `health` key is refused before anything starts.
-// Loopback DDS, domain ids 187-189, a discovery tag per test.
+// sets a threshold the run exceeds; a bad `health` key is refused before anything starts; a
+// real-time deployment's recording begins at sample 0 of every stream of the loop.
+// Loopback DDS, domain ids 187-189 and 75, a discovery tag per test.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
+#include "hasel/recording/reader.hpp"
 #include "hasel_cli.hpp"
 
 namespace {
@@ -129,6 +132,48 @@ TEST_F(HealthRun, LaunchJudgesTheDeploymentsThresholds) {
       EXPECT_EQ(r.status, 0) << r.output;
       EXPECT_NE(r.output.find("[launch] run: health: PASS"), std::string::npos) << r.output;
     }
+  }
+}
+
+// deploy/deployments/sim-realtime.json on 1 s of its services file (real time, 1 kHz): the plant
+// waits for the recorder (--wait-for recorder) and lets discovery settle, so the recording
+// holds sample 0 of every stream the loop writes from its first tick on (the loss table's
+// first seq 0) and no gap at the head. The verdict is not enforced: the deadline figures of a
+// loaded machine are not what this test is about.
+TEST_F(HealthRun, RealtimeRecordingBeginsAtTheFirstSample) {
+  json cfg = json::parse(std::ifstream(kSrc + "/deploy/services/rig_realtime.json"));
+  for (const char* k : {"scenario", "controller_file"})
+    cfg[k] = (fs::path(kSrc) / "deploy/services" / cfg[k].get<std::string>())
+                 .lexically_normal()
+                 .string();
+  cfg["plant_simulator"]["duration_s"] = 1.0;
+  const std::string services = (dir_ / "rig_realtime.json").string();
+  std::ofstream(services) << cfg.dump(2);
+  json d = json::parse(std::ifstream(kSrc + "/deploy/deployments/sim-realtime.json"));
+  for (auto& s : d["services"]) {
+    if (s.contains("config")) s["config"] = services;
+    if (s.contains("args")) {
+      for (auto& a : s["args"]) {
+        if (a == "deploy/services/rig_realtime.json") a = services;
+      }
+    }
+  }
+  d["health"] = {{"enforce", false}};
+  const std::string file = (dir_ / "rt.json").string();
+  std::ofstream(file) << d.dump(2);
+  const CliRun r =
+      hasel({"launch", file, "--domain", "75", "--tag", "rt-head-" + std::to_string(getpid()),
+             "--run-dir", (dir_ / "rt").string(), "--root", kSrc},
+            (dir_ / "rt.log").string());
+  ASSERT_EQ(r.status, 0) << r.output;
+  const hasel::recording::RecordingReader rd((dir_ / "rt" / "sim-realtime.db").string());
+  std::map<std::string, uint64_t> first;
+  for (const auto& st : rd.losses()) first[st.topic] = st.first_seq;
+  for (const char* t : {"hasel/dev/adc_frame", "hasel/sim/truth", "hasel/eng/measurement",
+                        "hasel/eng/voltage_command", "hasel/eng/reference"}) {
+    ASSERT_TRUE(first.count(t)) << t << " has no stream in the recording\n" << r.output;
+    EXPECT_EQ(first[t], 0u) << t << ": the recording misses its first " << first[t] << " samples\n"
+                            << r.output;
   }
 }
 
