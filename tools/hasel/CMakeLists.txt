@@ -3,8 +3,9 @@ add_library(hasel_figures STATIC plot_figures.cpp run_dir.cpp)
 target_include_directories(hasel_figures PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hasel_figures PUBLIC hasel_plot hasel_control_sim hasel_identify hasel_io hasel_model)
 
-# The recording's part of a run's health verdict (run_health.*), shared by rig and launch.
-add_library(hasel_run_health STATIC run_health.cpp)
+# A run's health verdict: the recording's part (run_health.*), shared by rig and launch, and
+# launch's verdict over its processes' logs (launch_verdict.*).
+add_library(hasel_run_health STATIC run_health.cpp launch_verdict.cpp)
 target_include_directories(hasel_run_health PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(hasel_run_health PUBLIC hasel_figures hasel_recording hasel_deploy hasel_dds)
 
