@@ -1,3 +1,6 @@
+// The one place where a service's own headers are included outside its folder: each service's
+// run function (services/<name>/<name>_dds.hpp) is the public interface of its service library,
+// which its executable and the container both call. No service includes another's headers.
 #include "hasel/container/registry.hpp"
 
 #include "amplifier_output_dds.hpp"

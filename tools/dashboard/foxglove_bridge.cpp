@@ -127,7 +127,10 @@ struct FoxgloveBridge::Impl {
     int64_t t;
     std::memcpy(&t, static_cast<const char*>(s.data) + 8, sizeof t);  // sample_time_ns
     const uint64_t ts = static_cast<uint64_t>(std::max<int64_t>(0, t));
-    for (const auto& [h, id] : targets) {
+    for (const auto& target : targets) {
+      // A named copy, not a structured binding: C++17 lambdas cannot capture those.
+      const auto h = target.first;
+      const auto id = target.second;
       auto frame = std::make_shared<std::string>();
       frame->push_back('\x01');
       frame->append(reinterpret_cast<const char*>(&id), 4);

@@ -167,6 +167,23 @@ Decision rank_and_decide(std::vector<CandidateResult> results, const State& S, c
   return d;
 }
 
+bool does_not_matter(const Decision& d, const State& S, const Baseline& B,
+                     const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt) {
+  if (d.insignificant) {
+    // Decisive but it explains what is there (opt.explained of the excess, the rest noise), or
+    // what is there is below the practical threshold.
+    const auto& c = d.results[0];
+    const Chi2 f{c.chi2_q_fit, c.chi2_i_fit, B.fit.fit.nq, B.fit.fit.ni};
+    const Chi2 h{c.chi2_q_holdout, c.chi2_i_holdout, B.fit.hold.nq, B.fit.hold.ni};
+    return (S.named.empty() && c.explained >= opt.explained &&
+            remainder_consistent(f, h, opt, nullptr, B.input_floor_fit, B.input_floor_hold)) ||
+           practically_clean(experiments, opt);
+  }
+  // Nothing named and nothing explains enough, but what is there is itself below the practical
+  // threshold on every record and channel: not a discrepancy a user can act on.
+  return d.action == Decision::kStop && S.named.empty() && practically_clean(experiments, opt);
+}
+
 void conclude(Diagnosis& D, State& S, const Baseline& B, const std::string& stop_reason,
               bool insignificant, const DiagnoseOptions& opt, const Progress& say) {
   const double final_explained = explained_fraction(excess_of(B.fit.fit, B.fit.hold),

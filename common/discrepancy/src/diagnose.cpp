@@ -66,24 +66,7 @@ Diagnosis diagnose(const model::ModelFile& nominal,
       return Significance{};
     };
     const Decision d = rank_and_decide(std::move(results), S, B, round, opt, check);
-    // The best candidate does not matter: no discrepancy, with it noted, when it explains what
-    // is there (80 % of the excess, the rest noise) or what is there is itself below the
-    // practical threshold on every record and channel.
-    insignificant = false;
-    if (d.insignificant) {
-      const auto& c = d.results[0];
-      const Chi2 f{c.chi2_q_fit, c.chi2_i_fit, B.fit.fit.nq, B.fit.fit.ni};
-      const Chi2 h{c.chi2_q_holdout, c.chi2_i_holdout, B.fit.hold.nq, B.fit.hold.ni};
-      insignificant =
-          (S.named.empty() && c.explained >= opt.explained &&
-           remainder_consistent(f, h, opt, nullptr, B.input_floor_fit, B.input_floor_hold)) ||
-          practically_clean(D.experiments, opt);
-    } else if (d.action == Decision::kStop && S.named.empty() &&
-               practically_clean(D.experiments, opt)) {
-      // Nothing named and nothing explains enough, but what is there is itself below the
-      // practical threshold on every record and channel: not a discrepancy a user can act on.
-      insignificant = true;
-    }
+    insignificant = does_not_matter(d, S, B, D.experiments, opt);
     for (const auto& n : d.results[0].notes) say("  " + n);
     for (const auto& r : d.results) D.candidates.push_back(r);
     if (d.action == Decision::kName) {

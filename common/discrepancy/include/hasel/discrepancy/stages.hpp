@@ -276,6 +276,13 @@ Decision rank_and_decide(
     const DiagnoseOptions& opt,
     const std::function<Significance(const CandidateResult&)>& check = nullptr);
 
+/// Whether the round's outcome `d` is no discrepancy a user can act on: its best candidate was
+/// decisive but does not matter (nothing named yet, it explains opt.explained of the excess and
+/// the rest is noise), or nothing was named and what is there is itself below the practical
+/// threshold on every record and channel (practically_clean).
+bool does_not_matter(const Decision& d, const State& S, const Baseline& B,
+                     const std::vector<ExperimentReport>& experiments, const DiagnoseOptions& opt);
+
 /// The verdict after the rounds (fills D.verdict, notes, suggestion; resets S to the baseline
 /// when the named effects explain too little).
 /// `insignificant`: the last round's best candidate was decisive but did not matter.

@@ -83,7 +83,7 @@ model::StrokeTerms<T> qs_terms(const model::HaselModelT<T>& mdl, const T& q,
 template <typename T>
 Mech<T> qs_rhs_terms(const model::HaselModelT<T>& mdl, const model::StrokeTerms<T>& s, const T& p,
                      const T& V, const T& Vdot) {
-  const T m = mdl.mass();
+  const T& m = mdl.mass();
   Mech<T> o;
   o.qdot = p / m;
   const T i = s.dC_dq * o.qdot * V + s.C * Vdot;  // d(C V)/dt

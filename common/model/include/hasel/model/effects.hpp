@@ -209,7 +209,7 @@ EffectRates<T> effect_rates(const EffectParamsT<T>& e, double C0, const T& q, co
     o.dissipated += il * V_n;
   }
   if (e.on(Effect::kChargeRetention)) {
-    const T kappa = e[E::kRetKappa];
+    const T& kappa = e[E::kRetKappa];
     const T V2 = y * T(C0) / C;
     o.y_dot = (V_n - V2) / e[E::kRetTau];
     o.i_node += kappa * T(C0) * o.y_dot;
@@ -229,7 +229,8 @@ EffectRates<T> effect_rates(const EffectParamsT<T>& e, double C0, const T& q, co
     o.dissipated += o.friction * qdot;
   }
   if (e.on(Effect::kHysteresis)) {
-    const T F = e[E::kHystF], x = e[E::kHystX];
+    const T& F = e[E::kHystF];
+    const T& x = e[E::kHystX];
     const T s = hysteresis_speed(qdot);
     o.dH_dq += F * w;
     o.w_dot = (qdot - s * w) / x;
