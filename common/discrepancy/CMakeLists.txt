@@ -3,7 +3,7 @@
 add_library(hasel_discrepancy src/effects.cpp src/synthetic.cpp src/fit_rate.cpp
   src/problem.cpp src/load.cpp src/regimes.cpp src/residual_tests.cpp src/locate.cpp
   src/screen.cpp src/fit.cpp src/decide.cpp src/significance.cpp src/augment.cpp src/diagnose.cpp
-  src/report.cpp)
+  src/report.cpp src/gaps.cpp)
 target_include_directories(hasel_discrepancy PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hasel_discrepancy PUBLIC hasel_identify hasel_model hasel_io Ceres::ceres
   Eigen3::Eigen PRIVATE hasel_plot)

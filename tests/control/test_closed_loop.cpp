@@ -164,13 +164,17 @@ TEST(ClosedLoop, PeakCurrentRespectsTheAmplifierLimitAndTheCsvHasTheColumns) {
   cfg.duration_s = 2.0;
   const auto r = run_closed_loop(cfg);
   ASSERT_FALSE(r.failed);
-  double i_max = 0;
-  for (const auto& row : r.rows) i_max = std::max(i_max, std::fabs(row.i_A));
-  // Sampled at the period boundaries; the slew is I_max/C of the plant, so within the limit
-  // (plus the small motional current).
+  double i_max = 0, i_inst_max = 0;
+  for (const auto& row : r.rows) {
+    i_max = std::max(i_max, std::fabs(row.i_A));
+    i_inst_max = std::max(i_inst_max, std::fabs(row.i_inst_A));
+  }
+  // i_A is the period's mean current, i_inst_A the current at the period boundary; the slew is
+  // I_max/C of the plant, so both stay within the limit (plus the small motional current).
   EXPECT_LT(i_max, 2.2e-3);
+  EXPECT_LT(i_inst_max, 2.2e-3);
   const auto e = to_experiment(r, cfg);
-  for (const char* c : {"t_s", "v_V", "q_m", "i_A", "q_ref_m", "v_cmd_V", "q_est_m"})
+  for (const char* c : {"t_s", "v_V", "q_m", "i_A", "i_inst_A", "q_ref_m", "v_cmd_V", "q_est_m"})
     EXPECT_TRUE(e.has(c)) << c;
   EXPECT_EQ(e.columns[0], "t_s");
   EXPECT_EQ(e.rows(), r.rows.size());

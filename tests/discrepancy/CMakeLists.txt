@@ -38,3 +38,13 @@ hasel_add_gtest(test_significance
   SOURCES test_significance.cpp
   LIBS hasel_discrepancy hasel_identify hasel_sim hasel_model hasel_io
   LABELS discrepancy)
+# Records with lost rows: gaps filled and masked, or split (gaps.hpp).
+hasel_add_gtest(test_gaps
+  SOURCES test_gaps.cpp
+  LIBS hasel_discrepancy hasel_identify hasel_model hasel_io
+  LABELS discrepancy)
+# hasel experiment's record (closed loop, Fig. 8): interval-mean current, held V, no discrepancy.
+hasel_add_gtest(test_experiment_record
+  SOURCES test_experiment_record.cpp
+  LIBS hasel_discrepancy hasel_control_sim hasel_identify hasel_model hasel_io
+  LABELS discrepancy)

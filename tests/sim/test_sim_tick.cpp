@@ -52,7 +52,7 @@ Deviation replay(const control::ClosedLoopConfig& cfg, const control::ClosedLoop
     const auto& r = ref.rows[k];
     const sim::SimPoint now = sim.sample();
     d.q_m = std::max(d.q_m, std::abs(now.q_m - r.q_m));
-    d.i_A = std::max(d.i_A, std::abs(now.i_A - r.i_A));
+    d.i_A = std::max(d.i_A, std::abs(now.i_A - r.i_inst_A));  // at the tick instant
     if (k > 0) {
       const double i_avg = (sim.delivered_charge() - Q_prev) / T;
       const double i_avg_ref = (r.Q_C - ref.rows[k - 1].Q_C) / T;

@@ -8,10 +8,12 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <set>
 #include <stdexcept>
 
 #include "commands.hpp"
 #include "hasel/discrepancy/diagnose.hpp"
+#include "hasel/discrepancy/gaps.hpp"
 #include "hasel/identify/experiment_data.hpp"
 #include "hasel/model/model_file.hpp"
 #include "hasel/service/option_checks.hpp"
@@ -28,6 +30,7 @@ struct DiagnoseArgs {
   double vote_share = 0.3;
   bool no_channel_vote = false;
   int rounds = 2, max_iterations = 40, threads = 2, substeps = 2;
+  int max_gap_rows = 10;
 };
 
 void run_diagnose(const DiagnoseArgs& a) {
@@ -39,6 +42,9 @@ void run_diagnose(const DiagnoseArgs& a) {
   po.t_end_s = a.t_end_s;
   std::vector<identify::PreparedExperiment> fit, hold;
   std::map<std::string, std::vector<discrepancy::LoadEvent>> loads;
+  std::map<std::string, std::vector<std::pair<double, double>>> gaps;
+  std::vector<std::string> data_notes;
+  std::set<std::string> held_input;
   auto load = [&](const std::string& path, std::vector<identify::PreparedExperiment>& into,
                   const char* role) {
     io::Experiment raw;
@@ -47,15 +53,38 @@ void run_diagnose(const DiagnoseArgs& a) {
     } catch (const io::CsvError& ex) {
       throw identify::DataError(ex.what());
     }
-    into.push_back(identify::prepare_experiment(raw, po));
-    const auto& e = into.back();
-    const auto ev = discrepancy::load_events(raw);
-    if (!ev.empty()) loads[e.source] = ev;
-    std::printf(
-        "%s (%s): %zu samples at %.0f Hz, m = %.3f kg, %zu native laser samples masked, "
-        "noise q %.2g m, i %.2g A, %zu load changes\n",
-        path.c_str(), role, e.size(), 1.0 / e.dt_s, e.mass_kg, e.native_masked, e.sigma_q_m,
-        e.sigma_i_A, ev.size());
+    // V between samples: linear (default) or held (hasel experiment's records).
+    bool input_hold = false;
+    if (raw.meta.contains("v_between_samples")) {
+      const auto& h = raw.meta["v_between_samples"];
+      if (!h.is_string() || (h != "hold" && h != "linear"))
+        throw identify::DataError(io::meta_path_for(path) +
+                                  ": key 'v_between_samples': \"hold\" or \"linear\", got " +
+                                  h.dump());
+      input_hold = h == "hold";
+    }
+    // Rows lost by the recorder: short gaps filled (and masked), long ones split (gaps.hpp).
+    discrepancy::GapOptions go;
+    go.max_fill_rows = a.max_gap_rows;
+    const auto rep = discrepancy::repair_gaps(raw, go);
+    if (!rep.note.empty()) {
+      data_notes.push_back(rep.note);
+      std::printf("%s\n", rep.note.c_str());
+    }
+    for (std::size_t s = 0; s < rep.segments.size(); ++s) {
+      const auto& seg = rep.segments[s];
+      into.push_back(identify::prepare_experiment(seg, po));
+      const auto& e = into.back();
+      const auto ev = discrepancy::load_events(seg);
+      if (!ev.empty()) loads[e.source] = ev;
+      if (!rep.filled[s].empty()) gaps[e.source] = rep.filled[s];
+      if (input_hold) held_input.insert(e.source);
+      std::printf(
+          "%s (%s): %zu samples at %.0f Hz, m = %.3f kg, %zu native laser samples masked, "
+          "noise q %.2g m, i %.2g A, %zu load changes\n",
+          e.source.c_str(), role, e.size(), 1.0 / e.dt_s, e.mass_kg, e.native_masked, e.sigma_q_m,
+          e.sigma_i_A, ev.size());
+    }
     std::fflush(stdout);
   };
   for (const auto& p : a.data) load(p, fit, "fit");
@@ -67,6 +96,9 @@ void run_diagnose(const DiagnoseArgs& a) {
   for (const auto& n : checks::split_commas(a.candidates))
     o.candidates.push_back(discrepancy::parse_effect(n));
   o.load_events = loads;
+  o.filled_gaps = gaps;
+  o.data_notes = data_notes;
+  o.input_hold = held_input;
   o.fit_rate.rate_Hz = a.fit_rate_Hz;
   o.max_rounds = a.rounds;
   o.max_iterations = a.max_iterations;
@@ -130,6 +162,11 @@ void register_diagnose(CLI::App& app) {
       ->check(checks::kNonNegative);
   sub->add_option("--t-end", a->t_end_s, "use samples before this time [s]")
       ->check(checks::kPositive);
+  sub->add_option("--max-gap", a->max_gap_rows,
+                  "fill gaps of up to this many lost rows by interpolation (masked from the fit); "
+                  "a longer gap splits the record into segments")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100000));
   sub->add_option("--refit", a->refit, "nominal parameters refitted with each effect (comma list)");
   sub->add_option("--candidates", a->candidates, "effects to try (comma list; default: all)");
   sub->add_option("--rounds", a->rounds, "rounds (a second round looks for a second effect)")

@@ -108,7 +108,12 @@ ClosedLoopResult run_closed_loop(const ClosedLoopConfig& cfg) {
       row.q_m = x.q;
       row.p_kgmps = x.p;
       row.Q_C = x.Q;
-      row.i_A = now.i_A;
+      // i_A: the mean terminal current over the sample interval (t_{k-1}, t_k] (the charge
+      // delivered over the period / T; 0 in the first row), as an averaging current monitor
+      // reads it and as the models' sampled current is defined (docs/file-formats.md).
+      // i_inst_A: the current at the sample instant t_k.
+      row.i_A = truth.i_avg_A;
+      row.i_inst_A = now.i_A;
       row.q_ref_m = c.ref.q_m;
       row.dq_ref_mps = c.ref.dq_mps;
       row.q_meas_m = s.q_m;
@@ -161,6 +166,7 @@ io::Experiment to_experiment(const ClosedLoopResult& r, const ClosedLoopConfig& 
   col("v_V", [](const ClosedLoopRow& x) { return x.v_V; });
   col("q_m", [](const ClosedLoopRow& x) { return x.q_m; });
   col("i_A", [](const ClosedLoopRow& x) { return x.i_A; });
+  col("i_inst_A", [](const ClosedLoopRow& x) { return x.i_inst_A; });
   col("p_kgmps", [](const ClosedLoopRow& x) { return x.p_kgmps; });
   col("Q_C", [](const ClosedLoopRow& x) { return x.Q_C; });
   col("q_ref_m", [](const ClosedLoopRow& x) { return x.q_ref_m; });
@@ -183,7 +189,10 @@ io::Experiment to_experiment(const ClosedLoopResult& r, const ClosedLoopConfig& 
             {"controller", cfg.controller.name},
             {"control_period_s", cfg.period_s},
             {"plant_mass_scale", cfg.plant.mass_scale},
-            {"plant_stiffness_scale", cfg.plant.stiffness_scale}};
+            {"plant_stiffness_scale", cfg.plant.stiffness_scale},
+            // The amplifier slews to each period's command (within microseconds at the
+            // default limit) and holds it: v_V of row k+1 is the voltage over (t_k, t_k+1].
+            {"v_between_samples", "hold"}};
   return e;
 }
 

@@ -17,6 +17,7 @@ Diagnosis diagnose(const model::ModelFile& nominal,
   const Progress say(opt.progress);
   const Baseline B = load(nominal, fit, holdout, opt, say);
   Diagnosis D;
+  D.notes = opt.data_notes;
   D.n_fit = B.fit.fit.n();
   D.n_holdout = B.fit.hold.n();
   D.baseline_chi2_fit = B.fit.fit.total();

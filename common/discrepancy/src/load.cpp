@@ -111,13 +111,32 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
       const auto& e = *all[k];
       const auto i = corrected_current(e);
       const auto le = opt.load_events.find(e.source);
+      // A record whose V is held between samples is fitted at its loaded rate (the decimation's
+      // input pre-distortion assumes a V linear between samples).
+      const bool hold = opt.input_hold.count(e.source) > 0;
+      AugOptions integ = P.integ;
+      integ.input_hold = hold;
+      FitRateOptions fro = opt.fit_rate;
+      if (hold) fro.rate_Hz = -1;
       recs[k] = make_fit_record(
-          e, i, identify::noise_sigma(i), P.base_p, P.base_e, P.integ, P.use_current, opt.fit_rate,
-          &logs[k], le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second);
+          e, i, identify::noise_sigma(i), P.base_p, P.base_e, integ, P.use_current, fro, &logs[k],
+          le == opt.load_events.end() ? std::vector<LoadEvent>{} : le->second);
+      recs[k].input_hold = hold;
       // Resolution: the data's quantisation step (which also bounds the noise from below: a
       // quantised record is never more precise than step / sqrt(12) per sample), at least a
       // fraction of the channel's span.
       auto& r = recs[k];
+      // Rows the record lacked and that were filled (repair_gaps): not data. A fit sample is
+      // masked when its window (q: the block mean around t_k; i: the mean over
+      // (t_{k-1}, t_k]) overlaps a filled interval.
+      const auto g = opt.filled_gaps.find(e.source);
+      if (g != opt.filled_gaps.end())
+        for (std::size_t j = 0; j < r.size(); ++j)
+          for (const auto& [a, b] : g->second)
+            if (r.t[j] + r.dt_s > a && r.t[j] - r.dt_s < b) {
+              r.q_valid[j] = 0;
+              r.i_valid[j] = 0;
+            }
       const double dq = quantum(e.q, &e.q_valid), di = quantum(i, nullptr);
       const double f = std::max(1, r.factor);
       r.sigma_q = std::max(r.sigma_q, dq / std::sqrt(12.0 * f));

@@ -31,7 +31,9 @@ AugTrajectory<T> simulate_t(const Problem& P, const FitRecord& d, const T* z) {
   model::ModelParamsT<T> p;
   EffectParamsT<T> e;
   apply_t(P, z, p, e);
-  return simulate_record<T>(p, e, d.mass_kg, d.t, d.v, d.dt_s, d.curvature_weight, P.integ,
+  AugOptions integ = P.integ;
+  integ.input_hold = d.input_hold;
+  return simulate_record<T>(p, e, d.mass_kg, d.t, d.v, d.dt_s, d.curvature_weight, integ,
                             d.factor > 1, d.loads);
 }
 

@@ -228,7 +228,8 @@ Chi2 input_sampling_floor(const Problem& P, const std::vector<FitRecord>& set, c
       const double r = std::clamp(std::sqrt(d4 / d2) - 1.0, 2.0, 4.0);
       return d2 / ((r - 1.0) * (r - 1.0));
     };
-    c.q += floor_of(d2q, d4q);
+    // A held input (V constant between samples) is exact as sampled: no floor.
+    if (!R.input_hold) c.q += floor_of(d2q, d4q);
     c.nq += nq;
     // The current is the mean over each sample interval: its capacitive part depends on V at
     // the sample instants only (the charge is a function of V), not on V between them, so the

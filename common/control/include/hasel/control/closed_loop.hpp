@@ -68,7 +68,8 @@ struct ClosedLoopConfig {
 };
 
 struct ClosedLoopRow {
-  double t_s, v_V, q_m, i_A, p_kgmps, Q_C;
+  /// i_A: mean terminal current over (t_{k-1}, t_k] (0 in the first row); i_inst_A: at t_k.
+  double t_s, v_V, q_m, i_A, i_inst_A, p_kgmps, Q_C;
   double q_ref_m, dq_ref_mps, q_meas_m, q_est_m, p_est_kgmps, Q_est_C, v_cmd_V, v_mon_V, i_meas_A;
   double u_i_V, x_c_C, Q_star_C, load_mass_kg;
 };

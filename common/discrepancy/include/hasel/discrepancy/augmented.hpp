@@ -52,6 +52,11 @@ struct LoadEvent {
 struct AugOptions {
   int substeps = 2;
   int max_newton = 12;
+  /// V between the samples t_k, t_k+1: false linear (a sampled continuous voltage); true held
+  /// at v_k+1 (an amplifier that reaches each period's command within a small part of the
+  /// period and holds it, the sampled v_k+1 being that command: `hasel experiment`'s records,
+  /// sidecar "v_between_samples": "hold"). The current stays the interval mean either way.
+  bool input_hold = false;
 };
 
 template <typename T>
@@ -224,7 +229,8 @@ AugTrajectory<T> simulate_augmented_n(const model::ModelParamsT<T>& params,
     const double slope = (v[k + 1] - v[k]) / (t[k + 1] - t[k]);
     for (int s = 0; s < sub; ++s) {
       const double ta = t[k] + s * h;
-      auto volt = [&](double tt) { return v[k] + (tt - t[k]) * slope; };
+      // V between samples: linear, or held at the next sample's value (input_hold).
+      auto volt = [&](double tt) { return opt.input_hold ? v[k + 1] : v[k] + (tt - t[k]) * slope; };
       double x0[kMaxStates], z[kMaxStates];
       for (int r = 0; r < kMaxStates; ++r) z[r] = x0[r] = value_of(X[r]);
       const T w_start = X[4];  // hysteresis state: frozen while the stack stays pinned

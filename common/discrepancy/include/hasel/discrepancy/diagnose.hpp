@@ -6,7 +6,9 @@
 #include <functional>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "hasel/discrepancy/augmented.hpp"
@@ -67,6 +69,15 @@ struct DiagnoseOptions {
   /// Load changes per experiment, keyed by PreparedExperiment::source (segmentation only: the
   /// quasi-static simulator runs each record with its one mass).
   std::map<std::string, std::vector<LoadEvent>> load_events;
+  /// Intervals (t of the row before, t of the row after) [s] of rows a record lacked and that
+  /// were filled by interpolation (repair_gaps, gaps.hpp), keyed by source: the fit samples
+  /// whose averaging windows touch one are masked in q and i (their values are not data).
+  std::map<std::string, std::vector<std::pair<double, double>>> filled_gaps;
+  /// Records (by source) whose V is held between samples (sidecar "v_between_samples":
+  /// "hold", AugOptions::input_hold): simulated so and fitted at their loaded rate.
+  std::set<std::string> input_hold;
+  /// What was done to the data before the diagnosis (the gap repair): the report's notes.
+  std::vector<std::string> data_notes;
   std::function<void(const std::string&)> progress;
 };
 

@@ -49,6 +49,7 @@ struct FitRecord {
   double masked_fraction = 0;                     ///< samples masked by the validation
   double err_rms_q = 0, err_rms_i = 0;  ///< validation error on the unmasked samples [sigmas]
   std::vector<LoadEvent> loads;         ///< load changes during the record (mass_kg at the start)
+  bool input_hold = false;  ///< V held between samples (AugOptions::input_hold), native rate
   std::size_t size() const { return t.size(); }
 };
 
