@@ -1,4 +1,5 @@
-// `hasel topics`, `echo`, `hz` against a running real-time rig (domain 224), and `hasel
+// `hasel topics`, `echo`, `hz` against a running real-time rig (domain 224; the rig topics and
+// the recorder's Observation topic), and `hasel
 // replay` of its recording into `hasel echo` (domain 225): what the tools print is checked
 // against the recording (same seq, sample time and values), not against fixed numbers.
 #include <gtest/gtest.h>
@@ -103,7 +104,14 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
   Cli echo(with({"echo", "measurement", "--actuator", "0", "-n", "20", "--duration", "20"}),
            d + "/echo.log");
   Cli hz(with({"hz", "eng/measurement", "--window", "1", "--duration", "3.2"}), d + "/hz.log");
+  // The recorder's Observation topic, named like any other.
+  Cli echo_obs(
+      with({"echo", "observe/actuator", "--actuator", "0", "-n", "10", "--duration", "20"}),
+      d + "/echo_obs.log");
+  Cli hz_obs(with({"hz", "Observation", "--window", "1", "--duration", "3.2"}), d + "/hz_obs.log");
   ASSERT_EQ(topics.wait(30), 0) << topics.output();
+  ASSERT_EQ(echo_obs.wait(30), 0) << echo_obs.output();
+  ASSERT_EQ(hz_obs.wait(30), 0) << hz_obs.output();
   ASSERT_EQ(echo.wait(30), 0) << echo.output();
   ASSERT_EQ(hz.wait(30), 0) << hz.output();
   ASSERT_EQ(rig.wait(120), 0) << rig.output();
@@ -130,6 +138,18 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
                         "hasel/dev/adc_frame", "hasel/dev/dac_command", "hasel/sys/heartbeat"})
     EXPECT_GE(writers_of[t], 1) << t;
   EXPECT_TRUE(recorder_reads_sim);
+  // topics: the Observation topic with its type, written by the recorder.
+  bool obs_listed = false;
+  for (const auto& p : view["participants"]) {
+    for (const auto& e : p["endpoints"]) {
+      if (e["kind"] == "writer" && e["topic"] == "hasel/observe/actuator") {
+        EXPECT_EQ(e["type"], "hasel::Observation");
+        EXPECT_NE(p["process"].get<std::string>().find("recorder"), std::string::npos) << p.dump();
+        obs_listed = true;
+      }
+    }
+  }
+  EXPECT_TRUE(obs_listed) << view.dump(1);
 
   // echo: 20 samples of actuator 0, each equal to its recorded row.
   const auto lines = json_lines(echo.output());
@@ -155,6 +175,55 @@ TEST(ObserveCli, TopicsEchoHzAgainstARealTimeRigThenReplay) {
   }
   EXPECT_GE(windows, 2) << hz_out;
 
+  // echo of the Observation topic: 10 Observations of actuator 0 in order; their points are
+  // recorded Measurements of their sample time, the latest Measurement a recorded row.
+  const auto obs = json_lines(echo_obs.output());
+  ASSERT_EQ(obs.size(), 10u) << echo_obs.output();
+  const auto rec = recorded_measurements(db);
+  // sample_time_ns -> q_m of the recorded Measurements; the reader gives doubles, so the key is
+  // the sample time as a double (CLOCK_REALTIME ns to 256 ns; the samples are 1 ms apart).
+  std::map<double, double> q_at;
+  {
+    hasel::recording::RecordingReader r(db);
+    const auto c = r.columns("hasel/eng/measurement", {"sample_time_ns", "q_m"}, 0u);
+    for (std::size_t k = 0; k < c[0].size(); ++k) q_at[c[0][k]] = c[1][k];
+  }
+  std::size_t points = 0;
+  for (std::size_t i = 0; i < obs.size(); ++i) {
+    const json& o = obs[i];
+    EXPECT_EQ(o["actuator_id"], 0);
+    if (i > 0) {
+      EXPECT_EQ(o["seq"].get<uint64_t>(), obs[i - 1]["seq"].get<uint64_t>() + 1);
+    }
+    EXPECT_EQ(o["points"].size(), o["n_points"].get<std::size_t>());
+    for (const json& p : o["points"]) {
+      const auto it = q_at.find(static_cast<double>(p["sample_time_ns"].get<int64_t>()));
+      ASSERT_NE(it, q_at.end()) << "point not recorded: " << p.dump();
+      EXPECT_EQ(p["q_m"].get<double>(), it->second) << p.dump();
+      ++points;
+    }
+    if (o.contains("measurement")) {
+      const auto m = rec.find(o["measurement"]["seq"].get<uint64_t>());
+      ASSERT_NE(m, rec.end()) << o["measurement"].dump();
+      EXPECT_EQ(o["measurement"]["q_m"].get<double>(), m->second[0]);
+    }
+  }
+  EXPECT_GT(points, 0u);
+  // hz of the Observation topic: about 40 per second and actuator (the rig has one).
+  const std::regex obs_re(R"(hz: +([0-9.]+) /s wall  \(([0-9]+) samples)");
+  int obs_windows = 0;
+  const std::string hz_obs_out = hz_obs.output();
+  EXPECT_NE(hz_obs_out.find("hz: hasel/observe/actuator on domain 224"), std::string::npos)
+      << hz_obs_out;
+  for (std::sregex_iterator it(hz_obs_out.begin(), hz_obs_out.end(), obs_re), end; it != end;
+       ++it) {
+    const double rate = std::stod((*it)[1]);
+    EXPECT_GT(rate, 20.0) << hz_obs_out;
+    EXPECT_LT(rate, 45.0) << hz_obs_out;
+    ++obs_windows;
+  }
+  EXPECT_GE(obs_windows, 2) << hz_obs_out;
+
   // replay into another domain, listened to by echo: the recorded samples come back.
   Cli echo2({"echo", "measurement", "--actuator", "0", "-n", "50", "--duration", "60", "--domain",
              "225", "--tag", tag},
@@ -177,6 +246,11 @@ TEST(ObserveCli, BadTopicAndRefusedCommandReplayNameTheProblem) {
   Cli bad({"echo", "nosuchtopic", "--domain", "226", "--duration", "1"}, d + "/observe_bad.log");
   EXPECT_EQ(bad.wait(30), 1);
   EXPECT_NE(bad.output().find("unknown topic 'nosuchtopic'"), std::string::npos) << bad.output();
+  Cli norep({"replay", kSrc + "/README.md", "--topic", "observe/actuator", "--domain", "226"},
+            d + "/observe_bad3.log");
+  EXPECT_EQ(norep.wait(30), 1);
+  EXPECT_NE(norep.output().find("the Observation topic is not recorded"), std::string::npos)
+      << norep.output();
   Cli nohz({"hz", "clock_tick", "--actuator", "0", "--domain", "226", "--duration", "1"},
            d + "/observe_bad2.log");
   EXPECT_EQ(nohz.wait(30), 1);

@@ -8,6 +8,7 @@
 //   hasel echo TOPIC [--actuator N]      one JSON line per sample (fields of the IDL type)
 //   hasel hz TOPIC                       samples per second (wall clock) per window, and per
 //                                        second of sample time (lockstep: per simulated second)
+// TOPIC is any rig topic or the recorder's Observation topic (hasel/observe/actuator).
 #include <algorithm>
 #include <chrono>
 #include <cstddef>
@@ -60,6 +61,12 @@ observe::TapOptions tap_options(const DomainArgs& d, std::vector<std::size_t> to
   return o;
 }
 
+// Every per-actuator type, the Observation included, starts with seq, sample_time_ns,
+// source_time_ns, actuator_id.
+static_assert(offsetof(msg::Observation, actuator_id) == offsetof(msg::Measurement, actuator_id));
+static_assert(offsetof(msg::Observation, sample_time_ns) == 8 &&
+              offsetof(msg::Measurement, sample_time_ns) == 8);
+
 uint32_t actuator_of(const void* sample) {
   uint32_t a;
   std::memcpy(&a, static_cast<const char*>(sample) + offsetof(msg::Measurement, actuator_id),
@@ -102,8 +109,8 @@ void loop_until_stopped(double duration_s, Fn poll_once) {
 
 void run_echo(const EchoArgs& a) {
   const std::size_t t = observe::require_topic(a.topic);
-  if (a.actuator && !dds::kAllTopics[t].per_actuator)
-    throw std::invalid_argument("--actuator: topic " + std::string(dds::kAllTopics[t].name) +
+  if (a.actuator && !observe::topic_per_actuator(t))
+    throw std::invalid_argument("--actuator: topic " + std::string(observe::topic_name(t)) +
                                 " is not per actuator");
   observe::Tap tap(tap_options(a.d, {t}));
   long n = 0;
@@ -124,13 +131,12 @@ void run_echo(const EchoArgs& a) {
 
 void run_hz(const HzArgs& a) {
   const std::size_t t = observe::require_topic(a.topic);
-  if (a.actuator && !dds::kAllTopics[t].per_actuator)
-    throw std::invalid_argument("--actuator: topic " + std::string(dds::kAllTopics[t].name) +
+  if (a.actuator && !observe::topic_per_actuator(t))
+    throw std::invalid_argument("--actuator: topic " + std::string(observe::topic_name(t)) +
                                 " is not per actuator");
   observe::Tap tap(tap_options(a.d, {t}));
-  std::printf("hz: %s on domain %d%s, window %.2f s\n",
-              std::string(dds::kAllTopics[t].name).c_str(), a.d.domain,
-              a.d.tag.empty() ? "" : (" tag " + a.d.tag).c_str(), a.window_s);
+  std::printf("hz: %s on domain %d%s, window %.2f s\n", std::string(observe::topic_name(t)).c_str(),
+              a.d.domain, a.d.tag.empty() ? "" : (" tag " + a.d.tag).c_str(), a.window_s);
   std::fflush(stdout);
   long n = 0, total = 0;
   int64_t t_min = 0, t_max = 0;
@@ -196,7 +202,7 @@ void register_observe(CLI::App& app) {
     auto* sub = app.add_subcommand("echo", "print the samples of a topic as JSON lines");
     sub->add_option("topic", a->topic,
                     "topic: hasel/eng/measurement, eng/measurement, measurement, "
-                    "or the type name")
+                    "or the type name (also hasel/observe/actuator, Observation)")
         ->required();
     add_domain_options(sub, a->d);
     sub->add_option("--actuator", a->actuator, "only this actuator_id");

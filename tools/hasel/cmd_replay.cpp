@@ -103,6 +103,10 @@ void run_replay(const ReplayArgs& a) {
   } else {
     for (const auto& name : a.topics) {
       const std::size_t t = observe::require_topic(name);
+      if (t == observe::kObservationTopic)
+        throw std::invalid_argument("--topic " + name +
+                                    ": the Observation topic is not recorded (the recorder "
+                                    "publishes it from the recorded topics)");
       if (is_command(t) && !a.with_commands)
         throw std::invalid_argument("--topic " + name +
                                     ": a command topic; replaying it needs --with-commands");

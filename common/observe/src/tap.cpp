@@ -1,5 +1,6 @@
 #include "hasel/observe/tap.hpp"
 
+#include <algorithm>
 #include <cstdlib>
 #include <stdexcept>
 #include <type_traits>
@@ -100,7 +101,8 @@ struct Tap::Impl {
                              msg::LoadEvent, msg::SimTruth, msg::ClockTick, msg::CycleDone,
                              msg::Heartbeat, msg::EStop, msg::RunConfig>(pp, o)),
         ws(pp) {
-    if (o.observation)
+    if (o.observation ||
+        std::find(o.topics.begin(), o.topics.end(), kObservationTopic) != o.topics.end())
       readers.push_back(
           std::make_unique<TypedReader<msg::Observation>>(pp, kObservationTopic, std::string()));
     for (const auto& r : readers) ws.attach(r->condition());
@@ -112,8 +114,7 @@ struct Tap::Impl {
 
 Tap::Tap(const TapOptions& options) {
   for (std::size_t t : options.topics) {
-    if (t >= std::size(kAllTopics))
-      throw std::out_of_range("Tap: topic index " + std::to_string(t));
+    if (t > kObservationTopic) throw std::out_of_range("Tap: topic index " + std::to_string(t));
   }
   impl_ = std::make_unique<Impl>(options);
 }

@@ -41,8 +41,9 @@ struct TapOptions {
   int domain = 42;
   std::string tag;  // discovery tag of the rig ([A-Za-z0-9_.-]; "" = none)
   std::vector<std::string> partitions = {"sim"};
-  std::vector<std::size_t> topics;  // indices into dds::kAllTopics; empty = every topic
-  bool observation = false;         // also read hasel/observe/actuator (kObservationTopic)
+  // Indices into dds::kAllTopics, or kObservationTopic; empty = every rig topic.
+  std::vector<std::size_t> topics;
+  bool observation = false;  // also read hasel/observe/actuator (kObservationTopic)
   // Set: DDS Security with these files (see observer_security()).
   std::optional<dds::SecurityFiles> security;
   // Appended to the Cyclone configuration (a <CycloneDDS> fragment), e.g. a DDS Security
