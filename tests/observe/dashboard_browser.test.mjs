@@ -147,6 +147,13 @@ test("dashboard in headless Chromium shows the values of the recording", { timeo
     const last = sql(db, "SELECT max(sample_time_ns) FROM eng_measurement WHERE actuator_id=0;");
     const q = finalCells.find((c) => c.topic === "hasel/eng/measurement" && c.field === "q_m");
     assert.equal(q.t, last, "final stroke cell is the last recorded measurement");
+    // ... and the newest command and reference of the run, not one of an earlier burst.
+    for (const [topic, field] of [["hasel/eng/voltage_command", "v_cmd_V"], ["hasel/eng/reference", "q_ref_m"]]) {
+      const newest = sql(db, `SELECT max(sample_time_ns) FROM ${TABLES[topic]} WHERE actuator_id=0;`);
+      const cell = finalCells.find((c) => c.topic === topic && c.field === field);
+      assert.ok(cell, `no final ${topic} cell`);
+      assert.equal(cell.t, newest, `final ${topic} cell is the last recorded sample`);
+    }
 
     // Plotted points: stroke, monitor and current are the recorded Measurement of their time.
     assert.ok(trace && trace.t_ns.length > 100, `trace has ${trace ? trace.t_ns.length : 0} points`);
@@ -160,6 +167,25 @@ test("dashboard in headless Chromium shows the values of the recording", { timeo
       assert.ok(trace.v_monitor_V[k] === rv, `trace v_monitor_V at ${trace.t_ns[k]}`);
       assert.ok(trace.i_A[k] === ri, `trace i_A at ${trace.t_ns[k]}`);
     }
+    // Every plotted command and reference is the recorded one of the same sample time (the
+    // command the controller computed from that measurement), not an older one: a lockstep rig
+    // runs faster than real time, so the recorder takes many ticks in one drain.
+    const rows = (table, col) => new Map(sql(db, `SELECT sample_time_ns || '|' || printf('%!.17g', ${col}) ` +
+      `FROM ${table} WHERE actuator_id=0;`).split("\n").map((l) => l.split("|")).map(([t, v]) => [t, Number(v)]));
+    const cmds = rows("eng_voltage_command", "v_cmd_V");
+    const refs = rows("eng_reference", "q_ref_m");
+    let wrongCmd = 0, checkedCmd = 0;
+    const wrongRef = [];
+    for (let k = 0; k < trace.t_ns.length; ++k) {
+      const t = String(trace.t_ns[k]);
+      if (!cmds.has(t)) continue;  // a row the recorder lost (its losses are shown and counted)
+      ++checkedCmd;
+      if (trace.v_cmd_V[k] !== cmds.get(t)) ++wrongCmd;
+      if (refs.has(t) && trace.q_ref_m[k] !== refs.get(t)) wrongRef.push(`${t}: ${trace.q_ref_m[k]} vs ${refs.get(t)}`);
+    }
+    assert.ok(checkedCmd >= 0.9 * trace.t_ns.length, `only ${checkedCmd} of ${trace.t_ns.length} points have a recorded command`);
+    assert.deepEqual(wrongRef, [], `plotted references that are not the recorded one of their sample time`);
+    assert.equal(wrongCmd, 0, `${wrongCmd} of ${checkedCmd} plotted commands are not the recorded command of their sample time`);
     // Decimation: one point per >= 5 ms of sample time.
     for (let k = 1; k < trace.t_ns.length; ++k) assert.ok(trace.t_ns[k] - trace.t_ns[k - 1] >= 5e6);
 

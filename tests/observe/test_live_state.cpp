@@ -54,8 +54,8 @@ TEST(LiveState, DecimatesBySampleTimeAndJoinsTheReferenceOfTheSameTime) {
     EXPECT_DOUBLE_EQ(tr[i].e_m, 1e-3 * k - 0.9e-3 * k);
     EXPECT_DOUBLE_EQ(tr[i].v_monitor_V, 10 * k);
     EXPECT_DOUBLE_EQ(tr[i].i_A, 1e-6 * k);
-    // The command of the previous tick: the current one comes after the measurement.
-    EXPECT_DOUBLE_EQ(tr[i].v_cmd_V, i == 0 ? 0.0 : 11 * (k - 1));
+    // The command of the same sample time (computed from this measurement).
+    EXPECT_DOUBLE_EQ(tr[i].v_cmd_V, 11 * k);
   }
 }
 

@@ -114,8 +114,8 @@ TEST(ObservationBuilder, PublishesAtTheRatePerActuatorWithThePointsInOrder) {
       EXPECT_EQ(pts[i].q_ref_m, t.r.q_ref_m);
       EXPECT_EQ(pts[i].v_monitor_V, t.m.v_monitor_V);
       EXPECT_EQ(pts[i].i_A, t.m.i_A);
-      // The command of the previous tick: the current one comes after the measurement.
-      EXPECT_EQ(pts[i].v_cmd_V, i == 0 ? 0.0 : make_tick(a, 5 * i - 1).c.v_cmd_V);
+      // The command of the same sample time (computed from this measurement).
+      EXPECT_EQ(pts[i].v_cmd_V, t.c.v_cmd_V);
     }
     // The last one carries the last samples exactly as they came.
     const msg::Observation& last = obs.back();
@@ -178,8 +178,9 @@ TEST(ObservationBuilder, IgnoresOtherTopicsDropsBeyondMaxPendingAndRejectsBadCon
     const Tick t = make_tick(0, k);
     EXPECT_TRUE(b.on_sample(kMeas, &t.m));
   }
-  EXPECT_EQ(b.points_dropped(), 50u);
+  EXPECT_EQ(b.points_dropped(), 0u) << "the points wait for their commands";
   const auto out = take(b, 0, true);
+  EXPECT_EQ(b.points_dropped(), 50u);
   ASSERT_EQ(out.size(), 2u);
   EXPECT_EQ(out[0].points[0].sample_time_ns, 50 * kMs) << "the oldest were dropped";
   EXPECT_EQ(out[0].present, static_cast<uint32_t>(hasel_OBS_MEASUREMENT));
@@ -196,6 +197,97 @@ TEST(ObservationBuilder, IgnoresOtherTopicsDropsBeyondMaxPendingAndRejectsBadCon
   observe::ObservationConfig c;
   c.max_pending = 10;
   EXPECT_THROW(ObservationBuilder{c}, std::invalid_argument);
+}
+
+// A reader that was not scheduled for a while takes a burst: the tap hands each topic's samples
+// in turn, so all its Measurements come before all its VoltageCommands, and the command of the
+// burst's last Measurement only comes with the next drain (the controller was still computing
+// it), or its Reference does (another writer's datagram, late). Every point still carries the
+// command and the reference of its own sample time, not the last command of the previous drain; a
+// Measurement whose command never comes goes out after the next drain with the latest earlier
+// command.
+TEST(ObservationBuilder, PointsOfABurstCarryTheCommandAndReferenceOfTheirOwnSampleTime) {
+  observe::ObservationConfig cfg;
+  cfg.decimation_s = 0.001;  // every Measurement is a point
+  ObservationBuilder b(cfg);
+  LiveState raw(observe::LiveConfig{0.001, 6000, 3.0}),
+      viaobs(observe::LiveConfig{0.001, 6000, 3.0});
+  std::vector<msg::ObservedPoint> pts;
+  int64_t newest_cmd_seq = -1;  // the last VoltageCommand delivered
+  // The dashboard's latest VoltageCommand after a drain: the newest of the burst, both from
+  // the rig topics and from the Observations, not one of an earlier drain.
+  const auto shown_cmd_seq = [](const LiveState& s) {
+    LiveState::Cursor c;
+    const auto u = s.update(c, 0);
+    return u["actuators"]["0"]["latest"]["hasel/eng/voltage_command"]["seq"].get<int64_t>();
+  };
+  // One drain: ticks [from, to) in reader order; the last tick's command (or, with ref_late,
+  // its reference) only comes in the next drain.
+  const auto drain = [&](uint64_t from, uint64_t to, bool ref_late, bool prev_ref_late,
+                         int64_t now_ns) {
+    std::vector<Tick> ticks;
+    for (uint64_t k = from; k < to; ++k) ticks.push_back(make_tick(0, k));
+    const auto both = [&](std::size_t t, const void* s) {
+      b.on_sample(t, s);
+      raw.on_sample(t, s, 1, 0);
+      if (t == kCmd)
+        newest_cmd_seq = static_cast<int64_t>(static_cast<const msg::VoltageCommand*>(s)->seq);
+    };
+    const Tick prev = make_tick(0, from - 1);
+    if (from > 0 && prev_ref_late) both(kRef, &prev.r);
+    for (std::size_t i = 0; i < ticks.size(); ++i) {
+      if (!(ref_late && i + 1 == ticks.size())) both(kRef, &ticks[i].r);
+    }
+    for (const Tick& t : ticks) both(kMeas, &t.m);
+    if (from > 0 && !prev_ref_late) both(kCmd, &prev.c);
+    for (std::size_t i = 0; i < ticks.size(); ++i) {
+      if (ref_late || i + 1 < ticks.size()) both(kCmd, &ticks[i].c);
+    }
+    raw.end_drain(now_ns);
+    for (const auto& o : take(b, now_ns)) {
+      viaobs.on_sample(observe::kObservationTopic, &o, 9, 0);
+      for (uint32_t k = 0; k < o.n_points; ++k) pts.push_back(o.points[k]);
+    }
+    if (newest_cmd_seq >= 0) {
+      EXPECT_EQ(shown_cmd_seq(raw), newest_cmd_seq) << "drain up to " << to;
+      EXPECT_EQ(shown_cmd_seq(viaobs), newest_cmd_seq) << "drain up to " << to;
+    }
+  };
+  for (uint64_t d = 0; d < 5; ++d) {
+    drain(100 * d, 100 * d + 100, d % 2 == 1, d % 2 == 0, static_cast<int64_t>(d) * 50 * kMs);
+    EXPECT_EQ(pts.size(), 100 * d + 99) << "the last point waits for its command or reference";
+  }
+  drain(500, 500, false, false, 300 * kMs);  // the last late command, no new measurement
+  ASSERT_EQ(pts.size(), 500u);
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const Tick t = make_tick(0, i);
+    EXPECT_EQ(pts[i].sample_time_ns, t.m.sample_time_ns);
+    EXPECT_EQ(pts[i].v_cmd_V, t.c.v_cmd_V) << "point " << i;
+    EXPECT_EQ(pts[i].q_ref_m, t.r.q_ref_m) << "point " << i;
+  }
+  const auto tr = raw.trace(0);
+  ASSERT_EQ(tr.size(), pts.size());
+  const auto to = viaobs.trace(0);
+  ASSERT_EQ(to.size(), pts.size());
+  for (std::size_t i = 0; i < tr.size(); ++i) {
+    EXPECT_EQ(tr[i].t_ns, pts[i].sample_time_ns);
+    EXPECT_EQ(tr[i].v_cmd_V, pts[i].v_cmd_V);
+    EXPECT_EQ(to[i].t_ns, pts[i].sample_time_ns);
+    EXPECT_EQ(to[i].v_cmd_V, pts[i].v_cmd_V);
+  }
+
+  // A command that never comes: the point waits 0.1 s of wall time, then takes the latest
+  // earlier command.
+  const Tick m = make_tick(0, 600);
+  b.on_sample(kMeas, &m.m);
+  for (const auto& o : take(b, 400 * kMs)) EXPECT_EQ(o.n_points, 0u) << "waits for its command";
+  for (const auto& o : take(b, 499 * kMs)) EXPECT_EQ(o.n_points, 0u) << "waits 0.1 s";
+  const auto late = take(b, 500 * kMs);
+  ASSERT_EQ(late.size(), 1u);
+  ASSERT_EQ(late[0].n_points, 1u);
+  EXPECT_EQ(late[0].points[0].sample_time_ns, m.m.sample_time_ns);
+  EXPECT_EQ(late[0].points[0].v_cmd_V, make_tick(0, 499).c.v_cmd_V);
+  EXPECT_EQ(b.points_dropped(), 0u);
 }
 
 // The dashboard's state is the same whether it reads the rig topics or the Observations made

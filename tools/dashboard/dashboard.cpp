@@ -108,6 +108,7 @@ struct Dashboard::Impl {
             *next += period;
             if (*next < now) *next = now + period;  // fell behind: no burst to catch up
             if (stopping.load()) return false;
+            drain(period / 2);  // what arrived since the last drain (unless one is that recent)
             const std::string msg = "data: " + state.update(*cursor, mono_ns()).dump() + "\n\n";
             return sink.write(msg.data(), msg.size());
           });
@@ -121,6 +122,21 @@ struct Dashboard::Impl {
                                  " (in use?)");
       bound_port = opts.port;
     }
+  }
+
+  // Takes what the tap holds into the state, unless another thread drained less than
+  // `fresh` ago (or is draining now). One drain at a time: a reader's samples reach the state
+  // in order.
+  void drain(Clock::duration fresh) {
+    std::unique_lock<std::mutex> lock(drain_mutex, std::try_to_lock);
+    if (!lock.owns_lock()) return;
+    const int64_t now = mono_ns();
+    if (now - last_drain_ns.load() < std::chrono::nanoseconds(fresh).count()) return;
+    tap.poll([this](const observe::TapSample& s) {
+      state.on_sample(s.topic, s.data, s.publication_handle, mono_ns());
+    });
+    state.end_drain(mono_ns());
+    last_drain_ns = mono_ns();
   }
 
   void read_recorder_losses() {
@@ -141,6 +157,8 @@ struct Dashboard::Impl {
   bool web_ok = false;
   int bound_port = 0;
   std::atomic<bool> stopping{false};
+  std::mutex drain_mutex;
+  std::atomic<int64_t> last_drain_ns{0};
 };
 
 Dashboard::Dashboard(const DashboardOptions& options) : impl_(std::make_unique<Impl>(options)) {}
@@ -159,15 +177,14 @@ const observe::LiveState& Dashboard::state() const { return impl_->state; }
 void Dashboard::run(const std::atomic<bool>& stop) {
   Impl& d = *impl_;
   std::thread http([&d] { d.server.listen_after_bind(); });
+  // Each open event stream drains the tap just before its event; this loop drains it only when
+  // no stream did for a poll period (no page open), so an open page adds no wake-ups of its own.
   const auto poll = std::chrono::duration_cast<Clock::duration>(
       std::chrono::duration<double, std::milli>(d.opts.poll_ms));
   auto next_poll = Clock::now();
   auto next_losses = Clock::now();
-  const auto on_sample = [&d](const observe::TapSample& s) {
-    d.state.on_sample(s.topic, s.data, s.publication_handle, mono_ns());
-  };
   while (!stop.load()) {
-    d.tap.poll(on_sample);
+    d.drain(poll);
     const auto now = Clock::now();
     if (now >= next_losses) {
       d.read_recorder_losses();
@@ -177,7 +194,7 @@ void Dashboard::run(const std::atomic<bool>& stop) {
     if (next_poll < now) next_poll = now;
     std::this_thread::sleep_until(next_poll);
   }
-  d.tap.poll(on_sample);
+  d.drain(Clock::duration::zero());
   d.stopping = true;
   d.server.stop();
   http.join();

@@ -10,7 +10,8 @@
 // VoltageCommand and the status topics themselves and decimates here.
 //
 //   GET /              the page (index.html and its assets from the web directory)
-//   GET /api/events    text/event-stream: one `data: <update JSON>` event every 1/update_hz s,
+//   GET /api/events    text/event-stream: one `data: <update JSON>` event every 1/update_hz s
+//                      (the tap drained just before it),
 //                      each with the trace points the client has not had (decimated, see
 //                      LiveState), the latest sample of each per-actuator topic, the services'
 //                      heartbeats and the counters
@@ -32,9 +33,11 @@ struct DashboardOptions {
   observe::TapOptions tap;
   observe::LiveConfig live;
   int port = 0;
-  std::string web_dir;      // "" = default_web_dir()
-  double update_hz = 30;    // SSE events per second per client
-  double poll_ms = 20;      // how often the tap is drained
+  std::string web_dir;    // "" = default_web_dir()
+  double update_hz = 30;  // SSE events per second per client
+  // How often the tap is drained while no page is open (an open event stream drains it
+  // before each of its events).
+  double poll_ms = 100;
   std::string recording;    // a recording being written: its losses are shown (optional)
   bool raw_topics = false;  // read the rig topics instead of the Observation topic
 };

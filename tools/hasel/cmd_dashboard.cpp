@@ -58,8 +58,9 @@ void run_dashboard(const DashboardArgs& a) {
     const auto end = std::chrono::steady_clock::now() +
                      std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                          std::chrono::duration<double>(a.duration_s));
+    // 10 checks a second: a stop within 0.1 s, and few wake-ups beside the rig.
     while (!signals.received() && !(a.duration_s > 0 && std::chrono::steady_clock::now() >= end))
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
     stop = true;
   });
   d.run(stop);

@@ -130,13 +130,20 @@ void LiveState::on_sample(std::size_t topic, const void* sample, int64_t writer,
   l.wall_ns = wall_ns;
   if (topic == kReference) {
     a.join.on_reference(*static_cast<const msg::Reference*>(sample));
+    a.join.take_ready([&](const msg::ObservedPoint& p) { add_point(a, p); });
   } else if (topic == kVoltageCommand) {
     a.join.on_voltage_command(*static_cast<const msg::VoltageCommand*>(sample));
+    a.join.take_ready([&](const msg::ObservedPoint& p) { add_point(a, p); });
   } else if (topic == kMeasurement) {
     const auto dec_ns = static_cast<int64_t>(config_.decimation_s * 1e9);
-    if (auto p = a.join.on_measurement(*static_cast<const msg::Measurement*>(sample), dec_ns))
-      add_point(a, *p);
+    a.join.on_measurement(*static_cast<const msg::Measurement*>(sample), dec_ns);
   }
+}
+
+void LiveState::end_drain(int64_t wall_ns) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto& [id, a] : actuators_)
+    a.join.end_drain([&](const msg::ObservedPoint& p) { add_point(a, p); }, wall_ns);
 }
 
 void LiveState::set_recorder_losses(const std::vector<recording::StreamStats>& streams,

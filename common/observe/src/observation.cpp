@@ -38,25 +38,64 @@ void TraceJoin::on_reference(const msg::Reference& r) {
   recent_refs_[r.sample_time_ns] = r.q_ref_m;
   while (recent_refs_.size() > kRecentRefs) recent_refs_.erase(recent_refs_.begin());
   last_ref_m_ = r.q_ref_m;
+  if (!have_ref_ || r.sample_time_ns > last_ref_t_ns_) last_ref_t_ns_ = r.sample_time_ns;
+  have_ref_ = true;
 }
 
-void TraceJoin::on_voltage_command(const msg::VoltageCommand& c) { last_cmd_V_ = c.v_cmd_V; }
+void TraceJoin::on_voltage_command(const msg::VoltageCommand& c) {
+  recent_cmds_[c.sample_time_ns] = c.v_cmd_V;
+  while (recent_cmds_.size() > kRecentRefs) recent_cmds_.erase(recent_cmds_.begin());
+  if (!have_cmd_ || c.sample_time_ns > last_cmd_t_ns_) last_cmd_t_ns_ = c.sample_time_ns;
+  have_cmd_ = true;
+}
 
-std::optional<msg::ObservedPoint> TraceJoin::on_measurement(const msg::Measurement& m,
-                                                            int64_t decimation_ns) {
-  if (have_point_ && m.sample_time_ns < last_point_t_ns_ + decimation_ns) return std::nullopt;
+bool TraceJoin::on_measurement(const msg::Measurement& m, int64_t decimation_ns) {
+  if (have_point_ && m.sample_time_ns < last_point_t_ns_ + decimation_ns) return false;
   msg::ObservedPoint p{};
   p.sample_time_ns = m.sample_time_ns;
-  // The reference of this sample time, else the latest one before it.
-  auto it = recent_refs_.upper_bound(m.sample_time_ns);
-  p.q_ref_m = it == recent_refs_.begin() ? last_ref_m_ : std::prev(it)->second;
   p.q_m = m.q_m;
-  p.v_cmd_V = last_cmd_V_;
   p.v_monitor_V = m.v_monitor_V;
   p.i_A = m.i_A;
+  if (waiting_.size() >= kMaxWaiting) {
+    waiting_.pop_front();
+    ++dropped_;
+  }
+  waiting_.push_back({p, -1});
   last_point_t_ns_ = m.sample_time_ns;
   have_point_ = true;
+  return true;
+}
+
+msg::ObservedPoint TraceJoin::joined(msg::ObservedPoint p) const {
+  // The reference and the command of this sample time, else the latest ones before it (a
+  // reference older than the kept ones: the latest received; a command: 0 V, none yet).
+  auto r = recent_refs_.upper_bound(p.sample_time_ns);
+  p.q_ref_m = r == recent_refs_.begin() ? last_ref_m_ : std::prev(r)->second;
+  auto c = recent_cmds_.upper_bound(p.sample_time_ns);
+  p.v_cmd_V = c == recent_cmds_.begin() ? 0.0 : std::prev(c)->second;
   return p;
+}
+
+void TraceJoin::take_ready(const Emit& emit) {
+  // Ready: the command and the reference of its sample time (or later ones) have arrived; they
+  // come from different writers, so either may be the later one.
+  while (!waiting_.empty() && have_cmd_ && have_ref_ &&
+         waiting_.front().point.sample_time_ns <= std::min(last_cmd_t_ns_, last_ref_t_ns_)) {
+    emit(joined(waiting_.front().point));
+    waiting_.pop_front();
+  }
+}
+
+void TraceJoin::end_drain(const Emit& emit, int64_t now_ns, bool all) {
+  take_ready(emit);
+  while (!waiting_.empty() && (all || (waiting_.front().since_ns >= 0 &&
+                                       now_ns - waiting_.front().since_ns >= kMaxWaitNs))) {
+    emit(joined(waiting_.front().point));
+    waiting_.pop_front();
+  }
+  for (Waiting& w : waiting_) {
+    if (w.since_ns < 0) w.since_ns = now_ns;
+  }
 }
 
 ObservationBuilder::ObservationBuilder(ObservationConfig config) : config_(config) {
@@ -106,13 +145,7 @@ bool ObservationBuilder::on_sample(std::size_t topic, const void* sample) {
     o.measurement = copy_of<msg::Measurement>(sample);
     o.present |= hasel_OBS_MEASUREMENT;
     o.sample_time_ns = o.source_time_ns = o.measurement.sample_time_ns;
-    if (auto p = a.join.on_measurement(o.measurement, decimation_ns_)) {
-      if (a.pending.size() >= config_.max_pending) {
-        a.pending.erase(a.pending.begin());
-        ++dropped_;
-      }
-      a.pending.push_back(*p);
-    }
+    a.join.on_measurement(o.measurement, decimation_ns_);
   }
   a.fresh = true;
   return true;
@@ -122,6 +155,16 @@ void ObservationBuilder::take_due(int64_t now_ns,
                                   const std::function<void(const msg::Observation&)>& emit,
                                   bool all) {
   for (auto& [id, a] : actuators_) {
+    a.join.end_drain(
+        [&](const msg::ObservedPoint& p) {
+          if (a.pending.size() >= config_.max_pending) {
+            a.pending.erase(a.pending.begin());
+            ++dropped_;
+          }
+          a.pending.push_back(p);
+          a.fresh = true;
+        },
+        now_ns, all);
     const bool time = !a.emitted || now_ns - a.last_emit_ns >= period_ns_;
     // Full batches go out at once; when due, everything pending (or only the latest samples).
     while (a.pending.size() >= kPoints || (a.fresh && (time || all))) {
@@ -139,6 +182,12 @@ void ObservationBuilder::take_due(int64_t now_ns,
       a.emitted = true;
     }
   }
+}
+
+uint64_t ObservationBuilder::points_dropped() const {
+  uint64_t n = dropped_;
+  for (const auto& [id, a] : actuators_) n += a.join.dropped();
+  return n;
 }
 
 }  // namespace hasel::observe

@@ -6,7 +6,9 @@
 // themselves (Reference, Measurement, VoltageCommand, the status topics). Either way, per
 // actuator a trace of decimated points, one per `decimation_s` of sample time:
 // (t, q_ref, q, v_cmd, v_monitor, i, e = q_ref - q), joined as observe::TraceJoin does (from
-// the rig topics here, or by the Observation's publisher). The trace is a ring of `capacity`
+// the rig topics here, or by the Observation's publisher): q_ref and v_cmd are the Reference
+// and VoltageCommand of the point's sample time, so a point from the rig topics appears when
+// both have arrived (or 0.1 s later, end_drain()). The trace is a ring of `capacity`
 // points, so memory stays bounded in a long real-time run. Sample time is simulation time in
 // lockstep and CLOCK_REALTIME in real time: the decimation and the plots do not care which.
 //
@@ -50,6 +52,11 @@ class LiveState {
   // Observation); `writer` identifies its writer (loss accounting); `wall_ns` is when it
   // arrived.
   void on_sample(std::size_t topic, const void* sample, int64_t writer, int64_t wall_ns);
+  // After each drain of the tap (at wall time `wall_ns`): the rig topics' trace points still
+  // waiting for their VoltageCommand or Reference go out once they have waited 0.1 s
+  // (TraceJoin::end_drain). No effect on the points of Observations (their publisher joined
+  // them).
+  void end_drain(int64_t wall_ns);
   void set_recorder_losses(const std::vector<recording::StreamStats>& streams,
                            const std::string& source);
 
