@@ -15,8 +15,13 @@
 //   wall ratio = rig wall with / rig wall without
 //   fresh updates/s = events that brought new trace points, per second from the first such
 //                     event to the last (the rig's start-up and export carry no samples)
+// and, to see which of the rig's processes pays for the dashboard's readers, the median CPU of
+// each process of the rig's tree per mode (/proc/<pid>/stat every 100 ms, by executable; what
+// the sampling misses, exit tails and processes shorter than 100 ms, as one remainder row).
+// --skip-raw leaves out the raw-topics runs.
 //
 //   bench_dashboard --hasel build/tools/hasel/hasel [--duration 3] [--pairs 3] [--domain 229]
+//                   [--skip-raw]
 #include <httplib.h>
 #include <signal.h>
 #include <sys/prctl.h>
@@ -31,6 +36,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <regex>
 #include <sstream>
@@ -91,6 +97,7 @@ std::string slurp(const std::string& path) {
 }
 
 double median(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   std::sort(v.begin(), v.end());
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
@@ -113,16 +120,90 @@ double live_cpu_s(pid_t pid) {
   return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
+// What a live process runs, from /proc/<pid>/cmdline: the executable's file name, with the
+// subcommand for hasel ("hasel rig"); "" once it is gone.
+std::string name_of(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/cmdline");
+  std::string exe, sub;
+  std::getline(in, exe, '\0');
+  std::getline(in, sub, '\0');
+  if (exe.empty()) return "";
+  std::string name = fs::path(exe).filename().string();
+  if (name == "hasel" && !sub.empty()) name += " " + sub;
+  return name;
+}
+
+// The live descendants of `pid` (the children of each of its threads, recursively).
+void descendants(pid_t pid, std::vector<pid_t>& out) {
+  std::error_code ec;
+  for (const auto& task : fs::directory_iterator("/proc/" + std::to_string(pid) + "/task", ec)) {
+    std::ifstream in(task.path() / "children");
+    for (pid_t c; in >> c;) {
+      out.push_back(c);
+      descendants(c, out);
+    }
+  }
+}
+
+// Per-process CPU of a process tree, sampled every `period` while it runs: the last value
+// read of each process, by what it runs (the rig's services: recorder, controller, ...; the
+// rig's own process as "hasel rig"). A process's CPU after its last sample (its exit) and the
+// processes that lived less than one period are not seen: the caller reports the remainder.
+class TreeSampler {
+ public:
+  TreeSampler(pid_t root, std::chrono::milliseconds period)
+      : thread_([this, root, period] {
+          while (!stop_.load()) {
+            sample(root);
+            std::this_thread::sleep_for(period);
+          }
+        }) {}
+  ~TreeSampler() { finish(); }
+  void finish() {
+    stop_ = true;
+    if (thread_.joinable()) thread_.join();
+  }
+  // CPU seconds by command name (after finish()).
+  std::map<std::string, double> by_name() const {
+    std::map<std::string, double> out;
+    for (const auto& [pid, pc] : last_) out[pc.first] += pc.second;
+    return out;
+  }
+
+ private:
+  void sample(pid_t root) {
+    std::vector<pid_t> pids{root};
+    descendants(root, pids);
+    for (pid_t p : pids) {
+      const std::string name = name_of(p);
+      if (name.empty()) continue;
+      try {
+        const double cpu = live_cpu_s(p);
+        auto& slot = last_[p];
+        slot.first = name;  // the latest: a forked child runs its own executable once it exec'd
+        slot.second = std::max(slot.second, cpu);
+      } catch (const std::exception&) {
+        // Exited between listing and reading.
+      }
+    }
+  }
+
+  std::atomic<bool> stop_{false};
+  std::map<pid_t, std::pair<std::string, double>> last_;  // pid -> (name, CPU s)
+  std::thread thread_;
+};
+
 enum class Mode { kOff, kObservation, kRaw };
 
 struct RigRun {
-  double cpu_s, wall_s, dash_cpu_s = 0;
+  double cpu_s = 0, wall_s = 0, dash_cpu_s = 0;
   double dash_cpu_during_s =
       0;  // the dashboard's CPU while the rig ran (no start-up, no idle tail)
   long events = 0;
   long fresh_during = 0;    // events with new trace points while the rig ran
   double fresh_span_s = 0;  // from the first of them to the last
   bool health_failed = false;
+  std::map<std::string, double> per_process;  // sampled CPU s by what the process runs
   double fresh_hz() const {
     return fresh_during > 1 && fresh_span_s > 0
                ? static_cast<double>(fresh_during - 1) / fresh_span_s
@@ -181,9 +262,17 @@ RigRun run_rig(const std::string& hasel, const fs::path& dir, const std::string&
             {"rig", "--domain", domain, "--tag", tag, "--duration", std::to_string(duration),
              "--run-dir", dir.string(), "--name", "bench", "--progress", "0", "--overwrite"},
             (dir / "rig.log").string());
+  TreeSampler sampler(rig.pid, std::chrono::milliseconds(100));
   const Done r = reap(rig);
+  sampler.finish();
   rig_running = false;
-  RigRun out{r.cpu_s, std::chrono::duration<double>(Clock::now() - t0).count()};
+  RigRun out;
+  out.cpu_s = r.cpu_s;
+  out.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  out.per_process = sampler.by_name();
+  double seen = 0;
+  for (const auto& [name, cpu] : out.per_process) seen += cpu;
+  out.per_process["(exit tails, short-lived)"] = r.cpu_s - seen;
   if (with_dashboard) {
     out.dash_cpu_during_s = live_cpu_s(dash.pid) - dash_before;
     stop_client = true;
@@ -212,6 +301,7 @@ int main(int argc, char** argv) {
   double duration = 3;
   int pairs = 3;
   std::string domain = "229";
+  bool skip_raw = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const auto next = [&]() -> std::string {
@@ -226,6 +316,8 @@ int main(int argc, char** argv) {
       pairs = std::stoi(next());
     else if (a == "--domain")
       domain = next();
+    else if (a == "--skip-raw")
+      skip_raw = true;
     else {
       std::fprintf(stderr, "bench_dashboard: unknown option %s\n", a.c_str());
       return 2;
@@ -233,7 +325,8 @@ int main(int argc, char** argv) {
   }
   if (hasel.empty()) {
     std::fprintf(stderr,
-                 "usage: bench_dashboard --hasel PATH [--duration S] [--pairs N] [--domain ID]\n");
+                 "usage: bench_dashboard --hasel PATH [--duration S] [--pairs N] [--domain ID] "
+                 "[--skip-raw]\n");
     return 2;
   }
   const fs::path dir =
@@ -244,21 +337,33 @@ int main(int argc, char** argv) {
     std::vector<double> overhead, share, share_during, wall, fresh_hz;
   };
   Series obs, raw;
+  // Per mode, per process: the sampled CPU of each round.
+  std::map<Mode, std::map<std::string, std::vector<double>>> procs;
+  const auto load = [] {
+    double l[3] = {0, 0, 0};
+    if (getloadavg(l, 3) != 3) return std::string("?");
+    char b[64];
+    std::snprintf(b, sizeof b, "%.2f %.2f %.2f", l[0], l[1], l[2]);
+    return std::string(b);
+  };
   std::printf(
       "bench_dashboard: lockstep rig, %.1f s of the Fig. 8 scenario, %d rounds of off / "
-      "observation / raw\n",
-      duration, pairs);
+      "observation%s; load average %s\n",
+      duration, pairs, skip_raw ? "" : " / raw", load().c_str());
   std::printf("%5s %-12s %12s %12s %12s %9s %8s %9s\n", "round", "dashboard", "rig CPU", "dash CPU",
               "dash in run", "wall", "events", "fresh/s");
   try {
     for (int p = 0; p < pairs; ++p) {
-      std::vector<Mode> order = {Mode::kOff, Mode::kObservation, Mode::kRaw};
-      std::rotate(order.begin(), order.begin() + p % 3, order.end());
+      std::vector<Mode> order = {Mode::kOff, Mode::kObservation};
+      if (!skip_raw) order.push_back(Mode::kRaw);
+      std::rotate(order.begin(), order.begin() + p % static_cast<int>(order.size()), order.end());
       std::map<Mode, RigRun> runs;
       for (Mode m : order) runs[m] = run_rig(hasel, dir, domain, tag, duration, m);
       const RigRun& off = runs[Mode::kOff];
       for (Mode m : {Mode::kOff, Mode::kObservation, Mode::kRaw}) {
+        if (runs.count(m) == 0) continue;
         const RigRun& r = runs[m];
+        for (const auto& [name, cpu] : r.per_process) procs[m][name].push_back(cpu);
         const char* name = m == Mode::kOff           ? "off"
                            : m == Mode::kObservation ? "observation"
                                                      : "raw";
@@ -280,6 +385,26 @@ int main(int argc, char** argv) {
     return 1;
   }
   fs::remove_all(dir);
+  // Per process of the rig: where the rig's extra CPU with a dashboard goes.
+  std::printf("\nper process of the rig, median CPU [s] (sampled every 100 ms)\n%-28s %9s %12s %8s",
+              "process", "off", "observation", "change");
+  if (!skip_raw) std::printf(" %12s %8s", "raw topics", "change");
+  std::printf("\n");
+  const auto med_of = [&](Mode m, const std::string& name) {
+    auto it = procs[m].find(name);
+    return it == procs[m].end() ? 0.0 : median(it->second);
+  };
+  for (const auto& [name, v] : procs[Mode::kOff]) {
+    const double off = median(v), o = med_of(Mode::kObservation, name);
+    std::printf("%-28s %8.3fs %11.3fs %+7.1f%%", name.c_str(), off, o,
+                off > 0 ? 100 * (o / off - 1) : 0.0);
+    if (!skip_raw) {
+      const double r = med_of(Mode::kRaw, name);
+      std::printf(" %11.3fs %+7.1f%%", r, off > 0 ? 100 * (r / off - 1) : 0.0);
+    }
+    std::printf("\n");
+  }
+  std::printf("\nload average at the end %s\n", load().c_str());
   std::printf("%-56s %12s %12s\n", "median over the rounds", "observation", "raw topics");
   const auto row = [](const char* what, const std::vector<double>& a, const std::vector<double>& b,
                       double scale, const char* unit) {
