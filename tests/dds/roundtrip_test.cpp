@@ -4,6 +4,7 @@
 
 #include <set>
 #include <string>
+#include <thread>
 
 #include "samples.hpp"
 #include "test_support.hpp"
@@ -114,6 +115,40 @@ TEST(KeyedInstances, DisposeIsDeliveredAsInvalidSample) {
 // are separate Cyclone instances and can only meet through the loopback network, exactly as
 // two service processes would. Proves the loopback XML (interface, unicast peers,
 // participant index) is enough for discovery and for fragmented samples.
+// Cyclone keeps one loan per reader, sized to the largest take or read ever asked of it, and
+// fills that many sample pointers: takes and reads of fewer samples after a full batch on the
+// same reader must neither overrun nor lose samples (a 1-sample take after a full batch
+// crashed when the pointer array was sized to the call's own count).
+TEST(Loans, SmallerTakesAfterAFullBatchOnTheSameReader) {
+  using T = msg::Measurement;
+  auto p = participant(kLoanSizes);
+  Topic<T> topic(p);
+  DataWriter<T> writer(p, topic);
+  DataReader<T> reader(p, topic);
+  ASSERT_TRUE(writer.wait_for_readers(1, 5s));
+  const size_t batch = DataReader<T>::kBatch;
+  const size_t extra = 12;
+  for (uint32_t a = 0; a < batch + extra; ++a) {  // keep-last 1 per instance: one sample each
+    T s = make_sample<T>(static_cast<int>(a));
+    s.actuator_id = a;
+    writer.write(s);
+  }
+  const auto deadline = std::chrono::steady_clock::now() + 5s;
+  while (reader.read_with_info(batch).size() < batch && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(10ms);
+  std::set<uint32_t> seen;
+  for (const auto& s : reader.take(batch)) seen.insert(s.actuator_id);
+  ASSERT_EQ(seen.size(), batch);
+  EXPECT_EQ(reader.read_with_info(2).size(), 2u);  // a smaller read after the full batch
+  for (size_t k = 0; k < extra; ++k) {
+    const auto one = reader.take(1);
+    ASSERT_EQ(one.size(), 1u) << "take " << k;
+    seen.insert(one[0].actuator_id);
+  }
+  EXPECT_EQ(seen.size(), batch + extra);
+  EXPECT_TRUE(reader.take(1).empty());
+}
+
 TEST(Loopback, TwoCycloneInstancesTalkOverLoopback) {
   LoopbackOptions o = test_options();
   o.external_domain_id = kCrossInstanceA;

@@ -39,6 +39,7 @@ enum DomainIds : dds_domainid_t {
   kPublisherPartition = 129,
   kTopicRegistry = 130,
   kListenerData = 131,
+  kLoanSizes = 132,
   kLastReserved = 149,
 };
 

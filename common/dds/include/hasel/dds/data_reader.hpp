@@ -165,7 +165,11 @@ class DataReader : public Entity {
   // One Cyclone read/take of up to n samples on loan, copied into `out`; returns the count.
   size_t fetch(bool take, size_t n, std::vector<Sample<T>>& out) {
     if (n == 0) return 0;
-    std::vector<void*> buf(n, nullptr);  // buf[0] == nullptr asks Cyclone for a loan
+    // buf[0] == nullptr asks Cyclone for a loan. Cyclone 0.10 keeps one loan per reader, sized
+    // to the largest count ever asked of it, and fills (and on return refills) that many
+    // pointers: a call asking for fewer samples than an earlier one would overrun an n-sized
+    // buf. Every call asks for at most kBatch, so kBatch pointers always suffice.
+    std::vector<void*> buf(kBatch, nullptr);
     std::vector<dds_sample_info_t> infos(n);
     const auto max = static_cast<uint32_t>(n);
     const dds_return_t got = take ? dds_take(handle(), buf.data(), infos.data(), n, max)
