@@ -78,7 +78,7 @@ std::vector<Component> make_components(const std::vector<std::string>& services,
   std::vector<std::vector<std::string>> own(out.size());
   while (i < rest.size()) {  // rest[i] == "--for"
     if (i + 1 >= rest.size()) throw UsageError("container: --for: missing the service name");
-    const std::string name = rest[i + 1];
+    const std::string& name = rest[i + 1];
     std::size_t k = 0;
     while (k < out.size() && out[k].service != name) ++k;
     if (k == out.size()) {

@@ -35,7 +35,10 @@ std::string join(const std::vector<std::string>& v, const char* sep = ",") {
 
 void apply_config_json(RecorderConfig& c, const json& j, const std::string& source) {
   if (!j.is_object()) throw ConfigError(source + ": expected a JSON object");
-  for (const auto& [k, v] : j.items()) {
+  for (const auto& item : j.items()) {
+    // Named references, not a structured binding: C++17 lambdas cannot capture those.
+    const std::string& k = item.key();
+    const json& v = item.value();
     auto str = [&](std::string& dst) {
       if (!v.is_string()) throw ConfigError(key_error(source, k, "expected a string"));
       dst = v.get<std::string>();

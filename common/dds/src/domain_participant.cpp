@@ -219,9 +219,10 @@ DomainParticipant::DomainParticipant(std::shared_ptr<Domain> domain)
 
 DomainParticipant& DomainParticipant::operator=(DomainParticipant&& o) noexcept {
   if (this != &o) {
-    reset();  // before domain_ may go away, see destructor
+    reset();                             // before domain_ may go away, see destructor
+    auto domain = std::move(o.domain_);  // o's own part, taken before o is moved from
     Entity::operator=(std::move(o));
-    domain_ = std::move(o.domain_);
+    domain_ = std::move(domain);
   }
   return *this;
 }

@@ -154,7 +154,9 @@ bool ObservationBuilder::on_sample(std::size_t topic, const void* sample) {
 void ObservationBuilder::take_due(int64_t now_ns,
                                   const std::function<void(const msg::Observation&)>& emit,
                                   bool all) {
-  for (auto& [id, a] : actuators_) {
+  for (auto& entry : actuators_) {
+    // A named reference, not a structured binding: C++17 lambdas cannot capture those.
+    auto& a = entry.second;
     a.join.end_drain(
         [&](const msg::ObservedPoint& p) {
           if (a.pending.size() >= config_.max_pending) {
