@@ -4,6 +4,7 @@ add_library(hasel_dds STATIC
   src/entity.cpp
   src/error.cpp
   src/qos.cpp
+  src/security_monitor.cpp
 )
 add_library(hasel::dds ALIAS hasel_dds)
 target_include_directories(hasel_dds PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -104,9 +104,10 @@ int run_container(const std::vector<Component>& components, service::Signals& ro
     slots[i].options = *o;
     kinds.insert(slots[i].entry->name);
   }
-  if (const char* sec = std::getenv(dds::kSecurityDirEnv);
-      sec != nullptr && *sec != '\0' && kinds.size() > 1) {
-    throw UsageError(std::string("container: ") + dds::kSecurityDirEnv +
+  for (const char* var : {dds::kSecurityIdentityDirEnv, dds::kSecurityDirEnv}) {
+    const char* sec = std::getenv(var);
+    if (sec == nullptr || *sec == '\0' || kinds.size() <= 1) continue;
+    throw UsageError(std::string("container: ") + var +
                      " is set: DDS Security (Cyclone 0.10) is configured per domain instance, so "
                      "the components of one process cannot each hold their kind's identity; run "
                      "a secured deployment's services as processes of their own");

@@ -6,6 +6,7 @@ hasel_add_gtest(hasel_dds_tests
     qos_test.cpp
     roundtrip_test.cpp
     waitset_test.cpp
+    security_monitor_test.cpp
   LIBS hasel_dds
   LABELS dds
 )

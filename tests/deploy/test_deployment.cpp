@@ -58,7 +58,8 @@ std::string load_error(const std::string& file, const std::string& text) {
 }  // namespace
 
 // The deployments that can reach hardware run secured: no plan without the material, and with
-// it every process gets HASEL_SECURITY_DIR; the simulations run open unless given the material.
+// it every process gets its own identity's folder; the simulations run open unless given the
+// material.
 TEST(DeploymentFile, HardwareDeploymentsRequireSecurity) {
   for (const char* n : {"rig", "rig-emulated", "shadow"}) {
     SCOPED_TRACE(n);
@@ -67,17 +68,23 @@ TEST(DeploymentFile, HardwareDeploymentsRequireSecurity) {
     EXPECT_THROW(deploy::make_plan(d, kSrc), deploy::DeploymentError);
     deploy::Overrides o;
     o.security_dir = "/tmp/hasel-security";
+    // Each process only its own identity's folder (named after its program), never the
+    // folder of every identity's key.
     for (const auto& s : deploy::make_plan(d, kSrc, o).processes) {
-      ASSERT_TRUE(s.env.count("HASEL_SECURITY_DIR")) << s.name;
-      EXPECT_EQ(s.env.at("HASEL_SECURITY_DIR"), "/tmp/hasel-security") << s.name;
+      EXPECT_EQ(s.env.count("HASEL_SECURITY_DIR"), 0u) << s.name;
+      ASSERT_TRUE(s.env.count("HASEL_SECURITY_IDENTITY_DIR")) << s.name;
+      EXPECT_EQ(s.env.at("HASEL_SECURITY_IDENTITY_DIR"), "/tmp/hasel-security/" + s.program)
+          << s.name;
     }
   }
   for (const char* n : {"sim", "sim-realtime"}) {
     SCOPED_TRACE(n);
     const auto d = deploy::load_deployment(deploy::find_deployment(n, kSrc));
     EXPECT_EQ(d.security, deploy::SecurityMode::kOptional);
-    for (const auto& s : deploy::make_plan(d, kSrc).processes)
+    for (const auto& s : deploy::make_plan(d, kSrc).processes) {
       EXPECT_EQ(s.env.count("HASEL_SECURITY_DIR"), 0u) << s.name;
+      EXPECT_EQ(s.env.count("HASEL_SECURITY_IDENTITY_DIR"), 0u) << s.name;
+    }
   }
 }
 

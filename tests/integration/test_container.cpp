@@ -302,3 +302,30 @@ TEST(Container, SigtermEndsEveryComponentCleanly) {
   // The run stopped mid-way: far fewer ticks than the 30 s scenario.
   EXPECT_LT(run.bus.truth.size(), 30000u);
 }
+
+// DDS Security cannot compose: given an identity's folder (as `hasel launch` gives a secured
+// service) or the whole material, a container of more than one kind refuses to start, status
+// 2, naming the variable; no participant is created (no domain id).
+TEST(Container, SecuredContainerOfSeveralKindsIsRefused) {
+  const std::string dir =
+      (fs::temp_directory_path() / ("hasel_ct_sec_" + std::to_string(getpid()))).string();
+  fs::create_directories(dir);
+  for (const char* var : {"HASEL_SECURITY_IDENTITY_DIR", "HASEL_SECURITY_DIR"}) {
+    SCOPED_TRACE(var);
+    deploy::ProcessSpec spec;
+    spec.name = "container";
+    spec.exe = kHasel;
+    spec.args = {"container", "--services", "controller,amplifier_output", "--config",
+                 (fs::path(kSrc) / "deploy/services/rig_lockstep.json").string()};
+    spec.env[var] = dir + "/controller";
+    spec.log_file = dir + "/" + var + ".log";
+    Child c(spec);
+    const auto st = c.wait(30);
+    ASSERT_TRUE(st.has_value());
+    const std::string log = deploy::read_file(spec.log_file);
+    EXPECT_EQ(*st, 2) << log;
+    EXPECT_NE(log.find(std::string(var) + " is set: DDS Security"), std::string::npos) << log;
+    EXPECT_EQ(log.find("component(s)"), std::string::npos) << log;
+  }
+  fs::remove_all(dir);
+}

@@ -13,8 +13,9 @@
 // latched EStop for 1 s at about 1 kHz. The same attacks against the open rig document what
 // happens without security.
 //
-// Domain ids 80 (two secured participants), 81 (the secured rig), 82 (the open rig) on the
-// wire; local ids 80-83 and 221 (the intruder's own); loopback, a tag per test and process.
+// Domain ids 80 (two secured participants), 81 (the secured rig), 82 (the open rig), 43 (the
+// secured rig of the refused-participant report) on the wire; local ids 80-83, 44-45 (the
+// refused participants') and 221 (the intruder's own); loopback, a tag per test and process.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/stat.h>
@@ -29,10 +30,12 @@
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "hasel/dds/dds.hpp"
+#include "hasel/dds/security.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/service/heartbeat.hpp"
 #include "hasel/service/qos.hpp"
@@ -68,6 +71,7 @@ fs::path make_material(const std::string& name) {
   }
   const fs::path r = dir / "rogue";
   fs::create_directories(r);
+  fs::permissions(r, fs::perms::owner_all);  // an identity's folder: 0700
   fs::copy_file(dir / "intruder" / "cert.pem", r / "cert.pem");
   fs::copy_file(dir / "intruder" / "key.pem", r / "key.pem");
   fs::permissions(r / "key.pem", fs::perms::owner_read | fs::perms::owner_write);
@@ -183,13 +187,68 @@ TEST(DdsSecurity, ValidCertificateWithoutPermissionCannotCreateWriters) {
   fs::remove_all(dir);
 }
 
+// Per-process key isolation. Each identity's folder of `hasel security init` holds that
+// identity's key and the public files only (what `hasel launch` gives a service: its own
+// folder), key 0600, folder 0700, and dds::identity_folder_files takes every file from it.
+// Then, where the test runs as root: the controller's folder given to another user (nobody,
+// as a service account would be) and DIR made 0711; that user reads its own key but neither
+// the amplifier's key nor the list of identities. (Root itself reads every key: file modes do
+// not hold against root, and all processes of one user can read each other's keys.)
+TEST(DdsSecurity, EachIdentityFolderHoldsOnlyItsOwnKeyAndAnotherUserCannotReadIt) {
+  const fs::path dir = make_material("isolation");
+  const std::set<std::string> expected = {"cert.pem",        "key.pem",
+                                          "permissions.p7s", "permissions.xml",
+                                          "identity_ca.pem", "permissions_ca.pem",
+                                          "governance.p7s"};
+  for (const auto& kind : rig_test::kLoopServices) {
+    SCOPED_TRACE(kind);
+    const fs::path id = dir / kind;
+    std::set<std::string> names;
+    for (const auto& e : fs::directory_iterator(id)) names.insert(e.path().filename().string());
+    EXPECT_EQ(names, expected);
+    struct stat st {};
+    ASSERT_EQ(stat(id.c_str(), &st), 0);
+    EXPECT_EQ(st.st_mode & 0777, 0700u);
+    ASSERT_EQ(stat((id / "key.pem").c_str(), &st), 0);
+    EXPECT_EQ(st.st_mode & 0777, 0600u);
+    const dds::SecurityFiles f = dds::identity_folder_files(id.string(), kind);
+    for (const std::string* p : {&f.identity_ca, &f.permissions_ca, &f.governance,
+                                 &f.identity_certificate, &f.private_key, &f.permissions})
+      EXPECT_EQ(fs::path(*p).parent_path(), id) << *p;
+  }
+  // A folder others may enter is refused.
+  fs::permissions(dir / "controller", fs::perms::owner_all | fs::perms::group_exec);
+  EXPECT_THROW(dds::identity_folder_files((dir / "controller").string(), "controller"), dds::Error);
+  fs::permissions(dir / "controller", fs::perms::owner_all);
+  if (geteuid() != 0 || run("command -v setpriv >/dev/null 2>&1") != 0) {
+    std::cout << "  not root (or no setpriv): the other-user part is not run\n";
+  } else {
+    const std::string as_nobody = "setpriv --reuid=65534 --regid=65534 --clear-groups ";
+    ASSERT_EQ(run("chown -R 65534:65534 " + (dir / "controller").string()), 0);
+    fs::permissions(dir, fs::perms::owner_all | fs::perms::group_exec | fs::perms::others_exec);
+    EXPECT_EQ(run(as_nobody + "cat " + (dir / "controller" / "key.pem").string() + " >/dev/null"),
+              0)
+        << "the controller's user cannot read its own key";
+    EXPECT_NE(run(as_nobody + "cat " + (dir / "amplifier_output" / "key.pem").string() +
+                  " >/dev/null 2>&1"),
+              0)
+        << "another user read the amplifier's key";
+    EXPECT_NE(run(as_nobody + "ls " + dir.string() + " >/dev/null 2>&1"), 0)
+        << "another user listed the identities";
+    std::cout << "  as uid 65534: own key readable, amplifier_output's key and DIR's listing "
+                 "refused; root (this test) reads both\n";
+  }
+  fs::remove_all(dir);
+  fs::remove_all(dir.string() + "-ca");
+}
+
 namespace {
 
 using Child = deploy::ChildProcess;
 
 // The services of deploy/services/rig_realtime.json on a ramp to 4 mm and a long hold, each
-// with HASEL_SECURITY_DIR when `material` is set; the test's participant (identity operator) is the
-// plant's "test_driver" and reads the truth and the amplifier status.
+// with its own identity's folder when `material` is set; the test's participant (identity operator)
+// is the plant's "test_driver" and reads the truth and the amplifier status.
 class Rig {
  public:
   Rig(const std::string& name, int domain, const fs::path& material)
@@ -214,7 +273,8 @@ class Rig {
       spec.name = kind;
       spec.exe = rig_test::service_executables().at(kind);
       spec.args = {"--config", cfg_path, "--domain", std::to_string(domain), "--tag", tag_};
-      if (!material.empty()) spec.env["HASEL_SECURITY_DIR"] = material.string();
+      // As `hasel launch` does: each service only its own identity's folder.
+      if (!material.empty()) spec.env["HASEL_SECURITY_IDENTITY_DIR"] = (material / kind).string();
       spec.log_file = log(kind);
       children_[kind] = std::make_unique<Child>(spec);
     }
@@ -229,6 +289,13 @@ class Rig {
   std::string logs() const {
     return rig_test::head_of_logs(
         children_, [this](const std::string& k) { return log(k); }, 3000);
+  }
+  /// SIGTERM to every service, and each one's exit status (-1: did not exit in 20 s).
+  std::map<std::string, int> stop_all() {
+    std::map<std::string, int> rc;
+    for (auto& [kind, c] : children_) c->signal(SIGTERM);
+    for (auto& [kind, c] : children_) rc[kind] = c->wait(20).value_or(-1);
+    return rc;
   }
   bool joined() {
     if (!truth_r_->wait_for_writers(1, std::chrono::seconds(60))) return false;
@@ -507,4 +574,96 @@ TEST(DdsSecurity, OpenRigAcceptsTheRoguesWriters) {
   // The same measure sees an attack that gets through (the full-scale DacCommand on partition
   // sim reaches the plant: no writer check there).
   EXPECT_GT(e.high_ms, base.e.high_ms + kHighMargin_ms) << "the open rig's attack went unseen";
+}
+
+namespace {
+
+// A participant with a self-signed certificate that claims to be the controller: its own
+// certificate as its identity CA, the controller's (public) permissions and the rig's
+// governance, so its own Cyclone creates it; the rig's identity CA did not sign it.
+dds::SecurityFiles self_signed_controller(const fs::path& material) {
+  const fs::path d = material / "selfsigned";
+  fs::create_directories(d);
+  fs::permissions(d, fs::perms::owner_all);
+  EXPECT_EQ(run("openssl ecparam -name prime256v1 -genkey -noout -out " + (d / "key.pem").string() +
+                " 2>/dev/null && openssl req -x509 -new -key " + (d / "key.pem").string() +
+                " -subj /O=hasel-rig/CN=controller -days 30 -out " + (d / "cert.pem").string() +
+                " 2>/dev/null"),
+            0);
+  fs::permissions(d / "key.pem", fs::perms::owner_read | fs::perms::owner_write);
+  dds::SecurityFiles f = dds::security_files(material.string(), "controller");
+  f.identity_ca = f.identity_certificate = (d / "cert.pem").string();
+  f.private_key = (d / "key.pem").string();
+  return f;
+}
+
+}  // namespace
+
+// Item: a refused participant leaves a trace. The secured real-time rig (wire domain 43); an
+// unauthenticated participant (local id 44) and one with a self-signed "controller"
+// certificate (local id 45) join for 3 s each and leave. Asserted: every service's log names
+// both by GUID and by this process's pid (dds::SecurityMonitor: "refused participant ... no
+// DDS Security", "participant ... not authenticated: ..."), and each service's summary
+// carries "security": {"refused_participants": 2, "unauthenticated": 1, "not_authenticated":
+// 1}: the rig's services and the test's own participant (operator) authenticated.
+TEST(DdsSecurity, RefusedParticipantsAreNamedInEveryServicesLogAndSummary) {
+  const fs::path dir = make_material("refused");
+  const std::string pid = std::to_string(getpid());
+  std::map<std::string, int> rc;
+  {
+    Rig rig("secrefused", 43, dir);
+    ASSERT_TRUE(rig.joined()) << rig.logs();
+    const int64_t joined = service::monotonic_ns();
+    {
+      auto open = dds::make_loopback_participant(44, net(rig.tag(), {}, "", 43));
+      rig.until([] { return false; }, 3.0);
+    }
+    {
+      dds::LoopbackOptions o = net(rig.tag(), {}, "", 43);
+      o.security = self_signed_controller(dir);
+      auto forged = dds::make_loopback_participant(45, o);
+      rig.until([] { return false; }, 3.0);
+    }
+    // Past the monitor's authentication timeout since the forged one joined, in case its
+    // departure is not seen before the services stop.
+    const int64_t judged = joined + 3'000'000'000 + dds::SecurityMonitor::kAuthTimeoutNs;
+    rig.until([&] { return service::monotonic_ns() > judged; }, 20.0);
+    rc = rig.stop_all();
+    for (const auto& kind : rig_test::kLoopServices) {
+      const std::string log = deploy::read_file(rig.log(kind));
+      const std::string who = ", pid " + pid + ", domain ";
+      const auto open_at = log.find("DDS Security: refused participant ");
+      EXPECT_NE(open_at, std::string::npos) << kind << ":\n" << log.substr(0, 4000);
+      if (open_at != std::string::npos) {
+        const std::string line = log.substr(open_at, log.find('\n', open_at) - open_at);
+        std::cout << "  " << kind << ": " << line << "\n";
+        EXPECT_NE(line.find(who), std::string::npos) << line;
+        EXPECT_NE(line.find("no DDS Security"), std::string::npos) << line;
+      }
+      const auto forged_at = log.find("DDS Security: participant ");
+      EXPECT_NE(forged_at, std::string::npos) << kind << ":\n" << log.substr(0, 4000);
+      if (forged_at != std::string::npos) {
+        const std::string line = log.substr(forged_at, log.find('\n', forged_at) - forged_at);
+        std::cout << "  " << kind << ": " << line << "\n";
+        EXPECT_NE(line.find(who), std::string::npos) << line;
+        EXPECT_NE(line.find("not authenticated"), std::string::npos) << line;
+      }
+      // The summary line: "<instance> summary {json}".
+      const auto s = log.find(" summary {");
+      ASSERT_NE(s, std::string::npos) << kind << " printed no summary\n" << log.substr(0, 4000);
+      const json j = json::parse(log.substr(s + 9, log.find('\n', s) - s - 9));
+      ASSERT_TRUE(j.contains("security")) << kind << ": " << j.dump();
+      const json& sec = j["security"];
+      std::cout << "  " << kind << " summary security: " << sec.dump() << "\n";
+      EXPECT_EQ(sec["refused_participants"].get<int>(), 2) << kind;
+      EXPECT_EQ(sec["unauthenticated"].get<int>(), 1) << kind;
+      EXPECT_EQ(sec["not_authenticated"].get<int>(), 1) << kind;
+      for (const auto& line : sec["refused"]) {
+        EXPECT_NE(line.get<std::string>().find(who), std::string::npos)
+            << kind << " refused a participant not of this test: " << line;
+      }
+    }
+  }
+  fs::remove_all(dir);
+  fs::remove_all(dir.string() + "-ca");
 }

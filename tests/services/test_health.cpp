@@ -40,6 +40,7 @@ TEST(Health, DefaultsWhenAbsent) {
   EXPECT_EQ(t.max_stale_commands, 0u);
   EXPECT_DOUBLE_EQ(t.max_recorder_lost_fraction, 0.01);
   EXPECT_DOUBLE_EQ(t.max_tracking_rms_m, 0.2e-3);
+  EXPECT_EQ(t.max_security_refusals, 0u);
   EXPECT_TRUE(t.enforce);
 }
 
@@ -49,12 +50,14 @@ TEST(Health, ParsesEveryKey) {
                                                {"max_stale_commands", 2},
                                                {"max_recorder_lost_fraction", 0.1},
                                                {"max_tracking_rms_m", 1e-3},
+                                               {"max_security_refusals", 4},
                                                {"enforce", false}});
   EXPECT_DOUBLE_EQ(t.max_deadline_miss_fraction, 0.05);
   EXPECT_EQ(t.max_watchdog_trips, 3u);
   EXPECT_EQ(t.max_stale_commands, 2u);
   EXPECT_DOUBLE_EQ(t.max_recorder_lost_fraction, 0.1);
   EXPECT_DOUBLE_EQ(t.max_tracking_rms_m, 1e-3);
+  EXPECT_EQ(t.max_security_refusals, 4u);
   EXPECT_FALSE(t.enforce);
 }
 
@@ -77,6 +80,7 @@ TEST(Health, RejectsBadKeysNamingThem) {
   EXPECT_EQ(key_of(json{{"max_deadline_miss_fraction", -0.1}}), "max_deadline_miss_fraction");
   EXPECT_EQ(key_of(json{{"max_tracking_rms_m", 1e300}}), "max_tracking_rms_m");
   EXPECT_EQ(key_of(json{{"enforce", 1}}), "enforce");
+  EXPECT_EQ(key_of(json{{"max_security_refusals", -1}}), "max_security_refusals");
   EXPECT_EQ(key_of(json::array()), "");
   try {
     parse_health(json{{"max_stale", 0}});
@@ -180,6 +184,49 @@ TEST(Health, RecorderLossesAreJudgedPerTopic) {
                         {"hasel/eng/measurement", "hasel/eng/reference"}, t);
   EXPECT_TRUE(x.pass());
   EXPECT_EQ(x.checks().size(), 2u);
+}
+
+// A secured service's summary carries what DDS Security refused (its "security" block): a
+// refused participant, or a refused remote writer, fails the verdict at the default 0 and
+// names the counts; an open service's summary (no block) has no such check.
+TEST(Health, WhatDdsSecurityRefusedFailsTheVerdict) {
+  const json refused = {{"refused_participants", 2}, {"unauthenticated", 1},
+                        {"not_authenticated", 1},    {"handshake_failures", 3},
+                        {"refused_endpoints", 0},    {"refused", json::array()}};
+  json j = amp_summary(0, 1000, 0, 0, 0);
+  {
+    Verdict open;
+    open.add_summary("amplifier_output-0", j, {});
+    EXPECT_TRUE(open.pass());
+    EXPECT_EQ(open.checks().size(), 3u);  // misses, trips, stale: no security check
+  }
+  j["security"] = refused;
+  Verdict v;
+  v.add_summary("amplifier_output-0", j, {});
+  EXPECT_FALSE(v.pass());
+  bool named = false;
+  for (const auto& c : v.checks()) {
+    if (c.what.find("DDS Security refused participants (unauthenticated 1, not authenticated "
+                    "1") != std::string::npos) {
+      named = true;
+      EXPECT_EQ(c.value, 2);
+      EXPECT_FALSE(c.ok());
+    }
+    if (c.what.find("refused remote writers/readers") != std::string::npos) {
+      EXPECT_TRUE(c.ok()) << c.what;
+    }
+  }
+  EXPECT_TRUE(named);
+  HealthThresholds lenient;
+  lenient.max_security_refusals = 2;
+  Verdict w;
+  w.add_summary("amplifier_output-0", j, lenient);
+  EXPECT_TRUE(w.pass());
+  j["security"]["refused_participants"] = 0;
+  j["security"]["refused_endpoints"] = 1;
+  Verdict e;
+  e.add_summary("amplifier_output-0", j, {});
+  EXPECT_FALSE(e.pass());
 }
 
 TEST(Health, AVerdictThatCheckedNothingFails) {

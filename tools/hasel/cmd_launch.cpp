@@ -468,6 +468,9 @@ int run_launch(const LaunchArgs& a) {
       throw std::runtime_error("--security " + sec +
                                ": no governance.p7s there (`hasel security init " + sec +
                                "` creates the material)");
+    // The processes get only their own identity's folder (the plan's
+    // HASEL_SECURITY_IDENTITY_DIR), not the folder of every key through this one's environment.
+    unsetenv("HASEL_SECURITY_DIR");
   }
   deploy::Plan plan = deploy::make_plan(d, root, o);
   if (a.overwrite) {
@@ -527,7 +530,9 @@ int run_launch(const LaunchArgs& a) {
                                (run_abs / "logs" / "dashboard.log").string(),
                                a.dashboard_port,
                                // Identity observer when secured ("" = open).
-                               {{"CYCLONEDDS_URI", uri}, {"HASEL_SECURITY_DIR", o.security_dir}}});
+                               {{"CYCLONEDDS_URI", uri},
+                                {"HASEL_SECURITY_IDENTITY_DIR",
+                                 o.security_dir.empty() ? "" : o.security_dir + "/observer"}}});
   }
   Launcher l(plan, exes, run_abs, a.duration_s);
   const int rc = l.run();
@@ -585,9 +590,10 @@ void register_launch(CLI::App& app) {
       ->check(CLI::Range(0, 65535));
   sub->add_option(
       "--security", a->security_dir,
-      "DDS Security: the `hasel security init` folder, given to every process as "
-      "HASEL_SECURITY_DIR (default: $HASEL_SECURITY_DIR); required by rig, rig-emulated and "
-      "shadow, optional for the simulations");
+      "DDS Security: the `hasel security init` folder DIR (default: $HASEL_SECURITY_DIR); each "
+      "process is given only its own identity's folder, HASEL_SECURITY_IDENTITY_DIR=DIR/<program> "
+      "(the dashboard DIR/observer); required by rig, rig-emulated and shadow, optional for the "
+      "simulations");
   sub->add_flag("--processes", a->processes,
                 "ignore the deployment's \"containers\": every service a process of its own");
   sub->add_flag("--dry-run", a->dry_run,

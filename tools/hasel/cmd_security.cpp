@@ -12,6 +12,10 @@
 //   DIR/governance.xml, governance.p7s          the domain rules (below), S/MIME-signed
 //   DIR/<identity>/cert.pem, key.pem            one identity per service and for the operator
 //   DIR/<identity>/permissions.xml, .p7s        what that identity may publish, S/MIME-signed
+//   DIR/<identity>/identity_ca.pem, permissions_ca.pem, governance.p7s
+//                                               copies of the public files: the folder alone is
+//                                               what a process of that identity is given
+//                                               (HASEL_SECURITY_IDENTITY_DIR, `hasel launch`)
 //
 // Keys are EC prime256v1 (Cyclone accepts RSA-2048 or prime256v1), mode 0600, the folder 0700.
 // Governance: unauthenticated participants refused, join access control on, the built-in
@@ -198,13 +202,19 @@ void make_identity(const fs::path& dir, const fs::path& ca, const std::string& i
   fs::remove(d / "cert.csr");
   write_file(d / "permissions.xml", permissions_xml(id, publish));
   sign(dir, ca, d / "permissions.xml", d / "permissions.p7s");
+  // The public files too: DIR/<id> alone is all a process of this identity is given
+  // (dds::identity_folder_files; `hasel launch` passes each service only its own folder).
+  for (const char* pub : {"identity_ca.pem", "permissions_ca.pem", "governance.p7s"}) {
+    fs::copy_file(dir / pub, d / pub, fs::copy_options::overwrite_existing);
+    chmod((d / pub).c_str(), 0644);
+  }
 }
 
 void init(const fs::path& dir, fs::path ca, bool force, const std::vector<std::string>& extra) {
   if (ca.empty()) ca = fs::path(dir.lexically_normal().string() + "-ca");
   if (fs::absolute(ca).lexically_normal() == fs::absolute(dir).lexically_normal())
     throw std::runtime_error("--ca-dir " + ca.string() +
-                             ": the CA keys must not be in DIR (the services are given DIR)");
+                             ": the CA keys must not be in DIR (the rig's processes can read it)");
   if (fs::exists(dir / "identity_ca.pem") && !force) {
     throw std::runtime_error(
         dir.string() + ": already holds security material (identity_ca.pem); --force replaces it");

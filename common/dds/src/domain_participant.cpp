@@ -78,7 +78,8 @@ std::string security_section(const SecurityFiles& f) {
 }  // namespace
 
 std::string security_config_xml(const SecurityFiles& files) {
-  return "<CycloneDDS><Domain Id=\"any\">" + security_section(files) + "</Domain></CycloneDDS>";
+  return "<CycloneDDS><Domain Id=\"any\">" + security_section(files) + kSecurityMonitorTracing +
+         "</Domain></CycloneDDS>";
 }
 
 std::string loopback_config_xml(const LoopbackOptions& o) {
@@ -114,7 +115,10 @@ std::string loopback_config_xml(const LoopbackOptions& o) {
     x << "<Tracing><Verbosity>" << o.trace_verbosity << "</Verbosity><OutputFile>" << o.trace_file
       << "</OutputFile></Tracing>";
   }
-  if (o.security) x << security_section(*o.security);
+  if (o.security) {
+    x << security_section(*o.security);
+    if (o.trace_file.empty()) x << kSecurityMonitorTracing;
+  }
   x << "</Domain></CycloneDDS>";
   return x.str();
 }
@@ -131,6 +135,36 @@ std::string default_security_plugin_dir() {
   return {};
 }
 
+namespace {
+
+// Throws naming the first of `f`'s files that is missing, or a private key (or its folder)
+// that group or others may read.
+void check_files(const SecurityFiles& f, const std::string& identity, const std::string& hint) {
+  for (const std::string* p : {&f.identity_ca, &f.permissions_ca, &f.governance,
+                               &f.identity_certificate, &f.private_key, &f.permissions}) {
+    std::error_code ec;
+    if (!std::filesystem::exists(*p, ec)) {
+      throw Error(
+          DDS_RETCODE_BAD_PARAMETER, "security_files",
+          *p + ": missing (security material of identity '" + identity + "'; " + hint + ")");
+    }
+  }
+  struct stat st {};
+  if (stat(f.private_key.c_str(), &st) != 0 || (st.st_mode & 077) != 0) {
+    throw Error(DDS_RETCODE_BAD_PARAMETER, "security_files",
+                f.private_key + ": the private key of identity '" + identity +
+                    "' may be read by group or others (chmod 600 it)");
+  }
+  const std::string folder = std::filesystem::path(f.private_key).parent_path().string();
+  if (stat(folder.c_str(), &st) != 0 || (st.st_mode & 077) != 0) {
+    throw Error(DDS_RETCODE_BAD_PARAMETER, "security_files",
+                folder + ": the folder of identity '" + identity +
+                    "' may be entered by group or others (chmod 700 it)");
+  }
+}
+
+}  // namespace
+
 SecurityFiles security_files(const std::string& dir, const std::string& identity) {
   const std::filesystem::path d(dir), id = d / identity;
   SecurityFiles f;
@@ -140,32 +174,42 @@ SecurityFiles security_files(const std::string& dir, const std::string& identity
   f.identity_certificate = (id / "cert.pem").string();
   f.private_key = (id / "key.pem").string();
   f.permissions = (id / "permissions.p7s").string();
-  for (const std::string* p : {&f.identity_ca, &f.permissions_ca, &f.governance,
-                               &f.identity_certificate, &f.private_key, &f.permissions}) {
-    std::error_code ec;
-    if (!std::filesystem::exists(*p, ec)) {
-      throw Error(DDS_RETCODE_BAD_PARAMETER, "security_files",
-                  *p + ": missing (security material of identity '" + identity +
-                      "'; `hasel security init " + dir + "` creates it)");
-    }
-  }
-  struct stat st {};
-  if (stat(f.private_key.c_str(), &st) != 0 || (st.st_mode & 077) != 0) {
-    throw Error(DDS_RETCODE_BAD_PARAMETER, "security_files",
-                f.private_key + ": the private key of identity '" + identity +
-                    "' may be read by group or others (chmod 600 it)");
-  }
+  check_files(f, identity, "`hasel security init " + dir + "` creates it");
+  return f;
+}
+
+SecurityFiles identity_folder_files(const std::string& folder, const std::string& identity) {
+  const std::filesystem::path id(folder);
+  SecurityFiles f;
+  f.identity_ca = (id / "identity_ca.pem").string();
+  f.permissions_ca = (id / "permissions_ca.pem").string();
+  f.governance = (id / "governance.p7s").string();
+  f.identity_certificate = (id / "cert.pem").string();
+  f.private_key = (id / "key.pem").string();
+  f.permissions = (id / "permissions.p7s").string();
+  check_files(f, identity,
+              "an identity folder DIR/<identity> of `hasel security init DIR` holds all six files");
   return f;
 }
 
 std::optional<SecurityFiles> security_from_env(const std::string& identity) {
+  if (const char* own = std::getenv(kSecurityIdentityDirEnv); own != nullptr && *own != '\0')
+    return identity_folder_files(own, identity);
   const char* dir = std::getenv(kSecurityDirEnv);
   if (dir == nullptr || *dir == '\0') return std::nullopt;
   return security_files(dir, identity);
 }
 
+namespace {
+// A secured domain's configuration carries the monitor's tracing: its sink before the domain.
+const std::string& with_monitor(dds_domainid_t id, const std::string& config_xml) {
+  if (config_xml.find(kSecurityMonitorTracing) != std::string::npos) install_security_monitor(id);
+  return config_xml;
+}
+}  // namespace
+
 Domain::Domain(dds_domainid_t id, std::string config_xml)
-    : Entity(check(dds_create_domain(id, config_xml.c_str()), "dds_create_domain",
+    : Entity(check(dds_create_domain(id, with_monitor(id, config_xml).c_str()), "dds_create_domain",
                    "domain " + std::to_string(id)),
              nullptr),
       id_(id),

@@ -140,14 +140,15 @@ std::string render_compose(const Plan& plan, const ComposeOptions& opt) {
     }
     std::string vol_text = flow(vols);
     // The host folder is compose's variable (its "$" not doubled); without the material there
-    // the services refuse to start.
+    // the services refuse to start. Each container mounts only its own identity's folder
+    // (HASEL_SECURITY_IDENTITY_DIR of the plan): no container holds another identity's key.
     if (!plan.security_dir.empty()) {
       if (plan.security_dir != opt.security_mount)
         throw DeploymentError(plan.file, "security",
                               "a compose plan mounts the material at " + opt.security_mount);
       vol_text.pop_back();
-      vol_text +=
-          ", \"${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:" + opt.security_mount + ":ro\"]";
+      vol_text += ", \"${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/" + s.program + ":" +
+                  opt.security_mount + "/" + s.program + ":ro\"]";
     }
     y << "    volumes: " << vol_text << "\n";
     if (!s.devices.empty()) y << "    devices: " << flow(s.devices) << "\n";

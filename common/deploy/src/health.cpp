@@ -42,9 +42,13 @@ std::string fmt(double v) {
 
 HealthThresholds parse_health(const json& s) {
   if (!s.is_object()) throw HealthConfigError("", "expected an object, got " + s.dump());
-  static const std::set<std::string> kKeys = {
-      "max_deadline_miss_fraction", "max_watchdog_trips", "max_stale_commands",
-      "max_recorder_lost_fraction", "max_tracking_rms_m", "enforce"};
+  static const std::set<std::string> kKeys = {"max_deadline_miss_fraction",
+                                              "max_watchdog_trips",
+                                              "max_stale_commands",
+                                              "max_recorder_lost_fraction",
+                                              "max_tracking_rms_m",
+                                              "max_security_refusals",
+                                              "enforce"};
   for (const auto& [k, v] : s.items()) {
     if (!kKeys.count(k)) {
       std::string list;
@@ -60,6 +64,7 @@ HealthThresholds parse_health(const json& s) {
   t.max_recorder_lost_fraction =
       finite_number(s, "max_recorder_lost_fraction", t.max_recorder_lost_fraction, 1);
   t.max_tracking_rms_m = finite_number(s, "max_tracking_rms_m", t.max_tracking_rms_m, 1);
+  t.max_security_refusals = count(s, "max_security_refusals", t.max_security_refusals);
   if (s.contains("enforce")) {
     if (!s["enforce"].is_boolean())
       throw HealthConfigError("enforce", "expected true or false, got " + s["enforce"].dump());
@@ -109,6 +114,22 @@ void Verdict::add_summary(const std::string& instance, const json& summary,
   if (summary.contains("rejected_time") && summary["rejected_time"].is_number()) {
     add({instance + " stale commands", summary["rejected_time"].get<double>(),
          static_cast<double>(t.max_stale_commands), ""});
+  }
+  // What DDS Security refused (a secured service's "security" block, dds::SecurityMonitor):
+  // the protection held, but someone tried, and the run must not pass as if nobody had.
+  if (const auto it = summary.find("security"); it != summary.end() && it->is_object()) {
+    const json& sec = *it;
+    const double limit = static_cast<double>(t.max_security_refusals);
+    if (sec.contains("refused_participants") && sec["refused_participants"].is_number()) {
+      add({instance + " DDS Security refused participants (unauthenticated " +
+               sec.value("unauthenticated", json(0)).dump() + ", not authenticated " +
+               sec.value("not_authenticated", json(0)).dump() + "; named in its log)",
+           sec["refused_participants"].get<double>(), limit, ""});
+    }
+    if (sec.contains("refused_endpoints") && sec["refused_endpoints"].is_number()) {
+      add({instance + " DDS Security refused remote writers/readers",
+           sec["refused_endpoints"].get<double>(), limit, ""});
+    }
   }
 }
 

@@ -221,7 +221,10 @@ Plan make_plan(const Deployment& d, const std::string& root_in, const Overrides&
     vars["domain"] = std::to_string(p.domain_id);
     for (const auto& [k, v] : d.env) pp.env[k] = expand(v, vars);
     for (const auto& [k, v] : s->env) pp.env[k] = expand(v, vars);
-    if (!p.security_dir.empty()) pp.env["HASEL_SECURITY_DIR"] = p.security_dir;
+    // DDS Security: each service only its own identity's folder (dds::identity_folder_files),
+    // never the folder of every key.
+    if (!p.security_dir.empty())
+      pp.env["HASEL_SECURITY_IDENTITY_DIR"] = (fs::path(p.security_dir) / s->program).string();
     // The real-time options reach the five services (not the recorder: an observer never
     // competes with the loop for the CPU).
     static const std::set<std::string> kLoop = {"reference_generator", "sensor_acquisition",

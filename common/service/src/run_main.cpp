@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "hasel/control/config_files.hpp"
+#include "hasel/dds/security.hpp"
 #include "hasel/model/model_file.hpp"
 
 namespace hasel::service {
@@ -15,6 +16,15 @@ void print_summary(const std::string& instance, const json& j) {
 }
 
 void print_summary(const Common& c, json j) {
+  if (const dds::SecurityReport sec = dds::security_report(); sec.active) {
+    // What DDS Security refused during the run (dds::SecurityMonitor).
+    j["security"] = {{"refused_participants", sec.refused_participants()},
+                     {"unauthenticated", sec.unauthenticated},
+                     {"not_authenticated", sec.not_authenticated},
+                     {"handshake_failures", sec.handshake_failures},
+                     {"refused_endpoints", sec.refused_endpoints},
+                     {"refused", sec.refused}};
+  }
   deploy::Verdict v;
   v.add_summary(c.instance, j, c.health);
   if (v.checks().empty()) {

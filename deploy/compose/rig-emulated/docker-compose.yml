@@ -13,8 +13,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/recorder"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/recorder:/run/hasel-security/recorder:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -28,8 +28,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/reference_generator"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/reference_generator:/run/hasel-security/reference_generator:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -44,8 +44,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/sensor_acquisition"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/sensor_acquisition:/run/hasel-security/sensor_acquisition:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -60,8 +60,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/controller"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/controller:/run/hasel-security/controller:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -76,8 +76,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/amplifier_output"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/amplifier_output:/run/hasel-security/amplifier_output:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -92,8 +92,8 @@ services:
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
       HASEL_IIO_ROOT: "/dev/shm/hasel-iio-rig-emulated"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/plant_simulator"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig-emulated:/opt/hasel-rig/results/rig-emulated", "/dev/shm/hasel-iio-rig-emulated:/dev/shm/hasel-iio-rig-emulated", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/plant_simulator:/run/hasel-security/plant_simulator:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"

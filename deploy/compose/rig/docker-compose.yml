@@ -12,8 +12,8 @@ services:
     command: ["recorder", "--domain", "42", "--tag", "rig", "--partition", "rig", "-o", "results/rig/rig.db", "--status-ms", "0", "--run-config", "deploy/services/rig_iio.json", "--run-config", "deploy/deployments/rig.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/recorder"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/recorder:/run/hasel-security/recorder:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -26,8 +26,8 @@ services:
     command: ["reference_generator", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/reference_generator"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/reference_generator:/run/hasel-security/reference_generator:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -42,8 +42,8 @@ services:
     command: ["sensor_acquisition", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/sensor_acquisition"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/sensor_acquisition:/run/hasel-security/sensor_acquisition:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -57,8 +57,8 @@ services:
     command: ["controller", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/controller"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/controller:/run/hasel-security/controller:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -73,8 +73,8 @@ services:
     command: ["amplifier_output", "--config", "deploy/services/rig_iio.json", "--domain", "42", "--tag", "rig", "--partition", "rig"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/amplifier_output"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/rig:/opt/hasel-rig/results/rig", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/amplifier_output:/run/hasel-security/amplifier_output:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"

@@ -12,8 +12,8 @@ services:
     command: ["recorder", "--domain", "42", "--tag", "shadow", "--partition", "sim", "--partition", "shadow", "-o", "results/shadow/shadow.db", "--status-ms", "0", "--run-config", "deploy/services/rig_lockstep.json", "--run-config", "deploy/services/shadow.json", "--run-config", "deploy/deployments/shadow.json"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/recorder"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/recorder:/run/hasel-security/recorder:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -26,8 +26,8 @@ services:
     command: ["reference_generator", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/reference_generator"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/reference_generator:/run/hasel-security/reference_generator:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -41,8 +41,8 @@ services:
     command: ["sensor_acquisition", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/sensor_acquisition"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/sensor_acquisition:/run/hasel-security/sensor_acquisition:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -56,8 +56,8 @@ services:
     command: ["controller", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/controller"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/controller:/run/hasel-security/controller:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -71,8 +71,8 @@ services:
     command: ["amplifier_output", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/amplifier_output"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/amplifier_output:/run/hasel-security/amplifier_output:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -86,8 +86,8 @@ services:
     command: ["plant_simulator", "--config", "deploy/services/shadow.json", "--domain", "42", "--tag", "shadow", "--partition", "shadow"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/plant_simulator"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/plant_simulator:/run/hasel-security/plant_simulator:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"
@@ -101,8 +101,8 @@ services:
     command: ["plant_simulator", "--config", "deploy/services/rig_lockstep.json", "--domain", "42", "--tag", "shadow", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_SECURITY_DIR: "/run/hasel-security"
-    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}:/run/hasel-security:ro"]
+      HASEL_SECURITY_IDENTITY_DIR: "/run/hasel-security/plant_simulator"
+    volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/shadow:/opt/hasel-rig/results/shadow", "${HASEL_SECURITY_DIR:-/etc/hasel-rig/security}/plant_simulator:/run/hasel-security/plant_simulator:ro"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
     restart: "no"

@@ -32,7 +32,8 @@ struct SecurityFiles {
 
 // The files of `identity` (a service kind or "operator") in a `hasel security init` folder:
 // DIR/identity_ca.pem, DIR/permissions_ca.pem, DIR/governance.p7s, DIR/<identity>/cert.pem,
-// key.pem, permissions.p7s. Throws Error (BAD_PARAMETER) naming the first file missing.
+// key.pem, permissions.p7s. Throws Error (BAD_PARAMETER) naming the first file missing, or a
+// key (or its folder) group or others may read.
 SecurityFiles security_files(const std::string& dir, const std::string& identity);
 
 // Where the security plugins are (see SecurityFiles::plugin_dir); empty if not found.
@@ -67,7 +68,8 @@ struct LoopbackOptions {
 //   Discovery/ParticipantIndex auto                unicast discovery needs port indices
 //   Discovery/Peers/Peer 127.0.0.1                 where unicast discovery looks
 //   Discovery/MaxAutoParticipantIndex, Tag, ExternalDomainId, Tracing from `options`;
-//   Security/{Authentication, AccessControl, Cryptographic} when options.security is set.
+//   Security/{Authentication, AccessControl, Cryptographic} when options.security is set, with
+//   the security monitor's Tracing (security.hpp) unless trace_file is set.
 // Throws Error (BAD_PARAMETER) on an invalid option.
 std::string loopback_config_xml(const LoopbackOptions& options = {});
 

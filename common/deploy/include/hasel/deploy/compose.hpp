@@ -23,10 +23,11 @@ struct ComposeOptions {
   std::string dockerfile = "deploy/docker/Dockerfile";  ///< relative to the source root
   std::string cyclone_file = "cyclonedds.xml";          ///< beside the compose file
   std::string cyclone_mount = "/etc/cyclonedds/cyclonedds.xml";
-  /// Where a secured plan's `hasel security init` folder is mounted (read-only) in every
-  /// container, from the host folder ${HASEL_SECURITY_DIR} (default /etc/hasel-rig/security)
-  /// given at `docker-compose up` (HASEL_SECURITY_DIR in the containers); make
-  /// the plan with Overrides::security_dir = this.
+  /// Where a secured plan's `hasel security init` folder is in the containers: each container
+  /// mounts (read-only) only its program's identity folder ${HASEL_SECURITY_DIR}/<program>
+  /// (host folder default /etc/hasel-rig/security, given at `docker-compose up`) at
+  /// <this>/<program>, its HASEL_SECURITY_IDENTITY_DIR; make the plan with
+  /// Overrides::security_dir = this.
   std::string security_mount = "/run/hasel-security";
 };
 

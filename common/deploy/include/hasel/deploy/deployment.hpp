@@ -84,8 +84,9 @@ struct ContainerSpec {
 const std::vector<std::string>& composable_programs();
 
 /// DDS Security of a deployment ("security"): "required" for the deployments that can reach
-/// hardware (every process gets HASEL_SECURITY_DIR=DIR and runs under the identity of its
-/// kind; a plan without the material is an error),
+/// hardware (every process gets only its own identity's folder, HASEL_SECURITY_IDENTITY_DIR=
+/// DIR/<program>, and runs under the identity of its kind; a plan without the material is an
+/// error),
 /// "optional" (default) for pure simulation (on when the material is given).
 enum class SecurityMode { kOptional, kRequired };
 
@@ -171,7 +172,8 @@ struct Plan {
 /// ready_file and volumes: ${run_dir} ${deployment} ${service} ${domain} ${tag} ${partition}; "$$"
 /// is a literal "$". Standard args (unless "standard_args": false), before `args`:
 ///   --config <config> --domain <domain_id> [--tag <tag>] --partition <p>...
-/// With a security_dir every process's environment has HASEL_SECURITY_DIR=<security_dir>.
+/// With a security_dir every process's environment has HASEL_SECURITY_IDENTITY_DIR=
+/// <security_dir>/<program> (its own identity's folder, never the folder of every key).
 /// Each of the deployment's "containers" (unless Overrides::processes or only) replaces its
 /// services by one process at the place of its first service: program "hasel", args
 /// `container --services A,B,.. --for A <A's args> --for B ...`, the union of their `after`

@@ -19,6 +19,9 @@
 //                               costs rows (counted), never the run                   0.01
 //   max_tracking_rms_m          RMS tracking error where a reference exists [m]    0.0002
 //                               (Fig. 8 with IDA-PBC + IA: 0.031 mm, docs/controller.md)
+//   max_security_refusals       per secured service: the participants DDS Security refused
+//                               (unauthenticated, or not authenticated), and separately
+//                               the remote writers/readers access control refused      0
 //   enforce                     false: the verdict is printed but the run's exit status
 //                               does not depend on it                               true
 // A verdict with no check at all (no summary found, nothing recorded) fails: it judged nothing.
@@ -43,6 +46,7 @@ struct HealthThresholds {
   uint64_t max_stale_commands = 0;
   double max_recorder_lost_fraction = 0.01;
   double max_tracking_rms_m = 0.2e-3;
+  uint64_t max_security_refusals = 0;
   bool enforce = true;
 };
 

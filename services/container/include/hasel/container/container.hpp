@@ -16,7 +16,7 @@
 //
 // Not for DDS Security: Cyclone 0.10 configures security per domain instance, so the
 // components of one process cannot hold the identities of their kinds; run_container refuses
-// HASEL_SECURITY_DIR with more than one kind.
+// HASEL_SECURITY_DIR or HASEL_SECURITY_IDENTITY_DIR with more than one kind.
 #pragma once
 
 #include <iosfwd>
