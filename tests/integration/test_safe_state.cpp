@@ -25,6 +25,7 @@
 
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/process.hpp"
+#include "hasel/deploy/realtime.hpp"
 #include "hasel/service/runtime.hpp"
 #include "rig_files.hpp"
 
@@ -40,6 +41,17 @@ constexpr int64_t kPeriod = 1'000'000;  // 1 ms
 constexpr double kPlateau_m = 4e-3;
 
 using Child = deploy::ChildProcess;
+
+// HASEL_REALTIME of deploy/deployments/sim-realtime-rt.json: SCHED_FIFO 80, memory locked,
+// periodic waits by absolute clock_nanosleep, as the rig is deployed. Without it, on 2 cores
+// shared with builds (load 10-13), the loop starves whatever is stopped: one run of the
+// recorder case measured 752 amplifier watchdog trips in 30 s, at the same rate (about 25/s)
+// before, during and after the recorder's stops, the plant's own AdcFrames with gaps up to
+// 189 ms, and the stroke on the plateau only for about 2 s of the 30. Where the capabilities
+// are missing (not root, no CAP_SYS_NICE / CAP_IPC_LOCK) each service warns and runs without
+// them.
+const std::string kRealtime =
+    R"({"policy":"fifo","priority":80,"mlockall":true,"timer":"clock_nanosleep"})";
 
 // The rig: the services of deploy/services/rig_realtime.json on a ramp to 4 mm and a long hold,
 // plus the recorder; the test's participant reads the truth, the DAC, and both statuses.
@@ -75,8 +87,16 @@ class SafeRig {
       } else {
         args.insert(args.begin(), {"--config", cfg_path});
       }
-      args_[kind] = args;
-      children_[kind] = std::make_unique<Child>(exe, args, log(kind));
+      deploy::ProcessSpec spec;
+      spec.name = kind;
+      spec.exe = exe;
+      spec.args = args;
+      spec.log_file = log(kind);
+      // The five loop services under the real-time options of sim-realtime-rt (docs/rig.md,
+      // "Real time on a loaded machine"); the recorder at normal priority, as deployed.
+      if (kind != "recorder") spec.env[deploy::kRealtimeEnv] = kRealtime;
+      specs_[kind] = spec;
+      children_[kind] = std::make_unique<Child>(spec);
     }
     ref_t_ = std::make_unique<dds::Topic<msg::Reference>>(*pp_);
     ref_r_ = std::make_unique<dds::DataReader<msg::Reference>>(
@@ -86,8 +106,9 @@ class SafeRig {
   /// log(kind + "-restart").
   void restart(const std::string& kind) {
     children_.erase(kind);
-    children_[kind + "-restart"] =
-        std::make_unique<Child>(kExe.at(kind), args_.at(kind), log(kind + "-restart"));
+    deploy::ProcessSpec spec = specs_.at(kind);
+    spec.log_file = log(kind + "-restart");
+    children_[kind + "-restart"] = std::make_unique<Child>(spec);
   }
   ~SafeRig() {
     children_.clear();
@@ -136,7 +157,7 @@ class SafeRig {
   std::unique_ptr<dds::DataReader<msg::ControllerStatus>> cst_r_;
   std::unique_ptr<dds::Topic<msg::Reference>> ref_t_;
   std::unique_ptr<dds::DataReader<msg::Reference>> ref_r_;
-  std::map<std::string, std::vector<std::string>> args_;
+  std::map<std::string, deploy::ProcessSpec> specs_;
   std::map<std::string, std::unique_ptr<Child>> children_;
 };
 
@@ -239,11 +260,10 @@ void check_service(const std::string& kind, int domain, Expect expect) {
 TEST(SafeState, ControllerStopOrDeathReachesZeroVolts) {
   check_service("controller", 181, Expect::kZero);
 }
-// Measured at load average 20 on 2 cores: 10.3 ms after SIGSTOP 0.2 s (5.3 and 6.7 ms for the
-// other two): the watchdog's 3 periods plus the 2e6 V/s ramp from 5.4 kV leave no margin when the
-// amplifier itself is scheduled late. Disabled until the ramp-down is made steeper or the bound
-// is met with margin.
-TEST(SafeState, DISABLED_SensorAcquisitionStopOrDeathReachesZeroVolts) {
+// At normal priority (load average 20 on 2 cores) this measured 10.3 ms after SIGSTOP 0.2 s:
+// the watchdog's 3 periods plus the 2e6 V/s ramp from 5.4 kV leave no margin when the amplifier
+// itself is scheduled late. Under the real-time options (kRealtime) the amplifier is not.
+TEST(SafeState, SensorAcquisitionStopOrDeathReachesZeroVolts) {
   check_service("sensor_acquisition", 182, Expect::kZero);
 }
 TEST(SafeState, AmplifierOutputStopOrDeathReachesZeroVolts) {
@@ -252,17 +272,22 @@ TEST(SafeState, AmplifierOutputStopOrDeathReachesZeroVolts) {
 TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) {
   check_service("plant_simulator", 184, Expect::kZeroDac);
 }
-// Measured: HOLD is reported each time, but the stroke dipped to 3.80 mm (SIGSTOP 0.2 s) and to
-// 0 mm (SIGSTOP 2 s, SIGKILL); the recorder's SIGSTOP 2 s and SIGKILL also took the stroke to
-// 0 mm. In a later run (load 8-9 on 2 cores: SIGSTOP 0.2 s and kill -9 held 3.996-4.002 mm,
-// SIGSTOP 2 s fell to 0 mm) the recorder's database shows the cause is not the reference: the
-// sensor produced 7801 Measurements for 9016 AdcFrames (about 1.2 s missing), the controller
-// 7722 commands, the plant's adc_to_dac reached 2.1 s (the amplifier re-sending an old command
-// until its watchdog) while the stopped generator held no reader of any of those streams. Why
-// a stopped peer stalls the sensor's input is not yet known. Disabled until fixed.
+// Measured at normal priority: HOLD is reported each time, but the stroke dipped to 3.80 mm
+// (SIGSTOP 0.2 s) and to 0 mm (SIGSTOP 2 s, SIGKILL). Under the real-time options SIGSTOP 0.2 s
+// and kill -9 hold (3.998-4.000 and 3.997-4.005 mm), SIGSTOP 2 s still falls to 0.27 mm. The
+// recording of that run: through the first 1.7 s of the stop the loop is whole (250 AdcFrames,
+// Measurements and commands per 250 ms, 4.000 mm); then, still before SIGCONT, every stream of
+// the loop (the plant's AdcFrames included) stops for 20-40 ms every 100 ms, the amplifier's
+// watchdog trips at each of those gaps (4.766, 4.866, 4.966 s) and the stroke falls. The
+// stopped generator reads only Heartbeats (5 Hz); what in the other processes runs every 100
+// ms once it has stopped acknowledging (Cyclone's writer heartbeats are 100 ms apart) is not
+// yet found. Disabled until it is.
 TEST(SafeState, DISABLED_ReferenceGeneratorLossHoldsPosition) {
   check_service("reference_generator", 185, Expect::kHold);
 }
+// Under the real-time options: 3 runs held (SIGSTOP 2 s: 3.936-4.004, 3.998-4.002 and
+// 3.980-4.003 mm), the 4th fell to 0.16 mm after SIGSTOP 2 s: the same stall as the reference
+// generator's above (a peer stopped for 2 s), not yet found. Disabled until it is.
 TEST(SafeState, DISABLED_RecorderLossLeavesTheLoopAlone) {
   check_service("recorder", 186, Expect::kUnaffected);
 }
