@@ -26,8 +26,14 @@
 //      one `hasel container` process (the five services as components), N alternating runs
 //      each: cycles/s, medians and the ratio container / processes (domains +1 and +10).
 //
+//   5. (--security-cost, instead of 1-3) what DDS Security costs the real-time rig: the host
+//      with no rig, the rig of [3] open (domain + 11) and secured (domain + 9), the host with
+//      no rig again; the services' CPU standing and running, the host's, the latency
+//      (security_cost.cpp).
+//
 //   bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]
 //             [--security-compare]   also [2s]: [2] under DDS Security, the ratio secured / open
+//             [--security-cost]      only [5]: the real-time rig secured vs open, and idle
 //             [--container-runs N]   only [4]: five processes vs one container
 #include "bench_rig.hpp"
 
@@ -40,14 +46,18 @@ int main(int argc, char** argv) {
     return run_pong(std::atoi(argv[2]), argv[3], argv[4], argv[5]);
   double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
   int domain = 60, container_runs = 0;
-  bool security_compare = false;
+  bool security_compare = false, security_cost = false;
   const char* usage =
       "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60] "
-      "[--security-compare] [--container-runs N]\n";
+      "[--security-compare] [--security-cost] [--container-runs N]\n";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--security-compare") {
       security_compare = true;
+      continue;
+    }
+    if (a == "--security-cost") {
+      security_cost = true;
       continue;
     }
     if (i + 1 >= argc) {
@@ -72,9 +82,9 @@ int main(int argc, char** argv) {
   }
   // The secured run's domain id: Cyclone 0.10's access control parses ids up to 230 only.
   const int secure_domain = domain + 9;
-  if (security_compare && secure_domain > 230) {
+  if ((security_compare || security_cost) && secure_domain > 230) {
     std::fprintf(stderr,
-                 "bench_rig: --security-compare runs on domain %d (--domain + 9), above the 230 "
+                 "bench_rig: the secured rig runs on domain %d (--domain + 9), above the 230 "
                  "DDS Security allows\n",
                  secure_domain);
     return 2;
@@ -97,6 +107,7 @@ int main(int argc, char** argv) {
   if (security_compare) std::printf("  (domain %d: [2] under DDS Security)\n", secure_domain);
 
   if (container_runs > 0) return compare_container(container_runs, domain, tag, lockstep_s, dir);
+  if (security_cost) return compare_security_cost(domain, secure_domain, tag, realtime_s, dir);
 
   // 1. ddsperf
   std::printf(
@@ -186,16 +197,7 @@ int main(int argc, char** argv) {
     if (st != 0) {
       std::printf("  plant exit status %d (log %s)\n", st, rig.log("plant_simulator").c_str());
     } else {
-      // The first DacCommand computed from each AdcFrame (the amplifier's period timer also
-      // re-sends the last command, with that frame's older source time).
-      std::map<int64_t, int64_t> first_dac;
-      for (const auto& d : rig.dac) first_dac.emplace(d.source_time_ns, d.write_ns);
-      std::vector<double> lat;
-      for (const auto& a : rig.adc) {
-        auto it = first_dac.find(a.sample_time_ns);
-        if (it != first_dac.end()) lat.push_back((it->second - a.sample_time_ns) * 1e-6);
-      }
-      rt = stats_of(lat);
+      rt = sensor_to_dac_ms(rig);
       print_stats("sensor -> DAC (AdcFrame -> DacCommand write)", rt, 1, "ms");
       const json ps = summary_of(rig.log("plant_simulator"));
       if (ps.is_object())

@@ -3,6 +3,8 @@
 // records the DDS source timestamps), and the stages in pingpong.cpp and lockstep.cpp.
 #pragma once
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -12,6 +14,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -103,6 +106,46 @@ int run_pong(int domain, const std::string& tag, const std::string& profile,
 PingResult run_ping(int domain, const std::string& tag, const std::string& profile,
                     const std::string& trigger, double secs, const std::string& dir);
 
+// CPU time (user + system, s) of process `pid` so far, from /proc/<pid>/stat; 0 if gone.
+inline double process_cpu_s(pid_t pid) {
+  const std::string st = slurp("/proc/" + std::to_string(pid) + "/stat");
+  const auto close = st.rfind(')');  // the command name may hold spaces
+  if (close == std::string::npos) return 0;
+  std::istringstream in(st.substr(close + 2));
+  std::string field;
+  unsigned long long utime = 0, stime = 0;
+  // Fields 3.. after the name: state is 3, utime 14, stime 15.
+  for (int i = 3; i <= 15 && in >> field; ++i) {
+    if (i == 14) utime = std::stoull(field);
+    if (i == 15) stime = std::stoull(field);
+  }
+  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
+// The host's CPU counters (/proc/stat, all CPUs, in clock ticks): busy (not idle, not iowait)
+// and total.
+struct HostCpu {
+  double busy = 0, total = 0;
+};
+inline HostCpu host_cpu() {
+  std::istringstream in(slurp("/proc/stat"));
+  std::string cpu;
+  in >> cpu;  // "cpu": the sum over all CPUs
+  HostCpu h;
+  double v;
+  for (int i = 0; i < 8 && in >> v; ++i) {
+    h.total += v;
+    if (i != 3 && i != 4) h.busy += v;  // 3 idle, 4 iowait
+  }
+  return h;
+}
+// The busy share of the host's CPUs between two readings, in cores (busy / total x CPUs).
+inline double busy_cores(const HostCpu& a, const HostCpu& b) {
+  const double total = b.total - a.total;
+  if (total <= 0) return NAN;
+  return (b.busy - a.busy) / total * static_cast<double>(sysconf(_SC_NPROCESSORS_ONLN));
+}
+
 struct Stamped {
   int64_t sample_time_ns, source_time_ns, write_ns;
 };
@@ -159,7 +202,9 @@ class RigRun {
         spec.exe = exe;
         spec.args = args;
         spec.log_file = log(k);
-        if (!security_dir.empty()) spec.env["HASEL_SECURITY_DIR"] = security_dir;
+        // As `hasel launch` does: each service only its own identity's folder.
+        if (!security_dir.empty())
+          spec.env["HASEL_SECURITY_IDENTITY_DIR"] = (fs::path(security_dir) / k).string();
         children_[k] = std::make_unique<Child>(spec);
       }
     }
@@ -182,17 +227,31 @@ class RigRun {
 
   // Joins, records until the plant exits; returns its exit status (-1 on timeout).
   int run(double timeout_s) {
+    if (!joined()) return -1;
+    start();
+    return finish(timeout_s);
+  }
+  // The services' writers matched (30 s at most); false, and says so, when they are not.
+  bool joined() {
     const auto t = std::chrono::seconds(30);
     if (!adc_->reader.wait_for_writers(1, t) || !meas_->reader.wait_for_writers(1, t) ||
         !cmd_->reader.wait_for_writers(1, t) || !dac_->reader.wait_for_writers(1, t)) {
       std::printf("  services did not come up (logs in %s)\n", dir_.c_str());
-      return -1;
+      return false;
     }
-    hb_->set_state(hasel_SERVICE_RUNNING);
+    return true;
+  }
+  // The plant waits for this driver's RUNNING (its wait_for), then runs its duration.
+  void start() { hb_->set_state(hasel_SERVICE_RUNNING); }
+  // Records until the plant exits; its exit status (-1 on timeout). `during`, when set, is
+  // called between drains until it returns false.
+  int finish(double timeout_s, const std::function<bool()>& during = {}) {
     const int64_t end = service::monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
     int st = -1;
+    bool call = static_cast<bool>(during);
     while (service::monotonic_ns() < end) {
       drain();
+      if (call) call = during();
       if (auto s = children_[composed_ ? "container" : "plant_simulator"]->wait(0.002)) {
         st = *s;
         break;
@@ -201,6 +260,12 @@ class RigRun {
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
     drain();
     return st;
+  }
+  // CPU time (user + system, s) the service processes have used so far (those still running).
+  double services_cpu_s() const {
+    double s = 0;
+    for (const auto& [k, c] : children_) s += process_cpu_s(c->pid());
+    return s;
   }
 
   std::vector<Stamped> adc, meas, cmd, dac;
@@ -249,6 +314,13 @@ LockstepResult run_lockstep(const char* label, const std::string& dispatch, int 
                             const std::string& tag, double lockstep_s, const std::string& dir,
                             double plant_rtol = 0, const std::string& security_dir = "",
                             bool composed = false);
+/// [3] The sensor -> DAC latency of a real-time run (ms): for each AdcFrame, its first
+/// DacCommand's write time minus the frame's sample time (both CLOCK_REALTIME).
+Stats sensor_to_dac_ms(const RigRun& rig);
+/// [5] The DDS Security cost at 1 kHz: the host idle, then the real-time rig open and secured
+/// (domains `domain` + 11 and `secure_domain`), `secs` each: CPU and latency.
+int compare_security_cost(int domain, int secure_domain, const std::string& tag, double secs,
+                          const std::string& dir);
 /// [4] Five processes vs one container, `runs` alternating pairs.
 int compare_container(int runs, int domain, const std::string& tag, double lockstep_s,
                       const std::string& dir);
