@@ -281,7 +281,9 @@ TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) {
 // watchdog trips at each of those gaps (4.766, 4.866, 4.966 s) and the stroke falls. The
 // stopped generator reads only Heartbeats (5 Hz); what in the other processes runs every 100
 // ms once it has stopped acknowledging (Cyclone's writer heartbeats are 100 ms apart) is not
-// yet found. Disabled until it is.
+// yet found. Not a writer's history held for it: a run with Cyclone's whc and throttle trace
+// (CYCLONEDDS_URI; that run held) showed no throttling and every reliable keep-last writer
+// keeping one sample per instance while the generator was stopped. Disabled until found.
 TEST(SafeState, DISABLED_ReferenceGeneratorLossHoldsPosition) {
   check_service("reference_generator", 185, Expect::kHold);
 }
