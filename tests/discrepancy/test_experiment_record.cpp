@@ -6,6 +6,7 @@
 // with V read as linear between samples the baseline chi2/n is 79 instead of 5.6:
 // docs/discrepancy.md.)
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -32,11 +33,15 @@ hasel::io::Experiment fig8_record(double duration_s) {
   const auto r = hc::run_closed_loop(cfg);
   EXPECT_FALSE(r.failed) << r.error;
   // Through the file, as the CLI reads it.
-  const auto dir = std::filesystem::temp_directory_path() / "hasel_test_experiment_record";
+  // One folder per test process: ctest runs this file's tests in parallel.
+  const auto dir = std::filesystem::temp_directory_path() /
+                   ("hasel_test_experiment_record_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   const std::string path = (dir / "fig8.csv").string();
   hasel::io::write_experiment(hc::to_experiment(r, cfg), path);
-  return hasel::io::read_experiment(path);
+  auto e = hasel::io::read_experiment(path);
+  std::filesystem::remove_all(dir);
+  return e;
 }
 
 }  // namespace

@@ -126,6 +126,58 @@ TEST(GapRepair, ALongGapSplitsAtASteadyHoldAndIsRefusedWhileTheVoltageMoves) {
   EXPECT_EQ(hd::repair_gaps(without_rows(e, ramp_gap), go).segments.size(), 1u);
 }
 
+// The window, the hold before a gap, the segments' load masses and the short segments: a gap
+// outside [t_begin, t_end) is not repaired (nor refused); a gap whose voltage is the same on both
+// sides but that follows a ramp by less than steady_s is refused; the segment after a split
+// carries the load mass of its first row; a segment shorter than min_segment_rows is left out,
+// and the note says so.
+TEST(GapRepair, WindowHoldBeforeTheGapSegmentMassesAndShortSegments) {
+  auto e = clean_record(0, 10.0, 11);
+  const std::vector<double> t = e.column("t_s"), v = e.column("v_V");  // copies: e gains a column
+  std::size_t steady = 0, moving = 0, ramp_end = 0;
+  for (std::size_t k = 100; k + 100 < t.size(); ++k) {
+    if (!steady && std::abs(v[k + 60] - v[k]) < 1e-9 && std::abs(v[k]) > 1000) steady = k;
+    if (!moving && std::abs(v[k + 1] - v[k]) > 20) moving = k;
+    // The last row of a ramp, then V constant for 0.3 s.
+    if (!ramp_end && k > 0 && std::abs(v[k] - v[k - 1]) > 20 && std::abs(v[k + 60] - v[k]) < 1e-9)
+      ramp_end = k;
+  }
+  ASSERT_GT(steady, 0u);
+  ASSERT_GT(moving, 0u);
+  ASSERT_GT(ramp_end, 0u);
+  std::set<std::size_t> ramp_gap, after_ramp, hold_gap;
+  for (std::size_t j = 0; j < 40; ++j) {
+    ramp_gap.insert(moving - 36 + j);
+    after_ramp.insert(ramp_end + 1 + j);
+    hold_gap.insert(steady + 100 + j);
+  }
+  // The window ends before the gap in the ramp: nothing to repair there.
+  hd::GapOptions win;
+  win.t_end_s = t[moving - 40];
+  const auto cut = hd::repair_gaps(without_rows(e, ramp_gap), win);
+  ASSERT_EQ(cut.segments.size(), 1u);
+  EXPECT_EQ(cut.gaps_split, 0u);
+  EXPECT_DOUBLE_EQ(cut.segments[0].column("t_s").back(), t[moving - 41]);
+  // Resumed at the voltage it left, steady after it, but 0 s after a ramp: refused.
+  EXPECT_THROW(hd::repair_gaps(without_rows(e, after_ramp)), hi::DataError);
+  // Load masses: 0.2 kg, 0.35 kg from just before the long gap in the hold.
+  e.columns.push_back("load_mass_kg");
+  e.values.emplace_back(e.rows(), 0.2);
+  for (std::size_t k = steady + 90; k < e.rows(); ++k) e.values.back()[k] = 0.35;
+  const auto split = hd::repair_gaps(without_rows(e, hold_gap));
+  ASSERT_EQ(split.segments.size(), 2u);
+  EXPECT_DOUBLE_EQ(split.segments[0].meta.value("load_mass_kg", 0.0), 0.2);
+  EXPECT_DOUBLE_EQ(split.segments[1].meta.value("load_mass_kg", 0.0), 0.35);
+  // The window ends 20 rows after the gap: that segment is left out, with a note.
+  hd::GapOptions short_tail;
+  short_tail.t_end_s = t[steady + 160];
+  const auto one = hd::repair_gaps(without_rows(e, hold_gap), short_tail);
+  ASSERT_EQ(one.segments.size(), 1u);
+  EXPECT_EQ(one.segments_dropped, 1u);
+  EXPECT_EQ(one.segments[0].source, "gappy.csv");
+  EXPECT_NE(one.note.find("left out"), std::string::npos) << one.note;
+}
+
 // The effect-free records with 1.2 % of their rows lost (fit and held out) and, in the fit
 // record, a long gap in a hold: diagnosable, the filled samples masked, the segment after the
 // long gap simulated from its hold, verdict no_discrepancy, the notes in the report.

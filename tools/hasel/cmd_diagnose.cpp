@@ -66,6 +66,9 @@ void run_diagnose(const DiagnoseArgs& a) {
     // Rows lost by the recorder: short gaps filled (and masked), long ones split (gaps.hpp).
     discrepancy::GapOptions go;
     go.max_fill_rows = a.max_gap_rows;
+    go.t_begin_s = po.t_begin_s;
+    go.t_end_s = po.t_end_s;
+    go.min_segment_rows = po.min_samples;
     const auto rep = discrepancy::repair_gaps(raw, go);
     if (!rep.note.empty()) {
       data_notes.push_back(rep.note);
@@ -75,6 +78,12 @@ void run_diagnose(const DiagnoseArgs& a) {
       const auto& seg = rep.segments[s];
       into.push_back(identify::prepare_experiment(seg, po));
       const auto& e = into.back();
+      // A held input is the record's own sampling: block means of it are no held input.
+      if (input_hold && e.decimation > 1)
+        throw identify::DataError(
+            path + ": v_between_samples \"hold\" (" + io::meta_path_for(path) +
+            ") is read at the record's own rate, which --rate would block-average: leave --rate "
+            "at 0 (native)");
       const auto ev = discrepancy::load_events(seg);
       if (!ev.empty()) loads[e.source] = ev;
       if (!rep.filled[s].empty()) gaps[e.source] = rep.filled[s];

@@ -4,17 +4,54 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <nlohmann/json.hpp>
+#include <string>
 
 #include "hasel/identify/experiment_data.hpp"
 
 namespace hasel::discrepancy {
 namespace {
 
-double median(std::vector<double> x) {
-  if (x.empty()) return 0.0;
-  const auto mid = x.begin() + static_cast<long>(x.size() / 2);
-  std::nth_element(x.begin(), mid, x.end());
-  return *mid;
+using identify::median;
+using identify::same_interval;
+
+/// The rows of `e` with t_s in [t_begin, t_end) (all when t_end <= t_begin); `first`: the
+/// index of the first kept row in `e`.
+io::Experiment window(const io::Experiment& e, double t_begin, double t_end, std::size_t& first) {
+  first = 0;
+  if (!(t_end > t_begin) || !e.has("t_s")) return e;
+  const auto& t = e.column("t_s");
+  std::size_t b = 0, en = t.size();
+  while (b < en && t[b] < t_begin) ++b;
+  std::size_t k = b;
+  while (k < en && t[k] < t_end) ++k;
+  en = k;
+  first = b;
+  io::Experiment out = e;
+  for (auto& c : out.values)
+    c.assign(c.begin() + static_cast<std::ptrdiff_t>(b),
+             c.begin() + static_cast<std::ptrdiff_t>(en));
+  return out;
+}
+
+/// The segment's sidecar: the load mass at its first row (time t0, row k of e) and only the
+/// load changes after it.
+void segment_load(const io::Experiment& e, std::size_t k, double t0, nlohmann::json& meta) {
+  if (e.has("load_mass_kg")) {
+    const double m = e.column("load_mass_kg")[k];
+    if (std::isfinite(m)) meta["load_mass_kg"] = m;
+    return;
+  }
+  if (!meta.contains("load_changes") || !meta["load_changes"].is_array()) return;
+  nlohmann::json later = nlohmann::json::array();
+  for (const auto& l : meta["load_changes"]) {
+    if (l.contains("t_s") && l["t_s"].is_number() && l["t_s"].get<double>() <= t0) {
+      if (l.contains("load_mass_kg")) meta["load_mass_kg"] = l["load_mass_kg"];
+    } else {
+      later.push_back(l);
+    }
+  }
+  meta["load_changes"] = later;
 }
 
 std::string row_text(std::size_t k) {
@@ -23,8 +60,10 @@ std::string row_text(std::size_t k) {
 
 }  // namespace
 
-GapRepair repair_gaps(const io::Experiment& e, const GapOptions& opt) {
-  const std::string src = e.source.empty() ? std::string("(experiment)") : e.source;
+GapRepair repair_gaps(const io::Experiment& record, const GapOptions& opt) {
+  const std::string src = record.source.empty() ? std::string("(experiment)") : record.source;
+  std::size_t row0 = 0;  // the window's first row in the record (for the messages' row numbers)
+  const io::Experiment e = window(record, opt.t_begin_s, opt.t_end_s, row0);
   GapRepair out;
   if (!e.has("t_s") || !e.has("v_V") || e.rows() < 3) {
     out.segments.push_back(e);
@@ -45,10 +84,11 @@ GapRepair repair_gaps(const io::Experiment& e, const GapOptions& opt) {
   const auto load_col = std::find(e.columns.begin(), e.columns.end(), "load_mass_kg");
   const std::size_t hold_col = static_cast<std::size_t>(load_col - e.columns.begin());
 
-  auto start_segment = [&] {
+  auto start_segment = [&](std::size_t k) {
     io::Experiment s;
     s.columns = e.columns;
     s.meta = e.meta;
+    segment_load(e, k, t[k], s.meta);
     s.values.assign(e.columns.size(), {});
     out.segments.push_back(std::move(s));
     out.filled.emplace_back();
@@ -57,17 +97,17 @@ GapRepair repair_gaps(const io::Experiment& e, const GapOptions& opt) {
     auto& s = out.segments.back();
     for (std::size_t c = 0; c < e.columns.size(); ++c) s.values[c].push_back(e.values[c][k]);
   };
-  start_segment();
+  start_segment(0);
   push_row(0);
   for (std::size_t k = 1; k < n; ++k) {
     const double d = t[k] - t[k - 1];
-    if (!(dt > 0) || !std::isfinite(d) || std::abs(d - dt) <= 0.01 * dt + 1e-12) {
+    if (!(dt > 0) || !std::isfinite(d) || same_interval(d, dt)) {
       push_row(k);
       continue;
     }
     const double m = d / dt;
     const long whole = std::lround(m);
-    if (whole < 2 || std::abs(d - static_cast<double>(whole) * dt) > 0.01 * dt + 1e-12) {
+    if (whole < 2 || !same_interval(d, static_cast<double>(whole) * dt)) {
       push_row(k);  // not a lost-rows gap: prepare_experiment refuses it with the row
       continue;
     }
@@ -87,28 +127,54 @@ GapRepair repair_gaps(const io::Experiment& e, const GapOptions& opt) {
       push_row(k);
       continue;
     }
-    // A long gap: a new segment, which must start in a steady hold: V the same on both sides of
-    // the gap (the record resumes in the hold it left, the actuator settled in it) and steady
-    // for steady_s after it.
-    std::size_t j = k;
+    // A long gap: a new segment, which must start in a steady hold: V steady for steady_s
+    // before the gap (the actuator settled in it), the same after it (the record resumes the
+    // hold it left) and steady for steady_s after it.
     const double tol = opt.steady_fraction * vmax;
     bool steady = std::abs(v[k] - v[k - 1]) <= tol;
+    std::size_t j = k;
     while (j < n && t[j] - t[k] <= opt.steady_s) {
       if (std::isfinite(v[j]) && std::abs(v[j] - v[k]) > tol) steady = false;
       ++j;
     }
-    if (!steady || t[std::min(j, n - 1)] - t[k] < opt.steady_s) {
+    steady = steady && t[std::min(j, n - 1)] - t[k] >= opt.steady_s;
+    std::size_t i = k - 1;
+    while (i > 0 && t[k - 1] - t[i] < opt.steady_s) {
+      --i;
+      if (std::isfinite(v[i]) && std::abs(v[i] - v[k - 1]) > tol) steady = false;
+    }
+    steady = steady && t[k - 1] - t[i] >= opt.steady_s;
+    if (!steady) {
       char b[300];
       std::snprintf(b, sizeof b,
                     "a gap of %.4g s (%ld rows missing, more than --max-gap %d) before %s, where "
                     "the voltage is not in a steady hold: the record cannot be resumed from "
                     "there; cut it with --t-begin / --t-end or raise --max-gap",
-                    d, missing, opt.max_fill_rows, row_text(k).c_str());
+                    d, missing, opt.max_fill_rows, row_text(row0 + k).c_str());
       throw identify::DataError(src + ": " + b);
     }
     ++out.gaps_split;
-    start_segment();
+    start_segment(k);
     push_row(k);
+  }
+  // Segments too short to diagnose go (the longest stays: prepare_experiment then names its
+  // size), with a note.
+  std::string dropped;
+  if (out.segments.size() > 1) {
+    std::size_t longest = 0;
+    for (std::size_t s = 1; s < out.segments.size(); ++s)
+      if (out.segments[s].rows() > out.segments[longest].rows()) longest = s;
+    for (std::size_t s = out.segments.size(); s-- > 0;) {
+      if (s == longest || out.segments[s].rows() >= opt.min_segment_rows) continue;
+      const auto& ts = out.segments[s].column("t_s");
+      char b[160];
+      std::snprintf(b, sizeof b, "%s%.6g-%.6g s (%zu rows)", dropped.empty() ? "" : ", ",
+                    ts.front(), ts.back(), out.segments[s].rows());
+      dropped = b + dropped;
+      out.segments.erase(out.segments.begin() + static_cast<std::ptrdiff_t>(s));
+      out.filled.erase(out.filled.begin() + static_cast<std::ptrdiff_t>(s));
+      ++out.segments_dropped;
+    }
   }
   if (out.segments.size() == 1) {
     out.segments[0].source = src;
@@ -139,6 +205,10 @@ GapRepair repair_gaps(const io::Experiment& e, const GapOptions& opt) {
                   out.note.empty() ? "" : "; ", out.gaps_split, opt.max_fill_rows,
                   out.note.empty() ? src.c_str() : "it", out.segments.size());
     out.note += b;
+  }
+  if (out.segments_dropped) {
+    out.note += (out.note.empty() ? src + ": " : std::string("; ")) + "segments shorter than " +
+                std::to_string(opt.min_segment_rows) + " rows left out: " + dropped;
   }
   return out;
 }

@@ -8,12 +8,7 @@
 namespace hasel::discrepancy::stages {
 namespace {
 
-double median(std::vector<double> x) {
-  if (x.empty()) return 0.0;
-  const auto mid = x.begin() + static_cast<long>(x.size() / 2);
-  std::nth_element(x.begin(), mid, x.end());
-  return *mid;
-}
+using identify::median;
 
 std::vector<FreeP> nominal_free_params(const model::ModelFile& nominal,
                                        const DiagnoseOptions& opt) {
@@ -130,13 +125,20 @@ Baseline load(const model::ModelFile& nominal, const std::vector<identify::Prepa
       // masked when its window (q: the block mean around t_k; i: the mean over
       // (t_{k-1}, t_k]) overlaps a filled interval.
       const auto g = opt.filled_gaps.find(e.source);
-      if (g != opt.filled_gaps.end())
-        for (std::size_t j = 0; j < r.size(); ++j)
-          for (const auto& [a, b] : g->second)
-            if (r.t[j] + r.dt_s > a && r.t[j] - r.dt_s < b) {
+      if (g != opt.filled_gaps.end()) {
+        // One sweep: the samples (ascending t) against the intervals sorted by their start.
+        auto gaps = g->second;
+        std::sort(gaps.begin(), gaps.end());
+        std::size_t first = 0;  // the first interval that can still overlap a later sample
+        for (std::size_t j = 0; j < r.size(); ++j) {
+          while (first < gaps.size() && gaps[first].second <= r.t[j] - r.dt_s) ++first;
+          for (std::size_t m = first; m < gaps.size() && gaps[m].first < r.t[j] + r.dt_s; ++m)
+            if (r.t[j] - r.dt_s < gaps[m].second) {
               r.q_valid[j] = 0;
               r.i_valid[j] = 0;
             }
+        }
+      }
       const double dq = quantum(e.q, &e.q_valid), di = quantum(i, nullptr);
       const double f = std::max(1, r.factor);
       r.sigma_q = std::max(r.sigma_q, dq / std::sqrt(12.0 * f));

@@ -19,6 +19,8 @@ std::string num(double x) {
   return s.str();
 }
 
+}  // namespace
+
 double median(std::vector<double> x) {
   if (x.empty()) return 0.0;
   const auto mid = x.begin() + static_cast<std::ptrdiff_t>(x.size() / 2);
@@ -26,7 +28,7 @@ double median(std::vector<double> x) {
   return *mid;
 }
 
-}  // namespace
+bool same_interval(double d, double dt) { return std::abs(d - dt) <= 0.01 * dt + 1e-12; }
 
 std::vector<double> savgol_coefficients(int half, int order, int deriv) {
   const int n = 2 * half + 1;
@@ -110,7 +112,7 @@ PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOpti
   if (!(dt0 > 0)) fail(src, "time column t_s does not increase");
   for (std::size_t k = b + 1; k < en; ++k) {
     const double d = t0[k] - t0[k - 1];
-    if (!(std::abs(d - dt0) <= 0.01 * dt0 + 1e-12))
+    if (!same_interval(d, dt0))
       fail(src, "unequal sampling: interval before data row " + std::to_string(k + 1) + " is " +
                     num(d) + " s, the median interval is " + num(dt0) +
                     " s (identification needs a uniform sample rate)");

@@ -3,15 +3,21 @@
 // A gap is an interval between two consecutive rows of m times the record's median interval
 // dt (m an integer >= 2, within 1 % of dt, as the uniform-sampling check allows): m - 1 rows
 // are missing. Up to `max_fill_rows` missing rows are filled by linear interpolation of every
-// column (the load_mass_kg column holds its previous value): that is what the models assume
-// for V between samples anyway. The filled interval is returned so that the diagnosis masks
-// the stroke and current samples it touches (their values are not data). A longer gap splits
+// column (the load_mass_kg column holds its previous value). The filled values are a guess,
+// not data (for a record whose V is held between samples, "v_between_samples": "hold", the
+// commands of the lost rows are unknown too): the filled interval is returned so that the diagnosis
+// masks the stroke and current samples it touches (their values are not data). A longer gap splits
 // the record into evenly sampled segments; each is diagnosed as its own record, simulated from
 // the static equilibrium at its first voltage, which is only its state when it resumes the
-// hold the gap interrupted (V on both sides of the gap, and over `steady_s` after it, within
-// `steady_fraction` of the record's largest |V|): a segment that starts while V moves, or at
-// another voltage than before the gap, is refused with the row (cut the record with --t-begin /
-// --t-end or raise --max-gap). An interval that is not a whole multiple of dt is refused as
+// hold the gap interrupted (V steady over `steady_s` before the gap and over `steady_s` after
+// it, at the same voltage, within `steady_fraction` of the record's largest |V|): a segment
+// that starts while V moves, or at another voltage than before the gap, is refused with the
+// row (cut the record with --t-begin / --t-end or raise --max-gap). Each segment's load mass
+// is the record's at its first row (the load_mass_kg column, or the sidecar's load_mass_kg and
+// load_changes; the changes before the segment are dropped from its sidecar). Only the window
+// [t_begin_s, t_end_s) is repaired (as prepare_experiment cuts it; t_end_s <= t_begin_s: the
+// whole record); a segment with fewer than `min_segment_rows` rows is dropped, with a note.
+// An interval that is not a whole multiple of dt is refused as
 // before (prepare_experiment: "unequal sampling").
 #pragma once
 
@@ -27,6 +33,8 @@ struct GapOptions {
   int max_fill_rows = 10;         ///< longest run of missing rows filled by interpolation
   double steady_s = 0.05;         ///< a segment after a long gap must start steady this long
   double steady_fraction = 0.01;  ///< of the record's largest |V|
+  double t_begin_s = 0.0, t_end_s = 0.0;  ///< the window (PrepareOptions' t_begin_s, t_end_s)
+  std::size_t min_segment_rows = 50;      ///< shorter segments are dropped (PrepareOptions)
 };
 
 struct GapRepair {
@@ -34,7 +42,7 @@ struct GapRepair {
       segments;  ///< one, or one per long gap + 1 (source "<file> [t0-t1 s]")
   /// Per segment: the filled intervals (t of the row before, t of the row after) [s].
   std::vector<std::vector<std::pair<double, double>>> filled;
-  std::size_t gaps_filled = 0, rows_filled = 0, gaps_split = 0;
+  std::size_t gaps_filled = 0, rows_filled = 0, gaps_split = 0, segments_dropped = 0;
   double median_dt_s = 0;
   std::string note;  ///< what was done, for the report (empty: the record had no gap)
 };

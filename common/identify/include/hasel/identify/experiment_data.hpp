@@ -100,6 +100,12 @@ struct PreparedExperiment {
 
 /// Validates and prepares one record. Throws DataError naming `e.source`.
 PreparedExperiment prepare_experiment(const io::Experiment& e, const PrepareOptions& opt = {});
+
+/// The median (the upper one of an even count; 0 for none).
+double median(std::vector<double> x);
+/// Whether an interval d between two rows is the record's interval dt, within the 1 % that
+/// prepare_experiment allows (uniform sampling).
+bool same_interval(double d, double dt);
 /// Reads the CSV (and sidecar) and prepares it.
 PreparedExperiment load_experiment(const std::string& path, const PrepareOptions& opt = {});
 
