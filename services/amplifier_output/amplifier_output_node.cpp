@@ -13,6 +13,10 @@ void AmplifierOutputNode::activate(int64_t now_ns) {
   last_cmd_rx_ns_ = now_ns;  // the watchdog counts from activation
 }
 
+namespace {
+constexpr const char* kNoCommandYet = "active: no command yet";
+}  // namespace
+
 void AmplifierOutputNode::deactivate() { active_ = false; }
 
 bool AmplifierOutputNode::reject(uint64_t& counter, const char* why) {
@@ -94,7 +98,7 @@ AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
     // Active, armed by the first accepted command: until then the target is 0 V, so there is
     // no output to take down, and waiting for the controller's first command is no trip.
     state_ = hasel_AMPLIFIER_ACTIVE;
-    reason_ = "active: no command yet";
+    reason_ = kNoCommandYet;
     out_V_ = 0.0;
   } else if (static_cast<__int128>(now_ns) - last_cmd_rx_ns_ >
              static_cast<__int128>(cfg_.watchdog_periods) * cfg_.period_ns) {
@@ -106,7 +110,9 @@ AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
     pinned_ = 0;  // the writer fell silent: its successor may take over
     toward(0.0, cfg_.ramp_down_V_per_s);
   } else {
-    if (reason_ != "active") reason_ = "active";
+    // "active" on entering the state (or on the first command): a rejection's reason stays in
+    // the status until then, so a reader of AmplifierStatus sees why a command was refused.
+    if (state_ != hasel_AMPLIFIER_ACTIVE || reason_ == kNoCommandYet) reason_ = "active";
     state_ = hasel_AMPLIFIER_ACTIVE;
     toward(target_V_, cfg_.slew_V_per_s);
   }

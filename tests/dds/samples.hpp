@@ -247,12 +247,4 @@ T make_sample(uint32_t k) {
   return make(static_cast<T*>(nullptr), k);
 }
 
-template <typename T>
-std::size_t topic_index() {
-  for (std::size_t i = 0; i < std::size(kAllTopics); ++i) {
-    if (kAllTopics[i].name == TopicTraits<T>::name) return i;
-  }
-  return 0;
-}
-
 }  // namespace hasel::dds::test

@@ -143,13 +143,14 @@ TEST(RunHealth, TrackingJudgesOnlyTheRowsWithACommand) {
   EXPECT_TRUE(std::isfinite(rms)) << v.to_json().dump();
   // Rows 100..2000: the 1 mm error over 0.5..1.0 s, 501 of 1901 rows: sqrt(501/1901) mm.
   EXPECT_NEAR(rms, 1e-3 * std::sqrt(501.0 / 1901.0), 1e-6) << v.to_json().dump();
-  // rows_with_command: the rows with both.
+  // rows_with_command: from the first row with both; a later gap in either is kept.
   io::Experiment e;
   e.columns = {"t_s", "v_cmd_V", "q_ref_m"};
-  e.values = {{0, 1, 2, 3}, {NAN, 1, 2, 3}, {0, NAN, 2, 3}};
+  e.values = {{0, 1, 2, 3, 4}, {NAN, 1, 2, NAN, 4}, {0, NAN, 2, 3, 4}};
   const io::Experiment r = rows_with_command(e);
-  ASSERT_EQ(r.rows(), 2u);
-  EXPECT_EQ(r.column("t_s"), (std::vector<double>{2, 3}));
+  ASSERT_EQ(r.rows(), 3u);
+  EXPECT_EQ(r.column("t_s"), (std::vector<double>{2, 3, 4}));
+  EXPECT_TRUE(std::isnan(r.column("v_cmd_V")[1]));
 }
 
 TEST(RunHealth, ARunWithAReferenceButNoReferenceRowsFails) {

@@ -538,6 +538,36 @@ TEST(DdsSecurity, RoguesDoNotAffectTheSecuredRig) {
   fs::remove_all(dir);
 }
 
+// `hasel rig` under DDS Security (HASEL_SECURITY_DIR=DIR in its environment): every process
+// it starts gets only its own identity's folder, so the services and the recorder run secured
+// (each summary carries what DDS Security refused: nothing here) and the loop is recorded.
+TEST(DdsSecurity, HaselRigGivesEachProcessOnlyItsOwnIdentity) {
+  const fs::path dir = make_material("hasel_rig");
+  // Without DIR's own copy of the permissions CA a process given all of DIR cannot start
+  // secured (security_files: missing file); one given its identity's folder (which holds a copy)
+  // can: the run passes only if every process got its own folder.
+  fs::remove(dir / "permissions_ca.pem");
+  const fs::path out = fs::temp_directory_path() / ("hasel_secrig_cli_" + std::to_string(getpid()));
+  fs::remove_all(out);
+  const std::string log = out.string() + ".log";
+  const std::string cmd = "HASEL_SECURITY_DIR=" + dir.string() + " " + kCli +
+                          " rig --duration 0.3 --domain 46 --tag sec-cli-" +
+                          std::to_string(getpid()) + " --run-dir " + out.string() +
+                          " --no-plot --timeout 120 > " + log + " 2>&1";
+  EXPECT_EQ(run(cmd), 0) << deploy::read_file(log);
+  for (const auto& kind : rig_test::kLoopServices) {
+    const std::string l = deploy::read_file((out / "logs" / (kind + ".log")).string());
+    EXPECT_NE(l.find("\"refused_participants\":0"), std::string::npos)
+        << kind << " did not run secured\n"
+        << l.substr(0, 3000);
+  }
+  EXPECT_NE(deploy::read_file(log).find("rows of actuator"), std::string::npos)
+      << deploy::read_file(log);
+  fs::remove_all(out);
+  fs::remove(log);
+  fs::remove_all(dir);
+}
+
 // The open rig, the same attacks from an unauthenticated participant: its writers are matched.
 // First VoltageCommand alone: the amplifier's own check (the pinned controller writer) rejects
 // and counts them (rejected_writer) and the output is judged as in the secured rig. Then all

@@ -3,9 +3,11 @@
 
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "amplifier_output_node.hpp"
 #include "controller_node.hpp"
+#include "hasel/dds/strings.hpp"
 #include "plant_simulator_node.hpp"
 #include "reference_generator_node.hpp"
 #include "sensor_acquisition_node.hpp"
@@ -478,6 +480,9 @@ TEST(AmplifierOutputNode, OnlyThePinnedAuthorisedWriterCommands) {
   const auto st = a.step(t).status;
   EXPECT_EQ(st.rejected_writer, 6u);
   EXPECT_EQ(st.rejected_commands, 6u);
+  // The status names the last rejection while the output stays active (not overwritten by
+  // "active" at the next step).
+  EXPECT_EQ(std::string(dds::get_string(st.reason)), "rejected command from a second writer");
   // The controller dies: the watchdog trips and releases the pin.
   for (int k = 6; k <= 6 + cfg.watchdog_periods + 1; ++k) a.step(t = k * kT);
   EXPECT_EQ(a.state(), hasel_AMPLIFIER_WATCHDOG);

@@ -132,11 +132,11 @@ struct Dashboard::Impl {
     if (!lock.owns_lock()) return;
     const int64_t now = mono_ns();
     if (now - last_drain_ns.load() < std::chrono::nanoseconds(fresh).count()) return;
+    last_drain_ns = now;  // stamped at the start: the next wake-up's test measures from here
     tap.poll([this](const observe::TapSample& s) {
       state.on_sample(s.topic, s.data, s.publication_handle, mono_ns());
     });
     state.end_drain(mono_ns());
-    last_drain_ns = mono_ns();
   }
 
   void read_recorder_losses() {
@@ -184,7 +184,7 @@ void Dashboard::run(const std::atomic<bool>& stop) {
   auto next_poll = Clock::now();
   auto next_losses = Clock::now();
   while (!stop.load()) {
-    d.drain(poll);
+    d.drain(poll / 2);  // half: a wake-up a little early after a late one still drains
     const auto now = Clock::now();
     if (now >= next_losses) {
       d.read_recorder_losses();

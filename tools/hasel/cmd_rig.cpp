@@ -53,6 +53,7 @@
 
 #include "commands.hpp"
 #include "hasel/dds/domain_participant.hpp"
+#include "hasel/dds/security.hpp"
 #include "hasel/deploy/data_dir.hpp"
 #include "hasel/deploy/health.hpp"
 #include "hasel/deploy/process.hpp"
@@ -197,9 +198,25 @@ void run_rig(const RigArgs& a) {
                              sensor_dev + "' / amplifier_output '" + amp_dev +
                              "': without a plant the devices must be real (device iio)");
   const bool hardware = !has_plant;
+  // DDS Security: each process gets only its own identity's folder, DIR/<program> (the
+  // dashboard DIR/observer), as `hasel launch` does, not every key through this environment.
+  std::string security_dir;
+  if (const char* sec = std::getenv(dds::kSecurityDirEnv); sec != nullptr && *sec != '\0') {
+    security_dir = fs::absolute(sec).lexically_normal().string();
+    if (!fs::exists(fs::path(security_dir) / "governance.p7s"))
+      throw std::runtime_error(std::string(dds::kSecurityDirEnv) + "=" + sec +
+                               ": no governance.p7s there (`hasel security init " + sec +
+                               "` creates the material)");
+    unsetenv(dds::kSecurityDirEnv);
+  }
+  const auto identity_env = [&](const std::string& identity) {
+    std::map<std::string, std::string> env;
+    if (!security_dir.empty())
+      env[dds::kSecurityIdentityDirEnv] = (fs::path(security_dir) / identity).string();
+    return env;
+  };
   if (hardware) {
-    const char* sec = std::getenv("HASEL_SECURITY_DIR");
-    if (sec == nullptr || *sec == '\0')
+    if (security_dir.empty())
       std::printf(
           "rig: warning: %s drives real devices without DDS Security (HASEL_SECURITY_DIR is "
           "not set): any participant on the domain could command the amplifier; `hasel "
@@ -348,7 +365,7 @@ void run_rig(const RigArgs& a) {
                          std::vector<std::string>{"-o", db, "--domain", std::to_string(a.domain),
                                                   "--tag", tag, "--partition", partition,
                                                   "--run-config", cfg_path, "--status-ms", "0"},
-                         log_of("recorder"));
+                         log_of("recorder"), identity_env("recorder"));
   while (!fs::exists(db)) {
     if (auto st = ch["recorder"]->wait(0.02))
       fail("recorder exited with status " + std::to_string(*st) + " before it started recording",
@@ -358,18 +375,15 @@ void run_rig(const RigArgs& a) {
   }
   std::unique_ptr<Child> dashboard;
   if (a.dashboard) {
-    dashboard = start_dashboard_child({"rig",
-                                       a.domain,
-                                       tag,
-                                       cfg.value("partition", "sim"),
-                                       db,
-                                       log_of("dashboard"),
-                                       a.dashboard_port,
-                                       {}});
+    dashboard =
+        start_dashboard_child({"rig", a.domain, tag, cfg.value("partition", "sim"), db,
+                               log_of("dashboard"), a.dashboard_port, identity_env("observer")});
   }
   for (const auto& k : kinds) {
     if (k == "recorder") continue;
-    ch[k] = spawn(k, exe[k], common, log_of(k), child_env);
+    auto env = child_env;
+    for (const auto& [key, value] : identity_env(k)) env[key] = value;
+    ch[k] = spawn(k, exe[k], common, log_of(k), env);
   }
 
   // Wait for the plant (or the duration, on hardware); any failure stops everything.

@@ -46,12 +46,14 @@ std::vector<deploy::TopicLoss> topic_losses(const std::vector<recording::StreamS
 io::Experiment rows_with_command(const io::Experiment& e) {
   const std::vector<double>* v = e.has("v_cmd_V") ? &e.column("v_cmd_V") : nullptr;
   const std::vector<double>* qr = e.has("q_ref_m") ? &e.column("q_ref_m") : nullptr;
+  // Only the head goes: from the first row with both on, every row is judged (a non-finite
+  // command or reference later in the run is kept, and fails the check).
+  std::size_t first = 0;
+  while (first < e.rows() &&
+         ((v && !std::isfinite((*v)[first])) || (qr && !std::isfinite((*qr)[first]))))
+    ++first;
   io::Experiment out = e;
-  for (auto& c : out.values) c.clear();
-  for (std::size_t i = 0; i < e.rows(); ++i) {
-    if ((v && !std::isfinite((*v)[i])) || (qr && !std::isfinite((*qr)[i]))) continue;
-    for (std::size_t c = 0; c < e.values.size(); ++c) out.values[c].push_back(e.values[c][i]);
-  }
+  for (auto& c : out.values) c.erase(c.begin(), c.begin() + static_cast<std::ptrdiff_t>(first));
   return out;
 }
 

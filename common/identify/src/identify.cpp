@@ -49,7 +49,7 @@ T force_residual(const model::HaselModelT<T>& mdl, const model::StrokeTerms<T>& 
     const double Q = e.Q_int[k];
     dHc_dq = -T(Q * Q) * s.dC_dq / (T(2) * s.C * s.C);  // eq. (13)
   }
-  const T m = mdl.mass();
+  const T& m = mdl.mass();
   const T F_m = s.dHs_dq + s.b * T(e.qdot[k]);
   const T F_e = -m * T(e.qddot[k]) - dHc_dq - m * mdl.params().g_m_per_s2;
   return F_m - F_e;

@@ -15,20 +15,12 @@ using nlohmann::json;
 
 namespace {
 
-template <typename T>
-constexpr std::size_t index_of() {
-  for (std::size_t i = 0; i < std::size(dds::kAllTopics); ++i) {
-    if (dds::kAllTopics[i].name == dds::TopicTraits<T>::name) return i;
-  }
-  return std::size(dds::kAllTopics);
-}
-
-constexpr std::size_t kMeasurement = index_of<msg::Measurement>();
-constexpr std::size_t kReference = index_of<msg::Reference>();
-constexpr std::size_t kVoltageCommand = index_of<msg::VoltageCommand>();
-constexpr std::size_t kControllerStatus = index_of<msg::ControllerStatus>();
-constexpr std::size_t kAmplifierStatus = index_of<msg::AmplifierStatus>();
-constexpr std::size_t kHeartbeat = index_of<msg::Heartbeat>();
+constexpr std::size_t kMeasurement = dds::topic_index<msg::Measurement>();
+constexpr std::size_t kReference = dds::topic_index<msg::Reference>();
+constexpr std::size_t kVoltageCommand = dds::topic_index<msg::VoltageCommand>();
+constexpr std::size_t kControllerStatus = dds::topic_index<msg::ControllerStatus>();
+constexpr std::size_t kAmplifierStatus = dds::topic_index<msg::AmplifierStatus>();
+constexpr std::size_t kHeartbeat = dds::topic_index<msg::Heartbeat>();
 
 template <typename T>
 T as(const std::vector<unsigned char>& bytes) {
@@ -142,8 +134,10 @@ void LiveState::on_sample(std::size_t topic, const void* sample, int64_t writer,
 
 void LiveState::end_drain(int64_t wall_ns) {
   std::lock_guard<std::mutex> lock(mutex_);
-  for (auto& [id, a] : actuators_)
+  for (auto& entry : actuators_) {
+    auto& a = entry.second;  // not a structured binding: C++17 lambdas cannot capture those
     a.join.end_drain([&](const msg::ObservedPoint& p) { add_point(a, p); }, wall_ns);
+  }
 }
 
 void LiveState::set_recorder_losses(const std::vector<recording::StreamStats>& streams,

@@ -18,14 +18,6 @@ constexpr std::size_t kRecentRefs = 2048;
 constexpr std::size_t kPoints = hasel_OBSERVATION_POINTS;
 
 template <typename T>
-constexpr std::size_t index_of() {
-  for (std::size_t i = 0; i < std::size(dds::kAllTopics); ++i) {
-    if (dds::kAllTopics[i].name == dds::TopicTraits<T>::name) return i;
-  }
-  return std::size(dds::kAllTopics);
-}
-
-template <typename T>
 T copy_of(const void* sample) {
   T v;
   std::memcpy(&v, sample, sizeof v);
@@ -113,11 +105,11 @@ ObservationBuilder::ObservationBuilder(ObservationConfig config) : config_(confi
 }
 
 bool ObservationBuilder::on_sample(std::size_t topic, const void* sample) {
-  static constexpr std::size_t kRef = index_of<msg::Reference>();
-  static constexpr std::size_t kMeas = index_of<msg::Measurement>();
-  static constexpr std::size_t kCmd = index_of<msg::VoltageCommand>();
-  static constexpr std::size_t kCtl = index_of<msg::ControllerStatus>();
-  static constexpr std::size_t kAmp = index_of<msg::AmplifierStatus>();
+  static constexpr std::size_t kRef = dds::topic_index<msg::Reference>();
+  static constexpr std::size_t kMeas = dds::topic_index<msg::Measurement>();
+  static constexpr std::size_t kCmd = dds::topic_index<msg::VoltageCommand>();
+  static constexpr std::size_t kCtl = dds::topic_index<msg::ControllerStatus>();
+  static constexpr std::size_t kAmp = dds::topic_index<msg::AmplifierStatus>();
   if (topic != kRef && topic != kMeas && topic != kCmd && topic != kCtl && topic != kAmp)
     return false;
   // Every per-actuator rig type has `uint32 actuator_id` after the three header fields.

@@ -51,14 +51,6 @@ json row_json(const recording::TopicSchema& schema, const recording::Row& row) {
 
 namespace {
 
-template <typename T>
-constexpr std::size_t index_of() {
-  for (std::size_t i = 0; i < std::size(dds::kAllTopics); ++i) {
-    if (dds::kAllTopics[i].name == dds::TopicTraits<T>::name) return i;
-  }
-  return std::size(dds::kAllTopics);
-}
-
 json observation_json(const msg::Observation& o) {
   json out = {{"seq", o.seq},
               {"sample_time_ns", o.sample_time_ns},
@@ -82,13 +74,13 @@ json observation_json(const msg::Observation& o) {
   const auto add = [&](uint32_t bit, const char* key, std::size_t topic, const void* s) {
     if (o.present & bit) out[key] = sample_json(topic, s);
   };
-  add(hasel_OBS_REFERENCE, "reference", index_of<msg::Reference>(), &o.reference);
-  add(hasel_OBS_MEASUREMENT, "measurement", index_of<msg::Measurement>(), &o.measurement);
-  add(hasel_OBS_VOLTAGE_COMMAND, "voltage_command", index_of<msg::VoltageCommand>(),
+  add(hasel_OBS_REFERENCE, "reference", dds::topic_index<msg::Reference>(), &o.reference);
+  add(hasel_OBS_MEASUREMENT, "measurement", dds::topic_index<msg::Measurement>(), &o.measurement);
+  add(hasel_OBS_VOLTAGE_COMMAND, "voltage_command", dds::topic_index<msg::VoltageCommand>(),
       &o.voltage_command);
-  add(hasel_OBS_CONTROLLER_STATUS, "controller_status", index_of<msg::ControllerStatus>(),
+  add(hasel_OBS_CONTROLLER_STATUS, "controller_status", dds::topic_index<msg::ControllerStatus>(),
       &o.controller_status);
-  add(hasel_OBS_AMPLIFIER_STATUS, "amplifier_status", index_of<msg::AmplifierStatus>(),
+  add(hasel_OBS_AMPLIFIER_STATUS, "amplifier_status", dds::topic_index<msg::AmplifierStatus>(),
       &o.amplifier_status);
   return out;
 }

@@ -135,6 +135,15 @@ inline constexpr TopicInfo kAllTopics[] = {
     TopicTraits<msg::EStop>::info(),           TopicTraits<msg::RunConfig>::info(),
 };
 
+/// The index of T's topic in kAllTopics; std::size(kAllTopics) when T's topic is not one of them.
+template <typename T>
+constexpr std::size_t topic_index() {
+  for (std::size_t i = 0; i < std::size(kAllTopics); ++i) {
+    if (kAllTopics[i].name == TopicTraits<T>::name) return i;
+  }
+  return std::size(kAllTopics);
+}
+
 namespace detail {
 template <std::size_t... I>
 constexpr std::array<TopicInfo, sizeof...(I) + 1> rig_topics_then_observation(
