@@ -8,9 +8,11 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 #include <thread>
 #include <vector>
 
+#include "hasel/service/args.hpp"
 #include "hasel/service/realtime.hpp"
 #include "hasel/service/runtime.hpp"
 
@@ -66,6 +68,22 @@ TEST(ServiceConfig, CommandLineOverridesFile) {
   EXPECT_EQ(c.mode, Mode::kLockstep);
   EXPECT_EQ(c.instance, "controller-2");
   EXPECT_EQ(c.period_ns, 1000000);
+}
+
+// --wait-for holds the plant's clock; any other service refuses it (it would do nothing).
+TEST(ServiceArgs, WaitForIsThePlantsOptionOnly) {
+  const std::vector<std::string> args = {"--config", "c.json", "--wait-for", "recorder"};
+  const auto plant = parse_args(args, "plant_simulator", "test");
+  ASSERT_TRUE(plant.has_value());
+  EXPECT_EQ(plant->wait_for, (std::vector<std::string>{"recorder"}));
+  try {
+    (void)parse_args(args, "controller", "test");
+    FAIL() << "--wait-for accepted by the controller";
+  } catch (const UsageError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("controller"), std::string::npos) << m;
+    EXPECT_NE(m.find("--wait-for"), std::string::npos) << m;
+  }
 }
 
 TEST(LatencyStats, PercentilesAndMisses) {

@@ -55,6 +55,12 @@ std::optional<Options> parse_service_args(const std::string& service,
       });
   try {
     run(app);
+    // Only the plant starts a clock: on any other service the option would do nothing.
+    if (!o.wait_for.empty() && service != "plant_simulator")
+      throw CLI::ValidationError("--wait-for",
+                                 "the plant simulator's option (it starts the "
+                                 "clock); " +
+                                     service + " has no clock to hold");
   } catch (const CLI::CallForHelp& e) {
     std::cout << app.help();
     return std::nullopt;
