@@ -632,6 +632,7 @@ struct Observed {
   std::map<std::string, size_t> written;  // topic -> samples on the bus
   std::map<std::string, int64_t> rows;    // topic -> rows in the recording
   std::map<std::string, recording::StreamStats> loss;
+  double wall_s = 0;  // the plant's wall-clock time for the run, from its summary
 };
 
 Observed run_observed(const std::string& name, int domain, double D, double stall_s) {
@@ -687,8 +688,9 @@ Observed run_observed(const std::string& name, int domain, double D, double stal
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   EXPECT_EQ(rec.stop(), 0) << slurp(procs.log("recorder"));
-  std::cout << "  " << name << " plant: " << summary_of(procs.log("plant_simulator")).dump()
-            << "\n";
+  const json plant_summary = summary_of(procs.log("plant_simulator"));
+  std::cout << "  " << name << " plant: " << plant_summary.dump() << "\n";
+  out.wall_s = plant_summary.value("wall_s", 0.0);
   out.trace = lockstep_trace(drv.bus["sim"].truth, drv.ref, drv.cmd);
   // What each writer wrote: seq counts from 0, so the last seq on this test's reliable bus + 1
   // (the amplifier's first DacCommand, seq 0, is written before any reader has matched it).
@@ -739,18 +741,20 @@ void expect_exact_losses(const Observed& o, bool stalled) {
 }  // namespace
 
 TEST(Observer, StalledRecorderNeverStopsTheLockstepLoop) {
-  // 30 s of simulated time (Fig. 8, then its last plateau held) run for >= 10 s on this
-  // machine's lockstep loop (<= 2800 cycles/s), longer than the 8 s stall that starts at tick 500.
+  // 30 s of simulated time (Fig. 8, then its last plateau held). The stalls are fractions of the
+  // effect-free run's own wall time, so that they end before the run does on a fast machine
+  // (4500 cycles/s: 6.6 s) as on a slow one (2800 cycles/s: 10.7 s); they start at tick 500.
   const double D = 30.0;
   const Observed ref = run_observed("observer178", 178, D, 0);
   ASSERT_FALSE(::testing::Test::HasFailure());
   expect_exact_losses(ref, false);
   const size_t n = static_cast<size_t>(std::llround(D / 1e-3)) + 1;
   ASSERT_EQ(ref.trace.t.size(), n);
-  for (const auto& [name, domain, stall] :
-       {std::tuple{"observer176", 176, 5.0}, std::tuple{"observer177", 177, 8.0}}) {
+  ASSERT_GT(ref.wall_s, 2.0) << "the plant's summary has no plausible wall_s";
+  for (const auto& [name, domain, fraction] :
+       {std::tuple{"observer176", 176, 0.2}, std::tuple{"observer177", 177, 0.4}}) {
     SCOPED_TRACE(name);
-    const Observed o = run_observed(name, domain, D, stall);
+    const Observed o = run_observed(name, domain, D, fraction * ref.wall_s);
     ASSERT_EQ(o.trace.t.size(), n);
     EXPECT_EQ(o.trace.q, ref.trace.q);  // bit-identical trajectory: the loop never waited
     EXPECT_EQ(o.trace.v, ref.trace.v);
