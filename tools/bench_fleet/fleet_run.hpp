@@ -41,14 +41,7 @@ inline std::string slurp(const std::string& path) {
 }
 
 /// The JSON of the last "<instance> summary {...}" line of a log, or null.
-inline json summary_of(const std::string& log) {
-  const std::string s = slurp(log);
-  const auto p = s.rfind(" summary {");
-  if (p == std::string::npos) return nullptr;
-  const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
-                     nullptr, false);
-}
+inline json summary_of(const std::string& log) { return deploy::summary_in_log(log); }
 
 /// A service process of a run: stdout + stderr into `log`; stop() and the destructor send
 /// SIGTERM, then SIGKILL after 5 s; dies with its parent.

@@ -71,14 +71,7 @@ inline Stats stats_of(std::vector<double> v) {
   return s;
 }
 
-inline json summary_of(const std::string& log) {
-  const std::string s = slurp(log);
-  const auto p = s.rfind(" summary {");
-  if (p == std::string::npos) return nullptr;
-  const auto e = s.find('\n', p);
-  return json::parse(s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9),
-                     nullptr, false);
-}
+inline json summary_of(const std::string& log) { return deploy::summary_in_log(log); }
 
 inline void print_stats(const char* name, const Stats& s, double scale, const char* unit) {
   std::printf("  %-34s p50 %8.1f  p99 %8.1f  max %9.1f %s  (n %zu)\n", name, s.p50 * scale,

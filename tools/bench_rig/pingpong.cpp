@@ -63,17 +63,38 @@ dds::Qos pingpong_qos(const std::string& profile) {
   return q;
 }
 
+// One end of the ping/pong: reads In, writes Out, on its own loopback participant.
+template <class In, class Out>
+struct PingPongEnd {
+  PingPongEnd(int domain, const std::string& tag, const std::string& profile)
+      : pp(participant(domain, tag)),
+        in_t(pp),
+        in(pp, in_t, pingpong_qos(profile)),
+        out_t(pp),
+        out(pp, out_t, pingpong_qos(profile)),
+        ws(pp),
+        rc(in) {}
+  static dds::DomainParticipant participant(int domain, const std::string& tag) {
+    dds::LoopbackOptions net;
+    net.tag = tag;
+    return dds::make_loopback_participant(domain, net);
+  }
+  dds::DomainParticipant pp;
+  dds::Topic<In> in_t;
+  dds::DataReader<In> in;
+  dds::Topic<Out> out_t;
+  dds::DataWriter<Out> out;
+  dds::WaitSet ws;
+  dds::ReadCondition rc;
+};
+
 int run_pong(int domain, const std::string& tag, const std::string& profile,
              const std::string& trigger) {
-  dds::LoopbackOptions net;
-  net.tag = tag;
-  auto pp = dds::make_loopback_participant(domain, net);
-  dds::Topic<msg::AdcFrame> in_t(pp);
-  dds::DataReader<msg::AdcFrame> in(pp, in_t, pingpong_qos(profile));
-  dds::Topic<msg::Measurement> out_t(pp);
-  dds::DataWriter<msg::Measurement> out(pp, out_t, pingpong_qos(profile));
-  dds::WaitSet ws(pp);
-  dds::ReadCondition rc(in);
+  PingPongEnd<msg::AdcFrame, msg::Measurement> end(domain, tag, profile);
+  auto& in = end.in;
+  auto& out = end.out;
+  auto& ws = end.ws;
+  auto& rc = end.rc;
   std::atomic<int64_t> last{service::monotonic_ns()};
   std::atomic<bool> seen{false};
   const auto answer = [&] {
@@ -111,16 +132,11 @@ PingResult run_ping(int domain, const std::string& tag, const std::string& profi
   PingResult r;
   Child pong("/proc/self/exe", {"--pong", std::to_string(domain), tag, profile, trigger},
              dir + "/hasel_pong_" + trigger + ".log");
-  dds::LoopbackOptions net;
-  net.tag = tag;
-  auto pp = dds::make_loopback_participant(domain, net);
-  dds::Topic<msg::AdcFrame> out_t(pp);
-  dds::DataWriter<msg::AdcFrame> out(pp, out_t, pingpong_qos(profile));
-  dds::Topic<msg::Measurement> in_t(pp);
-  dds::DataReader<msg::Measurement> in(pp, in_t, pingpong_qos(profile));
-  dds::WaitSet ws(pp);
-  dds::ReadCondition rc(in);
-  ws.attach(rc);
+  PingPongEnd<msg::Measurement, msg::AdcFrame> end_point(domain, tag, profile);
+  auto& in = end_point.in;
+  auto& out = end_point.out;
+  auto& ws = end_point.ws;
+  ws.attach(end_point.rc);
   if (!in.wait_for_writers(1, std::chrono::seconds(30))) {
     std::printf("  hasel pong did not come up (log %s/hasel_pong_%s.log)\n", dir.c_str(),
                 trigger.c_str());
