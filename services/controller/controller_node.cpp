@@ -1,5 +1,6 @@
 #include "controller_node.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace hasel::services {
@@ -10,10 +11,11 @@ ControllerServiceNode::ControllerServiceNode(const ControllerServiceConfig& cfg)
 ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement& m,
                                                           int64_t wall_ns) {
   const double gap_s = cfg_.resume_gap_periods * cfg_.controller.period_s;
-  const bool stalled = started_ && cfg_.resume_gap_periods > 0 &&
-                       (static_cast<double>(m.sample_time_ns - last_ns_) * 1e-9 > gap_s ||
-                        (wall_ns != 0 && last_wall_ns_ != 0 &&
-                         static_cast<double>(wall_ns - last_wall_ns_) * 1e-9 > gap_s));
+  const double stall_s = std::max(static_cast<double>(m.sample_time_ns - last_ns_) * 1e-9,
+                                  wall_ns != 0 && last_wall_ns_ != 0
+                                      ? static_cast<double>(wall_ns - last_wall_ns_) * 1e-9
+                                      : 0.0);
+  const bool stalled = started_ && cfg_.resume_gap_periods > 0 && stall_s > gap_s;
   last_wall_ns_ = wall_ns;
   if (!started_) {
     started_ = true;
@@ -48,10 +50,10 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   in.ref.q_m = ref.q_ref_m;
   in.ref.dq_mps = ref.dq_ref_mps;
   in.ref.ddq_mps2 = ref.ddq_ref_mps2;
-  auto start_resume = [&](double v_from) {
+  auto start_resume = [&](double v_from, double v_floor) {
     const double d0 = m.q_est_m - ref.q_ref_m;
     resume_ = Resume{in.t_s, d0, std::max(0.05, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps),
-                     v_from};
+                     v_from, v_floor};
   };
   const double v_measured = std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0;
   // First sample with a reference on a loaded actuator: start from the measured state.
@@ -66,12 +68,12 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
                        (mid_run_ && std::abs(m.q_est_m - ref.q_ref_m) > cfg_.resume_reanchor_m));
   if (first && cfg_.bumpless_start && loaded) {
     bumpless_ = true;
-    start_resume(v_measured);
+    start_resume(v_measured, 0.0);
     last_cmd_V_ = v_measured;
   }
   // References back after a loss: re-approach the (possibly distant) new one.
   if (was_lost && !ref_lost_ && std::isfinite(m.q_est_m)) {
-    start_resume(last_cmd_V_);
+    start_resume(last_cmd_V_, 0.0);
     ++resumes_;
   }
   // The amplifier not applying the commands (its watchdog ramped it down, an e-stop, not yet
@@ -86,7 +88,10 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     ++outages_;
   }
   if ((stalled || outage) && std::isfinite(m.q_est_m)) {
-    start_resume(v_measured);
+    // Any doubt starts from the measured voltage: an outage (an e-stop, a tripped watchdog
+    // while this process ran) or a long stall.
+    const bool short_stall = stalled && !outage && stall_s <= kFloorMaxStall_s;
+    start_resume(v_measured, short_stall ? v_following_V_ : 0.0);
     ++resumes_;
   } else if (resume_ && std::isfinite(m.q_est_m)) {
     // Restart only from a stroke outside the band [where it began, where it is now] (a lag
@@ -96,7 +101,7 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     const double e = m.q_est_m - ref.q_ref_m, tol = cfg_.resume_reanchor_m;
     const bool outside =
         u < 1.0 ? e < std::min(d0, d_r) - tol || e > std::max(d0, d_r) + tol : std::abs(e) > tol;
-    if (outside) start_resume(std::min(resume_->v_last_V, v_measured));
+    if (outside) start_resume(std::min(resume_->v_last_V, v_measured), resume_->v_floor_V);
   }
   if (resume_) {
     const double u = (in.t_s - resume_->t0_s) / resume_->duration_s;
@@ -122,10 +127,12 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   const control::ControlOutput out = ctl_.step(in);
   c.v_cmd_V = out.v_cmd_V;
   if (resume_) {
-    c.v_cmd_V = std::min(c.v_cmd_V,
-                         resume_->v_last_V + cfg_.resume_slew_V_per_s * cfg_.controller.period_s);
+    c.v_cmd_V = std::min(
+        c.v_cmd_V, std::max(resume_->v_floor_V, resume_->v_last_V + cfg_.resume_slew_V_per_s *
+                                                                        cfg_.controller.period_s));
     resume_->v_last_V = c.v_cmd_V;
   }
+  if (!amp_out && !stalled) v_following_V_ = v_measured;
   last_cmd_V_ = c.v_cmd_V;
   st.mode = out.input_fault ? hasel_CONTROLLER_FAULT
             : ref_lost_     ? hasel_CONTROLLER_HOLD

@@ -27,6 +27,7 @@
 #include "hasel/deploy/process.hpp"
 #include "hasel/deploy/realtime.hpp"
 #include "hasel/service/runtime.hpp"
+#include "host_stall_probe.hpp"
 #include "rig_files.hpp"
 
 namespace fs = std::filesystem;
@@ -197,9 +198,33 @@ std::pair<double, double> stroke_range(const SafeRig& r, int64_t from) {
 
 enum class Expect { kZero, kZeroDac, kHold, kUnaffected };
 
+// The onsets of the falls from the plateau from `from` on: the samples where the stroke first
+// drops more than 20 um below it (the loop holds it within 3 um).
+std::vector<int64_t> fall_onsets(const SafeRig& r, int64_t from) {
+  std::vector<int64_t> onsets;
+  bool below = false;
+  for (const auto& t : r.truth) {
+    if (t.sample_time_ns < from) continue;
+    const bool now_below = t.q_m < kPlateau_m - 20e-6;
+    if (now_below && !below) onsets.push_back(t.sample_time_ns);
+    below = now_below;
+  }
+  return onsets;
+}
+
+// A fall the host caused: the probe's threads at SCHED_FIFO 99 were held off their CPU for
+// longer than the amplifier's watchdog (3 periods) within the 40 ms before its onset. A stall
+// that long trips the watchdog, which ramps the output to 0 V by design: no law can hold the
+// plateau through it.
+int64_t host_stall_before(const rig_test::HostStallProbe& probe, int64_t onset) {
+  const int64_t longest = probe.longest_within(onset - 40'000'000, onset);
+  return longest > 3 * kPeriod ? longest : 0;
+}
+
 // SIGSTOP 0.2 s, SIGSTOP 2 s, SIGKILL of `kind`, each from the plateau; `expect` says what the
 // safe state is for this service.
 void check_service(const std::string& kind, int domain, Expect expect) {
+  const rig_test::HostStallProbe probe;
   SafeRig rig(kind, domain, 30.0);
   rig.join();
   if (::testing::Test::HasFatalFailure()) return;
@@ -245,7 +270,25 @@ void check_service(const std::string& kind, int domain, Expect expect) {
         hold |= s.sample_time_ns > at && s.mode == hasel_CONTROLLER_HOLD;
       std::cout << "  " << kind << " " << ev.what << ": stroke between " << lo * 1e3 << " and "
                 << hi * 1e3 << " mm, controller HOLD reported: " << hold << "\n";
-      EXPECT_GT(lo, kPlateau_m - 0.1e-3) << kind << " " << ev.what << ": lost position";
+      // A position lost only in falls that each followed a host stall is the host's, not the
+      // stopped service's: reported, not failed. Any other fall fails.
+      bool host_only = probe.realtime();
+      for (const int64_t onset : fall_onsets(rig, at)) {
+        const int64_t stall = host_stall_before(probe, onset);
+        std::cout << "    a fall from the plateau " << static_cast<double>(onset - at) * 1e-6
+                  << " ms after the signal: "
+                  << (stall ? "after a host stall of " + std::to_string(stall / 1000) + " us"
+                            : std::string("no host stall before it"))
+                  << "\n";
+        host_only = host_only && stall > 0;
+      }
+      if (lo <= kPlateau_m - 0.1e-3 && host_only) {
+        std::cout << "    position lost only after host stalls (the probe's SCHED_FIFO 99 "
+                     "threads held off their CPU): not the "
+                  << kind << "'s loss\n";
+      } else {
+        EXPECT_GT(lo, kPlateau_m - 0.1e-3) << kind << " " << ev.what << ": lost position";
+      }
       EXPECT_LT(hi, kPlateau_m + 0.1e-3) << kind << " " << ev.what << ": lost position";
       if (expect == Expect::kHold && ev.stop_s != 0.2) {
         EXPECT_TRUE(hold) << "the lost reference was not reported";
@@ -272,25 +315,22 @@ TEST(SafeState, AmplifierOutputStopOrDeathReachesZeroVolts) {
 TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) {
   check_service("plant_simulator", 184, Expect::kZeroDac);
 }
-// Measured at normal priority: HOLD is reported each time, but the stroke dipped to 3.80 mm
-// (SIGSTOP 0.2 s) and to 0 mm (SIGSTOP 2 s, SIGKILL). Under the real-time options SIGSTOP 0.2 s
-// and kill -9 hold (3.998-4.000 and 3.997-4.005 mm), SIGSTOP 2 s still falls to 0.27 mm. The
-// recording of that run: through the first 1.7 s of the stop the loop is whole (250 AdcFrames,
-// Measurements and commands per 250 ms, 4.000 mm); then, still before SIGCONT, every stream of
-// the loop (the plant's AdcFrames included) stops for 20-40 ms every 100 ms, the amplifier's
-// watchdog trips at each of those gaps (4.766, 4.866, 4.966 s) and the stroke falls. The
-// stopped generator reads only Heartbeats (5 Hz); what in the other processes runs every 100
-// ms once it has stopped acknowledging (Cyclone's writer heartbeats are 100 ms apart) is not
-// yet found. Not a writer's history held for it: a run with Cyclone's whc and throttle trace
-// (CYCLONEDDS_URI; that run held) showed no throttling and every reliable keep-last writer
-// keeping one sample per instance while the generator was stopped. Disabled until found.
-TEST(SafeState, DISABLED_ReferenceGeneratorLossHoldsPosition) {
+// The loss of a service outside the high-voltage path must leave the plateau held. What lost
+// it under the real-time options (SIGSTOP 2 s falling to 0.27 mm, 0.95 mm, 1.35 mm) was not the
+// stopped peer: the recordings show the loop whole through the stop (50 AdcFrames, Measurements
+// and commands per 50 ms) but for single stalls of the whole loop, 7-30 ms, at random moments;
+// with no signal sent at all (the same run otherwise) the plateau fell the same way (to 0.10
+// and 0.28 mm, after stalls of 14-33 ms); and the HostStallProbe's SCHED_FIFO 99 threads were
+// held off their CPU for up to 27 ms in the same runs, while at idle they wake within 2 ms. A
+// stall over 10 periods made the controller's re-approach raise its command from the 0 V the
+// watchdog had left, at 50 kV/s: 120 ms back to the 6 kV that holds 4 mm, the stroke falling
+// meanwhile; a short stall now returns at once to the voltage applied before it (controller
+// node). A stall over the watchdog's 3 periods still drops the plateau by design, so falls that
+// each follow a host stall are reported, not failed (check_service).
+TEST(SafeState, ReferenceGeneratorLossHoldsPosition) {
   check_service("reference_generator", 185, Expect::kHold);
 }
-// Under the real-time options: 3 runs held (SIGSTOP 2 s: 3.936-4.004, 3.998-4.002 and
-// 3.980-4.003 mm), the 4th fell to 0.16 mm after SIGSTOP 2 s: the same stall as the reference
-// generator's above (a peer stopped for 2 s), not yet found. Disabled until it is.
-TEST(SafeState, DISABLED_RecorderLossLeavesTheLoopAlone) {
+TEST(SafeState, RecorderLossLeavesTheLoopAlone) {
   check_service("recorder", 186, Expect::kUnaffected);
 }
 

@@ -274,6 +274,42 @@ TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
   EXPECT_EQ(n_off.resumes(), 0u);
 }
 
+// A short stall (a scheduling hiccup of 12 ms: the watchdog ramped the output to 0 V
+// meanwhile) may return the command at once to the voltage the amplifier applied before it;
+// rising from 0 V at the resume slew lost a 4 mm plateau on the real-time rig. After a stall
+// longer than kFloorMaxStall_s the command rises from the measured voltage again.
+TEST(ControllerServiceNode, AShortStallReturnsAtOnceToTheVoltageAppliedBeforeIt) {
+  const ControllerServiceConfig cfg = without_start_rules();
+  const double step_V = cfg.resume_slew_V_per_s * 1e-3;
+  const auto after_stall = [&](int64_t gap_periods, double* v_applied) {
+    ControllerServiceNode n(cfg);
+    msg::Measurement m = on_plateau_reference(n, 0.5e-3);
+    double v = 0;
+    for (int k = 1; k <= 30; ++k) {  // the monitor follows the command one period behind
+      m.sample_time_ns = m.source_time_ns = k * kT;
+      m.v_monitor_V = v;
+      v = n.step(m).command.v_cmd_V;
+    }
+    *v_applied = m.v_monitor_V;
+    m.sample_time_ns = m.source_time_ns = (30 + gap_periods) * kT;
+    m.q_est_m = 0.45e-3;  // fallen meanwhile, the output at 0 V
+    m.v_monitor_V = 0.0;
+    const double v_resumed = n.step(m).command.v_cmd_V;
+    EXPECT_EQ(n.resumes(), 1u);
+    EXPECT_TRUE(n.resuming());
+    return v_resumed;
+  };
+  double v_applied = 0;
+  const double v_short = after_stall(12, &v_applied);
+  ASSERT_GT(v_applied, 10 * step_V) << "the test needs a voltage well above one slew step";
+  EXPECT_GT(v_short, 0.5 * v_applied) << "a 12 ms stall must not restart the rise from 0 V";
+  EXPECT_LE(v_short, v_applied + 1e-9) << "above the voltage applied before the stall at once";
+  const int64_t long_gap =
+      static_cast<int64_t>(std::ceil(ControllerServiceNode::kFloorMaxStall_s / 1e-3)) + 5;
+  const double v_long = after_stall(long_gap, &v_applied);
+  EXPECT_LE(v_long, step_V + 1e-9) << "after a long stall the command rises from the monitor";
+}
+
 TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
   // After SIGSTOP / SIGCONT the queued samples arrive in a burst, 1 ms apart in sample time:
   // the first ones still show the stroke on the plateau, then it has fallen. The wall clock

@@ -1,0 +1,103 @@
+// HostStallProbe: what the host itself did to real-time threads during a test. One thread per
+// CPU, pinned to it, at SCHED_FIFO 99 (above every rig service, which run at 80), wakes every
+// 1 ms on an absolute CLOCK_MONOTONIC schedule and records each wake-up later than a threshold.
+// Nothing in the rig can delay such a thread; what does (a non-preemptible kernel path on its
+// CPU, the hypervisor descheduling the virtual CPU) delays the rig's loop as well. A test can
+// thus tell a loss its scenario caused from one the host did. Measured on the 2-core CI virtual
+// machine: at idle the latest wake-up of 20 s came 2 ms late; during the safe-state rig, 26
+// wake-ups in 10 s came more than 10 ms late, the latest 27 ms.
+#pragma once
+
+#include <pthread.h>
+#include <sched.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace rig_test {
+
+class HostStallProbe {
+ public:
+  struct Stall {
+    int cpu;
+    int64_t from_ns, to_ns;  // CLOCK_REALTIME, as the rig's samples are stamped
+  };
+
+  explicit HostStallProbe(double threshold_s = 3e-3)
+      : threshold_ns_(static_cast<int64_t>(threshold_s * 1e9)) {
+    const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+    realtime_ = cpus > 0;
+    for (int cpu = 0; cpu < cpus; ++cpu) threads_.emplace_back([this, cpu] { run(cpu); });
+  }
+  ~HostStallProbe() {
+    stop_ = true;
+    for (auto& t : threads_) t.join();
+  }
+  HostStallProbe(const HostStallProbe&) = delete;
+  HostStallProbe& operator=(const HostStallProbe&) = delete;
+
+  /// Every thread runs pinned at SCHED_FIFO 99 (false: not privileged; the stalls then say
+  /// nothing about the host).
+  bool realtime() const { return realtime_; }
+  std::vector<Stall> stalls() const {
+    std::lock_guard<std::mutex> lk(mu_);
+    return stalls_;
+  }
+  /// The longest stall overlapping [from_ns, to_ns] (CLOCK_REALTIME); 0 if none.
+  int64_t longest_within(int64_t from_ns, int64_t to_ns) const {
+    int64_t longest = 0;
+    for (const auto& s : stalls()) {
+      if (s.to_ns >= from_ns && s.from_ns <= to_ns)
+        longest = std::max(longest, s.to_ns - s.from_ns);
+    }
+    return longest;
+  }
+
+ private:
+  static int64_t ns(clockid_t c) {
+    timespec t{};
+    clock_gettime(c, &t);
+    return static_cast<int64_t>(t.tv_sec) * 1'000'000'000 + t.tv_nsec;
+  }
+  void run(int cpu) {
+    cpu_set_t set;
+    CPU_ZERO(&set);
+    CPU_SET(cpu, &set);
+    sched_param sp{};
+    sp.sched_priority = 99;
+    if (pthread_setaffinity_np(pthread_self(), sizeof(set), &set) != 0 ||
+        pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) != 0) {
+      realtime_ = false;
+    }
+    int64_t due = ns(CLOCK_MONOTONIC);
+    while (!stop_) {
+      due += 1'000'000;
+      timespec t{};
+      t.tv_sec = due / 1'000'000'000;
+      t.tv_nsec = due % 1'000'000'000;
+      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &t, nullptr);
+      const int64_t late = ns(CLOCK_MONOTONIC) - due;
+      if (late > threshold_ns_) {
+        const int64_t now = ns(CLOCK_REALTIME);
+        std::lock_guard<std::mutex> lk(mu_);
+        stalls_.push_back(Stall{cpu, now - late, now});
+      }
+      if (late > 1'000'000'000) due = ns(CLOCK_MONOTONIC);  // suspended: no catch-up burst
+    }
+  }
+
+  const int64_t threshold_ns_;
+  std::atomic<bool> stop_{false};
+  std::atomic<bool> realtime_{false};
+  mutable std::mutex mu_;
+  std::vector<Stall> stalls_;
+  std::vector<std::thread> threads_;
+};
+
+}  // namespace rig_test
