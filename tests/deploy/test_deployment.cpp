@@ -95,6 +95,7 @@ TEST(DeploymentFile, RealtimeOptionsReachTheServicesOnly) {
   EXPECT_EQ(d.realtime.policy, deploy::SchedPolicy::kFifo);
   EXPECT_TRUE(d.realtime.mlockall);
   EXPECT_EQ(d.realtime.timer, deploy::TimerKind::kClockNanosleep);
+  EXPECT_TRUE(d.realtime.keep_cpus_awake);
   size_t with = 0;
   for (const auto& p : deploy::make_plan(d, kSrc).processes) {
     if (p.program == "recorder") {
@@ -105,6 +106,7 @@ TEST(DeploymentFile, RealtimeOptionsReachTheServicesOnly) {
     const auto rt = deploy::parse_realtime(json::parse(p.env.at(deploy::kRealtimeEnv)));
     EXPECT_EQ(rt.policy, deploy::SchedPolicy::kFifo) << p.name;
     EXPECT_EQ(rt.priority, d.realtime.priority) << p.name;
+    EXPECT_TRUE(rt.keep_cpus_awake) << p.name;
     ++with;
   }
   EXPECT_EQ(with, 5u);
@@ -115,14 +117,15 @@ TEST(DeploymentFile, RealtimeOptionsReachTheServicesOnly) {
     EXPECT_EQ(p.env.count(deploy::kRealtimeEnv), 0u) << p.name;
   TempDir t;
   const std::string f = (t.path / "rt.json").string();
-  for (const auto& [section, key] :
-       std::vector<std::pair<json, std::string>>{{{{"policy", "deadline"}}, "realtime.policy"},
-                                                 {{{"priority", 0}}, "realtime.priority"},
-                                                 {{{"priority", 100}}, "realtime.priority"},
-                                                 {{{"mlockall", "yes"}}, "realtime.mlockall"},
-                                                 {{{"cpus", {-1}}}, "realtime.cpus"},
-                                                 {{{"timer", "busy"}}, "realtime.timer"},
-                                                 {{{"prio", 5}}, "realtime.prio"}}) {
+  for (const auto& [section, key] : std::vector<std::pair<json, std::string>>{
+           {{{"policy", "deadline"}}, "realtime.policy"},
+           {{{"priority", 0}}, "realtime.priority"},
+           {{{"priority", 100}}, "realtime.priority"},
+           {{{"mlockall", "yes"}}, "realtime.mlockall"},
+           {{{"cpus", {-1}}}, "realtime.cpus"},
+           {{{"timer", "busy"}}, "realtime.timer"},
+           {{{"keep_cpus_awake", 1}}, "realtime.keep_cpus_awake"},
+           {{{"prio", 5}}, "realtime.prio"}}) {
     json j = portable_sim();
     j["realtime"] = section;
     EXPECT_NE(load_error(f, j.dump()).find(f + ": key '" + key + "'"), std::string::npos)

@@ -24,10 +24,10 @@
 #include <vector>
 
 #include "hasel/dds/dds.hpp"
+#include "hasel/deploy/host_stall_probe.hpp"
 #include "hasel/deploy/process.hpp"
 #include "hasel/deploy/realtime.hpp"
 #include "hasel/service/runtime.hpp"
-#include "host_stall_probe.hpp"
 #include "rig_files.hpp"
 
 namespace fs = std::filesystem;
@@ -52,7 +52,7 @@ using Child = deploy::ChildProcess;
 // are missing (not root, no CAP_SYS_NICE / CAP_IPC_LOCK) each service warns and runs without
 // them.
 const std::string kRealtime =
-    R"({"policy":"fifo","priority":80,"mlockall":true,"timer":"clock_nanosleep"})";
+    R"({"policy":"fifo","priority":80,"mlockall":true,"timer":"clock_nanosleep","keep_cpus_awake":true})";
 
 // The rig: the services of deploy/services/rig_realtime.json on a ramp to 4 mm and a long hold,
 // plus the recorder; the test's participant reads the truth, the DAC, and both statuses.
@@ -216,7 +216,7 @@ std::vector<int64_t> fall_onsets(const SafeRig& r, int64_t from) {
 // longer than the amplifier's watchdog (3 periods) within the 40 ms before its onset. A stall
 // that long trips the watchdog, which ramps the output to 0 V by design: no law can hold the
 // plateau through it.
-int64_t host_stall_before(const rig_test::HostStallProbe& probe, int64_t onset) {
+int64_t host_stall_before(const deploy::HostStallProbe& probe, int64_t onset) {
   const int64_t longest = probe.longest_within(onset - 40'000'000, onset);
   return longest > 3 * kPeriod ? longest : 0;
 }
@@ -224,7 +224,7 @@ int64_t host_stall_before(const rig_test::HostStallProbe& probe, int64_t onset) 
 // SIGSTOP 0.2 s, SIGSTOP 2 s, SIGKILL of `kind`, each from the plateau; `expect` says what the
 // safe state is for this service.
 void check_service(const std::string& kind, int domain, Expect expect) {
-  const rig_test::HostStallProbe probe;
+  const deploy::HostStallProbe probe;
   SafeRig rig(kind, domain, 30.0);
   rig.join();
   if (::testing::Test::HasFatalFailure()) return;
@@ -271,20 +271,27 @@ void check_service(const std::string& kind, int domain, Expect expect) {
       std::cout << "  " << kind << " " << ev.what << ": stroke between " << lo * 1e3 << " and "
                 << hi * 1e3 << " mm, controller HOLD reported: " << hold << "\n";
       // A position lost only in falls that each followed a host stall is the host's, not the
-      // stopped service's: reported, not failed. Any other fall fails.
+      // stopped service's: reported, not failed; so is one under way before the signal. Any
+      // other fall fails.
+      // A fall whose onset comes less than kBeganBefore after the signal was under way before
+      // it: from a loop stall the stroke needs the watchdog's 3 periods, the ramp to 0 V and
+      // 4 ms more to drop 20 um.
+      constexpr int64_t kBeganBefore = 3 * kPeriod;
       bool host_only = probe.realtime();
       for (const int64_t onset : fall_onsets(rig, at)) {
         const int64_t stall = host_stall_before(probe, onset);
+        const bool before = onset - at < kBeganBefore;
         std::cout << "    a fall from the plateau " << static_cast<double>(onset - at) * 1e-6
                   << " ms after the signal: "
-                  << (stall ? "after a host stall of " + std::to_string(stall / 1000) + " us"
-                            : std::string("no host stall before it"))
+                  << (before  ? std::string("under way before the signal")
+                      : stall ? "after a host stall of " + std::to_string(stall / 1000) + " us"
+                              : std::string("no host stall before it"))
                   << "\n";
-        host_only = host_only && stall > 0;
+        host_only = host_only && (stall > 0 || before);
       }
       if (lo <= kPlateau_m - 0.1e-3 && host_only) {
-        std::cout << "    position lost only after host stalls (the probe's SCHED_FIFO 99 "
-                     "threads held off their CPU): not the "
+        std::cout << "    position lost only in falls under way before the signal or after host "
+                     "stalls (the probe's SCHED_FIFO 99 threads held off their CPU): not the "
                   << kind << "'s loss\n";
       } else {
         EXPECT_GT(lo, kPlateau_m - 0.1e-3) << kind << " " << ev.what << ": lost position";

@@ -1,11 +1,16 @@
 #include <gtest/gtest.h>
+#include <sched.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -296,6 +301,41 @@ TEST(Realtime, RefusedOptionWarnsAndFallsBack) {
             std::string::npos)
       << log.str();
   EXPECT_NE(log.str().find("running on any CPU"), std::string::npos) << log.str();
+}
+
+// keep_cpus_awake: one SCHED_IDLE thread pinned to each online CPU, in a child process (the
+// spinners live as long as their process).
+TEST(Realtime, KeepCpusAwakeStartsOneIdleSpinnerPerCpu) {
+  const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+  ASSERT_GT(cpus, 0);
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    hasel::deploy::RealtimeOptions w;
+    w.keep_cpus_awake = true;
+    std::ostringstream log;
+    if (!hasel::service::apply_realtime(w, "plant_simulator-0", log).keep_cpus_awake) _exit(100);
+    if (log.str().find("plant_simulator-0: realtime: CPUs 0") == std::string::npos) _exit(101);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    // The SCHED_IDLE threads, each pinned to one CPU, each CPU once.
+    std::set<int> pinned;
+    int idle = 0;
+    for (const auto& e : std::filesystem::directory_iterator("/proc/self/task")) {
+      const pid_t tid = static_cast<pid_t>(std::stol(e.path().filename().string()));
+      if (sched_getscheduler(tid) != SCHED_IDLE) continue;
+      ++idle;
+      cpu_set_t set;
+      if (sched_getaffinity(tid, sizeof set, &set) != 0 || CPU_COUNT(&set) != 1) _exit(102);
+      for (int c = 0; c < CPU_SETSIZE; ++c)
+        if (CPU_ISSET(c, &set)) pinned.insert(c);
+    }
+    _exit(idle == static_cast<int>(pinned.size()) ? idle : 103);
+  }
+  int status = 0;
+  ASSERT_EQ(waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), cpus) << "100: refused, 101: not logged, 102: not pinned to "
+                                          "one CPU, 103: two spinners on one CPU";
 }
 
 TEST(Realtime, EnvironmentValueParsedOrNamed) {

@@ -46,10 +46,10 @@ int main(int argc, char** argv) {
     return run_pong(std::atoi(argv[2]), argv[3], argv[4], argv[5]);
   double ddsperf_s = 5, lockstep_s = 3, realtime_s = 3;
   int domain = 60, container_runs = 0;
-  bool security_compare = false, security_cost = false;
+  bool security_compare = false, security_cost = false, host_stalls = false;
   const char* usage =
       "usage: bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60] "
-      "[--security-compare] [--security-cost] [--container-runs N]\n";
+      "[--security-compare] [--security-cost] [--host-stalls] [--container-runs N]\n";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--security-compare") {
@@ -58,6 +58,10 @@ int main(int argc, char** argv) {
     }
     if (a == "--security-cost") {
       security_cost = true;
+      continue;
+    }
+    if (a == "--host-stalls") {
+      host_stalls = true;
       continue;
     }
     if (i + 1 >= argc) {
@@ -108,6 +112,7 @@ int main(int argc, char** argv) {
 
   if (container_runs > 0) return compare_container(container_runs, domain, tag, lockstep_s, dir);
   if (security_cost) return compare_security_cost(domain, secure_domain, tag, realtime_s, dir);
+  if (host_stalls) return compare_host_stalls(domain + 12, tag, realtime_s, dir);
 
   // 1. ddsperf
   std::printf(

@@ -28,6 +28,7 @@
 
 #include "hasel/dds/dds.hpp"
 #include "hasel/deploy/process.hpp"
+#include "hasel/deploy/realtime.hpp"
 #include "hasel/service/runtime.hpp"
 
 namespace bench {
@@ -150,7 +151,8 @@ class RigRun {
   // one `hasel container` process.
   RigRun(const std::string& cfg_file, int domain, const std::string& tag, double duration_s,
          const std::string& dir, const std::string& dispatch = "listener", double plant_rtol = 0,
-         const std::string& security_dir = "", bool composed = false)
+         const std::string& security_dir = "", bool composed = false,
+         const std::string& realtime_options = "")
       : dir_(dir), composed_(composed) {
     const std::string base = std::string(HASEL_SOURCE_DIR) + "/deploy/services/";
     json cfg = json::parse(slurp(base + cfg_file));
@@ -198,6 +200,8 @@ class RigRun {
         // As `hasel launch` does: each service only its own identity's folder.
         if (!security_dir.empty())
           spec.env["HASEL_SECURITY_IDENTITY_DIR"] = (fs::path(security_dir) / k).string();
+        // `realtime_options`: the HASEL_REALTIME of a deployment (deploy/realtime.hpp).
+        if (!realtime_options.empty()) spec.env[deploy::kRealtimeEnv] = realtime_options;
         children_[k] = std::make_unique<Child>(spec);
       }
     }
@@ -315,6 +319,9 @@ Stats sensor_to_dac_ms(const RigRun& rig);
 int compare_security_cost(int domain, int secure_domain, const std::string& tag, double secs,
                           const std::string& dir);
 /// [4] Five processes vs one container, `runs` alternating pairs.
+/// [6] (--host-stalls): how late the host wakes a SCHED_FIFO 99 thread per CPU with no rig and
+/// while the real-time rig runs under the real-time options.
+int compare_host_stalls(int domain, const std::string& tag, double secs, const std::string& dir);
 int compare_container(int runs, int domain, const std::string& tag, double lockstep_s,
                       const std::string& dir);
 

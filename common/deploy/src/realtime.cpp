@@ -23,8 +23,8 @@ const char* to_string(TimerKind t) {
 
 RealtimeOptions parse_realtime(const json& s) {
   if (!s.is_object()) throw RealtimeConfigError("", "expected an object, got " + s.dump());
-  static const std::set<std::string> kKeys = {"policy", "priority", "mlockall",
-                                              "cpus",   "timer",    "description"};
+  static const std::set<std::string> kKeys = {"policy", "priority",    "mlockall",       "cpus",
+                                              "timer",  "description", "keep_cpus_awake"};
   for (const auto& [k, v] : s.items()) {
     if (!kKeys.count(k)) {
       std::string list;
@@ -66,6 +66,12 @@ RealtimeOptions parse_realtime(const json& s) {
       o.cpus.push_back(c.get<int>());
     }
   }
+  if (s.contains("keep_cpus_awake")) {
+    if (!s["keep_cpus_awake"].is_boolean())
+      throw RealtimeConfigError("keep_cpus_awake",
+                                "expected true or false, got " + s["keep_cpus_awake"].dump());
+    o.keep_cpus_awake = s["keep_cpus_awake"].get<bool>();
+  }
   if (s.contains("timer")) {
     const json& v = s["timer"];
     const std::string t = v.is_string() ? v.get<std::string>() : "";
@@ -81,11 +87,9 @@ RealtimeOptions parse_realtime(const json& s) {
 }
 
 json to_json(const RealtimeOptions& o) {
-  return {{"policy", to_string(o.policy)},
-          {"priority", o.priority},
-          {"mlockall", o.mlockall},
-          {"cpus", o.cpus},
-          {"timer", to_string(o.timer)}};
+  return {{"policy", to_string(o.policy)}, {"priority", o.priority},
+          {"mlockall", o.mlockall},        {"cpus", o.cpus},
+          {"timer", to_string(o.timer)},   {"keep_cpus_awake", o.keep_cpus_awake}};
 }
 
 }  // namespace hasel::deploy

@@ -1,12 +1,17 @@
 #include "hasel/service/realtime.hpp"
 
+#include <pthread.h>
 #include <sched.h>
 #include <sys/mman.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstdlib>
 #include <cstring>
+#include <future>
 #include <stdexcept>
+#include <thread>
+#include <vector>
 
 namespace hasel::service {
 
@@ -16,6 +21,51 @@ std::string why(int err) {
   std::string s = std::strerror(err);
   if (err == EPERM) s += ": needs root or the capability";
   return s;
+}
+
+// One SCHED_IDLE thread pinned to `cpu` that spins for the life of the process: the CPU never
+// idles, so its virtual CPU never halts (deploy/realtime.hpp, keep_cpus_awake). The thread sets
+// its own policy first (glibc's pthread_attr_setschedpolicy takes no SCHED_IDLE) and ends if
+// that fails, so no spinner ever runs above SCHED_IDLE. Returns the error of the first call
+// that failed, 0 if none.
+int start_cpu_keeper(int cpu) {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  CPU_SET(cpu, &set);
+  pthread_attr_t attr;
+  pthread_attr_init(&attr);
+  int err = pthread_attr_setaffinity_np(&attr, sizeof set, &set);
+  if (err == 0) err = pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+  // The thread owns the promise (and deletes it), this call the future: neither outlives what
+  // it uses.
+  auto* policy_set = new std::promise<int>;
+  std::future<int> policy_err = policy_set->get_future();
+  pthread_t t{};
+  if (err == 0) {
+    err = pthread_create(
+        &t, &attr,
+        [](void* arg) -> void* {
+          sched_param sp{};
+          const int e = sched_setscheduler(0, SCHED_IDLE, &sp) == 0 ? 0 : errno;
+          auto* promise = static_cast<std::promise<int>*>(arg);
+          promise->set_value(e);
+          delete promise;
+          if (e != 0) return nullptr;
+          for (volatile uint64_t n = 0;; n = n + 1) {
+          }
+          return nullptr;
+        },
+        policy_set);
+    if (err == 0) {
+      err = policy_err.get();
+    } else {
+      delete policy_set;
+    }
+  } else {
+    delete policy_set;
+  }
+  pthread_attr_destroy(&attr);
+  return err;
 }
 
 }  // namespace
@@ -51,6 +101,26 @@ deploy::RealtimeOptions apply_realtime(const deploy::RealtimeOptions& w, const s
       in.cpus.clear();
     } else {
       log << p << "CPU affinity " << list << "\n";
+    }
+  }
+  if (w.keep_cpus_awake) {
+    // Before the policy is set: the keepers are SCHED_IDLE explicitly, not inherited.
+    std::vector<int> cpus = in.cpus;
+    if (cpus.empty()) {
+      for (long c = 0; c < sysconf(_SC_NPROCESSORS_ONLN); ++c) cpus.push_back(static_cast<int>(c));
+    }
+    std::string list;
+    int err = 0;
+    for (int c : cpus) {
+      err = err != 0 ? err : start_cpu_keeper(c);
+      list += (list.empty() ? "" : ",") + std::to_string(c);
+    }
+    if (err != 0) {
+      log << p << "warning: keep_cpus_awake: a SCHED_IDLE spinner refused (" << why(err)
+          << "): the CPUs may idle\n";
+      in.keep_cpus_awake = false;
+    } else {
+      log << p << "CPUs " << list << " kept awake (a SCHED_IDLE spinner each)\n";
     }
   }
   if (w.policy != deploy::SchedPolicy::kOther) {

@@ -26,7 +26,7 @@ services:
     command: ["reference_generator", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_REALTIME: "{\"cpus\":[],\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
+      HASEL_REALTIME: "{\"cpus\":[],\"keep_cpus_awake\":true,\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim-realtime-rt:/opt/hasel-rig/results/sim-realtime-rt"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
@@ -42,7 +42,7 @@ services:
     command: ["sensor_acquisition", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_REALTIME: "{\"cpus\":[],\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
+      HASEL_REALTIME: "{\"cpus\":[],\"keep_cpus_awake\":true,\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim-realtime-rt:/opt/hasel-rig/results/sim-realtime-rt"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
@@ -58,7 +58,7 @@ services:
     command: ["controller", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_REALTIME: "{\"cpus\":[],\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
+      HASEL_REALTIME: "{\"cpus\":[],\"keep_cpus_awake\":true,\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim-realtime-rt:/opt/hasel-rig/results/sim-realtime-rt"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
@@ -74,7 +74,7 @@ services:
     command: ["amplifier_output", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_REALTIME: "{\"cpus\":[],\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
+      HASEL_REALTIME: "{\"cpus\":[],\"keep_cpus_awake\":true,\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim-realtime-rt:/opt/hasel-rig/results/sim-realtime-rt"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"
@@ -90,7 +90,7 @@ services:
     command: ["plant_simulator", "--config", "deploy/services/rig_realtime.json", "--domain", "42", "--tag", "sim-realtime-rt", "--partition", "sim", "--wait-for", "recorder"]
     environment:
       CYCLONEDDS_URI: "file:///etc/cyclonedds/cyclonedds.xml"
-      HASEL_REALTIME: "{\"cpus\":[],\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
+      HASEL_REALTIME: "{\"cpus\":[],\"keep_cpus_awake\":true,\"mlockall\":true,\"policy\":\"fifo\",\"priority\":80,\"timer\":\"clock_nanosleep\"}"
     volumes: ["./cyclonedds.xml:/etc/cyclonedds/cyclonedds.xml:ro", "../../../results/sim-realtime-rt:/opt/hasel-rig/results/sim-realtime-rt"]
     stop_signal: "SIGINT"
     stop_grace_period: "5s"

@@ -9,6 +9,14 @@
 //   timer     "waitset" (default: the WaitSet's timed wait to the next period) |
 //             "clock_nanosleep" (absolute clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) to the
 //             period's deadline, then the WaitSet polled)
+//   keep_cpus_awake  true: one SCHED_IDLE thread per CPU (of `cpus`, else every online one)
+//             spins, so that no CPU idles                                             false
+//             Why: on a virtual machine a CPU that idles halts its virtual CPU, and the
+//             hypervisor may wake it late. Measured on the 2-core CI machine: a core sat idle
+//             for 23 ms while a SCHED_FIFO 99 thread's 1 ms timer was due on it (perf sched
+//             timehist); during the real-time rig such wake-ups came 3-23 ms late 36-63 times
+//             in 6-10 s, none with two CPU hogs running or with this option. The spinners run
+//             only when nothing else wants the CPU; the cost is the cores reading 100 % busy.
 // `hasel launch` and `hasel compose` hand the section to each of the five services as the
 // environment variable HASEL_REALTIME (the section as JSON); the service applies it at start
 // (hasel/service/realtime.hpp), and where the capability is missing (no CAP_SYS_NICE, no
@@ -33,9 +41,10 @@ struct RealtimeOptions {
   bool mlockall = false;
   std::vector<int> cpus;
   TimerKind timer = TimerKind::kWaitSet;
+  bool keep_cpus_awake = false;
   bool any() const {
     return policy != SchedPolicy::kOther || mlockall || !cpus.empty() ||
-           timer != TimerKind::kWaitSet;
+           timer != TimerKind::kWaitSet || keep_cpus_awake;
   }
 };
 

@@ -3,9 +3,11 @@
 // 1 ms on an absolute CLOCK_MONOTONIC schedule and records each wake-up later than a threshold.
 // Nothing in the rig can delay such a thread; what does (a non-preemptible kernel path on its
 // CPU, the hypervisor descheduling the virtual CPU) delays the rig's loop as well. A test can
-// thus tell a loss its scenario caused from one the host did. Measured on the 2-core CI virtual
-// machine: at idle the latest wake-up of 20 s came 2 ms late; during the safe-state rig, 26
-// wake-ups in 10 s came more than 10 ms late, the latest 27 ms.
+// thus tell a loss its scenario caused from one the host did (tests/integration/
+// test_safe_state.cpp), and `bench_rig --host-stalls` measures the host with and without the
+// real-time rig. Measured on the 2-core CI virtual machine: at idle the latest wake-up of 20 s
+// came 2 ms late; during the safe-state rig, 26 wake-ups in 10 s came more than 10 ms late, the
+// latest 27 ms.
 #pragma once
 
 #include <pthread.h>
@@ -20,7 +22,7 @@
 #include <thread>
 #include <vector>
 
-namespace rig_test {
+namespace hasel::deploy {
 
 class HostStallProbe {
  public:
@@ -100,4 +102,4 @@ class HostStallProbe {
   std::vector<std::thread> threads_;
 };
 
-}  // namespace rig_test
+}  // namespace hasel::deploy
