@@ -44,13 +44,13 @@ constexpr double kPlateau_m = 4e-3;
 using Child = deploy::ChildProcess;
 
 // HASEL_REALTIME of deploy/deployments/sim-realtime-rt.json: SCHED_FIFO 80, memory locked,
-// periodic waits by absolute clock_nanosleep, as the rig is deployed. Without it, on 2 cores
-// shared with builds (load 10-13), the loop starves whatever is stopped: one run of the
-// recorder case measured 752 amplifier watchdog trips in 30 s, at the same rate (about 25/s)
-// before, during and after the recorder's stops, the plant's own AdcFrames with gaps up to
-// 189 ms, and the stroke on the plateau only for about 2 s of the 30. Where the capabilities
-// are missing (not root, no CAP_SYS_NICE / CAP_IPC_LOCK) each service warns and runs without
-// them.
+// periodic waits by absolute clock_nanosleep, the CPUs kept awake, as the rig is deployed.
+// Without it, on 2 cores shared with builds (load 10-13), the loop starves whatever is
+// stopped: one run of the recorder case measured 752 amplifier watchdog trips in 30 s, at the
+// same rate (about 25/s) before, during and after the recorder's stops, the plant's own
+// AdcFrames with gaps up to 189 ms, and the stroke on the plateau only for about 2 s of the
+// 30. Where the capabilities are missing (not root, no CAP_SYS_NICE / CAP_IPC_LOCK) each
+// service warns and runs without them.
 const std::string kRealtime =
     R"({"policy":"fifo","priority":80,"mlockall":true,"timer":"clock_nanosleep","keep_cpus_awake":true})";
 
