@@ -302,7 +302,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
                     {"estop", estopped},
                     {"schedule_lateness", sched_stats.summary()}});
   if (ended_by) std::rethrow_exception(ended_by);
-  return 0;
+  return sh.finish();
 }
 
 }  // namespace hasel::services

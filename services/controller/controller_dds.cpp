@@ -207,7 +207,7 @@ int run_controller(const Options& opt, Signals& sig) {
                     {"reference_losses", reference_losses},
                     {"bumpless_starts", bumpless},
                     {c.mode == Mode::kLockstep ? "compute" : "adc_to_command", stats.summary()}});
-  return 0;
+  return sh.finish();
 }
 
 }  // namespace hasel::services

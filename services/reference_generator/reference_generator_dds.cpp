@@ -110,7 +110,7 @@ int run_reference_generator(const Options& opt, Signals& sig) {
                  {"actuators", c.actuators.size()},
                  {"published", nodes.size() * nodes.front().published()},
                  {c.mode == Mode::kLockstep ? "compute" : "schedule_lateness", stats.summary()}});
-  return 0;
+  return sh.finish();
 }
 
 }  // namespace hasel::services

@@ -224,7 +224,7 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
                  {"outliers", outliers},
                  {"saturations", saturations},
                  {c.mode == Mode::kLockstep ? "compute" : "adc_to_measurement", stats.summary()}});
-  return 0;
+  return sh.finish();
 }
 
 }  // namespace hasel::services

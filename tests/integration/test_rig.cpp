@@ -580,7 +580,8 @@ TEST(Rig, DeadPeerEndsLockstepRunWithError) {
 }
 
 // Peers end honestly: the plant killed with -9 sends no STOPPING heartbeat; once its liveliness
-// lease ends, each of its peers exits non-zero naming it (not "run ended normally", rc 0).
+// lease ends, each of its peers prints its summary, then exits 3 naming it (not "run ended
+// normally", rc 0).
 TEST(Rig, PeersOfAKilledPlantExitNonZeroNamingIt) {
   json cfg = rig_config("rig_lockstep.json");
   cfg["plant_simulator"]["duration_s"] = 5.0;
@@ -599,7 +600,14 @@ TEST(Rig, PeersOfAKilledPlantExitNonZeroNamingIt) {
     const auto rc = rig.child(p.kind).wait(60);
     ASSERT_TRUE(rc.has_value()) << "still running 60 s after the plant died";
     EXPECT_NE(*rc, 0);
+    EXPECT_EQ(*rc, 3);
     const std::string log = slurp(rig.log(p.kind));
-    EXPECT_NE(log.find("peer plant_simulator-0 died"), std::string::npos) << log;
+    // "<instance>: peer plant_simulator-0 died (why)", after the summary: what the service
+    // measured is not lost with its peer.
+    const auto died = log.find("peer plant_simulator-0 died (");
+    EXPECT_NE(died, std::string::npos) << log;
+    const auto summary = log.find(" summary {");
+    EXPECT_NE(summary, std::string::npos) << log;
+    EXPECT_LT(summary, died) << log;
   }
 }

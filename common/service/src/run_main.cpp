@@ -53,9 +53,6 @@ int run_main(const std::string& service, const std::function<int()>& body) {
   } catch (const model::ModelFileError& e) {
     std::cerr << service << ": configuration error: " << e.what() << std::endl;
     return 2;
-  } catch (const PeerDied& e) {
-    std::cerr << service << ": peer died: " << e.what() << std::endl;
-    return 3;
   } catch (const PeerTimeout& e) {
     std::cerr << service << ": peer timeout: " << e.what() << std::endl;
     return 3;

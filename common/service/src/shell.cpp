@@ -4,6 +4,7 @@
 #include <cerrno>
 #include <cstdlib>
 #include <ctime>
+#include <iostream>
 #include <utility>
 
 #include "hasel/dds/security.hpp"
@@ -124,7 +125,12 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
   peers_->poll();
   if (end_with_plant && peers_->ended(plant_)) {
     if (const std::string why = peers_->died(plant_); !why.empty()) {
-      throw PeerDied(c_.instance + ": peer " + plant_ + " died (" + why + ")");
+      // The loop ends as on any other end, so the service still prints its summary (what it
+      // measured, what DDS Security refused); finish() then says so and exits 3.
+      peer_died_ = "peer " + plant_ + " died (" + why + ")";
+      end_reason = "peer " + plant_ + " died";
+      end_time_ns = realtime_ns();
+      return false;
     }
     end_reason = "plant simulator ended";
     end_time_ns = peers_->ended_at_ns(plant_);
@@ -132,6 +138,12 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
     return false;
   }
   return true;
+}
+
+int Shell::finish() const {
+  if (peer_died_.empty()) return 0;
+  std::cerr << (c_.instance + ": " + peer_died_ + "\n") << std::flush;
+  return 3;
 }
 
 bool Shell::wait_period(int64_t deadline_mono_ns) {

@@ -25,12 +25,6 @@ class PeerTimeout : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
-/// A peer this service depends on ended without a clean stop (FAILED, or killed); the message
-/// names it. Status 3, as a peer timeout.
-class PeerDied : public PeerTimeout {
- public:
-  using PeerTimeout::PeerTimeout;
-};
 int run_main(const std::string& service, const std::function<int()>& body);
 
 /// A whole service main: Signals::install() first, then parse_args (help: exit 0), then `body`

@@ -99,6 +99,10 @@ class Shell {
   /// Throws PeerTimeout when no input came for peer_timeout_s (startup_timeout_s before the
   /// first one).
   void check_inactivity(const std::string& waiting_for) const;
+  /// The service's exit status once its loop has ended and its summary is printed: 3 when the
+  /// plant died (its heartbeat said FAILED, or it went without STOPPING), after a line
+  /// "<instance>: peer plant_simulator-0 died (why)"; 0 otherwise.
+  int finish() const;
   bool end_with_plant = true;
   std::string end_reason;
   /// When the run ended (CLOCK_REALTIME ns), once wait() returned false: the plant's own
@@ -118,6 +122,7 @@ class Shell {
   std::unique_ptr<dds::ReadCondition> hb_cond_;
   std::vector<std::unique_ptr<dds::ReadCondition>> conds_;
   std::string plant_;
+  std::string peer_died_;  // why the plant's death ended the loop; "" if it did not
   int64_t last_input_ = 0, created_ = 0;
   bool seen_input_ = false;
   struct Listened {
