@@ -50,10 +50,10 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   in.ref.q_m = ref.q_ref_m;
   in.ref.dq_mps = ref.dq_ref_mps;
   in.ref.ddq_mps2 = ref.ddq_ref_mps2;
-  auto start_resume = [&](double v_from, double v_floor) {
+  auto start_resume = [&](double v_from, const Floor& floor) {
     const double d0 = m.q_est_m - ref.q_ref_m;
     resume_ = Resume{in.t_s, d0, std::max(0.05, 0.5 * M_PI * std::abs(d0) / cfg_.resume_rate_mps),
-                     v_from, v_floor};
+                     v_from, floor};
   };
   const double v_measured = std::isfinite(m.v_monitor_V) ? std::max(0.0, m.v_monitor_V) : 0.0;
   // First sample with a reference on a loaded actuator: start from the measured state.
@@ -68,12 +68,13 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
                        (mid_run_ && std::abs(m.q_est_m - ref.q_ref_m) > cfg_.resume_reanchor_m));
   if (first && cfg_.bumpless_start && loaded) {
     bumpless_ = true;
-    start_resume(v_measured, 0.0);
+    start_resume(v_measured, Floor{});
     last_cmd_V_ = v_measured;
   }
   // References back after a loss: re-approach the (possibly distant) new one.
-  if (was_lost && !ref_lost_ && std::isfinite(m.q_est_m)) {
-    start_resume(last_cmd_V_, 0.0);
+  const bool ref_back = was_lost && !ref_lost_;
+  if (ref_back && std::isfinite(m.q_est_m)) {
+    start_resume(last_cmd_V_, Floor{});
     ++resumes_;
   }
   // The amplifier not applying the commands (its watchdog ramped it down, an e-stop, not yet
@@ -88,10 +89,24 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     ++outages_;
   }
   if ((stalled || outage) && std::isfinite(m.q_est_m)) {
-    // Any doubt starts from the measured voltage: an outage (an e-stop, a tripped watchdog
-    // while this process ran) or a long stall.
-    const bool short_stall = stalled && !outage && stall_s <= kFloorMaxStall_s;
-    start_resume(v_measured, short_stall ? v_following_V_ : 0.0);
+    // The floor only after a stall, from a reading at most kFloorMaxStall_s old (in sample
+    // time and, in real time, on this process's clock), never above the voltage that holds
+    // the reference statically, and not when the references have just come back (they may be
+    // elsewhere on the trajectory). Any doubt starts from the measured voltage: an outage (a
+    // tripped watchdog while this process ran, an e-stop), a long stall or a run of stalls.
+    Floor floor;
+    const int64_t max_age = static_cast<int64_t>(kFloorMaxStall_s * 1e9);
+    const bool fresh =
+        following_.sample_ns != 0 && m.sample_time_ns - following_.sample_ns <= max_age &&
+        (wall_ns == 0 || following_.wall_ns == 0 || wall_ns - following_.wall_ns <= max_age);
+    if (stalled && !outage && !ref_back && fresh) {
+      double Q_star = 0, v_star = 0;
+      ctl_.equilibrium(in.ref, &Q_star, &v_star);
+      floor.v_V = std::min(following_.v_V, v_star);
+      floor.until_ns = following_.sample_ns + max_age;
+      floor.until_wall_ns = following_.wall_ns == 0 ? 0 : following_.wall_ns + max_age;
+    }
+    start_resume(v_measured, floor);
     ++resumes_;
   } else if (resume_ && std::isfinite(m.q_est_m)) {
     // Restart only from a stroke outside the band [where it began, where it is now] (a lag
@@ -101,7 +116,7 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     const double e = m.q_est_m - ref.q_ref_m, tol = cfg_.resume_reanchor_m;
     const bool outside =
         u < 1.0 ? e < std::min(d0, d_r) - tol || e > std::max(d0, d_r) + tol : std::abs(e) > tol;
-    if (outside) start_resume(std::min(resume_->v_last_V, v_measured), resume_->v_floor_V);
+    if (outside) start_resume(std::min(resume_->v_last_V, v_measured), resume_->floor);
   }
   if (resume_) {
     const double u = (in.t_s - resume_->t0_s) / resume_->duration_s;
@@ -127,12 +142,15 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
   const control::ControlOutput out = ctl_.step(in);
   c.v_cmd_V = out.v_cmd_V;
   if (resume_) {
-    c.v_cmd_V = std::min(
-        c.v_cmd_V, std::max(resume_->v_floor_V, resume_->v_last_V + cfg_.resume_slew_V_per_s *
-                                                                        cfg_.controller.period_s));
+    const Floor& f = resume_->floor;
+    const bool floor_on = m.sample_time_ns <= f.until_ns &&
+                          (wall_ns == 0 || f.until_wall_ns == 0 || wall_ns <= f.until_wall_ns);
+    c.v_cmd_V = std::min(c.v_cmd_V, std::max(floor_on ? f.v_V : 0.0,
+                                             resume_->v_last_V + cfg_.resume_slew_V_per_s *
+                                                                     cfg_.controller.period_s));
     resume_->v_last_V = c.v_cmd_V;
   }
-  if (!amp_out && !stalled) v_following_V_ = v_measured;
+  if (!amp_out && !stalled) following_ = Following{v_measured, m.sample_time_ns, wall_ns};
   last_cmd_V_ = c.v_cmd_V;
   st.mode = out.input_fault ? hasel_CONTROLLER_FAULT
             : ref_lost_     ? hasel_CONTROLLER_HOLD

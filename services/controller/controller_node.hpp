@@ -24,14 +24,17 @@
 // electrodes were discharged meanwhile, and the law's charge loop alone would fire a burst at
 // V_max to recharge them (4 ms at 8-10 kV, an overshoot to 0.65-0.86 mm with the re-approach
 // alone): during the re-approach the command rises by at most resume_slew from the measured
-// voltage (it may always fall), but after a stall of at most kFloorMaxStall_s it may return at
-// once to the voltage the amplifier applied before it (the voltage monitor's last reading while
-// the amplifier followed the commands). That voltage held the actuator where it was moments
-// before, so it cannot fire a burst past it; rising from 0 V instead lost the plateau: measured
-// on the real-time rig, a 10.5 ms scheduling stall on the 4 mm plateau let the watchdog ramp
-// the output to 0 V, and the command's rise from there at 50 kV/s took 120 ms back to the
-// 6 kV that holds 4 mm, while the stroke fell to 0.28 mm. A longer stall, an amplifier outage
-// (below) and a lost reference start the rise from the measured voltage.
+// voltage (it may always fall), but after a stall it may return at once to the voltage the
+// amplifier applied before it (the voltage monitor's last reading while the amplifier followed
+// the commands), as long as that reading is at most kFloorMaxStall_s old, and never above V*,
+// the voltage that holds the reference statically (IdaPbcController::equilibrium), so the floor
+// alone cannot carry the stroke past the reference. Rising from 0 V instead lost the plateau:
+// measured on the real-time rig, a 10.5 ms scheduling stall on the 4 mm plateau let the
+// watchdog ramp the output to 0 V, and the command's rise from there at 50 kV/s took 120 ms
+// back to the 6 kV that holds 4 mm, while the stroke fell to 0.28 mm. An amplifier outage
+// (below), an older reading (a long stall, a run of stalls), and references that have just
+// come back after a loss get no floor. An e-stop is the amplifier's own latch: what the
+// controller commands meanwhile is not applied.
 //
 // The same happens when the amplifier stops applying the commands while this process runs on
 // (its watchdog trips when the commands come late, an e-stop): the stroke falls and the law,
@@ -108,7 +111,8 @@ class ControllerServiceNode {
   uint64_t outages() const { return outages_; }  ///< of those, started by an amplifier outage
   static constexpr double kOutageMinCommand_V = 500.0;
   static constexpr double kLoaded_V = 100.0;  ///< a monitor above this at start: loaded
-  /// A stall up to this long may return the command at once to the voltage applied before it.
+  /// After a stall the command may return at once to the voltage applied before it, from a
+  /// reading at most this old.
   static constexpr double kFloorMaxStall_s = 0.1;
   bool resuming() const { return resume_.has_value(); }
   bool bumpless_started() const { return bumpless_; }
@@ -125,15 +129,26 @@ class ControllerServiceNode {
   int64_t t0_ns_ = 0;
   int64_t last_ns_ = 0, last_wall_ns_ = 0;
   uint64_t seq_ = 0;
+  // After a short stall the command may go at once up to v_V, until the reading it came from
+  // is kFloorMaxStall_s old (sample time; wall clock in real time, 0: unbounded).
+  struct Floor {
+    double v_V = 0;
+    int64_t until_ns = 0, until_wall_ns = 0;
+  };
   struct Resume {
     double t0_s, offset_m, duration_s;
-    double v_last_V;   // the command's rise is slew-limited from the measured voltage
-    double v_floor_V;  // but may go at once up to the voltage applied before a short stall
+    double v_last_V;  // the command's rise is slew-limited from the measured voltage
+    Floor floor;
+  };
+  // The voltage monitor's last reading while the amplifier followed the commands, and when.
+  struct Following {
+    double v_V = 0;
+    int64_t sample_ns = 0, wall_ns = 0;
   };
   std::optional<Resume> resume_;
   uint64_t resumes_ = 0, outages_ = 0;
   double last_cmd_V_ = 0;
-  double v_following_V_ = 0;  // the monitor's last reading while the amplifier followed
+  Following following_;
   int64_t amp_out_samples_ = 0;
 };
 

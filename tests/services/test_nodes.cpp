@@ -275,39 +275,78 @@ TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
 }
 
 // A short stall (a scheduling hiccup of 12 ms: the watchdog ramped the output to 0 V
-// meanwhile) may return the command at once to the voltage the amplifier applied before it;
-// rising from 0 V at the resume slew lost a 4 mm plateau on the real-time rig. After a stall
-// longer than kFloorMaxStall_s the command rises from the measured voltage again.
+// meanwhile) may return the command at once to the voltage the amplifier applied before it, up
+// to the voltage that holds the reference; rising from 0 V at the resume slew lost a 4 mm
+// plateau on the real-time rig. No floor from a reading older than kFloorMaxStall_s (a long
+// stall, or a second stall before the amplifier followed again), and none when the references
+// come back on the stalled sample.
 TEST(ControllerServiceNode, AShortStallReturnsAtOnceToTheVoltageAppliedBeforeIt) {
-  const ControllerServiceConfig cfg = without_start_rules();
+  ControllerServiceConfig cfg = without_start_rules();
   const double step_V = cfg.resume_slew_V_per_s * 1e-3;
-  const auto after_stall = [&](int64_t gap_periods, double* v_applied) {
-    ControllerServiceNode n(cfg);
-    msg::Measurement m = on_plateau_reference(n, 0.5e-3);
-    double v = 0;
-    for (int k = 1; k <= 30; ++k) {  // the monitor follows the command one period behind
-      m.sample_time_ns = m.source_time_ns = k * kT;
-      m.v_monitor_V = v;
-      v = n.step(m).command.v_cmd_V;
-    }
-    *v_applied = m.v_monitor_V;
-    m.sample_time_ns = m.source_time_ns = (30 + gap_periods) * kT;
-    m.q_est_m = 0.45e-3;  // fallen meanwhile, the output at 0 V
-    m.v_monitor_V = 0.0;
-    const double v_resumed = n.step(m).command.v_cmd_V;
-    EXPECT_EQ(n.resumes(), 1u);
-    EXPECT_TRUE(n.resuming());
-    return v_resumed;
+  struct Plateau {
+    ControllerServiceNode n;
+    msg::Measurement m;
+    double v_applied;
+    int64_t k;
   };
-  double v_applied = 0;
-  const double v_short = after_stall(12, &v_applied);
-  ASSERT_GT(v_applied, 10 * step_V) << "the test needs a voltage well above one slew step";
-  EXPECT_GT(v_short, 0.5 * v_applied) << "a 12 ms stall must not restart the rise from 0 V";
-  EXPECT_LE(v_short, v_applied + 1e-9) << "above the voltage applied before the stall at once";
-  const int64_t long_gap =
-      static_cast<int64_t>(std::ceil(ControllerServiceNode::kFloorMaxStall_s / 1e-3)) + 5;
-  const double v_long = after_stall(long_gap, &v_applied);
-  EXPECT_LE(v_long, step_V + 1e-9) << "after a long stall the command rises from the monitor";
+  // 30 samples on the plateau, the monitor following the command one period behind.
+  const auto on_plateau = [](const ControllerServiceConfig& c) {
+    Plateau p{ControllerServiceNode(c), {}, 0, 30};
+    p.m = on_plateau_reference(p.n, 0.5e-3);
+    double v = 0;
+    for (int k = 1; k <= 30; ++k) {
+      p.m.sample_time_ns = p.m.source_time_ns = k * kT;
+      p.m.v_monitor_V = v;
+      v = p.n.step(p.m).command.v_cmd_V;
+    }
+    p.v_applied = p.m.v_monitor_V;
+    return p;
+  };
+  // A gap of `periods`; meanwhile the stroke fell and the output is at 0 V.
+  const auto resume_after = [](Plateau& p, int64_t periods) {
+    p.k += periods;
+    p.m.sample_time_ns = p.m.source_time_ns = p.k * kT;
+    p.m.q_est_m = 0.45e-3;
+    p.m.v_monitor_V = 0.0;
+    return p.n.step(p.m).command.v_cmd_V;
+  };
+  const auto v_star = [](const ControllerServiceNode& n) {
+    double Q = 0, V = 0;
+    n.law().equilibrium(control::RefSample{0.5e-3, 0, 0, -1}, &Q, &V);
+    return V;
+  };
+  {
+    Plateau p = on_plateau(cfg);
+    ASSERT_GT(p.v_applied, 10 * step_V) << "the test needs a voltage well above one slew step";
+    const double v = resume_after(p, 12);
+    EXPECT_EQ(p.n.resumes(), 1u);
+    EXPECT_GT(v, 10 * step_V) << "a 12 ms stall must not restart the rise from 0 V";
+    EXPECT_LE(v, std::min(p.v_applied, v_star(p.n)) + 1e-9)
+        << "above the voltage applied before the stall, or above V*, at once";
+  }
+  {
+    Plateau p = on_plateau(cfg);
+    const int64_t long_gap =
+        static_cast<int64_t>(std::ceil(ControllerServiceNode::kFloorMaxStall_s / 1e-3)) + 5;
+    EXPECT_LE(resume_after(p, long_gap), step_V + 1e-9) << "a long stall: rise from the monitor";
+  }
+  {
+    Plateau p = on_plateau(cfg);
+    resume_after(p, 60);  // the amplifier not following since (the monitor at 0 V)
+    EXPECT_LE(resume_after(p, 60), 2 * step_V + 1e-9)
+        << "a second stall 120 ms after the last reading: rise from the monitor";
+    EXPECT_EQ(p.n.resumes(), 2u);
+  }
+  {
+    ControllerServiceConfig lost = cfg;
+    lost.reference_timeout_s = 0.005;  // lost during the stall, back on the stalled sample
+    Plateau p = on_plateau(lost);
+    msg::Reference r{};
+    r.q_ref_m = 0.5e-3;
+    r.sample_time_ns = (p.k + 12) * kT;
+    p.n.on_reference(r);
+    EXPECT_LE(resume_after(p, 12), step_V + 1e-9) << "references back: no floor";
+  }
 }
 
 TEST(ControllerServiceNode, AStallOfTheProcessItselfIsSeenOnTheWallClock) {
