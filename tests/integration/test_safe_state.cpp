@@ -162,10 +162,22 @@ class SafeRig {
   std::map<std::string, std::unique_ptr<Child>> children_;
 };
 
-// The actuator held on the plateau: the last truth near 4 mm with more than 1 kV applied.
-bool on_plateau(const SafeRig& r) {
+// The actuator held on the plateau: the last truth within `tol` of 4 mm with more than 1 kV
+// applied.
+bool on_plateau(const SafeRig& r, double tol = 0.2e-3) {
   return !r.truth.empty() && r.truth.back().v_applied_V > 1000 &&
-         std::fabs(r.truth.back().q_m - kPlateau_m) < 0.2e-3;
+         std::fabs(r.truth.back().q_m - kPlateau_m) < tol;
+}
+
+// The last 100 ms of truth within 20 um of the plateau.
+bool steady(const SafeRig& r) {
+  if (r.truth.empty()) return false;
+  const int64_t from = r.truth.back().sample_time_ns - 100 * kPeriod;
+  if (r.truth.front().sample_time_ns > from) return false;
+  for (auto it = r.truth.rbegin(); it != r.truth.rend() && it->sample_time_ns >= from; ++it) {
+    if (std::fabs(it->q_m - kPlateau_m) > 20e-6) return false;
+  }
+  return true;
 }
 
 // Wall time (CLOCK_REALTIME, as the samples are stamped) from `at` to the first sample after it
@@ -241,9 +253,11 @@ void check_service(const std::string& kind, int domain, Expect expect) {
     ASSERT_TRUE(rig.until([&] { return on_plateau(rig); }, 30))
         << kind << " " << ev.what << ": not on the plateau\n"
         << rig.logs();
-    // Settled: one more second on the plateau (after a recovery the loop re-approaches first).
+    // Settled: one more second on the plateau (after a recovery the loop re-approaches first),
+    // the last 100 ms within 20 um of it, so that no fall is under way at the signal.
     const int64_t settle = service::realtime_ns() + 1'000'000'000;
-    ASSERT_TRUE(rig.until([&] { return service::realtime_ns() > settle && on_plateau(rig); }, 30))
+    ASSERT_TRUE(rig.until(
+        [&] { return service::realtime_ns() > settle && on_plateau(rig) && steady(rig); }, 30))
         << rig.logs();
     const double v_before = rig.truth.back().v_applied_V;
     const int64_t at = service::realtime_ns();
@@ -271,15 +285,19 @@ void check_service(const std::string& kind, int domain, Expect expect) {
       std::cout << "  " << kind << " " << ev.what << ": stroke between " << lo * 1e3 << " and "
                 << hi * 1e3 << " mm, controller HOLD reported: " << hold << "\n";
       // A position lost only in falls that each followed a host stall is the host's, not the
-      // stopped service's: reported, not failed; so is one under way before the signal. Any
-      // other fall fails.
-      // A fall whose onset comes less than kBeganBefore after the signal was under way before
-      // it: from a loop stall the stroke needs the watchdog's 3 periods, the ramp to 0 V and
-      // 4 ms more to drop 20 um.
+      // stopped service's: reported, not failed, provided the stroke is back on the plateau
+      // within 2 s. So is a fall under way before the signal: its onset less than kBeganBefore
+      // after it (from a loop stall the stroke needs the watchdog's 3 periods, the ramp to 0 V
+      // and 4 ms more to drop 20 um; and it was steady for 100 ms before). After kill -9 a
+      // host stall within kTeardown of the signal excuses nothing: the kill may have caused it
+      // (a process's teardown runs in the kernel). Any other fall fails, and with a probe
+      // without SCHED_FIFO every fall does.
       constexpr int64_t kBeganBefore = 3 * kPeriod;
+      constexpr int64_t kTeardown = 200 * kPeriod;
       bool host_only = probe.realtime();
       for (const int64_t onset : fall_onsets(rig, at)) {
-        const int64_t stall = host_stall_before(probe, onset);
+        const bool teardown = ev.sig == SIGKILL && onset - at < kTeardown;
+        const int64_t stall = teardown ? 0 : host_stall_before(probe, onset);
         const bool before = onset - at < kBeganBefore;
         std::cout << "    a fall from the plateau " << static_cast<double>(onset - at) * 1e-6
                   << " ms after the signal: "
@@ -293,6 +311,8 @@ void check_service(const std::string& kind, int domain, Expect expect) {
         std::cout << "    position lost only in falls under way before the signal or after host "
                      "stalls (the probe's SCHED_FIFO 99 threads held off their CPU): not the "
                   << kind << "'s loss\n";
+        EXPECT_TRUE(rig.until([&] { return on_plateau(rig, 0.1e-3); }, 2.0))
+            << kind << " " << ev.what << ": not back within 0.1 mm of the plateau in 2 s";
       } else {
         EXPECT_GT(lo, kPlateau_m - 0.1e-3) << kind << " " << ev.what << ": lost position";
       }

@@ -303,10 +303,10 @@ TEST(Realtime, RefusedOptionWarnsAndFallsBack) {
   EXPECT_NE(log.str().find("running on any CPU"), std::string::npos) << log.str();
 }
 
-// keep_cpus_awake: one SCHED_IDLE thread pinned to each online CPU, in a child process (the
-// spinners live as long as their process).
+// keep_cpus_awake: one SCHED_IDLE thread pinned to each CPU the process may run on, in a child
+// process (the spinners live as long as their process).
 TEST(Realtime, KeepCpusAwakeStartsOneIdleSpinnerPerCpu) {
-  const long cpus = sysconf(_SC_NPROCESSORS_ONLN);
+  const long cpus = static_cast<long>(hasel::deploy::allowed_cpus().size());
   ASSERT_GT(cpus, 0);
   const pid_t child = fork();
   ASSERT_GE(child, 0);
@@ -315,7 +315,7 @@ TEST(Realtime, KeepCpusAwakeStartsOneIdleSpinnerPerCpu) {
     w.keep_cpus_awake = true;
     std::ostringstream log;
     if (!hasel::service::apply_realtime(w, "plant_simulator-0", log).keep_cpus_awake) _exit(100);
-    if (log.str().find("plant_simulator-0: realtime: CPUs 0") == std::string::npos) _exit(101);
+    if (log.str().find("plant_simulator-0: realtime: CPUs ") == std::string::npos) _exit(101);
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     // The SCHED_IDLE threads, each pinned to one CPU, each CPU once.
     std::set<int> pinned;

@@ -1,5 +1,7 @@
 #include "hasel/deploy/realtime.hpp"
 
+#include <sched.h>
+
 #include <set>
 
 namespace hasel::deploy {
@@ -90,6 +92,16 @@ json to_json(const RealtimeOptions& o) {
   return {{"policy", to_string(o.policy)}, {"priority", o.priority},
           {"mlockall", o.mlockall},        {"cpus", o.cpus},
           {"timer", to_string(o.timer)},   {"keep_cpus_awake", o.keep_cpus_awake}};
+}
+
+std::vector<int> allowed_cpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  std::vector<int> cpus;
+  if (sched_getaffinity(0, sizeof set, &set) != 0) return cpus;
+  for (int c = 0; c < CPU_SETSIZE; ++c)
+    if (CPU_ISSET(c, &set)) cpus.push_back(c);
+  return cpus;
 }
 
 }  // namespace hasel::deploy

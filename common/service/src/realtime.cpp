@@ -5,12 +5,14 @@
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cerrno>
+#include <climits>
 #include <cstdlib>
 #include <cstring>
 #include <future>
 #include <stdexcept>
-#include <thread>
 #include <vector>
 
 namespace hasel::service {
@@ -23,11 +25,15 @@ std::string why(int err) {
   return s;
 }
 
+// Set when a keeper could not be started: the ones already spinning end.
+std::atomic<bool> keepers_stop{false};
+
 // One SCHED_IDLE thread pinned to `cpu` that spins for the life of the process: the CPU never
 // idles, so its virtual CPU never halts (deploy/realtime.hpp, keep_cpus_awake). The thread sets
 // its own policy first (glibc's pthread_attr_setschedpolicy takes no SCHED_IDLE) and ends if
-// that fails, so no spinner ever runs above SCHED_IDLE. Returns the error of the first call
-// that failed, 0 if none.
+// that fails, so no spinner ever runs above SCHED_IDLE. A 64 KiB stack: mlockall locks every
+// thread's stack, and the default 8 MB per spinner would be locked for nothing. Returns the
+// error of the first call that failed, 0 if none.
 int start_cpu_keeper(int cpu) {
   cpu_set_t set;
   CPU_ZERO(&set);
@@ -36,6 +42,7 @@ int start_cpu_keeper(int cpu) {
   pthread_attr_init(&attr);
   int err = pthread_attr_setaffinity_np(&attr, sizeof set, &set);
   if (err == 0) err = pthread_attr_setdetachstate(&attr, PTHREAD_CREATE_DETACHED);
+  if (err == 0) err = pthread_attr_setstacksize(&attr, std::max<size_t>(PTHREAD_STACK_MIN, 65536));
   // The thread owns the promise (and deletes it), this call the future: neither outlives what
   // it uses.
   auto* policy_set = new std::promise<int>;
@@ -51,7 +58,11 @@ int start_cpu_keeper(int cpu) {
           promise->set_value(e);
           delete promise;
           if (e != 0) return nullptr;
-          for (volatile uint64_t n = 0;; n = n + 1) {
+          // No pause instruction: a hypervisor takes a loop of them for a spinlock waiter
+          // (pause-loop exiting) and deschedules the virtual CPU. Measured with one: the
+          // probe's wake-ups came up to 51 ms late and the watchdog tripped 2-6 times in 10 s,
+          // as bad as with no spinner.
+          while (!keepers_stop.load(std::memory_order_relaxed)) {
           }
           return nullptr;
         },
@@ -105,18 +116,17 @@ deploy::RealtimeOptions apply_realtime(const deploy::RealtimeOptions& w, const s
   }
   if (w.keep_cpus_awake) {
     // Before the policy is set: the keepers are SCHED_IDLE explicitly, not inherited.
-    std::vector<int> cpus = in.cpus;
-    if (cpus.empty()) {
-      for (long c = 0; c < sysconf(_SC_NPROCESSORS_ONLN); ++c) cpus.push_back(static_cast<int>(c));
-    }
+    std::vector<int> cpus = in.cpus.empty() ? deploy::allowed_cpus() : in.cpus;
     std::string list;
     int err = 0;
     for (int c : cpus) {
       err = err != 0 ? err : start_cpu_keeper(c);
       list += (list.empty() ? "" : ",") + std::to_string(c);
     }
-    if (err != 0) {
-      log << p << "warning: keep_cpus_awake: a SCHED_IDLE spinner refused (" << why(err)
+    if (err != 0 || cpus.empty()) {
+      keepers_stop = true;  // the ones started end too
+      log << p << "warning: keep_cpus_awake: a SCHED_IDLE spinner refused ("
+          << (cpus.empty() ? std::string("no CPU in this process's affinity") : why(err))
           << "): the CPUs may idle\n";
       in.keep_cpus_awake = false;
     } else {

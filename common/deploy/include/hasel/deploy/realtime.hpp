@@ -9,14 +9,16 @@
 //   timer     "waitset" (default: the WaitSet's timed wait to the next period) |
 //             "clock_nanosleep" (absolute clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME) to the
 //             period's deadline, then the WaitSet polled)
-//   keep_cpus_awake  true: one SCHED_IDLE thread per CPU (of `cpus`, else every online one)
-//             spins, so that no CPU idles                                             false
+//   keep_cpus_awake  true: one SCHED_IDLE thread per CPU (of `cpus`, else every one this
+//             process may run on) spins, so that no CPU idles                          false
 //             Why: on a virtual machine a CPU that idles halts its virtual CPU, and the
 //             hypervisor may wake it late. Measured on the 2-core CI machine: a core sat idle
 //             for 23 ms while a SCHED_FIFO 99 thread's 1 ms timer was due on it (perf sched
-//             timehist); during the real-time rig such wake-ups came 3-23 ms late 36-63 times
-//             in 6-10 s, none with two CPU hogs running or with this option. The spinners run
-//             only when nothing else wants the CPU; the cost is the cores reading 100 % busy.
+//             timehist); over 7 paired 10 s runs of the real-time rig the watchdog tripped 13
+//             times without the option and 3 times with it (bench_rig --host-stalls; docs/rig.md,
+//             "Real time on a loaded machine"). The spinners get a CPU only when nothing else
+//             wants it (bar SCHED_IDLE's small share against SCHED_OTHER); the cost is the
+//             cores reading 100 % busy.
 // `hasel launch` and `hasel compose` hand the section to each of the five services as the
 // environment variable HASEL_REALTIME (the section as JSON); the service applies it at start
 // (hasel/service/realtime.hpp), and where the capability is missing (no CAP_SYS_NICE, no
@@ -60,6 +62,10 @@ RealtimeOptions parse_realtime(const nlohmann::json& section);
 nlohmann::json to_json(const RealtimeOptions& o);
 const char* to_string(SchedPolicy p);
 const char* to_string(TimerKind t);
+
+/// The CPUs this process may run on (its affinity mask, sched_getaffinity), ascending; the ids
+/// need not be 0..n-1 (a cpuset, an offline CPU).
+std::vector<int> allowed_cpus();
 
 /// The environment variable that carries the section to a service.
 inline constexpr const char* kRealtimeEnv = "HASEL_REALTIME";
