@@ -58,10 +58,10 @@ int start_cpu_keeper(int cpu) {
           promise->set_value(e);
           delete promise;
           if (e != 0) return nullptr;
-          // No pause instruction: a hypervisor takes a loop of them for a spinlock waiter
-          // (pause-loop exiting) and deschedules the virtual CPU. Measured with one: the
-          // probe's wake-ups came up to 51 ms late and the watchdog tripped 2-6 times in 10 s,
-          // as bad as with no spinner.
+          // No pause instruction. Measured with one: the probe's wake-ups came up to 51 ms late
+          // and the watchdog tripped 2-6 times in 10 s, as bad as with no spinner; a hypervisor
+          // may take a loop of pauses for a spinlock waiter and deschedule the virtual CPU
+          // (pause-loop exiting).
           while (!keepers_stop.load(std::memory_order_relaxed)) {
           }
           return nullptr;
