@@ -44,7 +44,7 @@ constexpr double kPlateau_m = 4e-3;
 using Child = deploy::ChildProcess;
 
 // HASEL_REALTIME of deploy/deployments/sim-realtime-rt.json: SCHED_FIFO 80, memory locked,
-// periodic waits by absolute clock_nanosleep, the CPUs kept awake, as the rig is deployed.
+// periodic waits by absolute clock_nanosleep, the CPUs kept awake.
 // Without it, on 2 cores shared with builds (load 10-13), the loop starves whatever is
 // stopped: one run of the recorder case measured 752 amplifier watchdog trips in 30 s, at the
 // same rate (about 25/s) before, during and after the recorder's stops, the plant's own
@@ -228,8 +228,13 @@ std::vector<int64_t> fall_onsets(const SafeRig& r, int64_t from) {
 // longer than the amplifier's watchdog (3 periods) within the 40 ms before its onset. A stall
 // that long trips the watchdog, which ramps the output to 0 V by design: no law can hold the
 // plateau through it.
-int64_t host_stall_before(const deploy::HostStallProbe& probe, int64_t onset) {
-  const int64_t longest = probe.longest_within(onset - 40'000'000, onset);
+// Stalls that began before `not_before` do not count.
+int64_t host_stall_before(const deploy::HostStallProbe& probe, int64_t onset, int64_t not_before) {
+  int64_t longest = 0;
+  for (const auto& s : probe.stalls()) {
+    if (s.from_ns < not_before || s.to_ns < onset - 40'000'000 || s.from_ns > onset) continue;
+    longest = std::max(longest, s.to_ns - s.from_ns);
+  }
   return longest > 3 * kPeriod ? longest : 0;
 }
 
@@ -296,8 +301,8 @@ void check_service(const std::string& kind, int domain, Expect expect) {
       constexpr int64_t kTeardown = 200 * kPeriod;
       bool host_only = probe.realtime();
       for (const int64_t onset : fall_onsets(rig, at)) {
-        const bool teardown = ev.sig == SIGKILL && onset - at < kTeardown;
-        const int64_t stall = teardown ? 0 : host_stall_before(probe, onset);
+        const int64_t not_before = ev.sig == SIGKILL ? at + kTeardown : 0;
+        const int64_t stall = host_stall_before(probe, onset, not_before);
         const bool before = onset - at < kBeganBefore;
         std::cout << "    a fall from the plateau " << static_cast<double>(onset - at) * 1e-6
                   << " ms after the signal: "
@@ -348,7 +353,7 @@ TEST(SafeState, PlantSimulatorStopOrDeathZeroesTheDac) {
 // and commands per 50 ms) but for single stalls of the whole loop, 7-30 ms, at random moments;
 // with no signal sent at all (the same run otherwise) the plateau fell the same way (to 0.10
 // and 0.28 mm, after stalls of 14-33 ms); and the HostStallProbe's SCHED_FIFO 99 threads were
-// held off their CPU for up to 27 ms in the same runs, while at idle they wake within 2 ms. A
+// held off their CPU for up to 33 ms in such runs, while at idle they wake within 2 ms. A
 // stall over 10 periods made the controller's re-approach raise its command from the 0 V the
 // watchdog had left, at 50 kV/s: 120 ms back to the 6 kV that holds 4 mm, the stroke falling
 // meanwhile; a short stall now returns at once to the voltage applied before it (controller

@@ -30,11 +30,15 @@
 //      with no rig, the rig of [3] open (domain + 11) and secured (domain + 9), the host with
 //      no rig again; the services' CPU standing and running, the host's, the latency
 //      (security_cost.cpp).
+//   6. (--host-stalls, instead of 1-3) how late the host wakes a SCHED_FIFO 99 thread per CPU:
+//      with no rig, beside the rig of [3] under sim-realtime-rt's options with keep_cpus_awake
+//      false (domain + 12) and true (domain + 13), with no rig again (host_stalls.cpp).
 //
 //   bench_rig [--ddsperf-s 5] [--lockstep-s 3] [--realtime-s 3] [--domain 60]
 //             [--security-compare]   also [2s]: [2] under DDS Security, the ratio secured / open
 //             [--security-cost]      only [5]: the real-time rig secured vs open, and idle
 //             [--container-runs N]   only [4]: five processes vs one container
+//             [--host-stalls]        only [6]: the host's late wake-ups, with and without the rig
 #include "bench_rig.hpp"
 
 #include <unistd.h>

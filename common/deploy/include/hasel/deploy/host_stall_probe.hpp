@@ -56,15 +56,6 @@ class HostStallProbe {
     std::lock_guard<std::mutex> lk(mu_);
     return stalls_;
   }
-  /// The longest stall overlapping [from_ns, to_ns] (CLOCK_REALTIME); 0 if none.
-  int64_t longest_within(int64_t from_ns, int64_t to_ns) const {
-    int64_t longest = 0;
-    for (const auto& s : stalls()) {
-      if (s.to_ns >= from_ns && s.from_ns <= to_ns)
-        longest = std::max(longest, s.to_ns - s.from_ns);
-    }
-    return longest;
-  }
 
  private:
   static int64_t ns(clockid_t c) {
