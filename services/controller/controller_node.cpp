@@ -89,13 +89,13 @@ ControllerServiceNode::Output ControllerServiceNode::step(const msg::Measurement
     ++outages_;
   }
   if ((stalled || outage) && std::isfinite(m.q_est_m)) {
-    // The floor only after a stall, from a reading at most kFloorMaxStall_s old (in sample
+    // The floor only after a stall, from a reading at most kFloorMaxAge_s old (in sample
     // time and, in real time, on this process's clock), never above the voltage that holds
     // the reference statically, and not when the references have just come back (they may be
     // elsewhere on the trajectory). Any doubt starts from the measured voltage: an outage (a
     // tripped watchdog while this process ran, an e-stop), a long stall or a run of stalls.
     Floor floor;
-    const int64_t max_age = static_cast<int64_t>(kFloorMaxStall_s * 1e9);
+    const int64_t max_age = static_cast<int64_t>(kFloorMaxAge_s * 1e9);
     const bool fresh =
         following_.sample_ns != 0 && m.sample_time_ns - following_.sample_ns <= max_age &&
         (wall_ns == 0 || following_.wall_ns == 0 || wall_ns - following_.wall_ns <= max_age);

@@ -26,7 +26,7 @@
 // alone): during the re-approach the command rises by at most resume_slew from the measured
 // voltage (it may always fall), but after a stall it may return at once to the voltage the
 // amplifier applied before it (the voltage monitor's last reading while the amplifier followed
-// the commands), as long as that reading is at most kFloorMaxStall_s old, and never above V*,
+// the commands), as long as that reading is at most kFloorMaxAge_s old, and never above V*,
 // the voltage that holds the reference statically (IdaPbcController::equilibrium), so the floor
 // alone cannot carry the stroke past the reference. Rising from 0 V instead lost the plateau:
 // measured on the real-time rig, a 10.5 ms scheduling stall on the 4 mm plateau let the
@@ -113,7 +113,7 @@ class ControllerServiceNode {
   static constexpr double kLoaded_V = 100.0;  ///< a monitor above this at start: loaded
   /// After a stall the command may return at once to the voltage applied before it, from a
   /// reading at most this old.
-  static constexpr double kFloorMaxStall_s = 0.1;
+  static constexpr double kFloorMaxAge_s = 0.1;
   bool resuming() const { return resume_.has_value(); }
   bool bumpless_started() const { return bumpless_; }
   bool reference_lost() const { return ref_lost_; }
@@ -130,7 +130,7 @@ class ControllerServiceNode {
   int64_t last_ns_ = 0, last_wall_ns_ = 0;
   uint64_t seq_ = 0;
   // After a short stall the command may go at once up to v_V, until the reading it came from
-  // is kFloorMaxStall_s old (sample time; wall clock in real time, 0: unbounded).
+  // is kFloorMaxAge_s old (sample time; wall clock in real time, 0: unbounded).
   struct Floor {
     double v_V = 0;
     int64_t until_ns = 0, until_wall_ns = 0;

@@ -664,22 +664,18 @@ TEST(DdsSecurity, RefusedParticipantsAreNamedInEveryServicesLogAndSummary) {
     for (const auto& kind : rig_test::kLoopServices) {
       const std::string log = deploy::read_file(rig.log(kind));
       const std::string who = ", pid " + pid + ", domain ";
-      const auto open_at = log.find("DDS Security: refused participant ");
-      EXPECT_NE(open_at, std::string::npos) << kind << ":\n" << log.substr(0, 4000);
-      if (open_at != std::string::npos) {
-        const std::string line = log.substr(open_at, log.find('\n', open_at) - open_at);
+      // The first line starting with `prefix` names this process and says `why`.
+      const auto expect_line = [&](const std::string& prefix, const std::string& why) {
+        const auto at = log.find(prefix);
+        EXPECT_NE(at, std::string::npos) << kind << ":\n" << log.substr(0, 4000);
+        if (at == std::string::npos) return;
+        const std::string line = log.substr(at, log.find('\n', at) - at);
         std::cout << "  " << kind << ": " << line << "\n";
         EXPECT_NE(line.find(who), std::string::npos) << line;
-        EXPECT_NE(line.find("no DDS Security"), std::string::npos) << line;
-      }
-      const auto forged_at = log.find("DDS Security: participant ");
-      EXPECT_NE(forged_at, std::string::npos) << kind << ":\n" << log.substr(0, 4000);
-      if (forged_at != std::string::npos) {
-        const std::string line = log.substr(forged_at, log.find('\n', forged_at) - forged_at);
-        std::cout << "  " << kind << ": " << line << "\n";
-        EXPECT_NE(line.find(who), std::string::npos) << line;
-        EXPECT_NE(line.find("not authenticated"), std::string::npos) << line;
-      }
+        EXPECT_NE(line.find(why), std::string::npos) << line;
+      };
+      expect_line("DDS Security: refused participant ", "no DDS Security");
+      expect_line("DDS Security: participant ", "not authenticated");
       // The summary line: "<instance> summary {json}".
       const auto s = log.find(" summary {");
       ASSERT_NE(s, std::string::npos) << kind << " printed no summary\n" << log.substr(0, 4000);

@@ -277,7 +277,7 @@ TEST(ControllerServiceNode, AnAmplifierNotFollowingStartsAReapproach) {
 // A short stall (a scheduling hiccup of 12 ms: the watchdog ramped the output to 0 V
 // meanwhile) may return the command at once to the voltage the amplifier applied before it, up
 // to the voltage that holds the reference; rising from 0 V at the resume slew lost a 4 mm
-// plateau on the real-time rig. No floor from a reading older than kFloorMaxStall_s (a long
+// plateau on the real-time rig. No floor from a reading older than kFloorMaxAge_s (a long
 // stall, or a second stall before the amplifier followed again), and none when the references
 // come back on the stalled sample.
 TEST(ControllerServiceNode, AShortStallReturnsAtOnceToTheVoltageAppliedBeforeIt) {
@@ -327,7 +327,7 @@ TEST(ControllerServiceNode, AShortStallReturnsAtOnceToTheVoltageAppliedBeforeIt)
   {
     Plateau p = on_plateau(cfg);
     const int64_t long_gap =
-        static_cast<int64_t>(std::ceil(ControllerServiceNode::kFloorMaxStall_s / 1e-3)) + 5;
+        static_cast<int64_t>(std::ceil(ControllerServiceNode::kFloorMaxAge_s / 1e-3)) + 5;
     EXPECT_LE(resume_after(p, long_gap), step_V + 1e-9) << "a long stall: rise from the monitor";
   }
   {

@@ -100,21 +100,8 @@ int run_pong(int domain, const std::string& tag, const std::string& profile,
 PingResult run_ping(int domain, const std::string& tag, const std::string& profile,
                     const std::string& trigger, double secs, const std::string& dir);
 
-// CPU time (user + system, s) of process `pid` so far, from /proc/<pid>/stat; 0 if gone.
-inline double process_cpu_s(pid_t pid) {
-  const std::string st = slurp("/proc/" + std::to_string(pid) + "/stat");
-  const auto close = st.rfind(')');  // the command name may hold spaces
-  if (close == std::string::npos) return 0;
-  std::istringstream in(st.substr(close + 2));
-  std::string field;
-  unsigned long long utime = 0, stime = 0;
-  // Fields 3.. after the name: state is 3, utime 14, stime 15.
-  for (int i = 3; i <= 15 && in >> field; ++i) {
-    if (i == 14) utime = std::stoull(field);
-    if (i == 15) stime = std::stoull(field);
-  }
-  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
-}
+// CPU time (user + system, s) of process `pid` so far; 0 if gone.
+inline double process_cpu_s(pid_t pid) { return deploy::process_cpu_s(pid).value_or(0.0); }
 
 // The host's CPU counters (/proc/stat, all CPUs, in clock ticks): busy (not idle, not iowait)
 // and total.

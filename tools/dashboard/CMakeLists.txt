@@ -51,4 +51,4 @@ endif()
 
 # The dashboard's CPU overhead on a lockstep rig (docs/observe.md).
 add_executable(bench_dashboard bench_dashboard.cpp)
-target_link_libraries(bench_dashboard PRIVATE PkgConfig::HASEL_HTTPLIB Threads::Threads)
+target_link_libraries(bench_dashboard PRIVATE hasel_deploy PkgConfig::HASEL_HTTPLIB Threads::Threads)

@@ -45,6 +45,8 @@
 #include <thread>
 #include <vector>
 
+#include "hasel/deploy/process.hpp"
+
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
@@ -102,22 +104,11 @@ double median(std::vector<double> v) {
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
-// CPU (user + system) a live process has used so far, from /proc/<pid>/stat (fields 14, 15).
+// CPU (user + system) a live process has used so far.
 double live_cpu_s(pid_t pid) {
-  std::ifstream in("/proc/" + std::to_string(pid) + "/stat");
-  std::string line;
-  std::getline(in, line);
-  const auto close = line.rfind(')');  // the command name may hold spaces
-  if (close == std::string::npos)
-    throw std::runtime_error("cannot read /proc/" + std::to_string(pid) + "/stat");
-  std::istringstream rest(line.substr(close + 2));
-  std::string field;
-  unsigned long long utime = 0, stime = 0;
-  for (int k = 3; k <= 15 && rest >> field; ++k) {
-    if (k == 14) utime = std::stoull(field);
-    if (k == 15) stime = std::stoull(field);
-  }
-  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+  const std::optional<double> cpu = hasel::deploy::process_cpu_s(pid);
+  if (!cpu) throw std::runtime_error("cannot read /proc/" + std::to_string(pid) + "/stat");
+  return *cpu;
 }
 
 // What a live process runs, from /proc/<pid>/cmdline: the executable's file name, with the

@@ -163,30 +163,29 @@ void check_files(const SecurityFiles& f, const std::string& identity, const std:
   }
 }
 
+// The shared files (the two CAs, governance) in `shared`, the identity's own in `own`.
+SecurityFiles files_in(const std::filesystem::path& shared, const std::filesystem::path& own) {
+  SecurityFiles f;
+  f.identity_ca = (shared / "identity_ca.pem").string();
+  f.permissions_ca = (shared / "permissions_ca.pem").string();
+  f.governance = (shared / "governance.p7s").string();
+  f.identity_certificate = (own / "cert.pem").string();
+  f.private_key = (own / "key.pem").string();
+  f.permissions = (own / "permissions.p7s").string();
+  return f;
+}
+
 }  // namespace
 
 SecurityFiles security_files(const std::string& dir, const std::string& identity) {
-  const std::filesystem::path d(dir), id = d / identity;
-  SecurityFiles f;
-  f.identity_ca = (d / "identity_ca.pem").string();
-  f.permissions_ca = (d / "permissions_ca.pem").string();
-  f.governance = (d / "governance.p7s").string();
-  f.identity_certificate = (id / "cert.pem").string();
-  f.private_key = (id / "key.pem").string();
-  f.permissions = (id / "permissions.p7s").string();
+  const std::filesystem::path d(dir);
+  SecurityFiles f = files_in(d, d / identity);
   check_files(f, identity, "`hasel security init " + dir + "` creates it");
   return f;
 }
 
 SecurityFiles identity_folder_files(const std::string& folder, const std::string& identity) {
-  const std::filesystem::path id(folder);
-  SecurityFiles f;
-  f.identity_ca = (id / "identity_ca.pem").string();
-  f.permissions_ca = (id / "permissions_ca.pem").string();
-  f.governance = (id / "governance.p7s").string();
-  f.identity_certificate = (id / "cert.pem").string();
-  f.private_key = (id / "key.pem").string();
-  f.permissions = (id / "permissions.p7s").string();
+  SecurityFiles f = files_in(folder, folder);
   check_files(f, identity,
               "an identity folder DIR/<identity> of `hasel security init DIR` holds all six files");
   return f;

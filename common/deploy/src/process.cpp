@@ -374,6 +374,21 @@ std::string read_file(const std::string& path) {
   return ss.str();
 }
 
+std::optional<double> process_cpu_s(pid_t pid) {
+  const std::string st = read_file("/proc/" + std::to_string(pid) + "/stat");
+  const auto close = st.rfind(')');  // the command name may hold spaces
+  if (close == std::string::npos) return std::nullopt;
+  std::istringstream in(st.substr(close + 2));
+  std::string field;
+  unsigned long long utime = 0, stime = 0;
+  // Fields 3.. after the name: state is 3, utime 14, stime 15.
+  for (int i = 3; i <= 15 && in >> field; ++i) {
+    if (i == 14) utime = std::stoull(field);
+    if (i == 15) stime = std::stoull(field);
+  }
+  return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
 nlohmann::json summary_in_log(const std::string& path) {
   const std::string s = read_file(path);
   const auto p = s.rfind(" summary {");

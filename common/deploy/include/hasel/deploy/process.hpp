@@ -120,6 +120,10 @@ class StopSignals {
 /// The whole content of a file ("" if it cannot be read): a child's log.
 std::string read_file(const std::string& path);
 
+/// CPU time (user + system, s) process `pid` has used so far, from /proc/<pid>/stat; nullopt
+/// once it is gone.
+std::optional<double> process_cpu_s(pid_t pid);
+
 /// The JSON of the last "<instance> summary {...}" line in a child's log (what every service
 /// prints at exit, service::print_summary), or null when there is none.
 nlohmann::json summary_in_log(const std::string& path);
