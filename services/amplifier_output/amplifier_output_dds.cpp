@@ -147,11 +147,8 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
       last_status[i] = now_m;
       if (o.status.state != last_state[i]) {
         std::cerr << instance_name(c.kind, c.actuators[i]) << ": "
-                  << (o.status.state == hasel_AMPLIFIER_ACTIVE     ? "ACTIVE"
-                      : o.status.state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG"
-                      : o.status.state == hasel_AMPLIFIER_ESTOP    ? "ESTOP"
-                                                                   : "INACTIVE")
-                  << ": " << dds::get_string(o.status.reason) << "\n";
+                  << msg::amplifier_state_name(o.status.state) << ": "
+                  << dds::get_string(o.status.reason) << "\n";
       }
       last_state[i] = o.status.state;
     }

@@ -2,9 +2,11 @@
 #   223 dashboard in headless Chromium against `hasel rig`   224 topics/echo/hz against a rig
 #   225 replay of a recording into echo                       226 bad-input cases
 #   227 MCAP export read back with @mcap/core (Node.js)      228 Foxglove bridge + @foxglove/ws-protocol
-#   229 bench_dashboard's default
+#   229 bench_dashboard's default                            47 the dashboard's e-stop button in
+#                                                              headless Chromium (real-time rig)
 #   86-89 the read-only tools under DDS Security (test_observer_security.cpp; wire 86 and 88,
 #         the test's writers under local ids 87 and 89)
+#   48-49 the dashboard's e-stop under DDS Security (wire 48, the test's reader local 49)
 hasel_add_gtest(observe_unit_tests
   SOURCES test_live_state.cpp test_sample_json.cpp test_observation.cpp
   LIBS hasel_observe
@@ -20,7 +22,7 @@ add_dependencies(observe_cli_tests hasel recorder reference_generator sensor_acq
 
 hasel_add_gtest(observer_security_tests SERIAL
   SOURCES test_observer_security.cpp
-  LIBS hasel_observe hasel_dashboard hasel_deploy
+  LIBS hasel_observe hasel_dashboard hasel_deploy PkgConfig::HASEL_HTTPLIB
   LABELS "observe;integration")
 target_compile_definitions(observer_security_tests PRIVATE HASEL_CLI_EXE="$<TARGET_FILE:hasel>"
   HASEL_RECORDER_EXE="$<TARGET_FILE:recorder>")
@@ -44,7 +46,13 @@ if(HASEL_WEB_AVAILABLE)
     set_tests_properties(observe.DashboardInChromium PROPERTIES
       LABELS "observe;integration;browser" RUN_SERIAL TRUE TIMEOUT 300
       ENVIRONMENT "HASEL_CLI_EXE=$<TARGET_FILE:hasel>;HASEL_NODE_MODULES=${HASEL_WEB_NODE_DIR}/node_modules;HASEL_ARTIFACT_DIR=${CMAKE_BINARY_DIR}/test-artifacts/observe;HASEL_CHROMIUM=${HASEL_CHROMIUM_EXE}")
+    add_test(NAME observe.DashboardEStopButtonInChromium
+      COMMAND ${HASEL_NODE} --test ${CMAKE_CURRENT_SOURCE_DIR}/dashboard_estop.test.mjs)
+    set_tests_properties(observe.DashboardEStopButtonInChromium PROPERTIES
+      LABELS "observe;integration;browser" RUN_SERIAL TRUE TIMEOUT 300
+      ENVIRONMENT "HASEL_CLI_EXE=$<TARGET_FILE:hasel>;HASEL_NODE_MODULES=${HASEL_WEB_NODE_DIR}/node_modules;HASEL_ARTIFACT_DIR=${CMAKE_BINARY_DIR}/test-artifacts/observe;HASEL_CHROMIUM=${HASEL_CHROMIUM_EXE};HASEL_RIG_CONFIG=${HASEL_SOURCE_DIR}/deploy/services/rig_realtime.json")
   else()
-    message(WARNING "chromium not found: observe.DashboardInChromium is not registered")
+    message(WARNING "chromium not found: observe.DashboardInChromium and "
+                    "observe.DashboardEStopButtonInChromium are not registered")
   endif()
 endif()

@@ -9,53 +9,18 @@
 // HASEL_ARTIFACT_DIR, HASEL_CHROMIUM.
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { spawn, execFileSync } from "node:child_process";
 import { createRequire } from "node:module";
 import { mkdirSync, mkdtempSync, rmSync } from "node:fs";
 import os from "node:os";
 import path from "node:path";
+import { env, sleep, start, until, urlOf, sql } from "./harness.mjs";
 
-const env = (k) => {
-  const v = process.env[k];
-  if (!v) throw new Error(`environment variable ${k} is not set`);
-  return v;
-};
-const HASEL = env("HASEL_CLI_EXE");
 const require = createRequire(path.join(env("HASEL_NODE_MODULES"), "noop.js"));
 const { chromium } = require("playwright-core");
 const ARTIFACTS = env("HASEL_ARTIFACT_DIR");
 const CHROMIUM = process.env.HASEL_CHROMIUM || "/usr/bin/chromium";
 const DOMAIN = "223";
 const TAG = `dash-browser-${process.pid}`;
-
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-
-// Starts a process; resolves `exited` with its status; keeps its output.
-function start(args, name) {
-  const child = spawn(HASEL, args, { stdio: ["ignore", "pipe", "pipe"] });
-  const p = { child, out: "", status: null, name };
-  child.stdout.on("data", (d) => { p.out += d; });
-  child.stderr.on("data", (d) => { p.out += d; });
-  p.exited = new Promise((resolve) => child.on("exit", (code, sig) => {
-    p.status = code ?? 128;
-    resolve(p.status);
-  }));
-  return p;
-}
-
-async function until(what, fn, timeoutMs) {
-  const end = Date.now() + timeoutMs;
-  for (;;) {
-    const v = await fn();
-    if (v) return v;
-    if (Date.now() > end) throw new Error(`timed out after ${timeoutMs} ms waiting for ${what}`);
-    await sleep(50);
-  }
-}
-
-function sql(db, query) {
-  return execFileSync("sqlite3", ["-readonly", db, query], { encoding: "utf8" }).trim();
-}
 
 // Every value cell of the page: topic, field, actuator, sample time, seq, raw value, text.
 const readCells = (page) => page.$$eval("td.value[data-sample-time-ns]", (tds) => tds.map((td) => ({
@@ -101,8 +66,7 @@ test("dashboard in headless Chromium shows the values of the recording", { timeo
   let rig = null;
   let browser = null;
   try {
-    const url = await until("the dashboard URL", () => (dash.out.match(/http:\/\/127\.0\.0\.1:\d+\//) || [])[0]
-      || (dash.status !== null && Promise.reject(new Error(`dashboard exited ${dash.status}: ${dash.out}`))), 30_000);
+    const url = await urlOf(dash);
     browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: ["--no-sandbox"] });
     const page = await browser.newPage({ viewport: { width: 1500, height: 1000 } });
     const pageErrors = [];

@@ -5,27 +5,15 @@
 // Run with node --experimental-websocket (Node 20; Node 22 has WebSocket by default).
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { spawn, execFileSync } from "node:child_process";
 import { createRequire } from "node:module";
 import { mkdtempSync, rmSync } from "node:fs";
 import os from "node:os";
 import path from "node:path";
+import { env, sleep, start, sql } from "./harness.mjs";
 
-const HASEL = process.env.HASEL_CLI_EXE;
-const require = createRequire(path.join(process.env.HASEL_NODE_MODULES, "noop.js"));
+const require = createRequire(path.join(env("HASEL_NODE_MODULES"), "noop.js"));
 const { FoxgloveClient } = require("@foxglove/ws-protocol");
 const TAG = `foxglove-${process.pid}`;
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-const sql = (db, q) => execFileSync("sqlite3", ["-readonly", db, q], { encoding: "utf8" }).trim();
-
-function start(args) {
-  const child = spawn(HASEL, args, { stdio: ["ignore", "pipe", "pipe"] });
-  const p = { child, out: "", status: null };
-  child.stdout.on("data", (d) => { p.out += d; });
-  child.stderr.on("data", (d) => { p.out += d; });
-  p.exited = new Promise((resolve) => child.on("exit", (code) => { p.status = code ?? 128; resolve(p.status); }));
-  return p;
-}
 
 test("Foxglove WebSocket bridge streams Measurement to a @foxglove/ws-protocol client", { timeout: 240_000 }, async () => {
   assert.equal(typeof WebSocket, "function", "run node with --experimental-websocket");

@@ -2,10 +2,12 @@
 // `hasel security init` (observe::observer_security), see what secured writers publish, and
 // may write nothing; the dashboard shows the Observation a secured recorder publishes.
 //
-// Domain ids (wire): 86 (a tap and a writer), 88 (recorder, writer, dashboard). A process
+// Domain ids (wire): 86 (a tap and a writer), 88 (recorder, writer, dashboard), 48 (the
+// dashboard's e-stop and a reader under the amplifier's identity, local id 49). A process
 // holds one configuration per domain id, so the test's writers run under local ids 87 and 89
 // with ExternalDomainId 86 and 88. Loopback only, a tag per test and process.
 #include <gtest/gtest.h>
+#include <httplib.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -14,6 +16,7 @@
 #include <filesystem>
 #include <functional>
 #include <map>
+#include <mutex>
 #include <string>
 #include <thread>
 
@@ -23,6 +26,7 @@
 #include "hasel/deploy/process.hpp"
 #include "hasel/observe/sample_json.hpp"
 #include "hasel/observe/tap.hpp"
+#include "operator_estop.hpp"
 
 namespace fs = std::filesystem;
 using namespace hasel;
@@ -239,5 +243,108 @@ TEST(ObserverSecurity, SecuredDashboardShowsTheSecuredRecordersObservation) {
   }
   fs::remove(db);
   fs::remove(spec.log_file);
+  remove_material(dir);
+}
+
+// `hasel dashboard --estop --security DIR`: the dashboard joins as identity operator, and its
+// button's EStop (POST /api/estop) reaches a secured reader under the amplifier's identity,
+// latched, for all actuators, from source dashboard-test. The answer waits for the amplifiers'
+// own status: 503 while none reports a status, 504 while the one there stays ACTIVE, 200 once
+// it reports ESTOP. The same dashboard under the observer identity cannot start: its EStop
+// writer is refused.
+TEST(ObserverSecurity, SecuredDashboardEStopIsWrittenAsOperator) {
+  const fs::path dir = make_material("estop");
+  const std::string tag = "obs-sec-estop-" + std::to_string(getpid());
+  dashboard::DashboardOptions o;
+  o.tap.domain = 48;
+  o.tap.tag = tag;
+  o.estop = true;
+  o.tap.security = observe::observer_security(dir.string());
+  try {
+    dashboard::Dashboard refused_dashboard(o);
+    ADD_FAILURE() << "a dashboard with the e-stop button started under the observer identity";
+  } catch (const dds::Error& e) {
+    EXPECT_EQ(e.code(), DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) << e.what();
+  }
+  o.tap.security = dashboard::operator_security(dir.string());
+  ASSERT_TRUE(o.tap.security.has_value());
+  EXPECT_EQ(o.tap.security->identity_certificate, (dir / "operator" / "cert.pem").string());
+  o.estop_source = "dashboard-test";
+  dashboard::Dashboard d(o);
+  std::atomic<bool> stop{false};
+  std::thread serve([&] { d.run(stop); });
+  httplib::Client http("127.0.0.1", d.port());
+  http.set_read_timeout(30, 0);
+  const auto post = [&](int& status) {
+    const auto res = http.Post("/api/estop", R"({"reason": "secured test"})", "application/json");
+    status = res ? res->status : -1;
+    return res ? nlohmann::json::parse(res->body) : nlohmann::json::object();
+  };
+
+  // No amplifier yet: written, nobody confirms.
+  int no_amplifier = 0;
+  const nlohmann::json none = post(no_amplifier);
+
+  // The amplifier's side: an EStop reader and an AmplifierStatus writer (actuator 0, ACTIVE).
+  auto ap = secured(49, 48, tag, dir, "amplifier_output");
+  dds::Topic<msg::EStop> et(ap);
+  dds::DataReader<msg::EStop> er(ap, et);
+  dds::Topic<msg::AmplifierStatus> st(ap);
+  dds::DataWriter<msg::AmplifierStatus> sw(ap, st);
+  msg::AmplifierStatus status{};
+  status.actuator_id = 0;
+  status.state = hasel_AMPLIFIER_ACTIVE;
+  status.output_V = 3000;
+  sw.write(status);
+  const bool matched = er.wait_for_writers(1, std::chrono::seconds(60)) &&
+                       sw.wait_for_readers(1, std::chrono::seconds(60));
+  int never_stopped = 0;
+  const nlohmann::json active = matched ? post(never_stopped) : nlohmann::json::object();
+
+  // Now the amplifier answers a latched EStop with ESTOP at 0 V.
+  std::vector<msg::EStop> got;
+  std::mutex got_mutex;
+  std::atomic<bool> answering{true};
+  std::thread amplifier([&] {
+    while (answering) {
+      for (const auto& e : er.take()) {
+        const std::lock_guard<std::mutex> lock(got_mutex);
+        got.push_back(e);
+        if (e.latched) {
+          status.state = hasel_AMPLIFIER_ESTOP;
+          status.output_V = 0;
+          sw.write(status);
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    }
+  });
+  int confirmed = 0;
+  const nlohmann::json answer = matched ? post(confirmed) : nlohmann::json::object();
+  answering = false;
+  amplifier.join();
+  stop = true;
+  serve.join();
+
+  EXPECT_EQ(no_amplifier, 503) << none.dump();
+  EXPECT_EQ(none["confirmed"], false);
+  ASSERT_TRUE(matched) << "the amplifier side never matched the dashboard";
+  EXPECT_EQ(never_stopped, 504) << active.dump();
+  EXPECT_EQ(active["acknowledged"], true) << active.dump();
+  EXPECT_EQ(active["not_stopped"], nlohmann::json::array({0})) << active.dump();
+  EXPECT_EQ(confirmed, 200) << answer.dump();
+  EXPECT_EQ(answer["source"], "dashboard-test");
+  EXPECT_EQ(answer["actuator"], "all");
+  EXPECT_EQ(answer["acknowledged"], true);
+  EXPECT_EQ(answer["confirmed"], true);
+  EXPECT_EQ(answer["stopped"], nlohmann::json::array({0})) << answer.dump();
+  EXPECT_GE(answer["matched"].get<int>(), 1);
+  ASSERT_FALSE(got.empty()) << "the secured reader received no EStop";
+  for (const auto& e : got) {
+    EXPECT_EQ(dds::get_string(e.source), "dashboard-test");
+    EXPECT_TRUE(e.latched);
+    EXPECT_EQ(e.actuator_id, hasel_ALL_ACTUATORS);
+    EXPECT_EQ(dds::get_string(e.reason), "secured test");
+  }
   remove_material(dir);
 }

@@ -142,6 +142,34 @@ TEST(Health, TripInForceAtExitIsTheEndNotAFault) {
   EXPECT_TRUE(v.pass());
 }
 
+// An e-stop passes or fails nothing by itself; the verdict says it happened, under the verdict
+// line whether the run passed or failed, and in the JSON.
+TEST(Health, AnEStopIsNotedUnderTheVerdict) {
+  const HealthThresholds t;
+  json stopped = amp_summary(0, 1000, 0, 0, 0);
+  stopped["estop"] = true;
+  Verdict v;
+  v.add_summary("amplifier_output-0", stopped, t);
+  EXPECT_TRUE(v.pass());
+  ASSERT_EQ(v.lines("rig").size(), 2u);
+  EXPECT_NE(v.lines("rig")[1].find("note: amplifier_output-0 was e-stopped"), std::string::npos)
+      << v.lines("rig")[1];
+  ASSERT_EQ(v.to_json()["notes"].size(), 1u);
+  v.add_tracking_rms(1e-3, t);
+  EXPECT_FALSE(v.pass());
+  const auto lines = v.lines("rig");
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_NE(lines[0].find("FAIL"), std::string::npos);
+  EXPECT_NE(lines[1].find("note: amplifier_output-0 was e-stopped"), std::string::npos);
+  EXPECT_NE(lines[2].find("tracking RMS error"), std::string::npos);
+  // Not stopped: no note, no "notes" key.
+  stopped["estop"] = false;
+  Verdict w;
+  w.add_summary("amplifier_output-0", stopped, t);
+  EXPECT_EQ(w.lines("rig").size(), 1u);
+  EXPECT_FALSE(w.to_json().contains("notes"));
+}
+
 TEST(Health, TripThatBeganMidRunAndLastedToTheExitCounts) {
   // The controller fell silent 6.5 s before the plant's end: the watchdog stayed tripped to
   // the amplifier's exit. That is a fault, not the end of the commands.

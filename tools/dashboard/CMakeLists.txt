@@ -1,4 +1,5 @@
-# hasel_dashboard: the live dashboard's server (dashboard.hpp), the Foxglove WebSocket bridge
+# hasel_dashboard: the live dashboard's server (dashboard.hpp), the operator e-stop it and
+# `hasel estop` share (operator_estop.hpp), the Foxglove WebSocket bridge
 # (foxglove_bridge.hpp), and the bundle of the dashboard page.
 #
 # The page (web/dashboard/) is built from npm packages (uPlot, bundled by esbuild) into
@@ -8,12 +9,12 @@
 # Debian's cpp-httplib is compiled (libcpp-httplib.so): its pkg-config flags (the SSL/zlib/
 # brotli defines) must match the library's.
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(HASEL_HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(HASEL_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 
 find_path(WEBSOCKETPP_INCLUDE_DIR websocketpp/server.hpp REQUIRED)
 find_path(ASIO_INCLUDE_DIR asio.hpp REQUIRED)
 
-add_library(hasel_dashboard STATIC dashboard.cpp foxglove_bridge.cpp)
+add_library(hasel_dashboard STATIC dashboard.cpp foxglove_bridge.cpp operator_estop.cpp)
 target_include_directories(hasel_dashboard PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}
   ${WEBSOCKETPP_INCLUDE_DIR} ${ASIO_INCLUDE_DIR})
 # websocketpp on Debian's standalone asio (libasio-dev), not Boost.Asio.

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <mutex>
 #include <stdexcept>
@@ -11,6 +12,7 @@
 
 #include "hasel/observe/sample_json.hpp"
 #include "hasel/recording/reader.hpp"
+#include "operator_estop.hpp"
 
 namespace hasel::dashboard {
 
@@ -53,8 +55,34 @@ observe::TapOptions shown_topics(const DashboardOptions& o) {
   return t;
 }
 
+namespace {
+
+std::unique_ptr<OperatorEStop> make_estop(const DashboardOptions& o) {
+  if (!o.estop) return nullptr;
+  OperatorEStopOptions e;
+  e.domain = o.tap.domain;
+  e.tag = o.tap.tag;
+  e.security = o.tap.security;  // the same files: the tap's domain configuration is shared
+  e.extra_config_xml = o.tap.extra_config_xml;
+  e.source = o.estop_source.empty() ? user_source("dashboard") : o.estop_source;
+  return std::make_unique<OperatorEStop>(e);
+}
+
+// How long a POST waits for the acknowledgements, and then for the amplifiers' ESTOP.
+constexpr std::chrono::milliseconds kEStopAckTimeout{2000};
+
+void reply(httplib::Response& res, int status, const json& body) {
+  res.status = status;
+  res.set_header("Cache-Control", "no-store");
+  // A request's bytes quoted in an error may not be UTF-8: replaced, never a throw.
+  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
+}
+
+}  // namespace
+
 struct Dashboard::Impl {
-  explicit Impl(const DashboardOptions& o) : opts(o), state(o.live), tap(shown_topics(o)) {
+  explicit Impl(const DashboardOptions& o)
+      : opts(o), state(o.live), tap(shown_topics(o)), estop(make_estop(o)) {
     if (!(opts.update_hz > 0 && opts.update_hz <= 1000))
       throw std::invalid_argument("dashboard: update rate " + std::to_string(opts.update_hz) +
                                   " Hz outside (0, 1000]");
@@ -85,6 +113,8 @@ struct Dashboard::Impl {
           {"recording", opts.recording},
           {"source", opts.raw_topics ? "rig topics" : std::string(dds::topic_names::kObservation)},
           {"secured", opts.tap.security.has_value()},
+          {"estop", estop != nullptr},
+          {"estop_source", estop ? estop->source() : std::string()},
           {"pid", static_cast<long>(getpid())}};
       res.set_content(j.dump(), "application/json");
     });
@@ -113,6 +143,9 @@ struct Dashboard::Impl {
             return sink.write(msg.data(), msg.size());
           });
     });
+    server.Post("/api/estop", [this](const httplib::Request& req, httplib::Response& res) {
+      on_estop(req, res);
+    });
     if (opts.port == 0) {
       bound_port = server.bind_to_any_port(kHost);
       if (bound_port <= 0) throw std::runtime_error("dashboard: cannot bind a port on 127.0.0.1");
@@ -139,6 +172,88 @@ struct Dashboard::Impl {
     state.end_drain(mono_ns());
   }
 
+  // Whether a request comes from this dashboard's own page: no Origin (not a browser page:
+  // curl, a script), or an Origin equal to http://<Host> where Host names this machine (an SSH
+  // tunnel's local port included). A page of another origin (another port, or a name that
+  // resolves to 127.0.0.1: DNS rebinding) is refused.
+  static bool own_origin(const httplib::Request& req) {
+    const std::string origin = req.get_header_value("Origin");
+    if (origin.empty()) return true;
+    const std::string host = req.get_header_value("Host");
+    const std::string name = host.substr(0, host.rfind(':'));
+    return (name == "127.0.0.1" || name == "localhost") && origin == "http://" + host;
+  }
+
+  // POST /api/estop (dashboard.hpp says what each status means). Every answer is logged.
+  void on_estop(const httplib::Request& req, httplib::Response& res) {
+    const auto answer = [&](int status, const json& body) {
+      std::fprintf(stderr, "dashboard: POST /api/estop -> %d %s\n", status,
+                   body.dump(-1, ' ', false, json::error_handler_t::replace).c_str());
+      reply(res, status, body);
+    };
+    if (!estop) {
+      answer(403, {{"error",
+                    "e-stop refused: this dashboard is read-only (start it with --estop for the "
+                    "e-stop button)"}});
+      return;
+    }
+    if (!own_origin(req)) {
+      answer(403, {{"error", "e-stop refused: request from origin " +
+                                 req.get_header_value("Origin") + ", not this dashboard's page"}});
+      return;
+    }
+    if (req.get_header_value("Content-Type").rfind("application/json", 0) != 0) {
+      answer(415, {{"error", "e-stop refused: the request needs Content-Type: application/json"}});
+      return;
+    }
+    long actuator = -1;
+    std::string reason = "dashboard e-stop button";
+    try {
+      const json body = req.body.empty() ? json::object() : json::parse(req.body);
+      if (!body.is_object()) throw std::invalid_argument("the body is not a JSON object");
+      for (const auto& [key, v] : body.items()) {
+        if (key == "actuator") {
+          if (!v.is_number_unsigned() || v.get<uint64_t>() > kMaxActuatorId)
+            throw std::invalid_argument("\"actuator\" must be an integer in 0.." +
+                                        std::to_string(kMaxActuatorId));
+          actuator = static_cast<long>(v.get<uint64_t>());
+        } else if (key == "reason") {
+          if (!v.is_string()) throw std::invalid_argument("\"reason\" must be a string");
+          reason = v.get<std::string>();
+        } else {
+          throw std::invalid_argument("unknown key \"" + key + "\" (actuator, reason)");
+        }
+      }
+    } catch (const std::exception& e) {
+      answer(400, {{"error", std::string("e-stop refused: bad request body: ") + e.what()}});
+      return;
+    }
+    const EStopResult r = estop->send(actuator, true, reason, kEStopAckTimeout);
+    const StopConfirmation c = estop->confirm_stopped(actuator, kEStopAckTimeout);
+    json stopped = json::array(), not_stopped = json::array();
+    for (const auto& [id, s] : c.amplifiers)
+      if (s.state == hasel_AMPLIFIER_ESTOP) stopped.push_back(id);
+    for (uint32_t id : c.not_stopped) not_stopped.push_back(id);
+    json body = {
+        {"source", r.source},         {"actuator", actuator < 0 ? json("all") : json(actuator)},
+        {"matched", r.matched},       {"acknowledged", r.acknowledged},
+        {"confirmed", c.confirmed},   {"stopped", stopped},
+        {"not_stopped", not_stopped}, {"error", r.error}};
+    int status = 200;
+    if (c.amplifiers.empty()) {
+      status = 503;
+      body["error"] =
+          "e-stop written, but no amplifier reports its status: the stop is held on "
+          "the topic for any amplifier that starts while this dashboard runs";
+    } else if (!c.confirmed) {
+      status = 504;
+      body["error"] = "e-stop written, but not every amplifier reported ESTOP within " +
+                      std::to_string(kEStopAckTimeout.count()) + " ms" +
+                      (r.error.empty() ? std::string() : " (" + r.error + ")");
+    }
+    answer(status, body);
+  }
+
   void read_recorder_losses() {
     if (opts.recording.empty()) return;
     try {
@@ -152,6 +267,7 @@ struct Dashboard::Impl {
   DashboardOptions opts;
   observe::LiveState state;
   observe::Tap tap;
+  std::unique_ptr<OperatorEStop> estop;  // the e-stop button's writer; null: read-only
   httplib::Server server;
   std::string web_dir;
   bool web_ok = false;

@@ -16,7 +16,24 @@
 //                      LiveState), the latest sample of each per-actuator topic, the services'
 //                      heartbeats and the counters
 //   GET /api/state     one update with the whole kept trace, as JSON
-//   GET /api/info      domain, tag, partitions, rates, source (observation or raw topics)
+//   GET /api/info      domain, tag, partitions, rates, source (observation or raw topics),
+//                      whether the e-stop button is on
+//   POST /api/estop    (only with `estop`) latch every amplifier (or body {"actuator": N})
+//                      at 0 V: operator_estop.hpp. Writes the EStop, waits up to 2 s for its
+//                      acknowledgements and then up to 2 s for the addressed amplifiers'
+//                      AmplifierStatus to say ESTOP. Answers JSON {source, actuator, matched,
+//                      acknowledged, confirmed, stopped, not_stopped, error}: 200 when every
+//                      addressed amplifier reports ESTOP, 503 when no amplifier reports a status
+//                      (the stop is held on the topic for any that starts while this dashboard
+//                      runs), 504 when one did not report ESTOP in time; 400 a bad body
+//                      (names the key), 403 without `estop` or from another page's origin, 415
+//                      without Content-Type: application/json. Every answer is logged on stderr.
+// The POST needs `Content-Type: application/json` and, when it carries an Origin, the page's
+// own (http://<Host>, Host 127.0.0.1 or localhost, any port: an SSH tunnel works): a page of
+// another origin cannot send it (the content type forces a CORS preflight, which is not
+// answered). A request without an Origin (curl, a local script) is accepted: anyone on this
+// machine may stop the rig, which only ever takes it to 0 V. There is no release over HTTP.
+// Without `estop` the dashboard is read-only on DDS (no writer at all).
 // Only ever bound to 127.0.0.1; port 0 picks a free one (port() tells which).
 #pragma once
 
@@ -40,6 +57,11 @@ struct DashboardOptions {
   double poll_ms = 100;
   std::string recording;    // a recording being written: its losses are shown (optional)
   bool raw_topics = false;  // read the rig topics instead of the Observation topic
+  // The e-stop button: an EStop writer (operator_estop.hpp) on the tap's domain, tag and
+  // security files; on a secured domain those must be identity operator's
+  // (operator_security()), the tap then joins under it too. Off: no writer at all.
+  bool estop = false;
+  std::string estop_source;  // the EStop key; "" = "dashboard-<$USER>"
 };
 
 // <directory of the running executable>/web, where the build puts the bundled page.

@@ -1,8 +1,10 @@
 // hasel dashboard: the live view of a running rig in the browser. Joins the domain as a
 // read-only participant (readers only, QoS that never slows a writer: observe/tap.hpp) and
 // serves the page on http://127.0.0.1:<port>/ (tools/dashboard/dashboard.hpp) until SIGINT /
-// SIGTERM or --duration. Works the same for lockstep and real-time rigs. Also `hasel foxglove`
-// (the Foxglove WebSocket bridge) and the dashboard child of `hasel rig/launch --dashboard`.
+// SIGTERM or --duration. With --estop it also has the e-stop button: one EStop writer, under
+// the identity operator on a secured domain (tools/dashboard/operator_estop.hpp). Works the same
+// for lockstep and real-time rigs. Also `hasel foxglove` (the Foxglove WebSocket bridge) and the
+// dashboard child of `hasel rig/launch --dashboard`.
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -16,6 +18,7 @@
 #include "dashboard.hpp"
 #include "foxglove_bridge.hpp"
 #include "hasel/deploy/process.hpp"
+#include "operator_estop.hpp"
 
 namespace hasel::cli {
 namespace {
@@ -31,6 +34,7 @@ struct DashboardArgs {
   double decimation_ms = 5;
   double duration_s = 0;
   bool raw_topics = false;
+  bool estop = false;
   std::string security_dir;
 };
 
@@ -39,7 +43,9 @@ void run_dashboard(const DashboardArgs& a) {
   o.tap.domain = a.domain;
   o.tap.tag = a.tag;
   o.tap.partitions = a.partitions;
-  o.tap.security = observe::observer_security(a.security_dir);
+  o.tap.security = a.estop ? dashboard::operator_security(a.security_dir)
+                           : observe::observer_security(a.security_dir);
+  o.estop = a.estop;
   o.raw_topics = a.raw_topics;
   o.port = a.port;
   o.web_dir = a.web_dir;
@@ -48,9 +54,12 @@ void run_dashboard(const DashboardArgs& a) {
   o.live.decimation_s = a.decimation_ms * 1e-3;
   const deploy::StopSignals signals;
   dashboard::Dashboard d(o);
-  std::printf("dashboard: %s  (domain %d%s%s, read-only, reads %s; Ctrl-C stops)\n",
-              d.url().c_str(), a.domain, a.tag.empty() ? "" : (", tag " + a.tag).c_str(),
-              o.tap.security ? ", secured as observer" : "",
+  std::printf("dashboard: %s  (domain %d%s%s, %s, reads %s; Ctrl-C stops)\n", d.url().c_str(),
+              a.domain, a.tag.empty() ? "" : (", tag " + a.tag).c_str(),
+              !o.tap.security ? ""
+              : a.estop       ? ", secured as operator"
+                              : ", secured as observer",
+              a.estop ? "e-stop button on" : "read-only",
               a.raw_topics ? "the rig topics" : "the recorder's Observation topic");
   std::fflush(stdout);
   std::atomic<bool> stop{false};
@@ -75,8 +84,8 @@ void register_dashboard(CLI::App& app) {
   auto a = std::make_shared<DashboardArgs>();
   auto* sub = app.add_subcommand(
       "dashboard",
-      "live view of a running rig in the browser (read-only DDS participant, serves "
-      "http://127.0.0.1:PORT/)");
+      "live view of a running rig in the browser (a read-only DDS participant; with --estop "
+      "also an e-stop button), served on http://127.0.0.1:PORT/");
   sub->add_option("--domain", a->domain, "DDS domain id")
       ->capture_default_str()
       ->check(CLI::Range(0, 232));
@@ -104,7 +113,12 @@ void register_dashboard(CLI::App& app) {
   sub->add_flag("--raw-topics", a->raw_topics,
                 "subscribe to the 1 kHz rig topics instead of the recorder's decimated "
                 "Observation topic (a domain without a recorder; costs the rig CPU)");
-  add_security_option(sub, a->security_dir);
+  sub->add_flag("--estop", a->estop,
+                "show the e-stop button: the dashboard then writes EStop (as identity operator "
+                "when secured); without it the dashboard writes nothing");
+  add_security_option(sub, a->security_dir,
+                      "identity observer (reads every topic, may write none), with --estop as "
+                      "identity operator (may write EStop)");
   sub->callback([a] { run_dashboard(*a); });
 }
 
@@ -112,10 +126,10 @@ void register_dashboard(CLI::App& app) {
 
 namespace hasel::cli {
 
-void add_security_option(CLI::App* sub, std::string& dir) {
+void add_security_option(CLI::App* sub, std::string& dir, const std::string& identities) {
   sub->add_option("--security", dir,
-                  "DDS Security: the `hasel security init` folder; joins as identity observer "
-                  "(reads every topic, may write none). Default: $HASEL_SECURITY_DIR if set")
+                  "DDS Security: the `hasel security init` folder; joins as " + identities +
+                      ". Default: $HASEL_SECURITY_DIR if set")
       ->check(CLI::ExistingDirectory);
 }
 
@@ -127,6 +141,7 @@ std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild
   if (!c.tag.empty()) spec.args.insert(spec.args.end(), {"--tag", c.tag});
   if (!c.partition.empty()) spec.args.insert(spec.args.end(), {"--partition", c.partition});
   if (!c.recording.empty()) spec.args.insert(spec.args.end(), {"--recording", c.recording});
+  if (c.estop) spec.args.push_back("--estop");
   spec.env = c.env;
   spec.log_file = c.log_file;
   auto child = std::make_unique<deploy::ChildProcess>(spec);

@@ -63,6 +63,7 @@ struct LaunchArgs {
   std::string root = deploy::data_dir();
   bool dry_run = false;
   bool dashboard = false;
+  bool dashboard_estop = false;
   int dashboard_port = 8642;
   bool overwrite = false;
   bool processes = false;    // ignore the deployment's "containers"
@@ -433,20 +434,24 @@ int run_launch(const LaunchArgs& a) {
     const auto it = p.env.find("HASEL_IIO_ROOT");
     if (it != p.env.end()) trees.roots.push_back(it->second);
   }
-  std::unique_ptr<deploy::ChildProcess> dashboard;  // read-only: not part of the plan
-  if (a.dashboard) {
-    dashboard =
-        start_dashboard_child({"launch",
-                               plan.domain_id,
-                               plan.tag,
-                               plan.partition,
-                               "",
-                               (run_abs / "logs" / "dashboard.log").string(),
-                               a.dashboard_port,
-                               // Identity observer when secured ("" = open).
-                               {{"CYCLONEDDS_URI", uri},
-                                {"HASEL_SECURITY_IDENTITY_DIR",
-                                 o.security_dir.empty() ? "" : o.security_dir + "/observer"}}});
+  std::unique_ptr<deploy::ChildProcess> dashboard;  // an observer: not part of the plan
+  if (a.dashboard || a.dashboard_estop) {
+    dashboard = start_dashboard_child(
+        {"launch",
+         plan.domain_id,
+         plan.tag,
+         plan.partition,
+         "",
+         (run_abs / "logs" / "dashboard.log").string(),
+         a.dashboard_port,
+         // Identity observer (operator with the e-stop button)
+         // when secured ("" = open).
+         {{"CYCLONEDDS_URI", uri},
+          {"HASEL_SECURITY_IDENTITY_DIR",
+           o.security_dir.empty()
+               ? ""
+               : o.security_dir + (a.dashboard_estop ? "/operator" : "/observer")}},
+         a.dashboard_estop});
   }
   Launcher l(plan, exes, run_abs, a.duration_s);
   const int rc = l.run();
@@ -499,6 +504,9 @@ void register_launch(CLI::App& app) {
                   "directory of the processes")
       ->capture_default_str();
   sub->add_flag("--dashboard", a->dashboard, "also serve the live dashboard (hasel dashboard)");
+  sub->add_flag("--dashboard-estop", a->dashboard_estop,
+                "the dashboard with its e-stop button (hasel dashboard --estop; implies "
+                "--dashboard; identity DIR/operator when secured)");
   sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
       ->capture_default_str()
       ->check(CLI::Range(0, 65535));
@@ -506,7 +514,8 @@ void register_launch(CLI::App& app) {
       "--security", a->security_dir,
       "DDS Security: the `hasel security init` folder DIR (default: $HASEL_SECURITY_DIR); each "
       "process is given only its own identity's folder, HASEL_SECURITY_IDENTITY_DIR=DIR/<program> "
-      "(the dashboard DIR/observer); required by rig, rig-emulated and shadow, optional for the "
+      "(the dashboard DIR/observer, DIR/operator with --dashboard-estop); required by rig, "
+      "rig-emulated and shadow, optional for the "
       "simulations");
   sub->add_flag("--processes", a->processes,
                 "ignore the deployment's \"containers\": every service a process of its own");

@@ -87,6 +87,7 @@ struct RigArgs {
   double timeout_s = 900;
   double progress_s = 2;
   bool dashboard = false;
+  bool dashboard_estop = false;
   int dashboard_port = 8642;
 };
 
@@ -374,10 +375,11 @@ void run_rig(const RigArgs& a) {
       fail("recorder did not create " + db + " within 20 s", ch["recorder"].get());
   }
   std::unique_ptr<Child> dashboard;
-  if (a.dashboard) {
-    dashboard =
-        start_dashboard_child({"rig", a.domain, tag, cfg.value("partition", "sim"), db,
-                               log_of("dashboard"), a.dashboard_port, identity_env("observer")});
+  if (a.dashboard || a.dashboard_estop) {
+    dashboard = start_dashboard_child({"rig", a.domain, tag, cfg.value("partition", "sim"), db,
+                                       log_of("dashboard"), a.dashboard_port,
+                                       identity_env(a.dashboard_estop ? "operator" : "observer"),
+                                       a.dashboard_estop});
   }
   for (const auto& k : kinds) {
     if (k == "recorder") continue;
@@ -578,6 +580,9 @@ void register_rig(CLI::App& app) {
       ->check(checks::kNonNegative);
   sub->add_flag("--dashboard", a->dashboard,
                 "also serve the live dashboard (hasel dashboard) during the run");
+  sub->add_flag("--dashboard-estop", a->dashboard_estop,
+                "the dashboard with its e-stop button (hasel dashboard --estop; implies "
+                "--dashboard)");
   sub->add_option("--dashboard-port", a->dashboard_port, "its port on 127.0.0.1 (0 = any free one)")
       ->capture_default_str()
       ->check(CLI::Range(0, 65535));

@@ -47,11 +47,15 @@ struct DashboardChild {
   std::string tag, partition, recording, log_file;
   int port = 8642;
   std::map<std::string, std::string> env;  // e.g. CYCLONEDDS_URI of a deployment
+  bool estop = false;  // the e-stop button (hasel dashboard --estop): identity operator's env
 };
 std::unique_ptr<deploy::ChildProcess> start_dashboard_child(const DashboardChild& c);
-// --security DIR of the read-only tools (dashboard, foxglove, topics, echo, hz): they join a
-// secured domain as identity `observer` (cmd_dashboard.cpp).
-void add_security_option(CLI::App* sub, std::string& dir);
+// --security DIR of the observing tools (dashboard, foxglove, topics, echo, hz): they join a
+// secured domain as identity `observer` (read-only), the dashboard with --estop as `operator`
+// (`identities` says which, in the help text; cmd_dashboard.cpp).
+void add_security_option(
+    CLI::App* sub, std::string& dir,
+    const std::string& identities = "identity observer (reads every topic, may write none)");
 void register_plot(CLI::App& app);      // cmd_plot.cpp: figures
 void register_security(CLI::App& app);  // cmd_security.cpp: hasel security init DIR
 void register_estop(CLI::App& app);     // cmd_estop.cpp: the operator's e-stop

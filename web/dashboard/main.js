@@ -5,9 +5,14 @@
 // data-field, data-actuator, data-sample-time-ns, data-seq and data-raw (the value as
 // received, full precision); #status carries data-connected and data-updates; and
 // window.haselDashboard holds the counts and the last update.
+//
+// The e-stop button (shown when `hasel dashboard --estop` serves the page) posts to
+// /api/estop at once, with no confirmation dialog: a stop only ever takes the output to 0 V.
+// The answer (200 once the amplifiers report ESTOP) is shown in #estop-result (data-state
+// sending / ok / error, data-http the status code) and kept in window.haselDashboard.estop.
 import uPlot from "uplot";
 
-const hook = { updates: 0, connected: false, last: null, points: {}, errors: 0 };
+const hook = { updates: 0, connected: false, last: null, points: {}, errors: 0, estop: [] };
 window.haselDashboard = hook;
 // The plotted trace of an actuator: {t_ns, q_ref_m, q_m, v_cmd_V, v_monitor_V, i_A, e_m} arrays.
 hook.trace = (id) => {
@@ -93,16 +98,28 @@ function makeActuator(id) {
   });
   box.appendChild(grid);
   document.getElementById("actuators").appendChild(box);
-  const a = { cols, plots, cells, dirty: false };
+  const a = { cols, plots, cells, dirty: false, t0_ns: null, box };
   actuators.set(id, a);
   return a;
+}
+
+// A lockstep rig's sample times start at 0 with the scenario; a real-time rig's are the wall
+// clock (CLOCK_REALTIME, ~1.8e18 ns), plotted from the first point the page received.
+const WALL_CLOCK_NS = 1e17;  // 1973: no scenario runs this long
+function setTimeOrigin(a, firstNs) {
+  a.t0_ns = firstNs > WALL_CLOCK_NS ? firstNs : 0;
+  if (a.t0_ns) {
+    const note = el("p", { class: "time-origin" },
+      `t = 0 s at ${new Date(firstNs / 1e6).toISOString()} (the first point shown; a real-time rig stamps samples with the wall clock)`);
+    a.box.insertBefore(note, a.box.children[1]);
+  }
 }
 
 function renderPlots() {
   for (const a of actuators.values()) {
     if (!a.dirty) continue;
     a.dirty = false;
-    const t = a.cols[0].map((ns) => ns * 1e-9);
+    const t = a.cols[0].map((ns) => (ns - a.t0_ns) * 1e-9);
     for (const p of a.plots) {
       p.plot.setData([t, ...p.series.map(([, col]) => a.cols[col].map((v) => v * p.scale))]);
     }
@@ -118,6 +135,7 @@ function onUpdate(u) {
   for (const [id, au] of Object.entries(u.actuators)) {
     const a = actuators.get(id) || makeActuator(id);
     if (au.points.length) {
+      if (a.t0_ns === null) setTimeOrigin(a, au.points[0][0]);
       for (const pt of au.points) for (let c = 0; c < 7; ++c) a.cols[c].push(pt[c]);
       const extra = a.cols[0].length - MAX_POINTS;
       if (extra > 0) for (const col of a.cols) col.splice(0, extra);
@@ -154,9 +172,41 @@ function onUpdate(u) {
   requestAnimationFrame(renderPlots);
 }
 
+// POSTs the e-stop and shows the dashboard server's answer (no answer within 10 s: an error).
+async function postEStop() {
+  const out = document.getElementById("estop-result");
+  out.dataset.state = "sending";
+  out.textContent = "E-STOP sent, waiting for the amplifiers…";
+  let http = 0, body = null;
+  try {
+    const r = await fetch("api/estop", {
+      method: "POST", headers: { "Content-Type": "application/json" }, body: "{}",
+      signal: AbortSignal.timeout(10_000),
+    });
+    http = r.status;
+    body = await r.json();
+  } catch (e) {
+    body = { error: `no answer from the dashboard: ${e}` };
+  }
+  hook.estop.push({ http, ...body });
+  const ok = http === 200;
+  out.dataset.state = ok ? "ok" : "error";
+  out.dataset.http = String(http);
+  out.textContent = ok
+    ? `E-STOP confirmed (${body.source}): actuator ${body.stopped.join(", ")} at ESTOP`
+    : `E-STOP NOT CONFIRMED (${http || "no answer"}): ${body.error}`;
+}
+
+function showEStop(info) {
+  if (!info.estop) return;
+  document.getElementById("estop-panel").hidden = false;
+  document.getElementById("estop").addEventListener("click", () => postEStop());
+}
+
 async function start() {
   try {
     const info = await (await fetch("api/info")).json();
+    showEStop(info);
     document.getElementById("info").textContent =
       `domain ${info.domain}${info.tag ? ` · tag ${info.tag}` : ""}${info.secured ? " · secured" : ""} · partitions ${info.partitions.join(",")} · ` +
       `reads ${info.source} · ${info.update_hz} updates/s`;

@@ -95,6 +95,12 @@ void Verdict::add_summary(const std::string& instance, const json& summary,
            t.max_deadline_miss_fraction, "fraction"});
     }
   }
+  // An e-stop is no failure of its own (an operator or a fault asked for 0 V), but what
+  // follows it is: the tracking after it is the latch's, not the controller's. Said, so a
+  // failed tracking check is read with it.
+  if (const auto it = summary.find("estop"); it != summary.end() && it->is_boolean() && *it)
+    add_note(instance +
+             " was e-stopped: its output was held at 0 V from the stop to the end of the run");
   if (summary.contains("watchdog_trips") && summary["watchdog_trips"].is_number()) {
     double trips = summary["watchdog_trips"].get<double>();
     // A trip still in force at the amplifier's exit is forgiven only when the run's own end
@@ -173,7 +179,9 @@ json Verdict::to_json() const {
     if (!c.ok())
       ex.push_back({{"what", c.what}, {"value", c.value}, {"limit", c.limit}, {"unit", c.unit}});
   }
-  return {{"pass", pass()}, {"exceeded", ex}, {"missing", missing_}, {"checks", checks_.size()}};
+  json j = {{"pass", pass()}, {"exceeded", ex}, {"missing", missing_}, {"checks", checks_.size()}};
+  if (!notes_.empty()) j["notes"] = notes_;
+  return j;
 }
 
 std::vector<std::string> Verdict::lines(const std::string& who) const {
@@ -181,9 +189,11 @@ std::vector<std::string> Verdict::lines(const std::string& who) const {
   if (pass()) {
     out.push_back(who + ": health: PASS (" + std::to_string(checks_.size()) +
                   " checks within the thresholds)");
+    for (const auto& n : notes_) out.push_back(who + ":   note: " + n);
     return out;
   }
   out.push_back(who + ": health: FAIL");
+  for (const auto& n : notes_) out.push_back(who + ":   note: " + n);
   if (checks_.empty() && missing_.empty())
     out.push_back(who + ":   nothing was checked (no figure found to judge)");
   for (const auto& c : checks_) {

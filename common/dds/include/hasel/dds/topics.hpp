@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <string_view>
 #include <type_traits>
 #include <utility>
@@ -33,6 +34,14 @@ using CycleDone = ::hasel_CycleDone;
 using RunConfig = ::hasel_RunConfig;
 using ObservedPoint = ::hasel_ObservedPoint;
 using Observation = ::hasel_Observation;
+
+// "ACTIVE", "WATCHDOG", "ESTOP" or "INACTIVE" (any other value) for log lines.
+constexpr const char* amplifier_state_name(int32_t state) {
+  return state == hasel_AMPLIFIER_ACTIVE     ? "ACTIVE"
+         : state == hasel_AMPLIFIER_WATCHDOG ? "WATCHDOG"
+         : state == hasel_AMPLIFIER_ESTOP    ? "ESTOP"
+                                             : "INACTIVE";
+}
 }  // namespace msg
 
 namespace dds {

@@ -99,10 +99,14 @@ class Verdict {
                         const std::string& what = "tracking RMS error");
   /// A figure that could not be had (a summary missing from a log, say): a failure.
   void add_missing(const std::string& what) { missing_.push_back(what); }
+  /// Something the reader of the verdict should know that passes or fails nothing (an e-stop
+  /// during the run): printed under the verdict line either way.
+  void add_note(const std::string& what) { notes_.push_back(what); }
+  const std::vector<std::string>& notes() const { return notes_; }
 
   bool pass() const;
   const std::vector<HealthCheck>& checks() const { return checks_; }
-  /// {"pass":..,"exceeded":[..],"missing":[..],"checks":N}
+  /// {"pass":..,"exceeded":[..],"missing":[..],"checks":N[,"notes":[..]]}
   nlohmann::json to_json() const;
   /// Lines "<who>: health: PASS (N checks)" / "<who>: health: FAIL: <figure> = v > limit ...".
   std::vector<std::string> lines(const std::string& who) const;
@@ -110,6 +114,7 @@ class Verdict {
  private:
   std::vector<HealthCheck> checks_;
   std::vector<std::string> missing_;
+  std::vector<std::string> notes_;
 };
 
 /// Exit status of a run whose verdict failed (hasel rig, hasel launch).
