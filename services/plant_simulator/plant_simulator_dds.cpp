@@ -57,8 +57,8 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
   // The DAC's deadline (0: it holds the last command, as a bare DAC does).
   cfg.dac_deadline_periods =
       static_cast<int>(s.integer("dac_deadline_periods", cfg.dac_deadline_periods, 0, 100000));
-  // The plant's integrator: "rodas4" (default, ~4x cheaper per tick than CVODE at rtol 1e-6:
-  // docs/simulator.md) or "cvode" (the reference, at rtol above).
+  // The plant's integrator: "rodas4" (default, with sim::plant_tick_options: ~20x cheaper per
+  // tick than CVODE at rtol 1e-6, docs/simulator.md) or "cvode" (the reference, at rtol above).
   if (s.has("integrator")) {
     try {
       cfg.integrator = sim::parse_integrator(s.string("integrator"));

@@ -7,11 +7,8 @@ namespace hasel::services {
 
 namespace {
 sim::SimOptions options(const control::PlantConfig& p, sim::Integrator integrator) {
-  sim::SimOptions o;
-  o.integrator = integrator;
+  sim::SimOptions o = sim::plant_tick_options(integrator);
   o.rtol = p.rtol;  // CVODE's
-  o.max_steps_per_call = 50000;
-  o.max_order = 3;  // an input that kinks every period: as control::run_closed_loop
   return o;
 }
 }  // namespace

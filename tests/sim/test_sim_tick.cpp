@@ -1,10 +1,12 @@
-// The plant tick (SimOptions::integrator = kRodas4) against the CVODE reference at rtol 1e-8:
+// The plant tick (Rodas4 with sim::plant_tick_options, and with the simulator's default
+// tolerances) against the CVODE reference at rtol 1e-8:
 // the closed loop of a scenario in deploy/ is run with the reference plant (control::
 // run_closed_loop), and its command sequence is replayed tick by tick into a Rodas4 simulator
 // the way the plant simulator service drives its plant (a new amplifier ramp + hold each
 // period, its slew from the plant's own C(q)). At every tick: stroke within 0.3 um (the
 // laser's LSB), the terminal current at the tick and the period's mean current within 2 uA;
-// at the end the energy balance of eq. (15) closes.
+// at the end the energy balance of eq. (15) closes (5e-5 of int |V i| dt with the plant's
+// options, 1e-6 with the defaults).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -71,23 +73,33 @@ Deviation replay(const control::ClosedLoopConfig& cfg, const control::ClosedLoop
   return d;
 }
 
+// Both option sets: the plant service's (sim::plant_tick_options: (15) to 5e-5 of
+// int |V i| dt) and the simulator's defaults (to 1e-6).
 void expect_within_reference(const std::string& name, const std::string& controller) {
   auto cfg = scenario(name, controller);
   cfg.plant.rtol = 1e-8;  // the reference
   const auto ref = control::run_closed_loop(cfg);
   ASSERT_FALSE(ref.failed) << ref.error;
-  sim::SimOptions opt;
-  opt.integrator = sim::Integrator::kRodas4;
-  const Deviation d = replay(cfg, ref, opt);
-  std::printf(
-      "[%s] %zu ticks: max |dq| %.3g um, |di| %.3g uA, |di_avg| %.3g uA, energy %.2g; "
-      "%.2f steps/tick (%ld rejected)\n",
-      name.c_str(), d.ticks, d.q_m * 1e6, d.i_A * 1e6, d.i_avg_A * 1e6, d.energy_rel,
-      static_cast<double>(d.steps) / static_cast<double>(d.ticks), d.rejected);
-  EXPECT_LE(d.q_m, 0.3e-6) << name;
-  EXPECT_LE(d.i_A, 2e-6) << name;
-  EXPECT_LE(d.i_avg_A, 2e-6) << name;
-  EXPECT_LT(d.energy_rel, 1e-6) << name;
+  sim::SimOptions strict;
+  strict.integrator = sim::Integrator::kRodas4;
+  struct Case {
+    const char* what;
+    sim::SimOptions opt;
+    double energy_rel;
+  };
+  for (const Case& c :
+       {Case{"plant tick", sim::plant_tick_options(), 5e-5}, Case{"defaults", strict, 1e-6}}) {
+    const Deviation d = replay(cfg, ref, c.opt);
+    std::printf(
+        "[%s, %s] %zu ticks: max |dq| %.3g um, |di| %.3g uA, |di_avg| %.3g uA, energy %.2g; "
+        "%.2f steps/tick (%ld rejected)\n",
+        name.c_str(), c.what, d.ticks, d.q_m * 1e6, d.i_A * 1e6, d.i_avg_A * 1e6, d.energy_rel,
+        static_cast<double>(d.steps) / static_cast<double>(d.ticks), d.rejected);
+    EXPECT_LE(d.q_m, 0.3e-6) << name << ", " << c.what;
+    EXPECT_LE(d.i_A, 2e-6) << name << ", " << c.what;
+    EXPECT_LE(d.i_avg_A, 2e-6) << name << ", " << c.what;
+    EXPECT_LT(d.energy_rel, c.energy_rel) << name << ", " << c.what;
+  }
 }
 
 }  // namespace

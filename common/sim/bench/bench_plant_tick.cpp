@@ -7,8 +7,10 @@
 // is replayed into a fresh simulator per integrator, timed in thread CPU time (the machine's
 // other load does not count, its cache pressure does). The baseline is today's CVODE plant
 // (the service's options: BDF order <= 3, at the scenario's rtol 1e-6 and at the 1e-4 of
-// deploy/services), measured in the same invocation; every replay also reports its largest
-// stroke and current deviation from a CVODE rtol 1e-8 replay of the same commands.
+// deploy/services), measured in the same invocation; then Rodas4 with the simulator's default
+// tolerances and with the plant service's (sim::plant_tick_options). Every replay also reports
+// its largest stroke and current deviation from a CVODE rtol 1e-8 replay of the same commands
+// and the energy balance (15)'s residual over the run as a fraction of int |V i| dt.
 //
 //   build/common/sim/bench_plant_tick [repetitions (default 5)]
 #include <algorithm>
@@ -36,6 +38,7 @@ double thread_cpu_s() {
 struct Trace {
   std::vector<double> q, i;
   long steps = 0;
+  double energy_rel = 0;  // eq. (15): |H(end) - H(0) - predicted change| / int |V i| dt
 };
 
 // The plant node's per-period work (PlantSimulatorNode::step without sensors and messages).
@@ -45,6 +48,7 @@ Trace replay(const control::ClosedLoopConfig& cfg, const std::vector<double>& v_
   sim::Simulator sim(control::scaled_plant_params(cfg.plant), cfg.plant.effects,
                      cfg.plant.load_mass_kg * cfg.plant.mass_scale, opt);
   sim.reset({std::max(cfg.start_m, 0.0), 0.0, 0.0}, 0.0);
+  const double H0 = sim.sample().H_J;
   control::AmplifierModel amp(cfg.amplifier);
   Trace tr;
   tr.q.reserve(v_cmd.size());
@@ -65,6 +69,8 @@ Trace replay(const control::ClosedLoopConfig& cfg, const std::vector<double>& v_
     q_prev = now.q_m;
   }
   tr.steps = sim.steps_taken();
+  const auto& e = sim.energy();
+  tr.energy_rel = std::abs(sim.sample().H_J - H0 - e.predicted_change_J()) / e.abs_input_J;
   return tr;
 }
 
@@ -74,11 +80,9 @@ double max_dev(const std::vector<double>& a, const std::vector<double>& b) {
   return m;
 }
 
-sim::SimOptions cvode_plant(double rtol) {  // services/plant_simulator's options
-  sim::SimOptions o;
+sim::SimOptions cvode_plant(double rtol) {  // services/plant_simulator's CVODE options
+  sim::SimOptions o = sim::plant_tick_options(sim::Integrator::kCvode);
   o.rtol = rtol;
-  o.max_steps_per_call = 50000;
-  o.max_order = 3;
   return o;
 }
 
@@ -106,11 +110,13 @@ int main(int argc, char** argv) {
       const char* name;
       sim::SimOptions opt;
     };
-    sim::SimOptions rodas;
-    rodas.integrator = sim::Integrator::kRodas4;
-    const std::vector<Variant> variants = {{"cvode rtol 1e-6 (baseline)", cvode_plant(1e-6)},
-                                           {"cvode rtol 1e-4", cvode_plant(1e-4)},
-                                           {"rodas4 (plant default)", rodas}};
+    sim::SimOptions strict;  // the simulator's defaults (ideal voltage jumps)
+    strict.integrator = sim::Integrator::kRodas4;
+    const std::vector<Variant> variants = {
+        {"cvode rtol 1e-6 (baseline)", cvode_plant(1e-6)},
+        {"cvode rtol 1e-4", cvode_plant(1e-4)},
+        {"rodas4 SimOptions defaults", strict},
+        {"rodas4 plant tick (service)", sim::plant_tick_options()}};
     double base_us = 0;
     for (const auto& v : variants) {
       std::vector<double> us;
@@ -125,10 +131,10 @@ int main(int argc, char** argv) {
       if (base_us == 0) base_us = med;
       std::printf(
           "  %-28s %8.2f us/tick (best %7.2f)  %6.1f steps/tick  x%6.1f vs baseline"
-          "  max|dq| %.3g um  max|di_avg| %.3g uA\n",
+          "  max|dq| %.3g um  max|di_avg| %.3g uA  (15) %.2g\n",
           v.name, med, us.front(),
           static_cast<double>(tr.steps) / static_cast<double>(v_cmd.size()), base_us / med,
-          max_dev(tr.q, ref.q) * 1e6, max_dev(tr.i, ref.i) * 1e6);
+          max_dev(tr.q, ref.q) * 1e6, max_dev(tr.i, ref.i) * 1e6, tr.energy_rel);
     }
   }
   return 0;

@@ -54,15 +54,13 @@ constexpr double kC21 = -5.6688, kC31 = -2.430093356833875, kC32 = -0.2063599157
 
 // Step size control (Hairer's defaults): h_new / h in [1/5, 6], safety 0.9.
 constexpr double kSafety = 0.9, kMinFactor = 0.2, kMaxFactor = 6.0;
-// Relative tolerance of the energy integrals against a step's energy throughput.
-constexpr double kEnergyRtol = 1e-3;
-// Relative tolerance of the step's energy balance (15) against its energy throughput: the
-// error estimate's change of H, grad H . err (eq. 15's co-energies), minus its change of the
-// balance's integrals. The errors of all steps then add up to ~kBalanceRtol of int |V i| dt.
-// The per-integral test above alone left (15) open by 1e-5..4e-5 of int |V i| dt on inputs
-// with voltage jumps (tests/sim test_sim_fuzz): the state's error in the jump's transient
-// moves H by V_C dQ, which no quadrature sees.
-constexpr double kBalanceRtol = 1e-6;
+// The energy tests (SimOptions::rodas_energy_rtol, rodas_balance_rtol): each energy integral
+// and the step's energy balance (15) against the step's energy throughput. The balance term
+// is the error estimate's change of H, grad H . err (eq. 15's co-energies), minus its change
+// of the balance's integrals; the errors of all steps then add up to ~rodas_balance_rtol of
+// int |V i| dt. The per-integral test alone left (15) open by 1e-5..4e-5 of int |V i| dt on
+// inputs with ideal voltage jumps (tests/sim test_sim_fuzz): the state's error in the jump's
+// transient moves H by V_C dQ, which no quadrature sees.
 
 /// The stepper (Impl: Simulator::Impl) for a state of NS components of which ND are dynamic (the
 /// rest quadratures). W^{-1} of the dynamic block: the explicit inverse for 3 x 3 (Eigen's cofactor
@@ -275,12 +273,13 @@ class Rodas4 {
 
   /// Weighted RMS of the error estimate: the dynamic states with CVODE's tolerances and
   /// rodas_rtol; the energy integrals against the step's energy throughput (the increment of
-  /// int |V i| dt) with kEnergyRtol, so that the errors of all steps add up to a fraction of
+  /// int |V i| dt) with rodas_energy_rtol, so that the errors of all steps add up to a fraction of
   /// int |V i| dt, the scale of the energy balance (15). Without the energy test a voltage jump's
   /// transient (i = dV/r for r C) was stepped over and (15) closed only to ~1e-4; weighed
   /// against the accumulated value (as CVODE does) the test controls nothing over a long run.
   /// int |V i| itself and the delivered charge (a copy of the current's integral) are not tested.
-  /// One more component: the estimate's error of the step's energy balance (kBalanceRtol).
+  /// One more component: the estimate's error of the step's energy balance
+  /// (rodas_balance_rtol).
   double error_norm(const Vec& y0, const Vec& y1, const Vec& err) const {
     const double throughput = std::abs(y1(6) - y0(6));
     double sum = 0;
@@ -291,7 +290,7 @@ class Rodas4 {
       if (!energy && !dynamic) continue;
       const double sk =
           s_.atol[static_cast<std::size_t>(k)] +
-          (energy ? kEnergyRtol * throughput
+          (energy ? s_.options.rodas_energy_rtol * throughput
                   : s_.options.rodas_rtol * std::max(std::abs(y0(k)), std::abs(y1(k))));
       const double r = err(k) / sk;
       sum += r * r;
@@ -302,7 +301,7 @@ class Rodas4 {
       const model::StateT<double> x{y1(0), y1(1), y1(2)};
       const auto g = co_energy<double>(terms, x, s_.model.mass(), s_.params.g_m_per_s2);
       const double bal = g.q * err(0) + g.p * err(1) + g.Q * err(2) - (err(3) - err(4) - err(5));
-      const double r = bal / (s_.atol[3] + kBalanceRtol * throughput);
+      const double r = bal / (s_.atol[3] + s_.options.rodas_balance_rtol * throughput);
       sum += r * r;
       ++count;
     }

@@ -42,6 +42,18 @@ Integrator parse_integrator(const std::string& name) {
   throw std::invalid_argument("integrator '" + name + "': must be cvode or rodas4");
 }
 
+SimOptions plant_tick_options(Integrator integrator) {
+  SimOptions o;
+  o.integrator = integrator;
+  o.max_steps_per_call = 50000;
+  o.max_order = 3;
+  o.rodas_rtol = 1e-3;
+  o.rodas_energy_rtol = 1.0;
+  o.rodas_balance_rtol = 1e-2;
+  o.rodas_kink_factor = 2.0;
+  return o;
+}
+
 namespace {
 /// The output effects (sensor_baseline_drift, current_offset, dielectric_absorption) are fitted
 /// by the discrepancy workflow on its outputs; this simulator does not produce them, and a
