@@ -42,9 +42,10 @@ LockstepResult run_lockstep(const char* label, const std::string& dispatch, int 
         "%s\n",
         ps.value("ticks", json()).dump().c_str(), ps.value("wall_s", NAN), r.cps, r.cps / 1000,
         ps.value("cycle_wall", json()).dump().c_str());
-    std::printf("  plant model compute per tick (CVODE + sensors): %s, %s CVODE steps in all\n",
-                ps.value("step_compute", json()).dump().c_str(),
-                ps.value("sim_steps", json()).dump().c_str());
+    const std::string integrator = ps.value("integrator", std::string("integrator"));
+    std::printf("  plant model compute per tick (%s + sensors): %s, %s %s steps in all\n",
+                integrator.c_str(), ps.value("step_compute", json()).dump().c_str(),
+                ps.value("sim_steps", json()).dump().c_str(), integrator.c_str());
   }
   const auto adc = by_sample(rig.adc), meas = by_sample(rig.meas), cmd = by_sample(rig.cmd),
              dac = by_sample(rig.dac);
