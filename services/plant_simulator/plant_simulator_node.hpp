@@ -1,6 +1,7 @@
 // Plant simulator node (no DDS): DacCommand (latched) -> amplifier model -> the port-Hamiltonian
-// model integrated by sim::Simulator (Rodas4 by default: ~30 us per tick, ~4x below CVODE at
-// rtol 1e-6; CVODE on request, PlantSimulatorConfig::integrator) -> sensor signals with seeded
+// model integrated by sim::Simulator (Rodas4 by default, with sim::plant_tick_options: ~5 us
+// per tick, ~20x below CVODE at rtol 1e-6, the simulator's default tolerances with effects;
+// CVODE on request, PlantSimulatorConfig::integrator) -> sensor signals with seeded
 // noise -> ADC quantisation -> AdcFrame; plus SimTruth and the scenario's load changes (LoadEvent).
 //
 // Per step(k, t_k):  input over [t_{k-1}, t_k] = amplifier drive of the DAC command latched at

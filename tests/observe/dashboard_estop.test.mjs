@@ -1,25 +1,26 @@
-// The dashboard's e-stop button in a real browser: `hasel rig --dashboard-estop` runs the
-// five services in real time (Fig. 8 ramps, 10 s) on domain 47 over loopback; headless
-// Chromium (playwright-core) opens its dashboard, waits until the amplifier drives the
-// actuator, and clicks E-STOP. Asserts that:
-//   - the page shows the server's answer (acknowledged) and then the amplifier's ESTOP at 0 V;
-//   - the recording holds exactly two EStops: the click's (source dashboard-<user>, all
-//     actuators), then that of `hasel estop --actuator 0` run beside it (which reports the
-//     amplifier's ESTOP): the requests refused before them (wrong content type, a forged
-//     Origin, a bad body, a read-only dashboard, and a real page of another origin in the
-//     browser, by JSON fetch and by a no-cors POST) wrote nothing;
-//   - every AmplifierStatus after the stop says ESTOP, the last at 0 V, and every DAC
-//     command from 10 ms after it on is 0 V, for the rest of the run (> 1 s);
-//   - the run's health verdict notes the e-stop;
-//   - a dashboard started without --estop shows no button and answers 403.
-// Keeps a screenshot after the stop in HASEL_ARTIFACT_DIR.
+// The operator's e-stops against the five services in real time (Fig. 8 ramps) on domain 47
+// over loopback, in two runs:
+// 1. `hasel rig --dashboard-estop` (10 s): headless Chromium (playwright-core) opens its
+//    dashboard, waits until the amplifier drives the actuator, and clicks E-STOP. Asserts that
+//    the answer is confirmed (the amplifier's own ESTOP) and the page shows ESTOP at 0 V; that
+//    the recording holds exactly one EStop, the click's (source dashboard-<user>, all
+//    actuators): the requests refused before it (a forged Origin, a read-only dashboard, and a
+//    real page of another origin in the browser, by JSON fetch and by a no-cors POST, each
+//    logged as 403) wrote nothing; that every AmplifierStatus after the stop says ESTOP, the
+//    last at 0 V, every DAC command from 10 ms after it is 0 V for the rest of the run
+//    (> 1 s), and the run's verdict notes the e-stop; a dashboard without --estop shows no
+//    button and answers 403.
+// 2. `hasel rig` (6 s): once the read-only dashboard shows the amplifier ACTIVE above 0.5 kV,
+//    `hasel estop --actuator 0` exits 0 reporting ESTOP, and the recording's DAC commands are
+//    0 V from 10 ms after its EStop on.
+// Keeps a screenshot after the click in HASEL_ARTIFACT_DIR.
 //
 // Environment (tests/observe/CMakeLists.txt): HASEL_CLI_EXE, HASEL_NODE_MODULES,
 // HASEL_ARTIFACT_DIR, HASEL_CHROMIUM, HASEL_RIG_CONFIG (deploy/services/rig_realtime.json).
 import { test } from "node:test";
 import assert from "node:assert/strict";
 import { createRequire } from "node:module";
-import { mkdirSync, mkdtempSync, rmSync } from "node:fs";
+import { mkdirSync, mkdtempSync, readFileSync, rmSync } from "node:fs";
 import os from "node:os";
 import path from "node:path";
 import { env, sleep, start, until, urlOf, sql } from "./harness.mjs";
@@ -39,15 +40,37 @@ const ampCell = (page, field) => page.$eval(
   `td.value[data-topic="hasel/eng/amplifier_status"][data-field="${field}"]`,
   (td) => td.dataset.raw).catch(() => undefined);
 
-test("the dashboard's e-stop button latches the amplifier at 0 V", { timeout: 240_000 }, async () => {
+// The recording's EStop rows; asserts the amplifier drove the actuator before the first and
+// held 0 V from 10 ms after it to the end (> 1 s of DAC commands).
+function checkStopped(db, label) {
+  const stops = sql(db, "SELECT sample_time_ns || '|' || source || '|' || latched || '|' || actuator_id FROM sys_estop ORDER BY sample_time_ns;")
+    .split("\n").filter((l) => l).map((l) => l.split("|"));
+  assert.equal(stops.length, 1, `${label}: EStop rows ${stops.map((r) => r.join("|")).join("; ")}`);
+  const tStop = BigInt(stops[0][0]);
+  const driving = Number(sql(db, `SELECT max(output_V) FROM eng_amplifier_status WHERE sample_time_ns < ${tStop};`));
+  assert.ok(driving > 500, `${label}: amplifier output before the stop: ${driving} V`);
+  const notStopped = sql(db, `SELECT count(*) FROM eng_amplifier_status WHERE sample_time_ns > ${tStop + 10_000_000n} AND state != ${ESTOP};`);
+  assert.equal(notStopped, "0", `${label}: AmplifierStatus after the stop that is not ESTOP`);
+  const lastOut = sql(db, "SELECT output_V FROM eng_amplifier_status ORDER BY sample_time_ns DESC LIMIT 1;");
+  assert.equal(Number(lastOut), 0, `${label}: the last AmplifierStatus output`);
+  const [after, nonzero, spanNs] = sql(db, `SELECT count(*), sum(dac_V != 0), max(sample_time_ns) - min(sample_time_ns) ` +
+    `FROM dev_dac_command WHERE sample_time_ns > ${tStop + 10_000_000n};`).split("|").map(Number);
+  console.log(`${label}: ${after} DAC commands after the stop (+10 ms) over ${(spanNs / 1e9).toFixed(2)} s, ${nonzero} non-zero`);
+  assert.ok(spanNs > 1e9, `${label}: the run should go on for > 1 s after the stop`);
+  assert.equal(nonzero, 0, `${label}: DAC commands other than 0 V after the stop`);
+  return { tStop, source: stops[0][1], latched: stops[0][2], actuator: stops[0][3] };
+}
+
+test("the dashboard's e-stop button and hasel estop latch the amplifier at 0 V", { timeout: 240_000 }, async () => {
   const dir = mkdtempSync(path.join(os.tmpdir(), "hasel-dash-estop-"));
   mkdirSync(ARTIFACTS, { recursive: true });
   const cfg = env("HASEL_RIG_CONFIG");
-  let browser = null, rig = null, readOnly = null;
+  let browser = null, rig = null, readOnly = null, rig2 = null;
+  const rigArgs = (name, duration) => ["rig", "-c", cfg, "--domain", DOMAIN, "--tag", TAG, "--duration", duration,
+    "--run-dir", path.join(dir, name), "--name", "rig", "--progress", "0", "--no-plot", "--timeout", "120"];
   try {
     browser = await chromium.launch({ executablePath: CHROMIUM, headless: true, args: ["--no-sandbox"] });
-    rig = start(["rig", "-c", cfg, "--domain", DOMAIN, "--tag", TAG, "--duration", "10", "--run-dir", dir,
-      "--name", "rig", "--progress", "0", "--no-plot", "--timeout", "120", "--dashboard-estop", "--dashboard-port", "0"], "rig");
+    rig = start([...rigArgs("button", "10"), "--dashboard-estop", "--dashboard-port", "0"], "rig");
     const url = await urlOf(rig, 60_000);
     const info = await (await fetch(`${url}api/info`)).json();
     assert.equal(info.estop, true, "api/info of a --dashboard-estop dashboard");
@@ -61,14 +84,9 @@ test("the dashboard's e-stop button latches the amplifier at 0 V", { timeout: 24
 
     // Requests the server must refuse, and which must write nothing.
     const json = { "Content-Type": "application/json" };
-    let r = await post(`${url}api/estop`, "{}", { "Content-Type": "text/plain" });
-    assert.equal(r.status, 415, "a POST without the JSON content type");
-    r = await post(`${url}api/estop`, "{}", { ...json, Origin: "http://attacker.example" });
+    let r = await post(`${url}api/estop`, "{}", { ...json, Origin: "http://attacker.example" });
     assert.equal(r.status, 403, "a POST from another origin");
-    r = await post(`${url}api/estop`, '{"actuator": "all"}', json);
-    assert.equal(r.status, 400, "a bad body");
-    assert.match((await r.json()).error, /actuator/);
-    readOnly = start(["dashboard", "--domain", DOMAIN, "--tag", TAG, "--port", "0", "--duration", "60"], "read-only dashboard");
+    readOnly = start(["dashboard", "--domain", DOMAIN, "--tag", TAG, "--port", "0", "--duration", "90"], "read-only dashboard");
     const roUrl = await urlOf(readOnly);
     r = await post(`${roUrl}api/estop`, "{}", json);
     assert.equal(r.status, 403, "the read-only dashboard's e-stop endpoint");
@@ -77,8 +95,8 @@ test("the dashboard's e-stop button latches the amplifier at 0 V", { timeout: 24
     await roPage.goto(roUrl);
     await roPage.waitForSelector('#status[data-connected="true"]', { timeout: 30_000 });
     assert.equal(await roPage.$eval("#estop-panel", (e) => e.hidden), true, "the read-only page shows no button");
-    // A page of another origin (the read-only dashboard's port) cannot post the e-stop: the JSON
-    // POST needs a preflight, which is not answered; a "simple" no-cors POST is refused (403).
+    // A page of another origin (the read-only dashboard's port) cannot stop the rig: its JSON
+    // POST needs a preflight, which is not answered; its no-cors POST carries its Origin (403).
     const crossOrigin = await roPage.evaluate(async (u) => {
       const out = {};
       try {
@@ -114,44 +132,42 @@ test("the dashboard's e-stop button latches the amplifier at 0 V", { timeout: 24
     await page.screenshot({ path: path.join(ARTIFACTS, "dashboard_estop.png") });
     console.log(`dashboard e-stop: ${await page.$eval("#estop-result", (e) => e.textContent)}`);
 
-    // `hasel estop` beside it, on the stopped amplifier: acknowledged, and it reports ESTOP.
-    const cli = start(["estop", "--domain", DOMAIN, "--tag", TAG, "--actuator", "0", "--reason", "cli test", "--timeout", "20"], "hasel estop");
-    assert.equal(await cli.exited, 0, `hasel estop:\n${cli.out}`);
-    assert.match(cli.out, /^e-stop from operator-\S+ for actuator 0: acknowledged by \d+ reader\(s\)$/m);
-    assert.match(cli.out, /^  actuator 0: ESTOP, output 0 V \(e-stop from dashboard-/m);
-
     const status = await rig.exited;
     // The stop holds 0 V from mid-run to the end, so the tracking check fails: exit 4.
     assert.equal(status, 4, `hasel rig:\n${rig.out}`);
     assert.match(rig.out, /note: amplifier_output\S* was e-stopped/);
     assert.deepEqual(pageErrors, [], "no errors in the page");
+    const dashLog = readFileSync(path.join(dir, "button", "logs", "dashboard.log"), "utf8");
+    const refused = dashLog.split("\n").filter((l) => / -> 403 .*origin http:\/\/(attacker\.example|127\.0\.0\.1:\d+)/.test(l));
+    assert.equal(refused.length, 2, `the dashboard's log of the refused origins:\n${dashLog}`);
 
-    const db = path.join(dir, "rig.db");
-    const stops = sql(db, "SELECT sample_time_ns || '|' || source || '|' || latched || '|' || actuator_id FROM sys_estop ORDER BY sample_time_ns;")
-      .split("\n").filter((l) => l);
-    assert.equal(stops.length, 2, `EStop rows (the click's, then hasel estop's): ${stops.join("; ")}`);
-    assert.match(stops[1], /^\d+\|operator-\S+\|1\|0$/, "hasel estop's row");
-    const [t, source, latched, actuator] = stops[0].split("|");
-    assert.equal(source, info.estop_source);
-    assert.equal(latched, "1");
-    assert.equal(actuator, "4294967295", "all actuators");
-    const tStop = BigInt(t);
-    assert.ok(tStop >= clickedNs && tStop - clickedNs < 2_000_000_000n, `EStop written ${Number(tStop - clickedNs) / 1e6} ms after the click`);
-    const driving = Number(sql(db, `SELECT max(output_V) FROM eng_amplifier_status WHERE sample_time_ns < ${t};`));
-    assert.ok(driving > 500, `amplifier output before the stop: ${driving} V`);
-    const notStopped = sql(db, `SELECT count(*) FROM eng_amplifier_status WHERE sample_time_ns > ${tStop + 10_000_000n} AND state != ${ESTOP};`);
-    assert.equal(notStopped, "0", "AmplifierStatus after the stop that is not ESTOP");
-    const lastOut = sql(db, "SELECT output_V FROM eng_amplifier_status ORDER BY sample_time_ns DESC LIMIT 1;");
-    assert.equal(Number(lastOut), 0, "the last AmplifierStatus output");
-    const [after, nonzero, spanNs] = sql(db, `SELECT count(*), sum(dac_V != 0), max(sample_time_ns) - min(sample_time_ns) ` +
-      `FROM dev_dac_command WHERE sample_time_ns > ${tStop + 10_000_000n};`).split("|").map(Number);
-    console.log(`dashboard e-stop: ${after} DAC commands after the stop (+10 ms) over ${(spanNs / 1e9).toFixed(2)} s, ${nonzero} non-zero`);
-    assert.ok(spanNs > 1e9, "the run should go on for > 1 s after the stop");
-    assert.equal(nonzero, 0, "DAC commands other than 0 V after the stop");
+    const s1 = checkStopped(path.join(dir, "button", "rig.db"), "dashboard e-stop");
+    assert.equal(s1.source, info.estop_source);
+    assert.equal(s1.latched, "1");
+    assert.equal(s1.actuator, "4294967295", "all actuators");
+    assert.ok(s1.tStop >= clickedNs && s1.tStop - clickedNs < 2_000_000_000n, `EStop written ${Number(s1.tStop - clickedNs) / 1e6} ms after the click`);
+
+    // 2. `hasel estop` on an amplifier that is driving the actuator.
+    rig2 = start(rigArgs("cli", "6"), "rig 2");
+    await until("the amplifier of the second run driving the actuator", async () => {
+      if (rig2.status !== null) throw new Error(`the second rig ended before hasel estop:\n${rig2.out}`);
+      const st = await (await fetch(`${roUrl}api/state`)).json();
+      const a = ((st.actuators || {})["0"] || {}).latest || {};
+      const amp = a["hasel/eng/amplifier_status"];
+      return amp && amp.state === "AMPLIFIER_ACTIVE" && amp.output_V > 500;  // rig 1's last status is ESTOP
+    }, 60_000);
+    const cli = start(["estop", "--domain", DOMAIN, "--tag", TAG, "--actuator", "0", "--reason", "cli test", "--timeout", "20"], "hasel estop");
+    assert.equal(await cli.exited, 0, `hasel estop:\n${cli.out}`);
+    assert.match(cli.out, /^e-stop from operator-\S+ for actuator 0: acknowledged by \d+ reader\(s\)$/m);
+    assert.match(cli.out, /^  actuator 0: ESTOP, output \S+ V \(e-stop from operator-\S+: cli test\)$/m);
+    assert.equal(await rig2.exited, 4, `hasel rig (second run):\n${rig2.out}`);
+    const s2 = checkStopped(path.join(dir, "cli", "rig.db"), "hasel estop");
+    assert.match(s2.source, /^operator-/);
+    assert.equal(s2.actuator, "0");
   } finally {
     if (browser) await browser.close();
-    for (const p of [rig, readOnly]) if (p && p.status === null) p.child.kill("SIGTERM");
-    for (const p of [rig, readOnly]) if (p) await p.exited;
+    for (const p of [rig, rig2, readOnly]) if (p && p.status === null) p.child.kill("SIGTERM");
+    for (const p of [rig, rig2, readOnly]) if (p) await p.exited;
     rmSync(dir, { recursive: true, force: true });
   }
 });

@@ -250,8 +250,9 @@ TEST(ObserverSecurity, SecuredDashboardShowsTheSecuredRecordersObservation) {
 // button's EStop (POST /api/estop) reaches a secured reader under the amplifier's identity,
 // latched, for all actuators, from source dashboard-test. The answer waits for the amplifiers'
 // own status: 503 while none reports a status, 504 while the one there stays ACTIVE, 200 once
-// it reports ESTOP. The same dashboard under the observer identity cannot start: its EStop
-// writer is refused.
+// it reports ESTOP for this stop (the test's amplifier answers only stops newer than those
+// already held). A body that cannot be read stops every actuator too. The same dashboard
+// under the observer identity cannot start: its EStop writer is refused.
 TEST(ObserverSecurity, SecuredDashboardEStopIsWrittenAsOperator) {
   const fs::path dir = make_material("estop");
   const std::string tag = "obs-sec-estop-" + std::to_string(getpid());
@@ -301,8 +302,16 @@ TEST(ObserverSecurity, SecuredDashboardEStopIsWrittenAsOperator) {
   int never_stopped = 0;
   const nlohmann::json active = matched ? post(never_stopped) : nlohmann::json::object();
 
-  // Now the amplifier answers a latched EStop with ESTOP at 0 V.
+  // The stops of the first two POSTs (held on the topic, and the second's) arrive first; only
+  // a later one is answered.
   std::vector<msg::EStop> got;
+  const auto drain_until = Clock::now() + std::chrono::seconds(10);
+  while (got.size() < 2 && Clock::now() < drain_until) {
+    for (const auto& e : er.take()) got.push_back(e);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  uint64_t answered_after = 0;
+  for (const auto& e : got) answered_after = std::max(answered_after, e.seq);
   std::mutex got_mutex;
   std::atomic<bool> answering{true};
   std::thread amplifier([&] {
@@ -310,7 +319,7 @@ TEST(ObserverSecurity, SecuredDashboardEStopIsWrittenAsOperator) {
       for (const auto& e : er.take()) {
         const std::lock_guard<std::mutex> lock(got_mutex);
         got.push_back(e);
-        if (e.latched) {
+        if (e.latched && e.seq > answered_after) {
           status.state = hasel_AMPLIFIER_ESTOP;
           status.output_V = 0;
           sw.write(status);
@@ -321,6 +330,8 @@ TEST(ObserverSecurity, SecuredDashboardEStopIsWrittenAsOperator) {
   });
   int confirmed = 0;
   const nlohmann::json answer = matched ? post(confirmed) : nlohmann::json::object();
+  // A body that cannot be read still stops every actuator, and says why.
+  const auto bad = http.Post("/api/estop", R"({"actuator": "one"})", "application/json");
   answering = false;
   amplifier.join();
   stop = true;
@@ -339,12 +350,19 @@ TEST(ObserverSecurity, SecuredDashboardEStopIsWrittenAsOperator) {
   EXPECT_EQ(answer["confirmed"], true);
   EXPECT_EQ(answer["stopped"], nlohmann::json::array({0})) << answer.dump();
   EXPECT_GE(answer["matched"].get<int>(), 1);
+  EXPECT_EQ(got.size(), 2u + 1u + 1u) << "the four POSTs' stops";
   ASSERT_FALSE(got.empty()) << "the secured reader received no EStop";
-  for (const auto& e : got) {
+  for (std::size_t k = 0; k < got.size(); ++k) {
+    const auto& e = got[k];
     EXPECT_EQ(dds::get_string(e.source), "dashboard-test");
     EXPECT_TRUE(e.latched);
     EXPECT_EQ(e.actuator_id, hasel_ALL_ACTUATORS);
-    EXPECT_EQ(dds::get_string(e.reason), "secured test");
+    EXPECT_EQ(dds::get_string(e.reason), k + 1 < got.size()
+                                             ? "secured test"
+                                             : "dashboard e-stop (request body not understood)");
   }
+  ASSERT_TRUE(bad);
+  EXPECT_EQ(bad->status, 200) << bad->body;
+  EXPECT_NE(bad->body.find("every actuator was stopped"), std::string::npos) << bad->body;
   remove_material(dir);
 }

@@ -48,8 +48,16 @@ Deviation replay(const control::ClosedLoopConfig& cfg, const control::ClosedLoop
   control::AmplifierModel amp(cfg.amplifier);
   Deviation d;
   double Q_prev = 0;
+  std::size_t next_load = 0;
   for (std::size_t k = 0; k < ref.rows.size(); ++k) {
     const double tk = static_cast<double>(k) * T;
+    // The scenario's load changes at their time, as run_closed_loop applies them.
+    while (next_load < cfg.plant.load_changes.size() &&
+           cfg.plant.load_changes[next_load].t_s <= tk) {
+      sim.advance_to(std::max(sim.time(), cfg.plant.load_changes[next_load].t_s));
+      sim.set_load_mass(cfg.plant.load_changes[next_load].mass_kg * cfg.plant.mass_scale);
+      ++next_load;
+    }
     sim.advance_to(tk);
     const auto& r = ref.rows[k];
     const sim::SimPoint now = sim.sample();
@@ -110,4 +118,9 @@ TEST(PlantTick, Rodas4FollowsTheReferenceAlongClosedLoopFig8) {
 
 TEST(PlantTick, Rodas4FollowsTheReferenceAlongThe7HzScenario) {
   expect_within_reference("fig10_sine_7hz.json", "ida_pbc_ia.json");
+}
+
+// Fig. 11: the +100 g load step at 2 s (a load change restarts the step control).
+TEST(PlantTick, Rodas4FollowsTheReferenceThroughTheLoadStep) {
+  expect_within_reference("fig11_disturbance.json", "ida_pbc_ia.json");
 }

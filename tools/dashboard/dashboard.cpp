@@ -68,6 +68,8 @@ std::unique_ptr<OperatorEStop> make_estop(const DashboardOptions& o) {
   return std::make_unique<OperatorEStop>(e);
 }
 
+// The HTTP server's worker threads.
+constexpr std::size_t kWorkers = 64;
 // How long a POST waits for the acknowledgements, and then for the amplifiers' ESTOP.
 constexpr std::chrono::milliseconds kEStopAckTimeout{2000};
 
@@ -102,6 +104,9 @@ struct Dashboard::Impl {
                         "text/plain");
       });
     }
+    // Each open event stream holds a worker for as long as it is open (httplib's default pool
+    // has max(8, cores - 1)): with 64 a POST /api/estop does not queue behind a few open tabs.
+    server.new_task_queue = [] { return new httplib::ThreadPool(kWorkers); };
     server.Get("/api/info", [this](const httplib::Request&, httplib::Response& res) {
       const json j = {
           {"domain", opts.tap.domain},
@@ -173,15 +178,22 @@ struct Dashboard::Impl {
   }
 
   // Whether a request comes from this dashboard's own page: no Origin (not a browser page:
-  // curl, a script), or an Origin equal to http://<Host> where Host names this machine (an SSH
-  // tunnel's local port included). A page of another origin (another port, or a name that
-  // resolves to 127.0.0.1: DNS rebinding) is refused.
+  // curl, a script; browsers send one with every POST), or an Origin equal to http://<Host>
+  // where Host names this machine (127.0.0.1, localhost or [::1], any port: an SSH tunnel's
+  // local end included). A page of another origin (another port, or a name that resolves to
+  // 127.0.0.1: DNS rebinding) is refused.
   static bool own_origin(const httplib::Request& req) {
     const std::string origin = req.get_header_value("Origin");
     if (origin.empty()) return true;
     const std::string host = req.get_header_value("Host");
-    const std::string name = host.substr(0, host.rfind(':'));
-    return (name == "127.0.0.1" || name == "localhost") && origin == "http://" + host;
+    std::string name = host;
+    if (!host.empty() && host.front() == '[') {
+      name = host.substr(0, host.find(']') + 1);  // [::1]:port
+    } else if (const auto colon = host.rfind(':'); colon != std::string::npos) {
+      name = host.substr(0, colon);
+    }
+    return (name == "127.0.0.1" || name == "localhost" || name == "[::1]") &&
+           origin == "http://" + host;
   }
 
   // POST /api/estop (dashboard.hpp says what each status means). Every answer is logged.
@@ -202,12 +214,11 @@ struct Dashboard::Impl {
                                  req.get_header_value("Origin") + ", not this dashboard's page"}});
       return;
     }
-    if (req.get_header_value("Content-Type").rfind("application/json", 0) != 0) {
-      answer(415, {{"error", "e-stop refused: the request needs Content-Type: application/json"}});
-      return;
-    }
+    // A body that cannot be read still stops: every actuator (doubt resolves toward 0 V), and
+    // the answer says why.
     long actuator = -1;
     std::string reason = "dashboard e-stop button";
+    std::string warning;
     try {
       const json body = req.body.empty() ? json::object() : json::parse(req.body);
       if (!body.is_object()) throw std::invalid_argument("the body is not a JSON object");
@@ -225,33 +236,42 @@ struct Dashboard::Impl {
         }
       }
     } catch (const std::exception& e) {
-      answer(400, {{"error", std::string("e-stop refused: bad request body: ") + e.what()}});
-      return;
+      actuator = -1;
+      reason = "dashboard e-stop (request body not understood)";
+      warning = std::string("bad request body: ") + e.what() + "; every actuator was stopped";
     }
-    const EStopResult r = estop->send(actuator, true, reason, kEStopAckTimeout);
-    const StopConfirmation c = estop->confirm_stopped(actuator, kEStopAckTimeout);
-    json stopped = json::array(), not_stopped = json::array();
-    for (const auto& [id, s] : c.amplifiers)
-      if (s.state == hasel_AMPLIFIER_ESTOP) stopped.push_back(id);
-    for (uint32_t id : c.not_stopped) not_stopped.push_back(id);
-    json body = {
-        {"source", r.source},         {"actuator", actuator < 0 ? json("all") : json(actuator)},
-        {"matched", r.matched},       {"acknowledged", r.acknowledged},
-        {"confirmed", c.confirmed},   {"stopped", stopped},
-        {"not_stopped", not_stopped}, {"error", r.error}};
-    int status = 200;
-    if (c.amplifiers.empty()) {
-      status = 503;
-      body["error"] =
-          "e-stop written, but no amplifier reports its status: the stop is held on "
-          "the topic for any amplifier that starts while this dashboard runs";
-    } else if (!c.confirmed) {
-      status = 504;
-      body["error"] = "e-stop written, but not every amplifier reported ESTOP within " +
-                      std::to_string(kEStopAckTimeout.count()) + " ms" +
-                      (r.error.empty() ? std::string() : " (" + r.error + ")");
+    try {
+      const EStopResult r = estop->send(actuator, true, reason, kEStopAckTimeout);
+      const StopConfirmation c = estop->confirm_stopped(actuator, kEStopAckTimeout);
+      json stopped = json::array(), not_stopped = json::array(), output = json::object();
+      for (const auto& [id, st] : c.amplifiers) {
+        if (st.state == hasel_AMPLIFIER_ESTOP) stopped.push_back(id);
+        output[std::to_string(id)] = st.output_V;
+      }
+      for (uint32_t id : c.not_stopped) not_stopped.push_back(id);
+      json body = {
+          {"source", r.source},         {"actuator", actuator < 0 ? json("all") : json(actuator)},
+          {"matched", r.matched},       {"acknowledged", r.acknowledged},
+          {"confirmed", c.confirmed},   {"stopped", stopped},
+          {"not_stopped", not_stopped}, {"unheard_amplifiers", c.unheard_writers},
+          {"output_V", output},         {"error", r.error}};
+      if (!warning.empty()) body["warning"] = warning;
+      int status = 200;
+      if (c.amplifiers.empty()) {
+        status = 503;
+        body["error"] =
+            "e-stop written, but no amplifier reports its status: the stop is held on "
+            "the topic for any amplifier that starts while this dashboard runs";
+      } else if (!c.confirmed) {
+        status = 504;
+        body["error"] = "e-stop written, but not every amplifier reported ESTOP within " +
+                        std::to_string(kEStopAckTimeout.count()) + " ms" +
+                        (r.error.empty() ? std::string() : " (" + r.error + ")");
+      }
+      answer(status, body);
+    } catch (const std::exception& e) {
+      answer(500, {{"error", std::string("e-stop failed: ") + e.what()}});
     }
-    answer(status, body);
   }
 
   void read_recorder_losses() {

@@ -21,19 +21,22 @@
 //   POST /api/estop    (only with `estop`) latch every amplifier (or body {"actuator": N})
 //                      at 0 V: operator_estop.hpp. Writes the EStop, waits up to 2 s for its
 //                      acknowledgements and then up to 2 s for the addressed amplifiers'
-//                      AmplifierStatus to say ESTOP. Answers JSON {source, actuator, matched,
-//                      acknowledged, confirmed, stopped, not_stopped, error}: 200 when every
-//                      addressed amplifier reports ESTOP, 503 when no amplifier reports a status
-//                      (the stop is held on the topic for any that starts while this dashboard
-//                      runs), 504 when one did not report ESTOP in time; 400 a bad body
-//                      (names the key), 403 without `estop` or from another page's origin, 415
-//                      without Content-Type: application/json. Every answer is logged on stderr.
-// The POST needs `Content-Type: application/json` and, when it carries an Origin, the page's
-// own (http://<Host>, Host 127.0.0.1 or localhost, any port: an SSH tunnel works): a page of
-// another origin cannot send it (the content type forces a CORS preflight, which is not
-// answered). A request without an Origin (curl, a local script) is accepted: anyone on this
-// machine may stop the rig, which only ever takes it to 0 V. There is no release over HTTP.
-// Without `estop` the dashboard is read-only on DDS (no writer at all).
+//                      AmplifierStatus to say ESTOP (for all: from every matched amplifier
+//                      process). Answers JSON {source, actuator, matched, acknowledged,
+//                      confirmed, stopped, not_stopped, unheard_amplifiers, output_V, error
+//                      [, warning]}: 200 when every addressed amplifier reports ESTOP, 503 when
+//                      no amplifier reports a status (the stop is held on the topic for any that
+//                      starts while this dashboard runs), 504 when one did not report ESTOP in
+//                      time, 500 when the write failed; 403 without `estop` or from another
+//                      page's origin. A body that cannot be read (not {} / {"actuator": N,
+//                      "reason": "..."}) stops every actuator, and `warning` says why. Every
+//                      answer is logged on stderr.
+// Origin: a request that carries one is taken only from the page's own origin (http://<Host>,
+// Host 127.0.0.1, localhost or [::1], any port: an SSH tunnel works); browsers send an Origin
+// with every POST, so another page open in the same browser cannot stop the rig. A request
+// without an Origin (curl, a local script) is taken: anyone on this machine may stop the rig,
+// which only ever takes it to 0 V. There is no release over HTTP. Without `estop` the
+// dashboard is read-only on DDS (no writer at all).
 // Only ever bound to 127.0.0.1; port 0 picks a free one (port() tells which).
 #pragma once
 

@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cstdlib>
+#include <set>
 #include <stdexcept>
 #include <thread>
 
@@ -52,11 +53,20 @@ bool OperatorEStop::wait_for_readers(uint32_t count, std::chrono::milliseconds t
 
 bool OperatorEStop::wait_for_amplifier(std::chrono::milliseconds timeout) {
   const auto end = Clock::now() + timeout;
-  while (amplifier_status().empty()) {
-    if (Clock::now() >= end) return false;
+  for (;;) {
+    const bool heard = !amplifier_status().empty();
+    if (heard && unheard_writers() == 0) return true;
+    if (Clock::now() >= end) return heard;
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
-  return true;
+}
+
+uint32_t OperatorEStop::unheard_writers() {
+  const std::lock_guard<std::mutex> lock(status_mutex_);
+  std::set<dds_instance_handle_t> heard;
+  for (const auto& [id, w] : status_writer_) heard.insert(w);
+  const uint32_t matched = status_reader_.matched_writers();
+  return matched > heard.size() ? matched - static_cast<uint32_t>(heard.size()) : 0;
 }
 
 EStopResult OperatorEStop::send(long actuator, bool latched, const std::string& reason,
@@ -105,7 +115,8 @@ StopConfirmation OperatorEStop::confirm_stopped(long actuator, std::chrono::mill
     }
     for (const auto& [id, s] : c.amplifiers)
       if (s.state != hasel_AMPLIFIER_ESTOP) c.not_stopped.push_back(id);
-    c.confirmed = !c.amplifiers.empty() && c.not_stopped.empty();
+    if (actuator < 0) c.unheard_writers = unheard_writers();
+    c.confirmed = !c.amplifiers.empty() && c.not_stopped.empty() && c.unheard_writers == 0;
     if (c.confirmed || Clock::now() >= end) return c;
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
@@ -114,10 +125,13 @@ StopConfirmation OperatorEStop::confirm_stopped(long actuator, std::chrono::mill
 std::map<uint32_t, msg::AmplifierStatus> OperatorEStop::amplifier_status() {
   const std::lock_guard<std::mutex> lock(status_mutex_);
   for (const auto& s : status_reader_.take_with_info()) {
-    if (s.info.valid_data && s.info.instance_state == dds::InstanceState::kAlive)
+    if (s.info.valid_data && s.info.instance_state == dds::InstanceState::kAlive) {
       status_[s.data.actuator_id] = s.data;
-    else if (s.info.instance_state != dds::InstanceState::kAlive)
+      status_writer_[s.data.actuator_id] = s.info.publication_handle;
+    } else if (s.info.instance_state != dds::InstanceState::kAlive) {
       status_.erase(s.data.actuator_id);  // its amplifier is gone (no writer, or disposed)
+      status_writer_.erase(s.data.actuator_id);
+    }
   }
   return status_;
 }

@@ -63,9 +63,12 @@ struct EStopResult {
 };
 
 struct StopConfirmation {
-  bool confirmed = false;  // every addressed amplifier (at least one) reports ESTOP
+  // Every addressed amplifier (at least one) reports ESTOP; for all actuators also: every
+  // matched AmplifierStatus writer (amplifier process) has been heard from.
+  bool confirmed = false;
   std::map<uint32_t, msg::AmplifierStatus> amplifiers;  // addressed, newest status each
   std::vector<uint32_t> not_stopped;  // addressed and not reporting ESTOP (or no status)
+  uint32_t unheard_writers = 0;       // matched status writers with no status yet
 };
 
 class OperatorEStop {
@@ -78,8 +81,9 @@ class OperatorEStop {
   const std::string& source() const { return source_; }
   uint32_t readers() const;  // EStop readers matched now (amplifiers and the recorder)
   bool wait_for_readers(uint32_t count, std::chrono::milliseconds timeout) const;
-  // Waits until some amplifier's status has arrived (an amplifier is running); false at the
-  // timeout.
+  // Waits until some amplifier's status has arrived (an amplifier is running) and every
+  // matched AmplifierStatus writer has been heard from; false when none is heard within the
+  // timeout (the writers matched late are then left to confirm_stopped).
   bool wait_for_amplifier(std::chrono::milliseconds timeout);
 
   // Writes one EStop sample (stop when `latched`, else release) for actuator `actuator`
@@ -90,7 +94,9 @@ class OperatorEStop {
                    std::chrono::milliseconds ack_timeout);
 
   // Waits up to `timeout` until the addressed amplifiers report ESTOP: actuator `actuator`'s,
-  // or for -1 every amplifier with a live status instance (at least one).
+  // or for -1 every amplifier with a live status instance (at least one), from every matched
+  // AmplifierStatus writer. A status is the amplifier's own: ESTOP is latched until it
+  // restarts, so an ESTOP from an earlier stop is still true.
   StopConfirmation confirm_stopped(long actuator, std::chrono::milliseconds timeout);
 
   // The newest AmplifierStatus of each actuator whose amplifier is still there (its status
@@ -109,6 +115,8 @@ class OperatorEStop {
   uint64_t seq_ = 0;
   std::mutex status_mutex_;
   std::map<uint32_t, msg::AmplifierStatus> status_;
+  std::map<uint32_t, dds_instance_handle_t> status_writer_;  // who wrote each actuator's
+  uint32_t unheard_writers();  // matched status writers that no kept status came from
 };
 
 }  // namespace hasel::dashboard

@@ -192,9 +192,11 @@ async function postEStop() {
   const ok = http === 200;
   out.dataset.state = ok ? "ok" : "error";
   out.dataset.http = String(http);
+  const outputs = Object.entries(body.output_V || {}).map(([id, v]) => `${id}: ${(v * 1e-3).toFixed(3)} kV`).join(", ");
   out.textContent = ok
-    ? `E-STOP confirmed (${body.source}): actuator ${body.stopped.join(", ")} at ESTOP`
+    ? `E-STOP confirmed (${body.source}): actuator ${body.stopped.join(", ")} at ESTOP, output ${outputs} (ramping to 0 V)`
     : `E-STOP NOT CONFIRMED (${http || "no answer"}): ${body.error}`;
+  if (body.warning) out.textContent += ` — ${body.warning}`;
 }
 
 function showEStop(info) {

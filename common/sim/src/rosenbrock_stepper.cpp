@@ -19,7 +19,7 @@
 //    quadratures follow from x_q = (b_q + J_qd x_d) h gamma;
 //  - the q-dependent terms come from detail::StrokeTable (cubic Hermite, ~1e-10 relative)
 //    instead of the iterative geometry solve;
-//  - after a kink the first step is rodas_kink_factor / |dQdot/dQ| (a fraction of the electrical
+//  - after a kink the first step is rodas_kink_factor / |dQdot/dQ| (a multiple of the electrical
 //    time constant, read from J), then the error control grows it by up to 6x per step.
 // Contacts: the stop and release conditions of the CVODE path (f_root there) are checked
 // after every accepted step; a sign change is located by regula falsi (Illinois) on the

@@ -71,6 +71,20 @@ const model::EffectParams& simulated_effects(const model::EffectParams& e) {
   }
   return e;
 }
+
+/// The Rodas4 tolerances divide the error estimate: each must be a positive finite number.
+const SimOptions& checked(const SimOptions& o) {
+  const std::pair<const char*, double> tolerances[] = {
+      {"rodas_rtol", o.rodas_rtol},
+      {"rodas_kink_factor", o.rodas_kink_factor},
+      {"rodas_energy_rtol", o.rodas_energy_rtol},
+      {"rodas_balance_rtol", o.rodas_balance_rtol}};
+  for (const auto& [name, value] : tolerances)
+    if (!(value > 0 && std::isfinite(value)))
+      throw std::invalid_argument(std::string("SimOptions::") + name + " = " +
+                                  std::to_string(value) + ": must be positive and finite");
+  return o;
+}
 }  // namespace
 
 Simulator::Impl::Impl(model::ModelParams p, model::EffectParams e, double m, SimOptions o)
@@ -83,7 +97,7 @@ Simulator::Impl::Impl(model::ModelParams p, model::EffectParams e, double m, Sim
       jet_model(p.cast<Jet>(), Jet(model_mass(e, m))),
       jet_model_e(p.cast<JetE>(), JetE(model_mass(e, m))),
       jet_effects(e.map<JetE>([](double x) { return JetE(x); })),
-      options(o),
+      options(checked(o)),
       q_max(model.full_zip_stroke()),
       table(p, model_mass(e, m), q_max) {
   auto& a = atol;

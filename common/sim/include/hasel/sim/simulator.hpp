@@ -78,7 +78,7 @@ struct SimOptions {
   /// ~38 steps per 1 ms tick. plant_tick_options() is the plant service's cheaper set.
   double rodas_rtol = 1e-5;
   /// Rodas4's first step after a kink or jump of the input, a contact switch or a load
-  /// change, as a fraction of the electrical time constant 1/|dQdot/dQ| (= r C nominally).
+  /// change, as a multiple of the electrical time constant 1/|dQdot/dQ| (= r C nominally).
   double rodas_kink_factor = 0.5;
   /// Rodas4's tolerance of the energy integrals (eq. 15's terms) against a step's energy
   /// throughput (the increment of int |V i| dt), and of the step's energy balance (15)
@@ -87,16 +87,17 @@ struct SimOptions {
   double rodas_balance_rtol = 1e-6;
 };
 
-/// The plant simulator service's options (integrator Rodas4 unless `integrator` says
-/// otherwise): the per-step energy and balance tests loosened (rodas_energy_rtol 1, _balance
-/// 1e-2), rodas_rtol 1e-3, and the first step after a kink 2 r C. The plant's input is the
-/// amplifier's slew ramp and hold, two kinks per 1 ms tick and no ideal jump; there this takes
-/// ~8 steps per tick instead of ~38, and along closed-loop Fig. 8 and 7 Hz stays within
-/// 0.001 um (stroke) and 0.04 uA (current) of the rtol 1e-8 CVODE reference, with (15)
-/// closing to ~1e-5 of int |V i| dt (tests/sim test_sim_tick asserts 0.3 um, 2 uA and 5e-5;
-/// docs/simulator.md has the figures). For ideal voltage jumps keep the defaults above.
-/// CVODE's settings: max_order 3 (an input that kinks every period, as control::
-/// run_closed_loop) and 50000 steps per call.
+/// The plant simulator service's options for a model without effects (integrator Rodas4
+/// unless `integrator` says otherwise): the per-step energy and balance tests loosened
+/// (rodas_energy_rtol 1, _balance 1e-2), rodas_rtol 1e-3, and the first step after a kink 2 r C.
+/// The plant's input is the amplifier's slew ramp and hold, two kinks per 1 ms tick; there this
+/// takes ~8 steps per tick instead of ~38, and along closed-loop Fig. 8, 7 Hz and the Fig. 11
+/// load step stays within 0.001 um (stroke) and 0.04 uA (current) of the rtol 1e-8 CVODE
+/// reference, with (15) closing to ~1e-5 of int |V i| dt (tests/sim test_sim_tick asserts
+/// 0.3 um, 2 uA and 5e-5; docs/simulator.md has the figures). With effects, or for ideal
+/// voltage jumps, keep the defaults above (the plant service does). CVODE's settings:
+/// max_order 3 (an input that kinks every period, as control::run_closed_loop) and 50000
+/// steps per call.
 SimOptions plant_tick_options(Integrator integrator = Integrator::kRodas4);
 
 enum class Contact { kNone = 0, kRest = 1, kFullZip = 2 };
