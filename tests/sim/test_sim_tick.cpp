@@ -124,3 +124,31 @@ TEST(PlantTick, Rodas4FollowsTheReferenceAlongThe7HzScenario) {
 TEST(PlantTick, Rodas4FollowsTheReferenceThroughTheLoadStep) {
   expect_within_reference("fig11_disturbance.json", "ida_pbc_ia.json");
 }
+
+// A Rodas4 tolerance divides the error estimate: zero, a negative or a non-finite value is
+// refused naming the option.
+TEST(PlantTick, NonPositiveRodasToleranceIsRefusedNamingIt) {
+  const auto cfg = scenario("fig8_ramps.json", "ida_pbc_ia.json");
+  const auto make = [&](const sim::SimOptions& o) {
+    sim::Simulator s(control::scaled_plant_params(cfg.plant), cfg.plant.effects,
+                     cfg.plant.load_mass_kg, o);
+  };
+  for (const char* name :
+       {"rodas_rtol", "rodas_kink_factor", "rodas_energy_rtol", "rodas_balance_rtol"}) {
+    for (const double bad : {0.0, -1.0, std::nan("")}) {
+      sim::SimOptions o = sim::plant_tick_options();
+      const std::string n = name;
+      (n == "rodas_rtol"          ? o.rodas_rtol
+       : n == "rodas_kink_factor" ? o.rodas_kink_factor
+       : n == "rodas_energy_rtol" ? o.rodas_energy_rtol
+                                  : o.rodas_balance_rtol) = bad;
+      try {
+        make(o);
+        ADD_FAILURE() << name << " = " << bad << " accepted";
+      } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+      }
+    }
+  }
+  EXPECT_NO_THROW(make(sim::plant_tick_options()));
+}
