@@ -11,6 +11,7 @@
 #include <fstream>
 
 #include "hasel/dds/topics.hpp"
+#include "hasel/deploy/process.hpp"
 #include "hasel/recording/loss.hpp"
 #include "hasel/recording/rig_topics.hpp"
 #include "hasel/recording/writer.hpp"
@@ -217,6 +218,22 @@ TEST(RunHealth, TopicLossesCountGapsAndTheHeadOfStreams) {
   EXPECT_EQ(l[0].lost, 10u);
   EXPECT_EQ(l[0].received, 180u);
   EXPECT_EQ(l[1].lost, 1u);
+}
+
+// A container's log holds every component's summary: with a kind, the last summary of an
+// instance of that kind (plant_simulator, plant_simulator-3), never another kind's; without,
+// the last of any.
+TEST(RunHealth, SummaryInLogPicksTheInstanceOfItsKind) {
+  const fs::path log = fs::temp_directory_path() / ("hasel_summary_" + std::to_string(getpid()));
+  std::ofstream(log) << "controller summary {\"who\":\"controller-old\"}\n"
+                     << "plant_simulator-3 summary {\"who\":\"plant\"}\n"
+                     << "plant_simulator_extra summary {\"who\":\"not a plant\"}\n"
+                     << "controller summary {\"who\":\"controller\"}\n";
+  EXPECT_EQ(deploy::summary_in_log(log.string())["who"], "controller");
+  EXPECT_EQ(deploy::summary_in_log(log.string(), "plant_simulator")["who"], "plant");
+  EXPECT_EQ(deploy::summary_in_log(log.string(), "controller")["who"], "controller");
+  EXPECT_TRUE(deploy::summary_in_log(log.string(), "recorder").is_null());
+  fs::remove(log);
 }
 
 }  // namespace

@@ -11,3 +11,5 @@ foreach(svc reference_generator sensor_acquisition controller amplifier_output p
   target_compile_definitions(bench_fleet PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
   add_dependencies(bench_fleet ${svc})
 endforeach()
+target_compile_definitions(bench_fleet PRIVATE HASEL_HASEL_EXE="$<TARGET_FILE:hasel>")
+add_dependencies(bench_fleet hasel)

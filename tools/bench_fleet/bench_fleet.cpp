@@ -12,6 +12,7 @@
 // shared: the figures move with it).
 //
 //   bench_fleet [--n 1,4,16] [--lockstep-s 1] [--realtime-s 3] [--domain 232] [--keep]
+//               [--composed]   (the five services in one `hasel container` process)
 // Every run uses the one domain id with its own discovery tag (Cyclone allows ids <= 232).
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -24,9 +25,13 @@ using nlohmann::json;
 
 namespace {
 
-const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE, HASEL_SENSOR_ACQUISITION_EXE,
-                              HASEL_CONTROLLER_EXE,          HASEL_AMPLIFIER_OUTPUT_EXE,
-                              HASEL_PLANT_SIMULATOR_EXE,     HASEL_RECORDER_EXE};
+const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE,
+                              HASEL_SENSOR_ACQUISITION_EXE,
+                              HASEL_CONTROLLER_EXE,
+                              HASEL_AMPLIFIER_OUTPUT_EXE,
+                              HASEL_PLANT_SIMULATOR_EXE,
+                              HASEL_RECORDER_EXE,
+                              HASEL_HASEL_EXE};
 
 std::string loadavg() {
   std::string s = fleet::slurp("/proc/loadavg");
@@ -72,8 +77,11 @@ int main(int argc, char** argv) {
   std::vector<int> ns{1, 4, 16};
   double lockstep_s = 1.0, realtime_s = 3.0;
   int domain = 232;
-  bool keep = false;
+  bool keep = false, composed = false;
   app.add_option("--n", ns, "actuator counts")->delimiter(',');
+  app.add_flag("--composed", composed,
+               "the five services as components of one `hasel container` process (the recorder "
+               "a process of its own), as deployments with \"containers\" run them");
   app.add_option("--lockstep-s", lockstep_s, "simulated seconds per lockstep run (0: skip)");
   app.add_option("--realtime-s", realtime_s, "wall seconds per real-time run (0: skip)");
   app.add_option("--domain", domain, "DDS domain id (each run has its own discovery tag)")
@@ -81,7 +89,9 @@ int main(int argc, char** argv) {
   app.add_flag("--keep", keep, "keep each run's folder (logs, recording) under /tmp");
   CLI11_PARSE(app, argc, argv);
 
-  std::printf("bench_fleet: load average at start %s (2 shared cores; figures are noisy)\n",
+  std::printf("bench_fleet: %s; load average at start %s (2 shared cores; figures are noisy)\n",
+              composed ? "composed (one hasel container process + the recorder)"
+                       : "one process per service",
               loadavg().c_str());
   if (lockstep_s > 0) {
     std::printf("\nlockstep, Fig. 8 first %.1f s, with the recorder\n", lockstep_s);
@@ -89,7 +99,7 @@ int main(int argc, char** argv) {
                 "cycle p99 ms", "actuator-steps/s", "lost");
     for (int n : ns) {
       fleet::FleetRun run(kExe, "bfl" + std::to_string(n), domain,
-                          config("rig_lockstep.json", lockstep_s, n));
+                          config("rig_lockstep.json", lockstep_s, n), true, composed);
       run.keep = keep;
       const auto st = run.finish(600);
       const json ps = run.summary("plant_simulator");
@@ -115,7 +125,7 @@ int main(int argc, char** argv) {
                 "loop miss", "sched miss", "ctl p99 ms", "ctl miss", "recorder lost");
     for (int n : ns) {
       fleet::FleetRun run(kExe, "brt" + std::to_string(n), domain,
-                          config("rig_realtime.json", realtime_s, n));
+                          config("rig_realtime.json", realtime_s, n), true, composed);
       run.keep = keep;
       const auto st = run.finish(120 + realtime_s);
       const json ps = run.summary("plant_simulator"), cs = run.summary("controller");

@@ -40,8 +40,11 @@ inline std::string slurp(const std::string& path) {
   return ss.str();
 }
 
-/// The JSON of the last "<instance> summary {...}" line of a log, or null.
-inline json summary_of(const std::string& log) { return deploy::summary_in_log(log); }
+/// The JSON of the last "<instance> summary {...}" line of a log (of an instance of `kind`
+/// when given), or null.
+inline json summary_of(const std::string& log, const std::string& kind = "") {
+  return deploy::summary_in_log(log, kind);
+}
 
 /// A service process of a run: stdout + stderr into `log`; stop() and the destructor send
 /// SIGTERM, then SIGKILL after 5 s; dies with its parent.
@@ -53,6 +56,7 @@ struct Child : deploy::ChildProcess {
 struct Executables {
   std::string reference_generator, sensor_acquisition, controller, amplifier_output,
       plant_simulator, recorder;
+  std::string hasel;  ///< for a composed run (`hasel container`); "" = none
 };
 
 inline const std::vector<std::string>& service_kinds() {
@@ -75,9 +79,12 @@ class FleetRun {
  public:
   /// cfg: the rig configuration (actuator_count etc. already set). record: run the recorder
   /// (the plant then waits for it).
+  /// composed: the five services as components of one `hasel container` process (its log is
+  /// every kind's log), else a process each.
   FleetRun(const Executables& exe, const std::string& name, int domain, json cfg,
-           bool record = true)
+           bool record = true, bool composed = false)
       : exe_(exe),
+        composed_(composed),
         domain_(domain),
         tag_(name + "-" + std::to_string(getpid())),
         cfg_(std::move(cfg)) {
@@ -100,6 +107,18 @@ class FleetRun {
         {"sensor_acquisition", exe_.sensor_acquisition},
         {"controller", exe_.controller},
         {"amplifier_output", exe_.amplifier_output}};
+    if (composed_) {
+      if (exe_.hasel.empty()) throw std::runtime_error("FleetRun: composed needs the hasel path");
+      plant_ = std::make_unique<Child>(
+          exe_.hasel,
+          std::vector<std::string>{"container", "--services",
+                                   "reference_generator,sensor_acquisition,controller,"
+                                   "amplifier_output,plant_simulator",
+                                   "--config", cfg_path_, "--domain", std::to_string(domain_),
+                                   "--tag", tag_},
+          log("container"));
+      return;
+    }
     for (const auto& k : service_kinds()) children_[k] = spawn(paths.at(k), k);
     plant_ = spawn(exe_.plant_simulator, "plant_simulator");
   }
@@ -128,8 +147,11 @@ class FleetRun {
     return st;
   }
 
-  std::string log(const std::string& kind) const { return dir_ + "/" + kind + ".log"; }
-  json summary(const std::string& kind) const { return summary_of(log(kind)); }
+  std::string log(const std::string& kind) const {
+    const bool in_container = composed_ && kind != "recorder";
+    return dir_ + "/" + (in_container ? std::string("container") : kind) + ".log";
+  }
+  json summary(const std::string& kind) const { return summary_of(log(kind), kind); }
   std::string db() const { return dir_ + "/rec.db"; }
   const std::string& dir() const { return dir_; }
   const json& config() const { return cfg_; }
@@ -151,6 +173,7 @@ class FleetRun {
                                    log(kind));
   }
   Executables exe_;
+  bool composed_ = false;
   int domain_;
   std::string tag_, dir_, cfg_path_;
   json cfg_;

@@ -389,13 +389,19 @@ std::optional<double> process_cpu_s(pid_t pid) {
   return static_cast<double>(utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
-nlohmann::json summary_in_log(const std::string& path) {
+nlohmann::json summary_in_log(const std::string& path, const std::string& kind) {
   const std::string s = read_file(path);
-  const auto p = s.rfind(" summary {");
-  if (p == std::string::npos) return nullptr;
-  const auto e = s.find('\n', p);
-  return nlohmann::json::parse(
-      s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
+  for (auto p = s.rfind(" summary {"); p != std::string::npos;
+       p = p == 0 ? std::string::npos : s.rfind(" summary {", p - 1)) {
+    const auto line = s.rfind('\n', p);
+    const std::string instance = s.substr(line == std::string::npos ? 0 : line + 1,
+                                          p - (line == std::string::npos ? 0 : line + 1));
+    if (!kind.empty() && instance != kind && instance.rfind(kind + "-", 0) != 0) continue;
+    const auto e = s.find('\n', p);
+    return nlohmann::json::parse(
+        s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
+  }
+  return nullptr;
 }
 
 }  // namespace hasel::deploy
