@@ -159,7 +159,7 @@ test("the dashboard's e-stop button and hasel estop latch the amplifier at 0 V",
     const cli = start(["estop", "--domain", DOMAIN, "--tag", TAG, "--actuator", "0", "--reason", "cli test", "--timeout", "20"], "hasel estop");
     assert.equal(await cli.exited, 0, `hasel estop:\n${cli.out}`);
     assert.match(cli.out, /^e-stop from operator-\S+ for actuator 0: acknowledged by \d+ reader\(s\)$/m);
-    assert.match(cli.out, /^  actuator 0: ESTOP, output \S+ V \(e-stop from operator-\S+: cli test\)$/m);
+    assert.match(cli.out, /^  actuator 0: ESTOP, output (0 V|\S+ V, ramping to 0 V) \(e-stop from operator-\S+: cli test\)$/m);
     assert.equal(await rig2.exited, 4, `hasel rig (second run):\n${rig2.out}`);
     const s2 = checkStopped(path.join(dir, "cli", "rig.db"), "hasel estop");
     assert.match(s2.source, /^operator-/);

@@ -11,6 +11,7 @@
 // write EStop.
 #include <chrono>
 #include <iostream>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -32,6 +33,12 @@ struct EStopArgs {
   std::string security_dir;  // hasel security init DIR: use its "operator" identity
 };
 
+std::string seconds(double s) {
+  std::ostringstream o;
+  o << s;
+  return o.str();
+}
+
 std::string where(const EStopArgs& a) {
   return "domain " + std::to_string(a.domain) + (a.tag.empty() ? "" : " tag " + a.tag);
 }
@@ -46,11 +53,11 @@ void run_estop(const EStopArgs& a) {
   // A stop needs an amplifier to stop (its status shows one runs); a release, a reader.
   if (!a.release && !estop.wait_for_amplifier(timeout))
     throw std::runtime_error("no amplifier (no AmplifierStatus) on " + where(a) +
-                             " within --timeout " + std::to_string(a.timeout_s) +
+                             " within --timeout " + seconds(a.timeout_s) +
                              " s: nothing was stopped");
   if (a.release && !estop.wait_for_readers(1, timeout))
     throw std::runtime_error("no EStop reader on " + where(a) + " within --timeout " +
-                             std::to_string(a.timeout_s) + " s: nothing was released");
+                             seconds(a.timeout_s) + " s: nothing was released");
   const dashboard::EStopResult r = estop.send(a.actuator, !a.release, a.reason, timeout);
   if (!r.acknowledged) throw std::runtime_error("the EStop sample was " + r.error);
   std::cout << (a.release ? "released" : "e-stop") << " from " << r.source << " for "
@@ -61,13 +68,15 @@ void run_estop(const EStopArgs& a) {
   const dashboard::StopConfirmation c = estop.confirm_stopped(a.actuator, timeout);
   for (const auto& [id, s] : c.amplifiers) {
     std::cout << "  actuator " << id << ": " << msg::amplifier_state_name(s.state) << ", output "
-              << s.output_V << " V (" << dds::get_string(s.reason) << ")\n";
+              << s.output_V << " V"
+              << (s.state == hasel_AMPLIFIER_ESTOP && s.output_V != 0.0 ? ", ramping to 0 V" : "")
+              << " (" << dds::get_string(s.reason) << ")\n";
   }
   if (!c.confirmed) {
     std::string ids;
     for (uint32_t id : c.not_stopped) ids += (ids.empty() ? "" : ", ") + std::to_string(id);
     throw std::runtime_error("actuator(s) " + ids + " did not report ESTOP within --timeout " +
-                             std::to_string(a.timeout_s) + " s");
+                             seconds(a.timeout_s) + " s");
   }
 }
 
@@ -82,7 +91,8 @@ void register_estop(CLI::App& app) {
       ->check(CLI::Range(0, 232));
   sub->add_option("--tag", a->tag, "discovery tag of the deployment [A-Za-z0-9_.-]");
   sub->add_option("--actuator", a->actuator, "only this actuator (default: all)")
-      ->check(CLI::Range(0L, dashboard::kMaxActuatorId));
+      ->check(CLI::Range(0L, dashboard::kMaxActuatorId))
+      ->default_str("all");
   sub->add_flag("--release", a->release,
                 "write this operator's release (recorded; re-arms nothing: an amplifier re-arms "
                 "only when it restarts)");
@@ -91,7 +101,8 @@ void register_estop(CLI::App& app) {
       ->check(CLI::PositiveNumber);
   sub->add_option("--security", a->security_dir,
                   "DDS Security: the `hasel security init` folder; joins as identity operator. "
-                  "Default: $HASEL_SECURITY_DIR if set")
+                  "Default: $HASEL_SECURITY_IDENTITY_DIR (an identity folder), else "
+                  "$HASEL_SECURITY_DIR/operator, if set")
       ->check(CLI::ExistingDirectory);
   sub->callback([a] { run_estop(*a); });
 }
