@@ -12,6 +12,7 @@
 #include "amplifier_output_node.hpp"
 #include "hasel/service/cycle_done.hpp"
 #include "hasel/service/iio_config.hpp"
+#include "hasel/service/log_line.hpp"
 #include "hasel/service/runtime.hpp"
 
 namespace hasel::services {
@@ -94,9 +95,9 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     if (!wait_for_device(iio_cfg->dac, c.instance, c.startup_timeout_s, sig)) return 0;
     dac_port = std::make_unique<iio::SysfsDac>(iio_cfg->dac);
     dac_port->write(0.0);
-    std::cerr << c.instance << ": iio DAC " << dac_port->channel().raw_path().string() << " scale "
-              << dac_port->channel().calibration().scale_mV << " mV ("
-              << dac_port->channel().calibration().scale_source << ")\n";
+    service::LogLine() << c.instance << ": iio DAC " << dac_port->channel().raw_path().string()
+                       << " scale " << dac_port->channel().calibration().scale_mV << " mV ("
+                       << dac_port->channel().calibration().scale_source << ")";
   } else {
     require_matched(dac_w, "DacCommand output", c.startup_timeout_s, sig);
   }
@@ -146,9 +147,9 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
       status_out.push_back(o.status);
       last_status[i] = now_m;
       if (o.status.state != last_state[i]) {
-        std::cerr << instance_name(c.kind, c.actuators[i]) << ": "
-                  << msg::amplifier_state_name(o.status.state) << ": "
-                  << dds::get_string(o.status.reason) << "\n";
+        service::LogLine() << instance_name(c.kind, c.actuators[i]) << ": "
+                           << msg::amplifier_state_name(o.status.state) << ": "
+                           << dds::get_string(o.status.reason);
       }
       last_state[i] = o.status.state;
     }
@@ -178,9 +179,9 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
         const bool ok = authorised_writer.empty() || (ud && *ud == authorised_writer);
         known = writer_ok.emplace(ph, ok).first;
         if (!ok) {
-          std::cerr << c.instance << ": VoltageCommand writer " << ph
-                    << " is not the controller (user data '" << (ud ? *ud : std::string("?"))
-                    << "'): its commands are rejected\n";
+          service::LogLine() << c.instance << ": VoltageCommand writer " << ph
+                             << " is not the controller (user data '"
+                             << (ud ? *ud : std::string("?")) << "'): its commands are rejected";
         }
       }
       const auto idx = index_of(c.actuators, cmd.actuator_id);
@@ -259,7 +260,7 @@ int run_amplifier_output(const Options& opt, Signals& sig) {
     try {
       dac_port->write(0.0);
     } catch (const std::exception& e) {
-      std::cerr << c.instance << ": could not write 0 V at exit: " << e.what() << "\n";
+      service::LogLine() << c.instance << ": could not write 0 V at exit: " << e.what();
     }
   }
   if (c.mode == Mode::kRealtime) {

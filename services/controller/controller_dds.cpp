@@ -12,6 +12,7 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/service/calibration_config.hpp"
 #include "hasel/service/cycle_done.hpp"
+#include "hasel/service/log_line.hpp"
 #include "hasel/service/runtime.hpp"
 
 namespace hasel::services {
@@ -94,8 +95,8 @@ int run_controller(const Options& opt, Signals& sig) {
     const int64_t run_start = sh.peers().run_start_ns(plant);
     const double into_run_s = static_cast<double>(realtime_ns() - run_start) * 1e-9;
     if (sh.peers().running(plant) && run_start > 0 && into_run_s > kMidRun_s) {
-      std::cerr << c.instance << ": started " << into_run_s << " s into " << plant
-                << "'s run: a reference away from the measured stroke is re-approached\n";
+      service::LogLine() << c.instance << ": started " << into_run_s << " s into " << plant
+                         << "'s run: a reference away from the measured stroke is re-approached";
       for (auto& node : nodes) node.set_started_mid_run(true);
     }
   }
@@ -148,12 +149,13 @@ int run_controller(const Options& opt, Signals& sig) {
           ref_lost[i] = node.reference_lost();
           const std::string who = instance_name(c.kind, c.actuators[i]);
           if (ref_lost[i]) {
-            std::cerr << who << ": reference lost (none for more than reference_timeout_s = "
-                      << cfg.reference_timeout_s << " s): holding position at "
-                      << node.reference()->q_ref_m * 1e3 << " mm (HOLD)\n";
+            service::LogLine() << who
+                               << ": reference lost (none for more than reference_timeout_s = "
+                               << cfg.reference_timeout_s << " s): holding position at "
+                               << node.reference()->q_ref_m * 1e3 << " mm (HOLD)";
           } else {
-            std::cerr << who << ": reference back at " << node.reference()->q_ref_m * 1e3
-                      << " mm: re-approaching it from " << m.q_est_m * 1e3 << " mm\n";
+            service::LogLine() << who << ": reference back at " << node.reference()->q_ref_m * 1e3
+                               << " mm: re-approaching it from " << m.q_est_m * 1e3 << " mm";
           }
         }
         if (c.mode == Mode::kLockstep) {

@@ -13,6 +13,7 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/service/calibration_config.hpp"
 #include "hasel/service/iio_config.hpp"
+#include "hasel/service/log_line.hpp"
 #include "hasel/service/runtime.hpp"
 #include "plant_simulator_node.hpp"
 
@@ -135,8 +136,9 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
         iio_cfg->dac.channel.scale_mV.value_or(1e4 / static_cast<double>(iio_cfg->dac.max_raw + 1));
     fake_dac = std::make_unique<iio::FakeDac>(iio_cfg->dac.device, iio_cfg->dac.channel.channel,
                                               dac_scale_mV);
-    std::cerr << c.instance << ": emulating IIO ADC " << iio_cfg->adc.device.string() << " and DAC "
-              << iio_cfg->dac.device.string() << " (root from " << iio_cfg->root_source << ")\n";
+    service::LogLine() << c.instance << ": emulating IIO ADC " << iio_cfg->adc.device.string()
+                       << " and DAC " << iio_cfg->dac.device.string() << " (root from "
+                       << iio_cfg->root_source << ")";
   }
   // The DAC code the amplifier service wrote, as a DacCommand (iio).
   const auto dac_from_file = [&](int64_t stamp) {
@@ -219,15 +221,15 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
     sh.heartbeat().set_run_start(realtime_ns());
   }
   sh.set_running();
-  std::cerr << c.instance << ": " << to_string(c.mode) << " run of " << n + 1 << " ticks, seed "
-            << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na << " actuator(s), integrator "
-            << sim::to_string(cfg.integrator)
-            << (cfg.integrator == sim::Integrator::kCvode
-                    ? ", rtol " + std::to_string(cfg.plant.rtol)
-                    : std::string())
-            << ", device " << to_string(device)
-            << (device == DeviceBackend::kShadow ? " of partition " + shadow_of : std::string())
-            << "\n";
+  service::LogLine() << c.instance << ": " << to_string(c.mode) << " run of " << n + 1
+                     << " ticks, seed " << cfg.sensors.seed << (na > 1 ? "+i" : "") << ", " << na
+                     << " actuator(s), integrator " << sim::to_string(cfg.integrator)
+                     << (cfg.integrator == sim::Integrator::kCvode
+                             ? ", rtol " + std::to_string(cfg.plant.rtol)
+                             : std::string())
+                     << ", device " << to_string(device)
+                     << (device == DeviceBackend::kShadow ? " of partition " + shadow_of
+                                                          : std::string());
   LatencyStats cycle;  // lockstep: wall time per cycle; realtime: ADC -> DAC loop latency
   LatencyStats sched_stats;
   uint64_t ticks = 0, load_events = 0;

@@ -8,6 +8,7 @@
 
 #include "hasel/control/config_files.hpp"
 #include "hasel/service/cycle_done.hpp"
+#include "hasel/service/log_line.hpp"
 #include "hasel/service/runtime.hpp"
 #include "reference_generator_node.hpp"
 
@@ -81,11 +82,11 @@ int run_reference_generator(const Options& opt, Signals& sig) {
       const int64_t plant_t0 = sh.peers().run_start_ns(plant);
       if (plant_t0 > 0 && plant_t0 <= t0) {
         t0 = plant_t0;
-        std::cerr << c.instance << ": scenario time from " << plant
-                  << "'s run start: t = " << static_cast<double>(realtime_ns() - t0) * 1e-9
-                  << " s\n";
+        service::LogLine() << c.instance << ": scenario time from " << plant
+                           << "'s run start: t = " << static_cast<double>(realtime_ns() - t0) * 1e-9
+                           << " s";
       } else {
-        std::cerr << c.instance << ": " << plant << " gives no run start: t = 0 now\n";
+        service::LogLine() << c.instance << ": " << plant << " gives no run start: t = 0 now";
       }
     }
     const int64_t period = static_cast<int64_t>(1e9 / rate);

@@ -11,6 +11,7 @@
 #include "hasel/service/calibration_config.hpp"
 #include "hasel/service/cycle_done.hpp"
 #include "hasel/service/iio_config.hpp"
+#include "hasel/service/log_line.hpp"
 #include "hasel/service/runtime.hpp"
 #include "sensor_acquisition_node.hpp"
 
@@ -80,10 +81,11 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
         pp, adc_t, stream_qos<msg::AdcFrame>(c.mode, c.partition));
     if (!wait_for_device(iio_cfg->adc, c.instance, c.startup_timeout_s, sig)) return 0;
     adc_port = std::make_unique<iio::SysfsAdc>(iio_cfg->adc);
-    std::cerr << c.instance << ": iio ADC " << iio_cfg->adc.device.string() << " (root from "
-              << iio_cfg->root_source << "): laser in_voltage" << adc_port->laser().channel()
-              << " scale " << adc_port->laser().calibration().scale_mV << " mV ("
-              << adc_port->laser().calibration().scale_source << ")\n";
+    service::LogLine() << c.instance << ": iio ADC " << iio_cfg->adc.device.string()
+                       << " (root from " << iio_cfg->root_source << "): laser in_voltage"
+                       << adc_port->laser().channel() << " scale "
+                       << adc_port->laser().calibration().scale_mV << " mV ("
+                       << adc_port->laser().calibration().scale_source << ")";
     if (c.mode == Mode::kLockstep) {
       tick_r = std::make_unique<dds::DataReader<msg::ClockTick>>(
           pp, tick_t, stream_qos<msg::ClockTick>(c.mode, c.partition));

@@ -222,7 +222,7 @@ TEST(RunHealth, TopicLossesCountGapsAndTheHeadOfStreams) {
 
 // A container's log holds every component's summary: with a kind, the last summary of an
 // instance of that kind (plant_simulator, plant_simulator-3), never another kind's; without,
-// the last of any.
+// the last of any; a line whose JSON does not parse is passed over.
 TEST(RunHealth, SummaryInLogPicksTheInstanceOfItsKind) {
   const fs::path log = fs::temp_directory_path() / ("hasel_summary_" + std::to_string(getpid()));
   std::ofstream(log) << "controller summary {\"who\":\"controller-old\"}\n"
@@ -233,6 +233,9 @@ TEST(RunHealth, SummaryInLogPicksTheInstanceOfItsKind) {
   EXPECT_EQ(deploy::summary_in_log(log.string(), "plant_simulator")["who"], "plant");
   EXPECT_EQ(deploy::summary_in_log(log.string(), "controller")["who"], "controller");
   EXPECT_TRUE(deploy::summary_in_log(log.string(), "recorder").is_null());
+  // A summary line cut short (no valid JSON): the one before it.
+  std::ofstream(log, std::ios::app) << "controller summary {\"who\": \n";
+  EXPECT_EQ(deploy::summary_in_log(log.string(), "controller")["who"], "controller");
   fs::remove(log);
 }
 

@@ -35,22 +35,6 @@ std::string scenario_of(const deploy::Plan& plan) {
   return {};
 }
 
-/// The last summary line "<instance> summary {...}" in a container's log whose instance is one
-/// of `program` ("<program>" or "<program>-<actuators>"); null when there is none.
-nlohmann::json component_summary(const std::string& log, const std::string& program) {
-  std::ifstream in(log);
-  nlohmann::json found;
-  for (std::string line; std::getline(in, line);) {
-    const auto p = line.find(" summary {");
-    if (p == std::string::npos) continue;
-    const std::string instance = line.substr(0, p);
-    if (instance != program && instance.rfind(program + "-", 0) != 0) continue;
-    auto j = nlohmann::json::parse(line.substr(p + 9), nullptr, false);
-    if (!j.is_discarded()) found = std::move(j);
-  }
-  return found;
-}
-
 }  // namespace
 
 /// The run's health verdict (hasel/deploy/health.hpp) against the deployment's `health`: the
@@ -68,7 +52,7 @@ deploy::Verdict judge_launch(const deploy::Plan& plan, const fs::path& run_abs) 
     if (!p.components.empty()) {  // a container: its components' summaries in its one log
       const std::string log = (run_abs / "logs" / (p.name + ".log")).string();
       for (std::size_t i = 0; i < p.components.size(); ++i) {
-        v.add_summary(p.components[i], component_summary(log, p.component_programs[i]),
+        v.add_summary(p.components[i], deploy::summary_in_log(log, p.component_programs[i]),
                       plan.health);
         for (const auto& t : topics_written_by(p.component_programs[i])) expected.insert(t);
         reference = reference || p.component_programs[i] == "reference_generator";

@@ -398,8 +398,9 @@ nlohmann::json summary_in_log(const std::string& path, const std::string& kind) 
                                           p - (line == std::string::npos ? 0 : line + 1));
     if (!kind.empty() && instance != kind && instance.rfind(kind + "-", 0) != 0) continue;
     const auto e = s.find('\n', p);
-    return nlohmann::json::parse(
+    auto j = nlohmann::json::parse(
         s.substr(p + 9, e == std::string::npos ? std::string::npos : e - p - 9), nullptr, false);
+    if (!j.is_discarded()) return j;  // else a line cut short: an earlier one
   }
   return nullptr;
 }

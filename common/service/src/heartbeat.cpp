@@ -6,6 +6,7 @@
 #include <iostream>
 
 #include "hasel/service/clock.hpp"
+#include "hasel/service/log_line.hpp"
 
 namespace hasel::service {
 
@@ -55,7 +56,7 @@ void HeartbeatPublisher::publish() {
   try {
     writer_.write(hb);
   } catch (const std::exception& e) {
-    std::cerr << instance_ << ": heartbeat: " << e.what() << "\n";
+    service::LogLine() << instance_ << ": heartbeat: " << e.what();
   }
 }
 

@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "hasel/service/clock.hpp"
+#include "hasel/service/log_line.hpp"
 
 namespace hasel::service {
 
@@ -27,7 +28,8 @@ RunConfigPublisher::RunConfigPublisher(const dds::DomainParticipant& pp,
   dds::set_string_truncated(rc.service, instance);
   const std::string text = run_config_json(config, hasel_CONFIG_JSON_LEN);
   if (text.size() != config.dump().size()) {
-    std::cerr << instance << ": run config: " << text << " (RunConfig carries this note instead)\n";
+    service::LogLine() << instance << ": run config: " << text
+                       << " (RunConfig carries this note instead)";
   }
   dds::set_string(rc.config_json, text);
   writer_.write(rc);

@@ -5,6 +5,7 @@
 #include "hasel/control/config_files.hpp"
 #include "hasel/dds/security.hpp"
 #include "hasel/model/model_file.hpp"
+#include "hasel/service/log_line.hpp"
 
 namespace hasel::service {
 
@@ -31,8 +32,7 @@ void print_summary(const Common& c, json j) {
     // Nothing of this summary has a threshold (a lockstep reference generator, say): no
     // verdict of its own (one that checked nothing would not pass); the run's verdict judges it.
     print_summary(c.instance, j);
-    std::cerr << c.instance << ": health: no figure of this summary has a threshold\n"
-              << std::flush;
+    service::LogLine() << c.instance << ": health: no figure of this summary has a threshold";
     return;
   }
   j["health"] = v.to_json();
@@ -45,19 +45,19 @@ int run_main(const std::string& service, const std::function<int()>& body) {
   try {
     return body();
   } catch (const ConfigError& e) {
-    std::cerr << service << ": configuration error: " << e.what() << std::endl;
+    service::LogLine() << service << ": configuration error: " << e.what();
     return 2;
   } catch (const control::ConfigFileError& e) {
-    std::cerr << service << ": configuration error: " << e.what() << std::endl;
+    service::LogLine() << service << ": configuration error: " << e.what();
     return 2;
   } catch (const model::ModelFileError& e) {
-    std::cerr << service << ": configuration error: " << e.what() << std::endl;
+    service::LogLine() << service << ": configuration error: " << e.what();
     return 2;
   } catch (const PeerTimeout& e) {
-    std::cerr << service << ": peer timeout: " << e.what() << std::endl;
+    service::LogLine() << service << ": peer timeout: " << e.what();
     return 3;
   } catch (const std::exception& e) {
-    std::cerr << service << ": error: " << e.what() << std::endl;
+    service::LogLine() << service << ": error: " << e.what();
     return 1;
   }
 }

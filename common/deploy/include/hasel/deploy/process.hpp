@@ -125,9 +125,10 @@ std::string read_file(const std::string& path);
 std::optional<double> process_cpu_s(pid_t pid);
 
 /// The JSON of the last "<instance> summary {...}" line in a child's log (what every service
-/// prints at exit, service::print_summary), or null when there is none. With `kind`, only an
-/// instance of that service kind ("plant_simulator": plant_simulator, plant_simulator-3):
-/// the components of a container share one log.
+/// prints at exit, service::print_summary) whose JSON parses, or null when there is none. With
+/// `kind`, only an instance of that service kind ("plant_simulator": plant_simulator,
+/// plant_simulator-3) at the start of its line: the components of a container share one log
+/// (each writes its lines whole: service::LogLine).
 nlohmann::json summary_in_log(const std::string& path, const std::string& kind = "");
 
 }  // namespace hasel::deploy
