@@ -6,17 +6,8 @@
 namespace hasel::services {
 
 namespace {
-// The plant tick's tolerances (sim::plant_tick_options) are measured on the nominal model;
-// with effects (their 6 x 6 block and storage) Rodas4 keeps the simulator's defaults.
 sim::SimOptions options(const control::PlantConfig& p, sim::Integrator integrator) {
-  sim::SimOptions o = sim::plant_tick_options(integrator);
-  if (p.effects.any()) {
-    const sim::SimOptions strict;
-    o.rodas_rtol = strict.rodas_rtol;
-    o.rodas_energy_rtol = strict.rodas_energy_rtol;
-    o.rodas_balance_rtol = strict.rodas_balance_rtol;
-    o.rodas_kink_factor = strict.rodas_kink_factor;
-  }
+  sim::SimOptions o = sim::plant_tick_options(integrator, p.effects.any());
   o.rtol = p.rtol;  // CVODE's
   return o;
 }

@@ -11,8 +11,4 @@ hasel_add_gtest(fleet_integration_tests SERIAL
   LIBS hasel_service hasel_control_sim hasel_recording hasel_deploy
   LABELS integration)
 target_include_directories(fleet_integration_tests PRIVATE ${HASEL_SOURCE_DIR}/tools/bench_fleet)
-foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator recorder)
-  string(TOUPPER ${svc} SVC)
-  target_compile_definitions(fleet_integration_tests PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
-  add_dependencies(fleet_integration_tests ${svc})
-endforeach()
+hasel_fleet_executables(fleet_integration_tests)

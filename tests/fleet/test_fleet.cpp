@@ -22,13 +22,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE,
-                              HASEL_SENSOR_ACQUISITION_EXE,
-                              HASEL_CONTROLLER_EXE,
-                              HASEL_AMPLIFIER_OUTPUT_EXE,
-                              HASEL_PLANT_SIMULATOR_EXE,
-                              HASEL_RECORDER_EXE,
-                              ""};  // no composed runs here
+const fleet::Executables kExe = fleet::built_executables();
 
 json config(const std::string& file, double duration_s, int actuators) {
   json j = fleet::rig_config(HASEL_SOURCE_DIR, file);

@@ -152,3 +152,16 @@ TEST(PlantTick, NonPositiveRodasToleranceIsRefusedNamingIt) {
   }
   EXPECT_NO_THROW(make(sim::plant_tick_options()));
 }
+
+// The loose set is measured on the nominal model only: with effects, Rodas4's defaults.
+TEST(PlantTick, WithEffectsThePlantKeepsTheDefaultTolerances) {
+  const sim::SimOptions strict, loose = sim::plant_tick_options(),
+                                effects = sim::plant_tick_options(sim::Integrator::kRodas4, true);
+  EXPECT_LT(strict.rodas_balance_rtol, loose.rodas_balance_rtol);
+  EXPECT_EQ(effects.rodas_rtol, strict.rodas_rtol);
+  EXPECT_EQ(effects.rodas_energy_rtol, strict.rodas_energy_rtol);
+  EXPECT_EQ(effects.rodas_balance_rtol, strict.rodas_balance_rtol);
+  EXPECT_EQ(effects.rodas_kink_factor, strict.rodas_kink_factor);
+  EXPECT_EQ(effects.max_order, loose.max_order);
+  EXPECT_EQ(effects.integrator, sim::Integrator::kRodas4);
+}

@@ -6,10 +6,14 @@ add_executable(bench_fleet bench_fleet.cpp)
 target_link_libraries(bench_fleet PRIVATE hasel_service hasel_control_sim hasel_recording hasel_deploy nlohmann_json::nlohmann_json
   CLI11::CLI11)
 target_compile_definitions(bench_fleet PRIVATE HASEL_SOURCE_DIR="${HASEL_SOURCE_DIR}")
-foreach(svc reference_generator sensor_acquisition controller amplifier_output plant_simulator recorder)
-  string(TOUPPER ${svc} SVC)
-  target_compile_definitions(bench_fleet PRIVATE HASEL_${SVC}_EXE="$<TARGET_FILE:${svc}>")
-  add_dependencies(bench_fleet ${svc})
-endforeach()
-target_compile_definitions(bench_fleet PRIVATE HASEL_HASEL_EXE="$<TARGET_FILE:hasel>")
-add_dependencies(bench_fleet hasel)
+# The executables fleet_run.hpp's built_executables() names, for `target` (bench_fleet and
+# tests/fleet): HASEL_<PROGRAM>_EXE of the five services, the recorder and hasel.
+function(hasel_fleet_executables target)
+  foreach(exe reference_generator sensor_acquisition controller amplifier_output plant_simulator
+              recorder hasel)
+    string(TOUPPER ${exe} EXE)
+    target_compile_definitions(${target} PRIVATE HASEL_${EXE}_EXE="$<TARGET_FILE:${exe}>")
+    add_dependencies(${target} ${exe})
+  endforeach()
+endfunction()
+hasel_fleet_executables(bench_fleet)

@@ -25,13 +25,7 @@ using nlohmann::json;
 
 namespace {
 
-const fleet::Executables kExe{HASEL_REFERENCE_GENERATOR_EXE,
-                              HASEL_SENSOR_ACQUISITION_EXE,
-                              HASEL_CONTROLLER_EXE,
-                              HASEL_AMPLIFIER_OUTPUT_EXE,
-                              HASEL_PLANT_SIMULATOR_EXE,
-                              HASEL_RECORDER_EXE,
-                              HASEL_HASEL_EXE};
+const fleet::Executables kExe = fleet::built_executables();
 
 std::string loadavg() {
   std::string s = fleet::slurp("/proc/loadavg");

@@ -56,8 +56,20 @@ struct Child : deploy::ChildProcess {
 struct Executables {
   std::string reference_generator, sensor_acquisition, controller, amplifier_output,
       plant_simulator, recorder;
-  std::string hasel;  ///< for a composed run (`hasel container`); "" = none
+  std::string hasel;  ///< for a composed run (`hasel container`)
 };
+
+/// The build's executables: the including target gets HASEL_<PROGRAM>_EXE for the five
+/// services, the recorder and hasel from hasel_fleet_executables() (tools/bench_fleet).
+inline Executables built_executables() {
+  return {HASEL_REFERENCE_GENERATOR_EXE,
+          HASEL_SENSOR_ACQUISITION_EXE,
+          HASEL_CONTROLLER_EXE,
+          HASEL_AMPLIFIER_OUTPUT_EXE,
+          HASEL_PLANT_SIMULATOR_EXE,
+          HASEL_RECORDER_EXE,
+          HASEL_HASEL_EXE};
+}
 
 inline const std::vector<std::string>& service_kinds() {
   static const std::vector<std::string> k{"reference_generator", "sensor_acquisition", "controller",

@@ -73,13 +73,6 @@ constexpr std::size_t kWorkers = 64;
 // How long a POST waits for the acknowledgements, and then for the amplifiers' ESTOP.
 constexpr std::chrono::milliseconds kEStopAckTimeout{2000};
 
-void reply(httplib::Response& res, int status, const json& body) {
-  res.status = status;
-  res.set_header("Cache-Control", "no-store");
-  // A request's bytes quoted in an error may not be UTF-8: replaced, never a throw.
-  res.set_content(body.dump(-1, ' ', false, json::error_handler_t::replace), "application/json");
-}
-
 }  // namespace
 
 struct Dashboard::Impl {
@@ -199,9 +192,12 @@ struct Dashboard::Impl {
   // POST /api/estop (dashboard.hpp says what each status means). Every answer is logged.
   void on_estop(const httplib::Request& req, httplib::Response& res) {
     const auto answer = [&](int status, const json& body) {
-      std::fprintf(stderr, "dashboard: POST /api/estop -> %d %s\n", status,
-                   body.dump(-1, ' ', false, json::error_handler_t::replace).c_str());
-      reply(res, status, body);
+      // A request's bytes quoted in an error may not be UTF-8: replaced, never a throw.
+      const std::string text = body.dump(-1, ' ', false, json::error_handler_t::replace);
+      std::fprintf(stderr, "dashboard: POST /api/estop -> %d %s\n", status, text.c_str());
+      res.status = status;
+      res.set_header("Cache-Control", "no-store");
+      res.set_content(text, "application/json");
     };
     if (!estop) {
       answer(403, {{"error",

@@ -42,11 +42,12 @@ Integrator parse_integrator(const std::string& name) {
   throw std::invalid_argument("integrator '" + name + "': must be cvode or rodas4");
 }
 
-SimOptions plant_tick_options(Integrator integrator) {
+SimOptions plant_tick_options(Integrator integrator, bool with_effects) {
   SimOptions o;
   o.integrator = integrator;
   o.max_steps_per_call = 50000;
   o.max_order = 3;
+  if (with_effects) return o;  // Rodas4's defaults: the loose set is measured without effects
   o.rodas_rtol = 1e-3;
   o.rodas_energy_rtol = 1.0;
   o.rodas_balance_rtol = 1e-2;

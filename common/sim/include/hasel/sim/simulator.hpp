@@ -94,11 +94,13 @@ struct SimOptions {
 /// takes ~8 steps per tick instead of ~38, and along closed-loop Fig. 8, 7 Hz and the Fig. 11
 /// load step stays within 0.001 um (stroke) and 0.04 uA (current) of the rtol 1e-8 CVODE
 /// reference, with (15) closing to ~1e-5 of int |V i| dt (tests/sim test_sim_tick asserts
-/// 0.3 um, 2 uA and 5e-5; docs/simulator.md has the figures). With effects, or for ideal
-/// voltage jumps, keep the defaults above (the plant service does). CVODE's settings:
+/// 0.3 um, 2 uA and 5e-5; docs/simulator.md has the figures). With effects (`with_effects`),
+/// or for ideal voltage jumps, the defaults above. CVODE's settings:
 /// max_order 3 (an input that kinks every period, as control::run_closed_loop) and 50000
 /// steps per call.
-SimOptions plant_tick_options(Integrator integrator = Integrator::kRodas4);
+/// `with_effects`: a model with effects keeps the default Rodas4 tolerances.
+SimOptions plant_tick_options(Integrator integrator = Integrator::kRodas4,
+                              bool with_effects = false);
 
 enum class Contact { kNone = 0, kRest = 1, kFullZip = 2 };
 const char* to_string(Contact c);
