@@ -399,9 +399,20 @@ TEST_F(AcrossMachines, LoopRunsAndLinkDownDrivesAmplifierToZero) {
   // (2) The cut: no command crosses any more; the DAC reaches 0 V and stays there. A loaded
   // machine can also trip the (unlatched) watchdog before the cut for a few periods, so the
   // figures are the start of the final run of 0 V samples and the last entry into WATCHDOG.
-  size_t cmds_after = 0;
-  for (size_t i = 0; i < cmd[0].size(); ++i) cmds_after += cmd[2][i] > t_cut + 5e6;
-  EXPECT_EQ(cmds_after, 0u) << "commands still arrive more than 5 ms after the link went down";
+  // A command carries the sample time of the ADC frame it answers (stamped in the plant
+  // namespace), so one sampled after the cut has crossed the link twice after it went down.
+  // The recorder's receive time is no test: on a loaded machine it takes samples that arrived
+  // before the cut tens of ms late (rx up to the plant's own lateness, see the figures).
+  size_t cmds_after = 0, taken_late = 0;
+  double last_rx_ms = -1;
+  for (size_t i = 0; i < cmd[0].size(); ++i) {
+    cmds_after += cmd[0][i] > t_cut;
+    if (cmd[2][i] > t_cut) {
+      ++taken_late;
+      last_rx_ms = (cmd[2][i] - t_cut) * 1e-6;
+    }
+  }
+  EXPECT_EQ(cmds_after, 0u) << "commands answering ADC frames sampled after the cut arrived";
   size_t first_zero = dac[0].size();
   while (first_zero > 0 && dac[2][first_zero - 1] == 0.0) --first_zero;
   ASSERT_LT(first_zero, dac[0].size()) << "the DAC did not end at 0 V";
@@ -457,7 +468,9 @@ TEST_F(AcrossMachines, LoopRunsAndLinkDownDrivesAmplifierToZero) {
             << "); " << trips_before << " watchdog trips before the cut\n"
             << "  link down -> WATCHDOG after " << watchdog_ms << " ms, DAC 0 V after " << zero_ms
             << " ms (from " << dac_before * 1e3 << " V); bound " << bound_ms << " ms (nominal "
-            << nominal_ms << ")\n";
+            << nominal_ms << ")\n"
+            << "  commands taken by the recorder after the cut (all sampled before it): "
+            << taken_late << ", the last " << last_rx_ms << " ms after\n";
   EXPECT_LT(zero_ms, bound_ms);
 }
 
