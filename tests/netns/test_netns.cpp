@@ -10,6 +10,10 @@
 // The test runs the loop, takes the controller's end of the link down, and reads the recording
 // made inside the plant namespace (common/recording): the amplifier's watchdog drives the DAC to
 // 0 V. Needs root and iproute2; skips with a message where namespaces cannot be made.
+//
+// AcrossThreeHosts (issue 19 section 4): three namespaces on a bridge, two of them running a
+// composed process (hasel container) for their own actuators, the third the recorder and the
+// dashboard (see the fixture).
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <net/if.h>
@@ -30,10 +34,12 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -53,6 +59,7 @@ namespace {
 
 const std::string kSrc = HASEL_SOURCE_DIR;
 constexpr int kDomain = 180;
+constexpr int kThreeHostsDomain = 95;
 const std::string kNsPrefix = "hasel-netns-";  // + <pid>-ctl / <pid>-plant
 const std::string kCtlAddr = "10.231.0.1";
 const std::string kPlantAddr = "10.231.0.2";
@@ -187,6 +194,59 @@ class TwoHosts {
   int ctl_sock_ = -1;
 };
 
+// Hosts on one switch: namespace <prefix><pid>-h<i> holds veth hn<pid>h<i> (10.232.0.<i+1>/24);
+// the other end of each veth is a port of a bridge in a fourth namespace, <prefix><pid>-sw,
+// which has no address (it is the switch). Deleted on destruction.
+class SwitchedHosts {
+ public:
+  explicit SwitchedHosts(size_t n) {
+    const std::string id = std::to_string(getpid());
+    remove_stale_namespaces();
+    switch_ns_ = kNsPrefix + id + "-sw";
+    const std::string bridge = "hn" + id + "br";
+    for (size_t i = 0; i < n; ++i) {
+      ns_.push_back(kNsPrefix + id + "-h" + std::to_string(i));
+      if_.push_back("hn" + id + "h" + std::to_string(i));  // <= 15 characters (IFNAMSIZ)
+      addr_.push_back("10.232.0." + std::to_string(i + 1));
+    }
+    for (const std::string& ns : all()) run("ip netns delete " + ns);  // an earlier case
+    for (const std::string& ns : all()) {
+      must("ip netns add " + ns);
+      made_.push_back(ns);
+      must("ip -n " + ns + " link set lo up");
+    }
+    must("ip -n " + switch_ns_ + " link add " + bridge + " type bridge");
+    for (size_t i = 0; i < n; ++i) {
+      const std::string port = "hn" + id + "s" + std::to_string(i);
+      must("ip link add " + if_[i] + " netns " + ns_[i] + " type veth peer name " + port +
+           " netns " + switch_ns_);
+      must("ip -n " + switch_ns_ + " link set " + port + " master " + bridge);
+      must("ip -n " + switch_ns_ + " link set " + port + " up");
+      must("ip -n " + ns_[i] + " addr add " + addr_[i] + "/24 dev " + if_[i]);
+      must("ip -n " + ns_[i] + " link set " + if_[i] + " up");
+    }
+    must("ip -n " + switch_ns_ + " link set " + bridge + " up");
+  }
+  ~SwitchedHosts() {
+    for (const std::string& ns : made_) run("ip netns delete " + ns);
+  }
+  SwitchedHosts(const SwitchedHosts&) = delete;
+  SwitchedHosts& operator=(const SwitchedHosts&) = delete;
+
+  const std::string& ns(size_t i) const { return ns_.at(i); }
+  const std::string& interface(size_t i) const { return if_.at(i); }
+  const std::vector<std::string>& addresses() const { return addr_; }
+
+ private:
+  std::vector<std::string> all() const {
+    std::vector<std::string> v = ns_;
+    v.push_back(switch_ns_);
+    return v;
+  }
+  std::string switch_ns_;
+  std::vector<std::string> ns_, if_, addr_, made_;
+};
+
 using Child = deploy::ChildProcess;
 
 // `ip netns exec <ns> <exe> <args>` with CYCLONEDDS_URI; stdout and stderr to a log. SIGTERM
@@ -216,13 +276,13 @@ json rig_config(const std::string& file) {
   return j;
 }
 
-/// Cyclone XML of one namespace: its veth, no multicast, unicast discovery to both addresses
-/// (also between the processes of the same namespace). The tag comes from --tag.
-std::string cyclone_xml(const std::string& interface) {
+/// Cyclone XML of one namespace: its link, no multicast, unicast discovery to every host's
+/// address (also between the processes of the same namespace). The tag comes from --tag.
+std::string cyclone_xml(const std::string& interface, const std::vector<std::string>& peers) {
   deploy::NetworkSpec n;
   n.interface = interface;
   n.allow_multicast = false;
-  n.peers = {kCtlAddr, kPlantAddr};
+  n.peers = peers;
   n.max_participant_index = 64;
   n.dont_route = false;
   return deploy::cyclone_xml(n, "");
@@ -235,7 +295,45 @@ double percentile(std::vector<double> v, double p) {
   return v[k];
 }
 
-class AcrossMachines : public ::testing::Test {
+// Tracking from a recording's Measurement (sample_time_ns, q_m) and Reference (sample_time_ns,
+// q_ref_m) columns: every measurement from 0.5 s of reference time (past the first approach) to
+// `until_ns` against the latest reference. The median relative error is robust to the
+// transients a loaded machine causes (lost best-effort frames, an unlatched watchdog trip, a late
+// plant tick; no tracking at all gives ~1); the mean on the 0.5 mm plateau ([1.0, 1.5) s, as
+// Rig.RealtimeTracksAndReportsDeadlines) is a figure.
+struct Tracking {
+  size_t samples = 0;
+  double median_er = NAN;
+  int plateau_samples = 0;
+  double plateau_mean_er = NAN;
+};
+Tracking tracking(const std::vector<std::vector<double>>& meas,
+                  const std::vector<std::vector<double>>& ref, double until_ns) {
+  Tracking t;
+  if (ref[0].empty()) return t;
+  const double r0 = ref[0].front();
+  std::vector<double> rel;
+  double plateau_err = 0;
+  size_t j = 0;
+  for (size_t i = 0; i < meas[0].size() && meas[0][i] < until_ns; ++i) {
+    while (j + 1 < ref[0].size() && ref[0][j + 1] <= meas[0][i]) ++j;
+    const double tr = (meas[0][i] - r0) * 1e-9;
+    const double e = std::fabs(meas[1][i] - ref[1][j]);
+    if (tr >= 0.5) rel.push_back(e / std::max(ref[1][j], 0.5e-3));
+    if (tr >= 1.0 && tr < 1.5) {
+      plateau_err += e;
+      ++t.plateau_samples;
+    }
+  }
+  t.samples = rel.size();
+  if (!rel.empty()) t.median_er = percentile(rel, 0.5);
+  if (t.plateau_samples > 0) t.plateau_mean_er = plateau_err / t.plateau_samples / 0.5e-3;
+  return t;
+}
+
+// The common part of the fixtures: a temporary folder, the tag, the children (stopped before
+// the namespaces go). SetUp skips where namespaces cannot be made.
+class NamespacedRun : public ::testing::Test {
  protected:
   void SetUp() override {
     // Skips first: where namespaces are not permitted the test says why and does nothing.
@@ -243,8 +341,7 @@ class AcrossMachines : public ::testing::Test {
       GTEST_SKIP() << "network namespaces need root (ip netns add); euid " << geteuid();
     if (run("ip -V").status != 0) GTEST_SKIP() << "iproute2 (`ip`) not available";
     try {
-      hosts_ = std::make_unique<TwoHosts>();
-      hosts_->prepare_cut();
+      make_hosts();
     } catch (const std::exception& e) {
       GTEST_SKIP() << "network namespaces not permitted here: " << e.what();
     }
@@ -255,10 +352,12 @@ class AcrossMachines : public ::testing::Test {
   }
   void TearDown() override {
     children_.clear();  // before the namespaces go
-    hosts_.reset();
+    remove_hosts();
     std::error_code ec;
     if (!dir_.empty() && !HasFailure()) fs::remove_all(dir_, ec);
   }
+  virtual void make_hosts() = 0;  // throws std::runtime_error naming the failing command
+  virtual void remove_hosts() = 0;
 
   std::string log(const std::string& name) const { return dir_ + "/" + name + ".log"; }
 
@@ -269,9 +368,19 @@ class AcrossMachines : public ::testing::Test {
   }
   Child& child(const std::string& name) { return *children_.at(name); }
 
-  std::unique_ptr<TwoHosts> hosts_;
   std::string tag_, dir_;
   std::map<std::string, std::unique_ptr<Child>> children_;
+};
+
+class AcrossMachines : public NamespacedRun {
+ protected:
+  void make_hosts() override {
+    hosts_ = std::make_unique<TwoHosts>();
+    hosts_->prepare_cut();
+  }
+  void remove_hosts() override { hosts_.reset(); }
+
+  std::unique_ptr<TwoHosts> hosts_;
 };
 
 // The loop runs across the link (tracking, DAC non-zero); the link goes down; the amplifier's
@@ -286,8 +395,8 @@ TEST_F(AcrossMachines, LoopRunsAndLinkDownDrivesAmplifierToZero) {
   std::ofstream(cfg_path) << cfg.dump(2);
   const std::string ctl_xml = dir_ + "/cyclonedds-ctl.xml",
                     plant_xml = dir_ + "/cyclonedds-plant.xml";
-  std::ofstream(ctl_xml) << cyclone_xml(hosts_->ctl_if()) << "\n";
-  std::ofstream(plant_xml) << cyclone_xml(hosts_->plant_if()) << "\n";
+  std::ofstream(ctl_xml) << cyclone_xml(hosts_->ctl_if(), {kCtlAddr, kPlantAddr}) << "\n";
+  std::ofstream(plant_xml) << cyclone_xml(hosts_->plant_if(), {kCtlAddr, kPlantAddr}) << "\n";
   const std::vector<std::string> std_args{"--config", cfg_path, "--domain", std::to_string(kDomain),
                                           "--tag",    tag_};
   const std::string db = dir_ + "/rig.db";
@@ -371,29 +480,11 @@ TEST_F(AcrossMachines, LoopRunsAndLinkDownDrivesAmplifierToZero) {
   }
   EXPECT_GT(driven, 1000u) << "DAC commands before the cut should be non-zero";
   ASSERT_GT(dac_before, 0.05) << "amplifier not driving at the cut";
-  // Every measurement from 0.5 s of reference time (past the first approach) to the cut against
-  // the latest reference: the median relative error (robust to the transients a loaded machine
-  // causes: lost best-effort frames, an unlatched watchdog trip, a late plant tick; no tracking
-  // at all gives ~1), and the mean on the 0.5 mm plateau ([1.0, 1.5) s, as
-  // Rig.RealtimeTracksAndReportsDeadlines) as a figure.
-  const double r0 = ref[0].front();
-  std::vector<double> rel;
-  double plateau_err = 0;
-  int n = 0;
-  size_t j = 0;
-  for (size_t i = 0; i < meas[0].size() && meas[0][i] < t_cut; ++i) {
-    while (j + 1 < ref[0].size() && ref[0][j + 1] <= meas[0][i]) ++j;
-    const double tr = (meas[0][i] - r0) * 1e-9;
-    const double e = std::fabs(meas[1][i] - ref[1][j]);
-    if (tr >= 0.5) rel.push_back(e / std::max(ref[1][j], 0.5e-3));
-    if (tr >= 1.0 && tr < 1.5) {
-      plateau_err += e;
-      ++n;
-    }
-  }
-  ASSERT_GT(rel.size(), 500u) << "too few measurements between 0.5 s and the cut";
-  const double median_er = percentile(rel, 0.5);
-  const double mean_er = n > 0 ? plateau_err / n / 0.5e-3 : NAN;
+  // Tracking up to the cut (tracking() says how).
+  const Tracking tr = tracking(meas, ref, t_cut);
+  ASSERT_GT(tr.samples, 500u) << "too few measurements between 0.5 s and the cut";
+  const double median_er = tr.median_er, mean_er = tr.plateau_mean_er;
+  const int n = tr.plateau_samples;
   EXPECT_LT(median_er, 0.1) << "measured position does not follow the reference";
 
   // (2) The cut: no command crosses any more; the DAC reaches 0 V and stays there. A loaded
@@ -464,7 +555,7 @@ TEST_F(AcrossMachines, LoopRunsAndLinkDownDrivesAmplifierToZero) {
               << " of " << ps.value("ticks", 0) << " ticks\n";
   }
   std::cout << "  measured q vs reference from 0.5 s to the cut: median e_r " << median_er << " ("
-            << rel.size() << " samples); mean e_r on the 0.5 mm plateau " << mean_er << " (" << n
+            << tr.samples << " samples); mean e_r on the 0.5 mm plateau " << mean_er << " (" << n
             << "); " << trips_before << " watchdog trips before the cut\n"
             << "  link down -> WATCHDOG after " << watchdog_ms << " ms, DAC 0 V after " << zero_ms
             << " ms (from " << dac_before * 1e3 << " V); bound " << bound_ms << " ms (nominal "
@@ -472,6 +563,156 @@ TEST_F(AcrossMachines, LoopRunsAndLinkDownDrivesAmplifierToZero) {
             << "  commands taken by the recorder after the cut (all sampled before it): "
             << taken_late << ", the last " << last_rx_ms << " ms after\n";
   EXPECT_LT(zero_ms, bound_ms);
+}
+
+// Issue 19 section 4: actuators spread over two hosts, each running the five loop services
+// composed into one process (`hasel container`), the recorder and the dashboard on a third host.
+// Three namespaces on one switch (SwitchedHosts); every Cyclone XML names its host's veth and
+// all three addresses as unicast peers. Real time, rig_realtime.json: host 0 serves actuators
+// 0..1, host 1 actuators 2..3 (`actuators` in each host's copy of the file); both plants wait
+// for the recorder's heartbeat, so the recording starts at tick 0 on each.
+class AcrossThreeHosts : public NamespacedRun {
+ protected:
+  void make_hosts() override { hosts_ = std::make_unique<SwitchedHosts>(3); }
+  void remove_hosts() override { hosts_.reset(); }
+
+  std::unique_ptr<SwitchedHosts> hosts_;
+};
+
+TEST_F(AcrossThreeHosts, ComposedActuatorHostsRecordedAndWatchedFromAThird) {
+  const double kDuration = 3.0;  // s of plant time
+  const std::vector<std::vector<uint32_t>> kServes{{0, 1}, {2, 3}};
+  const std::string kDomainArg = std::to_string(kThreeHostsDomain);
+  const std::string kDashboardPort = "8642";  // the third host's own port space
+  json base = rig_config("rig_realtime.json");
+  base.erase("actuator_id");
+  base["plant_simulator"]["duration_s"] = kDuration;
+  base["plant_simulator"]["wait_for"] = json::array({"recorder"});
+  std::vector<std::string> xml;
+  for (size_t h = 0; h < 3; ++h) {
+    xml.push_back(dir_ + "/cyclonedds-h" + std::to_string(h) + ".xml");
+    std::ofstream(xml[h]) << cyclone_xml(hosts_->interface(h), hosts_->addresses()) << "\n";
+  }
+  const std::string db = dir_ + "/rig.db";
+  const std::string recorder_host = hosts_->ns(2);
+
+  // Host 2: the recorder and the dashboard (read-only: it writes nothing).
+  start("recorder", recorder_host, HASEL_RECORDER_EXE,
+        {"-o", db, "--domain", kDomainArg, "--tag", tag_, "--partition", "sim", "--status-ms", "0"},
+        xml[2]);
+  start("dashboard", recorder_host, HASEL_CLI_EXE,
+        {"dashboard", "--domain", kDomainArg, "--tag", tag_, "--port", kDashboardPort,
+         "--recording", db},
+        xml[2]);
+  // Hosts 0 and 1: one container each, serving their actuators.
+  std::vector<std::string> host_logs;
+  for (size_t h = 0; h < 2; ++h) {
+    json cfg = base;
+    cfg["actuators"] = kServes[h];
+    const std::string path = dir_ + "/rig-h" + std::to_string(h) + ".json";
+    std::ofstream(path) << cfg.dump(2);
+    const std::string name = "host" + std::to_string(h);
+    start(name, hosts_->ns(h), HASEL_CLI_EXE,
+          {"container", "--services",
+           "reference_generator,sensor_acquisition,controller,amplifier_output,plant_simulator",
+           "--config", path, "--domain", kDomainArg, "--tag", tag_},
+          xml[h]);
+    host_logs.push_back(name);
+  }
+
+  // Each plant prints "<instance>: realtime run of N ticks" once its peers and the recorder
+  // say RUNNING, i.e. once discovery across the switch is complete.
+  const int64_t wait_end =
+      monotonic_ns() + static_cast<int64_t>((base["startup_timeout_s"].get<double>() + 20) * 1e9);
+  std::vector<bool> running(2, false);
+  while (!(running[0] && running[1]) && monotonic_ns() < wait_end) {
+    for (size_t h = 0; h < 2; ++h) {
+      if (running[h]) continue;
+      running[h] = slurp(log(host_logs[h])).find("realtime run of") != std::string::npos;
+      if (auto st = child(host_logs[h]).wait(0.01))
+        FAIL() << host_logs[h] << " exited with " << *st << " before running:\n"
+               << slurp(log(host_logs[h]));
+    }
+  }
+  for (size_t h = 0; h < 2; ++h)
+    ASSERT_TRUE(running[h]) << host_logs[h] << " never started (discovery across the switch?):\n"
+                            << slurp(log(host_logs[h]));
+
+  // Mid-run, the dashboard on the third host shows every actuator of both hosts and both
+  // hosts' services (its /api/state, read inside that namespace).
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  const Cmd state = run("ip netns exec " + recorder_host +
+                        " curl -sS --max-time 5 http://127.0.0.1:" + kDashboardPort + "/api/state");
+  ASSERT_EQ(state.status, 0) << "dashboard /api/state: " << state.output << "\n"
+                             << slurp(log("dashboard"));
+  const json live = json::parse(state.output);
+  std::set<std::string> services;
+  for (const auto& sv : live.at("services")) services.insert(sv.at("service").get<std::string>());
+  for (const char* k : {"plant_simulator", "controller", "amplifier_output"})
+    for (const char* range : {"-0..1", "-2..3"})
+      EXPECT_TRUE(services.count(std::string(k) + range))
+          << "the dashboard does not see " << k << range << "; it sees " << json(services).dump();
+  for (const auto& ids : kServes) {
+    for (uint32_t a : ids) {
+      const std::string key = std::to_string(a);
+      ASSERT_TRUE(live.at("actuators").contains(key))
+          << "the dashboard has no actuator " << a << ": " << live.at("actuators").dump();
+      EXPECT_GT(live["actuators"][key]["points"].size(), 50u)
+          << "actuator " << a << ": too few points on the dashboard after 1.5 s";
+    }
+  }
+
+  for (size_t h = 0; h < 2; ++h) {
+    const auto st = child(host_logs[h]).wait(kDuration + 30);
+    ASSERT_TRUE(st.has_value()) << host_logs[h] << " did not finish";
+    EXPECT_EQ(*st, 0) << slurp(log(host_logs[h]));
+  }
+  EXPECT_EQ(child("dashboard").stop(SIGINT, 10), 0) << slurp(log("dashboard"));
+  const int rec_st = child("recorder").stop(SIGINT, 15);
+  ASSERT_EQ(rec_st, 0) << slurp(log("recorder"));
+
+  // The recording made on the third host holds every actuator's loop, which crossed the switch
+  // to reach it: per actuator the AdcFrames of the whole run, its commands, and its tracking.
+  const recording::RecordingReader r(db);
+  using namespace dds::topic_names;
+  const double ticks = kDuration / base["period_s"].get<double>();
+  for (size_t h = 0; h < 2; ++h) {
+    const json ps = deploy::summary_in_log(log(host_logs[h]), "plant_simulator");
+    const json& lat = ps.contains("schedule_lateness") ? ps["schedule_lateness"] : json::object();
+    std::cout << "  " << host_logs[h] << " (actuators " << json(kServes[h]).dump()
+              << "): plant deadline misses " << lat.value("deadline_misses", 0) << " of "
+              << ps.value("ticks", 0) << " ticks, lateness p99 " << lat.value("p99_us", 0.0)
+              << " us, max " << lat.value("max_us", 0.0) << " us\n";
+    for (uint32_t a : kServes[h]) {
+      const int64_t adc = r.count(std::string(kAdcFrame), a, "sim");
+      const int64_t dac = r.count(std::string(kDacCommand), a, "sim");
+      const int64_t cmd = r.count(std::string(kVoltageCommand), a);
+      EXPECT_GT(static_cast<double>(adc), 0.95 * ticks) << "actuator " << a << " AdcFrames";
+      // A controller behind on a loaded host answers the newest frame and skips the older ones
+      // (2529 of 3001 with two busy loops beside the test); the amplifier writes every period.
+      EXPECT_GT(static_cast<double>(cmd), 0.5 * ticks) << "actuator " << a << " VoltageCommands";
+      EXPECT_GT(static_cast<double>(dac), 0.9 * ticks) << "actuator " << a << " DacCommands";
+      const auto ref = r.columns(std::string(kReference), {"sample_time_ns", "q_ref_m"}, a);
+      const auto meas = r.columns(std::string(kMeasurement), {"sample_time_ns", "q_m"}, a);
+      const Tracking tr = tracking(meas, ref, std::numeric_limits<double>::infinity());
+      ASSERT_GT(tr.samples, 1000u) << "actuator " << a << ": too few measurements after 0.5 s";
+      EXPECT_LT(tr.median_er, 0.1) << "actuator " << a << " does not follow its reference";
+      std::cout << "    actuator " << a << ": " << adc << " AdcFrames, " << cmd
+                << " VoltageCommands, " << dac << " DacCommands recorded; median e_r "
+                << tr.median_er << ", mean e_r on the 0.5 mm plateau " << tr.plateau_mean_er
+                << "\n";
+    }
+  }
+  EXPECT_EQ(r.actuators(std::string(kDacCommand)), (std::vector<uint32_t>{0, 1, 2, 3}));
+  uint64_t lost = 0, received = 0;
+  for (const auto& l : r.losses()) {
+    lost += l.lost;
+    received += l.received;
+  }
+  std::cout << "  recorder on the third host: " << received << " samples, " << lost << " lost\n";
+  EXPECT_GT(received, static_cast<uint64_t>(4 * 5 * ticks));
+  EXPECT_LE(static_cast<double>(lost), 0.01 * static_cast<double>(received))
+      << "the recorder lost more than 1 % across the switch";
 }
 
 }  // namespace
