@@ -346,8 +346,17 @@ int run_plant_simulator(const Options& opt, Signals& sig) {
       }
       start_tick(k + 1);
     };
-    if (dac_r) sh.listen(*dac_r);
-    sh.listen(*done_r);
+    // In a container the plant, the clock master, waits in its own thread: a tick's writes
+    // then run every component's step on it, through their listeners (Shell::listen), and its
+    // main loop still sees the stop signal and the timeouts between ticks. As a process of
+    // its own it steps in its listeners, on the thread that received the last input.
+    if (sig.is_component()) {
+      if (dac_r) sh.attach(*dac_r);
+      sh.attach(*done_r);
+    } else {
+      if (dac_r) sh.listen(*dac_r);
+      sh.listen(*done_r);
+    }
     {
       auto lk = sh.lock();
       start_tick(0);

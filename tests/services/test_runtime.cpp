@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <future>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -238,6 +239,70 @@ TEST(ShellDispatch, StepRunsInListenersAndItsErrorsComeOutOfWait) {
   const auto left = reader.take();
   ASSERT_EQ(left.size(), 1u);
   EXPECT_EQ(left[0].seq, 100u);
+}
+
+// A listener never blocks on the step's mutex: one that finds the step busy leaves it pending and
+// whoever holds the mutex runs it before letting go. (1) Re-entered on the step's own thread (the
+// step's write is delivered in this process at once, as inside a container): the step runs again
+// on that thread before the outer write returns, no deadlock. (2) While the main thread holds
+// lock(), a write from another thread returns without waiting for it, and the step runs when the
+// lock is let go, on the main thread. Domain 221, its own tag.
+TEST(ShellDispatch, AListenerThatFindsTheStepBusyLeavesItPendingAndNeverBlocks) {
+  Signals& sig = Signals::install();
+  ShellWithReader t(shell_options("shell-dispatch-pending", 221), sig);
+  Shell& sh = t.sh;
+  auto& reader = t.reader;
+  ASSERT_TRUE(t.writer.wait_for_readers(1, std::chrono::seconds(10)));
+  // The write from inside the step goes to a second topic and reader: Cyclone holds a writer's
+  // lock while it delivers and runs one listener call per reader at a time, so a step in a
+  // listener must not write on the writer whose delivery it is in, nor reach the reader whose
+  // listener it is in (no service does: each hop of the loop writes another topic).
+  using hasel::msg::Measurement;
+  const auto mqos = stream_qos<Measurement>(Mode::kLockstep, "sim");
+  hasel::dds::Topic<Measurement> m_topic(sh.participant()), m_pub_topic(t.pub);
+  hasel::dds::DataReader<Measurement> m_reader(sh.participant(), m_topic, mqos);
+  hasel::dds::DataWriter<Measurement> m_writer(t.pub, m_pub_topic, mqos);
+  ASSERT_TRUE(m_writer.wait_for_readers(1, std::chrono::seconds(10)));
+  std::vector<std::pair<uint64_t, std::thread::id>> seen;
+  sh.listen(reader);
+  sh.listen(m_reader);
+  auto dispatch = sh.dispatch([&] {
+    for (const auto& r : reader.take()) {
+      seen.emplace_back(r.seq, std::this_thread::get_id());
+      if (r.seq == 1) {
+        Measurement m{};
+        m.seq = 2;
+        m_writer.write(m);  // delivered inside this write, into the busy step
+      }
+    }
+    for (const auto& m : m_reader.take()) seen.emplace_back(m.seq, std::this_thread::get_id());
+  });
+  const auto main_id = std::this_thread::get_id();
+  t.write(1);
+  {
+    auto lk = sh.lock();
+    ASSERT_EQ(seen.size(), 2u) << "the re-entered sample was not taken before write() returned";
+    EXPECT_EQ(seen[0].first, 1u);
+    EXPECT_EQ(seen[1].first, 2u);
+    EXPECT_EQ(seen[1].second, main_id);
+  }
+  std::promise<void> written;
+  auto done = written.get_future();
+  std::thread other;
+  {
+    auto lk = sh.lock();
+    other = std::thread([&] {
+      t.write(3);
+      written.set_value();
+    });
+    EXPECT_EQ(done.wait_for(std::chrono::seconds(5)), std::future_status::ready)
+        << "a write from another thread waited for the held lock";
+    EXPECT_EQ(seen.size(), 2u) << "the step ran while lock() was held";
+  }
+  other.join();  // (a listener that had blocked goes on once the lock is let go)
+  ASSERT_EQ(seen.size(), 3u) << "the step left pending did not run when lock() was let go";
+  EXPECT_EQ(seen[2].first, 3u);
+  EXPECT_EQ(seen[2].second, main_id);
 }
 
 TEST(ShellDispatch, BadDispatchKeyNamesFileAndKey) {

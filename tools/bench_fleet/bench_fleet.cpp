@@ -13,6 +13,7 @@
 //
 //   bench_fleet [--n 1,4,16] [--lockstep-s 1] [--realtime-s 3] [--domain 232] [--keep]
 //               [--composed]   (the five services in one `hasel container` process)
+//               [--dispatch auto|listener|waitset]   (the rig file's dispatch, every run)
 // Every run uses the one domain id with its own discovery tag (Cyclone allows ids <= 232).
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -33,10 +34,11 @@ std::string loadavg() {
   return s.substr(0, p);
 }
 
-json config(const std::string& file, double duration_s, int n) {
+json config(const std::string& file, double duration_s, int n, const std::string& dispatch) {
   json j = fleet::rig_config(HASEL_SOURCE_DIR, file);
   j.erase("actuator_id");
   j["actuator_count"] = n;
+  if (!dispatch.empty()) j["dispatch"] = dispatch;
   j["plant_simulator"]["duration_s"] = duration_s;
   j["startup_timeout_s"] = 60;
   return j;
@@ -81,19 +83,26 @@ int main(int argc, char** argv) {
   app.add_option("--domain", domain, "DDS domain id (each run has its own discovery tag)")
       ->check(CLI::Range(0, 232));
   app.add_flag("--keep", keep, "keep each run's folder (logs, recording) under /tmp");
+  std::string dispatch;
+  app.add_option("--dispatch", dispatch,
+                 "the rig file's dispatch for every run (default: the file's, auto: listeners in "
+                 "lockstep, WaitSet threads in real time)")
+      ->check(CLI::IsMember({"auto", "listener", "waitset"}));
   CLI11_PARSE(app, argc, argv);
 
-  std::printf("bench_fleet: %s; load average at start %s (2 shared cores; figures are noisy)\n",
-              composed ? "composed (one hasel container process + the recorder)"
-                       : "one process per service",
-              loadavg().c_str());
+  std::printf(
+      "bench_fleet: %s, dispatch %s; load average at start %s (2 shared cores; figures are "
+      "noisy)\n",
+      composed ? "composed (one hasel container process + the recorder)"
+               : "one process per service",
+      dispatch.empty() ? "as in the rig files" : dispatch.c_str(), loadavg().c_str());
   if (lockstep_s > 0) {
     std::printf("\nlockstep, Fig. 8 first %.1f s, with the recorder\n", lockstep_s);
     std::printf("  %4s  %10s  %12s  %12s  %14s  %8s\n", "N", "cycles/s", "cycle p50 ms",
                 "cycle p99 ms", "actuator-steps/s", "lost");
     for (int n : ns) {
       fleet::FleetRun run(kExe, "bfl" + std::to_string(n), domain,
-                          config("rig_lockstep.json", lockstep_s, n), true, composed);
+                          config("rig_lockstep.json", lockstep_s, n, dispatch), true, composed);
       run.keep = keep;
       const auto st = run.finish(600);
       const json ps = run.summary("plant_simulator");
@@ -119,7 +128,7 @@ int main(int argc, char** argv) {
                 "loop miss", "sched miss", "ctl p99 ms", "ctl miss", "recorder lost");
     for (int n : ns) {
       fleet::FleetRun run(kExe, "brt" + std::to_string(n), domain,
-                          config("rig_realtime.json", realtime_s, n), true, composed);
+                          config("rig_realtime.json", realtime_s, n, dispatch), true, composed);
       run.keep = keep;
       const auto st = run.finish(120 + realtime_s);
       const json ps = run.summary("plant_simulator"), cs = run.summary("controller");

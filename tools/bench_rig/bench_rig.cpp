@@ -24,7 +24,8 @@
 //
 //   4. (--container-runs N, instead of 1-3) the lockstep rig of [2] as five processes and as
 //      one `hasel container` process (the five services as components), N alternating runs
-//      each: cycles/s, medians and the ratio container / processes (domains +1 and +10).
+//      each: cycles/s, medians and the ratio container / processes (domains +1 and +10); and
+//      the container with no reader of the loop's topics outside it (+11).
 //
 //   5. (--security-cost, instead of 1-3) what DDS Security costs the real-time rig: the host
 //      with no rig, the rig of [3] open (domain + 11) and secured (domain + 9), the host with

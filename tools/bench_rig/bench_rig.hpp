@@ -135,11 +135,12 @@ class RigRun {
  public:
   // `security_dir`: the material of `hasel security init` (every service under its identity,
   // this process as the operator); "" runs open. composed: the five services as components of
-  // one `hasel container` process.
+  // one `hasel container` process. observe_loop false: this process does not read the loop's
+  // four topics (each write then reaches no reader outside the rig; nothing is received).
   RigRun(const std::string& cfg_file, int domain, const std::string& tag, double duration_s,
          const std::string& dir, const std::string& dispatch = "listener", double plant_rtol = 0,
          const std::string& security_dir = "", bool composed = false,
-         const std::string& realtime_options = "")
+         const std::string& realtime_options = "", bool observe_loop = true)
       : dir_(dir), composed_(composed) {
     const std::string base = std::string(HASEL_SOURCE_DIR) + "/deploy/services/";
     json cfg = json::parse(slurp(base + cfg_file));
@@ -158,10 +159,12 @@ class RigRun {
     if (!security_dir.empty()) net.security = dds::security_files(security_dir, "operator");
     pp_ = std::make_unique<dds::DomainParticipant>(dds::make_loopback_participant(domain, net));
     hb_ = std::make_unique<service::HeartbeatPublisher>(*pp_, "bench_driver");
-    adc_ = std::make_unique<R<msg::AdcFrame>>(*pp_);
-    meas_ = std::make_unique<R<msg::Measurement>>(*pp_);
-    cmd_ = std::make_unique<R<msg::VoltageCommand>>(*pp_);
-    dac_ = std::make_unique<R<msg::DacCommand>>(*pp_);
+    if (observe_loop) {
+      adc_ = std::make_unique<R<msg::AdcFrame>>(*pp_);
+      meas_ = std::make_unique<R<msg::Measurement>>(*pp_);
+      cmd_ = std::make_unique<R<msg::VoltageCommand>>(*pp_);
+      dac_ = std::make_unique<R<msg::DacCommand>>(*pp_);
+    }
     const std::vector<std::string> args{"--config", cfg_path, "--domain", std::to_string(domain),
                                         "--tag",    tag};
     const std::pair<const char*, const char*> exes[] = {
@@ -216,7 +219,9 @@ class RigRun {
     return finish(timeout_s);
   }
   // The services' writers matched (30 s at most); false, and says so, when they are not.
+  // Without the readers: true (the plant waits for its peers and this driver anyway).
   bool joined() {
+    if (!adc_) return true;
     const auto t = std::chrono::seconds(30);
     if (!adc_->reader.wait_for_writers(1, t) || !meas_->reader.wait_for_writers(1, t) ||
         !cmd_->reader.wait_for_writers(1, t) || !dac_->reader.wait_for_writers(1, t)) {
@@ -271,6 +276,7 @@ class RigRun {
         out.push_back({s.data.sample_time_ns, s.data.source_time_ns, s.info.source_timestamp_ns});
   }
   void drain() {
+    if (!adc_) return;
     take(*adc_, adc);
     take(*meas_, meas);
     take(*cmd_, cmd);
@@ -297,7 +303,7 @@ struct LockstepResult {
 LockstepResult run_lockstep(const char* label, const std::string& dispatch, int domain,
                             const std::string& tag, double lockstep_s, const std::string& dir,
                             double plant_rtol = 0, const std::string& security_dir = "",
-                            bool composed = false);
+                            bool composed = false, bool observe_loop = true);
 /// [3] The sensor -> DAC latency of a real-time run (ms): for each AdcFrame, its first
 /// DacCommand's write time minus the frame's sample time (both CLOCK_REALTIME).
 Stats sensor_to_dac_ms(const RigRun& rig);

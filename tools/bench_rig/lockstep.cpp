@@ -15,19 +15,20 @@ std::map<int64_t, int64_t> by_sample(const std::vector<Stamped>& v) {
 
 LockstepResult run_lockstep(const char* label, const std::string& dispatch, int domain,
                             const std::string& tag, double lockstep_s, const std::string& dir,
-                            double plant_rtol, const std::string& security_dir, bool composed) {
+                            double plant_rtol, const std::string& security_dir, bool composed,
+                            bool observe_loop) {
   LockstepResult r;
-  // A container's components always wait in their own threads (Shell::listen).
   std::printf("\n[%s] lockstep rig, Fig. 8 ramps, %.1f s simulated (%ld cycles), %s", label,
               lockstep_s, std::lround(lockstep_s / 1e-3) + 1,
-              composed ? "one `hasel container` process, waitset dispatch"
+              composed ? "one `hasel container` process (the plant's thread runs each tick's chain)"
                        : ("five processes, dispatch " + dispatch).c_str());
+  if (!observe_loop) std::printf(", no reader of the loop's topics outside the rig");
   if (plant_rtol > 0) std::printf(", plant rtol %g (informative)", plant_rtol);
   if (!security_dir.empty()) std::printf(", DDS Security on (%s)", security_dir.c_str());
   std::printf("\n");
   fs::create_directories(dir);
   RigRun rig("rig_lockstep.json", domain, tag, lockstep_s, dir, dispatch, plant_rtol, security_dir,
-             composed);
+             composed, "", observe_loop);
   const int st = rig.run(lockstep_s * 20 + 120);
   if (st != 0) {
     std::printf("  %s exit status %d (log %s)\n", composed ? "container" : "plant", st,
@@ -47,6 +48,7 @@ LockstepResult run_lockstep(const char* label, const std::string& dispatch, int 
                 integrator.c_str(), ps.value("step_compute", json()).dump().c_str(),
                 ps.value("sim_steps", json()).dump().c_str(), integrator.c_str());
   }
+  if (!observe_loop) return r;  // no hop figures: nothing was received
   const auto adc = by_sample(rig.adc), meas = by_sample(rig.meas), cmd = by_sample(rig.cmd),
              dac = by_sample(rig.dac);
   std::vector<double> h1, h2, h3, h4, cyc, all;
@@ -86,15 +88,21 @@ int compare_container(int runs, int domain, const std::string& tag, double locks
                       const std::string& dir) {
   std::printf("\n[4] lockstep rig: five processes vs one container, %d alternating run(s) each\n",
               runs);
-  std::vector<double> mp, ct, mp_cycle, ct_cycle;
+  // Each write to a reader in another process costs the writer a serialisation and a send;
+  // this driver's four readers (for the hop figures) are such readers, so the container also
+  // runs without them ([2e]): the loop's own speed, with no one outside it listening.
+  std::vector<double> mp, ct, bare, mp_cycle, ct_cycle;
   for (int i = 0; i < runs; ++i) {
     const std::string n = std::to_string(i);
     const LockstepResult a = run_lockstep("2", "listener", domain + 1, tag, lockstep_s,
                                           dir + "/lockstep_mp" + n, 0, "", false);
     const LockstepResult b = run_lockstep("2d", "listener", domain + 10, tag, lockstep_s,
                                           dir + "/lockstep_container" + n, 0, "", true);
+    const LockstepResult e = run_lockstep("2e", "listener", domain + 11, tag, lockstep_s,
+                                          dir + "/lockstep_container_bare" + n, 0, "", true, false);
     if (!std::isnan(a.cps)) mp.push_back(a.cps);
     if (!std::isnan(b.cps)) ct.push_back(b.cps);
+    if (!std::isnan(e.cps)) bare.push_back(e.cps);
     if (!std::isnan(a.cycle_p50_us)) mp_cycle.push_back(a.cycle_p50_us);
     if (!std::isnan(b.cycle_p50_us)) ct_cycle.push_back(b.cycle_p50_us);
   }
@@ -113,6 +121,8 @@ int compare_container(int runs, int domain, const std::string& tag, double locks
               list(mp).c_str(), median(mp), median(mp) / 1000);
   std::printf("  one container:  cycles/s %s; median %.0f (%.2fx real time at 1 kHz)\n",
               list(ct).c_str(), median(ct), median(ct) / 1000);
+  std::printf("  one container, no reader outside it: cycles/s %s; median %.0f (%.2fx real time)\n",
+              list(bare).c_str(), median(bare), median(bare) / 1000);
   if (mp.empty() || ct.empty()) {
     std::printf("  a run failed (logs in %s)\n", dir.c_str());
     return 1;
@@ -121,6 +131,9 @@ int compare_container(int runs, int domain, const std::string& tag, double locks
               median(mp_cycle), median(ct_cycle));
   std::printf("  container / processes: %.2fx the cycles/s, %.2fx faster cycle median\n",
               median(ct) / median(mp), median(mp_cycle) / median(ct_cycle));
+  if (!bare.empty())
+    std::printf("  container without / with this driver's readers: %.2fx the cycles/s\n",
+                median(bare) / median(ct));
   return 0;
 }
 

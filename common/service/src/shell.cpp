@@ -54,43 +54,62 @@ Shell::~Shell() {
   }
 }
 
-Shell::Dispatch Shell::dispatch(std::function<void()> step) {
+Shell::Dispatch Shell::dispatch(std::function<void()> fn) {
   Dispatch guard(this);  // first: a throw below (an install, the first step) removes the listeners
   {
     std::lock_guard<std::mutex> lk(step_mu_);
-    step_ = std::move(step);
+    step_ = std::move(fn);
     dispatching_ = true;
   }
   for (auto& l : listened_) {
     l.install([this] {
-      std::lock_guard<std::mutex> lk(step_mu_);
-      if (!dispatching_) return;
-      try {
-        step_();
-      } catch (...) {
-        step_error_ = std::current_exception();
-        dispatching_ = false;
-        try {
-          wake_.trigger();  // the main thread's wait() rethrows
-        } catch (...) {
-          // Cyclone refused (entity gone): the next wait() still finds the error
-        }
-      }
+      pending_.store(true, std::memory_order_release);
+      run_pending();
     });
   }
-  step_locked_impl();
+  step();
   return guard;
 }
 
 void Shell::step() {
-  std::lock_guard<std::mutex> lk(step_mu_);
-  step_locked_impl();
+  {
+    std::lock_guard<std::mutex> lk(step_mu_);
+    step_locked_impl();
+  }
+  run_pending();
 }
 
 void Shell::step_locked_impl() {
   // A listener's step failed: its error, not another step on half-updated state.
   if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
   if (dispatching_) step_();
+}
+
+void Shell::step_failed() noexcept {
+  step_error_ = std::current_exception();
+  dispatching_ = false;
+  try {
+    wake_.trigger();  // the main thread's wait() rethrows
+  } catch (...) {
+    // Cyclone refused (entity gone): the next wait() still finds the error
+  }
+}
+
+void Shell::run_pending() noexcept {
+  // Whoever holds the mutex runs what was left pending before it lets go: a listener that
+  // sets pending_ after the holder's last look finds the mutex free here and runs it itself.
+  while (pending_.load(std::memory_order_acquire)) {
+    std::unique_lock<std::mutex> lk(step_mu_, std::try_to_lock);
+    if (!lk.owns_lock()) return;  // the holder looks again after it lets go
+    while (pending_.exchange(false, std::memory_order_acq_rel)) {
+      if (!dispatching_ || step_error_) continue;
+      try {
+        step_();
+      } catch (...) {
+        step_failed();
+      }
+    }
+  }
 }
 
 void Shell::stop_dispatch() noexcept {

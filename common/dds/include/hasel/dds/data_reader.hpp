@@ -169,8 +169,13 @@ class DataReader : public Entity {
     // to the largest count ever asked of it, and fills (and on return refills) that many
     // pointers: a call asking for fewer samples than an earlier one would overrun an n-sized
     // buf. Every call asks for at most kBatch, so kBatch pointers always suffice.
-    std::vector<void*> buf(kBatch, nullptr);
-    std::vector<dds_sample_info_t> infos(n);
+    // The pointer and info arrays are this thread's, allocated once per sample type: a take
+    // that finds one sample or none (most of them, at 1 kHz) used to allocate and zero
+    // kBatch pointers and n infos (16 KiB), 12 % of a composed lockstep loop's CPU. No user
+    // code runs inside fetch, so a thread never needs two of them at once.
+    thread_local std::vector<void*> buf(kBatch);
+    thread_local std::vector<dds_sample_info_t> infos(kBatch);
+    buf[0] = nullptr;
     const auto max = static_cast<uint32_t>(n);
     const dds_return_t got = take ? dds_take(handle(), buf.data(), infos.data(), n, max)
                                   : dds_read(handle(), buf.data(), infos.data(), n, max);

@@ -4,6 +4,7 @@
 // node's step (listeners or the main thread).
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <exception>
 #include <functional>
@@ -48,12 +49,18 @@ class Shell {
   /// stop signal, heartbeats and timeouts, calls the same step (and reads the state it
   /// shares) under lock(). An exception from the step in a listener stops the listeners and
   /// is rethrown by the next wait() in the main thread.
-  /// A component of a container always waits in its own thread: Cyclone delivers to a reader
-  /// of the same process on the writer's thread, so listeners would run the whole lockstep
-  /// loop re-entrantly on one stack (and into the step it started from).
+  /// A listener never blocks on that mutex: one that finds the step busy leaves it pending,
+  /// and whoever holds the mutex runs it again before letting go. That makes listeners safe
+  /// in a container, where Cyclone delivers to a reader of the same process on the writer's
+  /// thread: a lockstep tick's whole chain (AdcFrame -> sensor -> controller -> amplifier)
+  /// runs on the plant's thread, and a listener re-entered on it (the sensor's VoltageCommand
+  /// reader, inside the sensor's own write of the Measurement) defers to the step it is in.
+  /// What Cyclone itself does not allow: a step in a listener writing on the writer whose
+  /// delivery it is in (Cyclone holds that writer's lock), or reaching the reader whose listener
+  /// it is in (one call per reader at a time); each hop of the loop writes another topic.
   template <typename T>
   void listen(dds::DataReader<T>& reader) {
-    if (!c_.listener_dispatch || sig_.is_component()) return attach(reader);
+    if (!c_.listener_dispatch) return attach(reader);
     listened_.push_back(
         {[&reader](std::function<void()> fn) { reader.on_data_available(std::move(fn)); },
          [&reader] { reader.remove_listener(); }});
@@ -79,8 +86,22 @@ class Shell {
   /// The main thread's call of the step (after a wait), under the mutex; rethrows a listener's
   /// failure instead of stepping again, and does nothing once the dispatch has stopped.
   void step();
-  /// The mutex of the step: hold it to read what the step writes (do not call step() with it).
-  std::unique_lock<std::mutex> lock() { return std::unique_lock<std::mutex>(step_mu_); }
+  /// The mutex of the step, held: read what the step writes (do not call step() with it).
+  /// Letting go runs a step a listener left pending meanwhile.
+  class StepLock {
+   public:
+    explicit StepLock(Shell* sh) : sh_(sh) { sh_->step_mu_.lock(); }
+    StepLock(const StepLock&) = delete;
+    StepLock& operator=(const StepLock&) = delete;
+    ~StepLock() {
+      sh_->step_mu_.unlock();
+      sh_->run_pending();
+    }
+
+   private:
+    Shell* sh_;
+  };
+  [[nodiscard]] StepLock lock() { return StepLock(this); }
   /// Waits up to `timeout`; false when the service should end (signal; or, with
   /// `end_with_plant`, the plant simulator's heartbeat says STOPPING/FAILED or it is gone).
   bool wait(std::chrono::nanoseconds timeout);
@@ -131,11 +152,16 @@ class Shell {
   };
   void stop_dispatch() noexcept;
   void step_locked_impl();  // under step_mu_
+  /// Runs the step while one is pending and the mutex is free (try_lock: never blocks); a
+  /// failure is kept for wait() as a listener's is.
+  void run_pending() noexcept;
+  void step_failed() noexcept;  // under step_mu_: keep the error, stop, wake the main thread
   std::vector<Listened> listened_;
   std::mutex step_mu_;
   std::function<void()> step_;
-  bool dispatching_ = false;       // under step_mu_
-  std::exception_ptr step_error_;  // under step_mu_
+  std::atomic<bool> pending_{false};  // a listener found the step busy: run it again
+  bool dispatching_ = false;          // under step_mu_
+  std::exception_ptr step_error_;     // under step_mu_
 };
 
 }  // namespace hasel::service
