@@ -209,11 +209,12 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
                                                : "VoltageCommand");
   }
   { auto stopped = std::move(dispatch); }  // listeners off before the summary reads the nodes
-  uint64_t dropouts = 0, outliers = 0, saturations = 0;
+  uint64_t dropouts = 0, outliers = 0, saturations = 0, estimator_resets = 0;
   for (const auto& node : nodes) {
     dropouts += node.dropouts();
     outliers += node.outliers();
     saturations += node.saturations();
+    estimator_resets += node.estimator_resets();
   }
   // One write: the services of a container share stderr.
   std::cerr << (c.instance + ": exit (" + sh.end_reason + ")\n");
@@ -225,6 +226,7 @@ int run_sensor_acquisition(const Options& opt, Signals& sig) {
                  {"dropouts", dropouts},
                  {"outliers", outliers},
                  {"saturations", saturations},
+                 {"estimator_resets", estimator_resets},
                  {c.mode == Mode::kLockstep ? "compute" : "adc_to_measurement", stats.summary()}});
   return sh.finish();
 }

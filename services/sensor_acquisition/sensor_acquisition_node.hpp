@@ -59,6 +59,8 @@ class SensorAcquisitionNode {
   uint64_t dropouts() const { return dropouts_; }
   uint64_t outliers() const { return outliers_; }
   uint64_t saturations() const { return saturations_; }
+  /// Restarts of the Kalman estimator at the measured stroke after it diverged.
+  uint64_t estimator_resets() const { return kf_.resets(); }
   /// sample_time_ns of the last command seen (lockstep ordering check).
   std::optional<int64_t> last_command_time_ns() const { return last_cmd_t_; }
 

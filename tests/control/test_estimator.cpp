@@ -2,6 +2,7 @@
 // driven by a multi-sine voltage (so that q, p and Q all move), sampled at 1 kHz.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "hasel/control/nodes.hpp"
@@ -129,4 +130,58 @@ TEST(Estimator, NonFiniteMeasurementsAreRejectedAndTheStateKept) {
   EXPECT_EQ(kf.q(), q);
   EXPECT_TRUE(kf.update(3e-3, 1e-3, 1e-7));
   EXPECT_TRUE(std::isfinite(kf.velocity()));
+}
+
+// A 250 Hz rig (4 ms periods) with a 20 ms stall, then a drive switching between 0 and 10 kV
+// every period (what a controller fed a bad estimate did): the prediction's midpoint steps of
+// at most 1 ms keep the filter on the stroke. In one step per period it diverged (to 1e8 m
+// within a second, Fleet.RealtimeFourActuatorsTrackAndReportDeadlines), and the controller
+// then drove the actuator between 0 and 10 kV for the rest of the run.
+TEST(Estimator, KalmanFollowsTheStrokeAt250HzThroughAStallAndABangBangDrive) {
+  const auto p = model::default_rig_params();
+  const model::HaselModel m(p, 0.2);
+  sim::SimOptions opt;
+  opt.rtol = 1e-7;
+  sim::Simulator s(p, 0.2, opt);
+  MomentumKalman kf(p, 0.2, KalmanConfig{});
+  kf.reset(0, 0);
+  const double T = 4e-3;
+  double V_prev = 0, worst_q = 0;
+  int updates = 0;
+  for (int k = 1; k <= 250; ++k) {
+    const double t = k * T;
+    const double V = t < 0.3 ? 2200.0 : t < 0.7 ? (k % 2 ? 10000.0 : 0.0) : 2200.0;
+    s.advance_to(t);
+    const double q = s.state().q;
+    const bool stalled = t > 0.3 && t <= 0.32;  // no sample for 20 ms
+    if (!stalled) {
+      const double qc = std::clamp(kf.q(), 0.0, 0.98 * m.full_zip_stroke());
+      ASSERT_TRUE(kf.update(t, q, m.capacitance(qc) * V_prev));
+      ++updates;
+      ASSERT_TRUE(std::isfinite(kf.q()) && std::isfinite(kf.velocity())) << "t " << t;
+      worst_q = std::max(worst_q, std::abs(kf.q() - q));
+      V_prev = V;
+    }
+    s.set_voltage(V);
+  }
+  EXPECT_GT(updates, 240);
+  EXPECT_LT(worst_q, 50e-6) << "the estimate left the stroke";
+  EXPECT_EQ(kf.resets(), 0u) << "the steps alone keep it: no restart needed";
+}
+
+// A filter whose prediction lands far from the measurement (more than 5 mm) or whose speed
+// reaches 5 m/s has diverged: it starts again at rest at the measured stroke, and counts it.
+TEST(Estimator, ADivergedKalmanRestartsAtTheMeasurementAndCountsIt) {
+  const auto p = model::default_rig_params();
+  MomentumKalman kf(p, 0.2, KalmanConfig{});
+  kf.reset(1e-3, 0);
+  for (int k = 1; k <= 10; ++k) ASSERT_TRUE(kf.update(k * 1e-3, 1e-3, 3e-7));
+  EXPECT_EQ(kf.resets(), 0u);
+  EXPECT_TRUE(kf.update(11e-3, 7e-3, 3e-7));  // 6 mm away within 1 ms
+  EXPECT_EQ(kf.resets(), 1u);
+  EXPECT_EQ(kf.q(), 7e-3);
+  EXPECT_EQ(kf.velocity(), 0.0);
+  EXPECT_TRUE(kf.update(12e-3, 7e-3, 3e-7));  // and goes on from there
+  EXPECT_EQ(kf.resets(), 1u);
+  EXPECT_NEAR(kf.q(), 7e-3, 5e-6);
 }

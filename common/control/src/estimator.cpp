@@ -37,12 +37,18 @@ bool MomentumKalman::update(double t_s, double z, double Q_C) {
   const double dt = t_s - t_;
   if (!std::isfinite(z) || !std::isfinite(Q_C) || !(dt >= 0)) return false;
   if (dt > 0) {
-    // Predict: midpoint step of the nonlinear model (q, v), d constant.
-    const double a0 = model_accel(x_[0], x_[1], Q_C) + x_[2];
-    const double qm = x_[0] + 0.5 * dt * x_[1], vm = x_[1] + 0.5 * dt * a0;
-    const double am = model_accel(qm, vm, Q_C) + x_[2];
-    x_[0] += dt * vm;
-    x_[1] += dt * am;
+    // Predict: midpoint steps of the nonlinear model (q, v), d constant, none longer than
+    // kMaxPredictionStep_s: one step over a 4 ms period (a 250 Hz rig) or a stalled one
+    // diverged, the estimate reaching 1e8 m within a second of a 20 ms stall.
+    const int n = std::max(1, static_cast<int>(std::ceil(dt / kMaxPredictionStep_s - 1e-9)));
+    const double h = dt / n;
+    for (int k = 0; k < n; ++k) {
+      const double a0 = model_accel(x_[0], x_[1], Q_C) + x_[2];
+      const double qm = x_[0] + 0.5 * h * x_[1], vm = x_[1] + 0.5 * h * a0;
+      const double am = model_accel(qm, vm, Q_C) + x_[2];
+      x_[0] += h * vm;
+      x_[1] += h * am;
+    }
     // Covariance with F = [[1 dt dt^2/2],[0 1 dt],[0 0 1]] and white noise on v' and d'.
     const double F[3][3] = {{1, dt, 0.5 * dt * dt}, {0, 1, dt}, {0, 0, 1}};
     double FP[3][3] = {}, Pn[3][3] = {};
@@ -70,6 +76,14 @@ bool MomentumKalman::update(double t_s, double z, double Q_C) {
   const double S = P_[0][0] + cfg_.q_noise_m * cfg_.q_noise_m;
   const double K[3] = {P_[0][0] / S, P_[1][0] / S, P_[2][0] / S};
   const double innov = z - x_[0];
+  // A prediction this far off, or a speed no actuator reaches, is a filter gone wrong, not a
+  // measurement: start again at rest at the measured stroke (counted, for the summary).
+  if (!std::isfinite(x_[0]) || !std::isfinite(x_[1]) || !std::isfinite(x_[2]) ||
+      std::abs(innov) > kDivergedInnovation_m || std::abs(x_[1]) > kDivergedSpeed_mps) {
+    reset(z, t_s);
+    ++resets_;
+    return true;
+  }
   for (int i = 0; i < 3; ++i) x_[i] += K[i] * innov;
   double Pn[3][3];
   for (int i = 0; i < 3; ++i)

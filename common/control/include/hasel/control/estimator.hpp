@@ -22,6 +22,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 
 #include "hasel/model/hasel_model.hpp"
 
@@ -36,17 +37,27 @@ struct KalmanConfig {
 
 class MomentumKalman {
  public:
+  /// The longest step of the prediction's midpoint rule; a longer sample period is cut into
+  /// equal steps (at 1 kHz: one step).
+  static constexpr double kMaxPredictionStep_s = 1e-3;
+  /// A predicted stroke this far from the measurement, or a predicted speed above
+  /// kDivergedSpeed_mps (HASELs move at well under 1 m/s), resets the filter at the measurement.
+  static constexpr double kDivergedInnovation_m = 5e-3;
+  static constexpr double kDivergedSpeed_mps = 5.0;
   MomentumKalman(const model::ModelParams& params, double nominal_mass_kg, KalmanConfig cfg);
   /// Starts at rest at q0.
   void reset(double q0_m, double t_s);
   /// Prediction over [t_prev, t] driven by `Q_C`, the charge that acted over that period (the
   /// node passes C(q) V_cmd of its previous command), then the update with the measured q.
-  /// Returns false (and keeps the state) on a non-finite input.
+  /// Returns false (and keeps the state) on a non-finite input. The prediction is cut into
+  /// steps of at most kMaxPredictionStep_s; a diverged filter (see below) is reset.
   bool update(double t_s, double q_meas_m, double Q_C);
   double q() const { return x_[0]; }
   double velocity() const { return x_[1]; }
   double momentum() const { return mass_ * x_[1]; }
   double disturbance_accel() const { return x_[2]; }
+  /// How often the filter restarted at the measurement because it had diverged.
+  uint64_t resets() const { return resets_; }
 
  private:
   double model_accel(double q, double v, double Q) const;
@@ -57,6 +68,7 @@ class MomentumKalman {
   std::array<std::array<double, 3>, 3> P_{};
   double t_ = 0;
   bool started_ = false;
+  uint64_t resets_ = 0;
 };
 
 class FilteredDifferentiator {
