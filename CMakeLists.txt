@@ -77,8 +77,17 @@ function(hasel_add_gtest name)
   if(ARG_SERIAL)
     set(serial TRUE)
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-    PROPERTIES LABELS "${ARG_LABELS}" RUN_SERIAL ${serial})
+  # The properties are set by a CTest include file of our own, read after the discovered tests'
+  # (their names in ${name}_TESTS): passed through gtest_discover_tests(PROPERTIES), a list of
+  # labels ("integration;netns") came out as LABELS integration netns RUN_SERIAL TRUE, i.e. one
+  # label and no RUN_SERIAL, and those suites ran beside CPU-heavy ones.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  set(props "${CMAKE_CURRENT_BINARY_DIR}/${name}_properties.cmake")
+  file(WRITE "${props}"
+    "if(DEFINED ${name}_TESTS)\n"
+    "  set_tests_properties(\${${name}_TESTS} PROPERTIES LABELS \"${ARG_LABELS}\" RUN_SERIAL ${serial})\n"
+    "endif()\n")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES "${props}")
 endfunction()
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/idl/CMakeLists.txt)

@@ -264,9 +264,14 @@ TEST(ShellDispatch, AListenerThatFindsTheStepBusyLeavesItPendingAndNeverBlocks) 
   hasel::dds::DataWriter<Measurement> m_writer(t.pub, m_pub_topic, mqos);
   ASSERT_TRUE(m_writer.wait_for_readers(1, std::chrono::seconds(10)));
   std::vector<std::pair<uint64_t, std::thread::id>> seen;
+  int steps = 0;
   sh.listen(reader);
   sh.listen(m_reader);
   auto dispatch = sh.dispatch([&] {
+    ++steps;
+    // m_reader first: the sample written below arrives after this take, so only a second
+    // run of the step can take it.
+    for (const auto& m : m_reader.take()) seen.emplace_back(m.seq, std::this_thread::get_id());
     for (const auto& r : reader.take()) {
       seen.emplace_back(r.seq, std::this_thread::get_id());
       if (r.seq == 1) {
@@ -275,9 +280,9 @@ TEST(ShellDispatch, AListenerThatFindsTheStepBusyLeavesItPendingAndNeverBlocks) 
         m_writer.write(m);  // delivered inside this write, into the busy step
       }
     }
-    for (const auto& m : m_reader.take()) seen.emplace_back(m.seq, std::this_thread::get_id());
   });
   const auto main_id = std::this_thread::get_id();
+  const int steps_before = steps;
   t.write(1);
   {
     auto lk = sh.lock();
@@ -285,6 +290,7 @@ TEST(ShellDispatch, AListenerThatFindsTheStepBusyLeavesItPendingAndNeverBlocks) 
     EXPECT_EQ(seen[0].first, 1u);
     EXPECT_EQ(seen[1].first, 2u);
     EXPECT_EQ(seen[1].second, main_id);
+    EXPECT_EQ(steps - steps_before, 2) << "one step for sample 1, the pending one for sample 2";
   }
   std::promise<void> written;
   auto done = written.get_future();

@@ -57,13 +57,13 @@ Shell::~Shell() {
 Shell::Dispatch Shell::dispatch(std::function<void()> fn) {
   Dispatch guard(this);  // first: a throw below (an install, the first step) removes the listeners
   {
-    std::lock_guard<std::mutex> lk(step_mu_);
+    std::lock_guard<OwnedMutex> lk(step_mu_);
     step_ = std::move(fn);
     dispatching_ = true;
   }
   for (auto& l : listened_) {
     l.install([this] {
-      pending_.store(true, std::memory_order_release);
+      pending_.store(true);
       run_pending();
     });
   }
@@ -73,7 +73,7 @@ Shell::Dispatch Shell::dispatch(std::function<void()> fn) {
 
 void Shell::step() {
   {
-    std::lock_guard<std::mutex> lk(step_mu_);
+    std::lock_guard<OwnedMutex> lk(step_mu_);
     step_locked_impl();
   }
   run_pending();
@@ -98,10 +98,10 @@ void Shell::step_failed() noexcept {
 void Shell::run_pending() noexcept {
   // Whoever holds the mutex runs what was left pending before it lets go: a listener that
   // sets pending_ after the holder's last look finds the mutex free here and runs it itself.
-  while (pending_.load(std::memory_order_acquire)) {
-    std::unique_lock<std::mutex> lk(step_mu_, std::try_to_lock);
+  while (pending_.load()) {
+    std::unique_lock<OwnedMutex> lk(step_mu_, std::try_to_lock);
     if (!lk.owns_lock()) return;  // the holder looks again after it lets go
-    while (pending_.exchange(false, std::memory_order_acq_rel)) {
+    while (pending_.exchange(false)) {
       if (!dispatching_ || step_error_) continue;
       try {
         step_();
@@ -114,7 +114,7 @@ void Shell::run_pending() noexcept {
 
 void Shell::stop_dispatch() noexcept {
   {
-    std::lock_guard<std::mutex> lk(step_mu_);
+    std::lock_guard<OwnedMutex> lk(step_mu_);
     dispatching_ = false;
   }
   for (auto& l : listened_) l.remove();  // returns once no listener call is running
@@ -122,9 +122,12 @@ void Shell::stop_dispatch() noexcept {
 
 bool Shell::wait(std::chrono::nanoseconds timeout) {
   {
-    std::lock_guard<std::mutex> lk(step_mu_);
+    std::lock_guard<OwnedMutex> lk(step_mu_);
     if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
   }
+  // A listener that found the mutex held just now left its step pending: run it rather than
+  // sleep on it (listened readers are not on the WaitSet).
+  run_pending();
   if (sig_.stop_requested()) {
     end_reason = stop_reason(sig_);
     end_time_ns = realtime_ns();
@@ -133,9 +136,10 @@ bool Shell::wait(std::chrono::nanoseconds timeout) {
   ws_.wait(timeout);
   if (wake_.triggered()) wake_.reset_trigger();
   {
-    std::lock_guard<std::mutex> lk(step_mu_);
+    std::lock_guard<OwnedMutex> lk(step_mu_);
     if (step_error_) std::rethrow_exception(std::exchange(step_error_, nullptr));
   }
+  run_pending();
   if (sig_.stop_requested()) {
     end_reason = stop_reason(sig_);
     end_time_ns = realtime_ns();

@@ -11,6 +11,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "hasel/dds/dds.hpp"
@@ -88,18 +89,23 @@ class Shell {
   void step();
   /// The mutex of the step, held: read what the step writes (do not call step() with it).
   /// Letting go runs a step a listener left pending meanwhile.
+  /// (Not while an exception unwinds through it: a check that threw, such as a peer timeout,
+  /// ends the loop, and no step should run after it.)
   class StepLock {
    public:
-    explicit StepLock(Shell* sh) : sh_(sh) { sh_->step_mu_.lock(); }
+    explicit StepLock(Shell* sh) : sh_(sh), unwinding_(std::uncaught_exceptions()) {
+      sh_->step_mu_.lock();
+    }
     StepLock(const StepLock&) = delete;
     StepLock& operator=(const StepLock&) = delete;
     ~StepLock() {
       sh_->step_mu_.unlock();
-      sh_->run_pending();
+      if (std::uncaught_exceptions() == unwinding_) sh_->run_pending();
     }
 
    private:
     Shell* sh_;
+    int unwinding_;
   };
   [[nodiscard]] StepLock lock() { return StepLock(this); }
   /// Waits up to `timeout`; false when the service should end (signal; or, with
@@ -157,7 +163,31 @@ class Shell {
   void run_pending() noexcept;
   void step_failed() noexcept;  // under step_mu_: keep the error, stop, wake the main thread
   std::vector<Listened> listened_;
-  std::mutex step_mu_;
+  /// A mutex that knows its owner: try_lock() by the owning thread (a listener re-entered
+  /// inside the step's own write) answers false instead of calling std::mutex::try_lock on a
+  /// mutex the thread holds, which is undefined.
+  class OwnedMutex {
+   public:
+    void lock() {
+      mu_.lock();
+      owner_.store(std::this_thread::get_id());
+    }
+    bool try_lock() {
+      if (owner_.load() == std::this_thread::get_id()) return false;
+      if (!mu_.try_lock()) return false;
+      owner_.store(std::this_thread::get_id());
+      return true;
+    }
+    void unlock() {
+      owner_.store(std::thread::id());
+      mu_.unlock();
+    }
+
+   private:
+    std::mutex mu_;
+    std::atomic<std::thread::id> owner_{};
+  };
+  OwnedMutex step_mu_;
   std::function<void()> step_;
   std::atomic<bool> pending_{false};  // a listener found the step busy: run it again
   bool dispatching_ = false;          // under step_mu_
