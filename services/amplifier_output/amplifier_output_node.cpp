@@ -35,6 +35,12 @@ bool AmplifierOutputNode::on_command(const msg::VoltageCommand& c, int64_t now_n
   if (writer.handle != 0 && pinned_ != 0 && writer.handle != pinned_) {
     return reject(rejected_writer_, "rejected command from a second writer");
   }
+  if (writer.handle != 0 && pinned_ == 0 && released_ != 0 && writer.handle != released_ &&
+      static_cast<__int128>(now_ns) - released_at_ns_ <
+          static_cast<__int128>(kRepinGracePeriods) * cfg_.period_ns) {
+    return reject(rejected_writer_,
+                  "rejected command from a second writer while the pinned one may come back");
+  }
   if (!std::isfinite(c.v_cmd_V)) return reject(rejected_value_, "rejected non-finite command");
   if (c.v_cmd_V < 0.0 || c.v_cmd_V > cfg_.v_max_V) {
     return reject(rejected_value_, "rejected command outside [0, v_max_V]");
@@ -107,7 +113,11 @@ AmplifierOutputNode::Output AmplifierOutputNode::step(int64_t now_ns) {
       reason_ = "watchdog: no fresh command";
     }
     state_ = hasel_AMPLIFIER_WATCHDOG;
-    pinned_ = 0;  // the writer fell silent: its successor may take over
+    if (pinned_ != 0) {  // the writer fell silent: after the grace its successor may take over
+      released_ = pinned_;
+      released_at_ns_ = now_ns;
+    }
+    pinned_ = 0;
     toward(0.0, cfg_.ramp_down_V_per_s);
   } else {
     // "active" on entering the state (or on the first command): a rejection's reason stays in

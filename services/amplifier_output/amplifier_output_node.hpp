@@ -12,7 +12,9 @@
 //        writer whose command is accepted is pinned, and another writer is rejected while the
 //        pinned one keeps the watchdog fed (a second controller, a rogue with forged
 //        user data). The pin is released when the watchdog trips, so a restarted controller
-//        (a new writer) takes over after its predecessor fell silent;
+//        (a new writer) takes over after its predecessor fell silent; for kRepinGracePeriods
+//        after the trip only the writer that held it may take it again, so a load stall of the
+//        controller does not hand the output to another writer that is attacking;
 //  * limits: the output moves toward the target by at most slew_V_per_s x min(dt, T) per
 //    update (dt: time since the previous update), a bound on dV/dt however late the update;
 //  * DAC deadline: the DAC side falls back to 0 V when no DacCommand came for
@@ -87,6 +89,7 @@ class AmplifierOutputNode {
   uint64_t rejected_time() const { return rejected_time_; }      ///< stale or in the future
   uint64_t rejected_value() const { return rejected_value_; }    ///< non-finite or out of range
   uint64_t pinned_writer() const { return pinned_; }
+  static constexpr int64_t kRepinGracePeriods = 20;
   uint32_t watchdog_trips() const { return trips_; }
   uint32_t dac_gaps() const { return dac_gaps_; }  ///< own stalls longer than the DAC deadline
   bool estopped() const { return estop_; }
@@ -103,6 +106,11 @@ class AmplifierOutputNode {
   bool stepped_ = false;
   uint64_t seq_ = 0, rejected_ = 0, rejected_writer_ = 0, rejected_time_ = 0, rejected_value_ = 0;
   uint64_t pinned_ = 0;
+  /// The writer pinned when the watchdog last tripped, and when: for kRepinGracePeriods after a
+  /// trip only it may take the pin again (a stalled controller coming back), after that any
+  /// authorised writer (a restarted controller, a new writer, comes up far later than that).
+  uint64_t released_ = 0;
+  int64_t released_at_ns_ = 0;
   uint32_t trips_ = 0, dac_gaps_ = 0;
 };
 

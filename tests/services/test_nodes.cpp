@@ -558,12 +558,28 @@ TEST(AmplifierOutputNode, OnlyThePinnedAuthorisedWriterCommands) {
   // The status names the last rejection while the output stays active (not overwritten by
   // "active" at the next step).
   EXPECT_EQ(std::string(dds::get_string(st.reason)), "rejected command from a second writer");
-  // The controller dies: the watchdog trips and releases the pin.
+  // The controller stalls: the watchdog trips and releases the pin, but for
+  // kRepinGracePeriods only the controller may take it again; a rogue writing meanwhile is
+  // rejected, and the controller coming back is pinned again.
   for (int k = 6; k <= 6 + cfg.watchdog_periods + 1; ++k) a.step(t = k * kT);
   EXPECT_EQ(a.state(), hasel_AMPLIFIER_WATCHDOG);
   EXPECT_EQ(a.pinned_writer(), 0u);
+  const int64_t tripped = t;
   t += kT;
+  EXPECT_FALSE(a.on_command(cmd(9000, t), t, rogue));
+  EXPECT_EQ(std::string(dds::get_string(a.step(t).status.reason)),
+            "rejected command from a second writer while the pinned one may come back");
+  EXPECT_TRUE(a.on_command(cmd(2000, t), t, ctl));
+  EXPECT_EQ(a.pinned_writer(), 11u);
+  // Now it dies: after the trip and the grace a new writer (a restarted controller) takes over.
+  for (int64_t k = t / kT + 1; k <= t / kT + cfg.watchdog_periods + 1; ++k) a.step(k * kT);
+  t += (cfg.watchdog_periods + 1) * kT;
+  EXPECT_EQ(a.state(), hasel_AMPLIFIER_WATCHDOG);
   const CommandWriter restarted{44, true};
+  t += kT;
+  EXPECT_FALSE(a.on_command(cmd(1000, t), t, restarted)) << "within the grace";
+  t = std::max(t, tripped) + AmplifierOutputNode::kRepinGracePeriods * kT + kT;
+  for (int64_t k = 0; k < 3; ++k) a.step(t);
   EXPECT_TRUE(a.on_command(cmd(1000, t), t, restarted));
   EXPECT_EQ(a.pinned_writer(), 44u);
 }
